@@ -1,0 +1,252 @@
+"""Problems: box bounds, one objective to minimize, and resources with hard limits.
+
+A problem is evaluated one point at a time. One call yields both the objective and the resource
+consumptions (one simulation gives both). A point ``x`` is *feasible* when ``resources[i] <= limits[i]``
+for every resource ``i``. Evaluations that raise, or return a NaN, are *failed*: they count as
+evaluations, are infeasible and rank worst (objective ``+inf``), and never stop a run.
+
+Ranking of evaluations, used by every optimizer's best-so-far tracking (:func:`rank_key`):
+
+    feasible before infeasible; among feasible, lower objective first; among infeasible, lower
+    violation ``v = sum_i max(0, r_i - L_i) / max(|L_i|, 1e-12)`` first, then lower objective.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import EvaluationShapeError, ProblemError
+
+__all__ = ["Evaluation", "Problem", "rank_key"]
+
+OK = "ok"
+FAILED = "failed"
+
+_EMPTY: Mapping[str, Any] = MappingProxyType({})
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The outcome of evaluating one point.
+
+    Attributes:
+        objective: Value to minimize; ``inf`` for a failed evaluation.
+        resources: Consumption of each resource, in the order of the problem's limits.
+        status: ``"ok"`` or ``"failed"``.
+        message: Why it failed (empty when it did not).
+        info: Extra JSON-compatible details from the evaluation function (for example speed, fell).
+        seconds: Wall time of the evaluation call, s. Not part of equality: two runs of the same
+            point are the same evaluation however long they took.
+    """
+
+    objective: float
+    resources: tuple[float, ...] = ()
+    status: str = OK
+    message: str = ""
+    info: Mapping[str, Any] = field(default=_EMPTY, compare=False)
+    seconds: float = field(default=0.0, compare=False)
+
+    @property
+    def failed(self) -> bool:
+        """Whether the evaluation failed (raised, returned NaN, or the simulator diverged)."""
+        return self.status != OK
+
+    @classmethod
+    def failure(cls, message: str, n_resources: int, seconds: float = 0.0) -> "Evaluation":
+        """A failed evaluation: infinite objective and resources, with the reason."""
+        return cls(
+            objective=math.inf,
+            resources=(math.inf,) * n_resources,
+            status=FAILED,
+            message=message,
+            seconds=seconds,
+        )
+
+
+def _violation(resources: Sequence[float], limits: Sequence[float]) -> float:
+    total = 0.0
+    for used, limit in zip(resources, limits):
+        if not used <= limit:  # also true for NaN
+            excess = used - limit if math.isfinite(used) else math.inf
+            total += excess / max(abs(limit), 1e-12)
+    return total
+
+
+def rank_key(evaluation: Evaluation, limits: Sequence[float]) -> tuple[int, float, float]:
+    """Sort key under which the best evaluation comes first (see the module docstring)."""
+    violation = _violation(evaluation.resources, limits)
+    if evaluation.failed:
+        return (2, math.inf, math.inf)
+    if violation == 0.0:
+        return (0, evaluation.objective, 0.0)
+    return (1, violation, evaluation.objective)
+
+
+class Problem:
+    """A box-bounded problem with one objective to minimize and optional hard resource limits.
+
+    Args:
+        bounds: ``(d, 2)`` array-like of ``(low, high)`` per variable, with ``low < high``, finite.
+        evaluate: Callable taking a 1-D NumPy array of length ``d`` and returning a float, a pair
+            ``(objective, resources)`` with one resource per limit, or an :class:`Evaluation`.
+            It must be picklable to run in a process pool or on a cluster.
+        resource_limits: Upper limit of each resource; ``()`` for an unconstrained problem.
+        names: Optional name of each variable.
+        name: Name of the problem, stored with records.
+        version: Version of the problem's definition, stored with records so that results obtained with
+            a different definition are never mixed up.
+
+    Raises:
+        ProblemError: On malformed bounds, limits or names.
+
+    Example:
+        >>> import numpy as np
+        >>> p = Problem([(-1, 1), (-1, 1)], lambda x: float(x @ x), resource_limits=())
+        >>> p.evaluate(np.array([0.5, 0.0])).objective
+        0.25
+    """
+
+    def __init__(
+        self,
+        bounds: Any,
+        evaluate: Callable[[np.ndarray], Any],
+        resource_limits: Sequence[float] = (),
+        names: Sequence[str] | None = None,
+        *,
+        name: str = "problem",
+        version: str = "1",
+    ) -> None:
+        try:
+            array = np.array(bounds, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ProblemError(f"bounds must be a (d, 2) array of numbers (low, high), got {bounds!r}") from exc
+        if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] == 0:
+            raise ProblemError(
+                f"bounds must have shape (d, 2) with d >= 1, one (low, high) pair per variable; got shape {array.shape}"
+            )
+        if not np.all(np.isfinite(array)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(array), axis=1))[0])
+            raise ProblemError(f"bounds must be finite; variable {bad} has {tuple(array[bad])}")
+        low, high = array[:, 0], array[:, 1]
+        if np.any(low >= high):
+            bad = int(np.flatnonzero(low >= high)[0])
+            raise ProblemError(f"bounds need low < high; variable {bad} has low={low[bad]:g}, high={high[bad]:g}")
+        if not callable(evaluate):
+            raise ProblemError(f"evaluate must be callable, got {type(evaluate).__name__}")
+        try:
+            limits = tuple(float(v) for v in resource_limits)
+        except (TypeError, ValueError) as exc:
+            raise ProblemError(f"resource_limits must be a sequence of numbers, got {resource_limits!r}") from exc
+        if any(math.isnan(v) for v in limits):
+            raise ProblemError(f"resource_limits must not be NaN, got {limits}")
+        if names is not None:
+            names = tuple(str(n) for n in names)
+            if len(names) != array.shape[0]:
+                raise ProblemError(f"names must have one entry per variable ({array.shape[0]}), got {len(names)}")
+        self.bounds = array
+        self.bounds.setflags(write=False)
+        self.function = evaluate
+        self.resource_limits = limits
+        self.names = names
+        self.name = str(name)
+        self.version = str(version)
+
+    @property
+    def dim(self) -> int:
+        """Number of variables."""
+        return int(self.bounds.shape[0])
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower bound of each variable."""
+        return self.bounds[:, 0]
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper bound of each variable."""
+        return self.bounds[:, 1]
+
+    @property
+    def n_resources(self) -> int:
+        """Number of constrained resources."""
+        return len(self.resource_limits)
+
+    def check_point(self, x: Any) -> np.ndarray:
+        """Return ``x`` as a float vector of the right length, or raise :class:`ProblemError`."""
+        try:
+            point = np.asarray(x, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ProblemError(f"a point must be {self.dim} numbers, got {x!r}") from exc
+        if point.shape != (self.dim,):
+            raise ProblemError(f"expected a point of {self.dim} values, got shape {point.shape}")
+        return point
+
+    def feasible(self, evaluation: Evaluation) -> bool:
+        """Whether an evaluation succeeded and respects every resource limit."""
+        return not evaluation.failed and all(u <= L for u, L in zip(evaluation.resources, self.resource_limits))
+
+    def evaluate(self, x: Any) -> Evaluation:
+        """Evaluate one point; failures of the function become failed evaluations.
+
+        Raises:
+            ProblemError: If ``x`` has the wrong length.
+            EvaluationShapeError: If the function returns a value of the wrong shape or type.
+        """
+        point = self.check_point(x)
+        start = time.perf_counter()
+        try:
+            raw = self.function(point.copy())
+        except Exception as exc:  # the function's failure is data, not a crash
+            return Evaluation.failure(f"{type(exc).__name__}: {exc}", self.n_resources, time.perf_counter() - start)
+        seconds = time.perf_counter() - start
+        return self.coerce(raw, seconds)
+
+    def coerce(self, raw: Any, seconds: float = 0.0) -> Evaluation:
+        """Turn what an evaluation function returned into a validated :class:`Evaluation`."""
+        if isinstance(raw, Evaluation):
+            evaluation = raw
+            if len(evaluation.resources) != self.n_resources:
+                raise EvaluationShapeError(
+                    f"expected {self.n_resources} resource value(s), got {len(evaluation.resources)}"
+                )
+            if evaluation.failed:
+                return Evaluation.failure(evaluation.message or "failed", self.n_resources, seconds)
+            objective, resources, info = evaluation.objective, evaluation.resources, evaluation.info
+        else:
+            info = _EMPTY
+            if isinstance(raw, tuple | list) and len(raw) == 2 and not np.isscalar(raw[1]):
+                objective, resources = raw
+            elif self.n_resources == 0:
+                objective, resources = raw, ()
+            else:
+                raise EvaluationShapeError(
+                    f"expected (objective, resources) with {self.n_resources} resource value(s), got {raw!r}"
+                )
+            try:
+                resources = np.asarray(resources, dtype=float).reshape(-1)
+            except (TypeError, ValueError) as exc:
+                raise EvaluationShapeError(f"resources must be numbers, got {resources!r}") from exc
+            if resources.size != self.n_resources:
+                raise EvaluationShapeError(
+                    f"expected {self.n_resources} resource value(s), got {resources.size}: {resources.tolist()}"
+                )
+        try:
+            objective = float(objective)
+        except (TypeError, ValueError) as exc:
+            raise EvaluationShapeError(f"the objective must be a number, got {objective!r}") from exc
+        resources = tuple(float(r) for r in resources)
+        if math.isnan(objective) or any(math.isnan(r) for r in resources):
+            return Evaluation.failure(
+                f"NaN in evaluation (objective={objective}, resources={resources})", self.n_resources, seconds
+            )
+        return Evaluation(objective, resources, OK, "", info, seconds)
+
+    def __repr__(self) -> str:
+        return f"Problem(name={self.name!r}, dim={self.dim}, resource_limits={self.resource_limits})"
