@@ -50,7 +50,7 @@ class Evaluation:
     resources: tuple[float, ...] = ()
     status: str = OK
     message: str = ""
-    info: Mapping[str, Any] = field(default=_EMPTY, compare=False)
+    info: Mapping[str, Any] = field(default_factory=dict, compare=False)
     seconds: float = field(default=0.0, compare=False)
 
     @property

@@ -1,0 +1,47 @@
+"""The ``alliance`` command line.
+
+Each subcommand lives beside the layer it drives and contributes two functions: ``add_parser(subparsers)``
+that declares its arguments and ``run(args) -> int`` that carries it out. Errors of the package become a
+one-line message on stderr and exit status 2; nothing already recorded is lost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from alliance.errors import AllianceError
+
+# (subcommand, module providing add_parser/run)
+_COMMANDS = (
+    ("walk", "alliance.walk.cli"),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    parser = argparse.ArgumentParser(prog="alliance", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, module_name in _COMMANDS:
+        module = importlib.import_module(module_name)
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except AllianceError as exc:
+        print(f"alliance {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"alliance {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
