@@ -1,0 +1,435 @@
+r"""The Alliance Algorithm (Lattarulo & van Dijk, RoboCup 2011, section 3), made exact as in SPEC §2.
+
+Strength is :math:`s = -f(\theta)` (higher is stronger); demand is the vector of resource consumptions
+:math:`r(\theta)`; a point is feasible when :math:`r_i(\theta) \le L_i` for all resources.
+
+One **iteration**:
+
+1. Sample tribes :math:`t = 0..N-1` uniformly in the sampling box :math:`B_k`; evaluate them (one batch).
+   With ``elitist=True`` and ``k > 0``, tribe 0 is the best point found so far with its known evaluation
+   (no re-evaluation) and only tribes 1..N-1 are sampled.
+2. Every tribe starts as a singleton alliance. An alliance :math:`A` (a set of tribes) has ID
+   :math:`\min A`, point :math:`\theta_A = c(\{\theta_t : t \in A\})` (default: the mean), and strength
+   and demand of that point, evaluated once per distinct member set (cached for the iteration).
+3. A **step**: the token goes to an alliance :math:`a` chosen by the token policy (default uniform)
+   among those with an *unasked* tribe outside; it picks such a tribe :math:`x` (tribe policy, default
+   uniform); :math:`b` is :math:`x`'s alliance and :math:`J = a \cup \{x\}`. The join happens iff
+
+   .. math:: s(J) > s(a) \;\wedge\; s(J) > s(b) \;\wedge\; r(J) \le L.
+
+   If refused and :math:`|a| \ge 2`, *replacement* tries :math:`K = a \cup \{x\} \setminus \{y\}` for the
+   weakest member :math:`y` of :math:`a` with :math:`s(\{y\}) < s(\{x\})` (``replace="weakest"``; ``"all"``
+   tries every such :math:`y`, weakest first; ``"none"`` never replaces), accepted on the same test; then
+   :math:`y` becomes a singleton. After a move, :math:`b \setminus \{x\}` lives on (evaluated if it still
+   has 2+ members). Every alliance whose membership changed forgets which tribes it has asked; a refused
+   request marks :math:`x` as asked by :math:`a`.
+4. The iteration has converged when no alliance has an unasked tribe; it also ends after
+   ``step_cap`` steps (default :math:`50 N^2`) or when the budget is spent.
+
+**Restart.** Box :math:`B_{k+1}` has side :math:`(1-\sigma)^{k+1}(u-\ell)` (``shrink`` :math:`\sigma`,
+default 0.05), is centred on the best feasible point so far (else the least infeasible) and is shifted, not
+clipped, to lie inside the bounds :math:`[\ell, u]`.
+
+**Batch mode** (``batch=k``): a step hands tokens to up to :math:`k` distinct alliances (token policy
+applied :math:`k` times without replacement, each holder choosing its tribe right after), evaluates all
+their :math:`J` in one batch, then speculatively, against the state before the step, the follow-up each
+will need (the remainder of :math:`b` or the replacement :math:`K`), and applies the decisions in order,
+re-checking each against the state the earlier ones left; a proposal whose holder no longer exists, or
+whose tribe has joined it, is dropped. With :math:`k = 1` no speculation happens and the algorithm is
+exactly the sequential one (same random draws, same evaluated points).
+
+The run's result is the best point ever evaluated, tribes and alliances alike (base class tracking).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Generator, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.optim._rng import Seed
+from alliance.optim.base import Optimizer
+from alliance.optim.problem import Evaluation, Problem
+
+__all__ = [
+    "AllianceAlgorithm",
+    "AllianceConfig",
+    "AllianceState",
+    "mean_combination",
+    "uniform_token",
+    "uniform_tribe",
+    "restart_box",
+]
+
+REPLACE_MODES = ("weakest", "all", "none")
+
+Members = frozenset[int]
+
+
+def mean_combination(points: np.ndarray) -> np.ndarray:
+    """The paper's combination: the mean of the member tribes' points (rows of ``points``)."""
+    return points.mean(axis=0)
+
+
+def uniform_token(rng: np.random.Generator, options: Sequence[tuple[int, ...]], algorithm: Any) -> int:
+    """Token policy: index of the alliance (among ``options``, sorted by ID) that gets the token."""
+    return int(rng.integers(len(options)))
+
+
+def uniform_tribe(rng: np.random.Generator, options: Sequence[int], algorithm: Any) -> int:
+    """Tribe policy: index of the tribe (among ``options``, sorted by ID) that the token holder asks."""
+    return int(rng.integers(len(options)))
+
+
+@dataclass(frozen=True)
+class AllianceConfig:
+    """Settings of the Alliance Algorithm; defaults are the paper's.
+
+    Attributes:
+        n_tribes: Tribes per iteration, N (paper: 10).
+        shrink: Fraction by which the sampling box's side shrinks each iteration (paper: 0.05).
+        combine: Maps the ``(m, d)`` array of member points (sorted by tribe ID) to the alliance's point.
+        token_policy: ``(rng, alliances, algorithm) -> index`` choosing the token holder.
+        tribe_policy: ``(rng, tribes, algorithm) -> index`` choosing the tribe the holder asks.
+        replace: ``"weakest"``, ``"all"`` or ``"none"`` (see the module docstring).
+        elitist: Carry the best point so far into each new iteration as tribe 0.
+        step_cap: Safety cap on steps per iteration; ``None`` means ``50 * n_tribes**2``.
+        batch: Tokens handed out at once (k); 1 is the sequential algorithm.
+    """
+
+    n_tribes: int = 10
+    shrink: float = 0.05
+    combine: Callable[[np.ndarray], np.ndarray] = mean_combination
+    token_policy: Callable[..., int] = uniform_token
+    tribe_policy: Callable[..., int] = uniform_tribe
+    replace: str = "weakest"
+    elitist: bool = True
+    step_cap: int | None = None
+    batch: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_tribes, bool) or not isinstance(self.n_tribes, int) or self.n_tribes < 2:
+            raise ConfigError(f"n_tribes must be an integer >= 2, got {self.n_tribes!r}")
+        if not isinstance(self.shrink, int | float) or not 0.0 <= self.shrink < 1.0:
+            raise ConfigError(f"shrink must be a number in [0, 1), got {self.shrink!r}")
+        for name in ("combine", "token_policy", "tribe_policy"):
+            if not callable(getattr(self, name)):
+                raise ConfigError(f"{name} must be callable, got {getattr(self, name)!r}")
+        if self.replace not in REPLACE_MODES:
+            raise ConfigError(f"replace must be one of {REPLACE_MODES}, got {self.replace!r}")
+        if not isinstance(self.elitist, bool):
+            raise ConfigError(f"elitist must be True or False, got {self.elitist!r}")
+        if self.step_cap is not None and (not isinstance(self.step_cap, int) or self.step_cap < 1):
+            raise ConfigError(f"step_cap must be a positive integer or None, got {self.step_cap!r}")
+        if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
+            raise ConfigError(f"batch must be an integer >= 1, got {self.batch!r}")
+
+    @property
+    def max_steps(self) -> int:
+        """The effective per-iteration step cap."""
+        return self.step_cap if self.step_cap is not None else 50 * self.n_tribes**2
+
+
+@dataclass(frozen=True)
+class _Value:
+    strength: float
+    demand: tuple[float, ...]
+    feasible: bool
+
+
+@dataclass(frozen=True)
+class AllianceState:
+    """A snapshot of the algorithm between steps, for inspection and tests.
+
+    Attributes:
+        iteration: Index of the current iteration (0-based).
+        box: ``(low, high)`` of the current sampling box.
+        tribe_points: ``(N, d)`` points of the current tribes.
+        alliances: Member tuples of every alliance, sorted by alliance ID (the lowest member).
+        strengths: Strength of each alliance in ``alliances``.
+        demands: Demand of each alliance in ``alliances``.
+        evaluated_sets: Member sets evaluated this iteration, in order (carried elite excluded).
+        asked: For each alliance in ``alliances``, the tribes it asked since its membership last changed.
+        steps: Steps taken this iteration.
+    """
+
+    iteration: int
+    box: tuple[np.ndarray, np.ndarray]
+    tribe_points: np.ndarray
+    alliances: tuple[tuple[int, ...], ...]
+    strengths: tuple[float, ...]
+    demands: tuple[tuple[float, ...], ...]
+    evaluated_sets: tuple[frozenset[int], ...]
+    asked: tuple[frozenset[int], ...]
+    steps: int = 0
+    limits: tuple[float, ...] = field(default=())
+
+
+def restart_box(
+    center: np.ndarray, side: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A box of the given side centred on ``center``, shifted (not clipped) to lie inside the bounds."""
+    low = np.clip(center - side / 2.0, lower, upper - side)
+    return low, low + side
+
+
+class AllianceAlgorithm(Optimizer):
+    """The Alliance Algorithm with hard resource limits, driven by ask/tell.
+
+    Args:
+        problem: The problem to minimize.
+        budget: Maximum number of evaluations.
+        seed: Seed of the random stream (tribe sampling, token and tribe choices).
+        config: An :class:`AllianceConfig`; or give its fields as keyword options.
+
+    Example:
+        >>> import numpy as np
+        >>> from alliance import Problem
+        >>> p = Problem([(-5, 5)] * 3, lambda x: float(x @ x))
+        >>> aa = AllianceAlgorithm(p, budget=300, seed=1)
+        >>> while not aa.stop():
+        ...     points = aa.ask()
+        ...     aa.tell(points, [p.evaluate(x) for x in points])
+        >>> aa.result.evaluations
+        300
+    """
+
+    method = "alliance"
+
+    def __init__(
+        self, problem: Problem, budget: int, seed: Seed = 0, config: AllianceConfig | None = None, **options: Any
+    ) -> None:
+        super().__init__(problem, budget, seed)
+        if config is not None and options:
+            raise ConfigError("give either config= or keyword options, not both")
+        try:
+            self.config = config if config is not None else AllianceConfig(**options)
+        except TypeError as exc:
+            known = ", ".join(AllianceConfig.__dataclass_fields__)
+            raise ConfigError(f"unknown Alliance Algorithm option: {exc}; known options: {known}") from None
+        self.iteration = -1
+        self._evals_per_iteration: list[int] = []
+        n, d = self.config.n_tribes, problem.dim
+        self._side = problem.upper - problem.lower
+        self._box = (problem.lower.copy(), problem.upper.copy())
+        self._points = np.zeros((n, d))
+        self._alliance_of: list[Members] = []
+        self._asked_by: dict[Members, set[int]] = {}
+        self._cache: dict[Members, _Value] = {}
+        self._evaluated_sets: list[Members] = []
+        self._steps = 0
+        self._gen = self._run()
+        self._next: list[np.ndarray] | None = None
+        self._finished = False
+
+    # -- protocol glue --------------------------------------------------------------------------------
+    def _ask(self, limit: int) -> list[np.ndarray]:
+        if self._next is None and not self._finished:
+            self._advance(None)
+        batch, self._next = self._next or [], None
+        return batch
+
+    def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
+        self._advance(evaluations)
+
+    def _advance(self, sent: list[Evaluation] | None) -> None:
+        try:
+            self._next = next(self._gen) if sent is None else self._gen.send(sent)
+        except StopIteration:
+            self._next, self._finished = None, True
+            self._stop_reasons.setdefault("budget", self.budget)
+
+    def _result_extra(self) -> dict[str, Any]:
+        return {
+            "iterations": len(self._evals_per_iteration),
+            "evaluations_per_iteration": tuple(self._evals_per_iteration),
+            "extra": {"config": {k: _describe(v) for k, v in vars(self.config).items()}},
+        }
+
+    # -- inspection -----------------------------------------------------------------------------------
+    @property
+    def alliances(self) -> list[Members]:
+        """The current alliances, sorted by ID."""
+        seen: dict[int, Members] = {}
+        for members in self._alliance_of:
+            seen.setdefault(min(members), members)
+        return [seen[k] for k in sorted(seen)]
+
+    def strength(self, members: Sequence[int] | Members) -> float:
+        """Strength of an evaluated member set of the current iteration (``-objective``)."""
+        return self._cache[frozenset(members)].strength
+
+    @property
+    def state(self) -> AllianceState:
+        """A snapshot of the current iteration (see :class:`AllianceState`)."""
+        alliances = self.alliances
+        return AllianceState(
+            iteration=self.iteration,
+            box=(self._box[0].copy(), self._box[1].copy()),
+            tribe_points=self._points.copy(),
+            alliances=tuple(tuple(sorted(a)) for a in alliances),
+            strengths=tuple(self._cache[a].strength if a in self._cache else math.nan for a in alliances),
+            demands=tuple(self._cache[a].demand if a in self._cache else () for a in alliances),
+            evaluated_sets=tuple(self._evaluated_sets),
+            asked=tuple(frozenset(self._asked_by.get(a, ())) for a in alliances),
+            steps=self._steps,
+            limits=self.problem.resource_limits,
+        )
+
+    # -- the algorithm --------------------------------------------------------------------------------
+    def _value_of(self, evaluation: Evaluation) -> _Value:
+        return _Value(-evaluation.objective, evaluation.resources, self.problem.feasible(evaluation))
+
+    def _point_of(self, members: Members) -> np.ndarray:
+        if len(members) == 1:
+            return self._points[next(iter(members))]
+        point = np.asarray(self.config.combine(self._points[sorted(members)]), dtype=float)
+        if point.shape != (self.problem.dim,):
+            raise ConfigError(f"combine must return a point of {self.problem.dim} values, got shape {point.shape}")
+        return np.clip(point, self.problem.lower, self.problem.upper)
+
+    def _need(self, sets: Sequence[Members]) -> Generator[list[np.ndarray], list[Evaluation], bool]:
+        """Evaluate the uncached member sets among ``sets`` (one batch); False when the budget ran out."""
+        todo = list(dict.fromkeys(s for s in sets if s not in self._cache))
+        if not todo:
+            return True
+        fits = todo[: self.remaining]
+        if fits:
+            evaluations = yield [self._point_of(s) for s in fits]
+            for members, evaluation in zip(fits, evaluations):
+                self._cache[members] = self._value_of(evaluation)
+                self._evaluated_sets.append(members)
+            self._evals_per_iteration[-1] += len(fits)
+        return len(fits) == len(todo)
+
+    def _start_iteration(self) -> Generator[list[np.ndarray], list[Evaluation], bool]:
+        cfg, problem = self.config, self.problem
+        n, d = cfg.n_tribes, problem.dim
+        self.iteration += 1
+        self._evals_per_iteration.append(0)
+        best_x, best_eval = self.best
+        if self.iteration > 0:
+            self._side = self._side * (1.0 - cfg.shrink)
+            self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
+        elite = cfg.elitist and self.iteration > 0 and best_x is not None
+        first = 1 if elite else 0
+        self._points = np.empty((n, d))
+        self._points[first:] = self.rng.uniform(self._box[0], self._box[1], size=(n - first, d))
+        self._cache, self._evaluated_sets, self._steps = {}, [], 0
+        if elite:
+            self._points[0] = best_x
+            self._cache[frozenset((0,))] = self._value_of(best_eval)
+        self._alliance_of = [frozenset((t,)) for t in range(n)]
+        self._asked_by = {a: set() for a in self._alliance_of}
+        return (yield from self._need(self._alliance_of))
+
+    def _eligible(self) -> list[Members]:
+        n = self.config.n_tribes
+        return [a for a in self.alliances if len(a) + len(self._asked_by[a]) < n]
+
+    def _propose(self, eligible: list[Members], k: int) -> list[tuple[Members, int]]:
+        cfg, n = self.config, self.config.n_tribes
+        pool, proposals = list(eligible), []
+        for _ in range(min(k, len(pool))):
+            i = _checked(cfg.token_policy(self.rng, tuple(tuple(sorted(a)) for a in pool), self), len(pool), "token")
+            holder = pool.pop(i)
+            asked = self._asked_by[holder]
+            options = [t for t in range(n) if t not in holder and t not in asked]
+            j = _checked(cfg.tribe_policy(self.rng, tuple(options), self), len(options), "tribe")
+            proposals.append((holder, options[j]))
+        return proposals
+
+    def _accepts(self, candidate: Members, holder: Members, other: Members) -> bool:
+        v = self._cache[candidate]
+        return v.feasible and v.strength > self._cache[holder].strength and v.strength > self._cache[other].strength
+
+    def _replacements(self, holder: Members, x: int) -> list[int]:
+        if self.config.replace == "none" or len(holder) < 2:
+            return []
+        sx = self._cache[frozenset((x,))].strength
+        weaker = sorted((self._cache[frozenset((y,))].strength, y) for y in holder if self._cache[frozenset((y,))].strength < sx)
+        ys = [y for _, y in weaker]
+        return ys[:1] if self.config.replace == "weakest" else ys
+
+    def _regroup(self, old: Sequence[Members], new: Sequence[Members]) -> None:
+        for members in old:
+            self._asked_by.pop(members, None)
+        for members in new:
+            for t in members:
+                self._alliance_of[t] = members
+            self._asked_by[members] = set()
+
+    def _apply(self, holder: Members, x: int) -> Generator[list[np.ndarray], list[Evaluation], bool]:
+        """Carry out one request against the current state; False when the budget ran out."""
+        if self._alliance_of[min(holder)] != holder or x in holder:
+            return True  # an earlier decision of this batch changed the holder: the proposal lapses
+        other = self._alliance_of[x]
+        joined = holder | {x}
+        if not (yield from self._need([joined])):
+            return False
+        if self._accepts(joined, holder, other):
+            moved = [joined]
+        else:
+            moved = []
+            for y in self._replacements(holder, x):
+                swapped = joined - {y}
+                if not (yield from self._need([swapped])):
+                    return False
+                if self._accepts(swapped, holder, other):
+                    moved = [swapped, frozenset((y,))]
+                    break
+        if not moved:
+            self._asked_by[holder].add(x)
+            return True
+        rest = other - {x}
+        self._regroup([holder, other], moved + ([rest] if rest else []))
+        return (yield from self._need([rest] if len(rest) >= 2 else []))
+
+    def _speculate(self, proposals: list[tuple[Members, int]]) -> list[Members]:
+        """Follow-up member sets each proposal will need if applied to the current state."""
+        wanted = []
+        for holder, x in proposals:
+            other, joined = self._alliance_of[x], holder | {x}
+            if self._accepts(joined, holder, other):
+                rest = other - {x}
+                if len(rest) >= 2:
+                    wanted.append(rest)
+            else:
+                wanted.extend(joined - {y} for y in self._replacements(holder, x)[:1])
+        return wanted
+
+    def _run(self) -> Generator[list[np.ndarray], list[Evaluation], None]:
+        cfg = self.config
+        while True:
+            if not (yield from self._start_iteration()):
+                return
+            while self._steps < cfg.max_steps:
+                eligible = self._eligible()
+                if not eligible:
+                    break
+                proposals = self._propose(eligible, min(cfg.batch, cfg.max_steps - self._steps))
+                if len(proposals) > 1:
+                    if not (yield from self._need([h | {x} for h, x in proposals])):
+                        return
+                    if not (yield from self._need(self._speculate(proposals))):
+                        return
+                for holder, x in proposals:
+                    self._steps += 1
+                    if not (yield from self._apply(holder, x)):
+                        return
+
+
+def _checked(index: Any, n: int, what: str) -> int:
+    if isinstance(index, bool) or not isinstance(index, int | np.integer) or not 0 <= index < n:
+        raise ConfigError(f"the {what} policy must return an index in [0, {n}), got {index!r}")
+    return int(index)
+
+
+def _describe(value: Any) -> Any:
+    if callable(value):
+        return f"{getattr(value, '__module__', '')}.{getattr(value, '__qualname__', repr(value))}"
+    return value

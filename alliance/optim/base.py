@@ -1,0 +1,207 @@
+"""The optimizer protocol shared by every method, and the loop that drives it.
+
+An optimizer is created for one problem, a budget (a number of evaluations) and a seed, and is driven by
+
+    while not opt.stop():
+        points = opt.ask()                 # a batch; never more than the budget left
+        opt.tell(points, evaluate(points)) # results in the same order
+
+``ask()`` counts the points it hands out against the budget at once, so a batch still running counts
+(Nevergrad's convention). One batch is outstanding at a time: ``tell`` must receive exactly the points of
+the last ``ask``. The base class tracks the best evaluation (see :func:`alliance.optim.problem.rank_key`)
+and the best-so-far history for every method, so the ranking is identical across methods.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.optim._rng import Seed, as_generator
+from alliance.optim.problem import Evaluation, Problem, rank_key
+from alliance.optim.result import Result
+
+__all__ = ["Optimizer", "Evaluator", "serial_evaluator", "executor_evaluator", "drive"]
+
+Evaluator = Callable[[list[np.ndarray]], list[Evaluation]]
+
+
+def check_budget(budget: Any) -> int:
+    """Validate a budget: a positive whole number of evaluations."""
+    if isinstance(budget, bool) or not isinstance(budget, int | np.integer) or budget <= 0:
+        raise ConfigError(f"budget must be a positive whole number of evaluations, got {budget!r}")
+    return int(budget)
+
+
+class Optimizer:
+    """Base class: budget accounting, best-so-far tracking and the result record.
+
+    Subclasses implement ``_ask(limit) -> list of points`` (at most ``limit``; an empty list ends the run)
+    and ``_tell(points, evaluations)``; they may add reasons to ``self._stop_reasons``.
+
+    Args:
+        problem: The problem to minimize.
+        budget: Maximum number of evaluations.
+        seed: Seed of the optimizer's random stream.
+    """
+
+    method = "base"
+
+    def __init__(self, problem: Problem, budget: int, seed: Seed = 0) -> None:
+        if not isinstance(problem, Problem):
+            raise ConfigError(f"expected an alliance.Problem, got {type(problem).__name__}")
+        self.problem = problem
+        self.budget = check_budget(budget)
+        self.seed = seed
+        self.rng = as_generator(seed)
+        self._asked = 0
+        self._told = 0
+        self._pending: list[np.ndarray] | None = None
+        self._stop_reasons: dict[str, Any] = {}
+        self._best_key: tuple = (3, math.inf, math.inf)
+        self._best_x: np.ndarray | None = None
+        self._best_eval: Evaluation | None = None
+        self._best_feasible = math.inf
+        self._history: list[tuple[int, float]] = []
+        self._failed = 0
+        self._feasible_count = 0
+
+    # -- protocol -------------------------------------------------------------------------------------
+    @property
+    def remaining(self) -> int:
+        """Evaluations left in the budget (points already asked count as spent)."""
+        return self.budget - self._asked
+
+    def ask(self) -> list[np.ndarray]:
+        """The next batch of points to evaluate; empty when the run is over."""
+        if self._pending is not None:
+            raise ConfigError("tell() the results of the previous ask() before asking again")
+        if self.stop():
+            return []
+        points = [self.problem.check_point(p).copy() for p in self._ask(self.remaining)]
+        if len(points) > self.remaining:  # a defect of the subclass, never of the caller
+            raise RuntimeError(f"{type(self).__name__} asked {len(points)} points with {self.remaining} left")
+        if not points:
+            self._stop_reasons.setdefault("converged", True)
+            return []
+        self._asked += len(points)
+        self._pending = points
+        return [p.copy() for p in points]
+
+    def tell(self, points: Sequence[Any], evaluations: Sequence[Any]) -> None:
+        """Give the results of the last ``ask()``, in the same order.
+
+        ``evaluations`` may hold :class:`Evaluation` records or anything the problem's evaluate function
+        may return (a float, or ``(objective, resources)``).
+        """
+        if self._pending is None:
+            raise ConfigError("tell() without a preceding ask()")
+        if len(points) != len(self._pending) or len(evaluations) != len(self._pending):
+            raise ConfigError(
+                f"tell() expects the {len(self._pending)} point(s) of the last ask() and one evaluation each; "
+                f"got {len(points)} point(s) and {len(evaluations)} evaluation(s)"
+            )
+        for given, asked in zip(points, self._pending):
+            if not np.array_equal(np.asarray(given, dtype=float), asked):
+                raise ConfigError("tell() received points that differ from those of the last ask()")
+        pending = self._pending
+        evals = [e if isinstance(e, Evaluation) else self.problem.coerce(e) for e in evaluations]
+        self._pending = None
+        for point, evaluation in zip(pending, evals):
+            self._observe(point, evaluation)
+        self._tell(pending, evals)
+        if self.remaining <= 0:
+            self._stop_reasons.setdefault("budget", self.budget)
+
+    def stop(self) -> dict[str, Any]:
+        """Why the run has stopped, as ``{reason: value}``; empty while it goes on."""
+        if self.remaining <= 0 and self._pending is None:
+            self._stop_reasons.setdefault("budget", self.budget)
+        return dict(self._stop_reasons)
+
+    @property
+    def evaluations(self) -> int:
+        """Evaluations told so far."""
+        return self._told
+
+    @property
+    def best(self) -> tuple[np.ndarray | None, Evaluation | None]:
+        """The best point so far and its evaluation."""
+        return self._best_x, self._best_eval
+
+    @property
+    def result(self) -> Result:
+        """The frozen result record of the run so far."""
+        x = self._best_x if self._best_x is not None else np.full(self.problem.dim, np.nan)
+        ev = self._best_eval or Evaluation.failure("nothing evaluated", self.problem.n_resources)
+        return Result(
+            method=self.method,
+            x=x.copy(),
+            objective=ev.objective,
+            resources=ev.resources,
+            feasible=self.problem.feasible(ev),
+            evaluations=self._told,
+            history=tuple(self._history),
+            stop=self.stop(),
+            seed=self.seed if not isinstance(self.seed, np.random.Generator) else None,
+            failed=self._failed,
+            feasible_count=self._feasible_count,
+            **self._result_extra(),
+        )
+
+    # -- for subclasses -------------------------------------------------------------------------------
+    def _ask(self, limit: int) -> list[np.ndarray]:
+        raise NotImplementedError
+
+    def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
+        raise NotImplementedError
+
+    def _result_extra(self) -> dict[str, Any]:
+        return {}
+
+    def _observe(self, point: np.ndarray, evaluation: Evaluation) -> None:
+        self._told += 1
+        key = rank_key(evaluation, self.problem.resource_limits)
+        if evaluation.failed:
+            self._failed += 1
+        if key[0] == 0:
+            self._feasible_count += 1
+            self._best_feasible = min(self._best_feasible, evaluation.objective)
+        if key < self._best_key:
+            self._best_key, self._best_x, self._best_eval = key, point.copy(), evaluation
+        self._history.append((self._told, self._best_feasible))
+
+
+def serial_evaluator(problem: Problem) -> Evaluator:
+    """Evaluate a batch one point after the other in this process."""
+
+    def evaluate(points: list[np.ndarray]) -> list[Evaluation]:
+        return [problem.evaluate(p) for p in points]
+
+    return evaluate
+
+
+def executor_evaluator(problem: Problem, executor: Any) -> Evaluator:
+    """Evaluate a batch through anything with ``submit(fn, *args)`` returning a future with ``result()``."""
+    if not callable(getattr(executor, "submit", None)):
+        raise ConfigError(f"an executor needs a submit(fn, *args) method; {type(executor).__name__} has none")
+
+    def evaluate(points: list[np.ndarray]) -> list[Evaluation]:
+        futures = [executor.submit(problem.evaluate, p) for p in points]
+        return [f.result() for f in futures]
+
+    return evaluate
+
+
+def drive(optimizer: Optimizer, evaluator: Evaluator) -> Result:
+    """Run ``optimizer`` to its end, evaluating each batch with ``evaluator``."""
+    while not optimizer.stop():
+        points = optimizer.ask()
+        if not points:
+            break
+        optimizer.tell(points, evaluator(points))
+    return optimizer.result

@@ -1,0 +1,115 @@
+"""A short, readable Alliance Algorithm, for reading and understanding (like pycma's ``purecma``).
+
+Sequential only, default policies (uniform token holder, uniform tribe, mean combination). The real
+implementation (:mod:`alliance.optim.alliance`) is checked against it: the same seed must give the same
+sequence of evaluated points. Its random draws, in order: ``uniform(box, (n_new, d))`` for the tribes,
+then per step ``integers(#eligible alliances)`` and ``integers(#unasked tribes)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from alliance.optim.problem import Problem, rank_key
+
+__all__ = ["reference_alliance"]
+
+
+def reference_alliance(
+    problem: Problem,
+    budget: int,
+    seed: int,
+    n_tribes: int = 10,
+    shrink: float = 0.05,
+    replace: str = "weakest",
+    elitist: bool = True,
+) -> list[np.ndarray]:
+    """Run the Alliance Algorithm and return every evaluated point, in order.
+
+    Example:
+        >>> p = Problem([(-1, 1)] * 2, lambda x: float(x @ x))
+        >>> len(reference_alliance(p, budget=50, seed=0))
+        50
+    """
+    rng = np.random.default_rng(seed)
+    lower, upper = problem.lower, problem.upper
+    evaluated: list[np.ndarray] = []
+    best = {"key": (3,), "x": None, "ev": None}
+
+    def evaluate(x):
+        ev = problem.evaluate(x)
+        evaluated.append(np.array(x, dtype=float))
+        key = rank_key(ev, problem.resource_limits)
+        if key < best["key"]:
+            best.update(key=key, x=np.array(x, dtype=float), ev=ev)
+        return ev
+
+    side = upper - lower
+    low, high = lower.copy(), upper.copy()
+    iteration = 0
+    while len(evaluated) < budget:
+        if iteration > 0:
+            side = side * (1 - shrink)
+            low = np.clip(best["x"] - side / 2, lower, upper - side)
+            high = low + side
+        tribes, values = [], {}  # values: frozenset of tribe ids -> (strength, feasible)
+        if elitist and iteration > 0:
+            tribes.append(best["x"].copy())
+            values[frozenset([0])] = (-best["ev"].objective, problem.feasible(best["ev"]))
+        tribes.extend(rng.uniform(low, high, size=(n_tribes - len(tribes), problem.dim)))
+        tribes = np.array(tribes)
+
+        def value(members):
+            """Strength and feasibility of a member set, evaluated at most once."""
+            if members not in values:
+                if len(evaluated) >= budget:
+                    raise StopIteration
+                ev = evaluate(tribes[sorted(members)].mean(axis=0))
+                values[members] = (-ev.objective, problem.feasible(ev))
+            return values[members]
+
+        alliance_of = [frozenset([t]) for t in range(n_tribes)]
+        asked = {a: set() for a in alliance_of}
+        try:
+            for t in range(n_tribes):
+                value(frozenset([t]))
+            for _ in range(50 * n_tribes**2):
+                alliances = sorted(set(alliance_of), key=min)
+                eligible = [a for a in alliances if len(a) + len(asked[a]) < n_tribes]
+                if not eligible:
+                    break
+                a = eligible[rng.integers(len(eligible))]
+                options = [t for t in range(n_tribes) if t not in a and t not in asked[a]]
+                x = options[rng.integers(len(options))]
+                b = alliance_of[x]
+
+                def convenient(candidate):
+                    s, ok = value(candidate)
+                    return ok and s > value(a)[0] and s > value(b)[0]
+
+                new_groups = None
+                if convenient(a | {x}):
+                    new_groups = [a | {x}]
+                elif replace != "none" and len(a) >= 2:
+                    sx = value(frozenset([x]))[0]
+                    weaker = sorted((value(frozenset([y]))[0], y) for y in a if value(frozenset([y]))[0] < sx)
+                    for _, y in weaker[:1] if replace == "weakest" else weaker:
+                        if convenient((a | {x}) - {y}):
+                            new_groups = [(a | {x}) - {y}, frozenset([y])]
+                            break
+                if new_groups is None:
+                    asked[a].add(x)
+                    continue
+                rest = b - {x}
+                del asked[a]
+                asked.pop(b, None)
+                for group in new_groups + ([rest] if rest else []):
+                    asked[group] = set()
+                    for t in group:
+                        alliance_of[t] = group
+                if len(rest) >= 2:
+                    value(rest)
+        except StopIteration:
+            break
+        iteration += 1
+    return evaluated
