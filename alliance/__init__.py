@@ -18,11 +18,23 @@ from alliance.errors import (
     RenderError,
     StorageError,
 )
+from alliance.optim import (
+    AllianceAlgorithm,
+    AllianceConfig,
+    Result,
+    make_optimizer,
+    minimize,
+)
 from alliance.optim.problem import Evaluation, Problem
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "AllianceAlgorithm",
+    "AllianceConfig",
+    "Result",
+    "make_optimizer",
+    "minimize",
     "AllianceError",
     "ConfigError",
     "Evaluation",

@@ -154,6 +154,9 @@ class AllianceState:
         demands: Demand of each alliance in ``alliances``.
         evaluated_sets: Member sets evaluated this iteration, in order (carried elite excluded).
         asked: For each alliance in ``alliances``, the tribes it asked since its membership last changed.
+        accepted: For each alliance in ``alliances``, whether it was formed by an accepted join or
+            replacement (and so passed the resource test); singletons and what remains of an alliance that
+            a tribe left were not.
         steps: Steps taken this iteration.
     """
 
@@ -165,6 +168,7 @@ class AllianceState:
     demands: tuple[tuple[float, ...], ...]
     evaluated_sets: tuple[frozenset[int], ...]
     asked: tuple[frozenset[int], ...]
+    accepted: tuple[bool, ...] = ()
     steps: int = 0
     limits: tuple[float, ...] = field(default=())
 
@@ -221,6 +225,7 @@ class AllianceAlgorithm(Optimizer):
         self._asked_by: dict[Members, set[int]] = {}
         self._cache: dict[Members, _Value] = {}
         self._evaluated_sets: list[Members] = []
+        self._accepted: set[Members] = set()
         self._steps = 0
         self._gen = self._run()
         self._next: list[np.ndarray] | None = None
@@ -276,6 +281,7 @@ class AllianceAlgorithm(Optimizer):
             demands=tuple(self._cache[a].demand if a in self._cache else () for a in alliances),
             evaluated_sets=tuple(self._evaluated_sets),
             asked=tuple(frozenset(self._asked_by.get(a, ())) for a in alliances),
+            accepted=tuple(a in self._accepted for a in alliances),
             steps=self._steps,
             limits=self.problem.resource_limits,
         )
@@ -319,7 +325,7 @@ class AllianceAlgorithm(Optimizer):
         first = 1 if elite else 0
         self._points = np.empty((n, d))
         self._points[first:] = self.rng.uniform(self._box[0], self._box[1], size=(n - first, d))
-        self._cache, self._evaluated_sets, self._steps = {}, [], 0
+        self._cache, self._evaluated_sets, self._steps, self._accepted = {}, [], 0, set()
         if elite:
             self._points[0] = best_x
             self._cache[frozenset((0,))] = self._value_of(best_eval)
@@ -386,6 +392,7 @@ class AllianceAlgorithm(Optimizer):
             self._asked_by[holder].add(x)
             return True
         rest = other - {x}
+        self._accepted.add(moved[0])
         self._regroup([holder, other], moved + ([rest] if rest else []))
         return (yield from self._need([rest] if len(rest) >= 2 else []))
 

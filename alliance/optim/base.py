@@ -25,7 +25,7 @@ from alliance.optim._rng import Seed, as_generator
 from alliance.optim.problem import Evaluation, Problem, rank_key
 from alliance.optim.result import Result
 
-__all__ = ["Optimizer", "Evaluator", "serial_evaluator", "executor_evaluator", "drive"]
+__all__ = ["Optimizer", "Evaluator", "serial_evaluator", "executor_evaluator", "drive", "FailureStandIn", "excesses"]
 
 Evaluator = Callable[[list[np.ndarray]], list[Evaluation]]
 
@@ -205,3 +205,31 @@ def drive(optimizer: Optimizer, evaluator: Evaluator) -> Result:
             break
         optimizer.tell(points, evaluator(points))
     return optimizer.result
+
+
+class FailureStandIn:
+    """Finite stand-ins for failed evaluations, for libraries that cannot take ``inf`` or NaN.
+
+    A failed evaluation is told as the worst finite objective seen so far plus ``max(1, |worst|)``
+    (``1e12`` before any finite one), so it ranks below every real evaluation without overflowing the
+    library's arithmetic.
+    """
+
+    def __init__(self) -> None:
+        self.worst = -math.inf
+
+    def objective(self, evaluation: Evaluation) -> float:
+        """The objective to tell the library for ``evaluation``."""
+        if not evaluation.failed and math.isfinite(evaluation.objective):
+            self.worst = max(self.worst, evaluation.objective)
+            return evaluation.objective
+        if self.worst == -math.inf:
+            return 1e12
+        return self.worst + max(1.0, abs(self.worst))
+
+
+def excesses(evaluation: Evaluation, limits: Sequence[float], failed_value: float = 1e12) -> list[float]:
+    """``resources - limits`` per resource (``<= 0`` is feasible); ``failed_value`` for a failed evaluation."""
+    if evaluation.failed:
+        return [failed_value] * len(limits)
+    return [float(r - L) for r, L in zip(evaluation.resources, limits)]

@@ -17,7 +17,6 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -28,8 +27,6 @@ __all__ = ["Evaluation", "Problem", "rank_key"]
 
 OK = "ok"
 FAILED = "failed"
-
-_EMPTY: Mapping[str, Any] = MappingProxyType({})
 
 
 @dataclass(frozen=True)
@@ -220,7 +217,7 @@ class Problem:
                 return Evaluation.failure(evaluation.message or "failed", self.n_resources, seconds)
             objective, resources, info = evaluation.objective, evaluation.resources, evaluation.info
         else:
-            info = _EMPTY
+            info = {}
             if isinstance(raw, tuple | list) and len(raw) == 2 and not np.isscalar(raw[1]):
                 objective, resources = raw
             elif self.n_resources == 0:
@@ -246,7 +243,7 @@ class Problem:
             return Evaluation.failure(
                 f"NaN in evaluation (objective={objective}, resources={resources})", self.n_resources, seconds
             )
-        return Evaluation(objective, resources, OK, "", info, seconds)
+        return Evaluation(objective, resources, OK, "", dict(info), seconds)
 
     def __repr__(self) -> str:
         return f"Problem(name={self.name!r}, dim={self.dim}, resource_limits={self.resource_limits})"

@@ -1,0 +1,69 @@
+"""Picklable evaluation functions for the harness's tests and benchmarks.
+
+They live in the package, not in ``tests/``, because worker processes started with ``spawn`` (and Dask
+workers) import an evaluation function by its module path, and ``tests/`` is not an importable package.
+Not part of the public API.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Scripted", "shifted_sphere"]
+
+
+def shifted_sphere(x: np.ndarray) -> tuple[float, list[float]]:
+    """A cheap deterministic problem with one resource: ``(sum (x - 0.3)^2, [sum |x|])``."""
+    x = np.asarray(x, dtype=float)
+    return float(np.sum((x - 0.3) ** 2)), [float(np.sum(np.abs(x)))]
+
+
+@dataclass(frozen=True)
+class Scripted:
+    """:func:`shifted_sphere` with side effects that tests observe across processes.
+
+    Attributes:
+        calls_file: If set, every call first appends one line (the point) to this file, so that a test
+            can count the calls made in any process.
+        kill_above: If set, a call whose ``x[0]`` exceeds it kills its own process with SIGKILL, the way
+            the out-of-memory killer or a segfaulting simulator would.
+        kill_once_marker: With ``kill_above``: kill only if this file does not exist yet (and create it),
+            so that the point kills exactly one worker and its retry succeeds.
+        sleep: Seconds to sleep per call, to keep several evaluations in flight at once.
+        raise_above: If set, a call whose ``x[0]`` exceeds it raises ``ValueError``.
+    """
+
+    calls_file: str | None = None
+    kill_above: float | None = None
+    kill_once_marker: str | None = None
+    sleep: float = 0.0
+    raise_above: float | None = None
+
+    def __call__(self, x: np.ndarray) -> tuple[float, list[float]]:
+        if self.calls_file is not None:
+            fd = os.open(self.calls_file, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(fd, (" ".join(repr(float(v)) for v in x) + "\n").encode())  # one write: atomic append
+            finally:
+                os.close(fd)
+        if self.sleep:
+            time.sleep(self.sleep)
+        if self.kill_above is not None and x[0] > self.kill_above:
+            if self.kill_once_marker is None or _create(self.kill_once_marker):
+                os.kill(os.getpid(), signal.SIGKILL)
+        if self.raise_above is not None and x[0] > self.raise_above:
+            raise ValueError(f"x[0] = {x[0]} > {self.raise_above}")
+        return shifted_sphere(x)
+
+
+def _create(path: str) -> bool:
+    try:
+        os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+    except FileExistsError:
+        return False
+    return True

@@ -1,0 +1,122 @@
+r"""CMA-ES from pycma, in normalized coordinates, with pycma's own constraint handling.
+
+Variables are mapped to :math:`z = (x - \ell)/(u - \ell) \in [0, 1]^d`; pycma runs with ``bounds=[0, 1]``
+(its ``BoundTransform``), ``sigma0`` (default 0.3) and a starting mean drawn uniformly from the box with the
+optimizer's seed. With resource limits, constraints :math:`g_i = r_i - L_i \le 0` go to
+``cma.ConstrainedFitnessAL`` (pycma's augmented Lagrangian), whose multipliers are updated after every
+generation; objective and constraints come from one evaluation (looked up, never recomputed).
+
+When pycma's own termination criteria fire before the budget is spent, a new run starts from a fresh
+random mean (plain restarts), so the whole budget is used. A last generation cut short by the budget is
+evaluated but not told to pycma. pycma draws from :mod:`numpy.random`; it runs inside a private copy of
+that global state.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import cma
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.optim._rng import IsolatedGlobalRNG, Seed, seed_int
+from alliance.optim.base import FailureStandIn, Optimizer, excesses
+from alliance.optim.problem import Evaluation, Problem
+
+__all__ = ["CMAES"]
+
+
+class CMAES(Optimizer):
+    """CMA-ES (pycma) with restarts and augmented-Lagrangian constraints.
+
+    Args:
+        problem: The problem.
+        budget: Number of evaluations.
+        seed: Seed.
+        sigma0: Initial step size as a fraction of each variable's range.
+        popsize: Population size (pycma's default ``4 + 3 ln d`` when None).
+        cma_options: Further options passed to ``cma.CMAEvolutionStrategy``.
+
+    Example:
+        >>> from alliance import Problem
+        >>> p = Problem([(-5, 5)] * 3, lambda x: float(x @ x))
+        >>> es = CMAES(p, budget=100, seed=0)
+        >>> len(es.ask())
+        7
+    """
+
+    method = "cma"
+
+    def __init__(
+        self,
+        problem: Problem,
+        budget: int,
+        seed: Seed = 0,
+        sigma0: float = 0.3,
+        popsize: int | None = None,
+        cma_options: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(problem, budget, seed)
+        if not isinstance(sigma0, int | float) or not 0 < sigma0 <= 1:
+            raise ConfigError(f"sigma0 must be a fraction of the range in (0, 1], got {sigma0!r}")
+        if popsize is not None and (not isinstance(popsize, int) or popsize < 2):
+            raise ConfigError(f"popsize must be an integer >= 2 or None, got {popsize!r}")
+        self.sigma0, self.popsize = float(sigma0), popsize
+        self.cma_options = dict(cma_options or {})
+        self._span = problem.upper - problem.lower
+        self._stand_in = FailureStandIn()
+        self._lookup: dict[bytes, Evaluation] = {}
+        self.restarts = -1
+        self._es: cma.CMAEvolutionStrategy | None = None
+        self._al: cma.ConstrainedFitnessAL | None = None
+        self._asked_z: list[np.ndarray] = []
+
+    def _new_run(self) -> None:
+        self.restarts += 1
+        seed = seed_int(self.rng)
+        options = {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9, "verb_log": 0, "verb_disp": 0}
+        if self.popsize is not None:
+            options["popsize"] = self.popsize
+        options.update(self.cma_options)
+        x0 = self.rng.uniform(0.0, 1.0, size=self.problem.dim)
+        self._random = IsolatedGlobalRNG(seed)
+        with self._random, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                self._es = cma.CMAEvolutionStrategy(x0, self.sigma0, options)
+            except Exception as exc:
+                raise ConfigError(f"pycma rejected the options {self.cma_options}: {exc}") from exc
+            if self.problem.n_resources:
+                self._al = cma.ConstrainedFitnessAL(self._objective, self._constraints, dimension=self.problem.dim)
+
+    def _objective(self, z: np.ndarray) -> float:
+        return self._stand_in.objective(self._lookup[np.asarray(z, dtype=float).tobytes()])
+
+    def _constraints(self, z: np.ndarray) -> list[float]:
+        return excesses(self._lookup[np.asarray(z, dtype=float).tobytes()], self.problem.resource_limits)
+
+    def _ask(self, limit: int) -> list[np.ndarray]:
+        if self._es is None or self._es.stop():
+            self._new_run()
+        with self._random, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self._asked_z = [np.asarray(z, dtype=float) for z in self._es.ask()]
+        return [self.problem.lower + z * self._span for z in self._asked_z[:limit]]
+
+    def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
+        if len(evaluations) < len(self._asked_z):
+            return  # the budget cut this generation short
+        self._lookup = {z.tobytes(): e for z, e in zip(self._asked_z, evaluations)}
+        with self._random, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if self._al is not None:
+                values = [self._al(z) for z in self._asked_z]
+                self._es.tell(self._asked_z, values)
+                self._al.update(self._es)
+            else:
+                self._es.tell(self._asked_z, [self._stand_in.objective(e) for e in evaluations])
+
+    def _result_extra(self) -> dict[str, Any]:
+        return {"extra": {"restarts": max(self.restarts, 0), "sigma0": self.sigma0, "popsize": self.popsize}}

@@ -1,0 +1,96 @@
+"""One entry point for every optimizer: :func:`minimize`, and the registry of method names."""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Callable
+from typing import Any
+
+from alliance.errors import ConfigError
+from alliance.optim._rng import Seed
+from alliance.optim.alliance import AllianceAlgorithm
+from alliance.optim.base import Evaluator, Optimizer, drive, executor_evaluator, serial_evaluator
+from alliance.optim.cmaes import CMAES
+from alliance.optim.ga import GeneticAlgorithm
+from alliance.optim.ng import NevergradOptimizer
+from alliance.optim.problem import Problem
+from alliance.optim.random_search import RandomSearch
+from alliance.optim.result import Result
+from alliance.optim.tpe import OptunaTPE
+
+__all__ = ["METHODS", "make_optimizer", "minimize"]
+
+#: Method name -> optimizer class. ``"nevergrad:<Name>"`` selects any Nevergrad optimizer.
+METHODS: dict[str, Callable[..., Optimizer]] = {
+    "alliance": AllianceAlgorithm,
+    "ga": GeneticAlgorithm,
+    "cma": CMAES,
+    "optuna": OptunaTPE,
+    "random": RandomSearch,
+}
+
+
+def make_optimizer(problem: Problem, method: str = "alliance", budget: int = 2000, seed: Seed = 0, **options: Any) -> Optimizer:
+    """Create the optimizer ``method`` for ``problem`` (see :func:`minimize`).
+
+    Raises:
+        ConfigError: On an unknown method or option.
+    """
+    if not isinstance(method, str):
+        raise ConfigError(f"method must be a string, got {method!r}")
+    if method.startswith("nevergrad:"):
+        factory: Callable[..., Optimizer] = NevergradOptimizer
+        options = {"name": method.split(":", 1)[1], **options}
+    elif method in METHODS:
+        factory = METHODS[method]
+    else:
+        choices = [*METHODS, "nevergrad:<Name>"]
+        close = difflib.get_close_matches(method, choices, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ConfigError(f"unknown method {method!r}{hint}; expected one of: {', '.join(choices)}")
+    try:
+        return factory(problem, budget, seed, **options)
+    except TypeError as exc:
+        raise ConfigError(f"bad option for method {method!r}: {exc}") from None
+
+
+def minimize(
+    problem: Problem,
+    method: str = "alliance",
+    budget: int = 2000,
+    seed: Seed = 0,
+    *,
+    executor: Any = None,
+    evaluator: Evaluator | None = None,
+    **options: Any,
+) -> Result:
+    """Minimize ``problem`` with ``method`` within ``budget`` evaluations.
+
+    Args:
+        problem: The problem.
+        method: ``"alliance"``, ``"ga"``, ``"cma"``, ``"optuna"``, ``"random"`` or ``"nevergrad:<Name>"``.
+        budget: Number of evaluations; never exceeded.
+        seed: Seed; the same seed gives the same result.
+        executor: Optional object with ``submit(fn, *args)`` (a process pool, a Dask client) that evaluates
+            each batch in parallel; the result does not depend on it.
+        evaluator: Optional callable ``(points) -> evaluations`` replacing the default (for records, retries).
+        **options: Options of the method (e.g. ``n_tribes=10``, ``batch=4`` for ``"alliance"``).
+
+    Returns:
+        The frozen :class:`Result`.
+
+    Raises:
+        ConfigError: On an unknown method, an unknown option or a bad budget.
+
+    Example:
+        >>> import numpy as np
+        >>> from alliance import Problem, minimize
+        >>> sphere = Problem([(-5, 5)] * 3, lambda x: float(x @ x))
+        >>> result = minimize(sphere, method="alliance", budget=500, seed=0)
+        >>> result.evaluations, result.objective < 1.0
+        (500, True)
+    """
+    optimizer = make_optimizer(problem, method, budget, seed, **options)
+    if evaluator is None:
+        evaluator = serial_evaluator(problem) if executor is None else executor_evaluator(problem, executor)
+    return drive(optimizer, evaluator)

@@ -1,0 +1,91 @@
+"""Any Nevergrad optimizer by name, with the limits passed as Nevergrad's constraint violations.
+
+The parametrization is ``ng.p.Array`` bounded by the problem's box, with its ``random_state`` seeded from
+the optimizer's seed. Each evaluation is told as ``tell(candidate, loss, constraint_violation=v)`` with
+``v_i = max(0, r_i - L_i)`` (Nevergrad's convention: ``> 0`` is a violation; it turns violations into a
+penalty of its own). ``batch`` candidates are asked at once (Nevergrad's ``num_workers``). Failed
+evaluations are told as a finite worst value. Nevergrad runs inside a private copy of the global
+:mod:`numpy.random` and :mod:`random` states.
+"""
+
+from __future__ import annotations
+
+import difflib
+import warnings
+from typing import Any
+
+import nevergrad as ng
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.optim._rng import IsolatedGlobalRNG, Seed, seed_int
+from alliance.optim.base import FailureStandIn, Optimizer, excesses
+from alliance.optim.problem import Evaluation, Problem
+
+__all__ = ["NevergradOptimizer", "nevergrad_names"]
+
+
+def nevergrad_names() -> list[str]:
+    """Names of every optimizer in Nevergrad's registry."""
+    return sorted(ng.optimizers.registry)
+
+
+class NevergradOptimizer(Optimizer):
+    """A Nevergrad optimizer behind the package's protocol.
+
+    Args:
+        problem: The problem.
+        budget: Number of evaluations.
+        seed: Seed.
+        name: Name in ``nevergrad.optimizers.registry`` (e.g. ``"PSO"``, ``"NGOpt"``, ``"DE"``).
+        batch: Candidates asked at once (Nevergrad's ``num_workers``).
+
+    Example:
+        >>> from alliance import Problem
+        >>> p = Problem([(-5, 5)] * 2, lambda x: float(x @ x))
+        >>> opt = NevergradOptimizer(p, budget=20, seed=0, name="PSO")
+        >>> len(opt.ask())
+        1
+    """
+
+    method = "nevergrad"
+
+    def __init__(self, problem: Problem, budget: int, seed: Seed = 0, name: str = "NGOpt", batch: int = 1) -> None:
+        super().__init__(problem, budget, seed)
+        if name not in ng.optimizers.registry:
+            close = difflib.get_close_matches(name, nevergrad_names(), n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else "; see alliance.optim.ng.nevergrad_names()"
+            raise ConfigError(f"unknown Nevergrad optimizer {name!r}{hint}")
+        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+            raise ConfigError(f"batch must be an integer >= 1, got {batch!r}")
+        self.name, self.batch = name, batch
+        self.method = f"nevergrad:{name}"
+        seed32 = seed_int(self.rng)
+        self._random = IsolatedGlobalRNG(seed32)
+        param = ng.p.Array(shape=(problem.dim,), lower=problem.lower, upper=problem.upper)
+        param.random_state = np.random.RandomState(seed32)
+        with self._random, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self._opt = ng.optimizers.registry[name](parametrization=param, budget=budget, num_workers=batch)
+        self._stand_in = FailureStandIn()
+        self._candidates: list[Any] = []
+
+    def _ask(self, limit: int) -> list[np.ndarray]:
+        with self._random, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            self._candidates = [self._opt.ask() for _ in range(min(limit, self.batch))]
+        return [np.clip(np.asarray(c.value, dtype=float), self.problem.lower, self.problem.upper) for c in self._candidates]
+
+    def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
+        with self._random, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for candidate, evaluation in zip(self._candidates, evaluations):
+                loss = self._stand_in.objective(evaluation)
+                if self.problem.n_resources:
+                    violation = [max(0.0, e) for e in excesses(evaluation, self.problem.resource_limits)]
+                    self._opt.tell(candidate, loss, constraint_violation=violation)
+                else:
+                    self._opt.tell(candidate, loss)
+
+    def _result_extra(self) -> dict[str, Any]:
+        return {"extra": {"name": self.name, "batch": self.batch}}

@@ -1,0 +1,62 @@
+"""The walking task: a NAO-scale biped in MuJoCo, the paper's 9-parameter gait, its fixed controller, energy.
+
+One call turns 9 gait parameters into a 20 s simulated episode of the paper's scenario (start at corner
+A = (−9, −6) facing C = (9, −6), target B = (9, 6) on an 18 m × 12 m field) and returns how close the robot
+got to the target and how much energy its motors spent.
+
+- :mod:`alliance.walk.robot`: the robot model ``nao_v1``, built from the facts in ``data/nao_facts.json``;
+- :mod:`alliance.walk.gait`: the gait generator ``gait_v1`` and its 9 parameters;
+- :mod:`alliance.walk.controller`: the fixed higher-level controller and the position loop;
+- :mod:`alliance.walk.task`: the episode, its outcome and the task as an :class:`alliance.Problem`;
+- :mod:`alliance.walk.render`: the trajectory plot (the paper's figure 1), video, interactive viewer.
+
+Example:
+    >>> from alliance.walk import WalkTask, REFERENCE_GAIT
+    >>> outcome = WalkTask(duration=2.0).run(REFERENCE_GAIT)
+    >>> outcome.fell
+    False
+"""
+
+from alliance.walk.gait import (
+    GAIT_PARAMETERS,
+    GAIT_VERSION,
+    PARAMETER_BOUNDS,
+    PARAMETER_NAMES,
+    REFERENCE_GAIT,
+    Gait,
+    GaitParameter,
+    check_params,
+)
+from alliance.walk.robot import JOINT_NAMES, MODEL_VERSION, build_model
+from alliance.walk.task import (
+    FALL_HEIGHT,
+    FALL_TILT,
+    PROBLEM_VERSION,
+    TASK_VERSION,
+    SimulationDiverged,
+    WalkEvaluator,
+    WalkOutcome,
+    WalkTask,
+)
+
+__all__ = [
+    "FALL_HEIGHT",
+    "FALL_TILT",
+    "GAIT_PARAMETERS",
+    "GAIT_VERSION",
+    "JOINT_NAMES",
+    "MODEL_VERSION",
+    "PARAMETER_BOUNDS",
+    "PARAMETER_NAMES",
+    "PROBLEM_VERSION",
+    "REFERENCE_GAIT",
+    "TASK_VERSION",
+    "Gait",
+    "GaitParameter",
+    "SimulationDiverged",
+    "WalkEvaluator",
+    "WalkOutcome",
+    "WalkTask",
+    "build_model",
+    "check_params",
+]

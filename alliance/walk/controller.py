@@ -1,0 +1,84 @@
+r"""The fixed higher-level controller and the joint position loop (not optimized).
+
+**Walking commands** (every control step, 50 Hz). With the torso at (x, y) on the ground, heading θ (the
+torso's forward axis projected on the ground, 0 along +x, counter-clockwise positive) and the target at
+(x_B, y_B):
+
+    β = wrap(atan2(y_B − y, x_B − x) − θ)                 bearing of the target in the robot's frame, (−π, π]
+    d = hypot(x_B − x, y_B − y)                          distance to the target, m
+    k = min(1, d / 0.5 m)                                slow down within 0.5 m of the target
+    forward = k·cos β,  sideways = k·sin β,  turn = clip(β / 30°, −1, 1)
+
+**Position loop** (the agent's own loop on the server's velocity motors, also at 50 Hz): with the joint
+angles q read at the start of the control step and the gait's targets q*,
+
+    ω_cmd = clip(K·(q* − q), −6.1395, 6.1395) rad/s,   K = 50 s⁻¹
+
+held for the whole 20 ms step; the motor (:mod:`alliance.walk.robot`) reaches ω_cmd with at most 10 N·m.
+
+Example:
+    >>> f, s, r = walking_commands(0.0, 0.0, 0.0, 10.0, 0.0)
+    >>> (round(f, 3), round(s, 3), round(r, 3))
+    (1.0, 0.0, 0.0)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["TURN_SCALE", "SLOW_RADIUS", "POSITION_GAIN", "walking_commands", "velocity_commands"]
+
+#: Bearing at which the turning command saturates, rad (30°).
+TURN_SCALE = math.radians(30.0)
+#: Distance to the target within which the commands shrink linearly to 0, m.
+SLOW_RADIUS = 0.5
+#: Gain of the position loop, rad/s of commanded speed per rad of angle error.
+POSITION_GAIN = 50.0
+
+
+def walking_commands(x: float, y: float, heading: float, target_x: float, target_y: float) -> tuple[float, float, float]:
+    """Forward, sideways and turning commands, each in [−1, 1], towards the target.
+
+    Args:
+        x: Torso position on the ground, m.
+        y: Torso position on the ground, m.
+        heading: Torso heading, rad (0 along +x, counter-clockwise positive).
+        target_x: Target position, m.
+        target_y: Target position, m.
+
+    Returns:
+        ``(forward, sideways, turn)``; sideways and turn are positive to the left.
+
+    Example:
+        >>> f, s, r = walking_commands(0.0, 0.0, 0.0, 0.0, 5.0)   # target on the left
+        >>> (round(f, 6), s, r)
+        (0.0, 1.0, 1.0)
+    """
+    dx = target_x - x
+    dy = target_y - y
+    bearing = math.atan2(dy, dx) - heading
+    bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+    scale = min(1.0, math.hypot(dx, dy) / SLOW_RADIUS)
+    turn = bearing / TURN_SCALE
+    turn = 1.0 if turn > 1.0 else (-1.0 if turn < -1.0 else turn)
+    return scale * math.cos(bearing), scale * math.sin(bearing), turn
+
+
+def velocity_commands(targets: np.ndarray, angles: np.ndarray, out: np.ndarray, max_speed: float) -> np.ndarray:
+    """The position loop: commanded joint speeds from target and measured angles (written into ``out``).
+
+    Args:
+        targets: Target angles, rad.
+        angles: Measured angles, rad.
+        out: Array written with the result (for example ``MjData.ctrl``).
+        max_speed: Speed limit of the motors, rad/s.
+
+    Returns:
+        ``out``.
+    """
+    np.subtract(targets, angles, out=out)
+    out *= POSITION_GAIN
+    np.clip(out, -max_speed, max_speed, out=out)
+    return out

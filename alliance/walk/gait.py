@@ -1,0 +1,286 @@
+r"""The gait generator ``gait_v1``: the paper's 9 parameters turned into 22 joint target angles.
+
+Like the paper's generator (after Morimoto et al.), five sinusoidal movements at the gait's phase are
+summed on top of a fixed nominal pose, weighted by the walking commands of the higher-level controller
+(:mod:`alliance.walk.controller`); the torso is bent forward by a linear function of the filtered walking
+speed and acceleration; the commands pass through an exponential moving average first.
+
+Parameters (:data:`GAIT_PARAMETERS`, the SPEC's table, in this order; angles in degrees):
+``period`` T (s), ``amp_up`` A_u, ``amp_forward`` A_f, ``amp_side`` A_s, ``amp_turn`` A_t, ``amp_lean`` A_l,
+``bend_velocity`` B_v, ``bend_acceleration`` B_a, ``ema`` α.
+
+Every control step k (Δ = 0.02 s), given the commands (f_k, s_k, r_k) ∈ [−1, 1]³ (forward, sideways to the
+left, turn to the left):
+
+1. **EMA** on the commands, starting from rest (c̄_0 = 0)::
+
+       c̄_k = α·c_k + (1 − α)·c̄_{k−1}        for c in (f, s, r)
+
+   and the filtered forward acceleration ā_k = clip((f̄_k − f̄_{k−1}) / Δ, −1, 1) (command units per s).
+   The activity m_k = min(1, max(hypot(f̄_k, s̄_k), |r̄_k|)) scales the movements that only make sense
+   while walking (lifting and leaning): with no command the robot stands still.
+2. **Phase**: φ_k = φ_{k−1} + 2π·Δ / max(T, 2Δ) (a period below two control steps, 0 included, is taken as
+   two control steps: the fastest rhythm that 50 Hz can express). The legs are half a cycle apart:
+   ψ_left = φ, ψ_right = φ + π. For each leg, ψ ∈ (0, π) is its swing, ψ ∈ (π, 2π) its stance.
+3. **The five movements**, per leg with phase ψ (all in degrees, then converted to radians):
+
+   - up/down (lift in swing): u = m·A_u·max(0, sin ψ):        hip pitch +u, knee −2u, ankle pitch +u
+     (the foot rises and stays parallel to the ground);
+   - forward/backward (leg swing): x = −f̄·A_f·cos ψ:          hip pitch +x, ankle pitch −x
+     (back to front in swing, front to back in stance, which moves the robot forward);
+   - left/right: y = −s̄·A_s·cos ψ:                             hip roll +y, ankle roll −y;
+   - turn: the hip yaw-pitch joints (45° axis, range −90°..1°) can only open a foot outwards, so a left turn
+     (r̄ > 0) uses the left leg and a right turn the right leg: on that leg
+     τ = −|r̄|·A_t·(1 − cos ψ)/2 on the hip yaw-pitch (the foot opens in swing and closes in stance,
+     turning the body) and hip pitch +τ·cos 45° (cancels the joint's pitch component to first order);
+   - lean left/right (weight over the stance foot): w = m·A_l·sin ψ_left, the same for both legs:
+     hip roll +w, ankle roll −w (the torso moves over the right foot while the left one swings).
+
+4. **Torso bend** (forward, through both hip pitches): b = B_v·f̄_k + B_a·ā_k.
+
+The nominal pose (fixed, part of ``gait_v1``): hip pitch +22°, knee −44°, ankle pitch +22° (knees bent, feet
+flat, the torso upright); arms down (shoulder pitch −90°), everything else 0. Targets are clipped to the
+joint ranges. Degenerate values are valid: ``period`` 0 gives the two-step rhythm, ``ema`` 0 keeps the
+filtered commands at 0 (the robot stands), all amplitudes 0 keep the nominal pose.
+
+Example:
+    >>> gait = Gait(REFERENCE_GAIT)
+    >>> targets = gait.step(1.0, 0.0, 0.0)
+    >>> targets.shape
+    (22,)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import ProblemError
+from alliance.walk.robot import JOINT_NAMES
+
+__all__ = [
+    "GAIT_VERSION",
+    "GaitParameter",
+    "GAIT_PARAMETERS",
+    "PARAMETER_NAMES",
+    "PARAMETER_BOUNDS",
+    "REFERENCE_GAIT",
+    "NOMINAL_POSE",
+    "CONTROL_PERIOD",
+    "check_params",
+    "Gait",
+]
+
+#: Version of the gait generator; part of every result's problem version.
+GAIT_VERSION = "gait_v1"
+
+#: The control period of the server, s (50 Hz).
+CONTROL_PERIOD = 0.02
+
+
+@dataclass(frozen=True)
+class GaitParameter:
+    """One gait parameter: its name, unit, range and meaning."""
+
+    name: str
+    unit: str
+    low: float
+    high: float
+    meaning: str
+
+
+#: The 9 parameters of the paper's table 1 (SPEC §4), in order.
+GAIT_PARAMETERS: tuple[GaitParameter, ...] = (
+    GaitParameter("period", "s", 0.0, 1.0, "duration of one full gait cycle (two steps)"),
+    GaitParameter("amp_up", "deg", 0.0, 40.0, "max up/down amplitude (leg lift in swing)"),
+    GaitParameter("amp_forward", "deg", 0.0, 70.0, "max forward/backward amplitude (leg swing)"),
+    GaitParameter("amp_side", "deg", 0.0, 25.0, "max sideways amplitude"),
+    GaitParameter("amp_turn", "deg", 0.0, 40.0, "max turn amplitude (hip yaw)"),
+    GaitParameter("amp_lean", "deg", 0.0, 30.0, "max lean amplitude (lateral weight shift)"),
+    GaitParameter("bend_velocity", "deg", 0.0, 45.0, "torso bend per unit of walking speed"),
+    GaitParameter("bend_acceleration", "deg", 0.0, 40.0, "torso bend per unit of acceleration"),
+    GaitParameter("ema", "", 0.0, 1.0, "EMA filter coefficient on the walking commands"),
+)
+
+PARAMETER_NAMES: tuple[str, ...] = tuple(p.name for p in GAIT_PARAMETERS)
+PARAMETER_BOUNDS: tuple[tuple[float, float], ...] = tuple((p.low, p.high) for p in GAIT_PARAMETERS)
+
+#: A hand-tuned gait that walks the paper's scenario without falling (see docs/walking.md).
+REFERENCE_GAIT: tuple[float, ...] = (0.47, 14.0, 13.5, 9.0, 17.0, 5.0, 17.0, 0.0, 0.09)
+
+_DEG = math.pi / 180.0
+_COS45 = math.cos(math.pi / 4)
+
+#: Nominal pose, degrees, per joint name (joints not listed are 0).
+NOMINAL_POSE: dict[str, float] = {
+    "left_hip_pitch": 22.0,
+    "right_hip_pitch": 22.0,
+    "left_knee_pitch": -44.0,
+    "right_knee_pitch": -44.0,
+    "left_ankle_pitch": 22.0,
+    "right_ankle_pitch": 22.0,
+    "left_shoulder_pitch": -90.0,
+    "right_shoulder_pitch": -90.0,
+}
+
+
+def check_params(params: Any) -> np.ndarray:
+    """The 9 gait parameters as a float vector, checked against their ranges.
+
+    Args:
+        params: 9 numbers in the order of :data:`GAIT_PARAMETERS`.
+
+    Returns:
+        A new float64 array of shape (9,).
+
+    Raises:
+        ProblemError: On a wrong length, a non-number, NaN, or a value outside its range.
+
+    Example:
+        >>> check_params([0.5] + [0.0] * 8).shape
+        (9,)
+    """
+    try:
+        x = np.array(params, dtype=float).reshape(-1) if np.ndim(params) <= 1 else None
+    except (TypeError, ValueError) as exc:
+        raise ProblemError(f"expected 9 gait parameters {PARAMETER_NAMES}, got {params!r}") from exc
+    if x is None or x.shape != (len(GAIT_PARAMETERS),):
+        shape = np.shape(params)
+        raise ProblemError(
+            f"expected 9 gait parameters {PARAMETER_NAMES}, got {shape[0] if len(shape) == 1 else shape} values"
+        )
+    for value, p in zip(x, GAIT_PARAMETERS):
+        if not math.isfinite(value):
+            raise ProblemError(f"gait parameter {p.name} must be a finite number, got {value}")
+        if not p.low <= value <= p.high:
+            raise ProblemError(f"gait parameter {p.name} must be in [{p.low:g}, {p.high:g}] {p.unit}, got {value:g}")
+    return x
+
+
+def _index(name: str) -> int:
+    return JOINT_NAMES.index(name)
+
+
+_LEG_JOINTS = ("hip_yawpitch", "hip_roll", "hip_pitch", "knee_pitch", "ankle_pitch", "ankle_roll")
+_LEG_INDEX = [_index(f"{side}_{j}") for side in ("left", "right") for j in _LEG_JOINTS]
+# the leg joints are the model's last 12, left then right, in _LEG_JOINTS order
+assert _LEG_INDEX == list(range(len(JOINT_NAMES) - 12, len(JOINT_NAMES)))
+_LEG_SLICE = slice(_LEG_INDEX[0], _LEG_INDEX[-1] + 1)
+_TWO_PI = 2.0 * math.pi
+
+
+class Gait:
+    """The gait generator's state for one episode: phase, filtered commands.
+
+    Args:
+        params: The 9 gait parameters (checked with :func:`check_params`).
+        joint_ranges: Optional (22, 2) joint ranges in radians; targets are clipped to them.
+
+    Example:
+        >>> gait = Gait([0.5, 20, 15, 0, 0, 5, 0, 0, 0.2])
+        >>> first = gait.step(1.0, 0.0, 0.0)
+        >>> round(gait.filtered[0], 2)
+        0.2
+    """
+
+    def __init__(self, params: Any, joint_ranges: np.ndarray | None = None) -> None:
+        x = check_params(params)
+        self.params = x
+        period, up, fwd, side, turn, lean, bend_v, bend_a, ema = (float(v) for v in x)
+        self._dphi = 2.0 * math.pi * CONTROL_PERIOD / max(period, 2.0 * CONTROL_PERIOD)
+        # amplitudes in radians, once
+        self._up, self._fwd, self._side = up * _DEG, fwd * _DEG, side * _DEG
+        self._turn, self._lean = turn * _DEG, lean * _DEG
+        self._bend_v, self._bend_a, self._ema = bend_v * _DEG, bend_a * _DEG, ema
+        self.phase = 0.0
+        self.filtered = (0.0, 0.0, 0.0)  # forward, sideways, turn after the EMA
+        self.bend = 0.0
+        nominal = np.zeros(len(JOINT_NAMES))
+        for name, value in NOMINAL_POSE.items():
+            nominal[_index(name)] = value * _DEG
+        self._nominal = nominal
+        self._nominal_leg = tuple(nominal[_LEG_SLICE].tolist())
+        self._targets = nominal.copy()
+        self._leg_targets = self._targets[_LEG_SLICE]
+        if joint_ranges is None:
+            self._lo = self._hi = None
+        else:
+            self._lo = np.ascontiguousarray(joint_ranges[:, 0])
+            self._hi = np.ascontiguousarray(joint_ranges[:, 1])
+            np.minimum(np.maximum(self._targets, self._lo, out=self._targets), self._hi, out=self._targets)
+
+    @property
+    def nominal(self) -> np.ndarray:
+        """The nominal pose, radians, per joint (a copy)."""
+        return self._nominal.copy()
+
+    def step(self, forward: float, sideways: float, turn: float) -> np.ndarray:
+        """Advance one control step and return the 22 joint targets, radians.
+
+        Args:
+            forward: Forward walking command in [−1, 1].
+            sideways: Sideways command in [−1, 1], positive to the left.
+            turn: Turning command in [−1, 1], positive to the left.
+
+        Returns:
+            The target angles (a view into an internal buffer, valid until the next call).
+        """
+        # written for speed (it runs at every control step): scalars, one sin and one cos
+        ema = self._ema
+        keep = 1.0 - ema
+        f0, s0, r0 = self.filtered
+        f = ema * forward + keep * f0
+        s = ema * sideways + keep * s0
+        r = ema * turn + keep * r0
+        self.filtered = (f, s, r)
+        acc = (f - f0) / CONTROL_PERIOD
+        acc = 1.0 if acc > 1.0 else (-1.0 if acc < -1.0 else acc)
+        activity = math.hypot(f, s)
+        if abs(r) > activity:
+            activity = abs(r)
+        if activity > 1.0:
+            activity = 1.0
+        phi = self.phase + self._dphi
+        if phi >= _TWO_PI:
+            phi -= _TWO_PI
+        self.phase = phi
+        sin_l, cos_l = math.sin(phi), math.cos(phi)  # right leg: ψ + π, so −sin, −cos
+        bend = self._bend_v * f + self._bend_a * acc
+        self.bend = bend
+        lift = activity * self._up
+        lift_l = lift * sin_l if sin_l > 0.0 else 0.0
+        lift_r = -lift * sin_l if sin_l < 0.0 else 0.0
+        swing_l = -f * self._fwd * cos_l
+        side_l = -s * self._side * cos_l
+        lean = activity * self._lean * sin_l
+        roll_l = side_l + lean
+        roll_r = lean - side_l
+        if r > 0.0:
+            yaw_l, yaw_r = -r * self._turn * 0.5 * (1.0 - cos_l), 0.0
+        elif r < 0.0:
+            yaw_l, yaw_r = 0.0, r * self._turn * 0.5 * (1.0 + cos_l)
+        else:
+            yaw_l = yaw_r = 0.0
+        n = self._nominal_leg
+        self._leg_targets[:] = (
+            n[0] + yaw_l,
+            n[1] + roll_l,
+            n[2] + lift_l + swing_l + bend + yaw_l * _COS45,
+            n[3] - 2.0 * lift_l,
+            n[4] + lift_l - swing_l,
+            n[5] - roll_l,
+            n[6] + yaw_r,
+            n[7] + roll_r,
+            n[8] + lift_r - swing_l + bend + yaw_r * _COS45,
+            n[9] - 2.0 * lift_r,
+            n[10] + lift_r + swing_l,
+            n[11] - roll_r,
+        )
+        targets = self._targets
+        if self._lo is not None:
+            np.maximum(targets, self._lo, out=targets)
+            np.minimum(targets, self._hi, out=targets)
+        return targets

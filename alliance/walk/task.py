@@ -1,0 +1,449 @@
+r"""The walking task ``walk_v1``: one episode of the paper's scenario, and the task as an optimization problem.
+
+An episode (:meth:`WalkTask.run`) places the robot at its nominal pose at ``start`` facing ``heading``,
+then every control step (0.02 s): reads the torso's position and heading and the joint angles, asks the
+fixed controller (:mod:`alliance.walk.controller`) for walking commands towards ``target``, asks the gait
+(:mod:`alliance.walk.gait`) for joint targets, turns them into motor speed commands (position loop), and
+takes ``0.02 / timestep`` physics steps with them.
+
+**Energy** is integrated at every physics step, per joint j::
+
+    E_j = Σ_k |τ_{j,k} · ω_{j,k+1}| · h,        E = Σ_j E_j
+
+with h the physics step, τ_{j,k} the motor torque applied during step k (``MjData.actuator_force``) and
+ω_{j,k+1} the joint speed that step k integrates the position with (MuJoCo's semi-implicit Euler:
+q_{k+1} = q_k + h·ω_{k+1}), so that each term is exactly the absolute work |τ·Δq| of the motor in that step.
+(Sampling the power once per control step instead is biased by about −20%.)
+
+**Falls**: the episode ends early when the torso's centre is below :data:`FALL_HEIGHT` (0.20 m; 0.36 m at
+the nominal pose) or the torso is tilted more than :data:`FALL_TILT` (60°) from upright, checked at every
+control step. The distance is then taken where the robot fell.
+
+**Divergence**: a NaN in the state or a MuJoCo instability warning raises :class:`SimulationDiverged`; as a
+problem, it is a failed evaluation with the message.
+
+Example:
+    >>> task = WalkTask(duration=2.0)
+    >>> outcome = task.run(REFERENCE_GAIT)
+    >>> outcome.fell, outcome.sim_time
+    (False, 2.0)
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from alliance.errors import AllianceError, ConfigError
+from alliance.optim.problem import Evaluation, Problem
+from alliance.walk import controller
+from alliance.walk.gait import (
+    CONTROL_PERIOD,
+    GAIT_VERSION,
+    PARAMETER_BOUNDS,
+    PARAMETER_NAMES,
+    REFERENCE_GAIT,
+    Gait,
+    check_params,
+)
+from alliance.walk.robot import (
+    DEFAULT_TIMESTEP,
+    JOINT_NAMES,
+    MODEL_VERSION,
+    MOTOR_MAX_SPEED,
+    build_model,
+    joint_ranges,
+)
+
+__all__ = [
+    "TASK_VERSION",
+    "PROBLEM_VERSION",
+    "FALL_HEIGHT",
+    "FALL_TILT",
+    "SimulationDiverged",
+    "WalkOutcome",
+    "WalkTask",
+    "WalkEvaluator",
+    "REFERENCE_GAIT",
+]
+
+#: Version of the task (scenario rules, controller, falls, energy); part of every result's problem version.
+TASK_VERSION = "walk_v1"
+#: What defines a result of :meth:`WalkTask.problem`: robot model, task, gait.
+PROBLEM_VERSION = f"{MODEL_VERSION}/{TASK_VERSION}/{GAIT_VERSION}"
+
+#: Torso centre height below which the robot has fallen, m.
+FALL_HEIGHT = 0.20
+#: Torso tilt from upright beyond which the robot has fallen, rad (60°).
+FALL_TILT = math.radians(60.0)
+_COS_FALL_TILT = math.cos(FALL_TILT)
+
+_SOLE_CLEARANCE = 0.005  # m, soles above the ground at the start
+_N_ROOT_QPOS = 7  # free joint: x, y, z, quaternion
+_N_ROOT_DOF = 6
+_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
+
+
+class SimulationDiverged(AllianceError, RuntimeError):
+    """The physics simulation became unstable (NaN state or a MuJoCo instability warning)."""
+
+
+@dataclass(frozen=True)
+class WalkOutcome:
+    """The outcome of one episode.
+
+    Attributes:
+        distance: Final distance from the torso (projected on the ground) to the target, m.
+        speed: ``(initial distance − distance) / duration``, m/s (the task's duration, fallen or not).
+        energy: Motor energy Σ|τ·ω|·h over every physics step and joint, J.
+        joint_energy: Energy of each joint, J, in :data:`alliance.walk.robot.JOINT_NAMES` order; they add up
+            to ``energy`` (see :attr:`joint_energy_by_name`).
+        fell: Whether the robot fell (the episode then ended early).
+        fall_time: Simulated time of the fall, s; ``None`` when it did not fall.
+        trajectory: Torso ``(x, y, heading)`` at the start of every control step and at the end, shape
+            ``(n + 1, 3)``, m and rad (read-only).
+        sim_time: Simulated time, s (the duration, or the fall time).
+        initial_distance: Distance to the target at the start, m.
+    """
+
+    distance: float
+    speed: float
+    energy: float
+    joint_energy: tuple[float, ...]
+    fell: bool
+    fall_time: float | None
+    trajectory: np.ndarray = field(repr=False, compare=False)
+    sim_time: float = 0.0
+    initial_distance: float = 0.0
+
+    @property
+    def joint_energy_by_name(self) -> dict[str, float]:
+        """Energy of each joint keyed by joint name, J."""
+        return dict(zip(JOINT_NAMES, self.joint_energy))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The outcome as JSON-compatible data (the trajectory as a list of ``[x, y, heading]``)."""
+        return {
+            "distance": self.distance,
+            "speed": self.speed,
+            "energy": self.energy,
+            "joint_energy": self.joint_energy_by_name,
+            "fell": self.fell,
+            "fall_time": self.fall_time,
+            "sim_time": self.sim_time,
+            "initial_distance": self.initial_distance,
+            "trajectory": self.trajectory.tolist(),
+        }
+
+
+def _pair(value: Any, name: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in value)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{name} must be a pair of numbers (x, y) in metres, got {value!r}") from exc
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ConfigError(f"{name} must be finite, got {(x, y)}")
+    return (x, y)
+
+
+# Per process (and thread): the MjData of each physics step, so that an evaluator shipped to a worker
+# builds its model once and never pickles one.
+_LOCAL = threading.local()
+
+
+def _data_for(timestep: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    cache = getattr(_LOCAL, "data", None)
+    if cache is None:
+        cache = _LOCAL.data = {}
+    if timestep not in cache:
+        model = build_model(timestep)
+        cache[timestep] = (model, mujoco.MjData(model))
+    return cache[timestep]
+
+
+@dataclass(frozen=True)
+class WalkTask:
+    """The paper's scenario with settings: start, heading, target, duration (and the physics step).
+
+    Args:
+        start: Torso start position on the ground ``(x, y)``, m (paper: corner A = (−9, −6)).
+        heading: Initial heading, degrees, 0 along +x, counter-clockwise positive (paper: 0, facing C).
+        target: Target ``(x, y)``, m (paper: corner B = (9, 6)).
+        duration: Simulated time of an episode, s (paper: 20).
+        timestep: Physics step, s: at most 0.005, dividing the 0.02 s control period.
+
+    Raises:
+        ConfigError: On a malformed setting.
+
+    Example:
+        >>> task = WalkTask(target=(-4.0, -6.0), duration=5.0)   # a straight walk, 5 m ahead
+        >>> round(task.initial_distance, 2)
+        5.0
+        >>> task.run(REFERENCE_GAIT).distance < 5.0
+        True
+    """
+
+    start: tuple[float, float] = (-9.0, -6.0)
+    heading: float = 0.0
+    target: tuple[float, float] = (9.0, 6.0)
+    duration: float = 20.0
+    timestep: float = DEFAULT_TIMESTEP
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _pair(self.start, "start"))
+        object.__setattr__(self, "target", _pair(self.target, "target"))
+        try:
+            heading = float(self.heading)
+            duration = float(self.duration)
+            timestep = float(self.timestep)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"heading, duration and timestep must be numbers: {exc}") from exc
+        if not math.isfinite(heading):
+            raise ConfigError(f"heading must be a finite number of degrees, got {self.heading!r}")
+        if not (math.isfinite(duration) and duration > 0):
+            raise ConfigError(f"duration must be a positive number of seconds, got {self.duration!r}")
+        ticks = duration / CONTROL_PERIOD
+        if abs(ticks - round(ticks)) > 1e-6:
+            raise ConfigError(f"duration must be a whole number of 0.02 s control steps, got {duration} s")
+        build_model(timestep)  # validates the step (ConfigError)
+        object.__setattr__(self, "heading", heading)
+        object.__setattr__(self, "duration", duration)
+        object.__setattr__(self, "timestep", timestep)
+
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The compiled robot model (shared and cached per physics step: do not modify)."""
+        return build_model(self.timestep)
+
+    @property
+    def initial_distance(self) -> float:
+        """Distance from start to target, m."""
+        return math.hypot(self.target[0] - self.start[0], self.target[1] - self.start[1])
+
+    @property
+    def n_control_steps(self) -> int:
+        """Control steps in an episode."""
+        return int(round(self.duration / CONTROL_PERIOD))
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(CONTROL_PERIOD / self.timestep))
+
+    def initial_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Reset ``data`` to the start of an episode: nominal pose, soles 5 mm above the ground, at rest."""
+        mujoco.mj_resetData(model, data)
+        gait = Gait(REFERENCE_GAIT, joint_ranges(model))
+        pose = np.clip(gait.nominal, joint_ranges(model)[:, 0], joint_ranges(model)[:, 1])
+        data.qpos[_N_ROOT_QPOS:] = pose
+        data.qpos[:3] = (0.0, 0.0, 0.4)
+        data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        mujoco.mj_kinematics(model, data)
+        sole = min(_sole_height(model, data, name) for name in ("left_foot", "right_foot"))
+        half = math.radians(self.heading) / 2
+        data.qpos[:3] = (self.start[0], self.start[1], 0.4 + _SOLE_CLEARANCE - sole)
+        data.qpos[3:7] = (math.cos(half), 0.0, 0.0, math.sin(half))
+        mujoco.mj_forward(model, data)
+
+    def run(self, params: Any, *, on_step: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> WalkOutcome:
+        """Simulate one episode with the given gait parameters.
+
+        Args:
+            params: The 9 gait parameters, in the order of :data:`alliance.walk.GAIT_PARAMETERS`.
+            on_step: Optional callback ``(model, data)`` called after every control step (for rendering);
+                it must not change ``data``.
+
+        Returns:
+            The :class:`WalkOutcome`; the same parameters give the same outcome bit for bit.
+
+        Raises:
+            ProblemError: On a wrong number of parameters, NaN, or a value outside its range.
+            SimulationDiverged: If the simulation became unstable.
+
+        Example:
+            >>> WalkTask(duration=1.0).run([0.0] * 9).fell      # degenerate gait: stands still
+            False
+        """
+        x = check_params(params)
+        model, data = _data_for(self.timestep)
+        return _simulate(self, x, model, data, on_step)
+
+    def problem(self, energy_limit: float | None = None) -> Problem:
+        """The task as a problem: minimize the final distance, optionally with an energy limit (J).
+
+        Args:
+            energy_limit: Upper limit on the episode's energy, J; ``None`` for the unconstrained problem.
+
+        Returns:
+            An :class:`alliance.Problem` named ``"walk"`` over the 9 gait parameters; its evaluations carry
+            ``speed``, ``energy``, ``fell`` and ``fall_time`` in ``info``.
+
+        Raises:
+            ConfigError: If the limit is not a positive number.
+
+        Example:
+            >>> p = WalkTask(duration=1.0).problem(energy_limit=500.0)
+            >>> p.dim, p.resource_limits
+            (9, (500.0,))
+        """
+        limits: tuple[float, ...] = ()
+        if energy_limit is not None:
+            try:
+                limit = float(energy_limit)
+            except (TypeError, ValueError) as exc:
+                raise ConfigError(f"energy_limit must be a number of joules, got {energy_limit!r}") from exc
+            if not (limit > 0 and math.isfinite(limit)):
+                raise ConfigError(f"energy_limit must be a positive number of joules, got {energy_limit!r}")
+            limits = (limit,)
+        return Problem(
+            PARAMETER_BOUNDS,
+            WalkEvaluator(self, constrained=bool(limits)),
+            resource_limits=limits,
+            names=PARAMETER_NAMES,
+            name="walk",
+            version=PROBLEM_VERSION + self._scenario_tag(),
+        )
+
+    def _scenario_tag(self) -> str:
+        default = WalkTask()
+        if self == default:
+            return ""
+        return (
+            f"/start={self.start[0]:g},{self.start[1]:g};heading={self.heading:g};"
+            f"target={self.target[0]:g},{self.target[1]:g};duration={self.duration:g};dt={self.timestep:g}"
+        )
+
+
+@dataclass(frozen=True)
+class WalkEvaluator:
+    """The picklable evaluation function of :meth:`WalkTask.problem` (holds only the task's settings).
+
+    Each process builds and caches its own model on the first call.
+    """
+
+    task: WalkTask
+    constrained: bool = False
+
+    def __call__(self, x: Sequence[float]) -> Evaluation:
+        n = 1 if self.constrained else 0
+        try:
+            outcome = self.task.run(x)
+        except SimulationDiverged as exc:
+            return Evaluation.failure(f"simulation diverged: {exc}", n)
+        info = {
+            "speed": outcome.speed,
+            "energy": outcome.energy,
+            "fell": outcome.fell,
+            "fall_time": outcome.fall_time,
+            "sim_time": outcome.sim_time,
+        }
+        resources = (outcome.energy,) if self.constrained else ()
+        return Evaluation(outcome.distance, resources, info=info)
+
+
+def _sole_height(model: mujoco.MjModel, data: mujoco.MjData, geom: str) -> float:
+    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geom)
+    # lowest corner of the foot box
+    half = model.geom_size[gid]
+    rot = data.geom_xmat[gid].reshape(3, 3)
+    return float(data.geom_xpos[gid][2] - np.abs(rot[2]) @ half)
+
+
+def _power_buffer(n_ticks: int, substeps: int, nu: int) -> tuple[np.ndarray, list[tuple[np.ndarray, ...]]]:
+    """A per-process buffer for the motor power of every physics step, and its rows grouped per tick."""
+    cache = getattr(_LOCAL, "power", None)
+    key = (n_ticks, substeps, nu)
+    if cache is None or cache[0] != key:
+        power = np.zeros((n_ticks * substeps, nu))
+        rows = list(power)
+        grouped = [tuple(rows[i * substeps : (i + 1) * substeps]) for i in range(n_ticks)]
+        cache = _LOCAL.power = (key, power, grouped)
+    return cache[1], cache[2]
+
+
+def _simulate(
+    task: WalkTask,
+    params: np.ndarray,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    on_step: Callable[[mujoco.MjModel, mujoco.MjData], None] | None,
+) -> WalkOutcome:
+    task.initial_state(model, data)
+    gait = Gait(params, joint_ranges(model))
+    n_ticks = task.n_control_steps
+    h = float(model.opt.timestep)
+    tx, ty = task.target
+
+    # preallocated views into MjData and a power buffer: the loop allocates nothing per physics step
+    power, tick_rows = _power_buffer(n_ticks, task.substeps, model.nu)
+    force = data.actuator_force
+    omega = data.qvel[_N_ROOT_DOF:]
+    angles = data.qpos[_N_ROOT_QPOS:]
+    root = data.qpos[:_N_ROOT_QPOS]
+    ctrl = data.ctrl
+    step = mujoco.mj_step
+    multiply = np.multiply
+    subtract = np.subtract
+    commands = controller.walking_commands
+    gain = controller.POSITION_GAIN
+    atan2 = math.atan2
+    # the motors' ctrlrange (±6.1395 rad/s) clips the commanded speed (controller.velocity_commands)
+
+    trajectory = []
+    fell = False
+    fall_time = None
+    ticks_done = n_ticks
+    x, y, _, qw, qx, qy, qz = root.tolist()
+    for tick, rows in enumerate(tick_rows):
+        heading = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        trajectory.append((x, y, heading))
+        f, s, r = commands(x, y, heading, tx, ty)
+        subtract(gait.step(f, s, r), angles, out=ctrl)
+        ctrl *= gain
+        for row in rows:
+            step(model, data)
+            multiply(force, omega, out=row)
+        if on_step is not None:
+            on_step(model, data)
+        x, y, z, qw, qx, qy, qz = root.tolist()
+        up = 1.0 - 2.0 * (qx * qx + qy * qy)  # z component of the torso's up axis
+        if not (z == z and up == up):  # NaN
+            raise SimulationDiverged(f"NaN in the state at t = {data.time:.3f} s")
+        if z < FALL_HEIGHT or up < _COS_FALL_TILT:
+            fell = True
+            ticks_done = tick + 1
+            fall_time = round(ticks_done * CONTROL_PERIOD, 10)
+            break
+    heading = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    trajectory.append((x, y, heading))
+    trajectory = np.array(trajectory)
+    trajectory.setflags(write=False)
+    for warning in _WARNINGS:
+        if data.warning[warning].number > 0:
+            raise SimulationDiverged(
+                f"MuJoCo warning {mujoco.mjtWarning(warning).name} at t = {data.time:.3f} s "
+                f"(step {data.warning[warning].lastinfo})"
+            )
+    used = power[: ticks_done * task.substeps]
+    joint_energy = np.abs(used).sum(axis=0) * h
+    if not np.all(np.isfinite(joint_energy)):
+        raise SimulationDiverged("non-finite motor power")
+    distance = math.hypot(tx - x, ty - y)
+    initial = task.initial_distance
+    return WalkOutcome(
+        distance=distance,
+        speed=(initial - distance) / task.duration,
+        energy=float(joint_energy.sum()),
+        joint_energy=tuple(joint_energy.tolist()),
+        fell=fell,
+        fall_time=fall_time,
+        trajectory=trajectory,
+        sim_time=fall_time if fell else round(n_ticks * CONTROL_PERIOD, 10),
+        initial_distance=initial,
+    )

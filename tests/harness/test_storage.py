@@ -1,0 +1,364 @@
+"""The storage contract, run against every implementation, and the SQLite file's own guarantees."""
+
+from __future__ import annotations
+
+import math
+import os
+import sqlite3
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from alliance import ConfigError, Evaluation, StorageError
+from alliance.harness import (
+    APPLICATION_ID,
+    SCHEMA_VERSION,
+    InMemoryStorage,
+    Record,
+    RunInfo,
+    SQLiteStorage,
+)
+
+SETTINGS = {
+    "method": "aa",
+    "options": {"k": 2, "alliances": 10},
+    "seed": 7,
+    "budget": 100,
+    "problem": {"name": "walk", "version": "3"},
+    "limits": [40.0],
+}
+
+
+@pytest.fixture(params=["memory", "sqlite"])
+def storage(request, tmp_path):
+    store = InMemoryStorage() if request.param == "memory" else SQLiteStorage(tmp_path / "runs.db")
+    yield store
+    store.close()
+
+
+def ok(objective, resources=(1.0,), **info):
+    return Evaluation(objective, tuple(resources), info=info, seconds=0.125)
+
+
+# --------------------------------------------------------------------------------------------- contract
+
+
+def test_open_run_creates_then_resumes_with_identical_settings(storage):
+    run = storage.open_run("a", SETTINGS)
+    assert isinstance(run, RunInfo)
+    assert (run.name, run.status, run.n_evaluations) == ("a", "running", 0)
+    assert run.settings == SETTINGS
+    storage.record("a", 0, [0.1, 0.2], ok(1.0))
+    resumed = storage.open_run("a", dict(SETTINGS))
+    assert resumed.n_evaluations == 1
+    assert resumed.created == run.created
+
+
+def test_settings_are_canonical_tuples_and_numpy_scalars_match_lists_and_numbers(storage):
+    storage.open_run("a", {"limits": (40.0,), "seed": np.int64(7), "x": np.float64(0.5)})
+    run = storage.open_run("a", {"x": 0.5, "seed": 7, "limits": [40.0]})
+    assert run.settings == {"limits": [40.0], "seed": 7, "x": 0.5}
+
+
+def test_open_run_with_other_settings_is_refused_naming_the_keys_and_changes_nothing(storage):
+    storage.open_run("a", SETTINGS)
+    storage.record("a", 0, [0.1, 0.2], ok(1.0))
+    other = {**SETTINGS, "seed": 8, "options": {"k": 4, "alliances": 10}}
+    with pytest.raises(StorageError) as info:
+        storage.open_run("a", other)
+    message = str(info.value)
+    assert "seed" in message and "options.k" in message and "alliances" not in message
+    assert "--name" in message
+    assert storage.get_run("a").settings == SETTINGS
+    assert len(storage.evaluations("a")) == 1
+
+
+def test_a_missing_or_extra_settings_key_is_a_difference(storage):
+    storage.open_run("a", {"seed": 1})
+    with pytest.raises(StorageError, match="budget"):
+        storage.open_run("a", {"seed": 1, "budget": 10})
+
+
+def test_record_round_trips_every_field(storage):
+    storage.open_run("a", SETTINGS)
+    point = [0.1, 1 / 3, -2.5e-300, 123456.789]
+    evaluation = Evaluation(0.30000000000000004, (17.25, 0.5), info={"speed": 0.2, "fell": False, "parts": [1, 2]}, seconds=0.1234)
+    written = storage.record("a", 0, np.array(point), evaluation, worker="host:42")
+    (record,) = storage.evaluations("a")
+    assert record == written
+    assert record.run_name == "a" and record.index == 0
+    assert record.point == tuple(point)  # exact: floats round-trip at full precision
+    assert record.evaluation == evaluation
+    assert record.evaluation.info == {"speed": 0.2, "fell": False, "parts": [1, 2]}
+    assert record.seconds == 0.1234 and record.worker == "host:42"
+    assert record.written > 0
+    np.testing.assert_array_equal(record.point_array, point)
+
+
+def test_inf_and_nan_round_trip(storage):
+    storage.open_run("a", {"limits": [math.inf]})
+    assert storage.get_run("a").settings == {"limits": [math.inf]}
+    failed = Evaluation.failure("boom", 2, seconds=0.5)
+    storage.record("a", 0, [0.0], failed)
+    storage.record("a", 1, [1.0], Evaluation(-math.inf, (math.inf, -math.inf), info={"x": math.nan}))
+    storage.record("a", 2, [2.0], Evaluation(math.nan, (0.0, 0.0)))
+    first, second, third = storage.evaluations("a")
+    assert first.evaluation == failed and first.failed and first.message == "boom"
+    assert first.resources == (math.inf, math.inf)
+    assert second.objective == -math.inf and second.resources == (math.inf, -math.inf)
+    assert math.isnan(second.info["x"])
+    assert math.isnan(third.objective)
+
+
+def test_evaluations_are_ordered_by_index_whatever_the_order_written(storage):
+    storage.open_run("a", {})
+    for index in (3, 0, 2, 1):
+        storage.record("a", index, [float(index)], ok(float(index)))
+    assert [r.index for r in storage.evaluations("a")] == [0, 1, 2, 3]
+    assert [r.objective for r in storage.evaluations("a")] == [0.0, 1.0, 2.0, 3.0]
+    completed = storage.completed("a")
+    assert sorted(completed) == [0, 1, 2, 3] and completed[2].point == (2.0,)
+
+
+def test_record_is_idempotent_for_the_same_point(storage):
+    storage.open_run("a", {})
+    first = storage.record("a", 0, [0.5], ok(1.0))
+    again = storage.record("a", 0, [0.5], ok(99.0))
+    assert again == first and again.objective == 1.0
+    assert len(storage.evaluations("a")) == 1
+
+
+def test_a_different_point_at_a_recorded_index_means_nondeterminism(storage):
+    storage.open_run("a", {})
+    storage.record("a", 0, [0.5], ok(1.0))
+    with pytest.raises(StorageError, match="not reproducible"):
+        storage.record("a", 0, [0.25], ok(1.0))
+    assert storage.evaluations("a")[0].point == (0.5,)
+
+
+def test_runs_are_separate(storage):
+    storage.open_run("a", {"seed": 1})
+    storage.open_run("b", {"seed": 2})
+    storage.record("a", 0, [0.5], ok(1.0))
+    storage.record("b", 0, [0.75], ok(2.0))
+    assert [r.name for r in storage.runs()] == ["a", "b"]
+    assert storage.evaluations("a")[0].point == (0.5,)
+    assert storage.evaluations("b")[0].point == (0.75,)
+    assert [r.n_evaluations for r in storage.runs()] == [1, 1]
+
+
+def test_set_status_and_result(storage):
+    storage.open_run("a", {})
+    assert storage.set_status("a", "interrupted").status == "interrupted"
+    best = {"point": [0.1, 0.2], "objective": -1.5, "resources": [math.inf]}
+    run = storage.set_status("a", "finished", result=best)
+    assert run.status == "finished" and run.result == best
+    assert storage.get_run("a").result == best
+    assert storage.set_status("a", "running").result == best  # result=None keeps the stored one
+    with pytest.raises(ConfigError, match="finished"):
+        storage.set_status("a", "done")
+
+
+def test_missing_runs(storage):
+    assert storage.get_run("nope") is None
+    storage.open_run("a", {})
+    for call in (
+        lambda: storage.record("nope", 0, [0.0], ok(1.0)),
+        lambda: storage.evaluations("nope"),
+        lambda: storage.completed("nope"),
+        lambda: storage.set_status("nope", "finished"),
+    ):
+        with pytest.raises(StorageError, match="no run named 'nope'.*'a'"):
+            call()
+
+
+def test_returned_objects_are_copies(storage):
+    storage.open_run("a", {"options": {"k": 1}})
+    storage.record("a", 0, [0.5], ok(1.0, speed=1))
+    storage.get_run("a").settings["options"]["k"] = 5
+    storage.evaluations("a")[0].info["speed"] = 9
+    assert storage.get_run("a").settings == {"options": {"k": 1}}
+    assert storage.evaluations("a")[0].info == {"speed": 1}
+
+
+def test_bad_input_is_refused(storage):
+    with pytest.raises(ConfigError, match="run name"):
+        storage.open_run("", {})
+    with pytest.raises(ConfigError, match="JSON"):
+        storage.open_run("a", {"f": object()})
+    assert storage.runs() == []
+    storage.open_run("a", {})
+    with pytest.raises(ConfigError, match="index"):
+        storage.record("a", -1, [0.0], ok(1.0))
+    with pytest.raises(ConfigError, match="info"):
+        storage.record("a", 0, [0.0], Evaluation(1.0, (), info={"obj": object()}))
+    assert storage.evaluations("a") == []
+
+
+def test_record_is_frozen(storage):
+    storage.open_run("a", {})
+    record = storage.record("a", 0, [0.5], ok(1.0))
+    with pytest.raises(AttributeError):
+        record.objective = 2.0  # type: ignore[misc]
+    assert isinstance(record, Record)
+
+
+# --------------------------------------------------------------------------------------------- SQLite
+
+
+def test_sqlite_file_is_ours_wal_and_versioned(tmp_path):
+    path = tmp_path / "runs.db"
+    SQLiteStorage(path).close()
+    con = sqlite3.connect(path)
+    assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert con.execute("PRAGMA application_id").fetchone()[0] == APPLICATION_ID
+    assert con.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+    con.close()
+
+
+def test_sqlite_reopen_keeps_runs_and_records(tmp_path):
+    path = tmp_path / "runs.db"
+    with SQLiteStorage(path) as storage:
+        storage.open_run("a", SETTINGS)
+        storage.record("a", 0, [0.1, 0.2], ok(1.0, speed=0.3))
+        storage.set_status("a", "interrupted")
+    with SQLiteStorage(path) as storage:
+        run = storage.open_run("a", SETTINGS)
+        assert (run.status, run.n_evaluations) == ("interrupted", 1)
+        assert storage.evaluations("a")[0].evaluation == ok(1.0)
+        assert storage.evaluations("a")[0].info == {"speed": 0.3}
+
+
+def test_sqlite_records_survive_sigkill(tmp_path):
+    path = tmp_path / "runs.db"
+    script = textwrap.dedent(
+        f"""
+        import os, signal
+        from alliance import Evaluation
+        from alliance.harness import SQLiteStorage
+        storage = SQLiteStorage({str(path)!r})
+        storage.open_run("a", {{"seed": 1}})
+        for i in range(5):
+            storage.record("a", i, [float(i)], Evaluation(float(i), ()))
+        os.kill(os.getpid(), signal.SIGKILL)
+        """
+    )
+    completed = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=60)
+    assert completed.returncode == -9, completed.stderr.decode()
+    with SQLiteStorage(path) as storage:
+        assert [r.objective for r in storage.evaluations("a")] == [0.0, 1.0, 2.0, 3.0, 4.0]
+
+
+def _unchanged(path, make_storage=SQLiteStorage):
+    before = path.read_bytes()
+    with pytest.raises(StorageError) as info:
+        make_storage(path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in path.parent.iterdir()) == [path.name]  # no -wal / -shm left beside it
+    return str(info.value)
+
+
+def test_a_file_that_is_not_sqlite_is_refused_and_untouched(tmp_path):
+    path = tmp_path / "notes.db"
+    path.write_text("my thesis, chapter 3\n" * 100)
+    message = _unchanged(path)
+    assert "not an alliance records file" in message and "untouched" in message
+
+
+def test_another_applications_database_is_refused_and_untouched(tmp_path):
+    path = tmp_path / "other.db"
+    con = sqlite3.connect(path)
+    con.execute("CREATE TABLE customers (name TEXT)")
+    con.execute("INSERT INTO customers VALUES ('ada')")
+    con.commit()
+    con.close()
+    message = _unchanged(path)
+    assert "another application" in message and "customers" in message
+
+
+def test_a_newer_schema_is_refused_and_untouched(tmp_path):
+    path = tmp_path / "runs.db"
+    with SQLiteStorage(path) as storage:
+        storage.open_run("a", {})
+    con = sqlite3.connect(path)
+    con.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
+    con.execute("PRAGMA journal_mode = DELETE")  # fold the WAL in, so only the file itself remains
+    con.close()
+    message = _unchanged(path)
+    assert "newer alliance" in message and f"schema {SCHEMA_VERSION + 1}" in message
+
+
+def _records_file(path, n=200):
+    with SQLiteStorage(path) as storage:
+        storage.open_run("a", SETTINGS)
+        for i in range(n):
+            storage.record("a", i, [float(i)] * 8, ok(float(i), info_padding="x" * 50))
+    con = sqlite3.connect(path)
+    con.execute("PRAGMA journal_mode = DELETE")
+    con.close()
+
+
+def test_a_corrupted_file_is_refused_and_untouched(tmp_path):
+    path = tmp_path / "runs.db"
+    _records_file(path)
+    data = bytearray(path.read_bytes())
+    page = int.from_bytes(data[16:18], "big")
+    assert len(data) >= 4 * page
+    data[2 * page : 3 * page] = os.urandom(page)  # scribble over a page of the records
+    path.write_bytes(bytes(data))
+    message = _unchanged(path)
+    assert "corrupted" in message and "untouched" in message
+
+
+def test_a_truncated_file_is_refused_and_untouched(tmp_path):
+    path = tmp_path / "runs.db"
+    _records_file(path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2 + 100])
+    message = _unchanged(path)
+    assert "corrupted" in message
+
+
+def test_unusable_paths_give_a_clear_error(tmp_path):
+    with pytest.raises(StorageError, match="does not exist"):
+        SQLiteStorage(tmp_path / "missing" / "runs.db")
+    with pytest.raises(StorageError, match="is a folder"):
+        SQLiteStorage(tmp_path)
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="permissions do not bind root")
+def test_a_read_only_folder_gives_a_clear_error(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        with pytest.raises(StorageError, match="not writable"):
+            SQLiteStorage(folder / "runs.db")
+    finally:
+        folder.chmod(0o700)
+
+
+def test_an_empty_file_becomes_a_records_file(tmp_path):
+    path = tmp_path / "runs.db"
+    path.touch()
+    with SQLiteStorage(path) as storage:
+        storage.open_run("a", {})
+    with SQLiteStorage(path) as storage:
+        assert [r.name for r in storage.runs()] == ["a"]
+
+
+def test_sqlite_storage_refuses_pickling(tmp_path):
+    import pickle
+
+    with SQLiteStorage(tmp_path / "runs.db") as storage, pytest.raises(TypeError, match="path"):
+        pickle.dumps(storage)
+
+
+def test_a_closed_storage_says_so(tmp_path):
+    storage = SQLiteStorage(tmp_path / "runs.db")
+    storage.close()
+    with pytest.raises(StorageError, match="closed"):
+        storage.runs()

@@ -1,0 +1,216 @@
+"""The Alliance Algorithm: invariants after every step, the reference, the paper's figures, batch mode."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from alliance import AllianceAlgorithm, ConfigError, Problem
+from alliance.optim.reference_aa import reference_alliance
+
+
+def _random_problem(data, constrained):
+    dim = data.draw(st.integers(1, 5), label="dim")
+    low = np.array(data.draw(st.lists(st.floats(-10, 5), min_size=dim, max_size=dim), label="low"))
+    width = np.array(data.draw(st.lists(st.floats(0.5, 10), min_size=dim, max_size=dim), label="width"))
+    centre = low + width * np.array(data.draw(st.lists(st.floats(0, 1), min_size=dim, max_size=dim)))
+    weight = np.array(data.draw(st.lists(st.floats(0.1, 5), min_size=dim, max_size=dim)))
+    bounds = np.column_stack([low, low + width])
+    if not constrained:
+        return Problem(bounds, lambda x: float((weight * (x - centre) ** 2).sum()))
+    n_res = data.draw(st.integers(1, 2), label="resources")
+    limits = tuple(data.draw(st.lists(st.floats(-2, 5), min_size=n_res, max_size=n_res), label="limits"))
+
+    def f(x):
+        z = (x - low) / width
+        return float((weight * (x - centre) ** 2).sum()), [float(z.sum() * (i + 1)) for i in range(n_res)]
+
+    return Problem(bounds, f, resource_limits=limits)
+
+
+def _check_state(aa, problem, previous_iteration_box):
+    s = aa.state
+    n = aa.config.n_tribes
+    members = [t for a in s.alliances for t in a]
+    assert sorted(members) == list(range(n)), "alliances must partition the tribes"
+    ids = [a[0] for a in s.alliances]
+    assert all(a[0] == min(a) for a in s.alliances) and ids == sorted(set(ids)), "an alliance's ID is its lowest member"
+    for a, demand, accepted in zip(s.alliances, s.demands, s.accepted):
+        if accepted:
+            assert all(r <= L for r, L in zip(demand, s.limits)), f"accepted alliance {a} exceeds a limit"
+    assert len(set(s.evaluated_sets)) == len(s.evaluated_sets), "a member set was evaluated twice"
+    low, high = s.box
+    assert np.all(low >= problem.lower - 1e-12) and np.all(high <= problem.upper + 1e-12), "box outside bounds"
+    side = (problem.upper - problem.lower) * (1 - aa.config.shrink) ** s.iteration
+    np.testing.assert_allclose(high - low, side, rtol=1e-9, err_msg="box must shrink by `shrink` per iteration")
+    assert np.all(s.tribe_points >= low - 1e-9) and np.all(s.tribe_points <= high + 1e-9)
+    return s
+
+
+def _run_checked(problem, budget, seed, **options):
+    aa = AllianceAlgorithm(problem, budget=budget, seed=seed, **options)
+    evaluated, iteration, best_before = [], -1, None
+    while not aa.stop():
+        points = aa.ask()
+        if not points:
+            break
+        if aa.state.iteration != iteration:  # a new iteration: its box is centred on the best so far
+            iteration = aa.state.iteration
+            if iteration > 0:
+                low, high = aa.state.box
+                centre = (low + high) / 2
+                shifted = np.isclose(low, problem.lower) | np.isclose(high, problem.upper)
+                np.testing.assert_allclose(centre[~shifted], best_before[~shifted], atol=1e-9)
+        evaluations = [problem.evaluate(p) for p in points]
+        evaluated += list(zip(points, evaluations))
+        aa.tell(points, evaluations)
+        _check_state(aa, problem, None)
+        best_before = aa.best[0]
+    result = aa.result
+    assert result.evaluations == len(evaluated) <= budget
+    any_feasible = any(problem.feasible(e) for _, e in evaluated)
+    assert result.feasible == any_feasible, "the winner must be feasible whenever any evaluated point was"
+    if any_feasible:
+        assert result.objective == min(e.objective for _, e in evaluated if problem.feasible(e))
+    return aa, evaluated
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_invariants_hold_after_every_step_on_random_problems(data):
+    constrained = data.draw(st.booleans(), label="constrained")
+    problem = _random_problem(data, constrained)
+    options = {
+        "n_tribes": data.draw(st.integers(2, 8), label="n_tribes"),
+        "replace": data.draw(st.sampled_from(["weakest", "all", "none"]), label="replace"),
+        "elitist": data.draw(st.booleans(), label="elitist"),
+        "batch": data.draw(st.sampled_from([1, 1, 2, 4]), label="batch"),
+    }
+    budget = data.draw(st.integers(1, 250), label="budget")
+    _run_checked(problem, budget, data.draw(st.integers(0, 2**16)), **options)
+
+
+def test_alliance_points_are_the_mean_of_their_members():
+    problem = Problem([(-3, 3)] * 4, lambda x: float(((x - 1) ** 2).sum()))
+    aa = AllianceAlgorithm(problem, budget=400, seed=5)
+    while not aa.stop():
+        points = aa.ask()
+        sets_before = len(aa.state.evaluated_sets)
+        aa.tell(points, [problem.evaluate(p) for p in points])
+        s = aa.state
+        new_sets = s.evaluated_sets[sets_before:] if len(s.evaluated_sets) >= sets_before + len(points) else ()
+        for members, point in zip(new_sets, points):
+            np.testing.assert_allclose(point, s.tribe_points[sorted(members)].mean(axis=0))
+
+
+@pytest.mark.parametrize("replace", ["weakest", "all", "none"])
+@pytest.mark.parametrize("elitist", [True, False])
+@pytest.mark.parametrize("constrained", [False, True])
+def test_same_evaluated_points_as_the_reference(replace, elitist, constrained):
+    if constrained:
+        problem = Problem(
+            [(-4, 4)] * 5,
+            lambda x: (float(((x - 1) ** 2).sum()), [float(np.abs(x).sum())]),
+            resource_limits=(6.0,),
+        )
+    else:
+        problem = Problem([(-4, 4)] * 5, lambda x: float(((x - 1) ** 2).sum() + np.sin(3 * x).sum()))
+    for seed in (0, 7):
+        reference = reference_alliance(problem, budget=600, seed=seed, replace=replace, elitist=elitist)
+        aa, evaluated = _run_checked(problem, 600, seed, replace=replace, elitist=elitist)
+        assert len(reference) == len(evaluated) == 600
+        for i, (ref, (point, _)) in enumerate(zip(reference, evaluated)):
+            assert np.array_equal(ref, point), f"evaluation {i} differs from the reference"
+
+
+def test_evaluations_per_iteration_are_about_the_papers(capsys):
+    problem = Problem([(-5, 5)] * 9, lambda x: float(((x - 1.3) ** 2).sum() + 0.1 * np.sin(x).sum()))
+    per_iteration = []
+    for seed in range(5):
+        aa = AllianceAlgorithm(problem, budget=3000, seed=seed)
+        while not aa.stop():
+            points = aa.ask()
+            aa.tell(points, [problem.evaluate(p) for p in points])
+        per_iteration += list(aa.result.evaluations_per_iteration[:-1])  # the last one is cut by the budget
+    mean = float(np.mean(per_iteration))
+    with capsys.disabled():
+        print(f"\nAA, N=10, 9-d smooth problem: {mean:.1f} evaluations per iteration (paper: about 60)")
+    assert 35 <= mean <= 110
+
+
+def _points(problem, budget, seed, **options):
+    aa = AllianceAlgorithm(problem, budget=budget, seed=seed, **options)
+    out = []
+    while not aa.stop():
+        points = aa.ask()
+        out += points
+        aa.tell(points, [problem.evaluate(p) for p in points])
+    return out, aa.result
+
+
+def test_batch_of_one_is_the_sequential_algorithm(sphere9):
+    default, r1 = _points(sphere9, 800, 3)
+    explicit, r2 = _points(sphere9, 800, 3, batch=1)
+    assert len(default) == len(explicit) == 800
+    assert all(np.array_equal(a, b) for a, b in zip(default, explicit))
+    assert r1 == r2
+
+
+@pytest.mark.parametrize("batch", [2, 4, 8])
+def test_batches_keep_the_budget_and_hand_out_several_points(sphere9, easy_constrained4, batch):
+    for problem in (sphere9, easy_constrained4):
+        aa = AllianceAlgorithm(problem, budget=777, seed=1, batch=batch)
+        sizes = []
+        while not aa.stop():
+            points = aa.ask()
+            if not points:
+                break
+            sizes.append(len(points))
+            aa.tell(points, [problem.evaluate(p) for p in points])
+            _check_state(aa, problem, None)
+        assert sum(sizes) == aa.result.evaluations == 777
+        assert max(sizes[1:]) >= 2, "batch mode should evaluate several candidates at once"
+        assert aa.result.objective < 10.0
+
+
+def test_policies_and_combination_are_pluggable(sphere9):
+    calls = {"token": 0, "tribe": 0}
+
+    def first_token(rng, options, algorithm):
+        calls["token"] += 1
+        return 0
+
+    def last_tribe(rng, options, algorithm):
+        calls["tribe"] += 1
+        return len(options) - 1
+
+    def median(points):
+        return np.median(points, axis=0)
+
+    _, result = _points(sphere9, 300, 0, token_policy=first_token, tribe_policy=last_tribe, combine=median)
+    assert calls["token"] > 0 and calls["tribe"] > 0
+    assert result.evaluations == 300
+    with pytest.raises(ConfigError, match="token policy must return an index"):
+        _points(sphere9, 300, 0, token_policy=lambda rng, options, algorithm: 99)
+
+
+def test_unconstrained_and_several_resources_are_normal():
+    p = Problem(
+        [(-2, 2)] * 3,
+        lambda x: (float((x**2).sum()), [float(x[0]), float(x[1]), float(-x[2])]),
+        resource_limits=(0.5, 1.0, 0.2),
+    )
+    _, evaluated = _run_checked(p, 500, 2)
+    assert any(p.feasible(e) for _, e in evaluated)
+
+
+def test_bad_configuration_is_refused(sphere9):
+    for options, fragment in [
+        ({"n_tribes": 1}, "n_tribes must be an integer >= 2"),
+        ({"shrink": 1.0}, "shrink must be a number in \\[0, 1\\)"),
+        ({"batch": 0}, "batch must be an integer >= 1"),
+        ({"combine": 3}, "combine must be callable"),
+        ({"step_cap": 0}, "step_cap must be a positive integer"),
+    ]:
+        with pytest.raises(ConfigError, match=fragment):
+            AllianceAlgorithm(sphere9, budget=10, **options)

@@ -1,0 +1,106 @@
+"""The contract every method keeps, run over every method with no per-method skips."""
+
+import random
+
+import numpy as np
+import pytest
+
+from alliance import Problem, make_optimizer, minimize
+
+METHODS = [
+    ("alliance", {}),
+    ("alliance", {"batch": 4}),
+    ("ga", {}),
+    ("cma", {}),
+    ("optuna", {}),
+    ("random", {}),
+    ("nevergrad:PSO", {}),
+    ("nevergrad:NGOpt", {}),
+    ("nevergrad:DE", {"batch": 4}),
+]
+IDS = [m + ("-" + "-".join(f"{k}{v}" for k, v in o.items()) if o else "") for m, o in METHODS]
+BUDGET = 250
+
+
+class CountingEvaluator:
+    def __init__(self, problem):
+        self.problem, self.calls, self.points = problem, 0, []
+
+    def __call__(self, points):
+        self.calls += len(points)
+        self.points += [p.copy() for p in points]
+        return [self.problem.evaluate(p) for p in points]
+
+
+@pytest.fixture(params=METHODS, ids=IDS)
+def method(request):
+    return request.param
+
+
+def test_budget_is_never_exceeded_and_history_is_monotone(method, sphere9):
+    name, options = method
+    for budget in (1, 7, BUDGET):
+        counter = CountingEvaluator(sphere9)
+        result = minimize(sphere9, name, budget=budget, seed=0, evaluator=counter, **options)
+        assert counter.calls == result.evaluations <= budget
+        assert [n for n, _ in result.history] == list(range(1, result.evaluations + 1))
+        best = [b for _, b in result.history]
+        assert all(a >= b for a, b in zip(best, best[1:])), "best-so-far must never get worse"
+    assert result.evaluations == BUDGET
+    assert result.history[-1][1] == result.objective
+
+
+def test_improves_on_the_starting_sample_on_a_sphere(method, sphere9):
+    name, options = method
+    counter = CountingEvaluator(sphere9)
+    result = minimize(sphere9, name, budget=BUDGET, seed=1, evaluator=counter, **options)
+    start = min(sphere9.evaluate(p).objective for p in counter.points[:10])
+    assert result.objective < 0.7 * start
+    assert result.feasible and np.isclose(sphere9.evaluate(result.x).objective, result.objective)
+
+
+def test_feasible_result_where_the_feasible_region_is_easy_to_hit(method, easy_constrained4):
+    name, options = method
+    result = minimize(easy_constrained4, name, budget=BUDGET, seed=2, **options)
+    assert result.feasible
+    assert result.resources[0] <= 4.0
+    assert result.feasible_count > 0
+
+
+def test_same_seed_same_result_and_no_global_seeding(method, easy_constrained4, sphere9):
+    name, options = method
+    for problem in (sphere9, easy_constrained4):
+        py_state, np_state = random.getstate(), np.random.get_state()
+        first = minimize(problem, name, budget=120, seed=11, **options)
+        random.random(), np.random.random()  # the caller's global draws must not matter
+        second = minimize(problem, name, budget=120, seed=11, **options)
+        assert first == second
+        other = minimize(problem, name, budget=120, seed=12, **options)
+        assert not np.array_equal(first.x, other.x)
+    random.setstate(py_state)
+    np.random.set_state(np_state)
+    before = (random.getstate(), np.random.get_state()[1].copy())
+    minimize(sphere9, name, budget=60, seed=3, **options)
+    assert random.getstate() == before[0] and np.array_equal(np.random.get_state()[1], before[1])
+
+
+def test_ask_tell_by_hand_matches_minimize(method, sphere9):
+    name, options = method
+    opt = make_optimizer(sphere9, name, budget=90, seed=4, **options)
+    while not opt.stop():
+        points = opt.ask()
+        opt.tell(points, [sphere9.function(p) for p in points])  # plain floats are accepted too
+    assert opt.result == minimize(sphere9, name, budget=90, seed=4, **options)
+    assert opt.stop() == {"budget": 90}
+    assert opt.ask() == []
+
+
+def test_failed_evaluations_do_not_stop_a_run(method):
+    def fragile(x):
+        if x[0] > 0.5:
+            raise FloatingPointError("diverged")
+        return float(((x - 0.2) ** 2).sum())
+
+    problem = Problem([(-1, 1)] * 3, fragile)
+    result = minimize(problem, method[0], budget=80, seed=0, **method[1])
+    assert result.evaluations == 80 and result.feasible and np.isfinite(result.objective)
