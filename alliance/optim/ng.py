@@ -6,6 +6,11 @@ the optimizer's seed. Each evaluation is told as ``tell(candidate, loss, constra
 penalty of its own). ``batch`` candidates are asked at once (Nevergrad's ``num_workers``). Failed
 evaluations are told as a finite worst value. Nevergrad runs inside a private copy of the global
 :mod:`numpy.random` and :mod:`random` states.
+
+Compatibility: Nevergrad 1.0.x's meta-model step (used by ``NGOpt`` and the ``MetaModel`` family) calls
+``float()`` on a one-element array, which NumPy 2.4 turned from a deprecation into a ``TypeError``. Nevergrad
+already falls back to its base optimizer when the meta-model fails (``MetaModelFailure``); this module makes
+that ``TypeError`` count as such a failure, so those optimizers behave as they do on older NumPy.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ from typing import Any
 
 import nevergrad as ng
 import numpy as np
+from nevergrad.optimization import metamodel as _metamodel
+from nevergrad.optimization import optimizerlib as _optimizerlib
 
 from alliance.errors import ConfigError
 from alliance.optim._rng import IsolatedGlobalRNG, Seed, seed_int
@@ -23,6 +30,21 @@ from alliance.optim.base import FailureStandIn, Optimizer, excesses
 from alliance.optim.problem import Evaluation, Problem
 
 __all__ = ["NevergradOptimizer", "nevergrad_names"]
+
+
+def _tolerant(learn: Any) -> Any:
+    def learn_on_k_best(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return learn(*args, **kwargs)
+        except TypeError as exc:  # float() of a 1-element array, an error since NumPy 2.4
+            raise _metamodel.MetaModelFailure(f"meta-model failed: {exc}") from exc
+
+    learn_on_k_best.alliance_tolerant = True  # type: ignore[attr-defined]
+    return learn_on_k_best
+
+
+if not getattr(_optimizerlib.learn_on_k_best, "alliance_tolerant", False):
+    _optimizerlib.learn_on_k_best = _tolerant(_optimizerlib.learn_on_k_best)
 
 
 def nevergrad_names() -> list[str]:

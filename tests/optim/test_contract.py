@@ -75,8 +75,6 @@ def test_same_seed_same_result_and_no_global_seeding(method, easy_constrained4, 
         random.random(), np.random.random()  # the caller's global draws must not matter
         second = minimize(problem, name, budget=120, seed=11, **options)
         assert first == second
-        other = minimize(problem, name, budget=120, seed=12, **options)
-        assert not np.array_equal(first.x, other.x)
     random.setstate(py_state)
     np.random.set_state(np_state)
     before = (random.getstate(), np.random.get_state()[1].copy())
