@@ -1,7 +1,7 @@
 """The ``alliance`` command line.
 
-Each subcommand lives beside the layer it drives and contributes two functions: ``add_parser(subparsers)``
-that declares its arguments and ``run(args) -> int`` that carries it out. Errors of the package become a
+Each subcommand lives beside the layer it drives: its module's ``add_parser(subparsers)`` declares it and
+sets ``handler``, a function ``(args) -> exit status`` that carries it out. Errors of the package become a
 one-line message on stderr and exit status 2; nothing already recorded is lost.
 """
 
@@ -13,9 +13,10 @@ import sys
 
 from alliance.errors import AllianceError
 
-# (subcommand, module providing add_parser/run)
+# Modules that declare subcommands with add_parser(subparsers).
 _COMMANDS = (
-    ("walk", "alliance.walk.cli"),
+    "alliance.walk.cli",
+    "alliance.harness.cli",
 )
 
 
@@ -23,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
     parser = argparse.ArgumentParser(prog="alliance", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, module_name in _COMMANDS:
+    for module_name in _COMMANDS:
         module = importlib.import_module(module_name)
         module.add_parser(sub)
     return parser

@@ -6,15 +6,12 @@ Every optimizer follows the protocol of :mod:`alliance.optim.base` (``ask``/``te
 
 from alliance.optim.alliance import AllianceAlgorithm, AllianceConfig, AllianceState
 from alliance.optim.base import Optimizer, drive, executor_evaluator, serial_evaluator
-from alliance.optim.cmaes import CMAES
 from alliance.optim.ga import GAConfig, GeneticAlgorithm
-from alliance.optim.minimize import METHODS, make_optimizer, minimize
-from alliance.optim.ng import NevergradOptimizer
+from alliance.optim.minimize import METHODS, make_optimizer, minimize, optimizer_class
 from alliance.optim.problem import Evaluation, Problem, rank_key
 from alliance.optim.random_search import RandomSearch
 from alliance.optim.reference_aa import reference_alliance
 from alliance.optim.result import Result
-from alliance.optim.tpe import OptunaTPE
 
 __all__ = [
     "AllianceAlgorithm",
@@ -35,7 +32,16 @@ __all__ = [
     "executor_evaluator",
     "make_optimizer",
     "minimize",
+    "optimizer_class",
     "rank_key",
     "reference_alliance",
     "serial_evaluator",
 ]
+
+_LAZY = {"CMAES": "cma", "NevergradOptimizer": "nevergrad:", "OptunaTPE": "optuna"}
+
+
+def __getattr__(name: str):  # the peers' adapters import their libraries only when first used
+    if name in _LAZY:
+        return optimizer_class(_LAZY[name])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

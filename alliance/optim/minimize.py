@@ -3,31 +3,35 @@
 from __future__ import annotations
 
 import difflib
+import importlib
 from collections.abc import Callable
 from typing import Any
 
 from alliance.errors import ConfigError
 from alliance.optim._rng import Seed
-from alliance.optim.alliance import AllianceAlgorithm
 from alliance.optim.base import Evaluator, Optimizer, drive, executor_evaluator, serial_evaluator
-from alliance.optim.cmaes import CMAES
-from alliance.optim.ga import GeneticAlgorithm
-from alliance.optim.ng import NevergradOptimizer
 from alliance.optim.problem import Problem
-from alliance.optim.random_search import RandomSearch
 from alliance.optim.result import Result
-from alliance.optim.tpe import OptunaTPE
 
-__all__ = ["METHODS", "make_optimizer", "minimize"]
+__all__ = ["METHODS", "make_optimizer", "minimize", "optimizer_class"]
 
-#: Method name -> optimizer class. ``"nevergrad:<Name>"`` selects any Nevergrad optimizer.
-METHODS: dict[str, Callable[..., Optimizer]] = {
-    "alliance": AllianceAlgorithm,
-    "ga": GeneticAlgorithm,
-    "cma": CMAES,
-    "optuna": OptunaTPE,
-    "random": RandomSearch,
+#: Method name -> ``module:class`` of its optimizer, imported on first use (the peers' libraries are slow to
+#: import, and every worker process would pay for them). ``"nevergrad:<Name>"`` selects any Nevergrad optimizer.
+METHODS: dict[str, str] = {
+    "alliance": "alliance.optim.alliance:AllianceAlgorithm",
+    "ga": "alliance.optim.ga:GeneticAlgorithm",
+    "cma": "alliance.optim.cmaes:CMAES",
+    "optuna": "alliance.optim.tpe:OptunaTPE",
+    "random": "alliance.optim.random_search:RandomSearch",
 }
+NEVERGRAD = "alliance.optim.ng:NevergradOptimizer"
+
+
+def optimizer_class(method: str) -> Callable[..., Optimizer]:
+    """The optimizer class behind a method name (``"nevergrad:<Name>"`` gives the Nevergrad adapter)."""
+    target = NEVERGRAD if method.startswith("nevergrad:") else METHODS[method]
+    module, name = target.split(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def make_optimizer(problem: Problem, method: str = "alliance", budget: int = 2000, seed: Seed = 0, **options: Any) -> Optimizer:
@@ -39,15 +43,13 @@ def make_optimizer(problem: Problem, method: str = "alliance", budget: int = 200
     if not isinstance(method, str):
         raise ConfigError(f"method must be a string, got {method!r}")
     if method.startswith("nevergrad:"):
-        factory: Callable[..., Optimizer] = NevergradOptimizer
         options = {"name": method.split(":", 1)[1], **options}
-    elif method in METHODS:
-        factory = METHODS[method]
-    else:
+    elif method not in METHODS:
         choices = [*METHODS, "nevergrad:<Name>"]
         close = difflib.get_close_matches(method, choices, n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ConfigError(f"unknown method {method!r}{hint}; expected one of: {', '.join(choices)}")
+    factory = optimizer_class(method)
     try:
         return factory(problem, budget, seed, **options)
     except TypeError as exc:

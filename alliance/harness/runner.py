@@ -1,0 +1,144 @@
+"""A recorded, resumable optimization run: the optimizer, the executor and the storage put together.
+
+A run is identified by its name in a storage and defined by its *settings* (method, options, seed,
+budget, problem name and version, bounds, limits); the executor is not part of them, because it does not
+change the result. :func:`run_recorded`:
+
+1. opens the run (a new one, or the existing one with identical settings; different settings under the
+   same name are refused before anything is written);
+2. replays the optimizer from its seed; each evaluation already in the records is served from them (a
+   deterministic optimizer asks for the same points again), the others are evaluated on the executor and
+   recorded as each completes;
+3. marks the run ``finished`` with its best, or ``interrupted`` if it was stopped (Ctrl-C, an error), in
+   which case the same call resumes it.
+
+A resumed run therefore ends in exactly the result an uninterrupted run gives, and no completed evaluation
+is simulated twice.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from alliance.harness.evaluator import BatchEvaluator
+from alliance.harness.storage import FINISHED, INTERRUPTED, RUNNING, Storage
+from alliance.optim.base import drive
+from alliance.optim.minimize import make_optimizer
+from alliance.optim.problem import Evaluation, Problem
+from alliance.optim.result import Result
+
+__all__ = ["RunOutcome", "run_settings", "run_recorded", "result_summary"]
+
+
+def run_settings(problem: Problem, method: str, budget: int, seed: int, options: Mapping[str, Any]) -> dict[str, Any]:
+    """The settings that define a run's result, as stored with it."""
+    return {
+        "method": method,
+        "options": dict(options),
+        "seed": int(seed),
+        "budget": int(budget),
+        "problem": {
+            "name": problem.name,
+            "version": problem.version,
+            "bounds": problem.bounds.tolist(),
+            "names": list(problem.names) if problem.names else None,
+            "resource_limits": list(problem.resource_limits),
+        },
+    }
+
+
+def result_summary(problem: Problem, result: Result) -> dict[str, Any]:
+    """A JSON-compatible summary of a result, stored with the finished run."""
+    names = problem.names or tuple(f"x{i}" for i in range(problem.dim))
+    return {
+        "x": [float(v) for v in result.x],
+        "params": {n: float(v) for n, v in zip(names, result.x)},
+        "objective": result.objective if math.isfinite(result.objective) else None,
+        "resources": [r if math.isfinite(r) else None for r in result.resources],
+        "feasible": result.feasible,
+        "evaluations": result.evaluations,
+        "failed": result.failed,
+        "feasible_count": result.feasible_count,
+        "iterations": result.iterations,
+        "stop": {k: v for k, v in result.stop.items()},
+    }
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What :func:`run_recorded` did.
+
+    Attributes:
+        name: The run's name.
+        result: The optimizer's result.
+        replayed: Evaluations served from the records.
+        simulated: Evaluations computed in this call.
+        resumed: Whether the run existed before this call.
+    """
+
+    name: str
+    result: Result
+    replayed: int
+    simulated: int
+    resumed: bool
+
+
+def run_recorded(
+    problem: Problem,
+    method: str,
+    budget: int,
+    seed: int,
+    options: Mapping[str, Any],
+    storage: Storage,
+    name: str,
+    executor: Any = None,
+    on_result: Callable[[int, np.ndarray, Evaluation], None] | None = None,
+) -> RunOutcome:
+    """Run (or resume) the named run, recording every evaluation.
+
+    Args:
+        problem: The problem.
+        method: Any method of :func:`alliance.minimize`.
+        budget: Evaluations.
+        seed: Seed.
+        options: The method's options (JSON-compatible values, since they are stored).
+        storage: Where the records go.
+        name: The run's name.
+        executor: Anything with ``submit``; ``None`` evaluates in this process.
+        on_result: Called after each evaluation (recorded or served) with ``(index, point, evaluation)``.
+
+    Returns:
+        The :class:`RunOutcome`.
+
+    Raises:
+        ConfigError: On a bad method, option or budget (nothing is recorded).
+        StorageError: If the name is taken by a run with other settings (nothing is touched).
+
+    Example:
+        >>> from alliance import Problem
+        >>> from alliance.harness import InMemoryStorage
+        >>> p = Problem([(-1, 1)] * 2, lambda x: float(x @ x))
+        >>> store = InMemoryStorage()
+        >>> first = run_recorded(p, "random", 20, 0, {}, store, "demo")
+        >>> again = run_recorded(p, "random", 20, 0, {}, store, "demo")
+        >>> again.result == first.result, again.simulated, again.replayed
+        (True, 0, 20)
+    """
+    optimizer = make_optimizer(problem, method, budget, seed, **dict(options))  # validates before writing
+    settings = run_settings(problem, method, budget, seed, options)
+    existed = storage.get_run(name) is not None
+    storage.open_run(name, settings)
+    storage.set_status(name, RUNNING)
+    evaluator = BatchEvaluator(problem, executor, storage=storage, run_name=name, on_result=on_result)
+    try:
+        result = drive(optimizer, evaluator)
+    except BaseException:
+        storage.set_status(name, INTERRUPTED)
+        raise
+    storage.set_status(name, FINISHED, result=result_summary(problem, result))
+    return RunOutcome(name, result, evaluator.replayed, evaluator.simulated, existed)
