@@ -37,7 +37,7 @@ def add_parser(subparsers: Any) -> None:
         description=__doc__.split("\n\n")[1],
     )
     opt.add_argument("--method", default="alliance", help="alliance, ga, cma, optuna, random or nevergrad:<Name> (default: alliance)")
-    opt.add_argument("--budget", type=int, default=600, help="number of episodes to simulate (default: 600)")
+    opt.add_argument("--budget", type=int, default=2000, help="number of episodes to simulate (default: 2000)")
     opt.add_argument("--seed", type=int, default=0, help="seed of the optimizer (default: 0)")
     opt.add_argument("--energy-limit", type=float, default=None, metavar="J", help="energy budget per episode in joules (default: none, unconstrained)")
     where = opt.add_mutually_exclusive_group()

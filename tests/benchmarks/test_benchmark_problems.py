@@ -1,0 +1,96 @@
+"""The benchmark's problems give their known optimum at their known optimal point, which is feasible, and the
+CEC 2006 ones agree with pymoo's definitions."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import optimizers  # noqa: E402
+import problems  # noqa: E402
+
+NAMES = list(problems.PROBLEMS)
+PYMOO_NAMES = {"g01": "g1", "g04": "g4", "g06": "g6", "g07": "g7"}
+
+
+def test_the_issue_s_problems_are_there():
+    assert {"sphere9", "rastrigin9", "g01", "g04", "g06"} <= set(NAMES)
+    assert len([n for n in NAMES if n.startswith("g")]) >= 4
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_known_optimum_at_known_point(name):
+    spec = problems.get(name)
+    x = np.array(spec.optimum_x)
+    assert x.shape == (spec.dim,)
+    low, high = np.array(spec.bounds).T
+    assert np.all(low <= x) and np.all(x <= high), "the optimal point must lie in the box"
+    f, g = spec.function(x)
+    assert f == pytest.approx(spec.optimum, abs=1e-8 * max(1.0, abs(spec.optimum)))
+    assert len(g) == spec.n_constraints
+    assert max(g, default=0.0) <= 1e-9, f"the known optimum must be feasible; max g = {max(g)}"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_alliance_problem_sees_the_optimum_as_feasible(name):
+    spec = problems.get(name)
+    problem = spec.problem()
+    evaluation = problem.evaluate(np.array(spec.optimum_x))
+    assert problem.n_resources == spec.n_constraints
+    assert evaluation.objective == pytest.approx(spec.optimum, abs=1e-8 * max(1.0, abs(spec.optimum)))
+    if spec.n_constraints == 0 or name == "g01":  # the others sit on active constraints, up to rounding
+        assert problem.feasible(evaluation)
+    assert spec.within(evaluation.objective)
+
+
+@pytest.mark.parametrize("name", ["sphere9", "rastrigin9"])
+def test_unconstrained_optimum_is_off_centre(name):
+    spec = problems.get(name)
+    centre = np.array(spec.bounds).mean(axis=1)
+    assert not np.allclose(centre, spec.optimum_x)
+    assert spec.function(centre)[0] > 1.0
+    rng = np.random.default_rng(0)
+    for _ in range(100):  # f* is the minimum: no random point is below it
+        assert spec.function(rng.uniform(-5.12, 5.12, spec.dim))[0] >= spec.optimum
+
+
+@pytest.mark.parametrize("name", list(PYMOO_NAMES))
+def test_cec2006_formulas_match_pymoo(name):
+    pytest.importorskip("pymoo")
+    from pymoo.problems import get_problem
+
+    spec = problems.get(name)
+    reference = get_problem(PYMOO_NAMES[name])
+    np.testing.assert_allclose(reference.xl, np.array(spec.bounds)[:, 0])
+    np.testing.assert_allclose(reference.xu, np.array(spec.bounds)[:, 1])
+    assert float(reference.pareto_front()[0, 0]) == pytest.approx(spec.optimum, abs=1e-6)
+    rng = np.random.default_rng(1)
+    points = rng.uniform(reference.xl, reference.xu, (50, spec.dim))
+    F, G = reference.evaluate(points, return_values_of=["F", "G"])
+    for point, f_ref, g_ref in zip(points, F[:, 0], G):
+        f, g = spec.function(point)
+        assert f == pytest.approx(f_ref, rel=1e-12, abs=1e-9)
+        np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-9)
+
+
+def test_within_one_percent_rule():
+    g04 = problems.get("g04")  # f* = -30665.5: 1% is 306.7
+    assert g04.within(g04.optimum + 300) and not g04.within(g04.optimum + 310)
+    sphere = problems.get("sphere9")  # f* = 0: an absolute 0.01
+    assert sphere.within(0.0099) and not sphere.within(0.011)
+
+
+def test_one_run_and_its_report():
+    run = optimizers.run_one("random", "g04", seed=0, budget=100)
+    assert not run.error
+    assert run.evaluations == 100
+    assert 0.0 < run.objective_s < run.wall_s
+    assert run.overhead_ms > 0.0
+    assert run.feasible == math.isfinite(run.final)
+    meta = {"command": "test", "date": "today", "elapsed_s": 1.0, "workers": 1, "machine": ["- test"]}
+    text, _ = optimizers.report([run], meta)
+    assert "### g04" in text and "| random |" in text
