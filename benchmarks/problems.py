@@ -68,13 +68,16 @@ class BenchmarkProblem:
         """Number of variables."""
         return len(self.bounds)
 
-    def problem(self) -> alliance.Problem:
-        """The :class:`alliance.Problem`: the objective, and the constraint values as resources limited to 0."""
+    def problem(self, function: Callable[[np.ndarray], tuple[float, tuple[float, ...]]] | None = None) -> alliance.Problem:
+        """The :class:`alliance.Problem`: the objective, and the constraint values as resources limited to 0.
+
+        Args:
+            function: Stand-in for :attr:`function` with the same results (e.g. one that times it).
+        """
+        function = function or self.function
         if self.n_constraints == 0:
-            return alliance.Problem(self.bounds, _objective_only(self.function), name=self.name)
-        return alliance.Problem(
-            self.bounds, self.function, resource_limits=(0.0,) * self.n_constraints, name=self.name
-        )
+            return alliance.Problem(self.bounds, _objective_only(function), name=self.name)
+        return alliance.Problem(self.bounds, function, resource_limits=(0.0,) * self.n_constraints, name=self.name)
 
     def within(self, value: float, rel: float = 0.01) -> bool:
         """Whether ``value`` is within ``rel`` of the optimum: ``|f - f*| <= rel * max(|f*|, 1)``."""
