@@ -81,8 +81,11 @@ def default_name(method: str, budget: int, seed: int, energy_limit: float | None
 class Progress:
     """One status line: evaluations, best distance and speed, feasible count, rate and time left."""
 
-    def __init__(self, budget: int, problem: Any, stream: Any = sys.stderr, quiet: bool = False) -> None:
+    def __init__(
+        self, budget: int, problem: Any, stream: Any = sys.stderr, quiet: bool = False, served: Any = ()
+    ) -> None:
         self.budget, self.problem, self.stream, self.quiet = budget, problem, stream, quiet
+        self.served = frozenset(served)  # indices already recorded: served on resume, not simulated now
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.done = self.feasible = self.replayed_at_start = 0
         self.best: Evaluation | None = None
@@ -97,7 +100,7 @@ class Progress:
             if self.best is None or evaluation.objective < self.best.objective:
                 self.best = evaluation
         now = time.perf_counter()
-        if evaluation.seconds > 0:
+        if index not in self.served:
             self.simulated += 1
         if not self.quiet and (now - self.last > (0.5 if self.tty else 10.0) or self.done == self.budget):
             self.last = now
@@ -144,14 +147,20 @@ def run_optimize(args: argparse.Namespace) -> int:
     make_optimizer(problem, args.method, args.budget, args.seed, **options)  # unknown method/option: fail now
     name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, options)
     _check_db_path(args.db)
-    storage = SQLiteStorage(args.db)
+    # An existing file is checked (read-only) before any worker starts; a new one is only created once the
+    # executor is up, so that a Dask address that does not answer leaves no file behind.
+    storage = SQLiteStorage(args.db) if Path(args.db).exists() else None
     try:
         with make_executor(workers=args.workers, dask=args.dask) as executor:
+            if storage is None:
+                storage = SQLiteStorage(args.db)
+            existing = storage.get_run(name)
+            served = storage.completed(name).keys() if existing is not None else ()
             if not args.quiet:
                 print(f"run {name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
                       f"{'energy limit %g J' % args.energy_limit if args.energy_limit else 'no energy limit'}; "
                       f"{executor.description}", file=sys.stderr)
-            progress = Progress(args.budget, problem, quiet=args.quiet)
+            progress = Progress(args.budget, problem, quiet=args.quiet, served=served)
             try:
                 outcome = run_recorded(
                     problem, args.method, args.budget, args.seed, options, storage, name,
@@ -163,7 +172,8 @@ def run_optimize(args: argparse.Namespace) -> int:
                       "run the same command again to resume", file=sys.stderr)
                 return 130
     finally:
-        storage.close()
+        if storage is not None:
+            storage.close()
     result = outcome.result
     summary = result_summary(problem, result)
     record = {
@@ -183,7 +193,9 @@ def run_optimize(args: argparse.Namespace) -> int:
     Path(output).write_text(json.dumps(record, indent=2) + "\n")
     print(f"{'resumed' if outcome.resumed else 'finished'} run {name!r}: {result.evaluations} evaluations "
           f"({outcome.simulated} simulated now, {outcome.replayed} from the records)")
-    print(f"best distance {record['distance']:.3f} m"
+    distance = record["distance"]
+    print((f"best distance {distance:.3f} m" if distance is not None else "no evaluation succeeded")
+          + ("" if record["feasible"] or distance is None else " (infeasible: over the energy limit)")
           + (f", speed {record.get('speed', float('nan')):.3f} m/s" if "speed" in record else "")
           + (f", energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
           + (f", fell at {record['fall_time']:.1f} s" if record.get("fell") else ", did not fall"))

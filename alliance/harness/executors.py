@@ -36,11 +36,14 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import re
+import signal
 import socket
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, runtime_checkable
@@ -192,7 +195,11 @@ class ManagedExecutor:
     def _new_pool(self) -> Any:
         if self.kind == "serial":
             return SerialExecutor()
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context(self.start_method))
+        return ProcessPoolExecutor(
+            max_workers=self.workers,
+            mp_context=multiprocessing.get_context(self.start_method),
+            initializer=_ignore_sigint,
+        )
 
     def __repr__(self) -> str:
         return f"ManagedExecutor({self.description!r})"
@@ -259,6 +266,36 @@ class ManagedExecutor:
         self.shutdown()
 
 
+def _ignore_sigint() -> None:
+    """Initializer of pool workers: Ctrl-C is the driving process's to handle, not theirs.
+
+    A terminal delivers Ctrl-C (SIGINT) to the whole foreground process group, workers included. A worker
+    that took it would die with a ``KeyboardInterrupt`` traceback (one per idle worker) and break the pool
+    while the driver is still recording; ignoring it lets the driver stop cleanly, shut the pool down and
+    report how to resume.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ignore SIGINT in this process meanwhile, so that the processes it starts inherit the disposition.
+
+    Dask's worker processes are started by their nannies at cluster start; an ignored signal stays ignored
+    across ``exec`` and Python (and asyncio) leave it so. Ctrl-C then reaches only the driving process,
+    which closes the cluster, instead of a ``KeyboardInterrupt`` traceback from every worker. Outside the
+    main thread signals cannot be changed, and nothing is done.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+
+
 def _is_killed_worker(exc: BaseException) -> bool:
     try:
         from distributed import KilledWorker
@@ -322,7 +359,7 @@ def _local_dask(n_workers: int) -> ManagedExecutor:
 
     try:
         # The scheduler runs in this process and reads its settings when it is created.
-        with dask.config.set(DASK_LOCAL_CONFIG):
+        with dask.config.set(DASK_LOCAL_CONFIG), _sigint_ignored():
             cluster = LocalCluster(
                 n_workers=n_workers,
                 threads_per_worker=1,
