@@ -131,6 +131,10 @@ def _warm_up() -> None:
     import optuna  # noqa: F401
 
     import alliance  # noqa: F401
+    import alliance.optim.cmaes  # noqa: F401  (the peers' modules are imported lazily by minimize)
+    import alliance.optim.ga  # noqa: F401
+    import alliance.optim.ng  # noqa: F401
+    import alliance.optim.tpe  # noqa: F401
 
 
 def run_one(label: str, problem_name: str, seed: int, budget: int) -> Run:
@@ -333,7 +337,7 @@ def report(runs: list[Run], meta: dict[str, Any]) -> tuple[str, bool]:
         "",
         "Columns: *median f* and *best f* are the run's final best **feasible** objective (inf when a run found "
         "no feasible point), over the seeds; *median gap* is median f − f*; *feasible* is the share of runs "
-        "whose result is feasible (inf: no feasible point); *evals to 1%* is the median, over the runs that got there, of the first "
+        "whose result is feasible; *evals to 1%* is the median, over the runs that got there, of the first "
         "evaluation after which the best feasible objective is within |f − f*| ≤ 0.01·max(|f*|, 1) (an "
         "absolute 0.01 on the sphere and Rastrigin), with how many runs got there; *overhead* is the median "
         "over the runs (and, in brackets, the largest run) of (CPU time of `minimize()` − CPU time inside the "
