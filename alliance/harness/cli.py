@@ -82,8 +82,9 @@ class Progress:
     """One status line: evaluations, best distance and speed, feasible count, rate and time left."""
 
     def __init__(
-        self, budget: int, problem: Any, stream: Any = sys.stderr, quiet: bool = False, served: Any = ()
+        self, budget: int, problem: Any, stream: Any = None, quiet: bool = False, served: Any = ()
     ) -> None:
+        stream = sys.stderr if stream is None else stream  # looked up now, not when the module was imported
         self.budget, self.problem, self.stream, self.quiet = budget, problem, stream, quiet
         self.served = frozenset(served)  # indices already recorded: served on resume, not simulated now
         self.tty = hasattr(stream, "isatty") and stream.isatty()

@@ -1,0 +1,308 @@
+"""``alliance optimize`` and ``alliance runs``: end to end, SIGKILL and resume, Ctrl-C, refusals, bad input.
+
+The command always optimizes the paper's walking task, so these runs use small budgets. Real subprocesses
+where the process matters (killing, signals, the JSON file read by ``alliance walk``); the bad-input checks
+call :func:`alliance.cli.main` in this process, which is the same code path and saves an interpreter start
+each.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+import urllib.parse
+from pathlib import Path
+
+import pytest
+
+from alliance.cli import main
+from alliance.harness import FINISHED, INTERRUPTED, RUNNING, SQLiteStorage
+
+PYTHON = [sys.executable, "-m", "alliance.cli"]
+#: The run the kill and Ctrl-C tests interrupt: long enough (a few seconds on two cores) to be caught
+#: part-way, short enough to finish twice within the test time.
+LONG = ["optimize", "--budget", "200", "--seed", "3", "--option", "batch=2", "--workers", "2"]
+LONG_NAME = "alliance-b200-s3-free-batch2"
+#: For Ctrl-C: AA one point at a time on two workers, so that one worker is idle, waiting for work, when
+#: the signal comes (the state in which a worker that does not ignore SIGINT prints a traceback).
+SERIAL_AA = ["optimize", "--budget", "200", "--seed", "3"]
+SERIAL_AA_NAME = "alliance-b200-s3-free"
+
+
+def cli(*args, cwd, timeout=120):
+    """Run the command line in a subprocess; return the completed process (text output)."""
+    return subprocess.run([*PYTHON, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def start(*args, cwd):
+    """Start the command line in its own process group (as a shell job is), output to pipes."""
+    return subprocess.Popen(
+        [*PYTHON, *map(str, args)], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )
+
+
+def recorded(db: Path) -> int:
+    """Evaluations in a records file, read without writing anything (0 before the tables exist)."""
+    if not db.exists():
+        return 0
+    uri = "file:" + urllib.parse.quote(str(db.resolve())) + "?mode=ro"
+    try:
+        con = sqlite3.connect(uri, uri=True, timeout=5)
+        try:
+            return con.execute("SELECT count(*) FROM evaluations").fetchone()[0]
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return 0
+
+
+def wait_for_records(process, db: Path, at_least: int, timeout: float = 60.0) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        n = recorded(db)
+        if n >= at_least:
+            return n
+        if process.poll() is not None:
+            out, err = process.communicate()
+            pytest.fail(f"the run ended (rc {process.returncode}) before {at_least} records:\n{out}\n{err}")
+        time.sleep(0.02)
+    process.kill()
+    pytest.fail(f"fewer than {at_least} records after {timeout} s")
+
+
+def history(db: Path, name: str):
+    with SQLiteStorage(db) as storage:
+        return [
+            (r.index, r.point, r.objective, r.resources, r.status, r.message, dict(r.info))
+            for r in storage.evaluations(name)
+        ]
+
+
+def records(db: Path, name: str):
+    with SQLiteStorage(db) as storage:
+        return storage.evaluations(name)
+
+
+def run_info(db: Path, name: str):
+    with SQLiteStorage(db) as storage:
+        return storage.get_run(name)
+
+
+def counts(stdout: str) -> tuple[int, int]:
+    """``(simulated now, from the records)`` from the command's summary line."""
+    match = re.search(r"\((\d+) simulated now, (\d+) from the records\)", stdout)
+    assert match, stdout
+    return int(match.group(1)), int(match.group(2))
+
+
+# --------------------------------------------------------------------------------------------- end to end
+
+
+def test_optimize_end_to_end_then_walk_and_runs(tmp_path):
+    db = tmp_path / "runs.sqlite"
+    done = cli("optimize", "--budget", 24, "--workers", 2, "--db", db, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    name = "alliance-b24-s0-free"
+    assert f"finished run {name!r}: 24 evaluations (24 simulated now, 0 from the records)" in done.stdout
+    assert "best distance" in done.stdout
+    params_line = next(line for line in done.stdout.splitlines() if line.startswith("parameters: "))
+    assert params_line.count("=") == 9
+    assert "24/24 evaluations" in done.stderr and "eval/s" in done.stderr  # progress, on stderr
+
+    best_file = tmp_path / f"best-{name}.json"  # the default output, in the current folder
+    best = json.loads(best_file.read_text())
+    assert best["run"] == name and best["evaluations"] == 24 and best["feasible"] is True
+    assert len(best["params"]) == 9
+    with SQLiteStorage(db) as storage:
+        info = storage.get_run(name)
+        assert info.status == FINISHED and info.n_evaluations == 24
+        assert best["distance"] == info.result["objective"] == min(r.objective for r in storage.evaluations(name))
+        assert list(best["params"].values()) == info.result["x"]
+
+    walked = cli("walk", "--params-file", best_file, "--json", cwd=tmp_path)
+    assert walked.returncode == 0, walked.stderr
+    outcome = json.loads(walked.stdout)
+    assert outcome["distance"] == best["distance"]  # the same episode, bit for bit
+    assert outcome["energy"] == best["energy"] and outcome["fell"] == best["fell"]
+
+    listed = cli("runs", "--db", db, cwd=tmp_path)
+    assert listed.returncode == 0, listed.stderr
+    row = next(line for line in listed.stdout.splitlines() if line.startswith(name))
+    assert "alliance" in row and "24/24" in row and "finished" in row and f"{best['distance']:.3f}" in row
+
+    shown = cli("runs", name, "--db", db, cwd=tmp_path)
+    assert shown.returncode == 0, shown.stderr
+    assert shown.stdout.startswith(f"run {name!r}: finished, 24/24 evaluations, 0 failed")
+    assert '"method": "alliance"' in shown.stdout and '"seed": 0' in shown.stdout
+    assert "best: " in shown.stdout and str(best["distance"]) in shown.stdout
+
+
+# --------------------------------------------------------------------------------------------- resume
+
+
+def test_sigkill_part_way_then_resume_gives_the_uninterrupted_history(tmp_path):
+    """Issue 4, item 2: a real subprocess killed with SIGKILL, resumed by the same command."""
+    cut, whole = tmp_path / "cut.sqlite", tmp_path / "whole.sqlite"
+    process = start(*LONG, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path)
+    try:
+        wait_for_records(process, cut, 40)
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)  # the driver and its workers, with no warning
+        process.communicate(timeout=30)
+    assert process.returncode == -signal.SIGKILL
+    killed_at = time.time()
+    before = records(cut, LONG_NAME)
+    assert 40 <= len(before) < 200
+    assert run_info(cut, LONG_NAME).status == RUNNING  # it had no chance to say otherwise
+
+    resumed = cli(*LONG, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"resumed run {LONG_NAME!r}" in resumed.stdout
+    simulated, served = counts(resumed.stdout)
+    assert served == len(before) and simulated == 200 - len(before)  # nothing recorded was simulated again
+
+    reference = cli(*LONG, "--db", whole, "--output", tmp_path / "whole.json", cwd=tmp_path)
+    assert reference.returncode == 0, reference.stderr
+    assert counts(reference.stdout) == (200, 0)
+
+    assert history(cut, LONG_NAME) == history(whole, LONG_NAME)
+    after = {r.index: r for r in records(cut, LONG_NAME)}
+    assert len(after) == 200
+    assert all(after[r.index] == r for r in before)  # kept as written: same worker, same time
+    assert sum(r.written > killed_at for r in after.values()) == 200 - len(before)
+    assert json.loads((tmp_path / "cut.json").read_text()) == json.loads((tmp_path / "whole.json").read_text())
+    assert run_info(cut, LONG_NAME).result == run_info(whole, LONG_NAME).result
+
+
+@pytest.mark.parametrize("where", [["--workers", "2"], ["--dask", "local:2"]], ids=["pool", "dask"])
+def test_ctrl_c_stops_cleanly_and_the_same_command_resumes(tmp_path, where):
+    db = tmp_path / "runs.sqlite"
+    process = start(*SERIAL_AA, *where, "--db", db, cwd=tmp_path)
+    try:
+        wait_for_records(process, db, 20)
+        os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole process group
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 130, err
+    kept = records(db, SERIAL_AA_NAME)
+    assert f"interrupted: {len(kept)} evaluations are recorded in {db}" in err
+    assert "run the same command again to resume" in err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err  # neither the driver nor its workers
+    assert run_info(db, SERIAL_AA_NAME).status == INTERRUPTED
+
+    again = cli(*SERIAL_AA, *where, "--db", db, cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    simulated, served = counts(again.stdout)
+    assert (simulated, served) == (200 - len(kept), len(kept))
+    assert run_info(db, SERIAL_AA_NAME).status == FINISHED
+    after = {r.index: r for r in records(db, SERIAL_AA_NAME)}
+    assert all(after[r.index] == r for r in kept)
+
+
+# --------------------------------------------------------------------------------------------- refusals
+
+
+def test_other_settings_under_the_same_name_are_refused(tmp_path, capsys):
+    db = tmp_path / "runs.sqlite"
+    assert main(["optimize", "--budget", "8", "--workers", "0", "--name", "mine", "--db", str(db), "--quiet",
+                 "--output", str(tmp_path / "b.json")]) == 0
+    info, before = run_info(db, "mine"), records(db, "mine")
+    capsys.readouterr()
+    for change in (["--budget", "9"], ["--budget", "8", "--seed", "1"], ["--budget", "8", "--method", "random"],
+                   ["--budget", "8", "--energy-limit", "400"], ["--budget", "8", "--option", "batch=2"]):
+        assert main(["optimize", *change, "--workers", "0", "--name", "mine", "--db", str(db), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1, err
+        assert err.startswith("alliance optimize: error: run 'mine' already exists with other settings")
+        assert "nothing was changed" in err and "--name" in err
+        assert run_info(db, "mine") == info and records(db, "mine") == before
+
+
+BAD = [
+    (["--method", "nope"], "unknown method 'nope'"),
+    (["--option", "no_such=1"], "no_such"),
+    (["--option", "batch"], "KEY=VALUE"),
+    (["--method", "ga", "--option", "population=0"], "population"),
+    (["--budget", "0"], "--budget must be a positive"),
+    (["--budget", "-3"], "--budget must be a positive"),
+    (["--energy-limit", "-5"], "--energy-limit must be a positive"),
+    (["--energy-limit", "0"], "--energy-limit must be a positive"),
+    (["--energy-limit", "nan"], "--energy-limit must be a positive"),
+    (["--workers", "-1"], "workers must be an integer >= 0"),
+    (["--dask", "local:0"], "at least 1 worker"),
+    (["--dask", "somewhere"], "local:N"),
+    (["--dask", "tcp://127.0.0.1:9"], "no Dask scheduler answered at tcp://127.0.0.1:9"),
+]
+
+
+@pytest.mark.parametrize("args,message", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input_is_one_line_exit_2_and_nothing_recorded(tmp_path, capsys, args, message):
+    db = tmp_path / "new.sqlite"
+    assert main(["optimize", "--budget", "5", *args, "--db", str(db), "--quiet"]) == 2
+    out, err = capsys.readouterr()
+    assert err.count("\n") == 1 and err.startswith("alliance optimize: error: "), err
+    assert message in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no records file, no JSON file
+
+
+@pytest.mark.parametrize("args,message", [BAD[0], BAD[4], BAD[12]], ids=["method", "budget", "dask"])
+def test_bad_input_leaves_an_existing_records_file_as_it_was(tmp_path, capsys, args, message):
+    db = tmp_path / "runs.sqlite"
+    assert main(["optimize", "--budget", "4", "--workers", "0", "--db", str(db), "--quiet",
+                 "--output", str(tmp_path / "b.json")]) == 0
+    content = db.read_bytes()
+    capsys.readouterr()
+    assert main(["optimize", "--budget", "5", *args, "--db", str(db), "--quiet"]) == 2
+    assert message in capsys.readouterr().err
+    assert db.read_bytes() == content
+    with SQLiteStorage(db) as storage:
+        assert [r.name for r in storage.runs()] == ["alliance-b4-s0-free"]
+
+
+def test_unusable_db_paths_are_one_line_errors_and_are_left_untouched(tmp_path, capsys):
+    foreign = tmp_path / "notes.txt"
+    foreign.write_bytes(b"my notes, not a database\n")
+    other_app = tmp_path / "other.sqlite"
+    con = sqlite3.connect(other_app)
+    con.execute("CREATE TABLE t (x)")
+    con.commit()
+    con.close()
+    other_content = other_app.read_bytes()
+    folder = tmp_path / "a-folder"
+    folder.mkdir()
+    cases = [
+        (foreign, "not an alliance records file"),
+        (other_app, "another application"),
+        (folder, "is a folder"),
+        (tmp_path / "missing" / "runs.sqlite", "does not exist"),
+    ]
+    for path, message in cases:
+        assert main(["optimize", "--budget", "5", "--workers", "0", "--db", str(path), "--quiet"]) == 2, path
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("alliance optimize: error: "), err
+        assert message in err, err
+    assert foreign.read_bytes() == b"my notes, not a database\n"
+    assert other_app.read_bytes() == other_content
+    assert list(folder.iterdir()) == [] and not (tmp_path / "missing").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-folder", "notes.txt", "other.sqlite"]
+
+
+def test_runs_errors_are_one_line(tmp_path, capsys):
+    assert main(["runs", "--db", str(tmp_path / "none.sqlite")]) == 2
+    assert "no records file" in capsys.readouterr().err
+    db = tmp_path / "runs.sqlite"
+    assert main(["optimize", "--budget", "3", "--workers", "0", "--db", str(db), "--quiet", "--name", "a",
+                 "--output", str(tmp_path / "a.json")]) == 0
+    capsys.readouterr()
+    assert main(["runs", "b", "--db", str(db)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no run named 'b'" in err and "(runs: a)" in err

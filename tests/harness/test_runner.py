@@ -1,0 +1,218 @@
+"""run_recorded: a recorded run, its resume, refusal of other settings, and the same result everywhere.
+
+Cheap checks use the picklable sphere of ``alliance.harness._testing``; the executor check runs the
+walking task (2 s episodes) on serial, process-pool and Dask local executors. The SIGKILL resume test of
+a real subprocess is in ``test_cli_optimize.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from alliance import ConfigError, Problem, StorageError, minimize
+from alliance.harness import (
+    FINISHED,
+    INTERRUPTED,
+    InMemoryStorage,
+    SQLiteStorage,
+    make_executor,
+)
+from alliance.harness._testing import Scripted, shifted_sphere
+from alliance.harness.runner import run_recorded, run_settings
+
+BOUNDS = [(-1.0, 1.0)] * 3
+
+
+def sphere(function=shifted_sphere):
+    return Problem(BOUNDS, function, (2.0,), name="sphere", version="1")
+
+
+def history(storage, name):
+    """What a run's result depends on, record by record (not timings or worker ids)."""
+    return [
+        (r.index, r.point, r.objective, r.resources, r.status, r.message, dict(r.info))
+        for r in storage.evaluations(name)
+    ]
+
+
+@pytest.fixture(params=["memory", "sqlite"])
+def storage(request, tmp_path):
+    store = InMemoryStorage() if request.param == "memory" else SQLiteStorage(tmp_path / "runs.sqlite")
+    yield store
+    store.close()
+
+
+class Stop(Exception):
+    """Raised from on_result to interrupt a run after a number of evaluations."""
+
+
+def stop_after(n):
+    seen = []
+
+    def on_result(index, point, evaluation):
+        seen.append(index)
+        if len(seen) >= n:
+            raise Stop(f"stopped after {n}")
+
+    return on_result
+
+
+# --------------------------------------------------------------------------------------------- a run
+
+
+@pytest.mark.parametrize("method,options", [("alliance", {}), ("alliance", {"batch": 3}), ("random", {}), ("cma", {})])
+def test_a_recorded_run_gives_the_result_of_minimize(storage, method, options):
+    problem = sphere()
+    outcome = run_recorded(problem, method, 40, 7, options, storage, "r")
+    assert outcome.result == minimize(problem, method, 40, 7, **options)
+    assert (outcome.simulated, outcome.replayed, outcome.resumed) == (40, 0, False)
+    info = storage.get_run("r")
+    assert info.status == FINISHED and info.n_evaluations == 40
+    assert info.settings == run_settings(problem, method, 40, 7, options)
+    assert info.result["x"] == [float(v) for v in outcome.result.x]
+    assert info.result["objective"] == outcome.result.objective
+    assert [r.index for r in storage.evaluations("r")] == list(range(40))
+
+
+def test_running_a_finished_run_again_simulates_nothing(storage):
+    problem = sphere()
+    first = run_recorded(problem, "alliance", 30, 1, {"batch": 2}, storage, "r")
+    before = history(storage, "r")
+    again = run_recorded(problem, "alliance", 30, 1, {"batch": 2}, storage, "r")
+    assert again.result == first.result
+    assert (again.simulated, again.replayed, again.resumed) == (0, 30, True)
+    assert history(storage, "r") == before
+    assert storage.get_run("r").status == FINISHED
+
+
+def test_on_result_sees_every_evaluation_once(storage):
+    seen = []
+    run_recorded(sphere(), "alliance", 25, 0, {}, storage, "r", on_result=lambda i, x, e: seen.append((i, e.objective)))
+    assert sorted(seen) == [(r.index, r.objective) for r in storage.evaluations("r")]
+
+
+# --------------------------------------------------------------------------------------------- resume
+
+
+@pytest.mark.parametrize("method,options,stop", [("alliance", {}, 13), ("alliance", {"batch": 4}, 10), ("ga", {"population": 10}, 17)])
+def test_an_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, method, options, stop):
+    problem = sphere()
+    with SQLiteStorage(tmp_path / "whole.sqlite") as whole:
+        reference = run_recorded(problem, method, 50, 3, options, whole, "r")
+        expected = history(whole, "r")
+    with SQLiteStorage(tmp_path / "cut.sqlite") as cut:
+        with pytest.raises(Stop):
+            run_recorded(problem, method, 50, 3, options, cut, "r", on_result=stop_after(stop))
+        info = cut.get_run("r")
+        assert info.status == INTERRUPTED and info.result is None
+        kept = cut.evaluations("r")
+        assert len(kept) == stop
+    with SQLiteStorage(tmp_path / "cut.sqlite") as cut:  # a new session, as after a restart
+        resumed = run_recorded(problem, method, 50, 3, options, cut, "r")
+        assert resumed.result == reference.result
+        assert (resumed.simulated, resumed.replayed, resumed.resumed) == (50 - stop, stop, True)
+        assert history(cut, "r") == expected
+        # the records kept from before the interruption were served, not written again
+        final = cut.completed("r")
+        assert all(final[r.index] == r for r in kept)
+        assert cut.get_run("r").status == FINISHED
+
+
+def test_resume_counts_calls_no_completed_evaluation_is_simulated_twice(tmp_path):
+    calls = tmp_path / "calls.txt"
+
+    def simulated():
+        return [tuple(float(v) for v in line.split()) for line in calls.read_text().splitlines()]
+
+    problem = sphere(Scripted(calls_file=str(calls)))
+    storage = InMemoryStorage()
+    with pytest.raises(Stop):
+        run_recorded(problem, "alliance", 40, 5, {"batch": 2}, storage, "r", on_result=stop_after(15))
+    recorded = {r.point for r in storage.evaluations("r")}
+    before = len(simulated())  # 15 recorded, plus at most the rest of the batch that was cut
+    assert len(recorded) == 15 and 15 <= before <= 16
+    outcome = run_recorded(problem, "alliance", 40, 5, {"batch": 2}, storage, "r")
+    after = simulated()[before:]
+    assert len(after) == outcome.simulated == 40 - 15
+    assert not recorded & set(after)  # no recorded evaluation was simulated again
+
+
+# --------------------------------------------------------------------------------------------- refusals
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"budget": 31},
+        {"seed": 2},
+        {"method": "random", "options": {}},
+        {"options": {"batch": 3}},
+        {"problem": Problem(BOUNDS, shifted_sphere, (1.5,), name="sphere", version="1")},
+        {"problem": Problem(BOUNDS, shifted_sphere, (2.0,), name="sphere", version="2")},
+    ],
+)
+def test_other_settings_under_the_same_name_are_refused_and_nothing_is_touched(storage, change):
+    args = {"problem": sphere(), "method": "alliance", "budget": 30, "seed": 1, "options": {"batch": 2}}
+    with pytest.raises(Stop):
+        run_recorded(**args, storage=storage, name="r", on_result=stop_after(12))
+    info, records = storage.get_run("r"), history(storage, "r")
+    with pytest.raises(StorageError, match="other settings") as caught:
+        run_recorded(**{**args, **change}, storage=storage, name="r")
+    assert "--name" in str(caught.value)
+    assert storage.get_run("r") == info  # status, updated time, result: unchanged
+    assert history(storage, "r") == records
+    assert [r.name for r in storage.runs()] == ["r"]
+
+
+@pytest.mark.parametrize(
+    "method,budget,options,match",
+    [
+        ("nope", 10, {}, "unknown method"),
+        ("alliance", 10, {"no_such_option": 1}, "no_such_option"),
+        ("alliance", 0, {}, "budget"),
+        ("alliance", -5, {}, "budget"),
+        ("alliance", 10, {"batch": 0}, "batch"),
+    ],
+)
+def test_bad_settings_raise_before_anything_is_recorded(storage, method, budget, options, match):
+    with pytest.raises(ConfigError, match=match):
+        run_recorded(sphere(), method, budget, 0, options, storage, "r")
+    assert storage.runs() == []
+
+
+def test_an_evaluation_error_marks_the_run_interrupted_and_keeps_its_records(storage):
+    from alliance import ProblemError
+
+    problem = Problem(BOUNDS, lambda x: "not a number", (2.0,), name="bad", version="1")
+    with pytest.raises((ProblemError, ConfigError, TypeError, ValueError)):
+        run_recorded(problem, "random", 10, 0, {}, storage, "r")
+    assert storage.get_run("r").status == INTERRUPTED
+
+
+# --------------------------------------------------------------------------------------------- executors
+
+
+def test_walking_same_seed_same_result_serial_pool_and_dask():
+    from alliance.walk import WalkTask
+
+    problem = WalkTask(duration=2.0).problem()
+    outcomes, histories = {}, {}
+    for label, kwargs in [
+        ("serial", {"workers": 0}),
+        ("pool-1", {"workers": 1}),
+        ("pool-2", {"workers": 2}),
+        ("dask-2", {"dask": "local:2"}),
+    ]:
+        storage = InMemoryStorage()
+        with make_executor(**kwargs) as executor:
+            outcomes[label] = run_recorded(problem, "alliance", 24, 11, {"batch": 2}, storage, "walk", executor=executor)
+        histories[label] = history(storage, "walk")
+        if label != "serial":
+            workers = {r.worker for r in storage.evaluations("walk")}
+            assert len(workers) >= 1 and all(w.count(":") == 1 for w in workers)
+    for label in outcomes:
+        assert outcomes[label].result == outcomes["serial"].result, label
+        assert histories[label] == histories["serial"], label
+    assert len(histories["serial"]) == 24
+    assert np.isfinite(outcomes["serial"].result.objective)
