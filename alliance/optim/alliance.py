@@ -31,9 +31,12 @@ default 0.05), is centred on the best feasible point so far (else the least infe
 clipped, to lie inside the bounds :math:`[\ell, u]`.
 
 **Batch mode** (``batch=k``): a step hands tokens to up to :math:`k` distinct alliances (token policy
-applied :math:`k` times without replacement, each holder choosing its tribe right after), evaluates all
-their :math:`J` in one batch, then speculatively, against the state before the step, the follow-up each
-will need (the remainder of :math:`b` or the replacement :math:`K`), and applies the decisions in order,
+applied :math:`k` times without replacement, each holder choosing its tribe right after). With
+``speculate="eager"`` (default) it evaluates in one batch all their :math:`J` together with every follow-up
+each might need, computed against the state before the step: the remainder of :math:`b` and the first
+replacement :math:`K`. With ``speculate="lazy"`` it evaluates the :math:`J` first, then as a second batch
+only the follow-up each will need given its :math:`J` (fewer evaluations spent on unused follow-ups, smaller
+batches). Then it applies the decisions in order,
 re-checking each against the state the earlier ones left; a proposal whose holder no longer exists, or
 whose tribe has joined it, is dropped. With :math:`k = 1` no speculation happens and the algorithm is
 exactly the sequential one (same random draws, same evaluated points).
@@ -99,6 +102,8 @@ class AllianceConfig:
         elitist: Carry the best point so far into each new iteration as tribe 0.
         step_cap: Safety cap on steps per iteration; ``None`` means ``50 * n_tribes**2``.
         batch: Tokens handed out at once (k); 1 is the sequential algorithm.
+        speculate: With ``batch > 1``: ``"eager"`` evaluates each join together with every follow-up it
+            might need, in one batch; ``"lazy"`` evaluates the follow-ups it does need in a second batch.
     """
 
     n_tribes: int = 10
@@ -110,6 +115,7 @@ class AllianceConfig:
     elitist: bool = True
     step_cap: int | None = None
     batch: int = 1
+    speculate: str = "eager"
 
     def __post_init__(self) -> None:
         if isinstance(self.n_tribes, bool) or not isinstance(self.n_tribes, int) or self.n_tribes < 2:
@@ -127,6 +133,8 @@ class AllianceConfig:
             raise ConfigError(f"step_cap must be a positive integer or None, got {self.step_cap!r}")
         if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
             raise ConfigError(f"batch must be an integer >= 1, got {self.batch!r}")
+        if self.speculate not in ("eager", "lazy"):
+            raise ConfigError(f"speculate must be 'eager' or 'lazy', got {self.speculate!r}")
 
     @property
     def max_steps(self) -> int:
@@ -396,12 +404,20 @@ class AllianceAlgorithm(Optimizer):
         self._regroup([holder, other], moved + ([rest] if rest else []))
         return (yield from self._need([rest] if len(rest) >= 2 else []))
 
-    def _speculate(self, proposals: list[tuple[Members, int]]) -> list[Members]:
-        """Follow-up member sets each proposal will need if applied to the current state."""
+    def _speculate(self, proposals: list[tuple[Members, int]], eager: bool = False) -> list[Members]:
+        """Follow-up member sets each proposal will need if applied to the current state.
+
+        With ``eager``, every follow-up it might need, whatever its join's outcome: the remainder of the
+        tribe's alliance and the first replacement (computable before any join is evaluated).
+        """
         wanted = []
         for holder, x in proposals:
             other, joined = self._alliance_of[x], holder | {x}
-            if self._accepts(joined, holder, other):
+            if eager:
+                rest = other - {x}
+                wanted.extend([rest] if len(rest) >= 2 else [])
+                wanted.extend(joined - {y} for y in self._replacements(holder, x)[:1])
+            elif self._accepts(joined, holder, other):
                 rest = other - {x}
                 if len(rest) >= 2:
                     wanted.append(rest)
@@ -420,10 +436,15 @@ class AllianceAlgorithm(Optimizer):
                     break
                 proposals = self._propose(eligible, min(cfg.batch, cfg.max_steps - self._steps))
                 if len(proposals) > 1:
-                    if not (yield from self._need([h | {x} for h, x in proposals])):
-                        return
-                    if not (yield from self._need(self._speculate(proposals))):
-                        return
+                    joins = [h | {x} for h, x in proposals]
+                    if cfg.speculate == "eager":
+                        if not (yield from self._need(joins + self._speculate(proposals, eager=True))):
+                            return
+                    else:
+                        if not (yield from self._need(joins)):
+                            return
+                        if not (yield from self._need(self._speculate(proposals))):
+                            return
                 for holder, x in proposals:
                     self._steps += 1
                     if not (yield from self._apply(holder, x)):
