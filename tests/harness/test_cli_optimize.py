@@ -40,11 +40,18 @@ def cli(*args, cwd, timeout=120):
     return subprocess.run([*PYTHON, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout)
 
 
+def _as_a_terminal_job():
+    # A job started in the background by a non-interactive shell (as CI may start the tests) inherits
+    # SIGINT ignored, and Python then never raises KeyboardInterrupt: give the child the default
+    # disposition, as a foreground job in a terminal has.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args, cwd):
     """Start the command line in its own process group (as a shell job is), output to pipes."""
     return subprocess.Popen(
         [*PYTHON, *map(str, args)], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True,
+        start_new_session=True, preexec_fn=_as_a_terminal_job,
     )
 
 
