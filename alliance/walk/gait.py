@@ -156,7 +156,8 @@ def check_params(params: Any) -> np.ndarray:
         if not math.isfinite(value):
             raise ProblemError(f"gait parameter {p.name} must be a finite number, got {value}")
         if not p.low <= value <= p.high:
-            raise ProblemError(f"gait parameter {p.name} must be in [{p.low:g}, {p.high:g}] {p.unit}, got {value:g}")
+            unit = f" {p.unit}" if p.unit else ""
+            raise ProblemError(f"gait parameter {p.name} must be in [{p.low:g}, {p.high:g}]{unit}, got {value:g}")
     return x
 
 
