@@ -12,10 +12,10 @@ to recover from a worker that died:
   so that 1 and 2 workers are compared on equal terms). Workers are started with the ``"spawn"`` method:
   each begins with a fresh interpreter and imports what it needs, so no state (threads, an OpenGL or
   MuJoCo context, open files) is inherited from the parent by ``fork``. The cost is paid when the pool
-  starts and after a worker dies: measured by ``benchmarks/recording_overhead.py``, about 2 s for two
-  workers on two cores, nearly all of it importing ``alliance`` (and the optimizer libraries it pulls
-  in) in each worker; ``start_method="forkserver"`` measured the same, since its workers import the same
-  modules. Against runs of minutes to hours, this is noise.
+  starts and after a worker dies: 1.3–1.5 s for two workers on two cores (``benchmarks/parallel.py``),
+  mostly importing NumPy, MuJoCo and ``alliance`` and building the model in each worker (the peers'
+  optimizer libraries are imported only by the methods that use them); ``start_method="forkserver"``
+  measured the same, since its workers import the same modules. Against runs of minutes, this is noise.
 - ``dask="local:N"``: a ``distributed.LocalCluster`` of ``N`` single-threaded worker processes, listening
   on 127.0.0.1 only, with no dashboard.
 - ``dask="tcp://HOST:PORT"``: a client of an existing Dask scheduler (``dask scheduler`` /
