@@ -10,9 +10,6 @@ two optimizers in one process do not disturb each other.
 from __future__ import annotations
 
 import random
-from collections.abc import Iterator
-from contextlib import contextmanager
-
 import numpy as np
 
 from alliance.errors import ConfigError
@@ -75,9 +72,3 @@ class IsolatedGlobalRNG:
         random.setstate(self._outer[0])
         np.random.set_state(self._outer[1])
         self._outer = None
-
-    @contextmanager
-    def active(self) -> Iterator[None]:
-        """Context manager form of ``with self:``."""
-        with self:
-            yield
