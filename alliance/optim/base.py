@@ -46,7 +46,8 @@ class Optimizer:
     Args:
         problem: The problem to minimize.
         budget: Maximum number of evaluations.
-        seed: Seed of the optimizer's random stream.
+        seed: Seed of the optimizer's random stream; ``None`` draws fresh entropy and records it as the
+            result's ``seed``, so that any run can be repeated.
     """
 
     method = "base"
@@ -56,6 +57,8 @@ class Optimizer:
             raise ConfigError(f"expected an alliance.Problem, got {type(problem).__name__}")
         self.problem = problem
         self.budget = check_budget(budget)
+        if seed is None:  # fresh entropy, kept so that the result says which seed reproduces it
+            seed = int(np.random.SeedSequence().entropy)
         self.seed = seed
         self.rng = as_generator(seed)
         self._asked = 0

@@ -24,7 +24,8 @@ class Result:
         history: ``(cumulative evaluations, best feasible objective so far)`` after every evaluation;
             the best is ``inf`` until a feasible point is found.
         stop: Why the run stopped, as a mapping of reason to value (e.g. ``{"budget": 2000}``).
-        seed: The seed the run was given.
+        seed: The seed the run used (the entropy drawn when it was given ``None``; ``None`` when it was given
+            a ``numpy.random.Generator``).
         failed: Number of failed evaluations.
         feasible_count: Number of feasible evaluations.
         iterations: Iterations run (Alliance Algorithm), else ``None``.

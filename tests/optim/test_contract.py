@@ -82,6 +82,13 @@ def test_same_seed_same_result_and_no_global_seeding(method, easy_constrained4, 
     assert random.getstate() == before[0] and np.array_equal(np.random.get_state()[1], before[1])
 
 
+def test_a_run_without_a_seed_records_the_seed_that_repeats_it(method, sphere9):
+    name, options = method
+    first = minimize(sphere9, name, budget=40, seed=None, **options)
+    assert isinstance(first.seed, int)
+    assert minimize(sphere9, name, budget=40, seed=first.seed, **options) == first
+
+
 def test_ask_tell_by_hand_matches_minimize(method, sphere9):
     name, options = method
     opt = make_optimizer(sphere9, name, budget=90, seed=4, **options)
