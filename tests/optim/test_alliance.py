@@ -93,14 +93,20 @@ def test_invariants_hold_after_every_step_on_random_problems(data):
 def test_alliance_points_are_the_mean_of_their_members():
     problem = Problem([(-3, 3)] * 4, lambda x: float(((x - 1) ** 2).sum()))
     aa = AllianceAlgorithm(problem, budget=400, seed=5)
+    checked = 0
     while not aa.stop():
         points = aa.ask()
-        sets_before = len(aa.state.evaluated_sets)
+        before = aa.state
         aa.tell(points, [problem.evaluate(p) for p in points])
-        s = aa.state
-        new_sets = s.evaluated_sets[sets_before:] if len(s.evaluated_sets) >= sets_before + len(points) else ()
+        after = aa.state
+        if after.iteration != before.iteration:
+            continue  # a new iteration has replaced the tribes
+        new_sets = after.evaluated_sets[len(before.evaluated_sets):]
+        assert len(new_sets) == len(points)
         for members, point in zip(new_sets, points):
-            np.testing.assert_allclose(point, s.tribe_points[sorted(members)].mean(axis=0))
+            np.testing.assert_allclose(point, after.tribe_points[sorted(members)].mean(axis=0))
+            checked += len(members) > 1
+    assert checked > 100
 
 
 @pytest.mark.parametrize("replace", ["weakest", "all", "none"])
