@@ -7,6 +7,13 @@ penalty of its own). ``batch`` candidates are asked at once (Nevergrad's ``num_w
 evaluations are told as a finite worst value. Nevergrad runs inside a private copy of the global
 :mod:`numpy.random` and :mod:`random` states.
 
+Reproducibility: most Nevergrad optimizers (``DE``, ``PSO``, ``OnePlusOne``, ``CMA``, ...) give the same
+result for the same seed in any process. ``NGOpt`` (which picks a meta-model optimizer here) repeats itself
+within one process but not across processes, even with ``PYTHONHASHSEED`` fixed: seeds 0 of two fresh
+processes gave 11.9, 12.9 and 10.9 on the shifted 9-D Rastrigin at budget 2000. A recorded ``NGOpt`` run
+therefore cannot be resumed in a new process: the records check refuses it ("run ... is not reproducible")
+instead of mixing two runs. Prefer a fixed optimizer (``nevergrad:DE``, ``nevergrad:CMA``) for recorded runs.
+
 Compatibility: Nevergrad 1.0.x's meta-model step (used by ``NGOpt`` and the ``MetaModel`` family) calls
 ``float()`` on a one-element array, which NumPy 2.4 turned from a deprecation into a ``TypeError``. Nevergrad
 already falls back to its base optimizer when the meta-model fails (``MetaModelFailure``); this module makes
