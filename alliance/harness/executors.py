@@ -37,6 +37,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing
 import os
 import re
@@ -251,11 +252,14 @@ class ManagedExecutor:
             return
         self._closed = True
         if self.kind == "dask":
-            try:
-                self.client.close()
-            finally:
-                if self.cluster is not None:
-                    self.cluster.close()
+            # Tasks cancelled by an interrupted run make Tornado and Distributed log CancelledError
+            # tracebacks while the client closes: noise about futures we no longer want.
+            with _quiet_loggers("tornado.application", "distributed"):
+                try:
+                    self.client.close()
+                finally:
+                    if self.cluster is not None:
+                        self.cluster.close()
         else:
             self._pool.shutdown(wait=wait, cancel_futures=True)
 
@@ -294,6 +298,20 @@ def _sigint_ignored() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+
+
+@contextlib.contextmanager
+def _quiet_loggers(*names: str) -> Iterator[None]:
+    """Silence the named loggers (below CRITICAL) for the duration of the block."""
+    loggers = [logging.getLogger(name) for name in names]
+    levels = [logger.level for logger in loggers]
+    for logger in loggers:
+        logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for logger, level in zip(loggers, levels):
+            logger.setLevel(level)
 
 
 def _is_killed_worker(exc: BaseException) -> bool:
