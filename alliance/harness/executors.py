@@ -36,6 +36,7 @@ Example:
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import multiprocessing
@@ -192,6 +193,8 @@ class ManagedExecutor:
         self.max_in_flight: int | None = 2 * workers if kind == "process" else None
         self._pool: Any = self._new_pool() if kind != "dask" else None
         self._closed = False
+        if kind == "dask":
+            logging.getLogger("tornado.application").addFilter(_DROP_CANCELLED)
 
     def _new_pool(self) -> Any:
         if self.kind == "serial":
@@ -260,6 +263,7 @@ class ManagedExecutor:
                 finally:
                     if self.cluster is not None:
                         self.cluster.close()
+                    logging.getLogger("tornado.application").removeFilter(_DROP_CANCELLED)
         else:
             self._pool.shutdown(wait=wait, cancel_futures=True)
 
@@ -298,6 +302,17 @@ def _sigint_ignored() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+
+
+class _DropCancelled(logging.Filter):
+    """Drops Tornado's log records of a cancelled task: futures of an interrupted run, cancelled on purpose."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        return not isinstance(exc, asyncio.CancelledError)
+
+
+_DROP_CANCELLED = _DropCancelled()
 
 
 @contextlib.contextmanager
