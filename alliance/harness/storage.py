@@ -719,22 +719,19 @@ class SQLiteStorage(Storage):
                 )
             con.execute("PRAGMA synchronous = NORMAL")
             con.execute("PRAGMA foreign_keys = ON")
-            if fresh:
-                con.execute("BEGIN IMMEDIATE")
-                try:
-                    tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-                    if tables:  # someone else created it between our inspection and now
-                        raise StorageError(f"records file {self.path} was created by another process meanwhile; retry")
-                    for statement in _SCHEMA:
-                        con.execute(statement)
-                    con.execute(f"PRAGMA application_id = {APPLICATION_ID}")
-                    con.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-                    con.execute("COMMIT")
-                except BaseException:
-                    con.execute("ROLLBACK")
-                    raise
         except sqlite3.Error as exc:
             raise StorageError(f"cannot use records file {self.path}: {exc}") from exc
+        if fresh:
+            self._transaction(con, lambda: self._create_schema(con))
+
+    def _create_schema(self, con: sqlite3.Connection) -> None:
+        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if tables:  # someone else created it between our inspection and now
+            raise StorageError(f"records file {self.path} was created by another process meanwhile; retry")
+        for statement in _SCHEMA:
+            con.execute(statement)
+        con.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+        con.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
     # -- helpers -----------------------------------------------------------------------------------
 
