@@ -61,6 +61,8 @@ def configs(ga_reevaluate: bool) -> list[tuple[str, str, dict[str, Any]]]:
         ("AA k=1", "alliance", {"batch": 1}),
         ("AA k=2", "alliance", {"batch": 2}),
         ("AA k=4", "alliance", {"batch": 4}),
+        ("AA k=2 pipeline", "alliance", {"batch": 2, "schedule": "pipeline"}),
+        ("AA k=4 pipeline", "alliance", {"batch": 4, "schedule": "pipeline"}),
         ("GA", "ga", ga),
     ]
 
@@ -82,16 +84,35 @@ class TimedStorage(SQLiteStorage):
             self.records += 1
 
 
-class BatchLog:
-    """Wraps a BatchEvaluator: remembers the size of each batch the optimizer asks for."""
+class EvaluationLog:
+    """Wraps a BatchEvaluator, batch by batch or streaming: remembers, for every point, how many points
+    had been handed back to the optimizer when it was started (what it had to wait for), and how many
+    points were outstanding then."""
 
     def __init__(self, evaluator: BatchEvaluator) -> None:
         self.evaluator = evaluator
-        self.sizes: list[int] = []
+        self.after: list[int] = []
+        self.sizes: list[int] = []  # points per start() / batch
+        self.outstanding: list[int] = []  # points outstanding just after each start
+        self.collected = 0
 
     def __call__(self, points: Any) -> Any:
+        self.start(points)
+        evaluations = []
+        while len(evaluations) < len(points):
+            evaluations.extend(self.collect()[1])
+        return evaluations
+
+    def start(self, points: Any) -> None:
+        self.after.extend([self.collected] * len(points))
         self.sizes.append(len(points))
-        return self.evaluator(points)
+        self.evaluator.start(points)
+        self.outstanding.append(self.evaluator.outstanding)
+
+    def collect(self) -> Any:
+        points, evaluations = self.evaluator.collect()
+        self.collected += len(points)
+        return points, evaluations
 
 
 def _warm(problem: Any, point: Any, pause: float) -> float:
@@ -112,19 +133,22 @@ def warm_up(executor: Any, problem: Any, workers: int) -> float:
     return time.perf_counter() - start
 
 
-def batch_ceiling(sizes: list[int], seconds: list[float], workers: int = 2) -> float:
-    """Speedup of ``workers`` ideal workers over one, given batch sizes and each evaluation's time."""
-    total = sum(seconds)
-    makespan = 0.0
-    i = 0
-    for size in sizes:
-        free = [0.0] * workers
-        for s in seconds[i : i + size]:
-            k = int(np.argmin(free))
-            free[k] += s
-        makespan += max(free)
-        i += size
-    return total / makespan if makespan > 0 else 1.0
+def dependency_ceiling(after: list[int], seconds: list[float], workers: int = 2) -> float:
+    """Speedup of ``workers`` ideal workers over one, given each evaluation's time and what it waited for.
+
+    Point ``i`` cannot start before the first ``after[i]`` points have been handed back to the optimizer
+    (which happens in order: point ``j`` is handed back when points ``0..j`` are all done); points are
+    list-scheduled in order on the first free worker, at no cost.
+    """
+    free = [0.0] * workers
+    handed: list[float] = []  # handed[j]: when points 0..j are all done
+    for i, s in enumerate(seconds):
+        ready = handed[after[i] - 1] if after[i] > 0 else 0.0
+        k = int(np.argmin(free))
+        free[k] = max(ready, free[k]) + s
+        handed.append(max(handed[-1] if handed else 0.0, free[k]))
+    makespan = handed[-1] if handed else 0.0
+    return sum(seconds) / makespan if makespan > 0 else 1.0
 
 
 def timed_run(problem: Any, method: str, options: dict, budget: int, seed: int, where: dict, folder: Path, label: str) -> dict:
@@ -141,7 +165,7 @@ def timed_run(problem: Any, method: str, options: dict, budget: int, seed: int, 
             name = "bench"
             optimizer = make_optimizer(problem, method, budget, seed, **options)
             storage.open_run(name, run_settings(problem, method, budget, seed, options))
-            log = BatchLog(BatchEvaluator(problem, executor, storage=storage, run_name=name))
+            log = EvaluationLog(BatchEvaluator(problem, executor, storage=storage, run_name=name))
             t0 = time.perf_counter()
             result = drive(optimizer, log)
             wall = time.perf_counter() - t0
@@ -170,7 +194,9 @@ def timed_run(problem: Any, method: str, options: dict, budget: int, seed: int, 
         "record_share_of_wall": record_seconds / wall,
         "batches": len(log.sizes),
         "batch_mean": statistics.fmean(log.sizes),
+        "outstanding_mean": statistics.fmean(log.outstanding),
         "sizes": log.sizes,
+        "after": log.after,
         "seconds": seconds,
         "best": result.objective,
         "x": [float(v) for v in result.x],
@@ -183,13 +209,13 @@ def throughput(problem: Any, budget: int, seed: int, folder: Path, ga_reevaluate
         one = timed_run(problem, method, options, budget, seed, {"workers": 1}, folder, label)
         two = timed_run(problem, method, options, budget, seed, {"workers": 2}, folder, label)
         assert one["x"] == two["x"] and one["best"] == two["best"], f"{label}: 1 and 2 workers differ"
-        ceiling = batch_ceiling(one["sizes"], one["seconds"])
+        ceiling = dependency_ceiling(one["after"], one["seconds"])
         row = {"label": label, "one": one, "two": two, "speedup": two["eval_per_s"] / one["eval_per_s"], "ceiling": ceiling}
         rows.append(row)
         print(
-            f"  {label:7} 1 worker {one['wall_s']:6.1f} s ({one['eval_per_s']:5.2f} eval/s) | 2 workers "
+            f"  {label:15} 1 worker {one['wall_s']:6.1f} s ({one['eval_per_s']:5.2f} eval/s) | 2 workers "
             f"{two['wall_s']:6.1f} s ({two['eval_per_s']:5.2f} eval/s) | speedup {row['speedup']:.2f} "
-            f"(batch-bound ceiling {ceiling:.2f}) | mean batch {one['batch_mean']:.1f} | "
+            f"(ceiling {ceiling:.2f}) | outstanding {one['outstanding_mean']:.1f} | "
             f"episode {one['eval_seconds_mean'] * 1000:.0f} ms mean | best {one['best']:.3f} m",
             flush=True,
         )

@@ -13,6 +13,11 @@ for them, and numbers them ``0, 1, 2, ...`` across batches (the *index*). For ea
 The evaluations come back in the order of the points, whatever the executor, the number of workers and
 the order of completion; since a problem is deterministic, the same points give the same list.
 
+Besides being called with a batch, an evaluator *streams* (for a streaming optimizer, see
+:func:`alliance.optim.base.drive`): :meth:`BatchEvaluator.start` queues more points while earlier ones
+are running, and :meth:`BatchEvaluator.collect` waits for the oldest outstanding point and returns it
+with every point after it that is done too, in order. Workers are kept busy by whatever is queued.
+
 A worker that dies mid-evaluation does not end the run. Its evaluation is attempted once more, alone
 (nothing else in flight, so that a second death can only be its own; a broken process pool loses every
 evaluation it holds, the innocent ones included, and these pass their retry), and if that worker dies
@@ -123,7 +128,7 @@ class BatchEvaluator:
             :attr:`replayed` and :attr:`simulated` already include it. For progress displays.
 
     Attributes:
-        index: Number of points evaluated so far: the index the next point will get.
+        index: Number of points handed back so far: the index of the oldest outstanding point.
         replayed: Evaluations served from the records.
         simulated: Evaluations computed (successfully or not) by this evaluator.
         lost_attempts: Evaluation attempts lost to dead workers.
@@ -155,6 +160,13 @@ class BatchEvaluator:
         self.on_result = on_result
         self.index = 0
         self.replayed = 0
+        # points started and not yet handed back: index -> point; their evaluations once done
+        self._points: dict[int, np.ndarray] = {}
+        self._done: dict[int, Evaluation] = {}
+        self._todo: deque[int] = deque()
+        self._suspects: deque[int] = deque()  # lost once: retried one at a time, alone
+        self._attempts: dict[int, int] = {}
+        self._in_flight: dict[int, tuple[Any, int, int]] = {}  # id(future) -> (future, index, generation)
         self.simulated = 0
         self.lost_attempts = 0
         self._stored: dict[int, Record] = storage.completed(run_name) if storage is not None else {}
@@ -182,6 +194,11 @@ class BatchEvaluator:
         """Number of evaluations in the storage for this run (those of earlier sessions included)."""
         return len(self._stored)
 
+    @property
+    def outstanding(self) -> int:
+        """Points started and not yet handed back by :meth:`collect`."""
+        return len(self._points)
+
     def __call__(self, points: Sequence[Any]) -> list[Evaluation]:
         """Evaluate the next batch of points; return their evaluations in the same order.
 
@@ -193,30 +210,67 @@ class BatchEvaluator:
             ProblemError: If a point has the wrong length.
             ExecutorError: If a plain process pool breaks and cannot be restarted.
         """
+        if self._points:
+            raise ConfigError(f"{self.outstanding} streamed point(s) are outstanding: collect() them first")
+        self.start(points)
+        results: list[Evaluation] = []
+        while len(results) < len(points):
+            results.extend(self.collect()[1])
+        return results
+
+    def start(self, points: Sequence[Any]) -> None:
+        """Queue ``points`` after those outstanding; recorded ones are served at once, the others run.
+
+        Raises:
+            StorageError: If a recorded point differs from the point asked at its index (nothing queued).
+            ProblemError: If a point has the wrong length (nothing queued).
+        """
         arrays = [self.problem.check_point(p) for p in points]
-        start = self.index
-        results: list[Evaluation | None] = [None] * len(arrays)
-        todo: deque[int] = deque()
-        for j, point in enumerate(arrays):
-            record = self._stored.get(start + j)
-            if record is None:
-                todo.append(j)
-                continue
-            if not np.array_equal(record.point_array, point):
+        first = self.index + len(self._points)
+        for index, point in enumerate(arrays, first):
+            record = self._stored.get(index)
+            if record is not None and not np.array_equal(record.point_array, point):
                 raise StorageError(
-                    f"run {self.run_name!r} is not reproducible: evaluation {start + j} was recorded at point "
+                    f"run {self.run_name!r} is not reproducible: evaluation {index} was recorded at point "
                     f"{record.point_array.tolist()} but the optimizer now asks for {point.tolist()}; the "
                     "optimizer, its settings or the problem changed without the stored settings showing it. "
                     "Start a new run under another --name."
                 )
-            results[j] = record.evaluation
+        for index, point in enumerate(arrays, first):
+            self._points[index] = point
+            record = self._stored.get(index)
+            if record is None:
+                self._todo.append(index)
+                continue
+            self._done[index] = record.evaluation
             self.replayed += 1
             if self.on_result is not None:
-                self.on_result(start + j, point, results[j])
-        if todo:
-            self._run(arrays, todo, results, start)
-        self.index = start + len(arrays)
-        return results  # type: ignore[return-value]
+                self.on_result(index, point, record.evaluation)
+
+    def collect(self) -> tuple[list[np.ndarray], list[Evaluation]]:
+        """Wait for the oldest outstanding point; return it and the done points right after it, in order.
+
+        If this raises (or is interrupted), everything outstanding is dropped (running evaluations are
+        cancelled, finished ones are in the records) and :attr:`index` stays at the oldest of them.
+
+        Raises:
+            ConfigError: If nothing is outstanding.
+            ExecutorError: If a plain process pool breaks and cannot be restarted.
+        """
+        if not self._points:
+            raise ConfigError("collect() with nothing outstanding: start() some points first")
+        try:
+            while self.index not in self._done:
+                self._step()
+        except BaseException:
+            self._drop()
+            raise
+        points, evaluations = [], []
+        while self.index in self._done:
+            points.append(self._points.pop(self.index))
+            evaluations.append(self._done.pop(self.index))
+            self.index += 1
+        return points, evaluations
 
     # -- evaluation ------------------------------------------------------------------------------
 
@@ -259,42 +313,48 @@ class BatchEvaluator:
             self.on_result(index, point, evaluation)
         return evaluation
 
-    def _run(self, arrays: list[np.ndarray], todo: deque[int], results: list[Evaluation | None], start: int) -> None:
+    def _submit_waiting(self) -> None:
+        if self._suspects:  # a suspect runs alone, so that its worker's death can only be its own
+            if not self._in_flight:
+                index = self._suspects.popleft()
+                future, generation = self._submit(self._points[index])
+                self._in_flight[id(future)] = (future, index, generation)
+            return
         limit = getattr(self.executor, "max_in_flight", None)
-        suspects: deque[int] = deque()  # lost once: retried one at a time, alone
-        attempts: dict[int, int] = {}
-        in_flight: dict[int, tuple[Any, int, int]] = {}  # id(future) -> (future, j, generation)
-        try:
-            while todo or suspects or in_flight:
-                if suspects:
-                    if not in_flight:
-                        j = suspects.popleft()
-                        future, generation = self._submit(arrays[j])
-                        in_flight[id(future)] = (future, j, generation)
-                else:
-                    while todo and (limit is None or len(in_flight) < limit):
-                        j = todo.popleft()
-                        future, generation = self._submit(arrays[j])
-                        in_flight[id(future)] = (future, j, generation)
-                for future in _wait_any([entry[0] for entry in in_flight.values()]):
-                    _, j, generation = in_flight.pop(id(future))
-                    try:
-                        evaluation, worker = future.result()
-                    except Exception as exc:
-                        lost = _attempts_lost(self.executor, exc)
-                        if not lost:
-                            raise
-                        self.lost_attempts += lost
-                        attempts[j] = attempts.get(j, 0) + lost
-                        self._restart(generation, exc)
-                        if attempts[j] < 2:
-                            suspects.append(j)
-                            continue
-                        evaluation = Evaluation.failure(
-                            f"worker died twice: {type(exc).__name__}: {exc}", self.problem.n_resources
-                        )
-                        worker = ""
-                    results[j] = self._finish(start + j, arrays[j], evaluation, worker)
-        finally:
-            for future, _, _ in in_flight.values():
-                future.cancel()
+        while self._todo and (limit is None or len(self._in_flight) < limit):
+            index = self._todo.popleft()
+            future, generation = self._submit(self._points[index])
+            self._in_flight[id(future)] = (future, index, generation)
+
+    def _step(self) -> None:
+        """Submit what may run, wait for at least one evaluation to finish, record what finished."""
+        self._submit_waiting()
+        for future in _wait_any([entry[0] for entry in self._in_flight.values()]):
+            _, index, generation = self._in_flight.pop(id(future))
+            try:
+                evaluation, worker = future.result()
+            except Exception as exc:
+                lost = _attempts_lost(self.executor, exc)
+                if not lost:
+                    raise
+                self.lost_attempts += lost
+                self._attempts[index] = self._attempts.get(index, 0) + lost
+                self._restart(generation, exc)
+                if self._attempts[index] < 2:
+                    self._suspects.append(index)
+                    continue
+                evaluation = Evaluation.failure(f"worker died twice: {type(exc).__name__}: {exc}", self.problem.n_resources)
+                worker = ""
+            self._attempts.pop(index, None)
+            self._done[index] = self._finish(index, self._points[index], evaluation, worker)
+        self._submit_waiting()  # keep the workers busy while the caller takes in what finished
+
+    def _drop(self) -> None:
+        for future, _, _ in self._in_flight.values():
+            future.cancel()
+        self._in_flight.clear()
+        self._points.clear()
+        self._done.clear()
+        self._todo.clear()
+        self._suspects.clear()
+        self._attempts.clear()

@@ -41,12 +41,26 @@ re-checking each against the state the earlier ones left; a proposal whose holde
 whose tribe has joined it, is dropped. With :math:`k = 1` no speculation happens and the algorithm is
 exactly the sequential one (same random draws, same evaluated points).
 
+**Pipeline schedule** (``schedule="pipeline"``, beyond SPEC §2): the same steps, but the :math:`k` tokens
+are never collected into a batch that waits for its slowest member. At most :math:`k` requests are
+outstanding, held by distinct alliances; each is drawn (token policy over the eligible alliances that hold
+no outstanding request, then the tribe policy) against the state when a token comes free, and its
+:math:`J` (with ``speculate="eager"`` and :math:`k > 1`, also its follow-ups, as above) starts evaluating
+at once. Requests are decided strictly in the order they were drawn, each re-checked against the state the
+earlier ones left; when the oldest is decided, a new one is drawn. Evaluations are taken in one at a time,
+in the order they were started (the optimizer *streams*, see :mod:`alliance.optim.base`), so the run
+depends only on the results, never on which worker finished first: the same seed gives the same run with
+any executor and any number of workers. An iteration ends when no alliance is eligible and nothing is
+outstanding, so each iteration's tribes are again one batch. With :math:`k = 1` it is the sequential
+algorithm.
+
 The run's result is the best point ever evaluated, tribes and alliances alike (base class tracking).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -69,6 +83,8 @@ __all__ = [
 ]
 
 REPLACE_MODES = ("weakest", "all", "none")
+SCHEDULES = ("batch", "pipeline")
+_WAIT = object()  # yielded by the pipeline schedule: nothing more to start until an evaluation comes back
 
 Members = frozenset[int]
 
@@ -103,7 +119,11 @@ class AllianceConfig:
         step_cap: Safety cap on steps per iteration; ``None`` means ``50 * n_tribes**2``.
         batch: Tokens handed out at once (k); 1 is the sequential algorithm.
         speculate: With ``batch > 1``: ``"eager"`` evaluates each join together with every follow-up it
-            might need, in one batch; ``"lazy"`` evaluates the follow-ups it does need in a second batch.
+            might need, in one batch; ``"lazy"`` evaluates the follow-ups it does need in a second batch
+            (with ``schedule="pipeline"``: when its request is decided).
+        schedule: ``"batch"``: tokens are handed out ``batch`` at a time and each batch is evaluated
+            before the next is drawn; ``"pipeline"``: up to ``batch`` requests are outstanding at all
+            times, a new one drawn as soon as the oldest is decided (see the module docstring).
     """
 
     n_tribes: int = 10
@@ -116,6 +136,7 @@ class AllianceConfig:
     step_cap: int | None = None
     batch: int = 1
     speculate: str = "eager"
+    schedule: str = "batch"
 
     def __post_init__(self) -> None:
         if isinstance(self.n_tribes, bool) or not isinstance(self.n_tribes, int) or self.n_tribes < 2:
@@ -135,6 +156,8 @@ class AllianceConfig:
             raise ConfigError(f"batch must be an integer >= 1, got {self.batch!r}")
         if self.speculate not in ("eager", "lazy"):
             raise ConfigError(f"speculate must be 'eager' or 'lazy', got {self.speculate!r}")
+        if self.schedule not in SCHEDULES:
+            raise ConfigError(f"schedule must be one of {SCHEDULES}, got {self.schedule!r}")
 
     @property
     def max_steps(self) -> int:
@@ -235,26 +258,78 @@ class AllianceAlgorithm(Optimizer):
         self._evaluated_sets: list[Members] = []
         self._accepted: set[Members] = set()
         self._steps = 0
-        self._gen = self._run()
-        self._next: list[np.ndarray] | None = None
+        self._generated = 0  # evaluations started by the algorithm (asked, or about to be)
         self._finished = False
+        # batch schedule: the member sets of the batch being evaluated and their points
+        self._requested: list[Members] = []
+        self._next: list[np.ndarray] | None = None
+        # pipeline schedule: member sets started and not yet told, oldest first; points not yet asked
+        self._issued: deque[Members] = deque()
+        self._inflight: set[Members] = set()
+        self._unsent: list[np.ndarray] = []
+        self._started = False
+        self._gen = self._run_pipeline() if self.streaming else self._run()
 
     # -- protocol glue --------------------------------------------------------------------------------
+    @property
+    def streaming(self) -> bool:  # type: ignore[override]
+        """True with ``schedule="pipeline"``: points may be asked while earlier ones are outstanding."""
+        return self.config.schedule == "pipeline"
+
     def _ask(self, limit: int) -> list[np.ndarray]:
+        if self.streaming:
+            if not self._started:
+                self._started = True
+                self._resume()
+            batch, self._unsent = self._unsent, []
+            return batch
         if self._next is None and not self._finished:
             self._advance(None)
         batch, self._next = self._next or [], None
         return batch
 
     def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
-        self._advance(evaluations)
+        if not self.streaming:
+            self._advance(evaluations)
+            return
+        for evaluation in evaluations:  # one at a time: the run must not depend on how they were grouped
+            members = self._issued.popleft()
+            self._inflight.discard(members)
+            self._store(members, evaluation)
+            self._resume()
 
     def _advance(self, sent: list[Evaluation] | None) -> None:
+        for members, evaluation in zip(self._requested, sent or ()):
+            self._store(members, evaluation)
         try:
-            self._next = next(self._gen) if sent is None else self._gen.send(sent)
+            self._requested = next(self._gen)
         except StopIteration:
-            self._next, self._finished = None, True
+            self._requested, self._next, self._finished = [], None, True
             self._stop_reasons.setdefault("budget", self.budget)
+            return
+        self._generated += len(self._requested)
+        self._next = [self._point_of(s) for s in self._requested]
+
+    def _resume(self) -> None:
+        """Run the pipeline until it must wait for an evaluation; collect the member sets it starts."""
+        while not self._finished:
+            try:
+                item = next(self._gen)
+            except StopIteration:
+                self._finished = True
+                self._stop_reasons.setdefault("budget", self.budget)
+                return
+            if item is _WAIT:
+                return
+            self._generated += len(item)
+            self._issued.extend(item)
+            self._inflight.update(item)
+            self._unsent.extend(self._point_of(s) for s in item)
+
+    def _store(self, members: Members, evaluation: Evaluation) -> None:
+        self._cache[members] = self._value_of(evaluation)
+        self._evaluated_sets.append(members)
+        self._evals_per_iteration[-1] += 1
 
     def _result_extra(self) -> dict[str, Any]:
         return {
@@ -306,21 +381,29 @@ class AllianceAlgorithm(Optimizer):
             raise ConfigError(f"combine must return a point of {self.problem.dim} values, got shape {point.shape}")
         return np.clip(point, self.problem.lower, self.problem.upper)
 
-    def _need(self, sets: Sequence[Members]) -> Generator[list[np.ndarray], list[Evaluation], bool]:
-        """Evaluate the uncached member sets among ``sets`` (one batch); False when the budget ran out."""
+    def _budget_left(self) -> int:
+        return self.budget - self._generated
+
+    def _need(self, sets: Sequence[Members]) -> Generator[list[Members], None, bool]:
+        """Have the uncached member sets among ``sets`` evaluated (one batch); False when the budget ran out.
+
+        Yields the sets; whoever drives the generator stores their evaluations before resuming it.
+        """
         todo = list(dict.fromkeys(s for s in sets if s not in self._cache))
         if not todo:
             return True
-        fits = todo[: self.remaining]
+        fits, room = [], self._budget_left()
+        for members in todo:
+            if members in self._inflight:  # pipeline: already started, costs nothing more
+                fits.append(members)
+            elif room > 0:
+                fits.append(members)
+                room -= 1
         if fits:
-            evaluations = yield [self._point_of(s) for s in fits]
-            for members, evaluation in zip(fits, evaluations):
-                self._cache[members] = self._value_of(evaluation)
-                self._evaluated_sets.append(members)
-            self._evals_per_iteration[-1] += len(fits)
+            yield fits
         return len(fits) == len(todo)
 
-    def _start_iteration(self) -> Generator[list[np.ndarray], list[Evaluation], bool]:
+    def _start_iteration(self) -> Generator[list[Members], None, bool]:
         cfg, problem = self.config, self.problem
         n, d = cfg.n_tribes, problem.dim
         self.iteration += 1
@@ -377,7 +460,7 @@ class AllianceAlgorithm(Optimizer):
                 self._alliance_of[t] = members
             self._asked_by[members] = set()
 
-    def _apply(self, holder: Members, x: int) -> Generator[list[np.ndarray], list[Evaluation], bool]:
+    def _apply(self, holder: Members, x: int) -> Generator[list[Members], None, bool]:
         """Carry out one request against the current state; False when the budget ran out."""
         if self._alliance_of[min(holder)] != holder or x in holder:
             return True  # an earlier decision of this batch changed the holder: the proposal lapses
@@ -425,7 +508,8 @@ class AllianceAlgorithm(Optimizer):
                 wanted.extend(joined - {y} for y in self._replacements(holder, x)[:1])
         return wanted
 
-    def _run(self) -> Generator[list[np.ndarray], list[Evaluation], None]:
+    def _run(self) -> Generator[list[Members], None, None]:
+        """The batch schedule: yields each batch of member sets to evaluate."""
         cfg = self.config
         while True:
             if not (yield from self._start_iteration()):
@@ -449,6 +533,62 @@ class AllianceAlgorithm(Optimizer):
                     self._steps += 1
                     if not (yield from self._apply(holder, x)):
                         return
+
+
+    # -- the pipeline schedule ------------------------------------------------------------------------
+    def _run_pipeline(self) -> Generator[Any, None, None]:
+        """The pipeline schedule: yields member sets to start (without waiting) or ``_WAIT``."""
+        cfg = self.config
+        speculate = cfg.batch > 1 and cfg.speculate == "eager"
+        while True:
+            exhausted = not (yield from self._pipelined(self._start_iteration()))
+            requests: deque[tuple[Members, int]] = deque()
+            while not exhausted:
+                while len(requests) < cfg.batch and self._steps + len(requests) < cfg.max_steps:
+                    busy = {holder for holder, _ in requests}
+                    eligible = [a for a in self._eligible() if a not in busy]
+                    if not eligible:
+                        break
+                    request = self._propose(eligible, 1)
+                    holder, x = request[0]
+                    if not (yield from self._start([holder | {x}])):
+                        exhausted = True
+                        break
+                    if speculate:
+                        yield from self._start(self._speculate(request, eager=True))
+                    requests.append((holder, x))
+                if exhausted or not requests:
+                    break
+                holder, x = requests.popleft()
+                self._steps += 1
+                exhausted = not (yield from self._pipelined(self._apply(holder, x)))
+            while self._issued:  # what is still running belongs to this iteration's member sets
+                yield _WAIT
+            if exhausted:
+                return
+
+    def _start(self, sets: Sequence[Members]) -> Generator[Any, None, bool]:
+        """Start the member sets among ``sets`` not evaluated or running; False if the budget ran out."""
+        todo = [s for s in dict.fromkeys(sets) if s not in self._cache and s not in self._inflight]
+        fits = todo[: self._budget_left()]
+        if fits:
+            yield fits
+        return len(fits) == len(todo)
+
+    def _pipelined(self, steps: Generator[list[Members], None, bool]) -> Generator[Any, None, bool]:
+        """Run a generator of the batch schedule (``_apply``, ``_start_iteration``) in the pipeline: start
+        each batch it asks for and wait, taking in evaluations one by one, until the batch is complete."""
+        try:
+            sets = next(steps)
+            while True:
+                new = [s for s in sets if s not in self._cache and s not in self._inflight]
+                if new:
+                    yield new
+                while any(s not in self._cache for s in sets):
+                    yield _WAIT
+                sets = steps.send(None)
+        except StopIteration as end:
+            return bool(end.value)
 
 
 def _checked(index: Any, n: int, what: str) -> int:

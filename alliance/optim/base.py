@@ -10,6 +10,20 @@ An optimizer is created for one problem, a budget (a number of evaluations) and 
 (Nevergrad's convention). One batch is outstanding at a time: ``tell`` must receive exactly the points of
 the last ``ask``. The base class tracks the best evaluation (see :func:`alliance.optim.problem.rank_key`)
 and the best-so-far history for every method, so the ranking is identical across methods.
+
+A *streaming* optimizer (``opt.streaming`` is True; the Alliance Algorithm with ``schedule="pipeline"``)
+relaxes the one-batch rule, so that workers never wait for the slowest point of a batch:
+
+    while not opt.stop():
+        new = opt.ask()          # more points, possibly none, while earlier ones are still out
+        ...                      # start evaluating new; wait for the oldest outstanding point(s)
+        opt.tell(done, results)  # any number of the oldest outstanding points, in the order asked
+
+``tell`` takes the outstanding points in the order they were asked (a prefix of them), never out of order,
+and the optimizer takes them in one at a time, so what it asks next depends only on the results, not on
+how they were grouped into ``tell`` calls or when they arrived: the run is the same with any executor and
+any number of workers. An empty ``ask()`` with points outstanding means "tell me more first"; with none
+outstanding, the run is over. :func:`drive` runs both kinds.
 """
 
 from __future__ import annotations
@@ -63,7 +77,7 @@ class Optimizer:
         self.rng = as_generator(seed)
         self._asked = 0
         self._told = 0
-        self._pending: list[np.ndarray] | None = None
+        self._pending: list[np.ndarray] | None = None  # outstanding points, oldest first
         self._stop_reasons: dict[str, Any] = {}
         self._best_key: tuple = (3, math.inf, math.inf)
         self._best_x: np.ndarray | None = None
@@ -74,14 +88,26 @@ class Optimizer:
         self._feasible_count = 0
 
     # -- protocol -------------------------------------------------------------------------------------
+    streaming = False
+    """Whether ``ask`` may be called with points outstanding and ``tell`` given the oldest of them."""
+
+    @property
+    def outstanding(self) -> int:
+        """Points asked and not yet told."""
+        return len(self._pending) if self._pending is not None else 0
+
     @property
     def remaining(self) -> int:
         """Evaluations left in the budget (points already asked count as spent)."""
         return self.budget - self._asked
 
     def ask(self) -> list[np.ndarray]:
-        """The next batch of points to evaluate; empty when the run is over."""
-        if self._pending is not None:
+        """The next batch of points to evaluate; empty when the run is over.
+
+        A streaming optimizer may also be asked while points are outstanding; it then answers with the
+        points it can already propose, possibly none.
+        """
+        if self._pending is not None and not self.streaming:
             raise ConfigError("tell() the results of the previous ask() before asking again")
         if self.stop():
             return []
@@ -89,39 +115,49 @@ class Optimizer:
         if len(points) > self.remaining:  # a defect of the subclass, never of the caller
             raise RuntimeError(f"{type(self).__name__} asked {len(points)} points with {self.remaining} left")
         if not points:
-            self._stop_reasons.setdefault("converged", True)
+            if self._pending is None:
+                self._stop_reasons.setdefault("converged", True)
             return []
         self._asked += len(points)
-        self._pending = points
+        self._pending = (self._pending or []) + points
         return [p.copy() for p in points]
 
     def tell(self, points: Sequence[Any], evaluations: Sequence[Any]) -> None:
         """Give the results of the last ``ask()``, in the same order.
 
         ``evaluations`` may hold :class:`Evaluation` records or anything the problem's evaluate function
-        may return (a float, or ``(objective, resources)``).
+        may return (a float, or ``(objective, resources)``). A streaming optimizer takes any number of its
+        oldest outstanding points instead, in the order they were asked.
         """
         if self._pending is None:
             raise ConfigError("tell() without a preceding ask()")
-        if len(points) != len(self._pending) or len(evaluations) != len(self._pending):
+        n = len(self._pending)
+        if len(evaluations) != len(points) or (len(points) != n if not self.streaming else not 0 < len(points) <= n):
+            expected = f"the {n} point(s) of the last ask()" if not self.streaming else f"1 to {n} of the oldest outstanding points"
             raise ConfigError(
-                f"tell() expects the {len(self._pending)} point(s) of the last ask() and one evaluation each; "
+                f"tell() expects {expected} and one evaluation each; "
                 f"got {len(points)} point(s) and {len(evaluations)} evaluation(s)"
             )
         for given, asked in zip(points, self._pending):
             if not np.array_equal(np.asarray(given, dtype=float), asked):
-                raise ConfigError("tell() received points that differ from those of the last ask()")
-        pending = self._pending
+                raise ConfigError(
+                    "tell() received points that differ from those of the last ask()"
+                    if not self.streaming
+                    else "tell() received points that are not the oldest outstanding ones, in the order asked"
+                )
+        done, rest = self._pending[: len(points)], self._pending[len(points) :]
         evals = [e if isinstance(e, Evaluation) else self.problem.coerce(e) for e in evaluations]
-        self._pending = None
-        for point, evaluation in zip(pending, evals):
+        self._pending = rest or None
+        for point, evaluation in zip(done, evals):
             self._observe(point, evaluation)
-        self._tell(pending, evals)
+        self._tell(done, evals)
         if self.remaining <= 0:
             self._stop_reasons.setdefault("budget", self.budget)
 
     def stop(self) -> dict[str, Any]:
-        """Why the run has stopped, as ``{reason: value}``; empty while it goes on."""
+        """Why the run has stopped, as ``{reason: value}``; empty while it goes on (points outstanding)."""
+        if self._pending is not None and self.streaming:
+            return {}
         if self.remaining <= 0 and self._pending is None:
             self._stop_reasons.setdefault("budget", self.budget)
         return dict(self._stop_reasons)
@@ -201,7 +237,22 @@ def executor_evaluator(problem: Problem, executor: Any) -> Evaluator:
 
 
 def drive(optimizer: Optimizer, evaluator: Evaluator) -> Result:
-    """Run ``optimizer`` to its end, evaluating each batch with ``evaluator``."""
+    """Run ``optimizer`` to its end, evaluating each batch with ``evaluator``.
+
+    An evaluator with ``start(points)`` and ``collect() -> (points, evaluations)`` (the harness's
+    :class:`~alliance.harness.BatchEvaluator`) streams a streaming optimizer: new points are started as
+    soon as the optimizer proposes them, and ``collect`` hands back the oldest outstanding ones as soon
+    as they are done. Any other evaluator, or an optimizer that does not stream, goes batch by batch.
+    """
+    if optimizer.streaming and callable(getattr(evaluator, "start", None)) and callable(getattr(evaluator, "collect", None)):
+        while not optimizer.stop():
+            points = optimizer.ask()
+            if points:
+                evaluator.start(points)
+            elif not optimizer.outstanding:
+                break
+            optimizer.tell(*evaluator.collect())
+        return optimizer.result
     while not optimizer.stop():
         points = optimizer.ask()
         if not points:

@@ -206,3 +206,59 @@ def test_serial_executor_runs_in_this_process():
         BatchEvaluator(problem(lambda x: (0.0, [0.0])), executor, storage, "r")([np.zeros(3)])
     assert storage.evaluations("r")[0].worker.endswith(f":{os.getpid()}")
     assert storage.evaluations("r")[0].evaluation == Evaluation(0.0, (0.0,))
+
+
+# --------------------------------------------------------------------------------------------- streaming
+
+
+def stream_all(evaluator, point_batches):
+    """Start each batch as soon as the previous collect returned; collect everything, in order."""
+    out_points, out = [], []
+    pending = list(point_batches)
+    while pending or evaluator.outstanding:
+        if pending:
+            evaluator.start(list(pending.pop(0)))
+        points, evaluations = evaluator.collect()
+        assert points, "collect returns at least the oldest outstanding point"
+        out_points += points
+        out += evaluations
+    return out_points, out
+
+
+def test_streaming_hands_back_the_oldest_points_first_on_any_executor(pool, tmp_path):
+    point_batches = batches(sizes=(5, 2, 7, 1, 3))
+    flat = [x for batch in point_batches for x in batch]
+    for executor in (None, pool):
+        with SQLiteStorage(tmp_path / f"{executor is None}.sqlite") as storage:
+            storage.open_run("r", {})
+            evaluator = BatchEvaluator(problem(), executor, storage, "r")
+            points, evaluations = stream_all(evaluator, point_batches)
+            assert all(np.array_equal(a, b) for a, b in zip(points, flat)) and len(points) == len(flat)
+            assert evaluations == expected(point_batches)
+            assert evaluator.index == len(flat) and evaluator.outstanding == 0
+            assert [r.index for r in storage.evaluations("r")] == list(range(len(flat)))
+
+
+def test_streaming_resume_serves_recorded_points_and_runs_the_rest(tmp_path):
+    point_batches = batches(sizes=(4, 4, 4))
+    calls_file = tmp_path / "calls.txt"
+    storage = InMemoryStorage()
+    storage.open_run("r", {})
+    BatchEvaluator(problem(), storage=storage, run_name="r")(list(point_batches[0]) + list(point_batches[1][:2]))
+    counting = problem(Scripted(calls_file=str(calls_file)))
+    resumed = BatchEvaluator(counting, storage=storage, run_name="r")
+    _, evaluations = stream_all(resumed, point_batches)
+    assert evaluations == expected(point_batches)
+    assert (resumed.replayed, resumed.simulated) == (6, 6) and len(calls(calls_file)) == 6
+
+
+def test_streaming_misuse_is_a_config_error(pool):
+    evaluator = BatchEvaluator(problem(), pool)
+    with pytest.raises(ConfigError, match="nothing outstanding"):
+        evaluator.collect()
+    evaluator.start([np.zeros(3), np.full(3, 0.5)])
+    with pytest.raises(ConfigError, match="outstanding: collect"):
+        evaluator([np.zeros(3)])
+    while evaluator.outstanding:
+        evaluator.collect()
+    assert evaluator.index == 2

@@ -61,7 +61,12 @@ def stop_after(n):
 # --------------------------------------------------------------------------------------------- a run
 
 
-@pytest.mark.parametrize("method,options", [("alliance", {}), ("alliance", {"batch": 3}), ("random", {}), ("cma", {})])
+PIPELINE = {"batch": 3, "schedule": "pipeline"}
+
+
+@pytest.mark.parametrize(
+    "method,options", [("alliance", {}), ("alliance", {"batch": 3}), ("alliance", PIPELINE), ("random", {}), ("cma", {})]
+)
 def test_a_recorded_run_gives_the_result_of_minimize(storage, method, options):
     problem = sphere()
     outcome = run_recorded(problem, method, 40, 7, options, storage, "r")
@@ -95,7 +100,10 @@ def test_on_result_sees_every_evaluation_once(storage):
 # --------------------------------------------------------------------------------------------- resume
 
 
-@pytest.mark.parametrize("method,options,stop", [("alliance", {}, 13), ("alliance", {"batch": 4}, 10), ("ga", {"population": 10}, 17)])
+@pytest.mark.parametrize(
+    "method,options,stop",
+    [("alliance", {}, 13), ("alliance", {"batch": 4}, 10), ("alliance", PIPELINE, 14), ("ga", {"population": 10}, 17)],
+)
 def test_an_interrupted_run_resumes_to_the_uninterrupted_result(tmp_path, method, options, stop):
     problem = sphere()
     with SQLiteStorage(tmp_path / "whole.sqlite") as whole:
@@ -197,6 +205,7 @@ def test_walking_same_seed_same_result_serial_pool_and_dask():
     from alliance.walk import WalkTask
 
     problem = WalkTask(duration=2.0).problem()
+    runs = {"batch": (24, {"batch": 2}), "pipeline": (40, {"batch": 4, "schedule": "pipeline"})}
     outcomes, histories = {}, {}
     for label, kwargs in [
         ("serial", {"workers": 0}),
@@ -204,15 +213,17 @@ def test_walking_same_seed_same_result_serial_pool_and_dask():
         ("pool-2", {"workers": 2}),
         ("dask-2", {"dask": "local:2"}),
     ]:
-        storage = InMemoryStorage()
         with make_executor(**kwargs) as executor:
-            outcomes[label] = run_recorded(problem, "alliance", 24, 11, {"batch": 2}, storage, "walk", executor=executor)
-        histories[label] = history(storage, "walk")
-        if label != "serial":
-            workers = {r.worker for r in storage.evaluations("walk")}
-            assert len(workers) >= 1 and all(w.count(":") == 1 for w in workers)
-    for label in outcomes:
-        assert outcomes[label].result == outcomes["serial"].result, label
-        assert histories[label] == histories["serial"], label
-    assert len(histories["serial"]) == 24
-    assert np.isfinite(outcomes["serial"].result.objective)
+            for run, (budget, options) in runs.items():
+                storage = InMemoryStorage()
+                outcomes[label, run] = run_recorded(problem, "alliance", budget, 11, options, storage, "walk", executor=executor)
+                histories[label, run] = history(storage, "walk")
+                if label != "serial":
+                    workers = {r.worker for r in storage.evaluations("walk")}
+                    assert len(workers) >= 1 and all(w.count(":") == 1 for w in workers)
+    for label, run in outcomes:
+        assert outcomes[label, run].result == outcomes["serial", run].result, (label, run)
+        assert histories[label, run] == histories["serial", run], (label, run)
+    for run, (budget, _) in runs.items():
+        assert len(histories["serial", run]) == budget
+        assert np.isfinite(outcomes["serial", run].result.objective)

@@ -47,13 +47,18 @@ def _check_state(aa, problem, previous_iteration_box):
     return s
 
 
-def _run_checked(problem, budget, seed, **options):
+def _run_checked(problem, budget, seed, grouping=None, **options):
+    """Run AA checking the state after every tell. A streaming AA is told a random number (from the
+    generator ``grouping``) of its oldest outstanding points at a time."""
     aa = AllianceAlgorithm(problem, budget=budget, seed=seed, **options)
     evaluated, iteration, best_before = [], -1, None
+    outstanding = []
     while not aa.stop():
-        points = aa.ask()
-        if not points:
+        outstanding += aa.ask()
+        if not outstanding:
             break
+        take = len(outstanding) if grouping is None or not aa.streaming else int(grouping.integers(1, len(outstanding) + 1))
+        points, outstanding = outstanding[:take], outstanding[take:]
         if aa.state.iteration != iteration:  # a new iteration: its box is centred on the best so far
             iteration = aa.state.iteration
             if iteration > 0:
@@ -85,9 +90,12 @@ def test_invariants_hold_after_every_step_on_random_problems(data):
         "replace": data.draw(st.sampled_from(["weakest", "all", "none"]), label="replace"),
         "elitist": data.draw(st.booleans(), label="elitist"),
         "batch": data.draw(st.sampled_from([1, 1, 2, 4]), label="batch"),
+        "schedule": data.draw(st.sampled_from(["batch", "pipeline"]), label="schedule"),
     }
     budget = data.draw(st.integers(1, 250), label="budget")
-    _run_checked(problem, budget, data.draw(st.integers(0, 2**16)), **options)
+    grouping = np.random.default_rng(data.draw(st.integers(0, 2**16), label="grouping"))
+    aa, evaluated = _run_checked(problem, budget, data.draw(st.integers(0, 2**16)), grouping=grouping, **options)
+    assert aa.outstanding == 0
 
 
 def test_alliance_points_are_the_mean_of_their_members():
@@ -179,6 +187,72 @@ def test_batches_keep_the_budget_and_hand_out_several_points(sphere9, easy_const
         assert aa.result.objective < 10.0
 
 
+def _streamed(problem, budget, seed, grouping_seed=None, **options):
+    """Every point a streaming AA asks, telling it 1..all of its oldest outstanding points at a time."""
+    aa = AllianceAlgorithm(problem, budget=budget, seed=seed, schedule="pipeline", **options)
+    rng = np.random.default_rng(grouping_seed)
+    asked, outstanding, most = [], [], 0
+    while not aa.stop():
+        new = aa.ask()
+        asked += new
+        outstanding += new
+        most = max(most, len(outstanding))
+        take = len(outstanding) if grouping_seed is None else int(rng.integers(1, len(outstanding) + 1))
+        done, outstanding = outstanding[:take], outstanding[take:]
+        aa.tell(done, [problem.evaluate(p) for p in done])
+    return asked, aa.result, most
+
+
+def test_pipeline_of_one_is_the_sequential_algorithm(sphere9, easy_constrained4):
+    for problem in (sphere9, easy_constrained4):
+        sequential, r1 = _points(problem, 600, 4)
+        piped, r2, most = _streamed(problem, 600, 4, batch=1)
+        assert len(piped) == len(sequential) == 600
+        assert all(np.array_equal(a, b) for a, b in zip(sequential, piped))
+        assert r1 == r2
+
+
+@pytest.mark.parametrize("batch", [2, 4])
+def test_pipeline_does_not_depend_on_how_results_arrive(easy_constrained4, batch):
+    """Whatever the number of results per tell (that is, the timing of the workers), the same run."""
+    reference, result, _ = _streamed(easy_constrained4, 500, 2, batch=batch)
+    for grouping in range(4):
+        asked, other, _ = _streamed(easy_constrained4, 500, 2, grouping_seed=grouping, batch=batch)
+        assert len(asked) == len(reference) == 500
+        assert all(np.array_equal(a, b) for a, b in zip(asked, reference)), f"grouping {grouping}"
+        assert other == result
+
+
+@pytest.mark.parametrize("batch", [2, 4])
+def test_pipeline_keeps_requests_outstanding_and_spends_the_budget(sphere9, batch):
+    aa = AllianceAlgorithm(sphere9, budget=900, seed=5, batch=batch, schedule="pipeline")
+    outstanding, during_steps = [], []
+    while not aa.stop():
+        outstanding += aa.ask()
+        if aa.state.steps > 0:
+            during_steps.append(len(outstanding))
+        # tell only the oldest: the algorithm must already have started the points after it
+        aa.tell(outstanding[:1], [sphere9.evaluate(outstanding[0])])
+        outstanding = outstanding[1:]
+        _check_state(aa, sphere9, None)
+    assert aa.result.evaluations == 900 and aa.outstanding == 0
+    assert max(during_steps) >= batch, "the pipeline should keep several evaluations running during steps"
+    assert aa.result.objective < 10.0
+
+
+def test_a_streaming_optimizer_must_be_told_its_oldest_points_in_order(sphere9):
+    aa = AllianceAlgorithm(sphere9, budget=50, seed=0, batch=2, schedule="pipeline")
+    points = aa.ask()
+    assert aa.streaming and aa.outstanding == len(points) == 10
+    with pytest.raises(ConfigError, match="oldest outstanding"):
+        aa.tell(points[1:2], [sphere9.evaluate(points[1])])
+    with pytest.raises(ConfigError, match="1 to 10 of the oldest"):
+        aa.tell([], [])
+    aa.tell(points[:3], [sphere9.evaluate(p) for p in points[:3]])
+    assert aa.outstanding == 7 and aa.ask() == []  # the tribes are one batch: nothing more until all are in
+    assert not aa.stop()
+
+
 def test_policies_and_combination_are_pluggable(sphere9):
     calls = {"token": 0, "tribe": 0}
 
@@ -215,6 +289,7 @@ def test_bad_configuration_is_refused(sphere9):
         ({"n_tribes": 1}, "n_tribes must be an integer >= 2"),
         ({"shrink": 1.0}, "shrink must be a number in \\[0, 1\\)"),
         ({"batch": 0}, "batch must be an integer >= 1"),
+        ({"schedule": "async"}, "schedule must be one of"),
         ({"combine": 3}, "combine must be callable"),
         ({"step_cap": 0}, "step_cap must be a positive integer"),
     ]:

@@ -10,6 +10,7 @@ from alliance import Problem, make_optimizer, minimize
 METHODS = [
     ("alliance", {}),
     ("alliance", {"batch": 4}),
+    ("alliance", {"batch": 4, "schedule": "pipeline"}),
     ("ga", {}),
     ("cma", {}),
     ("optuna", {}),
