@@ -87,7 +87,12 @@ class TimedStorage(SQLiteStorage):
 class EvaluationLog:
     """Wraps a BatchEvaluator, batch by batch or streaming: remembers, for every point, how many points
     had been handed back to the optimizer when it was started (what it had to wait for), and how many
-    points were outstanding then."""
+    points were outstanding then.
+
+    A streaming optimizer is handed back one point per ``collect`` (the others wait in a buffer): it
+    proposes the same points whatever the grouping, and this way each point's ``after`` is the fewest
+    results it really needed, not the number that happened to arrive together.
+    """
 
     def __init__(self, evaluator: BatchEvaluator) -> None:
         self.evaluator = evaluator
@@ -95,6 +100,7 @@ class EvaluationLog:
         self.sizes: list[int] = []  # points per start() / batch
         self.outstanding: list[int] = []  # points outstanding just after each start
         self.collected = 0
+        self._buffer: list[tuple[Any, Any]] = []
 
     def __call__(self, points: Any) -> Any:
         self.start(points)
@@ -107,12 +113,14 @@ class EvaluationLog:
         self.after.extend([self.collected] * len(points))
         self.sizes.append(len(points))
         self.evaluator.start(points)
-        self.outstanding.append(self.evaluator.outstanding)
+        self.outstanding.append(self.evaluator.outstanding + len(self._buffer))
 
     def collect(self) -> Any:
-        points, evaluations = self.evaluator.collect()
-        self.collected += len(points)
-        return points, evaluations
+        if not self._buffer:
+            self._buffer = list(zip(*self.evaluator.collect()))
+        point, evaluation = self._buffer.pop(0)
+        self.collected += 1
+        return [point], [evaluation]
 
 
 def _warm(problem: Any, point: Any, pause: float) -> float:

@@ -131,7 +131,18 @@ def _decode(value: Any) -> Any:
 
 
 def _dumps(value: Any, where: str) -> str:
-    return json.dumps(_encode(value, where), sort_keys=True, allow_nan=False, separators=(",", ":"))
+    return _dumps_encoded(_encode(value, where))
+
+
+def _dumps_encoded(encoded: Any) -> str:
+    return json.dumps(encoded, sort_keys=True, allow_nan=False, separators=(",", ":"))
+
+
+def _floats_json(values: tuple[float, ...], where: str) -> str:
+    """A tuple of floats as JSON; the common all-finite case without the general encoder."""
+    if all(math.isfinite(v) for v in values):
+        return json.dumps(values, allow_nan=False, separators=(",", ":"))
+    return _dumps(values, where)
 
 
 def _loads(text: str | None) -> Any:
@@ -192,8 +203,8 @@ def _point_json(point: Any) -> tuple[str, tuple[float, ...]]:
         raise ConfigError(f"a point must be a sequence of numbers, got {point!r}") from exc
     if array.ndim != 1:
         raise ConfigError(f"a point must be one-dimensional, got shape {array.shape}")
-    values = tuple(float(v) for v in array)
-    return _dumps(values, "point"), values
+    values = tuple(array.tolist())
+    return _floats_json(values, "point"), values
 
 
 def _same_point(a: Sequence[float], b: Sequence[float]) -> bool:
@@ -295,26 +306,44 @@ class Record:
 _Row = tuple  # (index, point_json, objective, resources_json, status, message, info_json, seconds, worker, written)
 
 
-def _make_row(index: int, point: Any, evaluation: Evaluation, worker: str, written: float) -> tuple[_Row, tuple]:
+def _make_row(
+    run_name: str, index: int, point: Any, evaluation: Evaluation, worker: str, written: float
+) -> tuple[_Row, Record]:
+    """The row to store, and the record that reading it back will give (built without reading it back)."""
     if isinstance(index, bool) or not isinstance(index, int | np.integer) or index < 0:
         raise ConfigError(f"an evaluation index must be an integer >= 0, got {index!r}")
     if not isinstance(evaluation, Evaluation):
         raise ConfigError(f"expected an alliance.Evaluation, got {type(evaluation).__name__}")
     point_json, values = _point_json(point)
     objective = float(evaluation.objective)
+    resources = tuple(float(r) for r in evaluation.resources)
+    info = _encode(dict(evaluation.info), "info")
     row = (
         int(index),
         point_json,
         None if math.isnan(objective) else objective,  # SQLite stores NaN as NULL anyway; say so explicitly
-        _dumps(tuple(evaluation.resources), "resources"),
+        _floats_json(resources, "resources"),
         str(evaluation.status),
         str(evaluation.message),
-        _dumps(dict(evaluation.info), "info"),
+        _dumps_encoded(info),
         float(evaluation.seconds),
         str(worker),
         float(written),
     )
-    return row, values
+    record = Record(
+        run_name=run_name,
+        index=row[0],
+        point=values,
+        objective=objective,
+        resources=resources,
+        status=row[4],
+        message=row[5],
+        info=_decode(info),
+        seconds=row[7],
+        worker=row[8],
+        written=row[9],
+    )
+    return row, record
 
 
 def _row_to_record(run_name: str, row: _Row) -> Record:
@@ -487,7 +516,7 @@ class InMemoryStorage(Storage):
 
     def record(self, run_name: str, index: int, point: Any, evaluation: Evaluation, worker: str = "") -> Record:
         now = time.time()
-        row, values = _make_row(index, point, evaluation, worker, now)
+        row, fresh = _make_row(run_name, index, point, evaluation, worker, now)
         with self._lock:
             if run_name not in self._runs:
                 raise self._missing(run_name)
@@ -495,12 +524,12 @@ class InMemoryStorage(Storage):
             existing = rows.get(row[0])
             if existing is not None:
                 stored = _row_to_record(run_name, existing)
-                if not _same_point(stored.point, values):
-                    raise _not_reproducible(run_name, row[0], stored.point, values)
+                if not _same_point(stored.point, fresh.point):
+                    raise _not_reproducible(run_name, row[0], stored.point, fresh.point)
                 return stored
             rows[row[0]] = row
             self._runs[run_name]["updated"] = now
-        return _row_to_record(run_name, row)
+        return fresh
 
     def evaluations(self, run_name: str) -> list[Record]:
         with self._lock:
@@ -808,28 +837,28 @@ class SQLiteStorage(Storage):
             return self._info_rows(con, "WHERE r.name = ?", (name,))[0]
 
     def record(self, run_name: str, index: int, point: Any, evaluation: Evaluation, worker: str = "") -> Record:
-        row, values = _make_row(index, point, evaluation, worker, time.time())
+        row, fresh = _make_row(run_name, index, point, evaluation, worker, time.time())
         with self._lock:
             con = self._connection()
             run_id = self._run_id(con, run_name)
 
-            def work() -> Record | None:
+            def work() -> Record:
+                inserted = con.execute(
+                    f"INSERT INTO evaluations (run_id, {_EVAL_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
+                    "ON CONFLICT (run_id, idx) DO NOTHING",
+                    (run_id, *row),
+                ).rowcount
+                if inserted:
+                    return fresh
                 existing = con.execute(
                     f"SELECT {_EVAL_COLUMNS} FROM evaluations WHERE run_id = ? AND idx = ?", (run_id, row[0])
                 ).fetchone()
-                if existing is not None:
-                    stored = _row_to_record(run_name, existing)
-                    if not _same_point(stored.point, values):
-                        raise _not_reproducible(run_name, row[0], stored.point, values)
-                    return stored
-                con.execute(
-                    f"INSERT INTO evaluations (run_id, {_EVAL_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                    (run_id, *row),
-                )
-                return None
+                stored = _row_to_record(run_name, existing)
+                if not _same_point(stored.point, fresh.point):
+                    raise _not_reproducible(run_name, row[0], stored.point, fresh.point)
+                return stored
 
-            stored = self._transaction(con, work)
-        return stored if stored is not None else _row_to_record(run_name, row)
+            return self._transaction(con, work)
 
     def evaluations(self, run_name: str) -> list[Record]:
         with self._lock:

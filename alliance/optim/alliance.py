@@ -43,8 +43,9 @@ exactly the sequential one (same random draws, same evaluated points).
 
 **Pipeline schedule** (``schedule="pipeline"``, beyond SPEC §2): the same steps, but the :math:`k` tokens
 are never collected into a batch that waits for its slowest member. At most :math:`k` requests are
-outstanding, held by distinct alliances; each is drawn (token policy over the eligible alliances that hold
-no outstanding request, then the tribe policy) against the state when a token comes free, and its
+outstanding; each is drawn (token policy over the eligible alliances, then the tribe policy among the
+holder's tribes neither asked nor already requested) against the state when a token comes free, so that
+an alliance may hold several requests, one per tribe, as it would after refusals in a row; its
 :math:`J` (with ``speculate="eager"`` and :math:`k > 1`, also its follow-ups, as above) starts evaluating
 at once. Requests are decided strictly in the order they were drawn, each re-checked against the state the
 earlier ones left; when the oldest is decided, a new one is drawn. Evaluations are taken in one at a time,
@@ -424,17 +425,20 @@ class AllianceAlgorithm(Optimizer):
         self._asked_by = {a: set() for a in self._alliance_of}
         return (yield from self._need(self._alliance_of))
 
-    def _eligible(self) -> list[Members]:
-        n = self.config.n_tribes
-        return [a for a in self.alliances if len(a) + len(self._asked_by[a]) < n]
+    def _eligible(self, requested: dict[Members, set[int]] | None = None) -> list[Members]:
+        """Alliances with a tribe outside that they have not asked (nor, in the pipeline, requested)."""
+        n, requested = self.config.n_tribes, requested or {}
+        return [a for a in self.alliances if len(a) + len(self._asked_by[a] | requested.get(a, set())) < n]
 
-    def _propose(self, eligible: list[Members], k: int) -> list[tuple[Members, int]]:
+    def _propose(
+        self, eligible: list[Members], k: int, requested: dict[Members, set[int]] | None = None
+    ) -> list[tuple[Members, int]]:
         cfg, n = self.config, self.config.n_tribes
         pool, proposals = list(eligible), []
         for _ in range(min(k, len(pool))):
             i = _checked(cfg.token_policy(self.rng, tuple(tuple(sorted(a)) for a in pool), self), len(pool), "token")
             holder = pool.pop(i)
-            asked = self._asked_by[holder]
+            asked = self._asked_by[holder] | (requested or {}).get(holder, set())
             options = [t for t in range(n) if t not in holder and t not in asked]
             j = _checked(cfg.tribe_policy(self.rng, tuple(options), self), len(options), "tribe")
             proposals.append((holder, options[j]))
@@ -545,11 +549,13 @@ class AllianceAlgorithm(Optimizer):
             requests: deque[tuple[Members, int]] = deque()
             while not exhausted:
                 while len(requests) < cfg.batch and self._steps + len(requests) < cfg.max_steps:
-                    busy = {holder for holder, _ in requests}
-                    eligible = [a for a in self._eligible() if a not in busy]
+                    requested: dict[Members, set[int]] = {}
+                    for holder, x in requests:
+                        requested.setdefault(holder, set()).add(x)
+                    eligible = self._eligible(requested)
                     if not eligible:
                         break
-                    request = self._propose(eligible, 1)
+                    request = self._propose(eligible, 1, requested)
                     holder, x = request[0]
                     if not (yield from self._start([holder | {x}])):
                         exhausted = True
