@@ -598,9 +598,9 @@ _EVAL_COLUMNS = "idx, point, objective, resources, status, message, info, second
 class SQLiteStorage(Storage):
     """Runs and evaluations in an SQLite file (standard library ``sqlite3``; WAL journal).
 
-    Every :meth:`record` is its own committed transaction, with ``synchronous=NORMAL``: a record survives
-    the process being killed (SIGKILL, Ctrl-C, a crash) the moment :meth:`record` returns; a power cut
-    may lose the last few records but never corrupts the file.
+    Every :meth:`record` is its own committed transaction (a single ``INSERT`` in autocommit mode), with
+    ``synchronous=NORMAL``: a record survives the process being killed (SIGKILL, Ctrl-C, a crash) the
+    moment :meth:`record` returns; a power cut may lose the last few records but never corrupts the file.
 
     The file is identified by ``PRAGMA application_id`` (:data:`APPLICATION_ID`) and versioned by
     ``PRAGMA user_version`` (:data:`SCHEMA_VERSION`). Before anything is written, an existing file is
@@ -842,7 +842,9 @@ class SQLiteStorage(Storage):
             con = self._connection()
             run_id = self._run_id(con, run_name)
 
-            def work() -> Record:
+            try:
+                # One statement is one transaction of its own (autocommit): the row is committed, or
+                # nothing is written, when execute() returns.
                 inserted = con.execute(
                     f"INSERT INTO evaluations (run_id, {_EVAL_COLUMNS}) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) "
                     "ON CONFLICT (run_id, idx) DO NOTHING",
@@ -853,12 +855,12 @@ class SQLiteStorage(Storage):
                 existing = con.execute(
                     f"SELECT {_EVAL_COLUMNS} FROM evaluations WHERE run_id = ? AND idx = ?", (run_id, row[0])
                 ).fetchone()
-                stored = _row_to_record(run_name, existing)
-                if not _same_point(stored.point, fresh.point):
-                    raise _not_reproducible(run_name, row[0], stored.point, fresh.point)
-                return stored
-
-            return self._transaction(con, work)
+            except sqlite3.Error as exc:
+                raise StorageError(f"cannot write records file {self.path}: {exc}") from exc
+        stored = _row_to_record(run_name, existing)
+        if not _same_point(stored.point, fresh.point):
+            raise _not_reproducible(run_name, row[0], stored.point, fresh.point)
+        return stored
 
     def evaluations(self, run_name: str) -> list[Record]:
         with self._lock:
