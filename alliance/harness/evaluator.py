@@ -22,7 +22,8 @@ A worker that dies mid-evaluation does not end the run. Its evaluation is attemp
 (nothing else in flight, so that a second death can only be its own; a broken process pool loses every
 evaluation it holds, the innocent ones included, and these pass their retry), and if that worker dies
 too, the evaluation is recorded as failed: ``Evaluation.failure("worker died twice: ...")``. A local Dask
-cluster's scheduler makes the retry itself (``allowed-failures`` 1), so its ``KilledWorker`` is final.
+cluster reports a dead worker's tasks at once (``KilledWorker``, see ``DASK_LOCAL_CONFIG``) and they are
+retried the same way.
 
 Example:
     >>> import numpy as np

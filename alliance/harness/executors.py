@@ -62,12 +62,22 @@ __all__ = [
     "worker_id",
 ]
 
-#: Scheduler settings of a local Dask cluster: a task whose worker dies is retried once (on another or
-#: a restarted worker) and then raises ``KilledWorker``; each single-threaded worker holds one task at
-#: a time, so a worker's death only ever implicates the task it was running.
+#: Settings of a local Dask cluster (measured in docs/parallel.md):
+#:
+#: - a task whose worker dies raises ``KilledWorker`` at once (``allowed-failures`` 0), so that the
+#:   evaluation code retries it itself, alone, as it does for the process pool: with two tasks queued on a
+#:   worker, the scheduler would blame both for its death;
+#: - each single-threaded worker is sent up to two tasks (``worker-saturation`` 1.1, rounded up), so that
+#:   it starts the next one without waiting for a round trip through the scheduler;
+#: - fewer background timers (profiler off, slower ticks and monitors): on a machine whose cores all
+#:   simulate, every millisecond the scheduler, nannies and workers spend is taken from the episodes.
 DASK_LOCAL_CONFIG = {
-    "distributed.scheduler.allowed-failures": 1,
-    "distributed.scheduler.worker-saturation": 1.0,
+    "distributed.scheduler.allowed-failures": 0,
+    "distributed.scheduler.worker-saturation": 1.1,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
 }
 
 _LOCAL = re.compile(r"local:(\d+)")
@@ -180,7 +190,6 @@ class ManagedExecutor:
         start_method: str = "spawn",
         client: Any = None,
         cluster: Any = None,
-        local_dask: bool = False,
     ) -> None:
         self.kind = kind
         self.workers = workers
@@ -188,7 +197,6 @@ class ManagedExecutor:
         self.start_method = start_method
         self.client = client
         self.cluster = cluster
-        self._local_dask = local_dask
         self.generation = 0
         self.max_in_flight: int | None = 2 * workers if kind == "process" else None
         self._pool: Any = self._new_pool() if kind != "dask" else None
@@ -231,14 +239,9 @@ class ManagedExecutor:
 
         Returns:
             0 if ``exc`` is not the loss of a worker (the error belongs to the evaluation itself); 1 if
-            the worker running it died once (worth one retry); 2 if a local Dask cluster's scheduler
-            already retried it on a fresh worker and that one died too.
+            the worker running it died (worth one retry).
         """
-        if isinstance(exc, BrokenProcessPool):
-            return 1
-        if _is_killed_worker(exc):
-            return 2 if self._local_dask else 1
-        return 0
+        return 1 if isinstance(exc, BrokenProcessPool) or _is_killed_worker(exc) else 0
 
     def restart(self) -> None:
         """Replace a broken process pool by a fresh one (a no-op for serial and Dask, which heal alone)."""
@@ -409,7 +412,7 @@ def _local_dask(n_workers: int) -> ManagedExecutor:
         raise ExecutorError(f"could not connect to the local Dask cluster: {exc}") from exc
     plural = "es" if n_workers != 1 else ""
     description = f"Dask local cluster: {n_workers} worker process{plural} (scheduler {cluster.scheduler_address})"
-    return ManagedExecutor("dask", n_workers, description, client=client, cluster=cluster, local_dask=True)
+    return ManagedExecutor("dask", n_workers, description, client=client, cluster=cluster)
 
 
 def _remote_dask(address: str, connect_timeout: float) -> ManagedExecutor:

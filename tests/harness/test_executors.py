@@ -150,10 +150,10 @@ def test_joining_a_running_scheduler(dask_local):
 
         killed = KilledWorker("task", "worker", 1)
         assert remote.attempts_lost(killed) == 1  # we retry: the scheduler's own limit is unknown
-    assert dask_local.attempts_lost(killed) == 2  # ours already retried once
+    assert dask_local.attempts_lost(killed) == 1  # the scheduler does not retry: we do, alone
 
 
-def test_a_dask_worker_killed_once_is_retried_by_the_scheduler(dask_local, tmp_path):
+def test_a_dask_worker_killed_once_is_retried(dask_local, tmp_path):
     batch = points(4, seed=4)
     batch[1][0] = 0.95
     log = tmp_path / "calls.log"
