@@ -3,21 +3,22 @@
 Issue 4, item 4. Three parts, each optional (``--parts``):
 
 ``throughput``
-    For AA with batch k = 1, 2, 4 and for the GA, one run of ``--budget`` evaluations of the paper's
-    walking task (20 s episodes, no energy limit, seed ``--seed``) on a process pool of 1 worker and of 2
-    workers, recorded in an SQLite file. The same seed asks for the same points whatever the workers, so
-    both runs do exactly the same simulations and only the wall time differs. Reported: wall time,
-    evaluations/s, the speedup 2-vs-1, the mean batch size the optimizer asked for, and a *batch-bound
-    ceiling*: the speedup two perfect workers could reach given the batches and the measured length of
-    each episode (each batch list-scheduled on 2 workers in the order submitted; a batch must finish
-    before the optimizer asks for the next one). AA with k = 1 has a ceiling of 1: it asks for one point
-    at a time.
+    For each configuration (AA with k = 1; AA with k = 2 and 4 on the batch and on the pipeline schedule;
+    the GA evaluating only changed individuals, and evaluating all 60 of each generation, as the paper),
+    one run of ``--budget`` evaluations of the paper's walking task (20 s episodes, no energy limit, seed
+    ``--seed``) on a process pool of 1 worker and of 2 workers, recorded in an SQLite file. The same seed
+    asks for the same points whatever the workers, so both runs do exactly the same simulations and only
+    the wall time differs (the script checks that the results are identical). Reported: wall time,
+    evaluations/s, the speedup 2-vs-1, the mean number of points outstanding, and a *dependency-bound
+    ceiling*: the speedup two perfect, free workers could reach given what each point had to wait for
+    (the number of results the optimizer had been given when it asked for the point) and the measured
+    length of each episode, points list-scheduled in order.
 ``dask``
-    The 2-worker runs of AA k = 4 and of the GA again on a Dask local cluster (``local:2``), against the
-    process pool.
+    The 2-worker runs of AA k = 4 (pipeline) and of both GAs again on a Dask local cluster
+    (``local:2``), against the process pool.
 ``quality``
-    The best distance after ``--quality-budget`` evaluations for AA k = 1, 2, 4 and the GA over
-    ``--seeds`` seeds (2-worker process pool, not timed).
+    The best distance after ``--quality-budget`` evaluations for every configuration over ``--seeds``
+    seeds (2-worker process pool, not timed).
 
 Recording cost is measured in every timed run: the time spent in ``SQLiteStorage.record`` (one committed
 transaction per evaluation, WAL, ``synchronous=NORMAL``) as a share of the evaluation time (the sum of
@@ -26,13 +27,10 @@ the episodes' wall times) and of the run's wall time.
 Pools are warmed before timing (every worker has imported ``alliance`` and built its MuJoCo model), so the
 timed part is the optimization alone; the start-up time of each executor is reported separately.
 
-Run (about 15-20 min on 2 cores; nothing else should be running)::
+Run (nothing else should be running; ``--only`` picks configurations by label)::
 
-    python benchmarks/parallel.py --budget 400 --quality-budget 300 --seeds 10 --json parallel.json
-
-The GA runs with its default settings (population 60; only the individuals changed by crossover or
-mutation are evaluated, so a generation is a batch of about 35-40 points); ``--ga-reevaluate`` evaluates
-all 60 of each generation, as the paper does.
+    python benchmarks/parallel.py --budget 2000 --parts throughput,dask --json parallel.json
+    python benchmarks/parallel.py --parts quality --quality-budget 1000 --seeds 10 --json quality.json
 """
 
 from __future__ import annotations
@@ -55,16 +53,29 @@ from alliance.optim.base import drive
 from alliance.optim.minimize import make_optimizer
 
 
-def configs(ga_reevaluate: bool) -> list[tuple[str, str, dict[str, Any]]]:
-    ga = {"reevaluate": True} if ga_reevaluate else {}
-    return [
-        ("AA k=1", "alliance", {"batch": 1}),
-        ("AA k=2", "alliance", {"batch": 2}),
-        ("AA k=4", "alliance", {"batch": 4}),
-        ("AA k=2 pipeline", "alliance", {"batch": 2, "schedule": "pipeline"}),
-        ("AA k=4 pipeline", "alliance", {"batch": 4, "schedule": "pipeline"}),
-        ("GA", "ga", ga),
-    ]
+CONFIGS: list[tuple[str, str, dict[str, Any]]] = [
+    ("AA k=1", "alliance", {"batch": 1}),
+    ("AA k=2 batch", "alliance", {"batch": 2}),
+    ("AA k=4 batch", "alliance", {"batch": 4}),
+    ("AA k=2 pipeline", "alliance", {"batch": 2, "schedule": "pipeline"}),
+    ("AA k=4 pipeline", "alliance", {"batch": 4, "schedule": "pipeline"}),
+    ("AA k=8 pipeline", "alliance", {"batch": 8, "schedule": "pipeline"}),
+    ("GA", "ga", {}),
+    ("GA 60", "ga", {"reevaluate": True}),
+]
+DASK_CONFIGS = ("AA k=4 pipeline", "GA", "GA 60")
+
+
+def configs(only: str | None) -> list[tuple[str, str, dict[str, Any]]]:
+    """The configurations to measure: all, or those whose labels are listed (comma-separated)."""
+    if not only:
+        return list(CONFIGS)
+    wanted = [label.strip() for label in only.split(",") if label.strip()]
+    known = {label for label, _, _ in CONFIGS}
+    unknown = [label for label in wanted if label not in known]
+    if unknown:
+        raise SystemExit(f"unknown configuration(s) {unknown}; known: {sorted(known)}")
+    return [c for c in CONFIGS if c[0] in wanted]
 
 
 class TimedStorage(SQLiteStorage):
@@ -159,6 +170,41 @@ def dependency_ceiling(after: list[int], seconds: list[float], workers: int = 2)
     return sum(seconds) / makespan if makespan > 0 else 1.0
 
 
+def _evaluate_many(problem: Any, points: list) -> float:
+    """Run on a worker: evaluate ``points`` one after the other; return the seconds it took."""
+    start = time.perf_counter()
+    for point in points:
+        problem.evaluate(np.asarray(point))
+    return time.perf_counter() - start
+
+
+def machine_speedup(problem: Any, points: list, chunk: int = 25) -> dict:
+    """What 2 workers give over 1 on this machine for these episodes when nothing waits for anything.
+
+    The points are evaluated in chunks of ``chunk`` (so that no round trip or record is paid per point),
+    on a warmed pool of 1 and of 2 workers, the two alternated three times; the best of each is kept.
+    This is the ceiling the machine itself sets (cores shared with other tenants, a common memory bus,
+    turbo frequencies), against which the optimizers' speedups are read.
+    """
+    chunks = [points[i : i + chunk] for i in range(0, len(points), chunk)]
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    pools = {w: make_executor(workers=w) for w in (1, 2)}
+    try:
+        for w, executor in pools.items():
+            warm_up(executor, problem, w)
+        for _ in range(3):
+            for w, executor in pools.items():
+                start = time.perf_counter()
+                for future in [executor.submit(_evaluate_many, problem, c) for c in chunks]:
+                    future.result()
+                walls[w].append(time.perf_counter() - start)
+    finally:
+        for executor in pools.values():
+            executor.shutdown()
+    one, two = min(walls[1]), min(walls[2])
+    return {"points": len(points), "one_s": one, "two_s": two, "speedup": one / two, "walls": walls}
+
+
 def timed_run(problem: Any, method: str, options: dict, budget: int, seed: int, where: dict, folder: Path, label: str) -> dict:
     """One timed, recorded run; returns its measurements."""
     db = folder / f"{label.replace(' ', '_').replace('=', '')}-{'_'.join(f'{k}{v}' for k, v in where.items())}.sqlite"
@@ -208,43 +254,63 @@ def timed_run(problem: Any, method: str, options: dict, budget: int, seed: int, 
         "seconds": seconds,
         "best": result.objective,
         "x": [float(v) for v in result.x],
+        "points": [list(r.point) for r in recs],
     }
 
 
-def throughput(problem: Any, budget: int, seed: int, folder: Path, ga_reevaluate: bool) -> list[dict]:
+def throughput(problem: Any, budget: int, seed: int, folder: Path, only: str | None, repeats: int) -> list[dict]:
+    """1 against 2 workers for each configuration; with ``repeats`` > 1 the two alternate and the fastest
+    run of each is kept (this machine's speed varies by up to 20% from minute to minute)."""
     rows = []
-    for label, method, options in configs(ga_reevaluate):
-        one = timed_run(problem, method, options, budget, seed, {"workers": 1}, folder, label)
-        two = timed_run(problem, method, options, budget, seed, {"workers": 2}, folder, label)
-        assert one["x"] == two["x"] and one["best"] == two["best"], f"{label}: 1 and 2 workers differ"
+    for label, method, options in configs(only):
+        runs: dict[int, list[dict]] = {1: [], 2: []}
+        for _ in range(repeats):
+            for workers in (1, 2):
+                runs[workers].append(timed_run(problem, method, options, budget, seed, {"workers": workers}, folder, label))
+        one = min(runs[1], key=lambda r: r["wall_s"])
+        two = min(runs[2], key=lambda r: r["wall_s"])
+        assert all(r["x"] == one["x"] and r["best"] == one["best"] for r in runs[1] + runs[2]), f"{label}: runs differ"
         ceiling = dependency_ceiling(one["after"], one["seconds"])
-        row = {"label": label, "one": one, "two": two, "speedup": two["eval_per_s"] / one["eval_per_s"], "ceiling": ceiling}
+        row = {
+            "label": label,
+            "one": one,
+            "two": two,
+            "speedup": two["eval_per_s"] / one["eval_per_s"],
+            "ceiling": ceiling,
+            "walls": {w: [r["wall_s"] for r in rs] for w, rs in runs.items()},
+        }
         rows.append(row)
+        spread = "" if repeats == 1 else (
+            f" | runs 1w {'/'.join(f'{w:.1f}' for w in row['walls'][1])} s, 2w {'/'.join(f'{w:.1f}' for w in row['walls'][2])} s"
+        )
         print(
             f"  {label:15} 1 worker {one['wall_s']:6.1f} s ({one['eval_per_s']:5.2f} eval/s) | 2 workers "
             f"{two['wall_s']:6.1f} s ({two['eval_per_s']:5.2f} eval/s) | speedup {row['speedup']:.2f} "
             f"(ceiling {ceiling:.2f}) | outstanding {one['outstanding_mean']:.1f} | "
-            f"episode {one['eval_seconds_mean'] * 1000:.0f} ms mean | best {one['best']:.3f} m",
+            f"episode {one['eval_seconds_mean'] * 1000:.0f} ms mean | best {one['best']:.3f} m{spread}",
             flush=True,
         )
     return rows
 
 
-def dask_vs_pool(problem: Any, budget: int, seed: int, folder: Path, ga_reevaluate: bool, pool_rows: list[dict]) -> list[dict]:
+def dask_vs_pool(problem: Any, budget: int, seed: int, folder: Path, only: str | None, repeats: int) -> list[dict]:
+    """Dask ``local:2`` against the 2-worker pool, alternated ``repeats`` times, the fastest of each kept."""
     rows = []
-    by_label = {r["label"]: r for r in pool_rows}
-    for label, method, options in configs(ga_reevaluate):
-        if label not in ("AA k=4", "GA"):
+    for label, method, options in configs(only):
+        if label not in DASK_CONFIGS:
             continue
-        dask = timed_run(problem, method, options, budget, seed, {"dask": "local:2"}, folder, label)
-        pool = by_label[label]["two"] if label in by_label else timed_run(
-            problem, method, options, budget, seed, {"workers": 2}, folder, label
-        )
-        assert dask["x"] == pool["x"], f"{label}: Dask and the pool differ"
+        runs: dict[str, list[dict]] = {"pool": [], "dask": []}
+        for _ in range(repeats):
+            runs["pool"].append(timed_run(problem, method, options, budget, seed, {"workers": 2}, folder, label))
+            runs["dask"].append(timed_run(problem, method, options, budget, seed, {"dask": "local:2"}, folder, label))
+        pool = min(runs["pool"], key=lambda r: r["wall_s"])
+        dask = min(runs["dask"], key=lambda r: r["wall_s"])
+        assert all(r["x"] == pool["x"] for r in runs["dask"]), f"{label}: Dask and the pool differ"
         ratio = dask["eval_per_s"] / pool["eval_per_s"]
-        rows.append({"label": label, "dask": dask, "pool": pool, "ratio": ratio})
+        rows.append({"label": label, "dask": dask, "pool": pool, "ratio": ratio,
+                     "walls": {k: [r["wall_s"] for r in v] for k, v in runs.items()}})
         print(
-            f"  {label:7} pool {pool['wall_s']:6.1f} s ({pool['eval_per_s']:5.2f} eval/s) | Dask local:2 "
+            f"  {label:15} pool {pool['wall_s']:6.1f} s ({pool['eval_per_s']:5.2f} eval/s) | Dask local:2 "
             f"{dask['wall_s']:6.1f} s ({dask['eval_per_s']:5.2f} eval/s) | Dask/pool throughput {ratio:.3f} | "
             f"start-up: pool {pool['startup_s'] + pool['warm_s']:.1f} s, Dask {dask['startup_s'] + dask['warm_s']:.1f} s",
             flush=True,
@@ -252,10 +318,10 @@ def dask_vs_pool(problem: Any, budget: int, seed: int, folder: Path, ga_reevalua
     return rows
 
 
-def quality(problem: Any, budget: int, seeds: int, ga_reevaluate: bool) -> list[dict]:
+def quality(problem: Any, budget: int, seeds: int, only: str | None) -> list[dict]:
     rows = []
     with make_executor(workers=2) as executor:
-        for label, method, options in configs(ga_reevaluate):
+        for label, method, options in configs(only):
             bests = []
             start = time.perf_counter()
             for seed in range(seeds):
@@ -288,7 +354,8 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=10, help="seeds of the quality part (default: 10)")
     parser.add_argument("--duration", type=float, default=20.0, help="episode length, s (default: the paper's 20)")
     parser.add_argument("--parts", default="throughput,dask,quality", help="comma-separated parts to run")
-    parser.add_argument("--ga-reevaluate", action="store_true", help="GA evaluates all 60 of each generation")
+    parser.add_argument("--repeats", type=int, default=1, help="alternate 1- and 2-worker runs this many times, keep the fastest (default: 1)")
+    parser.add_argument("--only", default=None, help=f"comma-separated configurations (default: all of {[c[0] for c in CONFIGS]})")
     parser.add_argument("--dir", default=None, help="folder of the records files (default: a temporary one here)")
     parser.add_argument("--json", default=None, help="write every measurement to this file")
     args = parser.parse_args()
@@ -306,20 +373,25 @@ def main() -> None:
         folder = Path(tmp)
         if "throughput" in parts:
             print(f"\nthroughput: {args.budget} evaluations, seed {args.seed}, process pool of 1 and of 2 workers")
-            out["throughput"] = throughput(problem, args.budget, args.seed, folder, args.ga_reevaluate)
+            out["throughput"] = throughput(problem, args.budget, args.seed, folder, args.only, args.repeats)
             records = [run for row in out["throughput"] for run in (row["one"], row["two"])]
             share = sum(r["record_seconds"] for r in records) / sum(r["eval_seconds_sum"] for r in records)
             ms = 1000 * sum(r["record_seconds"] for r in records) / sum(r["evaluations"] for r in records)
             print(f"  recording: {ms:.2f} ms per evaluation on average, {100 * share:.2f}% of evaluation time "
                   f"(worst run {100 * max(r['record_share_of_eval'] for r in records):.2f}%)")
             out["recording"] = {"ms_per_record": ms, "share_of_eval": share}
+            for row in out["throughput"]:
+                if row["label"] == "AA k=4 pipeline":
+                    print("\nthe machine's own 2-vs-1 speedup for the episodes of AA k=4 pipeline, evaluated in chunks:")
+                    base = machine_speedup(problem, row["one"]["points"])
+                    out["machine"] = base
+                    print(f"  1 worker {base['one_s']:.1f} s, 2 workers {base['two_s']:.1f} s: speedup {base['speedup']:.2f}")
         if "dask" in parts:
             print(f"\nDask local:2 against the 2-worker process pool ({args.budget} evaluations, seed {args.seed})")
-            out["dask"] = dask_vs_pool(problem, args.budget, args.seed, folder, args.ga_reevaluate,
-                                       out.get("throughput", []))
+            out["dask"] = dask_vs_pool(problem, args.budget, args.seed, folder, args.only, args.repeats)
         if "quality" in parts:
             print(f"\nquality: best distance after {args.quality_budget} evaluations, seeds 0-{args.seeds - 1}")
-            out["quality"] = quality(problem, args.quality_budget, args.seeds, args.ga_reevaluate)
+            out["quality"] = quality(problem, args.quality_budget, args.seeds, args.only)
     if args.json:
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
         print(f"\nwrote {args.json}")

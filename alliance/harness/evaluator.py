@@ -213,10 +213,16 @@ class BatchEvaluator:
         """
         if self._points:
             raise ConfigError(f"{self.outstanding} streamed point(s) are outstanding: collect() them first")
+        first = self.index
         self.start(points)
         results: list[Evaluation] = []
-        while len(results) < len(points):
-            results.extend(self.collect()[1])
+        try:
+            while len(results) < len(points):
+                results.extend(self.collect()[1])
+        except BaseException:
+            self._drop()
+            self.index = first
+            raise
         return results
 
     def start(self, points: Sequence[Any]) -> None:

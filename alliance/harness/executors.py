@@ -17,7 +17,9 @@ to recover from a worker that died:
   optimizer libraries are imported only by the methods that use them); ``start_method="forkserver"``
   measured the same, since its workers import the same modules. Against runs of minutes, this is noise.
 - ``dask="local:N"``: a ``distributed.LocalCluster`` of ``N`` single-threaded worker processes, listening
-  on 127.0.0.1 only, with no dashboard.
+  on 127.0.0.1 only, with no dashboard, configured by :data:`DASK_LOCAL_CONFIG`. On one machine it is
+  slower than the process pool for short evaluations: Dask's own messaging costs several milliseconds of
+  CPU per task (docs/parallel.md).
 - ``dask="tcp://HOST:PORT"``: a client of an existing Dask scheduler (``dask scheduler`` /
   ``dask worker``); an address that does not answer within ``connect_timeout`` seconds raises
   :class:`~alliance.errors.ExecutorError`.

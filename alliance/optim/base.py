@@ -55,7 +55,9 @@ class Optimizer:
     """Base class: budget accounting, best-so-far tracking and the result record.
 
     Subclasses implement ``_ask(limit) -> list of points`` (at most ``limit``; an empty list ends the run)
-    and ``_tell(points, evaluations)``; they may add reasons to ``self._stop_reasons``.
+    and ``_tell(points, evaluations)``; they may add reasons to ``self._stop_reasons``. A subclass whose
+    ``streaming`` is True is also asked while points are outstanding (an empty list then means "wait"),
+    and its ``_tell`` receives the oldest outstanding points, in order.
 
     Args:
         problem: The problem to minimize.

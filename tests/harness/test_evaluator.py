@@ -262,3 +262,23 @@ def test_streaming_misuse_is_a_config_error(pool):
     while evaluator.outstanding:
         evaluator.collect()
     assert evaluator.index == 2
+
+
+def test_a_batch_interrupted_part_way_can_be_called_again(tmp_path):
+    storage = InMemoryStorage()
+    storage.open_run("r", {})
+    (batch,) = batches(sizes=(5,))
+    seen = []
+
+    def interrupt_at_third(index, point, evaluation):
+        seen.append(index)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    evaluator = BatchEvaluator(problem(), storage=storage, run_name="r", on_result=interrupt_at_third)
+    with pytest.raises(KeyboardInterrupt):
+        evaluator(list(batch))
+    assert evaluator.index == 0 and evaluator.outstanding == 0 and len(storage.evaluations("r")) == 3
+    evaluator.on_result = None
+    assert evaluator(list(batch)) == expected([batch])
+    assert evaluator.index == 5 and evaluator.replayed == 3
