@@ -225,11 +225,12 @@ def run_runs(args: argparse.Namespace) -> int:
             if not runs:
                 print(f"no runs in {args.db}")
                 return 0
-            print(f"{'name':40} {'method':16} {'seed':>4} {'evals':>11} {'status':11} {'best':>9}")
+            width = max(4, *(len(info.name) for info in runs))  # the name column fits the longest name
+            print(f"{'name':{width}} {'method':16} {'seed':>4} {'evals':>11} {'status':11} {'best':>9}")
             for info in runs:
                 s = info.settings
                 best = (info.result or {}).get("objective")
-                print(f"{info.name:40} {s['method']:16} {s['seed']:>4} {info.n_evaluations:>5}/{s['budget']:<5} "
+                print(f"{info.name:{width}} {s['method']:16} {s['seed']:>4} {info.n_evaluations:>5}/{s['budget']:<5} "
                       f"{info.status:11} {best if best is None else f'{best:9.3f}'}")
             return 0
         info = storage.get_run(args.name)

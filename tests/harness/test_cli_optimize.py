@@ -143,6 +143,8 @@ def test_optimize_end_to_end_then_walk_and_runs(tmp_path):
     assert listed.returncode == 0, listed.stderr
     row = next(line for line in listed.stdout.splitlines() if line.startswith(name))
     assert "alliance" in row and "24/24" in row and "finished" in row and f"{best['distance']:.3f}" in row
+    header = listed.stdout.splitlines()[0]
+    assert row.index(" alliance ") + 1 == header.index("method"), "columns must line up under their heading"
 
     shown = cli("runs", name, "--db", db, cwd=tmp_path)
     assert shown.returncode == 0, shown.stderr
