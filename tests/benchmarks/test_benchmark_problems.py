@@ -94,3 +94,9 @@ def test_one_run_and_its_report():
     meta = {"command": "test", "date": "today", "elapsed_s": 1.0, "workers": 1, "machine": ["- test"]}
     text, _ = optimizers.report([run], meta)
     assert "### g04" in text and "| random |" in text
+
+
+def test_the_dask_overhead_stand_in_burns_the_cpu_time_it_is_given():
+    import dask_overhead
+
+    assert dask_overhead.spin([2.0, 3.0]) >= 0.005
