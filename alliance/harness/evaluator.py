@@ -219,8 +219,7 @@ class BatchEvaluator:
         try:
             while len(results) < len(points):
                 results.extend(self.collect()[1])
-        except BaseException:
-            self._drop()
+        except BaseException:  # collect() has dropped what was outstanding
             self.index = first
             raise
         return results

@@ -425,10 +425,14 @@ class AllianceAlgorithm(Optimizer):
         self._asked_by = {a: set() for a in self._alliance_of}
         return (yield from self._need(self._alliance_of))
 
+    def _asked_or_requested(self, holder: Members, requested: dict[Members, set[int]] | None) -> set[int]:
+        """Tribes ``holder`` may not ask: those it asked, and (pipeline) those of its outstanding requests."""
+        return self._asked_by[holder] | requested[holder] if requested and holder in requested else self._asked_by[holder]
+
     def _eligible(self, requested: dict[Members, set[int]] | None = None) -> list[Members]:
         """Alliances with a tribe outside that they have not asked (nor, in the pipeline, requested)."""
-        n, requested = self.config.n_tribes, requested or {}
-        return [a for a in self.alliances if len(a) + len(self._asked_by[a] | requested.get(a, set())) < n]
+        n = self.config.n_tribes
+        return [a for a in self.alliances if len(a) + len(self._asked_or_requested(a, requested)) < n]
 
     def _propose(
         self, eligible: list[Members], k: int, requested: dict[Members, set[int]] | None = None
@@ -438,7 +442,7 @@ class AllianceAlgorithm(Optimizer):
         for _ in range(min(k, len(pool))):
             i = _checked(cfg.token_policy(self.rng, tuple(tuple(sorted(a)) for a in pool), self), len(pool), "token")
             holder = pool.pop(i)
-            asked = self._asked_by[holder] | (requested or {}).get(holder, set())
+            asked = self._asked_or_requested(holder, requested)
             options = [t for t in range(n) if t not in holder and t not in asked]
             j = _checked(cfg.tribe_policy(self.rng, tuple(options), self), len(options), "tribe")
             proposals.append((holder, options[j]))

@@ -134,8 +134,11 @@ class Optimizer:
         if self._pending is None:
             raise ConfigError("tell() without a preceding ask()")
         n = len(self._pending)
-        if len(evaluations) != len(points) or (len(points) != n if not self.streaming else not 0 < len(points) <= n):
-            expected = f"the {n} point(s) of the last ask()" if not self.streaming else f"1 to {n} of the oldest outstanding points"
+        if self.streaming:
+            fits, expected = 0 < len(points) <= n, f"1 to {n} of the oldest outstanding points"
+        else:
+            fits, expected = len(points) == n, f"the {n} point(s) of the last ask()"
+        if not fits or len(evaluations) != len(points):
             raise ConfigError(
                 f"tell() expects {expected} and one evaluation each; "
                 f"got {len(points)} point(s) and {len(evaluations)} evaluation(s)"
