@@ -139,10 +139,32 @@ def _dumps_encoded(encoded: Any) -> str:
 
 
 def _floats_json(values: tuple[float, ...], where: str) -> str:
-    """A tuple of floats as JSON; the common all-finite case without the general encoder."""
+    """A tuple of floats as JSON; the common all-finite case without the general encoder.
+
+    ``float.__repr__`` is what :mod:`json` writes for a finite float, so both paths give the same text.
+    """
     if all(math.isfinite(v) for v in values):
-        return json.dumps(values, allow_nan=False, separators=(",", ":"))
+        return "[" + ",".join(map(float.__repr__, values)) + "]"
     return _dumps(values, where)
+
+
+_PLAIN_TYPES = (str, int, bool, type(None))
+
+
+def _info_json(info: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """An evaluation's info as JSON text, and the dict that reading it back gives.
+
+    The common case, a flat dict of strings, Python ints, booleans, None and finite Python floats (what
+    the walking task reports), is written directly; anything else goes through :func:`_encode`, which
+    converts NumPy scalars and tags non-finite floats. Both give the same text for the same content.
+    """
+    info = dict(info)
+    plain = all(
+        type(key) is str and (type(value) in _PLAIN_TYPES or (type(value) is float and math.isfinite(value)))
+        for key, value in info.items()
+    )
+    encoded = info if plain else _encode(info, "info")
+    return _dumps_encoded(encoded), (info if plain else _decode(encoded))
 
 
 def _loads(text: str | None) -> Any:
@@ -317,7 +339,7 @@ def _make_row(
     point_json, values = _point_json(point)
     objective = float(evaluation.objective)
     resources = tuple(float(r) for r in evaluation.resources)
-    info = _encode(dict(evaluation.info), "info")
+    info_json, info = _info_json(evaluation.info)
     row = (
         int(index),
         point_json,
@@ -325,7 +347,7 @@ def _make_row(
         _floats_json(resources, "resources"),
         str(evaluation.status),
         str(evaluation.message),
-        _dumps_encoded(info),
+        info_json,
         float(evaluation.seconds),
         str(worker),
         float(written),
@@ -338,7 +360,7 @@ def _make_row(
         resources=resources,
         status=row[4],
         message=row[5],
-        info=_decode(info),
+        info=info,
         seconds=row[7],
         worker=row[8],
         written=row[9],

@@ -113,6 +113,24 @@ def test_inf_and_nan_round_trip(storage):
     assert math.isnan(third.objective)
 
 
+@pytest.mark.parametrize(
+    "info",
+    [
+        {"speed": 0.25, "fell": True, "steps": 3, "note": "ok", "gone": None},  # flat and plain: the fast path
+        {"speed": np.float64(0.25), "steps": np.int64(3), "fell": np.bool_(True)},  # NumPy scalars
+        {"trace": [0.5, [1, 2]], "nested": {"b": 1.5, "a": -math.inf}},  # nested, non-finite
+    ],
+    ids=["plain", "numpy", "nested"],
+)
+def test_the_returned_record_is_what_reading_it_back_gives(storage, info):
+    storage.open_run("a", {})
+    returned = storage.record("a", 0, np.array([0.1, 1 / 3]), Evaluation(2.5, (1e-300, 7.0), info=info))
+    (read,) = storage.evaluations("a")
+    assert returned == read
+    assert read.point == (0.1, 1 / 3) and read.resources == (1e-300, 7.0)
+    assert read.info == {k: (v.item() if isinstance(v, np.generic) else v) for k, v in info.items()}
+
+
 def test_evaluations_are_ordered_by_index_whatever_the_order_written(storage):
     storage.open_run("a", {})
     for index in (3, 0, 2, 1):
