@@ -17,6 +17,7 @@ from alliance.errors import (
     ProblemError,
     RenderError,
     StorageError,
+    WorkerLost,
 )
 from alliance.optim import (
     AllianceAlgorithm,
@@ -44,5 +45,6 @@ __all__ = [
     "ProblemError",
     "RenderError",
     "StorageError",
+    "WorkerLost",
     "__version__",
 ]

@@ -14,6 +14,7 @@ __all__ = [
     "EvaluationShapeError",
     "StorageError",
     "ExecutorError",
+    "WorkerLost",
     "RenderError",
 ]
 
@@ -44,3 +45,7 @@ class ExecutorError(AllianceError, RuntimeError):
 
 class RenderError(AllianceError, RuntimeError):
     """Offscreen rendering or the interactive viewer is not available on this machine."""
+
+
+class WorkerLost(ExecutorError):
+    """The worker running an evaluation died or became unreachable; the evaluation may be retried."""

@@ -14,13 +14,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Scripted", "shifted_sphere"]
+__all__ = ["Scripted", "pid_after", "shifted_sphere"]
 
 
 def shifted_sphere(x: np.ndarray) -> tuple[float, list[float]]:
     """A cheap deterministic problem with one resource: ``(sum (x - 0.3)^2, [sum |x|])``."""
     x = np.asarray(x, dtype=float)
     return float(np.sum((x - 0.3) ** 2)), [float(np.sum(np.abs(x)))]
+
+
+def pid_after(seconds: float, log: str | None = None, kill: bool = False, error: str | None = None) -> int:
+    """Sleep, then return this process's id; optionally append it to the file ``log`` first, raise
+    ``OSError(error)``, or kill this process with SIGKILL (a worker dying mid-evaluation)."""
+    if log is not None:
+        with open(log, "a", encoding="utf-8") as out:
+            out.write(f"{os.getpid()}\n")
+    time.sleep(seconds)
+    if kill:
+        os.kill(os.getpid(), signal.SIGKILL)
+    if error is not None:
+        raise OSError(error)
+    return os.getpid()
 
 
 @dataclass(frozen=True)

@@ -17,16 +17,19 @@ to recover from a worker that died:
   optimizer libraries are imported only by the methods that use them); ``start_method="forkserver"``
   measured the same, since its workers import the same modules. Against runs of minutes, this is noise.
 - ``dask="local:N"``: a ``distributed.LocalCluster`` of ``N`` single-threaded worker processes, listening
-  on 127.0.0.1 only, with no dashboard, configured by :data:`DASK_LOCAL_CONFIG`. On one machine it is
-  slower than the process pool for short evaluations: Dask's own messaging costs several milliseconds of
-  CPU per task (docs/parallel.md).
+  on 127.0.0.1 only, with no dashboard, configured by :data:`DASK_LOCAL_CONFIG`.
 - ``dask="tcp://HOST:PORT"``: a client of an existing Dask scheduler (``dask scheduler`` /
   ``dask worker``); an address that does not answer within ``connect_timeout`` seconds raises
   :class:`~alliance.errors.ExecutorError`.
 
+With Dask, evaluations are not submitted as Dask tasks, which cost several milliseconds of CPU each, as
+much as a short episode: an :class:`~alliance.harness.dask_actors.ActorDispatcher` sends them to one
+actor per worker, straight to the worker, and balances them itself (docs/parallel.md).
+
 A worker killed mid-evaluation surfaces as ``BrokenProcessPool`` (process pool: the whole pool breaks,
-and :meth:`ManagedExecutor.restart` starts a new one) or as ``distributed.KilledWorker`` (Dask: the
-scheduler gave up on the task). :meth:`ManagedExecutor.attempts_lost` tells the evaluation code how many
+and :meth:`ManagedExecutor.restart` starts a new one) or as :class:`~alliance.errors.WorkerLost` (Dask:
+the worker's connection dropped; the other workers go on, and a restarted or new worker is used once
+the scheduler knows it). :meth:`ManagedExecutor.attempts_lost` tells the evaluation code how many
 attempts such an error stands for, so that each evaluation is attempted twice in all before it is
 recorded as failed (see :mod:`alliance.harness.evaluator`).
 
@@ -52,7 +55,8 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, runtime_checkable
 
-from alliance.errors import ConfigError, ExecutorError
+from alliance.errors import ConfigError, ExecutorError, WorkerLost
+from alliance.harness.dask_actors import ActorDispatcher
 
 __all__ = [
     "Executor",
@@ -64,18 +68,11 @@ __all__ = [
     "worker_id",
 ]
 
-#: Settings of a local Dask cluster (measured in docs/parallel.md):
-#:
-#: - a task whose worker dies raises ``KilledWorker`` at once (``allowed-failures`` 0), so that the
-#:   evaluation code retries it itself, alone, as it does for the process pool: with two tasks queued on a
-#:   worker, the scheduler would blame both for its death;
-#: - each single-threaded worker is sent up to two tasks (``worker-saturation`` 1.1, rounded up), so that
-#:   it starts the next one without waiting for a round trip through the scheduler;
-#: - fewer background timers (profiler off, slower ticks and monitors): on a machine whose cores all
-#:   simulate, every millisecond the scheduler, nannies and workers spend is taken from the episodes.
+#: Settings of a local Dask cluster: fewer background timers (profiler off, slower ticks and monitors).
+#: On a machine whose cores all simulate, every millisecond the scheduler, nannies and workers spend is
+#: taken from the episodes. (Evaluations do not go through the scheduler at all: see
+#: :mod:`alliance.harness.dask_actors`.)
 DASK_LOCAL_CONFIG = {
-    "distributed.scheduler.allowed-failures": 0,
-    "distributed.scheduler.worker-saturation": 1.1,
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
     "distributed.admin.system-monitor.interval": "5s",
@@ -176,7 +173,7 @@ class ManagedExecutor:
         description: One line saying what runs the evaluations, for progress displays and logs.
         max_in_flight: How many evaluations the evaluation code should keep submitted at once (None: no
             limit). A broken process pool loses every evaluation it holds, so the pool is fed a little
-            more than one per worker; a Dask scheduler keeps its own queue.
+            more than one per worker; the Dask dispatcher keeps its own queue.
         generation: Increases by one at each :meth:`restart`; futures of an earlier generation belong to
             a pool that is gone.
         client: The ``distributed.Client`` for Dask, else None.
@@ -201,14 +198,16 @@ class ManagedExecutor:
         self.cluster = cluster
         self.generation = 0
         self.max_in_flight: int | None = 2 * workers if kind == "process" else None
-        self._pool: Any = self._new_pool() if kind != "dask" else None
         self._closed = False
         if kind == "dask":
             logging.getLogger("tornado.application").addFilter(_DROP_CANCELLED)
+        self._pool: Any = self._new_pool()
 
     def _new_pool(self) -> Any:
         if self.kind == "serial":
             return SerialExecutor()
+        if self.kind == "dask":
+            return ActorDispatcher(self.client)
         return ProcessPoolExecutor(
             max_workers=self.workers,
             mp_context=multiprocessing.get_context(self.start_method),
@@ -231,9 +230,6 @@ class ManagedExecutor:
         """
         if self._closed:
             raise ExecutorError(f"{self.description} was shut down; make a new executor")
-        if self.kind == "dask":
-            # pure=False: every submission is a new task, even for a point asked twice or a retry.
-            return self.client.submit(fn, *args, pure=False)
         return self._pool.submit(fn, *args)
 
     def attempts_lost(self, exc: BaseException) -> int:
@@ -243,7 +239,7 @@ class ManagedExecutor:
             0 if ``exc`` is not the loss of a worker (the error belongs to the evaluation itself); 1 if
             the worker running it died (worth one retry).
         """
-        return 1 if isinstance(exc, BrokenProcessPool) or _is_killed_worker(exc) else 0
+        return 1 if isinstance(exc, BrokenProcessPool | WorkerLost) or _is_killed_worker(exc) else 0
 
     def restart(self) -> None:
         """Replace a broken process pool by a fresh one (a no-op for serial and Dask, which heal alone)."""
@@ -264,6 +260,7 @@ class ManagedExecutor:
             # tracebacks while the client closes: noise about futures we no longer want.
             with _quiet_loggers("tornado.application", "distributed"):
                 try:
+                    self._pool.close()
                     self.client.close()
                 finally:
                     if self.cluster is not None:

@@ -1,0 +1,305 @@
+"""Evaluations on a Dask cluster without a scheduler round trip each: one evaluation actor per worker.
+
+A Dask *task* costs several milliseconds of CPU, spread over the client, the scheduler and the worker
+(``benchmarks/dask_overhead.py``: 7 ms per task on the 2-core development machine, against 0.6 ms for a
+process pool), which is as long as a short walking episode. So :class:`ActorDispatcher` does not submit
+evaluations as tasks. Each worker holds one *actor* (a ``distributed`` actor: an object living on a
+worker whose methods the client calls over a direct connection to that worker, without the scheduler),
+and the client sends each evaluation to the actor of a worker with room for it. Measured the same way:
+about 1.4 ms per evaluation.
+
+What the scheduler did for tasks, the dispatcher does for evaluations:
+
+- **Dispatch.** A worker of ``nthreads`` threads holds at most ``nthreads + 1`` evaluations: one waits
+  on the worker while the others run, so that no thread waits for a round trip; the rest wait in the
+  client, in submission order, for the first worker with room, a worker with an idle thread first. So at
+  most one evaluation per worker can wait behind a long one while another worker has room; the next
+  ones go where there is room. (Without that one, the workers wait for a round trip after each
+  evaluation: 0.73 of the process pool's throughput instead of 0.82–0.87 in
+  ``benchmarks/dask_overhead.py``.)
+- **Threads.** On the worker, an evaluation runs in the worker's thread pool, not in its event loop, so
+  the worker keeps answering heartbeats during a long episode.
+- **Lost workers.** A worker that dies (its process is killed) drops its connection. Each evaluation it
+  held fails with :class:`~alliance.errors.WorkerLost`, which the evaluation code retries once on another
+  worker, as for a broken process pool (:mod:`alliance.harness.evaluator`). The worker is dropped.
+- **New workers.** Workers that join (a worker restarted by its nanny, a new machine) are found by
+  asking the scheduler every ``refresh`` seconds, every 0.2 s while no worker is known, and at once after
+  a loss; each gets an actor.
+
+Arguments and results travel pickled (``pickle``, or ``cloudpickle`` for what ``pickle`` refuses, such as
+a lambda), so an object that cannot be sent fails its own future at ``submit`` time, not the dispatcher.
+
+Example:
+    >>> from distributed import Client, LocalCluster
+    >>> with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster:
+    ...     with Client(cluster) as client:
+    ...         dispatcher = ActorDispatcher(client)
+    ...         print(dispatcher.submit(pow, 2, 10).result())
+    ...         dispatcher.close()
+    1024
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import logging
+import pickle
+import threading
+import time
+import uuid
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from alliance.errors import ExecutorError, WorkerLost
+
+__all__ = ["ActorDispatcher"]
+
+_log = logging.getLogger(__name__)
+
+
+def _dumps(value: Any) -> bytes:
+    try:
+        return pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        import cloudpickle
+
+        return cloudpickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+class _Evaluations:
+    """The actor on each worker: runs the calls it is sent in the worker's thread pool."""
+
+    async def call(self, payload: bytes) -> bytes:
+        """Run ``fn(*args)`` for the pickled ``(fn, args)``; return pickled ``(True, result)`` or ``(False, error)``."""
+        from distributed import get_worker
+
+        def run() -> tuple[bool, Any]:
+            try:
+                fn, args = pickle.loads(payload)
+                return True, fn(*args)
+            except Exception as exc:  # noqa: BLE001 - the caller's future carries it
+                return False, exc
+
+        outcome = await asyncio.get_running_loop().run_in_executor(get_worker().executors["default"], run)
+        try:
+            return _dumps(outcome)
+        except Exception as exc:  # noqa: BLE001 - a result that cannot be sent back
+            return _dumps((False, TypeError(f"the result of an evaluation cannot be pickled: {exc}")))
+
+    def address(self) -> str:
+        """The address of the worker holding this actor."""
+        from distributed import get_worker
+
+        return get_worker().address
+
+
+@dataclass(eq=False)
+class _Slot:
+    """A worker as the dispatcher sees it: its actor, how many evaluations it may hold, how many it holds."""
+
+    address: str
+    actor: Any
+    creation: Any  # the actor's Dask future; while we hold it, the actor lives
+    threads: int
+    busy: int = 0
+    alive: bool = True
+
+    @property
+    def capacity(self) -> int:
+        """Evaluations it may hold: one per thread, and one waiting for the first thread to free up."""
+        return self.threads + 1
+
+    def preference(self) -> tuple[bool, int]:
+        """Sort key: a worker with an idle thread first, then the most room."""
+        return self.busy < self.threads, self.capacity - self.busy
+
+
+@dataclass(eq=False)
+class _Call:
+    payload: bytes
+    future: concurrent.futures.Future
+
+
+class ActorDispatcher:
+    """Sends evaluations to one actor per Dask worker; ``submit`` returns a ``concurrent.futures.Future``.
+
+    Args:
+        client: A connected ``distributed.Client``.
+        refresh: Seconds between two looks for workers that joined.
+        start_timeout: Seconds to wait for an actor to be created on a worker.
+
+    Raises:
+        ExecutorError: If ``refresh`` is not positive.
+    """
+
+    def __init__(self, client: Any, *, refresh: float = 5.0, start_timeout: float = 30.0) -> None:
+        if not refresh > 0:
+            raise ExecutorError(f"refresh must be > 0 seconds, got {refresh!r}")
+        self.client = client
+        self.refresh = float(refresh)
+        self.start_timeout = float(start_timeout)
+        self._lock = threading.Lock()
+        self._slots: dict[str, _Slot] = {}
+        self._queue: deque[_Call] = deque()
+        self._tasks: set[asyncio.Task] = set()
+        self._closed = False
+        self._wake = threading.Event()
+        self._discover()
+        self._watcher = threading.Thread(target=self._watch, name="alliance-dask-workers", daemon=True)
+        self._watcher.start()
+
+    # ------------------------------------------------------------------ any thread
+
+    @property
+    def workers(self) -> int:
+        """Number of workers that have an actor now."""
+        with self._lock:
+            return len(self._slots)
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any) -> concurrent.futures.Future:
+        """Queue ``fn(*args)`` for the first worker with room; return its future.
+
+        An ``fn`` or argument that cannot be pickled fails the returned future at once.
+        """
+        if self._closed:
+            raise ExecutorError("the Dask dispatcher was closed")
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        try:
+            payload = _dumps((fn, args))
+        except Exception as exc:  # noqa: BLE001 - reported on the future, as a pool does
+            future.set_exception(exc)
+            return future
+        self.client.loop.add_callback(self._enqueue, _Call(payload, future))
+        return future
+
+    def close(self) -> None:
+        """Cancel the evaluations not yet sent, stop looking for workers and release the actors."""
+        if self._closed:
+            return
+        self._closed = True
+        self._wake.set()
+        self._watcher.join(timeout=10)
+        with self._lock:
+            slots, self._slots = list(self._slots.values()), {}
+            queued, self._queue = list(self._queue), deque()
+        for call in queued:
+            call.future.cancel()
+        for slot in slots:
+            slot.alive = False
+            _release(slot.creation)
+
+    # ------------------------------------------------------------------ the watcher thread
+
+    def _watch(self) -> None:
+        last = time.monotonic()
+        while not self._closed:
+            with self._lock:
+                empty = not self._slots
+            woken = self._wake.wait(0.2 if empty else max(0.0, self.refresh - (time.monotonic() - last)))
+            if self._closed:
+                return
+            if woken or empty or time.monotonic() - last >= self.refresh:
+                self._wake.clear()
+                last = time.monotonic()
+                try:
+                    self._discover()
+                except Exception as exc:  # noqa: BLE001 - a scheduler that hiccups; look again later
+                    _log.debug("looking for Dask workers failed: %s", exc)
+
+    def _discover(self) -> None:
+        """Give an actor to every worker the scheduler knows that has none (runs outside the event loop)."""
+        workers = self.client.scheduler_info(n_workers=-1)["workers"]
+        with self._lock:
+            new = {address: info for address, info in workers.items() if address not in self._slots}
+        for address, info in new.items():
+            if self._closed:
+                return
+            creation = self.client.submit(
+                _Evaluations,
+                actor=True,
+                workers=[address],
+                # Loose: if the worker dies, Dask re-creates the actor on another one, and a call waiting on
+                # the dead worker then fails at once instead of waiting for it forever.
+                allow_other_workers=True,
+                pure=False,
+                key=f"alliance-evaluations-{uuid.uuid4().hex}",
+            )
+            try:
+                actor = creation.result(timeout=self.start_timeout)
+                where = actor.address().result(timeout=self.start_timeout)
+            except Exception as exc:  # noqa: BLE001 - the worker left meanwhile; the next look sees
+                _log.debug("no evaluation actor on %s: %s", address, exc)
+                _release(creation)
+                continue
+            slot = _Slot(where, actor, creation, threads=max(1, int(info.get("nthreads", 1))))
+            with self._lock:
+                if self._closed or where in self._slots:
+                    _release(creation)
+                    continue
+                self._slots[where] = slot
+            self.client.loop.add_callback(self._dispatch)
+
+    # ------------------------------------------------------------------ the event loop
+
+    def _enqueue(self, call: _Call) -> None:
+        with self._lock:
+            self._queue.append(call)
+        self._dispatch()
+
+    def _dispatch(self) -> None:
+        """Send queued calls, oldest first, each to the best worker with room (:meth:`_Slot.preference`)."""
+        while True:
+            with self._lock:
+                free = [slot for slot in self._slots.values() if slot.busy < slot.capacity]
+                if not free:
+                    return
+                call = None
+                while self._queue and call is None:
+                    head = self._queue.popleft()
+                    if head.future.set_running_or_notify_cancel():  # False: cancelled while queued
+                        call = head
+                if call is None:
+                    return
+                slot = max(free, key=_Slot.preference)
+                slot.busy += 1
+            task = asyncio.get_running_loop().create_task(self._run(slot, call))
+            self._tasks.add(task)
+            task.add_done_callback(self._tasks.discard)
+
+    async def _run(self, slot: _Slot, call: _Call) -> None:
+        try:
+            reply = await slot.actor.call(call.payload)
+        except (OSError, RuntimeError) as exc:  # the connection dropped: the worker is gone
+            self._lose(slot)
+            call.future.set_exception(WorkerLost(f"Dask worker {slot.address} was lost: {type(exc).__name__}: {exc}"))
+        except Exception as exc:  # noqa: BLE001 - the future carries it
+            call.future.set_exception(exc)
+        else:
+            ok, value = pickle.loads(reply)
+            if ok:
+                call.future.set_result(value)
+            else:
+                call.future.set_exception(value)
+        finally:
+            with self._lock:
+                slot.busy -= 1
+            self._dispatch()
+
+    def _lose(self, slot: _Slot) -> None:
+        with self._lock:
+            if not slot.alive:
+                return
+            slot.alive = False
+            if self._slots.get(slot.address) is slot:
+                del self._slots[slot.address]
+        _release(slot.creation)
+        self._wake.set()
+
+
+def _release(creation: Any) -> None:
+    try:
+        creation.release()
+    except Exception:  # noqa: BLE001 - a client already closing
+        pass

@@ -1,0 +1,125 @@
+"""The Dask dispatcher: evaluations sent to one actor per worker, errors, cancellation, lost and new workers.
+
+One local cluster of two single-threaded worker processes serves the module (the executors' own checks,
+with BatchEvaluator, are in ``test_executors.py``). The test that kills a worker waits for the cluster to
+heal, so that it leaves the cluster as it found it.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import pytest
+
+from alliance import ExecutorError, WorkerLost
+from alliance.harness import make_executor
+from alliance.harness._testing import pid_after
+from alliance.harness.dask_actors import ActorDispatcher
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with make_executor(dask="local:2") as executor:
+        yield executor
+
+
+@pytest.fixture
+def dispatcher(cluster):
+    dispatcher = ActorDispatcher(cluster.client, refresh=0.5)
+    yield dispatcher
+    dispatcher.close()
+
+
+def _wait_for(condition, seconds=30.0):
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def test_every_worker_gets_an_actor_and_calls_run_on_the_workers(dispatcher):
+    assert dispatcher.workers == 2
+    futures = [dispatcher.submit(pid_after, 0.05) for _ in range(8)]
+    pids = {future.result(timeout=30) for future in futures}
+    assert os.getpid() not in pids and len(pids) == 2
+    assert dispatcher.submit(lambda x: x + 1, 41).result(timeout=30) == 42  # what pickle refuses, cloudpickle sends
+
+
+def test_an_evaluation_error_is_its_own_and_keeps_the_worker(dispatcher, cluster):
+    with pytest.raises(ZeroDivisionError):
+        dispatcher.submit(divmod, 1, 0).result(timeout=30)
+    failed = dispatcher.submit(pid_after, 0.0, None, False, "disk full")
+    with pytest.raises(OSError, match="disk full") as info:
+        failed.result(timeout=30)
+    assert not isinstance(info.value, WorkerLost) and cluster.attempts_lost(info.value) == 0
+    assert dispatcher.workers == 2
+
+
+def test_what_cannot_be_pickled_fails_its_own_future_at_once(dispatcher):
+    future = dispatcher.submit(pow, threading.Lock(), 2)
+    assert future.done() and future.exception() is not None
+    assert dispatcher.submit(pow, 2, 10).result(timeout=30) == 1024
+
+
+def test_a_worker_holds_one_evaluation_waiting_and_the_rest_go_where_there_is_room(dispatcher):
+    # Both workers busy with a long call; the next two wait one on each worker; six more wait here, and
+    # run as soon as a worker has room (on the worker that finished, not behind the other long call).
+    finished: dict[int, float] = {}
+
+    def timed(future, key):
+        future.add_done_callback(lambda _: finished.setdefault(key, time.monotonic()))
+        return future
+
+    long_call = timed(dispatcher.submit(pid_after, 1.5), -1)
+    timed(dispatcher.submit(pid_after, 0.3), -2)
+    time.sleep(0.1)
+    short = [timed(dispatcher.submit(pid_after, 0.05), i) for i in range(8)]
+    for future in short:
+        future.result(timeout=30)
+    long_call.result(timeout=30)
+    behind = [i for i in range(8) if finished[i] > finished[-1]]
+    assert len(behind) <= 1  # only the one waiting on the worker of the 1.5 s call
+
+
+def test_cancelled_calls_that_were_still_queued_never_run(dispatcher, tmp_path):
+    log = tmp_path / "ran.log"
+    futures = [dispatcher.submit(pid_after, 0.3, str(log)) for _ in range(10)]
+    time.sleep(0.1)  # the first four are on the workers by now, the other six wait here
+    cancelled = [f for f in futures if f.cancel()]
+    assert len(cancelled) >= 5
+    for future in futures:
+        if future not in cancelled:
+            future.result(timeout=30)
+    time.sleep(0.5)
+    ran = log.read_text().split()
+    assert len(ran) == len(futures) - len(cancelled)
+
+
+def test_a_killed_worker_fails_its_calls_with_worker_lost_and_its_successor_is_used(dispatcher, cluster):
+    before = {f.result(timeout=30) for f in [dispatcher.submit(pid_after, 0.05) for _ in range(6)]}
+    doomed = dispatcher.submit(pid_after, 0.2, None, True)
+    with pytest.raises(WorkerLost, match="was lost") as info:
+        doomed.result(timeout=60)
+    assert cluster.attempts_lost(info.value) == 1
+    assert dispatcher.submit(pid_after, 0.0).result(timeout=60) in before  # the survivor works on
+    # the nanny restarts the worker; the dispatcher finds it and sends it work
+    assert _wait_for(lambda: dispatcher.workers == 2)
+    assert _wait_for(lambda: len(cluster.client.scheduler_info(n_workers=-1)["workers"]) == 2)
+    after = {f.result(timeout=30) for f in [dispatcher.submit(pid_after, 0.05) for _ in range(8)]}
+    assert len(after) == 2 and after != before
+
+
+def test_a_closed_dispatcher_refuses_work(cluster):
+    dispatcher = ActorDispatcher(cluster.client)
+    queued = [dispatcher.submit(pid_after, 0.5) for _ in range(8)]
+    time.sleep(0.1)
+    dispatcher.close()
+    assert any(f.cancelled() for f in queued)
+    with pytest.raises(ExecutorError, match="closed"):
+        dispatcher.submit(pow, 2, 2)
+    with pytest.raises(ExecutorError, match="refresh"):
+        ActorDispatcher(cluster.client, refresh=0)
