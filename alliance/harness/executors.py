@@ -405,7 +405,8 @@ def _local_dask(n_workers: int) -> ManagedExecutor:
     except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
         raise ExecutorError(f"could not start a local Dask cluster of {n_workers} workers: {exc}") from exc
     try:
-        client = Client(cluster)
+        # Direct: the actors' calls go from this process to the workers, not relayed by the scheduler.
+        client = Client(cluster, direct_to_workers=True)
     except Exception as exc:  # noqa: BLE001
         cluster.close()
         raise ExecutorError(f"could not connect to the local Dask cluster: {exc}") from exc
