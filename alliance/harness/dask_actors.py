@@ -143,6 +143,7 @@ class ActorDispatcher:
         self._lock = threading.Lock()
         self._slots: dict[str, _Slot] = {}
         self._queue: deque[_Call] = deque()
+        self._running: set[_Call] = set()
         self._tasks: set[asyncio.Task] = set()
         self._closed = False
         self._wake = threading.Event()
@@ -175,7 +176,7 @@ class ActorDispatcher:
         return future
 
     def close(self) -> None:
-        """Cancel the evaluations not yet sent, stop looking for workers and release the actors."""
+        """Cancel the evaluations not yet sent, fail those running, stop looking for workers, release the actors."""
         if self._closed:
             return
         self._closed = True
@@ -184,8 +185,11 @@ class ActorDispatcher:
         with self._lock:
             slots, self._slots = list(self._slots.values()), {}
             queued, self._queue = list(self._queue), deque()
+            running = list(self._running)
         for call in queued:
             call.future.cancel()
+        for call in running:
+            _settle(call.future, ExecutorError("the Dask dispatcher was closed while this evaluation ran"))
         for slot in slots:
             slot.alive = False
             _release(slot.creation)
@@ -245,7 +249,12 @@ class ActorDispatcher:
 
     def _enqueue(self, call: _Call) -> None:
         with self._lock:
-            self._queue.append(call)
+            if not self._closed:
+                self._queue.append(call)
+                call = None
+        if call is not None:  # submitted just before close()
+            call.future.cancel()
+            return
         self._dispatch()
 
     def _dispatch(self) -> None:
@@ -269,23 +278,30 @@ class ActorDispatcher:
             task.add_done_callback(self._tasks.discard)
 
     async def _run(self, slot: _Slot, call: _Call) -> None:
+        with self._lock:
+            self._running.add(call)
         try:
-            reply = await slot.actor.call(call.payload)
-        except (OSError, RuntimeError) as exc:  # the connection dropped: the worker is gone
-            self._lose(slot)
-            call.future.set_exception(WorkerLost(f"Dask worker {slot.address} was lost: {type(exc).__name__}: {exc}"))
-        except Exception as exc:  # noqa: BLE001 - the future carries it
-            call.future.set_exception(exc)
-        else:
-            ok, value = pickle.loads(reply)
-            if ok:
-                call.future.set_result(value)
+            try:
+                reply = await slot.actor.call(call.payload)
+            except (OSError, RuntimeError) as exc:  # the connection dropped: the worker is gone
+                self._lose(slot)
+                _settle(call.future, WorkerLost(f"Dask worker {slot.address} was lost: {type(exc).__name__}: {exc}"))
+                return
+            except Exception as exc:  # noqa: BLE001 - the future carries it
+                _settle(call.future, exc)
+                return
+            try:
+                ok, value = pickle.loads(reply)
+            except Exception as exc:  # noqa: BLE001 - a reply this process cannot read
+                _settle(call.future, exc)
             else:
-                call.future.set_exception(value)
+                _settle(call.future, value, ok)
         finally:
             with self._lock:
+                self._running.discard(call)
                 slot.busy -= 1
-            self._dispatch()
+            if not self._closed:
+                self._dispatch()
 
     def _lose(self, slot: _Slot) -> None:
         with self._lock:
@@ -296,6 +312,17 @@ class ActorDispatcher:
                 del self._slots[slot.address]
         _release(slot.creation)
         self._wake.set()
+
+
+def _settle(future: concurrent.futures.Future, value: Any, ok: bool = False) -> None:
+    """Set a result (``ok``) or an exception on ``future``, unless it is settled already (closed meanwhile)."""
+    try:
+        if ok:
+            future.set_result(value)
+        else:
+            future.set_exception(value)
+    except concurrent.futures.InvalidStateError:
+        pass
 
 
 def _release(creation: Any) -> None:

@@ -118,7 +118,11 @@ def test_a_closed_dispatcher_refuses_work(cluster):
     queued = [dispatcher.submit(pid_after, 0.5) for _ in range(8)]
     time.sleep(0.1)
     dispatcher.close()
-    assert any(f.cancelled() for f in queued)
+    # nothing is left hanging: queued calls are cancelled, those on the workers fail
+    assert all(f.done() for f in queued)
+    assert sum(f.cancelled() for f in queued) >= 3
+    running = [f for f in queued if not f.cancelled()]
+    assert running and all(isinstance(f.exception(), ExecutorError) for f in running)
     with pytest.raises(ExecutorError, match="closed"):
         dispatcher.submit(pow, 2, 2)
     with pytest.raises(ExecutorError, match="refresh"):
