@@ -86,7 +86,7 @@ def main() -> None:
     durations = [float(d) for d in args.median_ms * rng.lognormal(0.0, 0.8, size=args.tasks)]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}")
     print(f"{args.tasks} durations, median {args.median_ms:g} ms, mean {np.mean(durations):.1f} ms, "
-          f"sum {sum(durations) / 1000:.2f} s; {args.in_flight} tasks in flight\n")
+          f"sum {sum(durations) / 1000:.2f} s; {args.in_flight} submissions in flight\n")
     baseline = None
     per_task = [int(n) for n in args.per_task.split(",")]
     for label, where in (("process pool, 2 workers", {"workers": 2}), ("Dask local:2", {"dask": "local:2"})):

@@ -1,12 +1,12 @@
 """Evaluations on a Dask cluster without a scheduler round trip each: one evaluation actor per worker.
 
 A Dask *task* costs several milliseconds of CPU, spread over the client, the scheduler and the worker
-(``benchmarks/dask_overhead.py``: 7 ms per task on the 2-core development machine, against 0.6 ms for a
-process pool), which is as long as a short walking episode. So :class:`ActorDispatcher` does not submit
-evaluations as tasks. Each worker holds one *actor* (a ``distributed`` actor: an object living on a
-worker whose methods the client calls over a direct connection to that worker, without the scheduler),
-and the client sends each evaluation to the actor of a worker with room for it. Measured the same way:
-about 1.4 ms per evaluation.
+(``benchmarks/dask_overhead.py`` measures it against a process pool and against this module; figures
+in docs/parallel.md), which is as long as a short walking episode. So :class:`ActorDispatcher` does not
+submit evaluations as tasks. Each worker holds one *actor* (a ``distributed`` actor: an object living on
+a worker, whose methods the client calls without a task: straight to the worker when the client has
+``direct_to_workers=True``, as a local cluster's has, else relayed by the scheduler), and the client
+sends each evaluation to the actor of a worker with room for it.
 
 What the scheduler did for tasks, the dispatcher does for evaluations:
 
@@ -14,9 +14,8 @@ What the scheduler did for tasks, the dispatcher does for evaluations:
   on the worker while the others run, so that no thread waits for a round trip; the rest wait in the
   client, in submission order, for the first worker with room, a worker with an idle thread first. So at
   most one evaluation per worker can wait behind a long one while another worker has room; the next
-  ones go where there is room. (Without that one, the workers wait for a round trip after each
-  evaluation: 0.73 of the process pool's throughput instead of 0.82–0.87 in
-  ``benchmarks/dask_overhead.py``.)
+  ones go where there is room. (Without that one, a worker would wait for a round trip after each
+  evaluation.)
 - **Threads.** On the worker, an evaluation runs in the worker's thread pool, not in its event loop, so
   the worker keeps answering heartbeats during a long episode.
 - **Lost workers.** A worker that dies (its process is killed) drops its connection. Each evaluation it
