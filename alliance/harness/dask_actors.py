@@ -46,12 +46,13 @@ import logging
 import pickle
 import threading
 import time
+import traceback
 import uuid
 from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from alliance.errors import ExecutorError, WorkerLost
+from alliance.errors import ConfigError, ExecutorError, WorkerLost
 
 __all__ = ["ActorDispatcher"]
 
@@ -74,14 +75,18 @@ class _Evaluations:
         """Run ``fn(*args)`` for the pickled ``(fn, args)``; return pickled ``(True, result)`` or ``(False, error)``."""
         from distributed import get_worker
 
+        worker = get_worker()
+
         def run() -> tuple[bool, Any]:
             try:
                 fn, args = pickle.loads(payload)
                 return True, fn(*args)
             except Exception as exc:  # noqa: BLE001 - the caller's future carries it
+                # The traceback does not travel with a pickled exception; its text does, as a note.
+                exc.add_note(f"raised on Dask worker {worker.address}:\n{traceback.format_exc().rstrip()}")
                 return False, exc
 
-        outcome = await asyncio.get_running_loop().run_in_executor(get_worker().executors["default"], run)
+        outcome = await asyncio.get_running_loop().run_in_executor(worker.executors["default"], run)
         try:
             return _dumps(outcome)
         except Exception as exc:  # noqa: BLE001 - a result that cannot be sent back
@@ -130,12 +135,12 @@ class ActorDispatcher:
         start_timeout: Seconds to wait for an actor to be created on a worker.
 
     Raises:
-        ExecutorError: If ``refresh`` is not positive.
+        ConfigError: If ``refresh`` is not positive.
     """
 
     def __init__(self, client: Any, *, refresh: float = 5.0, start_timeout: float = 30.0) -> None:
         if not refresh > 0:
-            raise ExecutorError(f"refresh must be > 0 seconds, got {refresh!r}")
+            raise ConfigError(f"refresh must be > 0 seconds, got {refresh!r}")
         self.client = client
         self.refresh = float(refresh)
         self.start_timeout = float(start_timeout)

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from alliance import ExecutorError, WorkerLost
+from alliance import ConfigError, ExecutorError, WorkerLost
 from alliance.harness import make_executor
 from alliance.harness._testing import pid_after
 from alliance.harness.dask_actors import ActorDispatcher
@@ -50,8 +50,9 @@ def test_every_worker_gets_an_actor_and_calls_run_on_the_workers(dispatcher):
 
 
 def test_an_evaluation_error_is_its_own_and_keeps_the_worker(dispatcher, cluster):
-    with pytest.raises(ZeroDivisionError):
+    with pytest.raises(ZeroDivisionError) as info:
         dispatcher.submit(divmod, 1, 0).result(timeout=30)
+    assert "raised on Dask worker tcp://127.0.0.1:" in info.value.__notes__[0]  # where, with its traceback
     failed = dispatcher.submit(pid_after, 0.0, None, False, "disk full")
     with pytest.raises(OSError, match="disk full") as info:
         failed.result(timeout=30)
@@ -125,5 +126,5 @@ def test_a_closed_dispatcher_refuses_work(cluster):
     assert running and all(isinstance(f.exception(), ExecutorError) for f in running)
     with pytest.raises(ExecutorError, match="closed"):
         dispatcher.submit(pow, 2, 2)
-    with pytest.raises(ExecutorError, match="refresh"):
+    with pytest.raises(ConfigError, match="refresh"):
         ActorDispatcher(cluster.client, refresh=0)
