@@ -412,7 +412,7 @@ def _local_dask(n_workers: int) -> ManagedExecutor:
         raise ExecutorError(f"could not connect to the local Dask cluster: {exc}") from exc
     plural = "es" if n_workers != 1 else ""
     description = f"Dask local cluster: {n_workers} worker process{plural} (scheduler {cluster.scheduler_address})"
-    return ManagedExecutor("dask", n_workers, description, client=client, cluster=cluster)
+    return _dask_executor(n_workers, description, client, cluster)
 
 
 def _remote_dask(address: str, connect_timeout: float) -> ManagedExecutor:
@@ -424,4 +424,16 @@ def _remote_dask(address: str, connect_timeout: float) -> ManagedExecutor:
         raise ExecutorError(f"no Dask scheduler answered at {address}: {exc}") from exc
     n_workers = len(client.nthreads())
     description = f"Dask scheduler at {address}: {n_workers} worker(s) connected"
-    return ManagedExecutor("dask", n_workers, description, client=client)
+    return _dask_executor(n_workers, description, client, None)
+
+
+def _dask_executor(n_workers: int, description: str, client: Any, cluster: Any) -> ManagedExecutor:
+    """The executor of a connected client; if its evaluation actors cannot be placed, close what was started."""
+    try:
+        return ManagedExecutor("dask", n_workers, description, client=client, cluster=cluster)
+    except Exception as exc:  # noqa: BLE001 - any failure to set up is reported the same way
+        with _quiet_loggers("tornado.application", "distributed"):
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        raise ExecutorError(f"could not place evaluation actors on the Dask workers of {description}: {exc}") from exc
