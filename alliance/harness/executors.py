@@ -24,7 +24,8 @@ to recover from a worker that died:
 
 With Dask, evaluations are not submitted as Dask tasks, which cost several milliseconds of CPU each, as
 much as a short episode: an :class:`~alliance.harness.dask_actors.ActorDispatcher` sends them to one
-actor per worker, straight to the worker, and balances them itself (docs/parallel.md).
+actor per worker (straight to the worker for a local cluster, relayed by the scheduler for a remote
+one) and balances them itself (docs/parallel.md).
 
 A worker killed mid-evaluation surfaces as ``BrokenProcessPool`` (process pool: the whole pool breaks,
 and :meth:`ManagedExecutor.restart` starts a new one) or as :class:`~alliance.errors.WorkerLost` (Dask:
@@ -199,9 +200,9 @@ class ManagedExecutor:
         self.generation = 0
         self.max_in_flight: int | None = 2 * workers if kind == "process" else None
         self._closed = False
+        self._pool: Any = self._new_pool()
         if kind == "dask":
             logging.getLogger("tornado.application").addFilter(_DROP_CANCELLED)
-        self._pool: Any = self._new_pool()
 
     def _new_pool(self) -> Any:
         if self.kind == "serial":
