@@ -45,7 +45,6 @@ import concurrent.futures
 import logging
 import pickle
 import threading
-import time
 import traceback
 import uuid
 from collections import deque
@@ -108,7 +107,6 @@ class _Slot:
     creation: Any  # the actor's Dask future; while we hold it, the actor lives
     threads: int
     busy: int = 0
-    alive: bool = True
 
     @property
     def capacity(self) -> int:
@@ -147,8 +145,7 @@ class ActorDispatcher:
         self._lock = threading.Lock()
         self._slots: dict[str, _Slot] = {}
         self._queue: deque[_Call] = deque()
-        self._running: set[_Call] = set()
-        self._tasks: set[asyncio.Task] = set()
+        self._running: dict[asyncio.Task, _Call] = {}  # holding the tasks also keeps them from being collected
         self._closed = False
         self._wake = threading.Event()
         self._discover()
@@ -189,32 +186,28 @@ class ActorDispatcher:
         with self._lock:
             slots, self._slots = list(self._slots.values()), {}
             queued, self._queue = list(self._queue), deque()
-            running = list(self._running)
+            running = list(self._running.values())
         for call in queued:
             call.future.cancel()
         for call in running:
             _settle(call.future, ExecutorError("the Dask dispatcher was closed while this evaluation ran"))
         for slot in slots:
-            slot.alive = False
             _release(slot.creation)
 
     # ------------------------------------------------------------------ the watcher thread
 
     def _watch(self) -> None:
-        last = time.monotonic()
         while not self._closed:
             with self._lock:
                 empty = not self._slots
-            woken = self._wake.wait(0.2 if empty else max(0.0, self.refresh - (time.monotonic() - last)))
+            self._wake.wait(0.2 if empty else self.refresh)  # woken at once after a loss, and by close()
+            self._wake.clear()
             if self._closed:
                 return
-            if woken or empty or time.monotonic() - last >= self.refresh:
-                self._wake.clear()
-                last = time.monotonic()
-                try:
-                    self._discover()
-                except Exception as exc:  # noqa: BLE001 - a scheduler that hiccups; look again later
-                    _log.debug("looking for Dask workers failed: %s", exc)
+            try:
+                self._discover()
+            except Exception as exc:  # noqa: BLE001 - a scheduler that hiccups; look again later
+                _log.debug("looking for Dask workers failed: %s", exc)
 
     def _discover(self) -> None:
         """Give an actor to every worker the scheduler knows that has none (runs outside the event loop)."""
@@ -277,13 +270,15 @@ class ActorDispatcher:
                     return
                 slot = max(free, key=_Slot.preference)
                 slot.busy += 1
-            task = asyncio.get_running_loop().create_task(self._run(slot, call))
-            self._tasks.add(task)
-            task.add_done_callback(self._tasks.discard)
+                task = asyncio.get_running_loop().create_task(self._run(slot, call))
+                self._running[task] = call
+            task.add_done_callback(self._finished)
+
+    def _finished(self, task: asyncio.Task) -> None:
+        with self._lock:
+            self._running.pop(task, None)
 
     async def _run(self, slot: _Slot, call: _Call) -> None:
-        with self._lock:
-            self._running.add(call)
         try:
             try:
                 reply = await slot.actor.call(call.payload)
@@ -302,18 +297,15 @@ class ActorDispatcher:
                 _settle(call.future, value, ok)
         finally:
             with self._lock:
-                self._running.discard(call)
                 slot.busy -= 1
             if not self._closed:
                 self._dispatch()
 
     def _lose(self, slot: _Slot) -> None:
         with self._lock:
-            if not slot.alive:
-                return
-            slot.alive = False
-            if self._slots.get(slot.address) is slot:
-                del self._slots[slot.address]
+            if self._slots.get(slot.address) is not slot:
+                return  # lost already (another of its calls), or the dispatcher closed
+            del self._slots[slot.address]
         _release(slot.creation)
         self._wake.set()
 
