@@ -1,0 +1,284 @@
+"""The package's optimizers on COCO's ``bbob-constrained`` suite, with COCO's own observer and post-processing.
+
+Every problem of the suite (54 functions: the 9 bbob functions sphere, separable ellipsoid, linear slope,
+rotated ellipsoid, discus, bent cigar, different powers, separable and rotated Rastrigin, each with 1, 2,
+6, 6+d/2, 6+d and 6+3d linear constraints; instances 1-15) in the chosen dimensions becomes an
+:class:`alliance.Problem` on COCO's box ``[-5, 5]^d`` whose resources are COCO's constraint values with
+limits 0 (feasible when every ``g_i(x) <= 0``, COCO's convention), and each method of
+:func:`alliance.minimize` runs on it with a budget of ``--budget-multiplier * d`` evaluations (default
+1,000 d). One evaluation of our problem is one call of COCO's constraint function and one of its objective,
+for every method alike, so COCO counts ``2 * budget`` function plus constraint evaluations per run.
+
+Each (method, problem) run writes COCO's standard data folder through ``cocoex.Observer`` under
+``OUT/exdata/<method>/<problem id>/`` and, when it is complete, a small JSON record under
+``OUT/done/<method>/``: a run with a record is never repeated, so an interrupted benchmark resumes where it
+stopped (an unfinished run's folder is removed and the run is done again, from its seed). Runs go to a
+process pool, one run per task, on every core by default, with a progress bar. Runs are ordered instance
+by instance, so a benchmark stopped early has every function and dimension for its first instances.
+
+Seeds: the run on function f, instance i, dimension d gets the seed ``SeedSequence([seed, f, i, d])``
+draws, the same for every method.
+
+Afterwards ``--postprocess`` runs ``cocopp`` on the methods' folders (its ECDF figures, in ``OUT/ppdata``),
+copies the per-dimension ECDF figures to ``docs/img/coco-ecdf-<d>D.png`` and prints the Markdown table of
+the share of (problem, target) pairs each method reaches within the budget, by dimension and function
+group, with COCO's 51 targets ``10^k`` for ``k`` in ``2, 1.8, ..., -8`` on its quality indicator
+(best feasible ``f - f_opt``, plus the sum of violations for an infeasible point).
+
+Run: ``nice -n 19 python benchmarks/coco.py`` (the full benchmark: every function, instances 1-15,
+dimensions 2, 3, 5, 10; see docs/coco.md for its wall time), then
+``python benchmarks/coco.py --postprocess``. ``--instances 1-3`` or ``--dimensions 2,3`` run a part;
+``--methods alliance,cma`` some methods; ``--status`` says what is done.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_OUT = ROOT / "out" / "coco"
+SUITE = "bbob-constrained"
+BASE_METHODS = ("alliance", "alliance-adaptive", "cma", "ga", "random")
+#: bbob-constrained's functions 6(k-1)+1 .. 6k share the k-th bbob objective (with 1, 2, 6, 6+d/2, 6+d, 6+3d
+#: constraints); the groups of the table below.
+GROUPS = {
+    "separable (sphere, ellipsoid, linear slope; f1-f18)": range(1, 19),
+    "ill-conditioned (rotated ellipsoid, discus, bent cigar, diff. powers; f19-f42)": range(19, 43),
+    "multimodal (separable and rotated Rastrigin; f43-f54)": range(43, 55),
+}
+TARGETS = 10.0 ** np.linspace(2, -8, 51)
+
+
+def available_methods() -> tuple[str, ...]:
+    """The methods of :data:`BASE_METHODS` that this checkout's :func:`alliance.minimize` knows."""
+    from alliance.optim.minimize import METHODS
+
+    return tuple(m for m in BASE_METHODS if m in METHODS)
+
+
+def parse_range(text: str) -> list[int]:
+    """``"1-3,7"`` -> ``[1, 2, 3, 7]``."""
+    values: list[int] = []
+    for part in text.split(","):
+        if "-" in part:
+            lo, hi = part.split("-")
+            values.extend(range(int(lo), int(hi) + 1))
+        elif part:
+            values.append(int(part))
+    return values
+
+
+def problem_id(function: int, instance: int, dim: int) -> str:
+    return f"{SUITE}_f{function:03d}_i{instance:02d}_d{dim:02d}"
+
+
+def run_seed(seed: int, function: int, instance: int, dim: int) -> int:
+    return int(np.random.SeedSequence([seed, function, instance, dim]).generate_state(1)[0])
+
+
+def done_path(out: Path, method: str, pid: str) -> Path:
+    return out / "done" / method / f"{pid}.json"
+
+
+def run_one(task: tuple) -> dict:
+    """Run one method on one problem with COCO's observer; write and return the run's record."""
+    out, method, function, instance, dim, budget, seed = task
+    import cocoex
+
+    from alliance import Problem, minimize
+
+    pid = problem_id(function, instance, dim)
+    folder = Path(out) / "exdata" / method / pid
+    if folder.exists():  # an unfinished run: start it again from its seed
+        shutil.rmtree(folder)
+    os.chdir(out)  # cocoex writes under ./exdata/<result_folder>
+    cocoex.log_level("warning")
+    suite = cocoex.Suite(SUITE, "", f"dimensions:{dim} function_indices:{function} instance_indices:{instance}")
+    coco_problem = suite[0]
+    observer = cocoex.Observer(SUITE, f"result_folder: {method}/{pid} algorithm_name: {method}")
+    coco_problem.observe_with(observer)
+
+    def evaluate(x: np.ndarray) -> tuple[float, np.ndarray]:
+        g = coco_problem.constraint(x)
+        return float(coco_problem(x)), g
+
+    problem = Problem(
+        np.column_stack([coco_problem.lower_bounds, coco_problem.upper_bounds]),
+        evaluate,
+        resource_limits=[0.0] * coco_problem.number_of_constraints,
+        name=pid,
+    )
+    s = run_seed(seed, function, instance, dim)
+    start = time.perf_counter()
+    result = minimize(problem, method=method, budget=budget, seed=s)
+    record = {
+        "method": method,
+        "problem": pid,
+        "seed": s,
+        "budget": budget,
+        "evaluations": result.evaluations,
+        "objective": result.objective,
+        "feasible": bool(result.feasible),
+        "final_target_hit": bool(coco_problem.final_target_hit),
+        "seconds": time.perf_counter() - start,
+    }
+    coco_problem.free()
+    del observer  # flushes and closes COCO's files
+    path = done_path(Path(out), method, pid)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(record))
+    tmp.replace(path)  # the record appears whole or not at all
+    return record
+
+
+def _worker_init() -> None:
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    import warnings
+
+    warnings.filterwarnings("ignore")
+
+
+def tasks(args: argparse.Namespace) -> list[tuple]:
+    """Every (method, problem) run asked for, instance by instance, then dimension, function and method."""
+    out = str(args.out)
+    return [
+        (out, m, f, i, d, args.budget_multiplier * d, args.seed)
+        for i in args.instances
+        for d in args.dimensions
+        for f in args.functions
+        for m in args.methods
+    ]
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    todo = [t for t in tasks(args) if not done_path(args.out, t[1], problem_id(*t[2:5])).exists()]
+    total = len(tasks(args))
+    print(f"{total - len(todo)} of {total} runs already done; {len(todo)} to run on {args.workers} worker(s)", file=sys.stderr)
+    args.out.mkdir(parents=True, exist_ok=True)
+    # longest runs first within an instance keeps the pool busy to the end
+    start = time.perf_counter()
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(args.workers, initializer=_worker_init, maxtasksperchild=200) as pool:
+        for record in tqdm(pool.imap_unordered(run_one, todo), total=len(todo), unit="run", smoothing=0.05):
+            pass
+    print(f"wall time {time.perf_counter() - start:.0f} s", file=sys.stderr)
+    return 0
+
+
+def status(args: argparse.Namespace) -> int:
+    for m in args.methods:
+        records = [json.loads(p.read_text()) for p in sorted((args.out / "done" / m).glob("*.json"))]
+        secs = sum(r["seconds"] for r in records)
+        by_dim: dict[int, int] = {}
+        for r in records:
+            by_dim[int(r["problem"][-2:])] = by_dim.get(int(r["problem"][-2:]), 0) + 1
+        print(f"{m:18s} {len(records):5d} runs done, {secs:8.0f} s of run time; by dimension {dict(sorted(by_dim.items()))}")
+    return 0
+
+
+# -- post-processing ---------------------------------------------------------------------------------------
+def solved_shares(args: argparse.Namespace) -> dict:
+    """Share of (problem, target) pairs reached within the budget: {method: {(dim, group): (share, n)}}.
+
+    Read from COCO's data through ``cocopp.load``: a target is reached when the run's quality indicator
+    went below it at an evaluation count (COCO's cost: function plus constraint evaluations) within the
+    run's budget.
+    """
+    import cocopp
+
+    shares: dict = {}
+    for m in args.methods:
+        folder = args.out / "exdata" / m
+        if not folder.exists():
+            continue
+        datasets = cocopp.load(str(folder))
+        cells: dict = {}
+        for ds in datasets:
+            budget = 2 * args.budget_multiplier * ds.dim  # one f and one g evaluation per point
+            evals = np.asarray(ds.detEvals(list(TARGETS)), dtype=float)  # targets x runs, nan if not reached
+            hit = np.isfinite(evals) & (evals <= budget)
+            for name, group in [("all", range(1, 55)), *GROUPS.items()]:
+                if ds.funcId in group:
+                    cell = cells.setdefault((ds.dim, name), [0, 0])
+                    cell[0] += int(hit.sum())
+                    cell[1] += hit.size
+        shares[m] = {k: (v[0] / v[1], v[1]) for k, v in cells.items() if v[1]}
+    return shares
+
+
+def table(shares: dict, dims: list[int]) -> str:
+    methods = list(shares)
+    lines = []
+    for name in ["all", *GROUPS]:
+        lines.append(f"\n**{'all functions (f1-f54)' if name == 'all' else name}**\n")
+        lines.append("| dimension | " + " | ".join(methods) + " |")
+        lines.append("|---|" + "---:|" * len(methods))
+        for d in dims:
+            row = []
+            for m in methods:
+                share = shares[m].get((d, name))
+                row.append("–" if share is None else f"{share[0]:.1%}")
+            lines.append(f"| {d} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def postprocess(args: argparse.Namespace) -> int:
+    import cocopp
+
+    folders = [str(args.out / "exdata" / m) for m in args.methods if (args.out / "exdata" / m).exists()]
+    cocopp.genericsettings.isConv = False
+    pp = args.out / "ppdata"
+    cocopp.main(["-o", str(pp), *folders])
+    img = ROOT / "docs" / "img"
+    for d in args.dimensions:
+        found = sorted(pp.rglob(f"pprldmany_{d:02d}D_noiselessall.*")) or sorted(pp.rglob(f"pprldmany_{d:02d}D*.*"))
+        for path in found:
+            if path.suffix in (".png", ".svg"):
+                target = img / f"coco-ecdf-{d}D{path.suffix}"
+                shutil.copyfile(path, target)
+                print(f"copied {path.relative_to(args.out)} -> {target.relative_to(ROOT)}", file=sys.stderr)
+    print(table(solved_shares(args), args.dimensions))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--methods", default=None, help="comma-separated; default: " + ",".join(BASE_METHODS) + " (those that exist)")
+    parser.add_argument("--dimensions", default="2,3,5,10")
+    parser.add_argument("--functions", default="1-54")
+    parser.add_argument("--instances", default="1-15")
+    parser.add_argument("--budget-multiplier", type=int, default=1000, help="budget = this times the dimension (default 1000)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: every core)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
+    parser.add_argument("--status", action="store_true", help="say what is done and stop")
+    parser.add_argument("--postprocess", action="store_true", help="run cocopp and print the table; no runs")
+    args = parser.parse_args(argv)
+    args.methods = args.methods.split(",") if args.methods else list(available_methods())
+    args.dimensions = parse_range(args.dimensions)
+    args.functions = parse_range(args.functions)
+    args.instances = parse_range(args.instances)
+    args.out = args.out.resolve()
+    if args.status:
+        return status(args)
+    if args.postprocess:
+        return postprocess(args)
+    return run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
