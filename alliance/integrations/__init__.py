@@ -1,0 +1,30 @@
+"""The Alliance Algorithm inside other optimization libraries.
+
+- :mod:`alliance.integrations.optuna`: :class:`~alliance.integrations.optuna.AllianceSampler`, an Optuna
+  sampler;
+- :mod:`alliance.integrations.nevergrad`: the AA in Nevergrad's optimizer registry
+  (``ng.optimizers.registry["AllianceAlgorithm"]``, registered when the module is imported).
+
+The names below are imported on first use, so that ``import alliance`` imports neither Optuna nor
+Nevergrad.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__all__ = ["AllianceSampler", "AllianceAlgorithm", "AdaptiveAllianceAlgorithm", "ParametrizedAlliance"]
+
+_LAZY = {
+    "AllianceSampler": "alliance.integrations.optuna",
+    "AllianceAlgorithm": "alliance.integrations.nevergrad",
+    "AdaptiveAllianceAlgorithm": "alliance.integrations.nevergrad",
+    "ParametrizedAlliance": "alliance.integrations.nevergrad",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
