@@ -21,8 +21,11 @@ One **iteration**:
    weakest member :math:`y` of :math:`a` with :math:`s(\{y\}) < s(\{x\})` (``replace="weakest"``; ``"all"``
    tries every such :math:`y`, weakest first; ``"none"`` never replaces), accepted on the same test; then
    :math:`y` becomes a singleton. After a move, :math:`b \setminus \{x\}` lives on (evaluated if it still
-   has 2+ members). Every alliance whose membership changed forgets which tribes it has asked; a refused
-   request marks :math:`x` as asked by :math:`a`.
+   has 2+ members). A refused request marks :math:`x` as asked by :math:`a`. With ``memory="reset"``
+   (default, SPEC §2) every alliance whose membership changed forgets which tribes it has asked; with
+   ``memory="keep"`` the memory travels with the alliance (:math:`J` or :math:`K` keeps :math:`a`'s,
+   :math:`b \setminus \{x\}` keeps :math:`b`'s, the evicted :math:`y` starts afresh), so an alliance
+   never asks the same tribe twice within an iteration.
 4. The iteration has converged when no alliance has an unasked tribe; it also ends after
    ``step_cap`` steps (default :math:`50 N^2`) or when the budget is spent.
 
@@ -56,13 +59,21 @@ outstanding, so each iteration's tribes are again one batch. With :math:`k = 1` 
 algorithm.
 
 The run's result is the best point ever evaluated, tribes and alliances alike (base class tracking).
+
+**Structure.** The decision rule lives in :class:`Iteration`, the state of one iteration (tribes,
+alliances, the value of every evaluated member set, who asked whom) with plain methods: ``eligible``,
+``propose``, ``accepts``, ``replacements``, ``regroup``, ``follow_ups`` and ``decide``, which carries out
+one request as far as the evaluated member sets allow and otherwise says which set it needs. It is the same
+rule as the readable :func:`alliance.optim.reference_aa.reference_alliance`, which the tests check it
+against point for point. Two drivers, :class:`BatchSchedule` and :class:`PipelineSchedule`, turn it into
+ask/tell; the budget is the base class's one counter of points asked.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Generator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -77,6 +88,10 @@ __all__ = [
     "AllianceAlgorithm",
     "AllianceConfig",
     "AllianceState",
+    "BatchSchedule",
+    "Decision",
+    "Iteration",
+    "PipelineSchedule",
     "mean_combination",
     "uniform_token",
     "uniform_tribe",
@@ -85,7 +100,7 @@ __all__ = [
 
 REPLACE_MODES = ("weakest", "all", "none")
 SCHEDULES = ("batch", "pipeline")
-_WAIT = object()  # yielded by the pipeline schedule: nothing more to start until an evaluation comes back
+MEMORY_MODES = ("reset", "keep")
 
 Members = frozenset[int]
 
@@ -105,6 +120,12 @@ def uniform_tribe(rng: np.random.Generator, options: Sequence[int], algorithm: A
     return int(rng.integers(len(options)))
 
 
+def check_positive_int(name: str, value: Any, minimum: int = 1) -> None:
+    """Raise :class:`ConfigError` unless ``value`` is an integer (not a bool) of at least ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
 @dataclass(frozen=True)
 class AllianceConfig:
     """Settings of the Alliance Algorithm; defaults are the paper's.
@@ -117,6 +138,8 @@ class AllianceConfig:
         tribe_policy: ``(rng, tribes, algorithm) -> index`` choosing the tribe the holder asks.
         replace: ``"weakest"``, ``"all"`` or ``"none"`` (see the module docstring).
         elitist: Carry the best point so far into each new iteration as tribe 0.
+        memory: ``"reset"``: an alliance forgets the tribes it asked when its membership changes (SPEC §2);
+            ``"keep"``: its memory travels with it, so it never asks a tribe twice within an iteration.
         step_cap: Safety cap on steps per iteration; ``None`` means ``50 * n_tribes**2``.
         batch: Tokens handed out at once (k); 1 is the sequential algorithm.
         speculate: With ``batch > 1``: ``"eager"`` evaluates each join together with every follow-up it
@@ -134,15 +157,15 @@ class AllianceConfig:
     tribe_policy: Callable[..., int] = uniform_tribe
     replace: str = "weakest"
     elitist: bool = True
+    memory: str = "reset"
     step_cap: int | None = None
     batch: int = 1
     speculate: str = "eager"
     schedule: str = "batch"
 
     def __post_init__(self) -> None:
-        if isinstance(self.n_tribes, bool) or not isinstance(self.n_tribes, int) or self.n_tribes < 2:
-            raise ConfigError(f"n_tribes must be an integer >= 2, got {self.n_tribes!r}")
-        if not isinstance(self.shrink, int | float) or not 0.0 <= self.shrink < 1.0:
+        check_positive_int("n_tribes", self.n_tribes, 2)
+        if isinstance(self.shrink, bool) or not isinstance(self.shrink, int | float) or not 0.0 <= self.shrink < 1.0:
             raise ConfigError(f"shrink must be a number in [0, 1), got {self.shrink!r}")
         for name in ("combine", "token_policy", "tribe_policy"):
             if not callable(getattr(self, name)):
@@ -151,10 +174,11 @@ class AllianceConfig:
             raise ConfigError(f"replace must be one of {REPLACE_MODES}, got {self.replace!r}")
         if not isinstance(self.elitist, bool):
             raise ConfigError(f"elitist must be True or False, got {self.elitist!r}")
-        if self.step_cap is not None and (not isinstance(self.step_cap, int) or self.step_cap < 1):
+        if self.memory not in MEMORY_MODES:
+            raise ConfigError(f"memory must be one of {MEMORY_MODES}, got {self.memory!r}")
+        if self.step_cap is not None and (isinstance(self.step_cap, bool) or not isinstance(self.step_cap, int) or self.step_cap < 1):
             raise ConfigError(f"step_cap must be a positive integer or None, got {self.step_cap!r}")
-        if isinstance(self.batch, bool) or not isinstance(self.batch, int) or self.batch < 1:
-            raise ConfigError(f"batch must be an integer >= 1, got {self.batch!r}")
+        check_positive_int("batch", self.batch)
         if self.speculate not in ("eager", "lazy"):
             raise ConfigError(f"speculate must be 'eager' or 'lazy', got {self.speculate!r}")
         if self.schedule not in SCHEDULES:
@@ -167,10 +191,27 @@ class AllianceConfig:
 
 
 @dataclass(frozen=True)
-class _Value:
+class Value:
+    """What the algorithm knows of an evaluated member set: strength (``-objective``), demand, feasibility."""
+
     strength: float
     demand: tuple[float, ...]
     feasible: bool
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The outcome of :meth:`Iteration.decide` for one request.
+
+    Attributes:
+        outcome: ``"need"`` (evaluate ``evaluate`` first, then decide again), ``"lapsed"`` (an earlier
+            decision changed the holder), ``"refused"``, ``"joined"`` or ``"replaced"``.
+        evaluate: With ``"need"``: the member set the decision waits for. After a move: what remains of
+            the tribe's old alliance, when it keeps two or more members and must be evaluated next.
+    """
+
+    outcome: str
+    evaluate: tuple[Members, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -184,8 +225,9 @@ class AllianceState:
         alliances: Member tuples of every alliance, sorted by alliance ID (the lowest member).
         strengths: Strength of each alliance in ``alliances``.
         demands: Demand of each alliance in ``alliances``.
-        evaluated_sets: Member sets evaluated this iteration, in order (carried elite excluded).
-        asked: For each alliance in ``alliances``, the tribes it asked since its membership last changed.
+        evaluated_sets: Member sets evaluated this iteration, in order (carried values excluded).
+        asked: For each alliance in ``alliances``, the tribes it asked since its membership last changed
+            (with ``memory="keep"``: within the iteration).
         accepted: For each alliance in ``alliances``, whether it was formed by an accepted join or
             replacement (and so passed the resource test); singletons and what remains of an alliance that
             a tribe left were not.
@@ -213,6 +255,307 @@ def restart_box(
     return low, low + side
 
 
+class Iteration:
+    """The state of one iteration and the decision rule, as plain methods (SPEC §2; the module docstring).
+
+    Every method reads or changes only this state; none evaluates anything. :meth:`decide` carries out a
+    request as far as the values it knows allow and otherwise names the member set it needs, so a
+    schedule can evaluate that set (now, or in a batch, or in a pipeline) and call it again. The readable
+    twin of this rule is :func:`alliance.optim.reference_aa.reference_alliance`.
+
+    Args:
+        config: The algorithm's settings.
+        problem: The problem (bounds for clipping combinations).
+        index: The iteration's index (0-based).
+        box: ``(low, high)`` of the sampling box the tribes came from.
+        points: ``(N, d)`` tribe points.
+
+    Attributes:
+        alliance_of: For each tribe, the member set of its alliance.
+        asked_by: For each alliance, the tribes it has asked (see ``memory``).
+        values: The :class:`Value` of every member set evaluated (or carried in) this iteration.
+        evaluated: Member sets evaluated this iteration, in order.
+        accepted: Member sets formed by an accepted join or replacement.
+        steps: Steps (decided requests) so far.
+    """
+
+    def __init__(self, config: AllianceConfig, problem: Problem, index: int, box: tuple[np.ndarray, np.ndarray], points: np.ndarray) -> None:
+        self.config, self.problem, self.index, self.box, self.points = config, problem, index, box, points
+        n = config.n_tribes
+        self.alliance_of: list[Members] = [frozenset((t,)) for t in range(n)]
+        self.asked_by: dict[Members, set[int]] = {a: set() for a in self.alliance_of}
+        self.values: dict[Members, Value] = {}
+        self.evaluated: list[Members] = []
+        self.accepted: set[Members] = set()
+        self.steps = 0
+
+    # -- what the state says ---------------------------------------------------------------------------
+    @property
+    def alliances(self) -> list[Members]:
+        """The current alliances, sorted by ID (their lowest member)."""
+        seen: dict[int, Members] = {}
+        for members in self.alliance_of:
+            seen.setdefault(min(members), members)
+        return [seen[k] for k in sorted(seen)]
+
+    def point_of(self, members: Members) -> np.ndarray:
+        """The point of a member set: its tribe's for a singleton, else the combination, clipped to the bounds."""
+        if len(members) == 1:
+            return self.points[next(iter(members))]
+        point = np.asarray(self.combine(sorted(members)), dtype=float)
+        if point.shape != (self.problem.dim,):
+            raise ConfigError(f"combine must return a point of {self.problem.dim} values, got shape {point.shape}")
+        return np.clip(point, self.problem.lower, self.problem.upper)
+
+    def combine(self, members: list[int]) -> np.ndarray:
+        """The combination of the tribes ``members`` (sorted by ID); the config's ``combine`` of their points."""
+        return self.config.combine(self.points[members])
+
+    def store(self, members: Members, value: Value) -> None:
+        """Record the value of an evaluated member set."""
+        self.values[members] = value
+        self.evaluated.append(members)
+
+    def asked_or_requested(self, holder: Members, requested: dict[Members, set[int]] | None = None) -> set[int]:
+        """Tribes ``holder`` may not ask: those it asked, and (pipeline) those of its outstanding requests."""
+        asked = self.asked_by[holder]
+        return asked | requested[holder] if requested and holder in requested else asked
+
+    # -- the decision rule -----------------------------------------------------------------------------
+    def eligible(self, requested: dict[Members, set[int]] | None = None) -> list[Members]:
+        """Alliances with a tribe outside that they have not asked (nor, in the pipeline, requested)."""
+        n = self.config.n_tribes
+        return [a for a in self.alliances if len(a) + len(self.asked_or_requested(a, requested)) < n]
+
+    def propose(
+        self, rng: np.random.Generator, eligible: list[Members], k: int, algorithm: Any,
+        requested: dict[Members, set[int]] | None = None,
+    ) -> list[tuple[Members, int]]:
+        """Up to ``k`` requests ``(holder, tribe)`` from distinct holders: token policy, then tribe policy."""
+        cfg, n = self.config, self.config.n_tribes
+        pool, proposals = list(eligible), []
+        for _ in range(min(k, len(pool))):
+            i = _checked(cfg.token_policy(rng, tuple(tuple(sorted(a)) for a in pool), algorithm), len(pool), "token")
+            holder = pool.pop(i)
+            asked = self.asked_or_requested(holder, requested)
+            options = [t for t in range(n) if t not in holder and t not in asked]
+            j = _checked(cfg.tribe_policy(rng, tuple(options), algorithm), len(options), "tribe")
+            proposals.append((holder, options[j]))
+        return proposals
+
+    def accepts(self, candidate: Members, holder: Members, other: Members) -> bool:
+        """Convenient for both sides: stronger than either, and within every limit."""
+        v = self.values[candidate]
+        return v.feasible and v.strength > self.values[holder].strength and v.strength > self.values[other].strength
+
+    def replacements(self, holder: Members, x: int) -> list[int]:
+        """Members ``y`` of ``holder`` that ``x`` may replace, weakest first (``replace`` mode)."""
+        if self.config.replace == "none" or len(holder) < 2:
+            return []
+        values = self.values
+        sx = values[frozenset((x,))].strength
+        weaker = sorted((values[frozenset((y,))].strength, y) for y in holder if values[frozenset((y,))].strength < sx)
+        ys = [y for _, y in weaker]
+        return ys[:1] if self.config.replace == "weakest" else ys
+
+    def regroup(self, holder: Members, other: Members, new: Sequence[Members]) -> None:
+        """Replace alliances ``holder`` and ``other`` by ``new`` (the moved alliance first, then an evicted
+        singleton, then what remains of ``other``), with the memory of ``memory``."""
+        keep = self.config.memory == "keep"
+        inherited = {new[0]: self.asked_by.get(holder, set())}
+        if keep and new[-1] <= other:
+            inherited[new[-1]] = self.asked_by.get(other, set())
+        self.asked_by.pop(holder, None)
+        self.asked_by.pop(other, None)
+        for members in new:
+            for t in members:
+                self.alliance_of[t] = members
+            self.asked_by[members] = set(inherited.get(members, ())) if keep else set()
+
+    def follow_ups(self, proposals: Sequence[tuple[Members, int]], eager: bool = False) -> list[Members]:
+        """Member sets each proposal will need after its join is evaluated, against the current state.
+
+        With ``eager``, every one it might need, whatever the join's outcome: the remainder of the tribe's
+        alliance and the first replacement (computable before any join is evaluated).
+        """
+        wanted = []
+        for holder, x in proposals:
+            other, joined = self.alliance_of[x], holder | {x}
+            rest = other - {x}
+            if eager:
+                wanted.extend([rest] if len(rest) >= 2 else [])
+                wanted.extend(joined - {y} for y in self.replacements(holder, x)[:1])
+            elif self.accepts(joined, holder, other):
+                wanted.extend([rest] if len(rest) >= 2 else [])
+            else:
+                wanted.extend(joined - {y} for y in self.replacements(holder, x)[:1])
+        return wanted
+
+    def decide(self, holder: Members, x: int) -> Decision:
+        """Carry out the request of ``holder`` to tribe ``x`` against the current state.
+
+        Returns ``Decision("need", (s,))`` while a member set ``s`` it must compare is not evaluated; then
+        nothing has changed, and the same call, after ``s`` is stored, goes further. Otherwise the request
+        is settled (the state changed accordingly) and the decision says how.
+        """
+        if self.alliance_of[min(holder)] != holder or x in holder:
+            return Decision("lapsed")  # an earlier decision changed the holder: the request lapses
+        other, joined = self.alliance_of[x], holder | {x}
+        if joined not in self.values:
+            return Decision("need", (joined,))
+        moved: tuple[Members, ...] = ()
+        if self.accepts(joined, holder, other):
+            moved = (joined,)
+        else:
+            for y in self.replacements(holder, x):
+                swapped = joined - {y}
+                if swapped not in self.values:
+                    return Decision("need", (swapped,))
+                if self.accepts(swapped, holder, other):
+                    moved = (swapped, frozenset((y,)))
+                    break
+        if not moved:
+            self.asked_by[holder].add(x)
+            return Decision("refused")
+        rest = other - {x}
+        self.accepted.add(moved[0])
+        self.regroup(holder, other, moved + ((rest,) if rest else ()))
+        return Decision("joined" if len(moved) == 1 else "replaced", (rest,) if len(rest) >= 2 else ())
+
+
+class BatchSchedule:
+    """SPEC §2's schedule: tokens to up to ``batch`` holders at once, their candidates evaluated together.
+
+    Each call of :meth:`advance` goes on from where the last stopped, until it has started evaluations
+    (all of which are told before the next call) or the run is over.
+    """
+
+    def __init__(self, algorithm: AllianceAlgorithm) -> None:
+        self.aa = algorithm
+        self.queue: deque[tuple[Members, int]] = deque()  # this step's requests, to be decided in order
+        self.lazy_follow_ups = False
+        self.new_iteration = True
+        self.finished = False
+
+    def advance(self) -> None:
+        """Start the next batch of evaluations (through the algorithm's ``_launch``), or finish."""
+        aa, cfg = self.aa, self.aa.config
+        while not self.finished and not aa._launched:
+            if self.new_iteration:
+                self.new_iteration = False
+                it = aa._new_iteration()
+                self._launch(it.alliance_of)
+                continue
+            it = aa._it
+            if self.lazy_follow_ups:
+                self.lazy_follow_ups = False
+                self._launch(it.follow_ups(self.queue))
+                continue
+            if self.queue:
+                decision = it.decide(*self.queue[0])
+                if decision.outcome == "need":
+                    self._launch(decision.evaluate)
+                    continue
+                self.queue.popleft()
+                it.steps += 1
+                self._launch(decision.evaluate)
+                continue
+            eligible = it.eligible() if it.steps < cfg.max_steps else []
+            if not eligible:
+                self.new_iteration = True
+                continue
+            proposals = it.propose(aa.rng, eligible, min(cfg.batch, cfg.max_steps - it.steps), aa)
+            self.queue.extend(proposals)
+            if len(proposals) > 1:
+                joins = [holder | {x} for holder, x in proposals]
+                if cfg.speculate == "eager":
+                    self._launch(joins + it.follow_ups(proposals, eager=True))
+                else:
+                    self.lazy_follow_ups = True
+                    self._launch(joins)
+
+    def _launch(self, sets: Sequence[Members]) -> None:
+        if not self.aa._launch(sets):
+            self.finished = True
+
+
+class PipelineSchedule:
+    """Up to ``batch`` requests outstanding, decided strictly in the order drawn (module docstring).
+
+    :meth:`advance` goes as far as the evaluations told so far allow: it decides what can be decided,
+    draws new requests whenever fewer than ``batch`` are outstanding, and starts their evaluations at once.
+    It takes in nothing but the stored values, so the run does not depend on how results were grouped.
+    """
+
+    def __init__(self, algorithm: AllianceAlgorithm) -> None:
+        self.aa = algorithm
+        self.requests: deque[tuple[Members, int]] = deque()  # drawn, not yet being decided, oldest first
+        self.current: tuple[Members, int] | None = None  # the request being decided
+        self.waiting: tuple[Members, ...] = ()  # member sets that must be evaluated before going on
+        self.phase = "new"  # "new": start an iteration; "steps"; "drain": wait for what is running
+        self.exhausted = False  # the budget ran out: finish the iteration's running evaluations and stop
+        self.finished = False
+
+    def advance(self) -> None:
+        """Decide, draw and start whatever the stored values allow (through the algorithm's ``_launch``)."""
+        aa, cfg = self.aa, self.aa.config
+        while not self.finished:
+            it = aa._it
+            if self.waiting:
+                if any(s not in it.values for s in self.waiting):
+                    return
+                self.waiting = ()
+            if self.phase == "new":
+                it = aa._new_iteration()
+                self.phase = "steps"
+                self._launch(it.alliance_of, wait=True)
+            elif self.phase == "steps":
+                self._step(it, cfg)
+            elif aa._inflight:  # drain: what is still running belongs to this iteration's member sets
+                return
+            elif self.exhausted:
+                self.finished = True
+            else:
+                self.phase = "new"
+
+    def _step(self, it: Iteration, cfg: AllianceConfig) -> None:
+        if self.current is None:
+            self._fill(it, cfg)
+            if self.exhausted or not self.requests:
+                self.phase = "drain"
+                return
+            self.current = self.requests.popleft()
+            it.steps += 1
+        decision = it.decide(*self.current)
+        if decision.outcome != "need":
+            self.current = None
+        self._launch(decision.evaluate, wait=True)
+
+    def _fill(self, it: Iteration, cfg: AllianceConfig) -> None:
+        speculate = cfg.batch > 1 and cfg.speculate == "eager"
+        while len(self.requests) < cfg.batch and it.steps + len(self.requests) < cfg.max_steps:
+            requested: dict[Members, set[int]] = {}
+            for holder, x in self.requests:
+                requested.setdefault(holder, set()).add(x)
+            eligible = it.eligible(requested)
+            if not eligible:
+                return
+            request = it.propose(self.aa.rng, eligible, 1, self.aa, requested)
+            holder, x = request[0]
+            if not self.aa._launch([holder | {x}]):
+                self.exhausted = True
+                return
+            if speculate:
+                self.aa._launch(it.follow_ups(request, eager=True))
+            self.requests.append((holder, x))
+
+    def _launch(self, sets: Sequence[Members], wait: bool) -> None:
+        if not self.aa._launch(sets):
+            self.exhausted, self.current, self.phase = True, None, "drain"
+        elif wait:
+            self.waiting = tuple(sets)
+
+
 class AllianceAlgorithm(Optimizer):
     """The Alliance Algorithm with hard resource limits, driven by ask/tell.
 
@@ -235,6 +578,8 @@ class AllianceAlgorithm(Optimizer):
     """
 
     method = "alliance"
+    label = "Alliance Algorithm"
+    config_class: type[AllianceConfig] = AllianceConfig
 
     def __init__(
         self, problem: Problem, budget: int, seed: Seed = 0, config: AllianceConfig | None = None, **options: Any
@@ -242,34 +587,24 @@ class AllianceAlgorithm(Optimizer):
         super().__init__(problem, budget, seed)
         if config is not None and options:
             raise ConfigError("give either config= or keyword options, not both")
+        cls = self.config_class
+        if config is not None and not isinstance(config, cls):
+            raise ConfigError(f"config must be an {cls.__name__}, got {type(config).__name__}")
         try:
-            self.config = config if config is not None else AllianceConfig(**options)
+            self.config = config if config is not None else cls(**options)
         except TypeError as exc:
-            known = ", ".join(AllianceConfig.__dataclass_fields__)
-            raise ConfigError(f"unknown Alliance Algorithm option: {exc}; known options: {known}") from None
+            known = ", ".join(cls.__dataclass_fields__)
+            raise ConfigError(f"unknown {self.label} option: {exc}; known options: {known}") from None
         self.iteration = -1
         self._evals_per_iteration: list[int] = []
-        n, d = self.config.n_tribes, problem.dim
         self._side = problem.upper - problem.lower
         self._box = (problem.lower.copy(), problem.upper.copy())
-        self._points = np.zeros((n, d))
-        self._alliance_of: list[Members] = []
-        self._asked_by: dict[Members, set[int]] = {}
-        self._cache: dict[Members, _Value] = {}
-        self._evaluated_sets: list[Members] = []
-        self._accepted: set[Members] = set()
-        self._steps = 0
-        self._generated = 0  # evaluations started by the algorithm (asked, or about to be)
-        self._finished = False
-        # batch schedule: the member sets of the batch being evaluated and their points
-        self._requested: list[Members] = []
-        self._next: list[np.ndarray] | None = None
-        # pipeline schedule: member sets started and not yet told, oldest first; points not yet asked
-        self._issued: deque[Members] = deque()
+        self._it: Iteration | None = None
+        self._issued: deque[Members] = deque()  # member sets asked and not yet told, oldest first
         self._inflight: set[Members] = set()
-        self._unsent: list[np.ndarray] = []
-        self._started = False
-        self._gen = self._run_pipeline() if self.streaming else self._run()
+        self._launched: list[Members] = []  # member sets started by the current ask()
+        self._room = 0  # evaluations the current ask() may still start
+        self._schedule = PipelineSchedule(self) if self.streaming else BatchSchedule(self)
 
     # -- protocol glue --------------------------------------------------------------------------------
     @property
@@ -278,59 +613,31 @@ class AllianceAlgorithm(Optimizer):
         return self.config.schedule == "pipeline"
 
     def _ask(self, limit: int) -> list[np.ndarray]:
-        if self.streaming:
-            if not self._started:
-                self._started = True
-                self._resume()
-            batch, self._unsent = self._unsent, []
-            return batch
-        if self._next is None and not self._finished:
-            self._advance(None)
-        batch, self._next = self._next or [], None
-        return batch
+        self._room, self._launched = limit, []
+        self._schedule.advance()
+        if self._schedule.finished:
+            self._stop_reasons.setdefault("budget", self.budget)
+        launched, self._launched = self._launched, []
+        self._issued.extend(launched)
+        return [self._it.point_of(s) for s in launched]
 
     def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
-        if not self.streaming:
-            self._advance(evaluations)
-            return
-        for evaluation in evaluations:  # one at a time: the run must not depend on how they were grouped
+        for evaluation in evaluations:
             members = self._issued.popleft()
             self._inflight.discard(members)
-            self._store(members, evaluation)
-            self._resume()
+            self._it.store(members, self._value_of(evaluation))
+            self._evals_per_iteration[-1] += 1
+            self._stored(members, evaluation)
 
-    def _advance(self, sent: list[Evaluation] | None) -> None:
-        for members, evaluation in zip(self._requested, sent or ()):
-            self._store(members, evaluation)
-        try:
-            self._requested = next(self._gen)
-        except StopIteration:
-            self._requested, self._next, self._finished = [], None, True
-            self._stop_reasons.setdefault("budget", self.budget)
-            return
-        self._generated += len(self._requested)
-        self._next = [self._point_of(s) for s in self._requested]
-
-    def _resume(self) -> None:
-        """Run the pipeline until it must wait for an evaluation; collect the member sets it starts."""
-        while not self._finished:
-            try:
-                item = next(self._gen)
-            except StopIteration:
-                self._finished = True
-                self._stop_reasons.setdefault("budget", self.budget)
-                return
-            if item is _WAIT:
-                return
-            self._generated += len(item)
-            self._issued.extend(item)
-            self._inflight.update(item)
-            self._unsent.extend(self._point_of(s) for s in item)
-
-    def _store(self, members: Members, evaluation: Evaluation) -> None:
-        self._cache[members] = self._value_of(evaluation)
-        self._evaluated_sets.append(members)
-        self._evals_per_iteration[-1] += 1
+    def _launch(self, sets: Sequence[Members]) -> bool:
+        """Start evaluating the sets among ``sets`` neither evaluated nor running, in order, as far as the
+        budget allows; False when it could not start them all (the run is then at its end)."""
+        todo = [s for s in dict.fromkeys(sets) if s not in self._it.values and s not in self._inflight]
+        fits = todo[: self._room]
+        self._room -= len(fits)
+        self._launched.extend(fits)
+        self._inflight.update(fits)
+        return len(fits) == len(todo)
 
     def _result_extra(self) -> dict[str, Any]:
         return {
@@ -339,72 +646,15 @@ class AllianceAlgorithm(Optimizer):
             "extra": {"config": {k: _describe(v) for k, v in vars(self.config).items()}},
         }
 
-    # -- inspection -----------------------------------------------------------------------------------
-    @property
-    def alliances(self) -> list[Members]:
-        """The current alliances, sorted by ID."""
-        seen: dict[int, Members] = {}
-        for members in self._alliance_of:
-            seen.setdefault(min(members), members)
-        return [seen[k] for k in sorted(seen)]
+    # -- for variants (alliance.optim.adaptive) ---------------------------------------------------------
+    def _value_of(self, evaluation: Evaluation) -> Value:
+        return Value(-evaluation.objective, evaluation.resources, self.problem.feasible(evaluation))
 
-    def strength(self, members: Sequence[int] | Members) -> float:
-        """Strength of an evaluated member set of the current iteration (``-objective``)."""
-        return self._cache[frozenset(members)].strength
+    def _stored(self, members: Members, evaluation: Evaluation) -> None:
+        """Called after each evaluation of the current iteration is stored."""
 
-    @property
-    def state(self) -> AllianceState:
-        """A snapshot of the current iteration (see :class:`AllianceState`)."""
-        alliances = self.alliances
-        return AllianceState(
-            iteration=self.iteration,
-            box=(self._box[0].copy(), self._box[1].copy()),
-            tribe_points=self._points.copy(),
-            alliances=tuple(tuple(sorted(a)) for a in alliances),
-            strengths=tuple(self._cache[a].strength if a in self._cache else math.nan for a in alliances),
-            demands=tuple(self._cache[a].demand if a in self._cache else () for a in alliances),
-            evaluated_sets=tuple(self._evaluated_sets),
-            asked=tuple(frozenset(self._asked_by.get(a, ())) for a in alliances),
-            accepted=tuple(a in self._accepted for a in alliances),
-            steps=self._steps,
-            limits=self.problem.resource_limits,
-        )
-
-    # -- the algorithm --------------------------------------------------------------------------------
-    def _value_of(self, evaluation: Evaluation) -> _Value:
-        return _Value(-evaluation.objective, evaluation.resources, self.problem.feasible(evaluation))
-
-    def _point_of(self, members: Members) -> np.ndarray:
-        if len(members) == 1:
-            return self._points[next(iter(members))]
-        point = np.asarray(self.config.combine(self._points[sorted(members)]), dtype=float)
-        if point.shape != (self.problem.dim,):
-            raise ConfigError(f"combine must return a point of {self.problem.dim} values, got shape {point.shape}")
-        return np.clip(point, self.problem.lower, self.problem.upper)
-
-    def _budget_left(self) -> int:
-        return self.budget - self._generated
-
-    def _need(self, sets: Sequence[Members]) -> Generator[list[Members], None, bool]:
-        """Have the uncached member sets among ``sets`` evaluated (one batch); False when the budget ran out.
-
-        Yields the sets; whoever drives the generator stores their evaluations before resuming it.
-        """
-        todo = list(dict.fromkeys(s for s in sets if s not in self._cache))
-        if not todo:
-            return True
-        fits, room = [], self._budget_left()
-        for members in todo:
-            if members in self._inflight:  # pipeline: already started, costs nothing more
-                fits.append(members)
-            elif room > 0:
-                fits.append(members)
-                room -= 1
-        if fits:
-            yield fits
-        return len(fits) == len(todo)
-
-    def _start_iteration(self) -> Generator[list[Members], None, bool]:
+    def _new_iteration(self) -> Iteration:
+        """Start the next iteration: the restart box, the tribes, the carried elite (SPEC §2's restart)."""
         cfg, problem = self.config, self.problem
         n, d = cfg.n_tribes, problem.dim
         self.iteration += 1
@@ -415,190 +665,48 @@ class AllianceAlgorithm(Optimizer):
             self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
         elite = cfg.elitist and self.iteration > 0 and best_x is not None
         first = 1 if elite else 0
-        self._points = np.empty((n, d))
-        self._points[first:] = self.rng.uniform(self._box[0], self._box[1], size=(n - first, d))
-        self._cache, self._evaluated_sets, self._steps, self._accepted = {}, [], 0, set()
+        points = np.empty((n, d))
+        points[first:] = self.rng.uniform(self._box[0], self._box[1], size=(n - first, d))
         if elite:
-            self._points[0] = best_x
-            self._cache[frozenset((0,))] = self._value_of(best_eval)
-        self._alliance_of = [frozenset((t,)) for t in range(n)]
-        self._asked_by = {a: set() for a in self._alliance_of}
-        return (yield from self._need(self._alliance_of))
+            points[0] = best_x
+        self._it = Iteration(cfg, problem, self.iteration, self._box, points)
+        if elite:
+            self._it.values[frozenset((0,))] = self._value_of(best_eval)
+        return self._it
 
-    def _asked_or_requested(self, holder: Members, requested: dict[Members, set[int]] | None) -> set[int]:
-        """Tribes ``holder`` may not ask: those it asked, and (pipeline) those of its outstanding requests."""
-        return self._asked_by[holder] | requested[holder] if requested and holder in requested else self._asked_by[holder]
+    # -- inspection -----------------------------------------------------------------------------------
+    @property
+    def alliances(self) -> list[Members]:
+        """The current alliances, sorted by ID."""
+        return self._it.alliances if self._it is not None else []
 
-    def _eligible(self, requested: dict[Members, set[int]] | None = None) -> list[Members]:
-        """Alliances with a tribe outside that they have not asked (nor, in the pipeline, requested)."""
-        n = self.config.n_tribes
-        return [a for a in self.alliances if len(a) + len(self._asked_or_requested(a, requested)) < n]
+    def strength(self, members: Sequence[int] | Members) -> float:
+        """Strength of an evaluated member set of the current iteration (``-objective``)."""
+        return self._it.values[frozenset(members)].strength
 
-    def _propose(
-        self, eligible: list[Members], k: int, requested: dict[Members, set[int]] | None = None
-    ) -> list[tuple[Members, int]]:
-        cfg, n = self.config, self.config.n_tribes
-        pool, proposals = list(eligible), []
-        for _ in range(min(k, len(pool))):
-            i = _checked(cfg.token_policy(self.rng, tuple(tuple(sorted(a)) for a in pool), self), len(pool), "token")
-            holder = pool.pop(i)
-            asked = self._asked_or_requested(holder, requested)
-            options = [t for t in range(n) if t not in holder and t not in asked]
-            j = _checked(cfg.tribe_policy(self.rng, tuple(options), self), len(options), "tribe")
-            proposals.append((holder, options[j]))
-        return proposals
-
-    def _accepts(self, candidate: Members, holder: Members, other: Members) -> bool:
-        v = self._cache[candidate]
-        return v.feasible and v.strength > self._cache[holder].strength and v.strength > self._cache[other].strength
-
-    def _replacements(self, holder: Members, x: int) -> list[int]:
-        if self.config.replace == "none" or len(holder) < 2:
-            return []
-        sx = self._cache[frozenset((x,))].strength
-        weaker = sorted((self._cache[frozenset((y,))].strength, y) for y in holder if self._cache[frozenset((y,))].strength < sx)
-        ys = [y for _, y in weaker]
-        return ys[:1] if self.config.replace == "weakest" else ys
-
-    def _regroup(self, old: Sequence[Members], new: Sequence[Members]) -> None:
-        for members in old:
-            self._asked_by.pop(members, None)
-        for members in new:
-            for t in members:
-                self._alliance_of[t] = members
-            self._asked_by[members] = set()
-
-    def _apply(self, holder: Members, x: int) -> Generator[list[Members], None, bool]:
-        """Carry out one request against the current state; False when the budget ran out."""
-        if self._alliance_of[min(holder)] != holder or x in holder:
-            return True  # an earlier decision of this batch changed the holder: the proposal lapses
-        other = self._alliance_of[x]
-        joined = holder | {x}
-        if not (yield from self._need([joined])):
-            return False
-        if self._accepts(joined, holder, other):
-            moved = [joined]
-        else:
-            moved = []
-            for y in self._replacements(holder, x):
-                swapped = joined - {y}
-                if not (yield from self._need([swapped])):
-                    return False
-                if self._accepts(swapped, holder, other):
-                    moved = [swapped, frozenset((y,))]
-                    break
-        if not moved:
-            self._asked_by[holder].add(x)
-            return True
-        rest = other - {x}
-        self._accepted.add(moved[0])
-        self._regroup([holder, other], moved + ([rest] if rest else []))
-        return (yield from self._need([rest] if len(rest) >= 2 else []))
-
-    def _speculate(self, proposals: list[tuple[Members, int]], eager: bool = False) -> list[Members]:
-        """Follow-up member sets each proposal will need if applied to the current state.
-
-        With ``eager``, every follow-up it might need, whatever its join's outcome: the remainder of the
-        tribe's alliance and the first replacement (computable before any join is evaluated).
-        """
-        wanted = []
-        for holder, x in proposals:
-            other, joined = self._alliance_of[x], holder | {x}
-            if eager:
-                rest = other - {x}
-                wanted.extend([rest] if len(rest) >= 2 else [])
-                wanted.extend(joined - {y} for y in self._replacements(holder, x)[:1])
-            elif self._accepts(joined, holder, other):
-                rest = other - {x}
-                if len(rest) >= 2:
-                    wanted.append(rest)
-            else:
-                wanted.extend(joined - {y} for y in self._replacements(holder, x)[:1])
-        return wanted
-
-    def _run(self) -> Generator[list[Members], None, None]:
-        """The batch schedule: yields each batch of member sets to evaluate."""
-        cfg = self.config
-        while True:
-            if not (yield from self._start_iteration()):
-                return
-            while self._steps < cfg.max_steps:
-                eligible = self._eligible()
-                if not eligible:
-                    break
-                proposals = self._propose(eligible, min(cfg.batch, cfg.max_steps - self._steps))
-                if len(proposals) > 1:
-                    joins = [h | {x} for h, x in proposals]
-                    if cfg.speculate == "eager":
-                        if not (yield from self._need(joins + self._speculate(proposals, eager=True))):
-                            return
-                    else:
-                        if not (yield from self._need(joins)):
-                            return
-                        if not (yield from self._need(self._speculate(proposals))):
-                            return
-                for holder, x in proposals:
-                    self._steps += 1
-                    if not (yield from self._apply(holder, x)):
-                        return
-
-
-    # -- the pipeline schedule ------------------------------------------------------------------------
-    def _run_pipeline(self) -> Generator[Any, None, None]:
-        """The pipeline schedule: yields member sets to start (without waiting) or ``_WAIT``."""
-        cfg = self.config
-        speculate = cfg.batch > 1 and cfg.speculate == "eager"
-        while True:
-            exhausted = not (yield from self._pipelined(self._start_iteration()))
-            requests: deque[tuple[Members, int]] = deque()
-            while not exhausted:
-                while len(requests) < cfg.batch and self._steps + len(requests) < cfg.max_steps:
-                    requested: dict[Members, set[int]] = {}
-                    for holder, x in requests:
-                        requested.setdefault(holder, set()).add(x)
-                    eligible = self._eligible(requested)
-                    if not eligible:
-                        break
-                    request = self._propose(eligible, 1, requested)
-                    holder, x = request[0]
-                    if not (yield from self._start([holder | {x}])):
-                        exhausted = True
-                        break
-                    if speculate:
-                        yield from self._start(self._speculate(request, eager=True))
-                    requests.append((holder, x))
-                if exhausted or not requests:
-                    break
-                holder, x = requests.popleft()
-                self._steps += 1
-                exhausted = not (yield from self._pipelined(self._apply(holder, x)))
-            while self._issued:  # what is still running belongs to this iteration's member sets
-                yield _WAIT
-            if exhausted:
-                return
-
-    def _start(self, sets: Sequence[Members]) -> Generator[Any, None, bool]:
-        """Start the member sets among ``sets`` not evaluated or running; False if the budget ran out."""
-        todo = [s for s in dict.fromkeys(sets) if s not in self._cache and s not in self._inflight]
-        fits = todo[: self._budget_left()]
-        if fits:
-            yield fits
-        return len(fits) == len(todo)
-
-    def _pipelined(self, steps: Generator[list[Members], None, bool]) -> Generator[Any, None, bool]:
-        """Run a generator of the batch schedule (``_apply``, ``_start_iteration``) in the pipeline: start
-        each batch it asks for and wait, taking in evaluations one by one, until the batch is complete."""
-        try:
-            sets = next(steps)
-            while True:
-                new = [s for s in sets if s not in self._cache and s not in self._inflight]
-                if new:
-                    yield new
-                while any(s not in self._cache for s in sets):
-                    yield _WAIT
-                sets = steps.send(None)
-        except StopIteration as end:
-            return bool(end.value)
+    @property
+    def state(self) -> AllianceState:
+        """A snapshot of the current iteration (see :class:`AllianceState`)."""
+        it = self._it
+        if it is None:
+            n, d = self.config.n_tribes, self.problem.dim
+            return AllianceState(-1, (self._box[0].copy(), self._box[1].copy()), np.zeros((n, d)), (), (), (), (), (),
+                                 limits=self.problem.resource_limits)
+        alliances = it.alliances
+        values = it.values
+        return AllianceState(
+            iteration=it.index,
+            box=(it.box[0].copy(), it.box[1].copy()),
+            tribe_points=it.points.copy(),
+            alliances=tuple(tuple(sorted(a)) for a in alliances),
+            strengths=tuple(values[a].strength if a in values else math.nan for a in alliances),
+            demands=tuple(values[a].demand if a in values else () for a in alliances),
+            evaluated_sets=tuple(it.evaluated),
+            asked=tuple(frozenset(it.asked_by.get(a, ())) for a in alliances),
+            accepted=tuple(a in it.accepted for a in alliances),
+            steps=it.steps,
+            limits=self.problem.resource_limits,
+        )
 
 
 def _checked(index: Any, n: int, what: str) -> int:

@@ -1,8 +1,9 @@
 """A short, readable Alliance Algorithm, for reading and understanding (like pycma's ``purecma``).
 
 Sequential only, default policies (uniform token holder, uniform tribe, mean combination). The real
-implementation (:mod:`alliance.optim.alliance`) is checked against it: the same seed must give the same
-sequence of evaluated points. Its random draws, in order: ``uniform(box, (n_new, d))`` for the tribes,
+implementation (:mod:`alliance.optim.alliance`, whose decision rule is :class:`~alliance.optim.alliance.Iteration`,
+``decide`` in particular) is checked against it: the same seed must give the same sequence of evaluated
+points. Its random draws, in order: ``uniform(box, (n_new, d))`` for the tribes,
 then per step ``integers(#eligible alliances)`` and ``integers(#unasked tribes)``.
 """
 
@@ -23,8 +24,12 @@ def reference_alliance(
     shrink: float = 0.05,
     replace: str = "weakest",
     elitist: bool = True,
+    memory: str = "reset",
 ) -> list[np.ndarray]:
     """Run the Alliance Algorithm and return every evaluated point, in order.
+
+    ``memory="reset"``: an alliance whose membership changed forgets whom it asked; ``"keep"``: the grown
+    alliance keeps the holder's memory and what remains of the other keeps the other's.
 
     Example:
         >>> p = Problem([(-1, 1)] * 2, lambda x: float(x @ x))
@@ -101,10 +106,9 @@ def reference_alliance(
                     asked[a].add(x)
                     continue
                 rest = b - {x}
-                del asked[a]
-                asked.pop(b, None)
+                kept = {new_groups[0]: asked.pop(a), rest: asked.pop(b, set())}
                 for group in new_groups + ([rest] if rest else []):
-                    asked[group] = set()
+                    asked[group] = set(kept.get(group, ())) if memory == "keep" else set()
                     for t in group:
                         alliance_of[t] = group
                 if len(rest) >= 2:

@@ -295,3 +295,62 @@ def test_bad_configuration_is_refused(sphere9):
     ]:
         with pytest.raises(ConfigError, match=fragment):
             AllianceAlgorithm(sphere9, budget=10, **options)
+
+
+@pytest.mark.parametrize("replace", ["weakest", "none"])
+@pytest.mark.parametrize("constrained", [False, True])
+def test_kept_memory_gives_the_same_points_as_the_reference(replace, constrained):
+    if constrained:
+        problem = Problem(
+            [(-4, 4)] * 5,
+            lambda x: (float(((x - 1) ** 2).sum()), [float(np.abs(x).sum())]),
+            resource_limits=(6.0,),
+        )
+    else:
+        problem = Problem([(-4, 4)] * 5, lambda x: float(((x - 1) ** 2).sum() + np.sin(3 * x).sum()))
+    reference = reference_alliance(problem, budget=600, seed=3, replace=replace, memory="keep")
+    _, kept = _run_checked(problem, 600, 3, replace=replace, memory="keep")
+    reset = reference_alliance(problem, budget=600, seed=3, replace=replace)
+    assert len(reference) == len(kept) == 600
+    assert all(np.array_equal(ref, point) for ref, (point, _) in zip(reference, kept))
+    assert any(not np.array_equal(a, b) for a, b in zip(reference, reset)), "keep should change the run"
+
+
+def test_kept_memory_costs_fewer_evaluations_per_iteration(sphere9):
+    def per_iteration(memory):
+        counts = []
+        for seed in range(3):
+            _, result = _points(sphere9, 2000, seed, memory=memory)
+            counts += list(result.evaluations_per_iteration[:-1])
+        return np.mean(counts)
+
+    assert per_iteration("keep") < per_iteration("reset")
+
+
+def test_a_budget_that_ends_with_an_iteration_reports_no_empty_iteration(sphere9):
+    _, full = _points(sphere9, 500, 1)
+    first = full.evaluations_per_iteration[0]
+    _, exact = _points(sphere9, first, 1)
+    assert exact.iterations == 1 and exact.evaluations_per_iteration == (first,)
+    two = sum(full.evaluations_per_iteration[:2])
+    _, piped, _ = _streamed(sphere9, two, 1, batch=3)
+    assert piped.iterations == 2 and 0 not in piped.evaluations_per_iteration
+
+
+def test_the_decision_rule_reads_without_a_schedule():
+    """Iteration.decide on a hand-made state: names the set it needs, then joins or refuses."""
+    from alliance.optim.alliance import AllianceConfig, Iteration, Value
+
+    problem = Problem([(0, 1)] * 2, lambda x: float(x.sum()), resource_limits=())
+    it = Iteration(AllianceConfig(n_tribes=3), problem, 0, (problem.lower, problem.upper), np.eye(3)[:, :2])
+    for t, s in enumerate([-1.0, -2.0, -3.0]):
+        it.store(frozenset((t,)), Value(s, (), True))
+    a, b = frozenset((0,)), frozenset((1,))
+    assert it.decide(a, 1).outcome == "need" and it.decide(a, 1).evaluate == (a | b,)
+    it.store(a | b, Value(-0.5, (), True))  # stronger than both: convenient for both sides
+    assert it.decide(a, 1).outcome == "joined"
+    assert it.alliances == [a | b, frozenset((2,))] and it.accepted == {a | b}
+    it.store(frozenset((0, 1, 2)), Value(-0.7, (), True))  # weaker than {0, 1}: refused
+    it.store(frozenset((0, 2)), Value(-0.8, (), True))  # the replacement of 1 by 2 is tried: weaker too
+    assert it.decide(a | b, 2).outcome == "refused"
+    assert it.asked_by[a | b] == {2} and it.eligible() == [frozenset((2,))]
