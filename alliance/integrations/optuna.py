@@ -343,12 +343,9 @@ class AllianceSampler(BaseSampler):
     def sample_independent(
         self, study: optuna.Study, trial: FrozenTrial, param_name: str, param_distribution: BaseDistribution
     ) -> Any:
-        if self._warn and self._space is not None:
-            why = (
-                "it is not a float without step"
-                if not _is_aa_float(param_distribution)
-                else "it is not in the AA's search space, or the AA had no point for this trial"
-            )
+        if self._warn and self._space is not None and param_name not in self._space:
+            # (an AA parameter sampled here, because the AA had no point for the trial, was warned of then)
+            why = "it is not a float without step" if not _is_aa_float(param_distribution) else "it is not in the AA's search space"
             warnings.warn(
                 f"trial {trial.number}: parameter {param_name!r} is sampled by "
                 f"{type(self._independent).__name__}, not by AllianceSampler: {why}",
