@@ -18,7 +18,6 @@ is simulated twice.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -53,13 +52,25 @@ def run_settings(problem: Problem, method: str, budget: int, seed: int, options:
 
 
 def result_summary(problem: Problem, result: Result) -> dict[str, Any]:
-    """A JSON-compatible summary of a result, stored with the finished run."""
+    """A summary of a result, stored with the finished run.
+
+    Non-finite numbers stay floats (an objective of ``inf`` when every evaluation failed): the storage's
+    codec stores them tagged and reads them back as floats, like every other non-finite value.
+
+    Args:
+        problem: The problem the result is of (for the variables' names).
+        result: The result.
+
+    Returns:
+        A JSON-compatible dict: the best point (``x`` and ``params`` by name), its objective, resources
+        and ``info``, and the run's counts and stopping reasons.
+    """
     names = problem.names or tuple(f"x{i}" for i in range(problem.dim))
     return {
         "x": [float(v) for v in result.x],
         "params": {n: float(v) for n, v in zip(names, result.x)},
-        "objective": result.objective if math.isfinite(result.objective) else None,
-        "resources": [r if math.isfinite(r) else None for r in result.resources],
+        "objective": float(result.objective),
+        "resources": [float(r) for r in result.resources],
         "feasible": result.feasible,
         "evaluations": result.evaluations,
         "failed": result.failed,

@@ -1,0 +1,206 @@
+"""The storage interface, :class:`Storage`, whose docstring is the contract of every backend."""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from alliance.errors import StorageError
+from alliance.harness.storage._codec import settings_diff, short
+from alliance.harness.storage._records import Record, RunInfo
+from alliance.optim.problem import Evaluation
+
+__all__ = ["Storage", "not_reproducible"]
+
+
+class Storage(abc.ABC):
+    """Where runs and their evaluations are kept, so that a killed run loses nothing.
+
+    Contract of every implementation (``tests/harness/storage/test_contract.py`` runs the same suite
+    against each, with no per-backend skips):
+
+    - A *run* has a unique name and *settings*: a JSON-compatible mapping (method, options, seed, budget,
+      problem name and version, limits, ...). Settings are stored canonically (through JSON: tuples become
+      lists, NumPy scalars become Python numbers, ``inf`` and ``NaN`` are kept), so two settings are the
+      same when their canonical forms are equal.
+    - :meth:`open_run` creates a run that does not exist, returns an existing run whose settings are the
+      same (this is how a run resumes), and refuses, with :class:`~alliance.errors.StorageError` naming
+      the keys that differ, a name that exists with other settings. A refused call changes nothing.
+    - :meth:`record` writes evaluation number ``index`` (0-based, in the order the optimizer asked for
+      the points) in one transaction: when it returns, the record survives the process being killed.
+      Writing the same index with the same point again is a no-op that returns the stored record
+      (idempotent); a *different* point at a recorded index raises
+      :class:`~alliance.errors.StorageError` (:func:`not_reproducible`), because it means the run is not
+      reproducible.
+    - Points, objectives, resources, info, settings and results are stored as numbers and JSON, never
+      pickles, through one codec (:mod:`alliance.harness.storage._codec`): ``inf`` and ``NaN``
+      round-trip (tagged as ``{"$float": "inf"}`` in the JSON), and floats round-trip exactly.
+    - :meth:`evaluations` lists a run's records by index; :meth:`completed` maps index to record. Every
+      returned object is a fresh, frozen copy: changing it changes nothing stored.
+    - :meth:`set_status` marks a run ``"running"``, ``"finished"`` or ``"interrupted"`` and optionally
+      stores its result (JSON-compatible, for example the best point and its evaluation).
+    - A storage is used by one process, the one that drives the optimizer (workers never touch it);
+      calls from several threads of that process are serialized: each call happens as if alone.
+
+    A storage is a context manager: ``with SQLiteStorage(path) as storage: ...`` closes it at the end.
+
+    Example:
+        >>> from alliance import Evaluation
+        >>> from alliance.harness import InMemoryStorage
+        >>> storage = InMemoryStorage()
+        >>> run = storage.open_run("demo", {"method": "aa", "seed": 1})
+        >>> record = storage.record("demo", 0, [0.5, 0.25], Evaluation(1.5, (2.0,)))
+        >>> storage.completed("demo")[0].evaluation.objective
+        1.5
+    """
+
+    @abc.abstractmethod
+    def open_run(self, name: str, settings: Mapping[str, Any]) -> RunInfo:
+        """Create run ``name`` with ``settings``, or return it if it exists with the same settings.
+
+        Args:
+            name: Unique name of the run.
+            settings: JSON-compatible settings that define the run's result.
+
+        Returns:
+            The run; ``n_evaluations`` tells whether it is new (0) or resumed.
+
+        Raises:
+            StorageError: If a run of that name exists with other settings (the message names the keys
+                that differ); nothing is changed.
+            ConfigError: If the name is empty or the settings are not JSON-compatible.
+        """
+
+    @abc.abstractmethod
+    def record(self, run_name: str, index: int, point: Any, evaluation: Evaluation, worker: str = "") -> Record:
+        """Write evaluation number ``index`` of a run, in one transaction.
+
+        Args:
+            run_name: An existing run.
+            index: 0-based position of the point in the order the optimizer asked for points.
+            point: The point evaluated (a sequence of numbers).
+            evaluation: Its evaluation.
+            worker: Who evaluated it, for example ``"host:pid"``.
+
+        Returns:
+            The stored record; if ``index`` was already recorded with the same point, the record
+            stored first (nothing is written).
+
+        Raises:
+            StorageError: If the run does not exist, or ``index`` was recorded with a different point.
+            ConfigError: If the index is negative or the evaluation's info is not JSON-compatible.
+        """
+
+    @abc.abstractmethod
+    def evaluations(self, run_name: str) -> list[Record]:
+        """Every record of a run, ordered by index.
+
+        Args:
+            run_name: An existing run.
+
+        Returns:
+            Fresh records, ordered by index.
+
+        Raises:
+            StorageError: If the run does not exist.
+        """
+
+    def completed(self, run_name: str) -> dict[int, Record]:
+        """Records of a run by index.
+
+        Args:
+            run_name: An existing run.
+
+        Returns:
+            ``{index: record}``.
+
+        Raises:
+            StorageError: If the run does not exist.
+        """
+        return {record.index: record for record in self.evaluations(run_name)}
+
+    @abc.abstractmethod
+    def set_status(self, run_name: str, status: str, result: Any = None) -> RunInfo:
+        """Set a run's status and, unless ``result`` is None, its result.
+
+        Args:
+            run_name: An existing run.
+            status: ``"running"``, ``"finished"`` or ``"interrupted"``.
+            result: JSON-compatible result; None keeps the stored one.
+
+        Returns:
+            The run as it is now.
+
+        Raises:
+            StorageError: If the run does not exist.
+            ConfigError: If the status is not one of ``running``, ``finished``, ``interrupted``, or the
+                result is not JSON-compatible.
+        """
+
+    @abc.abstractmethod
+    def get_run(self, name: str) -> RunInfo | None:
+        """The run called ``name``, or None if there is none."""
+
+    @abc.abstractmethod
+    def runs(self) -> list[RunInfo]:
+        """Every run, in the order they were created."""
+
+    def close(self) -> None:
+        """Release the storage's resources; it must not be used afterwards."""
+
+    def __enter__(self) -> "Storage":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _format_point(point: Sequence[float]) -> str:
+    return "[" + ", ".join(f"{v:.17g}" for v in point[:6]) + (", ..." if len(point) > 6 else "") + "]"
+
+
+def not_reproducible(run_name: str | None, index: int, stored: Sequence[float], asked: Sequence[float]) -> StorageError:
+    """The error for a point asked at an index where another point is recorded.
+
+    Args:
+        run_name: The run.
+        index: The index.
+        stored: The recorded point.
+        asked: The point asked now.
+
+    Returns:
+        The :class:`~alliance.errors.StorageError` to raise; its message says what to do.
+    """
+    return StorageError(
+        f"run {run_name!r} is not reproducible: evaluation {index} was recorded at point {_format_point(stored)} "
+        f"but is now asked at {_format_point(asked)}; the optimizer, its settings or the problem changed "
+        "without the stored settings showing it. Start a new run under another --name."
+    )
+
+
+def settings_conflict(name: str, stored: dict, asked: dict) -> StorageError | None:
+    """The error for opening run ``name`` with other settings than the stored ones; None if they agree."""
+    keys = settings_diff(stored, asked)
+    if not keys:
+        return None
+    detail = "; ".join(f"{k}: stored {short(_lookup(stored, k))}, given {short(_lookup(asked, k))}" for k in keys[:8])
+    more = f" (and {len(keys) - 8} more)" if len(keys) > 8 else ""
+    return StorageError(
+        f"run {name!r} already exists with other settings ({detail}{more}); nothing was changed. "
+        "Resume it with the same settings, or start a new run under another --name."
+    )
+
+
+def _lookup(settings: Any, dotted: str) -> Any:
+    for part in dotted.split("."):
+        if not isinstance(settings, dict) or part not in settings:
+            return "(absent)"
+        settings = settings[part]
+    return settings
+
+
+def missing_run(name: str, where: object, known: Sequence[str]) -> StorageError:
+    """The error for a run that does not exist in ``where``; ``known`` names some runs that do."""
+    listed = ", ".join(repr(n) for n in known[:10]) or "none"
+    return StorageError(f"no run named {name!r} in {where}; runs: {listed}. Create it with open_run() first.")

@@ -1,0 +1,260 @@
+"""The JSON codec of the records: what a point, an evaluation, settings and a result are stored as.
+
+Everything is stored as JSON text, never pickles, so that any program can read a records file:
+
+- Numbers are Python ``int`` and ``float`` (NumPy scalars and arrays are converted); floats are written at
+  ``repr`` precision, so they read back exactly.
+- **Non-finite floats** (``inf``, ``-inf``, ``NaN``), which JSON cannot hold, are tagged as
+  ``{"$float": "inf"}``, ``{"$float": "-inf"}`` and ``{"$float": "nan"}`` and read back as floats. This is
+  the one convention of the package for non-finite values, in settings, records and results alike.
+- Objects are written with sorted keys and no spaces (a canonical form: two settings are the same when
+  their texts are equal).
+
+Two fast paths give the same text as the general encoder for what almost every record holds, a list of
+finite Python floats and a flat info dict of plain values; they halve the cost of building a record
+(``benchmarks/recording_overhead.py`` measures both).
+
+A record is stored as one *row* (:data:`EVALUATION_COLUMNS`), the same tuple in both backends, so that
+they decode identically.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.harness.storage._records import Record
+from alliance.optim.problem import Evaluation
+
+__all__ = [
+    "EVALUATION_COLUMNS",
+    "decode",
+    "dumps",
+    "encode",
+    "loads",
+    "make_row",
+    "row_to_record",
+]
+
+#: The columns of one evaluation row, in order (``idx`` is the record's index).
+EVALUATION_COLUMNS = "idx, point, objective, resources, status, message, info, seconds, worker, written"
+
+_PLAIN_TYPES = (str, int, bool, type(None))
+
+
+def encode(value: Any, where: str) -> Any:
+    """``value`` as plain JSON types, with non-finite floats tagged.
+
+    Args:
+        value: Numbers (NumPy's included), strings, booleans, None, and lists, tuples, arrays and
+            string-keyed mappings of them.
+        where: What the value is, for the error message (``"settings"``, ``"info"``, ...).
+
+    Returns:
+        The value built from ``dict``, ``list``, ``str``, ``int``, ``float`` (finite), ``bool`` and None.
+
+    Raises:
+        ConfigError: If something in ``value`` is not JSON-compatible; the message says where.
+    """
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, int | np.integer) and not isinstance(value, np.bool_):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        number = float(value)
+        if math.isfinite(number):
+            return number
+        return {"$float": "nan" if math.isnan(number) else ("inf" if number > 0 else "-inf")}
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.ndarray):
+        return [encode(v, f"{where}[{i}]") for i, v in enumerate(value.tolist())]
+    if isinstance(value, Mapping):
+        out = {}
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise ConfigError(f"{where} must have string keys (JSON), got key {key!r}")
+            out[key] = encode(item, f"{where}.{key}")
+        return out
+    if isinstance(value, list | tuple):
+        return [encode(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    raise ConfigError(
+        f"{where} must be JSON-compatible (numbers, strings, booleans, None, lists, dicts), "
+        f"got {type(value).__name__}: {value!r}"
+    )
+
+
+def decode(value: Any) -> Any:
+    """The inverse of :func:`encode`: tagged non-finite floats become floats again."""
+    if isinstance(value, dict):
+        if len(value) == 1 and "$float" in value:
+            return float(value["$float"])
+        return {k: decode(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [decode(v) for v in value]
+    return value
+
+
+def dumps(value: Any, where: str, indent: int | None = None) -> str:
+    """``value`` as canonical JSON text (see :func:`encode`); ``indent`` for a file people read.
+
+    Raises:
+        ConfigError: If ``value`` is not JSON-compatible.
+    """
+    return _dumps_encoded(encode(value, where), indent)
+
+
+def loads(text: str | None) -> Any:
+    """The value of JSON text written by :func:`dumps`; None for None (an SQL ``NULL``)."""
+    return None if text is None else decode(json.loads(text))
+
+
+def _dumps_encoded(encoded: Any, indent: int | None = None) -> str:
+    separators = (",", ": ") if indent is not None else (",", ":")
+    return json.dumps(encoded, sort_keys=True, allow_nan=False, separators=separators, indent=indent)
+
+
+def floats_json(values: tuple[float, ...], where: str) -> str:
+    """A tuple of Python floats as JSON; the all-finite case without the general encoder.
+
+    ``float.__repr__`` is what :mod:`json` writes for a finite float, so both paths give the same text.
+    """
+    if all(math.isfinite(v) for v in values):
+        return "[" + ",".join(map(float.__repr__, values)) + "]"
+    return dumps(values, where)
+
+
+def info_json(info: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """An evaluation's info as JSON text, and the dict that reading it back gives.
+
+    The common case, a flat dict of strings, Python ints, booleans, None and finite Python floats (what
+    the walking task reports), is written directly; anything else goes through :func:`encode`, which
+    converts NumPy scalars and tags non-finite floats. Both give the same text for the same content.
+
+    Raises:
+        ConfigError: If the info is not JSON-compatible.
+    """
+    info = dict(info)
+    plain = all(
+        type(key) is str and (type(value) in _PLAIN_TYPES or (type(value) is float and math.isfinite(value)))
+        for key, value in info.items()
+    )
+    encoded = info if plain else encode(info, "info")
+    return _dumps_encoded(encoded), (info if plain else decode(encoded))
+
+
+def point_json(point: Any) -> tuple[str, tuple[float, ...]]:
+    """A point as JSON text, and the tuple of floats that reading it back gives.
+
+    Raises:
+        ConfigError: If the point is not a one-dimensional sequence of numbers.
+    """
+    try:
+        array = np.asarray(point, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"a point must be a sequence of numbers, got {point!r}") from exc
+    if array.ndim != 1:
+        raise ConfigError(f"a point must be one-dimensional, got shape {array.shape}")
+    values = tuple(array.tolist())
+    return floats_json(values, "point"), values
+
+
+def canonical_settings(settings: Any) -> str:
+    """A run's settings as canonical JSON text.
+
+    Raises:
+        ConfigError: If the settings are not a mapping of JSON-compatible values.
+    """
+    if not isinstance(settings, Mapping):
+        raise ConfigError(f"run settings must be a mapping (JSON object), got {type(settings).__name__}")
+    return dumps(settings, "settings")
+
+
+def settings_diff(stored: Any, asked: Any, path: str = "") -> list[str]:
+    """Dotted keys at which two decoded settings differ (NaN equals NaN)."""
+    if isinstance(stored, dict) and isinstance(asked, dict):
+        out: list[str] = []
+        for key in sorted(set(stored) | set(asked)):
+            sub = f"{path}.{key}" if path else key
+            if key not in stored or key not in asked:
+                out.append(sub)
+            else:
+                out.extend(settings_diff(stored[key], asked[key], sub))
+        return out
+    same = stored == asked or (_is_nan(stored) and _is_nan(asked))
+    if isinstance(stored, list) and isinstance(asked, list) and len(stored) == len(asked):
+        same = all(not settings_diff(a, b) for a, b in zip(stored, asked))
+    return [] if same else [path or "(settings)"]
+
+
+def _is_nan(value: Any) -> bool:
+    return isinstance(value, float) and math.isnan(value)
+
+
+def short(value: Any) -> str:
+    """A value as JSON text of at most 60 characters, for messages."""
+    text = json.dumps(encode(value, "value"), sort_keys=True)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+# --------------------------------------------------------------------------------------------- rows
+
+#: One evaluation row: (index, point, objective, resources, status, message, info, seconds, worker,
+#: written), the columns of :data:`EVALUATION_COLUMNS`. The objective is a float or None (NaN).
+Row = tuple
+
+
+def make_row(run_name: str, index: int, point: Any, evaluation: Evaluation, worker: str, written: float) -> tuple[Row, Record]:
+    """The row to store, and the record that reading it back will give (built without reading it back).
+
+    Raises:
+        ConfigError: If the index is not an integer >= 0, the evaluation is not an
+            :class:`~alliance.Evaluation`, the point is malformed or the info is not JSON-compatible.
+    """
+    if isinstance(index, bool) or not isinstance(index, int | np.integer) or index < 0:
+        raise ConfigError(f"an evaluation index must be an integer >= 0, got {index!r}")
+    if not isinstance(evaluation, Evaluation):
+        raise ConfigError(f"expected an alliance.Evaluation, got {type(evaluation).__name__}")
+    point_text, values = point_json(point)
+    objective = float(evaluation.objective)
+    resources = tuple(float(r) for r in evaluation.resources)
+    info_text, info = info_json(evaluation.info)
+    status, message, seconds = str(evaluation.status), str(evaluation.message), float(evaluation.seconds)
+    row = (
+        int(index),
+        point_text,
+        None if math.isnan(objective) else objective,  # SQLite stores NaN as NULL anyway; say so explicitly
+        floats_json(resources, "resources"),
+        status,
+        message,
+        info_text,
+        seconds,
+        str(worker),
+        float(written),
+    )
+    stored = Evaluation(objective, resources, status, message, info, seconds)
+    return row, Record(run_name, row[0], values, stored, row[8], row[9])
+
+
+def row_to_record(run_name: str, row: Row) -> Record:
+    """The :class:`~alliance.harness.Record` of a stored row."""
+    index, point, objective, resources, status, message, info, seconds, worker, written = row
+    evaluation = Evaluation(
+        math.nan if objective is None else float(objective),
+        tuple(float(v) for v in loads(resources)),
+        status,
+        message,
+        loads(info),
+        float(seconds),
+    )
+    return Record(run_name, int(index), tuple(float(v) for v in loads(point)), evaluation, worker, float(written))
+
+
+def same_point(a: Sequence[float], b: Sequence[float]) -> bool:
+    """Whether two points are equal, value for value (NaN equals NaN)."""
+    return len(a) == len(b) and bool(np.array_equal(np.asarray(a, float), np.asarray(b, float), equal_nan=True))
