@@ -192,7 +192,14 @@ class AllianceSampler(BaseSampler):
     def infer_relative_search_space(self, study: optuna.Study, trial: FrozenTrial) -> dict[str, BaseDistribution]:
         if self._space is not None:
             return dict(self._space)
-        inferred = {n: d for n, d in self._intersection.calculate(study).items() if _is_aa_float(d)}
+        everything = self._intersection.calculate(study)
+        inferred = {n: d for n, d in everything.items() if _is_aa_float(d)}
+        if everything and not inferred and not any(d.single() for d in everything.values()):
+            raise ConfigError(
+                "AllianceSampler searches float parameters, and this study's search space has none: "
+                + ", ".join(f"{n}={d!r}" for n, d in everything.items())
+                + "; suggest at least one float (suggest_float without step), or use another sampler"
+            )
         return inferred
 
     def _bounds(self) -> np.ndarray:

@@ -48,7 +48,7 @@ def test_registered_budget_respected_recommendation_in_bounds(name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_candidates_are_the_points_minimize_evaluates(name, recorded_minimize):
-    method = METHODS and ("alliance" if name == "AllianceAlgorithm" else "alliance-adaptive")
+    method = "alliance" if name == "AllianceAlgorithm" else "alliance-adaptive"
     points, result = recorded_minimize(budget=150, seed=ang.aa_seed(np.random.RandomState(11)), method=method)
     opt = ng.optimizers.registry[name](array(11), budget=150)
     calls = Calls()
