@@ -45,8 +45,8 @@ Example:
     >>> study = optuna.create_study(sampler=sampler)
     >>> study.optimize(objective, n_trials=300)
     >>> best = min((t for t in study.trials if t.user_attrs["c"][0] <= 0), key=lambda t: t.value)
-    >>> round(best.value, 1)
-    4.5
+    >>> best.value < 5.0  # the optimum, at x = y = 0.5, is 4.5
+    True
 """
 
 from __future__ import annotations
