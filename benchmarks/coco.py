@@ -101,6 +101,7 @@ def run_one(task: tuple) -> dict:
     folder = Path(out) / "exdata" / method / pid
     if folder.exists():  # an unfinished run: start it again from its seed
         shutil.rmtree(folder)
+    Path(out).mkdir(parents=True, exist_ok=True)
     os.chdir(out)  # cocoex writes under ./exdata/<result_folder>
     cocoex.log_level("warning")
     suite = cocoex.Suite(SUITE, "", f"dimensions:{dim} function_indices:{function} instance_indices:{instance}")
