@@ -1,0 +1,39 @@
+"""benchmarks/coco.py on a sliver of bbob-constrained: COCO's data folders, the run records, resume."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cocoex")  # the bench extra: pip install -e ".[bench]"
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import coco  # noqa: E402
+
+
+def test_runs_write_coco_data_and_resume(tmp_path, capsys):
+    argv = ["--out", str(tmp_path), "--methods", "alliance,random", "--dimensions", "2", "--functions", "1,44",
+            "--instances", "1", "--budget-multiplier", "5", "--workers", "1"]
+    assert coco.main(argv) == 0
+    records = sorted((tmp_path / "done").rglob("*.json"))
+    assert len(records) == 4
+    record = json.loads((tmp_path / "done" / "alliance" / "bbob-constrained_f044_i01_d02.json").read_text())
+    assert record["evaluations"] == record["budget"] == 10
+    info = list((tmp_path / "exdata" / "alliance" / "bbob-constrained_f044_i01_d02").rglob("*.info"))
+    assert len(info) == 1 and "algId = 'alliance'" in info[0].read_text()
+    # an unfinished run (a folder and no record) is done again; finished ones are not
+    before = {p: p.stat().st_mtime_ns for p in records}
+    (tmp_path / "done" / "random" / "bbob-constrained_f001_i01_d02.json").unlink()
+    capsys.readouterr()
+    assert coco.main(argv) == 0
+    assert "3 of 4 runs already done; 1 to run" in capsys.readouterr().err
+    again = json.loads((tmp_path / "done" / "random" / "bbob-constrained_f001_i01_d02.json").read_text())
+    assert again["seed"] == coco.run_seed(0, 1, 1, 2)
+    assert all(p.stat().st_mtime_ns == t for p, t in before.items() if "alliance" in p.parts)
+
+
+def test_the_same_seed_for_every_method_and_a_new_one_per_problem():
+    assert coco.run_seed(0, 3, 2, 5) == coco.run_seed(0, 3, 2, 5)
+    assert len({coco.run_seed(0, f, i, d) for f in (1, 2) for i in (1, 2) for d in (2, 3)}) == 8
