@@ -20,6 +20,7 @@ from alliance.errors import (
     WorkerLost,
 )
 from alliance.optim import (
+    AdaptiveAllianceAlgorithm,
     AllianceAlgorithm,
     AllianceConfig,
     Result,
@@ -31,6 +32,7 @@ from alliance.optim.problem import Evaluation, Problem
 __version__ = "0.1.0"
 
 __all__ = [
+    "AdaptiveAllianceAlgorithm",
     "AllianceAlgorithm",
     "AllianceConfig",
     "Result",

@@ -1,7 +1,8 @@
 """Every optimizer on standard problems with known optima: quality, feasibility, speed and overhead.
 
 Runs each method of :func:`alliance.minimize` on the problems of ``benchmarks/problems.py`` (a shifted 9-D
-sphere and Rastrigin, CEC 2006 G01, G04, G06 and G07) at a budget of 2,000 evaluations with seeds 0..9,
+sphere, Rastrigin and ellipsoid, the 9-D sphere under a binding and under a tight linear limit, CEC 2006 G01,
+G04, G06, G07, G08 and G10) at a budget of 2,000 evaluations with seeds 0..9,
 and prints, per problem and method:
 
 - the median and best final objective (the best *feasible* objective of the run; ``inf`` when the run
@@ -62,6 +63,8 @@ import problems as bench_problems  # noqa: E402  (benchmarks/ is not a package)
 METHODS: dict[str, tuple[str, dict[str, Any]]] = {
     "alliance": ("alliance", {}),
     "alliance(batch=4)": ("alliance", {"batch": 4}),
+    "alliance-adaptive": ("alliance-adaptive", {}),
+    "alliance-adaptive(batch=4)": ("alliance-adaptive", {"batch": 4}),
     "ga": ("ga", {}),
     "cma": ("cma", {}),
     "optuna": ("optuna", {}),
@@ -69,7 +72,7 @@ METHODS: dict[str, tuple[str, dict[str, Any]]] = {
     "nevergrad:PSO": ("nevergrad:PSO", {}),
     "nevergrad:NGOpt": ("nevergrad:NGOpt", {}),
 }
-AA_LABELS = ("alliance", "alliance(batch=4)")
+AA_LABELS = ("alliance", "alliance(batch=4)", "alliance-adaptive", "alliance-adaptive(batch=4)")
 OVERHEAD_LIMIT_MS = 0.1
 COMMENTARY_MARKER = "<!-- commentary: written by hand; kept when the script rewrites this file -->"
 
@@ -137,14 +140,17 @@ def _warm_up() -> None:
     import alliance.optim.tpe  # noqa: F401
 
 
-def run_one(label: str, problem_name: str, seed: int, budget: int) -> Run:
-    """Run ``label`` on ``problem_name`` once, timing the objective separately from the whole run."""
+def run_one(label: str, problem_name: str, seed: int, budget: int, variant: tuple[str, dict] | None = None) -> Run:
+    """Run ``label`` on ``problem_name`` once, timing the objective separately from the whole run.
+
+    ``variant`` gives the method and options behind a label that is not in :data:`METHODS`.
+    """
     import alliance
 
     spec = bench_problems.get(problem_name)
     timed = TimedFunction(spec.function)
     problem = spec.problem(timed)
-    method, options = METHODS[label] if label in METHODS else (label, {})
+    method, options = variant or (METHODS[label] if label in METHODS else (label, {}))
     run = Run(label, problem_name, seed, budget)
     try:
         wall, cpu = time.perf_counter(), time.process_time()
@@ -273,6 +279,72 @@ def overhead_check(runs: list[Run], problem_names: list[str]) -> tuple[bool, lis
     return ok, lines
 
 
+def adaptive_check(runs: list[Run], problem_names: list[str]) -> list[str]:
+    """The adaptive AA against the paper's AA, the paper's GA and CMA-ES, problem by problem (issue 9's targets).
+
+    Each comparison is a two-sided Mann–Whitney U test of the final best feasible objectives (a run without a
+    feasible point counts as +inf, the worst), with the Vargha–Delaney A (the probability that a run of the
+    adaptive AA ends below one of the other method).
+    """
+    from scipy.stats import mannwhitneyu
+
+    label = "alliance-adaptive"
+    others = [m for m in ("alliance", "ga") if any(r.method == m for r in runs)]
+    if not any(r.method == label for r in runs) or not others:
+        return []
+    lines = [
+        "| problem | adaptive median gap | "
+        + " | ".join(f"{m}: median gap, A, p" for m in others)
+        + " | cma median gap | within 10× of cma | adaptive feasible |",
+        "|---|---:|" + "---:|" * len(others) + "---:|:---:|---:|",
+    ]
+    beats = {m: 0 for m in others}
+    within, compared, all_feasible, constrained = 0, 0, 0, 0
+    for name in problem_names:
+        spec = bench_problems.get(name)
+        mine = [r.final for r in runs if r.method == label and r.problem == name and not r.error]
+        if not mine:
+            continue
+        gap = statistics.median(mine) - spec.optimum
+        cells = []
+        for other in others:
+            theirs = [r.final for r in runs if r.method == other and r.problem == name and not r.error]
+            _, p = mannwhitneyu(mine, theirs, alternative="two-sided")
+            a = _vargha_delaney(mine, theirs)
+            win = p < 0.05 and a > 0.5
+            beats[other] += win
+            cells.append(f"{_gap(statistics.median(theirs) - spec.optimum)}, {a:.2f}, {p:.2g}{' ✓' if win else ''}")
+        cma = [r.final for r in runs if r.method == "cma" and r.problem == name and not r.error]
+        cma_gap = statistics.median(cma) - spec.optimum if cma else math.nan
+        ok = bool(cma) and (gap <= 10 * cma_gap or math.isinf(cma_gap))
+        within += ok
+        compared += bool(cma)
+        feasible = sum(r.feasible for r in runs if r.method == label and r.problem == name and not r.error)
+        if spec.n_constraints:
+            constrained += 1
+            all_feasible += feasible == len(mine)
+        lines.append(
+            f"| {name} | {_gap(gap)} | " + " | ".join(cells)
+            + f" | {_gap(cma_gap)} | {'yes' if ok else 'no'} | {feasible}/{len(mine)} |"
+        )
+    total = len([n for n in problem_names if any(r.method == label and r.problem == n for r in runs)])
+    lines += [
+        "",
+        "A ✓ marks a problem where the adaptive AA is better with p < 0.05 (two-sided Mann–Whitney U) and A > 0.5.",
+        "",
+        *(f"- Better than `{m}` on {beats[m]} of {total} problems." for m in others),
+        f"- Within 10× of CMA-ES's median gap, or better, on {within} of {compared} problems.",
+        f"- Feasible in every run on {all_feasible} of {constrained} constrained problems.",
+    ]
+    return lines
+
+
+def _vargha_delaney(a: list[float], b: list[float]) -> float:
+    """Vargha–Delaney A: the probability that a value of ``a`` is below one of ``b`` (ties count half)."""
+    wins = sum((x < y) + 0.5 * (x == y) for x in a for y in b)
+    return wins / (len(a) * len(b))
+
+
 def machine() -> list[str]:
     import cma
     import deap
@@ -352,6 +424,9 @@ def report(runs: list[Run], meta: dict[str, Any]) -> tuple[str, bool]:
         lines += table(runs, name, methods) + [""]
     passed, check = overhead_check(runs, problem_names)
     lines += ["## The Alliance Algorithm's overhead", "", *check, ""]
+    comparison = adaptive_check(runs, problem_names)
+    if comparison:
+        lines += ["## The adaptive Alliance Algorithm against the paper's AA, the GA and CMA-ES", "", *comparison, ""]
     crashes = [r for r in runs if r.error]
     if crashes:
         lines += ["## Crashed runs", ""]

@@ -8,18 +8,29 @@ Unconstrained, 9 variables in ``[-5.12, 5.12]``, shifted off-centre so that meth
 centre of the box first gain nothing (the optimum is at ``x*_i = SHIFT = 1.2345`` for every ``i``):
 
 - ``sphere9``:    ``f(x) = sum z_i^2``,                               ``z = x - SHIFT``, ``f* = 0``;
-- ``rastrigin9``: ``f(x) = 10 n + sum (z_i^2 - 10 cos(2 pi z_i))``, ``z = x - SHIFT``, ``f* = 0``.
+- ``rastrigin9``: ``f(x) = 10 n + sum (z_i^2 - 10 cos(2 pi z_i))``, ``z = x - SHIFT``, ``f* = 0``;
+- ``ellipsoid9``: ``f(x) = sum 10^(4 (i-1)/(n-1)) z_i^2`` (condition number 1e4), ``f* = 0``.
+
+The shifted sphere with one linear resource ``r(x) = sum x_i`` (the AA's own kind of problem, a hard limit):
+
+- ``sphere9_limit``: ``r(x) <= 0``, which cuts off the unconstrained optimum (half the box is feasible);
+  the optimum is the projection of ``x*`` on the limit, ``x_i = 0``, ``f* = 9 SHIFT^2``;
+- ``sphere9_tight``: ``r(x) <= -20``, which leaves about 1.2% of the box feasible; ``x_i = -20/9``,
+  ``f* = 9 (SHIFT + 20/9)^2``.
 
 Constrained, from the CEC 2006 special session (Liang et al., *Problem definitions and evaluation criteria
 for the CEC 2006 special session on constrained real-parameter optimization*, 2006), inequality
 constraints only. The formulas are written here for one point (pymoo's vectorised versions cost about
 40 us per single-point call); ``tests/benchmarks/test_benchmark_problems.py`` checks them against pymoo's
-``G1``, ``G4``, ``G6`` and ``G7`` at random points.
+``G1``, ``G4``, ``G6``, ``G7``, ``G8`` and ``G10`` at random points.
 
 - ``g01``: 13 variables,  9 linear constraints,            ``f* = -15``;
 - ``g04``:  5 variables,  6 nonlinear constraints,         ``f* = -30665.538671783``;
 - ``g06``:  2 variables,  2 nonlinear constraints,         ``f* = -6961.813875580`` (a tiny feasible region);
-- ``g07``: 10 variables,  3 linear + 5 nonlinear,          ``f* = 24.306209068``.
+- ``g07``: 10 variables,  3 linear + 5 nonlinear,          ``f* = 24.306209068``;
+- ``g08``:  2 variables,  2 nonlinear constraints,         ``f* = -0.095825041418`` (multimodal; the box
+  starts at 1e-5 rather than 0, as pymoo's, to keep clear of the objective's pole at ``x_1 = 0``);
+- ``g10``:  8 variables,  3 linear + 3 nonlinear,          ``f* = 7049.248020529`` (about 0.001% feasible).
 
 The known optimal points of G04, G06 and G07 lie on active nonlinear constraints and are given to about
 12 digits, so there ``max g_i(x*)`` is ``0`` only up to rounding (below ``1e-9``).
@@ -107,6 +118,29 @@ def rastrigin(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
     return float(10.0 * z.size + z @ z - 10.0 * np.cos(2.0 * math.pi * z).sum()), ()
 
 
+def ellipsoid(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
+    """Shifted ellipsoid of condition 1e4, ``sum 10^(4 (i-1)/(n-1)) (x_i - SHIFT)^2``."""
+    z = x - SHIFT
+    return float(_ELLIPSOID_WEIGHTS[: z.size] @ (z * z)), ()
+
+
+_ELLIPSOID_WEIGHTS = 10.0 ** (4.0 * np.arange(DIM) / (DIM - 1))
+
+
+def sphere_limit(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
+    """The shifted sphere, and the linear resource ``sum x_i - 0`` (limit 0)."""
+    z = x - SHIFT
+    return float(z @ z), (float(x.sum()),)
+
+
+def sphere_tight(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
+    """The shifted sphere, and the linear resource ``sum x_i + 20`` (limit 0: ``sum x_i <= -20``)."""
+    z = x - SHIFT
+    return float(z @ z), (float(x.sum()) + TIGHT,)
+
+
+TIGHT = 20.0  # sphere9_tight: sum x_i <= -TIGHT
+
 # -- CEC 2006 ---------------------------------------------------------------------------------------------
 def g01(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
     """CEC 2006 G01 (13 variables, 9 linear inequality constraints)."""
@@ -165,6 +199,26 @@ def g07(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
     return f, g
 
 
+def g08(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
+    """CEC 2006 G08 (2 variables, 2 nonlinear inequality constraints)."""
+    x1, x2 = x.tolist()
+    f = -(math.sin(2 * math.pi * x1) ** 3) * math.sin(2 * math.pi * x2) / (x1**3 * (x1 + x2))
+    return f, (x1 * x1 - x2 + 1.0, 1.0 - x1 + (x2 - 4.0) ** 2)
+
+
+def g10(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
+    """CEC 2006 G10 (8 variables, 3 linear and 3 nonlinear inequality constraints)."""
+    x1, x2, x3, x4, x5, x6, x7, x8 = x.tolist()
+    return x1 + x2 + x3, (
+        -1.0 + 0.0025 * (x4 + x6),
+        -1.0 + 0.0025 * (x5 + x7 - x4),
+        -1.0 + 0.01 * (x8 - x5),
+        -x1 * x6 + 833.33252 * x4 + 100.0 * x1 - 83333.333,
+        -x2 * x7 + 1250.0 * x5 + x2 * x4 - 1250.0 * x4,
+        -x3 * x8 + 1250000.0 + x3 * x5 - 2500.0 * x5,
+    )
+
+
 _G06_X2 = 5.0 - math.sqrt(100.0 - (14.095 - 5.0) ** 2)  # on the first constraint's circle
 
 PROBLEMS: dict[str, BenchmarkProblem] = {
@@ -177,6 +231,19 @@ PROBLEMS: dict[str, BenchmarkProblem] = {
         BenchmarkProblem(
             "rastrigin9", ((-5.12, 5.12),) * DIM, rastrigin, 0, 0.0, (SHIFT,) * DIM,
             f"Rastrigin, 9-D, optimum at x_i = {SHIFT}",
+        ),
+        BenchmarkProblem(
+            "ellipsoid9", ((-5.12, 5.12),) * DIM, ellipsoid, 0, 0.0, (SHIFT,) * DIM,
+            f"ellipsoid of condition 1e4, 9-D, optimum at x_i = {SHIFT}",
+        ),
+        BenchmarkProblem(
+            "sphere9_limit", ((-5.12, 5.12),) * DIM, sphere_limit, 1, DIM * SHIFT**2, (0.0,) * DIM,
+            "sphere, 9-D, with the linear limit sum x_i <= 0 (binding; half the box feasible)",
+        ),
+        BenchmarkProblem(
+            "sphere9_tight", ((-5.12, 5.12),) * DIM, sphere_tight, 1, DIM * (SHIFT + TIGHT / DIM) ** 2,
+            (-TIGHT / DIM,) * DIM,
+            "sphere, 9-D, with the linear limit sum x_i <= -20 (binding; 1.2% of the box feasible)",
         ),
         BenchmarkProblem(
             "g01", ((0.0, 1.0),) * 9 + ((0.0, 100.0),) * 3 + ((0.0, 1.0),), g01, 9, -15.0,
@@ -197,6 +264,18 @@ PROBLEMS: dict[str, BenchmarkProblem] = {
             (2.171997834812, 2.363679362798, 8.773925117415, 5.095984215855, 0.990655966387,
              1.430578427576, 1.321647038816, 9.828728107011, 8.280094195305, 8.375923511901),
             "CEC 2006 G07, 10-D, 3 linear + 5 nonlinear constraints",
+        ),
+        BenchmarkProblem(
+            "g08", ((1e-5, 10.0), (1e-5, 10.0)), g08, 2, -0.0958250414180359,
+            (1.22797135260752599, 4.24537336612274885),
+            "CEC 2006 G08, 2-D, 2 nonlinear constraints",
+        ),
+        BenchmarkProblem(
+            "g10", ((100.0, 10000.0),) + ((1000.0, 10000.0),) * 2 + ((10.0, 1000.0),) * 5, g10, 6,
+            7049.24802052867,
+            (579.306685017979589, 1359.97067807935605, 5109.97065743133317, 182.01769963061534,
+             295.601173702746792, 217.982300369384632, 286.41652592786852, 395.601173702746735),
+            "CEC 2006 G10, 8-D, 3 linear + 3 nonlinear constraints",
         ),
     )
 }

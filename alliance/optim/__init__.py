@@ -4,6 +4,7 @@ Every optimizer follows the protocol of :mod:`alliance.optim.base` (``ask``/``te
 :class:`Result`); :func:`minimize` runs any of them by name.
 """
 
+from alliance.optim.adaptive import AdaptiveAllianceAlgorithm, AdaptiveConfig
 from alliance.optim.alliance import AllianceAlgorithm, AllianceConfig, AllianceState
 from alliance.optim.base import Optimizer, drive, executor_evaluator, serial_evaluator
 from alliance.optim.ga import GAConfig, GeneticAlgorithm
@@ -14,6 +15,8 @@ from alliance.optim.reference_aa import reference_alliance
 from alliance.optim.result import Result
 
 __all__ = [
+    "AdaptiveAllianceAlgorithm",
+    "AdaptiveConfig",
     "AllianceAlgorithm",
     "AllianceConfig",
     "AllianceState",

@@ -268,9 +268,10 @@ class Iteration:
         problem: The problem (bounds for clipping combinations).
         index: The iteration's index (0-based).
         box: ``(low, high)`` of the sampling box the tribes came from.
-        points: ``(N, d)`` tribe points.
+        points: ``(N, d)`` tribe points (N is normally ``config.n_tribes``; a variant may change it).
 
     Attributes:
+        n: Number of tribes.
         alliance_of: For each tribe, the member set of its alliance.
         asked_by: For each alliance, the tribes it has asked (see ``memory``).
         values: The :class:`Value` of every member set evaluated (or carried in) this iteration.
@@ -281,7 +282,7 @@ class Iteration:
 
     def __init__(self, config: AllianceConfig, problem: Problem, index: int, box: tuple[np.ndarray, np.ndarray], points: np.ndarray) -> None:
         self.config, self.problem, self.index, self.box, self.points = config, problem, index, box, points
-        n = config.n_tribes
+        self.n = n = len(points)
         self.alliance_of: list[Members] = [frozenset((t,)) for t in range(n)]
         self.asked_by: dict[Members, set[int]] = {a: set() for a in self.alliance_of}
         self.values: dict[Members, Value] = {}
@@ -290,6 +291,11 @@ class Iteration:
         self.steps = 0
 
     # -- what the state says ---------------------------------------------------------------------------
+    @property
+    def max_steps(self) -> int:
+        """The iteration's step cap: ``step_cap``, or ``50 N^2``."""
+        return self.config.step_cap if self.config.step_cap is not None else 50 * self.n**2
+
     @property
     def alliances(self) -> list[Members]:
         """The current alliances, sorted by ID (their lowest member)."""
@@ -324,7 +330,7 @@ class Iteration:
     # -- the decision rule -----------------------------------------------------------------------------
     def eligible(self, requested: dict[Members, set[int]] | None = None) -> list[Members]:
         """Alliances with a tribe outside that they have not asked (nor, in the pipeline, requested)."""
-        n = self.config.n_tribes
+        n = self.n
         return [a for a in self.alliances if len(a) + len(self.asked_or_requested(a, requested)) < n]
 
     def propose(
@@ -332,7 +338,7 @@ class Iteration:
         requested: dict[Members, set[int]] | None = None,
     ) -> list[tuple[Members, int]]:
         """Up to ``k`` requests ``(holder, tribe)`` from distinct holders: token policy, then tribe policy."""
-        cfg, n = self.config, self.config.n_tribes
+        cfg, n = self.config, self.n
         pool, proposals = list(eligible), []
         for _ in range(min(k, len(pool))):
             i = _checked(cfg.token_policy(rng, tuple(tuple(sorted(a)) for a in pool), algorithm), len(pool), "token")
@@ -460,11 +466,11 @@ class BatchSchedule:
                 it.steps += 1
                 self._launch(decision.evaluate)
                 continue
-            eligible = it.eligible() if it.steps < cfg.max_steps else []
+            eligible = it.eligible() if it.steps < it.max_steps else []
             if not eligible:
                 self.new_iteration = True
                 continue
-            proposals = it.propose(aa.rng, eligible, min(cfg.batch, cfg.max_steps - it.steps), aa)
+            proposals = it.propose(aa.rng, eligible, min(cfg.batch, it.max_steps - it.steps), aa)
             self.queue.extend(proposals)
             if len(proposals) > 1:
                 joins = [holder | {x} for holder, x in proposals]
@@ -533,7 +539,7 @@ class PipelineSchedule:
 
     def _fill(self, it: Iteration, cfg: AllianceConfig) -> None:
         speculate = cfg.batch > 1 and cfg.speculate == "eager"
-        while len(self.requests) < cfg.batch and it.steps + len(self.requests) < cfg.max_steps:
+        while len(self.requests) < cfg.batch and it.steps + len(self.requests) < it.max_steps:
             requested: dict[Members, set[int]] = {}
             for holder, x in self.requests:
                 requested.setdefault(holder, set()).add(x)

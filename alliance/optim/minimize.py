@@ -19,6 +19,7 @@ __all__ = ["METHODS", "make_optimizer", "minimize", "optimizer_class"]
 #: import, and every worker process would pay for them). ``"nevergrad:<Name>"`` selects any Nevergrad optimizer.
 METHODS: dict[str, str] = {
     "alliance": "alliance.optim.alliance:AllianceAlgorithm",
+    "alliance-adaptive": "alliance.optim.adaptive:AdaptiveAllianceAlgorithm",
     "ga": "alliance.optim.ga:GeneticAlgorithm",
     "cma": "alliance.optim.cmaes:CMAES",
     "optuna": "alliance.optim.tpe:OptunaTPE",
@@ -70,7 +71,8 @@ def minimize(
 
     Args:
         problem: The problem.
-        method: ``"alliance"``, ``"ga"``, ``"cma"``, ``"optuna"``, ``"random"`` or ``"nevergrad:<Name>"``.
+        method: ``"alliance"`` (the paper's AA), ``"alliance-adaptive"``, ``"ga"``, ``"cma"``, ``"optuna"``,
+            ``"random"`` or ``"nevergrad:<Name>"``.
         budget: Number of evaluations; never exceeded.
         seed: Seed; the same seed gives the same result.
         executor: Optional object with ``submit(fn, *args)`` (a process pool, a Dask client) that evaluates

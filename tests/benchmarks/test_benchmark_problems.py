@@ -14,7 +14,7 @@ import optimizers  # noqa: E402
 import problems  # noqa: E402
 
 NAMES = list(problems.PROBLEMS)
-PYMOO_NAMES = {"g01": "g1", "g04": "g4", "g06": "g6", "g07": "g7"}
+PYMOO_NAMES = {"g01": "g1", "g04": "g4", "g06": "g6", "g07": "g7", "g08": "g8", "g10": "g10"}
 
 
 def test_the_issue_s_problems_are_there():
@@ -42,12 +42,12 @@ def test_alliance_problem_sees_the_optimum_as_feasible(name):
     evaluation = problem.evaluate(np.array(spec.optimum_x))
     assert problem.n_resources == spec.n_constraints
     assert evaluation.objective == pytest.approx(spec.optimum, abs=1e-8 * max(1.0, abs(spec.optimum)))
-    if spec.n_constraints == 0 or name == "g01":  # the others sit on active constraints, up to rounding
+    if spec.n_constraints == 0 or name in ("g01", "g08"):  # the others sit on active constraints, up to rounding
         assert problem.feasible(evaluation)
     assert spec.within(evaluation.objective)
 
 
-@pytest.mark.parametrize("name", ["sphere9", "rastrigin9"])
+@pytest.mark.parametrize("name", ["sphere9", "rastrigin9", "ellipsoid9"])
 def test_unconstrained_optimum_is_off_centre(name):
     spec = problems.get(name)
     centre = np.array(spec.bounds).mean(axis=1)
@@ -67,7 +67,7 @@ def test_cec2006_formulas_match_pymoo(name):
     reference = get_problem(PYMOO_NAMES[name])
     np.testing.assert_allclose(reference.xl, np.array(spec.bounds)[:, 0])
     np.testing.assert_allclose(reference.xu, np.array(spec.bounds)[:, 1])
-    assert float(reference.pareto_front()[0, 0]) == pytest.approx(spec.optimum, abs=1e-6)
+    assert float(reference.pareto_front()[0, 0]) == pytest.approx(spec.optimum, rel=1e-9, abs=1e-6)
     rng = np.random.default_rng(1)
     points = rng.uniform(reference.xl, reference.xu, (50, spec.dim))
     F, G = reference.evaluate(points, return_values_of=["F", "G"])
@@ -75,6 +75,25 @@ def test_cec2006_formulas_match_pymoo(name):
         f, g = spec.function(point)
         assert f == pytest.approx(f_ref, rel=1e-12, abs=1e-9)
         np.testing.assert_allclose(g, g_ref, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("name, share", [("sphere9_limit", 0.5), ("sphere9_tight", 0.012)])
+def test_the_linear_limits_bind_and_leave_the_stated_share_feasible(name, share):
+    spec = problems.get(name)
+    problem = spec.problem()
+    unconstrained = np.full(spec.dim, problems.SHIFT)
+    assert not problem.feasible(problem.evaluate(unconstrained)), "the limit must cut off the sphere's optimum"
+    points = np.random.default_rng(2).uniform(-5.12, 5.12, (20000, spec.dim))
+    feasible = np.mean([spec.function(p)[1][0] <= 0 for p in points])
+    assert feasible == pytest.approx(share, rel=0.2)
+    rng = np.random.default_rng(3)  # f* is the minimum over the feasible set: no feasible point is below it
+    for p in points[[spec.function(p)[1][0] <= 0 for p in points]][:200]:
+        assert spec.function(p)[0] >= spec.optimum
+    for _ in range(50):  # nor any point of the limit's boundary near the optimum
+        d = rng.normal(size=spec.dim)
+        d -= d.mean()
+        boundary = np.array(spec.optimum_x) + 0.3 * d / np.linalg.norm(d)
+        assert spec.function(boundary)[0] >= spec.optimum
 
 
 def test_within_one_percent_rule():

@@ -11,6 +11,8 @@ METHODS = [
     ("alliance", {}),
     ("alliance", {"batch": 4}),
     ("alliance", {"batch": 4, "schedule": "pipeline"}),
+    ("alliance-adaptive", {}),
+    ("alliance-adaptive", {"batch": 4, "schedule": "pipeline"}),
     ("ga", {}),
     ("cma", {}),
     ("optuna", {}),

@@ -1,0 +1,296 @@
+r"""An adaptive Alliance Algorithm: the paper's tribes, alliances and hard limits, with a restart that learns.
+
+:class:`AdaptiveAllianceAlgorithm` (``method="alliance-adaptive"``) is the paper's algorithm
+(:mod:`alliance.optim.alliance`: the same iteration, the same decision rule, the same schedules) with
+components that change only what happens between iterations and how an alliance's point is formed. Each
+is an option of :class:`AdaptiveConfig`; with every one switched off (:data:`PAPER`) the run is the
+paper's, point for point. Notation: iteration :math:`k` samples its tribes in a box of side vector
+:math:`w_k` centred on the best point so far :math:`x^*` (shifted inside the bounds :math:`[\ell, u]`);
+:math:`K^*_k` is the rank key of :math:`x^*` when iteration :math:`k` starts (feasible first, then the
+objective; among infeasible points the total relative excess).
+
+**Success-adapted box** (``box="success"``). Let :math:`q_k` be the share of iteration :math:`k`'s
+evaluations whose key beats :math:`K^*_k`. Then
+
+.. math:: w_{k+1} = \min\bigl(u - \ell,\; w_k \cdot (\gamma_+ \text{ if } q_k \ge q_0 \text{ else } \gamma_-)\bigr)
+
+with ``grow`` :math:`\gamma_+ = 1.2`, ``contract`` :math:`\gamma_- = 0.8`, ``success`` :math:`q_0 = 0.05`
+(a 1/20th success rule in the manner of the (1+1)-ES's 1/5th rule). ``box="shrink"`` is the paper's
+:math:`w_{k+1} = (1 - \sigma) w_k`.
+
+**The best alliance carried across restarts** (``carry=True``). If :math:`x^*` was the point of a member
+set :math:`A^*` of :math:`m \ge 2` tribes, the next iteration starts with those :math:`m` tribes as tribes
+:math:`0..m-1`, already allied as one alliance whose value is :math:`x^*`'s (nothing is re-evaluated), and
+samples :math:`N - m` new ones. A tribe joining it moves the mean by :math:`1/(m+1)` of its distance, a
+finer step than any fresh pair. When :math:`m > N - 2` (fewer than two new tribes would be left), only
+:math:`x^*` is carried, as tribe 0 (the elitism of the paper's AA).
+
+**Rank-weighted combination** (``weights="rank"``). Members sorted by strength, strongest first,
+:math:`i = 1..m`, get weights :math:`w_i \propto \ln(m + \tfrac12) - \ln i` (CMA-ES's recombination
+weights), so the alliance's point leans towards its strongest tribes; ``"mean"`` is the paper's mean.
+
+**Restarts** (``restart_below``). When every side of the box has fallen below ``restart_below`` times the
+range, the search has converged: the box returns to the whole range and the number of tribes is multiplied
+by ``tribe_growth`` (capped at ``max_tribes``), as IPOP-CMA-ES does with its population, so the method
+stays global; :math:`x^*` is kept and carried.
+
+**Reaching a small feasible region** (``infeasible="violation"``). While no feasible point is known,
+no join can pass the resource test, and with one linear resource an alliance (a mean) of infeasible
+tribes is never feasible. In an iteration that starts without any feasible point known, strength is
+:math:`-v(\theta)`, minus the total relative excess over the limits, and a join needs only to lower it
+on both sides: the alliances then travel towards the feasible region while the box, centred on the least
+infeasible point, follows them. The first iteration that starts with a feasible point known applies the
+hard rule again, and from then on every accepted alliance is within every limit.
+
+The defaults are the best combination measured (docs/alliance-algorithm.md, "The adaptive Alliance
+Algorithm", with the ablation table): ``box="success"``, ``carry=True``, ``weights="mean"``,
+``replace="none"``, ``n_tribes=7``, ``restart_below=1e-3``, ``infeasible="violation"``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.optim.alliance import AllianceAlgorithm, AllianceConfig, Iteration, Members, Value, restart_box
+from alliance.optim._rng import Seed
+from alliance.optim.problem import Evaluation, Problem, rank_key
+
+__all__ = ["AdaptiveAllianceAlgorithm", "AdaptiveConfig", "PAPER"]
+
+BOX_MODES = ("success", "shrink")
+WEIGHT_MODES = ("mean", "rank")
+SHAPE_MODES = ("fixed", "elite")
+INFEASIBLE_MODES = ("hard", "violation")
+
+
+@dataclass(frozen=True)
+class AdaptiveConfig(AllianceConfig):
+    """Settings of the adaptive Alliance Algorithm: the paper's (:class:`AllianceConfig`) and its components.
+
+    Attributes:
+        box: ``"success"`` (the side grows by ``grow`` after an iteration in which at least ``success`` of
+            the evaluations beat the best point it started from, else shrinks by ``contract``) or
+            ``"shrink"`` (the paper's ``shrink`` per iteration).
+        grow: Factor on the box's side after a successful iteration (> 1).
+        contract: Factor on the box's side after an unsuccessful one (in (0, 1)).
+        success: Share of an iteration's evaluations that must improve for it to count as successful.
+        carry: Carry the member tribes of the best point's alliance into the next iteration, allied.
+        weights: ``"mean"`` (the paper's combination) or ``"rank"`` (log weights by member strength).
+        shape: ``"fixed"``: the box's sides stay proportional to the bounds' ranges; ``"elite"``: with
+            ``box="success"``, each side follows the spread of the iteration's better half of evaluated
+            points along its coordinate (a diagonal shape, as separable CMA-ES learns).
+        shape_rate: Learning rate of the shape, in (0, 1].
+        restart_below: Restart with the whole range when every side of the box is below this fraction of
+            the range; ``None`` never restarts.
+        tribe_growth: Factor on the number of tribes at each restart (>= 1).
+        max_tribes: Most tribes an iteration may have after restarts; ``None``: six times ``n_tribes``.
+        infeasible: ``"violation"``: while no feasible point is known, joins compare total excess over the
+            limits; ``"hard"``: the paper's rule throughout.
+    """
+
+    n_tribes: int = 7
+    replace: str = "none"
+    box: str = "success"
+    grow: float = 1.2
+    contract: float = 0.8
+    success: float = 0.05
+    carry: bool = True
+    weights: str = "mean"
+    shape: str = "fixed"
+    shape_rate: float = 0.2
+    restart_below: float | None = 1e-3
+    tribe_growth: float = 2.0
+    max_tribes: int | None = None
+    infeasible: str = "violation"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.box not in BOX_MODES:
+            raise ConfigError(f"box must be one of {BOX_MODES}, got {self.box!r}")
+        _number("grow", self.grow, lambda v: v > 1.0, "a number > 1")
+        _number("contract", self.contract, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
+        _number("success", self.success, lambda v: 0.0 < v <= 1.0, "a share in (0, 1]")
+        if not isinstance(self.carry, bool):
+            raise ConfigError(f"carry must be True or False, got {self.carry!r}")
+        if self.weights not in WEIGHT_MODES:
+            raise ConfigError(f"weights must be one of {WEIGHT_MODES}, got {self.weights!r}")
+        if self.shape not in SHAPE_MODES:
+            raise ConfigError(f"shape must be one of {SHAPE_MODES}, got {self.shape!r}")
+        _number("shape_rate", self.shape_rate, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]")
+        if self.restart_below is not None:
+            _number("restart_below", self.restart_below, lambda v: 0.0 < v < 1.0, "a fraction in (0, 1) or None")
+        _number("tribe_growth", self.tribe_growth, lambda v: v >= 1.0, "a number >= 1")
+        if self.max_tribes is not None and (
+            isinstance(self.max_tribes, bool) or not isinstance(self.max_tribes, int) or self.max_tribes < self.n_tribes
+        ):
+            raise ConfigError(f"max_tribes must be an integer >= n_tribes ({self.n_tribes}), got {self.max_tribes!r}")
+        if self.infeasible not in INFEASIBLE_MODES:
+            raise ConfigError(f"infeasible must be one of {INFEASIBLE_MODES}, got {self.infeasible!r}")
+
+
+#: Every component off, and the paper's N = 10 and replacement: the paper's Alliance Algorithm, point for point.
+PAPER = dict(
+    n_tribes=10, replace="weakest", box="shrink", carry=False, weights="mean", restart_below=None, infeasible="hard"
+)
+
+
+def _number(name: str, value: Any, ok: Any, expected: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or not ok(value):
+        raise ConfigError(f"{name} must be {expected}, got {value!r}")
+
+
+class _RankIteration(Iteration):
+    """An iteration whose alliances' points are rank-weighted means of their members."""
+
+    def combine(self, members: list[int]) -> np.ndarray:
+        order = sorted(members, key=lambda t: (-self.values[frozenset((t,))].strength, t))
+        m = len(order)
+        weights = np.log(m + 0.5) - np.log(np.arange(1, m + 1))
+        return (weights / weights.sum()) @ self.points[order]
+
+
+class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
+    """The adaptive Alliance Algorithm (module docstring), driven by ask/tell like the paper's.
+
+    Args:
+        problem: The problem to minimize.
+        budget: Maximum number of evaluations.
+        seed: Seed of the random stream.
+        config: An :class:`AdaptiveConfig`; or give its fields as keyword options.
+
+    Example:
+        >>> import numpy as np
+        >>> from alliance import Problem, minimize
+        >>> sphere = Problem([(-5, 5)] * 9, lambda x: float(((x - 1.2) ** 2).sum()))
+        >>> adaptive = minimize(sphere, "alliance-adaptive", budget=2000, seed=0)
+        >>> paper = minimize(sphere, "alliance", budget=2000, seed=0)
+        >>> bool(adaptive.objective < paper.objective / 10)
+        True
+    """
+
+    method = "alliance-adaptive"
+    label = "adaptive Alliance Algorithm"
+    config_class = AdaptiveConfig
+
+    def __init__(
+        self, problem: Problem, budget: int, seed: Seed = 0, config: AdaptiveConfig | None = None, **options: Any
+    ) -> None:
+        super().__init__(problem, budget, seed, config, **options)
+        self._n = self.config.n_tribes
+        self._start_key: tuple = (3, math.inf, math.inf)
+        self._improved = 0
+        self._evaluated = 0
+        self._phase_one = False
+        self._best_members: tuple[np.ndarray, list[Evaluation]] | None = None
+        self._member_evals: dict[Members, Evaluation] = {}
+        self._restarts = 0
+        self._sides: list[float] = []
+        self._scale = 1.0  # box="success": the box's side as a fraction of the range (times the shape)
+        self._log_shape = np.zeros(problem.dim)  # shape="elite": log of each side's factor, mean 0
+        self._scored: list[tuple[tuple, np.ndarray]] = []  # this iteration's (rank key, point)
+
+    # -- hooks of the paper's algorithm ---------------------------------------------------------------
+    def _value_of(self, evaluation: Evaluation) -> Value:
+        if not self._phase_one or evaluation.failed:
+            return super()._value_of(evaluation)
+        key = rank_key(evaluation, self.problem.resource_limits)
+        return Value(-key[1] if key[0] == 1 else 0.0, evaluation.resources, True)
+
+    def _stored(self, members: Members, evaluation: Evaluation) -> None:
+        self._evaluated += 1
+        key = rank_key(evaluation, self.problem.resource_limits)
+        if key < self._start_key:
+            self._improved += 1
+        if self.config.shape == "elite":
+            self._scored.append((key, self._it.point_of(members)))
+        if len(members) == 1:
+            self._member_evals[members] = evaluation
+        if self._best_eval is evaluation:
+            order = sorted(members)
+            self._best_members = (self._it.points[order].copy(), [self._member_evals[frozenset((t,))] for t in order])
+
+    def _new_iteration(self) -> Iteration:
+        cfg, problem = self.config, self.problem
+        d, full = problem.dim, problem.upper - problem.lower
+        best_x, best_eval = self.best
+        self.iteration += 1
+        self._evals_per_iteration.append(0)
+        if self.iteration > 0:
+            self._side = self._next_side(full)
+            self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
+        self._sides.append(float(np.max(self._side / full)))
+        self._start_key = rank_key(best_eval, problem.resource_limits) if best_eval is not None else (3, math.inf, math.inf)
+        self._improved = self._evaluated = 0
+        self._phase_one = cfg.infeasible == "violation" and self._start_key[0] == 1
+        carried_points, carried_evals = self._carried(best_x, best_eval)
+        n, m = self._n, len(carried_points)
+        points = np.empty((n, d))
+        points[m:] = self.rng.uniform(self._box[0], self._box[1], size=(n - m, d))
+        points[:m] = carried_points
+        cls = _RankIteration if cfg.weights == "rank" else Iteration
+        it = self._it = cls(cfg, problem, self.iteration, self._box, points)
+        self._member_evals = {}
+        for t, evaluation in enumerate(carried_evals):
+            it.values[frozenset((t,))] = self._value_of(evaluation)
+            self._member_evals[frozenset((t,))] = evaluation
+        if m >= 2:  # the best alliance, already formed, with its known value
+            allied = frozenset(range(m))
+            it.values[allied] = self._value_of(best_eval)
+            for t in range(m):
+                it.alliance_of[t] = allied
+            for t in range(m):
+                it.asked_by.pop(frozenset((t,)), None)
+            it.asked_by[allied] = set()
+        return it
+
+    def _next_side(self, full: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        if cfg.box == "shrink":
+            side = self._side * (1.0 - cfg.shrink)
+        else:
+            successful = self._evaluated > 0 and self._improved >= cfg.success * self._evaluated
+            self._scale = min(1.0, self._scale * (cfg.grow if successful else cfg.contract))
+            if cfg.shape == "elite":
+                self._learn_shape(full)
+            side = np.minimum(full, self._scale * np.exp(self._log_shape) * full)
+        self._scored = []
+        if cfg.restart_below is not None and np.all(side < cfg.restart_below * full):
+            self._restarts += 1
+            most = cfg.max_tribes if cfg.max_tribes is not None else 6 * cfg.n_tribes
+            self._n = min(most, max(self._n + 1, int(round(self._n * cfg.tribe_growth))))
+            self._scale, self._log_shape = 1.0, np.zeros_like(self._log_shape)
+            side = full.copy()
+        return side
+
+    def _learn_shape(self, full: np.ndarray) -> None:
+        """Move the log shape towards the log spread of the better half of this iteration's points."""
+        scored = sorted(self._scored, key=lambda item: item[0])
+        best = np.array([point for _, point in scored[: max(2, len(scored) // 2)]])
+        if len(best) < 2:
+            return
+        spread = np.log(np.maximum(best.std(axis=0) / full, 1e-12))
+        target = spread - spread.mean()
+        rate = self.config.shape_rate
+        self._log_shape = np.clip((1 - rate) * self._log_shape + rate * target, -np.log(1e3), np.log(1e3))
+        self._log_shape -= self._log_shape.mean()
+
+    def _carried(self, best_x: np.ndarray | None, best_eval: Evaluation | None) -> tuple[np.ndarray, list[Evaluation]]:
+        """The tribes the next iteration starts with: the best alliance's members, or the best point alone."""
+        if self.iteration == 0 or best_x is None:
+            return np.empty((0, self.problem.dim)), []
+        members = self._best_members
+        if self.config.carry and members is not None and 2 <= len(members[1]) <= self._n - 2:
+            return members[0], members[1]
+        if self.config.elitist:
+            return best_x[None, :], [best_eval]
+        return np.empty((0, self.problem.dim)), []
+
+    def _result_extra(self) -> dict[str, Any]:
+        extra = super()._result_extra()
+        extra["extra"] = {**extra["extra"], "restarts": self._restarts, "box_side": tuple(self._sides)}
+        return extra

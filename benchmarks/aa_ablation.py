@@ -1,0 +1,142 @@
+"""Ablation of the adaptive Alliance Algorithm: each component switched off in turn, on every problem.
+
+For every problem of ``benchmarks/problems.py`` and seeds 0..9 at a budget of 2,000 evaluations, runs the
+adaptive AA with its defaults, then with one component at a time set back to the paper's choice (the
+success-adapted box to the 5% shrink, the carried alliance to plain elitism, the learned box shape to the
+fixed one, ``replace="none"`` to ``"weakest"``, N = 10 tribes, the violation rule to the hard rule), and
+the paper's AA itself (every component off). It prints, per problem and variant, the median final gap
+``f - f*`` (a run without a feasible point counts as ``inf``), how many runs ended feasible, and the
+effect of switching the component off: the Vargha–Delaney A of the defaults against the variant (the
+probability that a run with the defaults ends lower; above 0.5 the component helps) with the two-sided
+Mann–Whitney U p-value.
+
+Run: ``python benchmarks/aa_ablation.py`` (about 10 minutes on 2 cores); ``--raw FILE`` saves every run,
+``--render FILE`` prints the table from saved runs; ``--seeds``, ``--budget``, ``--problems`` as in
+``benchmarks/optimizers.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import json
+import math
+import statistics
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import optimizers  # noqa: E402  (benchmarks/ is not a package; sets the BLAS thread limits first)
+import problems as bench_problems  # noqa: E402
+
+from alliance.optim.adaptive import PAPER, AdaptiveConfig  # noqa: E402
+
+#: Label -> options of "alliance-adaptive" (defaults, one component off at a time, then all off).
+VARIANTS: dict[str, dict[str, Any]] = {
+    "defaults": {},
+    "box: shrink 5%": {"box": "shrink"},
+    "carry: elitism only": {"carry": False},
+    "shape: fixed": {"shape": "fixed"},
+    'replace: "weakest"': {"replace": "weakest"},
+    "n_tribes: 10": {"n_tribes": 10},
+    "infeasible: hard rule": {"infeasible": "hard"},
+    "paper's AA (all off)": dict(PAPER),
+}
+
+
+def defaults_text() -> str:
+    """The adaptive AA's defaults that differ from the paper's AA, as ``key=value`` text."""
+    base = AdaptiveConfig()
+    return ", ".join(f"{k}={getattr(base, k)!r}" for k in ("n_tribes", "replace", "box", "carry", "shape", "weights", "restart_below", "infeasible"))
+
+
+def run(args: argparse.Namespace) -> list[optimizers.Run]:
+    tasks = [(label, name, seed) for label in VARIANTS for name in args.problems for seed in range(args.seeds)]
+    runs: list[optimizers.Run] = []
+    start = time.perf_counter()
+    with concurrent.futures.ProcessPoolExecutor(args.workers, initializer=optimizers._warm_up) as pool:
+        futures = [
+            pool.submit(optimizers.run_one, label, name, seed, args.budget, ("alliance-adaptive", VARIANTS[label]))
+            for label, name, seed in tasks
+        ]
+        for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+            runs.append(future.result())
+            if done % 50 == 0 or done == len(tasks):
+                print(f"[{done}/{len(tasks)} {time.perf_counter() - start:6.0f} s]", file=sys.stderr, flush=True)
+    return runs
+
+
+def table(runs: list[optimizers.Run], problem_names: list[str]) -> list[str]:
+    from scipy.stats import mannwhitneyu
+
+    def finals(label: str, name: str) -> list[float]:
+        return [r.final for r in runs if r.method == label and r.problem == name and not r.error]
+
+    labels = [v for v in VARIANTS if any(r.method == v for r in runs)]
+    lines = [
+        "| problem | " + " | ".join(labels) + " |",
+        "|---|" + "---:|" * len(labels),
+    ]
+    for name in problem_names:
+        spec = bench_problems.get(name)
+        base = finals("defaults", name)
+        if not base:
+            continue
+        cells = []
+        for label in labels:
+            mine = finals(label, name)
+            gap = statistics.median(mine) - spec.optimum
+            feasible = sum(r.feasible for r in runs if r.method == label and r.problem == name and not r.error)
+            cell = optimizers._gap(gap) + (f" ({feasible}/{len(mine)})" if spec.n_constraints else "")
+            if label != "defaults":
+                _, p = mannwhitneyu(base, mine, alternative="two-sided")
+                a = optimizers._vargha_delaney(base, mine)
+                cell += f"<br>A={a:.2f}, p={p:.2g}" + (" **↑**" if p < 0.05 and a > 0.5 else " **↓**" if p < 0.05 else "")
+            cells.append(cell)
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Each cell: the median final gap f − f* over the seeds (feasible runs in brackets); below it, the effect "
+        "of switching that component off: A is the probability that a run with the defaults ends lower than a run "
+        "of the variant (Vargha–Delaney), p the two-sided Mann–Whitney U p-value; **↑**: the component helps "
+        "there (p < 0.05), **↓**: it hurts there (p < 0.05).",
+    ]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--problems", help=f"comma-separated (default: all of {', '.join(bench_problems.PROBLEMS)})")
+    parser.add_argument("--budget", type=int, default=2000)
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--raw", type=Path, help="save every run as JSON to FILE")
+    parser.add_argument("--render", type=Path, help="print the table from saved runs instead of running")
+    args = parser.parse_args(argv)
+    args.problems = args.problems.split(",") if args.problems else list(bench_problems.PROBLEMS)
+    if args.render:
+        saved = json.loads(args.render.read_text())
+        runs = [optimizers.Run(**r) for r in saved["runs"]]
+        meta = saved["meta"]
+    else:
+        start = time.perf_counter()
+        runs = run(args)
+        meta = {"budget": args.budget, "seeds": args.seeds, "elapsed_s": time.perf_counter() - start}
+        if args.raw:
+            args.raw.write_text(json.dumps({"meta": meta, "runs": [asdict(r) for r in runs]}, indent=1))
+    names = [n for n in bench_problems.PROBLEMS if any(r.problem == n for r in runs)]
+    print(f"Adaptive AA defaults: {defaults_text()}. Budget {meta['budget']}, seeds 0..{meta['seeds'] - 1}; "
+          f"{meta['elapsed_s'] / 60:.1f} min.\n")
+    print("\n".join(table(runs, names)))
+    crashed = [r for r in runs if r.error]
+    for r in crashed:
+        print(f"crashed: {r.method} {r.problem} seed {r.seed}: {r.error.strip().splitlines()[-1]}", file=sys.stderr)
+    return 2 if crashed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,145 @@
+"""The adaptive Alliance Algorithm: the paper's when switched off, and what each component does."""
+
+import numpy as np
+import pytest
+
+from alliance import ConfigError, Problem, minimize
+from alliance.optim.adaptive import PAPER, AdaptiveAllianceAlgorithm
+from alliance.optim.reference_aa import reference_alliance
+
+
+def _constrained(x):
+    return float(((x - 2.0) ** 2).sum()), [float(x.sum()), float(x[0] - x[1])]
+
+
+def _tight(x):
+    """A sphere around 1 with the linear resource sum(x) <= -12 on [-5, 5]^4: about 2% of the box feasible."""
+    return float(((x - 1.0) ** 2).sum()), [float(x.sum())]
+
+
+CONSTRAINED = Problem([(-5, 5)] * 4, _constrained, resource_limits=(4.0, 0.5))
+TIGHT = Problem([(-5, 5)] * 4, _tight, resource_limits=(-12.0,))
+
+
+def _asked(problem, budget, seed, method="alliance-adaptive", **options):
+    """Every point asked, with a streaming run told its oldest point one at a time."""
+    from alliance import make_optimizer
+
+    opt = make_optimizer(problem, method, budget, seed, **options)
+    asked, outstanding = [], []
+    while not opt.stop():
+        new = opt.ask()
+        asked += new
+        outstanding += new
+        if not outstanding:
+            break
+        take = 1 if opt.streaming else len(outstanding)
+        done, outstanding = outstanding[:take], outstanding[take:]
+        opt.tell(done, [problem.evaluate(p) for p in done])
+    return asked, opt
+
+
+@pytest.mark.parametrize("options", [{}, {"batch": 3}, {"batch": 4, "schedule": "pipeline"}, {"memory": "keep"}])
+def test_every_component_off_is_the_papers_algorithm_point_for_point(sphere9, options):
+    for problem in (sphere9, CONSTRAINED, TIGHT):
+        paper, a = _asked(problem, 700, 3, "alliance", **options)
+        off, b = _asked(problem, 700, 3, **PAPER, **options)
+        assert len(paper) == len(off) == 700
+        assert all(np.array_equal(p, q) for p, q in zip(paper, off))
+        assert a.result.x.tolist() == b.result.x.tolist()
+        assert a.result.evaluations_per_iteration == b.result.evaluations_per_iteration
+    reference = reference_alliance(CONSTRAINED, 400, 5)
+    off, _ = _asked(CONSTRAINED, 400, 5, **PAPER)
+    assert all(np.array_equal(p, q) for p, q in zip(reference, off)), "and so the readable reference's"
+
+
+def test_defaults_beat_the_papers_algorithm_on_a_sphere(sphere9):
+    paper = [minimize(sphere9, "alliance", 2000, seed).objective for seed in range(3)]
+    adaptive = [minimize(sphere9, "alliance-adaptive", 2000, seed).objective for seed in range(3)]
+    assert max(adaptive) < min(paper) / 10
+
+
+def test_the_box_grows_after_successes_and_shrinks_after_failures(sphere9):
+    result = minimize(sphere9, "alliance-adaptive", 2000, 0, box="success", grow=1.2, contract=0.8)
+    sides = np.array(result.extra["box_side"])
+    ratios = sides[1:] / sides[:-1]
+    at_full = sides[:-1] >= 1.0 - 1e-12
+    assert np.allclose(ratios[~at_full & (ratios > 1)], 1.2) and np.allclose(ratios[ratios < 1], 0.8)
+    assert (ratios > 1).any() and (ratios < 1).any()
+    assert sides[-1] < 0.05, "on a sphere the box must close in on the optimum"
+    paper = minimize(sphere9, "alliance-adaptive", 600, 0, **PAPER)
+    assert np.allclose(np.array(paper.extra["box_side"]), 0.95 ** np.arange(paper.iterations))
+
+
+def test_the_best_alliance_starts_the_next_iteration_allied_with_its_known_value(sphere9):
+    aa = AdaptiveAllianceAlgorithm(sphere9, 1500, 1, carry=True)
+    carried = 0
+    iteration = 0
+    while not aa.stop():
+        points = aa.ask()
+        state = aa.state
+        if state.iteration != iteration:
+            iteration = state.iteration
+            big = [(a, s) for a, s in zip(state.alliances, state.strengths) if len(a) >= 2]
+            if big:  # only the carried alliance can have two members before any step
+                (members, strength), = big
+                assert members == tuple(range(len(members)))
+                assert strength == -aa.best[1].objective, "the carried alliance is the best point, not re-evaluated"
+                np.testing.assert_allclose(state.tribe_points[list(members)].mean(axis=0), aa.best[0])
+                assert frozenset(members) not in state.evaluated_sets
+                carried += 1
+        aa.tell(points, [sphere9.evaluate(p) for p in points])
+    assert carried >= 5
+
+
+def test_rank_weights_lean_towards_the_strongest_member():
+    problem = Problem([(-5, 5)] * 2, lambda x: float(((x - 4) ** 2).sum()))
+    aa = AdaptiveAllianceAlgorithm(problem, 300, 0, weights="rank")
+    while not aa.stop():
+        points = aa.ask()
+        before = aa.state
+        aa.tell(points, [problem.evaluate(p) for p in points])
+        state = aa.state
+        for members in state.evaluated_sets[len(before.evaluated_sets):]:
+            if len(members) == 2 and state.iteration == before.iteration:
+                a, b = sorted(members)
+                sa, sb = (-problem.evaluate(state.tribe_points[t]).objective for t in (a, b))
+                strong, weak = (a, b) if sa >= sb else (b, a)
+                w = np.log(2.5) - np.log([1, 2])
+                w /= w.sum()
+                expected = w[0] * state.tribe_points[strong] + w[1] * state.tribe_points[weak]
+                assert any(np.allclose(expected, p) for p in points)
+                return
+    pytest.fail("no two-member alliance was evaluated")
+
+
+def test_a_collapsed_box_restarts_over_the_whole_range_with_more_tribes():
+    problem = Problem([(-5, 5)] * 3, lambda x: float(((x - 1) ** 2).sum()))
+    result = minimize(problem, "alliance-adaptive", 3000, 0, restart_below=0.05, contract=0.5, n_tribes=5, tribe_growth=2.0)
+    assert result.extra["restarts"] >= 2
+    assert 1.0 in result.extra["box_side"][1:], "a restart samples the whole range again"
+    assert max(result.evaluations_per_iteration) > 30, "iterations with more tribes cost more"
+
+
+def test_infeasible_tribes_travel_to_a_small_feasible_region():
+    found = [minimize(TIGHT, "alliance-adaptive", 800, seed, infeasible="violation").feasible for seed in range(6)]
+    assert all(found)
+    result = minimize(TIGHT, "alliance-adaptive", 800, 0, infeasible="violation")
+    assert result.resources[0] <= -12.0
+
+
+def test_bad_options_are_refused(sphere9):
+    for options, fragment in [
+        ({"box": "grow"}, "box must be one of"),
+        ({"grow": 0.9}, "grow must be a number > 1"),
+        ({"contract": 1.0}, "contract must be a number in \\(0, 1\\)"),
+        ({"success": 0}, "success must be a share"),
+        ({"weights": "median"}, "weights must be one of"),
+        ({"restart_below": 2.0}, "restart_below must be a fraction"),
+        ({"max_tribes": 3}, "max_tribes must be an integer >= n_tribes"),
+        ({"infeasible": "soft"}, "infeasible must be one of"),
+        ({"carry": 1}, "carry must be True or False"),
+        ({"tribes": 5}, "unknown adaptive Alliance Algorithm option"),
+    ]:
+        with pytest.raises(ConfigError, match=fragment):
+            minimize(sphere9, "alliance-adaptive", 10, 0, **options)
