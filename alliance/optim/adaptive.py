@@ -42,9 +42,19 @@ on both sides: the alliances then travel towards the feasible region while the b
 infeasible point, follows them. The first iteration that starts with a feasible point known applies the
 hard rule again, and from then on every accepted alliance is within every limit.
 
+**Box shape** (``shape="elite"``, with ``box="success"``). The side vector is
+:math:`w_k = \min(u - \ell,\; s_k\, e^{h_k} \odot (u - \ell))` with the success-adapted scale :math:`s_k`
+and a log shape :math:`h_k` of mean 0 learnt from the iteration's better half :math:`E_k` of evaluated
+points (by rank key): :math:`h_{k+1} = (1 - c) h_k + c\,(g - \bar g)` with
+:math:`g_j = \ln(\operatorname{std}_j(E_k) / (u_j - \ell_j))` and ``shape_rate`` :math:`c = 0.2`, clipped to
+:math:`\pm \ln 10^3`. Along a coordinate on which the good points spread widely the box stays wide; along
+one on which they agree it narrows: a diagonal shape, as separable CMA-ES learns, for ill-conditioned
+problems. ``"fixed"`` keeps the sides proportional to the ranges.
+
 The defaults are the best combination measured (docs/alliance-algorithm.md, "The adaptive Alliance
-Algorithm", with the ablation table): ``box="success"``, ``carry=True``, ``weights="mean"``,
-``replace="none"``, ``n_tribes=7``, ``restart_below=1e-3``, ``infeasible="violation"``.
+Algorithm", with the ablation table): ``box="success"``, ``carry=True``, ``shape="elite"``,
+``weights="mean"``, ``replace="none"``, ``n_tribes=7``, ``infeasible="violation"``, no restarts
+(``restart_below=None``: at the budgets measured, a restart never helped).
 """
 
 from __future__ import annotations
@@ -101,9 +111,9 @@ class AdaptiveConfig(AllianceConfig):
     success: float = 0.05
     carry: bool = True
     weights: str = "mean"
-    shape: str = "fixed"
+    shape: str = "elite"
     shape_rate: float = 0.2
-    restart_below: float | None = 1e-3
+    restart_below: float | None = None
     tribe_growth: float = 2.0
     max_tribes: int | None = None
     infeasible: str = "violation"
@@ -135,7 +145,8 @@ class AdaptiveConfig(AllianceConfig):
 
 #: Every component off, and the paper's N = 10 and replacement: the paper's Alliance Algorithm, point for point.
 PAPER = dict(
-    n_tribes=10, replace="weakest", box="shrink", carry=False, weights="mean", restart_below=None, infeasible="hard"
+    n_tribes=10, replace="weakest", box="shrink", carry=False, shape="fixed", weights="mean", restart_below=None,
+    infeasible="hard",
 )
 
 

@@ -60,7 +60,7 @@ def test_defaults_beat_the_papers_algorithm_on_a_sphere(sphere9):
 
 
 def test_the_box_grows_after_successes_and_shrinks_after_failures(sphere9):
-    result = minimize(sphere9, "alliance-adaptive", 2000, 0, box="success", grow=1.2, contract=0.8)
+    result = minimize(sphere9, "alliance-adaptive", 2000, 0, box="success", grow=1.2, contract=0.8, shape="fixed")
     sides = np.array(result.extra["box_side"])
     ratios = sides[1:] / sides[:-1]
     at_full = sides[:-1] >= 1.0 - 1e-12

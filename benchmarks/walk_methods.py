@@ -1,0 +1,160 @@
+"""Optimizers on the walking task: the paper's AA, the adaptive AA, CMA-ES and the GA, over seeds.
+
+Each run is the paper's scenario (turn and walk from A to B in 20 s) at a budget of episodes, for one method
+and one seed, with or without an energy limit. Every run is recorded through the harness's recorded runner,
+one SQLite records file per run in ``--records`` (default ``walk-methods/``), so an interrupted benchmark
+resumes where it stopped, run by run and episode by episode, and a finished run is read back, not simulated
+again. Runs go ``--jobs`` at a time (default: one per core), each evaluating its episodes in its own process:
+the sequential AA evaluates one episode at a time, so runs side by side are what keeps the cores busy.
+
+It prints, per method: the final distance to the target and the speed ``(21.63 - distance) / 20`` of each
+run's best gait (median, interquartile range, each seed), the share of runs whose best gait is within the
+energy limit, and the wall time; then each pair of methods compared by a two-sided Mann–Whitney U test of the
+final distances, with the Vargha–Delaney A (the probability that a run of the first method ends nearer).
+
+Run: ``python benchmarks/walk_methods.py --methods alliance,alliance-adaptive,cma --seeds 10 --budget 3000``
+(add ``--energy-limit 900`` for the constrained task); ``--write FILE`` also writes the Markdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import itertools
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+DISTANCE = 21.63  # m, from A to B
+DURATION = 20.0  # s, one episode
+CHECKPOINTS = (500, 1000, 2000)  # episodes at which the best distance so far is also reported
+#: Method label -> (method of alliance.minimize, options); the paper's settings for the paper's methods.
+METHODS: dict[str, tuple[str, dict[str, Any]]] = {
+    "alliance": ("alliance", {}),
+    "alliance-adaptive": ("alliance-adaptive", {}),
+    "cma": ("cma", {}),
+    "ga": ("ga", {}),
+    "random": ("random", {}),
+}
+
+
+def run_name(label: str, budget: int, seed: int, energy_limit: float | None) -> str:
+    return f"{label}-b{budget}-s{seed}-" + ("free" if energy_limit is None else f"e{energy_limit:g}")
+
+
+def run_one(label: str, seed: int, budget: int, energy_limit: float | None, records: str) -> dict[str, Any]:
+    """Run (or resume, or read back) one recorded run; its best distance, energy and wall time."""
+    from alliance.harness.runner import run_recorded
+    from alliance.harness.storage import SQLiteStorage
+    from alliance.walk import WalkTask
+
+    method, options = METHODS[label]
+    name = run_name(label, budget, seed, energy_limit)
+    problem = WalkTask().problem(energy_limit=energy_limit)
+    start = time.perf_counter()
+    with SQLiteStorage(str(Path(records) / f"{name}.sqlite")) as storage:
+        outcome = run_recorded(problem, method, budget, seed, options, storage, name)
+    result = outcome.result
+    checkpoints = {n: float(best) for n, best in result.history if n in CHECKPOINTS}
+    return {
+        "checkpoints": checkpoints,
+        "label": label, "seed": seed, "distance": float(result.objective), "feasible": bool(result.feasible),
+        "energy": float(result.resources[0]) if result.resources else math.nan,
+        "simulated": outcome.simulated, "seconds": time.perf_counter() - start,
+    }
+
+
+def speed(distance: float) -> float:
+    return (DISTANCE - distance) / DURATION
+
+
+def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) -> str:
+    from scipy.stats import mannwhitneyu
+
+    labels = [m for m in args.methods if any(r["label"] == m for r in rows)]
+    limit = "none" if args.energy_limit is None else f"{args.energy_limit:g} J"
+    lines = [
+        f"Walking task, paper's scenario; budget {args.budget} episodes, seeds 0..{args.seeds - 1}, energy limit {limit}.",
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores; {args.jobs} runs at a time; "
+        f"wall time of this invocation {wall / 60:.1f} min (runs read back from the records cost nothing).",
+        "",
+        "| method | median speed, m/s | IQR | median distance, m | worst speed | best speed | feasible | per seed (m/s) |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    finals: dict[str, list[float]] = {}
+    for label in labels:
+        mine = sorted((r for r in rows if r["label"] == label), key=lambda r: r["seed"])
+        d = [r["distance"] for r in mine]
+        s = [speed(x) for x in d]
+        finals[label] = d
+        q1, _, q3 = statistics.quantiles(s, n=4) if len(s) > 1 else (s[0], s[0], s[0])
+        feasible = sum(r["feasible"] for r in mine)
+        lines.append(
+            f"| {label} | {statistics.median(s):.3f} | {q1:.3f}–{q3:.3f} | {statistics.median(d):.2f} | "
+            f"{min(s):.3f} | {max(s):.3f} | {feasible}/{len(mine)} | {' '.join(f'{x:.3f}' for x in s)} |"
+        )
+    shown = [c for c in CHECKPOINTS if c < args.budget]
+    if shown:
+        lines += ["", "Median speed of the best gait so far (feasible, with a limit) after the first episodes of the same runs:", "",
+                  "| method | " + " | ".join(f"{c} episodes" for c in shown) + f" | {args.budget} episodes |",
+                  "|---|" + "---:|" * (len(shown) + 1)]
+        for label in labels:
+            mine = [r for r in rows if r["label"] == label]
+            cells = [f"{statistics.median(speed(r['checkpoints'].get(c, DISTANCE)) for r in mine):.3f}" for c in shown]
+            lines.append(f"| {label} | " + " | ".join(cells) + f" | {statistics.median(speed(r['distance']) for r in mine):.3f} |")
+    lines += ["", "| comparison | A | p (two-sided Mann–Whitney U) |", "|---|---:|---:|"]
+    for a, b in itertools.combinations(labels, 2):
+        if len(finals[a]) > 1 and len(finals[b]) > 1:
+            _, p = mannwhitneyu(finals[a], finals[b], alternative="two-sided")
+            wins = sum((x < y) + 0.5 * (x == y) for x in finals[a] for y in finals[b])
+            lines.append(f"| {a} vs {b} | {wins / (len(finals[a]) * len(finals[b])):.2f} | {p:.2g} |")
+    lines += ["", "A: the probability that a run of the first method ends nearer the target than one of the second."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--methods", default="alliance,alliance-adaptive,cma",
+                        help=f"comma-separated, of {', '.join(METHODS)} (default: alliance,alliance-adaptive,cma)")
+    parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
+    parser.add_argument("--budget", type=int, default=3000, help="episodes per run (default 3000)")
+    parser.add_argument("--energy-limit", type=float, default=None, metavar="J", help="energy limit in joules")
+    parser.add_argument("--records", type=Path, default=Path("walk-methods"), help="folder of the records files")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
+    parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
+    args = parser.parse_args(argv)
+    args.methods = args.methods.split(",")
+    unknown = [m for m in args.methods if m not in METHODS]
+    if unknown:
+        parser.error(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(METHODS)}")
+    if args.budget < 1 or args.seeds < 1 or args.jobs < 1:
+        parser.error("--budget, --seeds and --jobs must be at least 1")
+    args.records.mkdir(parents=True, exist_ok=True)
+    tasks = [(label, seed) for label in args.methods for seed in range(args.seeds)]
+    rows: list[dict[str, Any]] = []
+    start = time.perf_counter()
+    with concurrent.futures.ProcessPoolExecutor(args.jobs) as pool:
+        futures = [pool.submit(run_one, label, seed, args.budget, args.energy_limit, str(args.records)) for label, seed in tasks]
+        for future in concurrent.futures.as_completed(futures):
+            row = future.result()
+            rows.append(row)
+            print(f"[{len(rows)}/{len(tasks)} {time.perf_counter() - start:6.0f} s] {row['label']} seed {row['seed']}: "
+                  f"{row['distance']:.2f} m, {speed(row['distance']):.3f} m/s, {row['energy']:.0f} J, "
+                  f"{row['simulated']} episodes simulated", file=sys.stderr, flush=True)
+    text = report(rows, args, time.perf_counter() - start)
+    print(text)
+    if args.write:
+        args.write.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
