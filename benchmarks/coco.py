@@ -1,8 +1,8 @@
 """The package's optimizers on COCO's ``bbob-constrained`` suite, with COCO's own observer and post-processing.
 
 Every problem of the suite (54 functions: the 9 bbob functions sphere, separable ellipsoid, linear slope,
-rotated ellipsoid, discus, bent cigar, different powers, separable and rotated Rastrigin, each with 1, 2,
-6, 6+d/2, 6+d and 6+3d linear constraints; instances 1-15) in the chosen dimensions becomes an
+rotated ellipsoid, discus, bent cigar, different powers, separable and rotated Rastrigin, each with 1, 3,
+9, 9+3d/4, 9+3d/2 and 9+9d/2 linear constraints, rounded down; instances 1-15) in the chosen dimensions becomes an
 :class:`alliance.Problem` on COCO's box ``[-5, 5]^d`` whose resources are COCO's constraint values with
 limits 0 (feasible when every ``g_i(x) <= 0``, COCO's convention), and each method of
 :func:`alliance.minimize` runs on it with a budget of ``--budget-multiplier * d`` evaluations (default
@@ -19,11 +19,13 @@ by instance, so a benchmark stopped early has every function and dimension for i
 Seeds: the run on function f, instance i, dimension d gets the seed ``SeedSequence([seed, f, i, d])``
 draws, the same for every method.
 
-Afterwards ``--postprocess`` runs ``cocopp`` on the methods' folders (its ECDF figures, in ``OUT/ppdata``),
-copies the per-dimension ECDF figures to ``docs/img/coco-ecdf-<d>D.png`` and prints the Markdown table of
-the share of (problem, target) pairs each method reaches within the budget, by dimension and function
-group, with COCO's 51 targets ``10^k`` for ``k`` in ``2, 1.8, ..., -8`` on its quality indicator
-(best feasible ``f - f_opt``, plus the sum of violations for an infeasible point).
+Afterwards ``--postprocess`` takes, per dimension, the instances done for every method and function,
+runs ``cocopp`` on their data (its ECDF figures, in ``OUT/ppdata``; the single-function, scatter and table
+outputs are switched off), copies the ECDF figure of all functions per dimension to
+``docs/img/coco-ecdf-<d>D.svg`` and prints the Markdown table of the share of (problem, target) pairs each
+method reaches within the budget, by dimension and function group, with COCO's 51 targets ``10^k`` for
+``k`` in ``2, 1.8, ..., -8`` on its quality indicator (best ``f - f_opt`` of a feasible point; an
+infeasible point counts with its summed violations added).
 
 Run: ``nice -n 19 python benchmarks/coco.py`` (the full benchmark: every function, instances 1-15,
 dimensions 2, 3, 5, 10; see docs/coco.md for its wall time), then
@@ -49,7 +51,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "out" / "coco"
 SUITE = "bbob-constrained"
 BASE_METHODS = ("alliance", "alliance-adaptive", "cma", "ga", "random")
-#: bbob-constrained's functions 6(k-1)+1 .. 6k share the k-th bbob objective (with 1, 2, 6, 6+d/2, 6+d, 6+3d
+#: bbob-constrained's functions 6(k-1)+1 .. 6k share the k-th objective (with 1, 3, 9, 9+3d/4, 9+3d/2, 9+9d/2
 #: constraints); the groups of the table below.
 GROUPS = {
     "separable (sphere, ellipsoid, linear slope; f1-f18)": range(1, 19),
@@ -192,7 +194,36 @@ def status(args: argparse.Namespace) -> int:
 
 
 # -- post-processing ---------------------------------------------------------------------------------------
-def solved_shares(args: argparse.Namespace) -> dict:
+def complete_instances(args: argparse.Namespace) -> dict[int, list[int]]:
+    """Per dimension, the instances whose runs are done for every method and function asked for."""
+    done = {
+        d: [
+            i
+            for i in args.instances
+            if all(done_path(args.out, m, problem_id(f, i, d)).exists() for m in args.methods for f in args.functions)
+        ]
+        for d in args.dimensions
+    }
+    return {d: i for d, i in done.items() if i}
+
+
+def gather(args: argparse.Namespace, instances: dict[int, list[int]]) -> list[Path]:
+    """Hard links to the data of the complete runs, one folder per method, for cocopp to read."""
+    root = args.out / "ppinput"
+    if root.exists():
+        shutil.rmtree(root)
+    folders = []
+    for m in args.methods:
+        for d, insts in instances.items():
+            for i in insts:
+                for f in args.functions:
+                    pid = problem_id(f, i, d)
+                    shutil.copytree(args.out / "exdata" / m / pid, root / m / pid, copy_function=os.link)
+        folders.append(root / m)
+    return folders
+
+
+def solved_shares(folders: list[Path], budget_multiplier: int) -> dict:
     """Share of (problem, target) pairs reached within the budget: {method: {(dim, group): (share, n)}}.
 
     Read from COCO's data through ``cocopp.load``: a target is reached when the run's quality indicator
@@ -202,57 +233,64 @@ def solved_shares(args: argparse.Namespace) -> dict:
     import cocopp
 
     shares: dict = {}
-    for m in args.methods:
-        folder = args.out / "exdata" / m
-        if not folder.exists():
-            continue
-        datasets = cocopp.load(str(folder))
+    for folder in folders:
         cells: dict = {}
-        for ds in datasets:
-            budget = 2 * args.budget_multiplier * ds.dim  # one f and one g evaluation per point
-            evals = np.asarray(ds.detEvals(list(TARGETS)), dtype=float)  # targets x runs, nan if not reached
+        for ds in cocopp.load(str(folder)):
+            budget = 2 * budget_multiplier * ds.dim  # one f and one g evaluation per point
+            evals = np.array([np.asarray(e, dtype=float) for e in ds.detEvals(list(TARGETS))])  # targets x runs
             hit = np.isfinite(evals) & (evals <= budget)
             for name, group in [("all", range(1, 55)), *GROUPS.items()]:
                 if ds.funcId in group:
                     cell = cells.setdefault((ds.dim, name), [0, 0])
                     cell[0] += int(hit.sum())
                     cell[1] += hit.size
-        shares[m] = {k: (v[0] / v[1], v[1]) for k, v in cells.items() if v[1]}
+        shares[folder.name] = {k: (v[0] / v[1], v[1]) for k, v in cells.items() if v[1]}
     return shares
 
 
-def table(shares: dict, dims: list[int]) -> str:
+def table(shares: dict, instances: dict[int, list[int]]) -> str:
     methods = list(shares)
     lines = []
     for name in ["all", *GROUPS]:
         lines.append(f"\n**{'all functions (f1-f54)' if name == 'all' else name}**\n")
-        lines.append("| dimension | " + " | ".join(methods) + " |")
-        lines.append("|---|" + "---:|" * len(methods))
-        for d in dims:
+        lines.append("| dimension | instances | " + " | ".join(f"`{m}`" for m in methods) + " |")
+        lines.append("|---|---|" + "---:|" * len(methods))
+        for d, insts in instances.items():
             row = []
             for m in methods:
                 share = shares[m].get((d, name))
                 row.append("–" if share is None else f"{share[0]:.1%}")
-            lines.append(f"| {d} | " + " | ".join(row) + " |")
+            span = f"{insts[0]}-{insts[-1]}" if insts == list(range(insts[0], insts[-1] + 1)) else ",".join(map(str, insts))
+            lines.append(f"| {d} | {span} | " + " | ".join(row) + " |")
     return "\n".join(lines)
 
 
 def postprocess(args: argparse.Namespace) -> int:
+    """cocopp's ECDFs over the runs complete for every method, the figures to docs/img, and the table."""
+    import warnings
+
+    warnings.filterwarnings("ignore")  # cocopp looks for its online archives and warns without a network
     import cocopp
 
-    folders = [str(args.out / "exdata" / m) for m in args.methods if (args.out / "exdata" / m).exists()]
-    cocopp.genericsettings.isConv = False
+    instances = complete_instances(args)
+    if not instances:
+        print("no dimension has an instance done for every method and function yet", file=sys.stderr)
+        return 1
+    print(f"instances done for every method and function, by dimension: {instances}", file=sys.stderr)
+    folders = gather(args, instances)
+    settings = cocopp.genericsettings
+    settings.isConv = settings.isRldOnSingleFcts = settings.isScatter = settings.isTab = False
     pp = args.out / "ppdata"
-    cocopp.main(["-o", str(pp), *folders])
+    if pp.exists():
+        shutil.rmtree(pp)
+    cocopp.main(["-o", str(pp), *map(str, folders)])
     img = ROOT / "docs" / "img"
-    for d in args.dimensions:
-        found = sorted(pp.rglob(f"pprldmany_{d:02d}D_noiselessall.*")) or sorted(pp.rglob(f"pprldmany_{d:02d}D*.*"))
-        for path in found:
-            if path.suffix in (".png", ".svg"):
-                target = img / f"coco-ecdf-{d}D{path.suffix}"
-                shutil.copyfile(path, target)
-                print(f"copied {path.relative_to(args.out)} -> {target.relative_to(ROOT)}", file=sys.stderr)
-    print(table(solved_shares(args), args.dimensions))
+    for d in instances:
+        for path in sorted(pp.rglob(f"pprldmany_{d:02d}D_noiselessall.svg")):
+            target = img / f"coco-ecdf-{d}D.svg"
+            shutil.copyfile(path, target)
+            print(f"copied {path.relative_to(args.out)} -> {target.relative_to(ROOT)}", file=sys.stderr)
+    print(table(solved_shares(folders, args.budget_multiplier), instances))
     return 0
 
 
