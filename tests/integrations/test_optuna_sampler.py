@@ -10,6 +10,7 @@ optuna = pytest.importorskip("optuna")
 from conftest import BOUNDS, DIM, LIMIT, evaluate  # noqa: E402
 
 from alliance.integrations.optuna import INDEX_KEY, POINT_KEY, AllianceSampler  # noqa: E402
+from alliance.optim.minimize import METHODS  # noqa: E402
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 NAMES = [f"x{i}" for i in range(DIM)]
@@ -183,3 +184,17 @@ def test_n_jobs_resume_replays_out_of_order_results(tmp_path):
     whole = optuna.create_study(sampler=AllianceSampler(**kwargs))
     whole.optimize(study_objective, n_trials=60, n_jobs=3)
     np.testing.assert_array_equal(aa_points(resumed), aa_points(whole))
+
+
+AA_METHODS = ["alliance"] + (["alliance-adaptive"] if "alliance-adaptive" in METHODS else [])
+
+
+@pytest.mark.parametrize("method", AA_METHODS)
+@pytest.mark.parametrize("n_jobs", [1, 3])
+def test_every_aa_method_is_the_run_minimize_makes(recorded_minimize, method, n_jobs):
+    points, result = recorded_minimize(budget=100, seed=9, method=method, batch=n_jobs, schedule="pipeline")
+    sampler = AllianceSampler(seed=9, method=method, search_space=SPACE, constraints_func=constraints, batch=n_jobs)
+    study = optuna.create_study(sampler=sampler)
+    study.optimize(study_objective, n_trials=100, n_jobs=n_jobs)
+    np.testing.assert_array_equal(aa_points(study), points)
+    assert sampler.optimizer.result.x.tolist() == result.x.tolist()
