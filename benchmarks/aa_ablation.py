@@ -10,6 +10,9 @@ effect of switching the component off: the Vargha–Delaney A of the defaults ag
 probability that a run with the defaults ends lower; above 0.5 the component helps) with the two-sided
 Mann–Whitney U p-value.
 
+``--tried`` runs instead what was tried and left off: rank weights, restarts, ``memory="keep"``, other
+success thresholds and factors, a faster shape, each switched on in turn on top of the defaults.
+
 Run: ``python benchmarks/aa_ablation.py`` (about 10 minutes on 2 cores); ``--raw FILE`` saves every run,
 ``--render FILE`` prints the table from saved runs; ``--seeds``, ``--budget``, ``--problems`` as in
 ``benchmarks/optimizers.py``.
@@ -46,6 +49,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "infeasible: hard rule": {"infeasible": "hard"},
     "paper's AA (all off)": dict(PAPER),
 }
+#: What was tried and left off (``--tried``): each switched on in turn, on top of the defaults.
+TRIED: dict[str, dict[str, Any]] = {
+    "defaults": {},
+    'weights: "rank"': {"weights": "rank"},
+    "restarts below 1e-3": {"restart_below": 1e-3},
+    'memory: "keep"': {"memory": "keep"},
+    "success 0.02": {"success": 0.02},
+    "success 0.10": {"success": 0.10},
+    "grow 1.5, contract 0.7": {"grow": 1.5, "contract": 0.7},
+    "shape_rate 0.5": {"shape_rate": 0.5},
+}
 
 
 def defaults_text() -> str:
@@ -55,12 +69,12 @@ def defaults_text() -> str:
 
 
 def run(args: argparse.Namespace) -> list[optimizers.Run]:
-    tasks = [(label, name, seed) for label in VARIANTS for name in args.problems for seed in range(args.seeds)]
+    tasks = [(label, name, seed) for label in args.variants for name in args.problems for seed in range(args.seeds)]
     runs: list[optimizers.Run] = []
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.workers, initializer=optimizers._warm_up) as pool:
         futures = [
-            pool.submit(optimizers.run_one, label, name, seed, args.budget, ("alliance-adaptive", VARIANTS[label]))
+            pool.submit(optimizers.run_one, label, name, seed, args.budget, ("alliance-adaptive", args.variants[label]))
             for label, name, seed in tasks
         ]
         for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
@@ -70,13 +84,13 @@ def run(args: argparse.Namespace) -> list[optimizers.Run]:
     return runs
 
 
-def table(runs: list[optimizers.Run], problem_names: list[str]) -> list[str]:
+def table(runs: list[optimizers.Run], problem_names: list[str], variants: dict[str, dict[str, Any]]) -> list[str]:
     from scipy.stats import mannwhitneyu
 
     def finals(label: str, name: str) -> list[float]:
         return [r.final for r in runs if r.method == label and r.problem == name and not r.error]
 
-    labels = [v for v in VARIANTS if any(r.method == v for r in runs)]
+    labels = [v for v in variants if any(r.method == v for r in runs)]
     lines = [
         "| problem | " + " | ".join(labels) + " |",
         "|---|" + "---:|" * len(labels),
@@ -98,12 +112,13 @@ def table(runs: list[optimizers.Run], problem_names: list[str]) -> list[str]:
                 cell += f"<br>A={a:.2f}, p={p:.2g}" + (" **↑**" if p < 0.05 and a > 0.5 else " **↓**" if p < 0.05 else "")
             cells.append(cell)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    what = "switching that component off" if variants is VARIANTS else "switching that option on"
     lines += [
         "",
         "Each cell: the median final gap f − f* over the seeds (feasible runs in brackets); below it, the effect "
-        "of switching that component off: A is the probability that a run with the defaults ends lower than a run "
-        "of the variant (Vargha–Delaney), p the two-sided Mann–Whitney U p-value; **↑**: the component helps "
-        "there (p < 0.05), **↓**: it hurts there (p < 0.05).",
+        f"of {what}: A is the probability that a run with the defaults ends lower than a run of the variant "
+        "(Vargha–Delaney), p the two-sided Mann–Whitney U p-value; **↑**: the defaults are better there "
+        "(p < 0.05), **↓**: the variant is better there (p < 0.05).",
     ]
     return lines
 
@@ -116,7 +131,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--raw", type=Path, help="save every run as JSON to FILE")
     parser.add_argument("--render", type=Path, help="print the table from saved runs instead of running")
+    parser.add_argument("--tried", action="store_true",
+                        help="run what was tried and left off (each option switched on in turn) instead of the ablation")
     args = parser.parse_args(argv)
+    args.variants = TRIED if args.tried else VARIANTS
     args.problems = args.problems.split(",") if args.problems else list(bench_problems.PROBLEMS)
     if args.render:
         saved = json.loads(args.render.read_text())
@@ -131,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     names = [n for n in bench_problems.PROBLEMS if any(r.problem == n for r in runs)]
     print(f"Adaptive AA defaults: {defaults_text()}. Budget {meta['budget']}, seeds 0..{meta['seeds'] - 1}; "
           f"{meta['elapsed_s'] / 60:.1f} min.\n")
-    print("\n".join(table(runs, names)))
+    print("\n".join(table(runs, names, args.variants)))
     crashed = [r for r in runs if r.error]
     for r in crashed:
         print(f"crashed: {r.method} {r.problem} seed {r.seed}: {r.error.strip().splitlines()[-1]}", file=sys.stderr)

@@ -212,13 +212,13 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         key = rank_key(evaluation, self.problem.resource_limits)
         return Value(-key[1] if key[0] == 1 else 0.0, evaluation.resources, True)
 
-    def _stored(self, members: Members, evaluation: Evaluation) -> None:
+    def _stored(self, members: Members, point: np.ndarray, evaluation: Evaluation) -> None:
         self._evaluated += 1
         key = rank_key(evaluation, self.problem.resource_limits)
         if key < self._start_key:
             self._improved += 1
         if self.config.shape == "elite":
-            self._scored.append((key, self._it.point_of(members)))
+            self._scored.append((key, point))
         if len(members) == 1:
             self._member_evals[members] = evaluation
         if self._best_eval is evaluation:

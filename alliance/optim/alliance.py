@@ -628,12 +628,12 @@ class AllianceAlgorithm(Optimizer):
         return [self._it.point_of(s) for s in launched]
 
     def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
-        for evaluation in evaluations:
+        for point, evaluation in zip(points, evaluations):
             members = self._issued.popleft()
             self._inflight.discard(members)
             self._it.store(members, self._value_of(evaluation))
             self._evals_per_iteration[-1] += 1
-            self._stored(members, evaluation)
+            self._stored(members, point, evaluation)
 
     def _launch(self, sets: Sequence[Members]) -> bool:
         """Start evaluating the sets among ``sets`` neither evaluated nor running, in order, as far as the
@@ -656,8 +656,8 @@ class AllianceAlgorithm(Optimizer):
     def _value_of(self, evaluation: Evaluation) -> Value:
         return Value(-evaluation.objective, evaluation.resources, self.problem.feasible(evaluation))
 
-    def _stored(self, members: Members, evaluation: Evaluation) -> None:
-        """Called after each evaluation of the current iteration is stored."""
+    def _stored(self, members: Members, point: np.ndarray, evaluation: Evaluation) -> None:
+        """Called after the evaluation of ``members`` (at ``point``) is stored in the current iteration."""
 
     def _new_iteration(self) -> Iteration:
         """Start the next iteration: the restart box, the tribes, the carried elite (SPEC §2's restart)."""
