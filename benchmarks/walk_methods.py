@@ -146,8 +146,9 @@ def main(argv: list[str] | None = None) -> int:
         for future in concurrent.futures.as_completed(futures):
             row = future.result()
             rows.append(row)
+            energy = f"{row['energy']:.0f} J, " if math.isfinite(row["energy"]) else ""
             print(f"[{len(rows)}/{len(tasks)} {time.perf_counter() - start:6.0f} s] {row['label']} seed {row['seed']}: "
-                  f"{row['distance']:.2f} m, {speed(row['distance']):.3f} m/s, {row['energy']:.0f} J, "
+                  f"{row['distance']:.2f} m, {speed(row['distance']):.3f} m/s, {energy}"
                   f"{row['simulated']} episodes simulated", file=sys.stderr, flush=True)
     text = report(rows, args, time.perf_counter() - start)
     print(text)
