@@ -7,7 +7,10 @@ got to the target and how much energy its motors spent.
 - :mod:`alliance.walk.robot`: the robot model ``nao_v1``, built from the facts in ``data/nao_facts.json``;
 - :mod:`alliance.walk.gait`: the gait generator ``gait_v1`` and its 9 parameters;
 - :mod:`alliance.walk.controller`: the fixed higher-level controller and the position loop;
+- :mod:`alliance.walk.state`: named views of the biped's state (ground pose, torso height, uprightness, joints);
 - :mod:`alliance.walk.task`: the episode, its outcome and the task as an :class:`alliance.Problem`;
+- :mod:`alliance.walk.perturb`: seeded perturbations of an episode (start, joints, ground, masses, motors,
+  pushes, physics step) and their presets;
 - :mod:`alliance.walk.render`: the trajectory plot (the paper's figure 1), video, interactive viewer.
 
 Example:
@@ -27,7 +30,10 @@ from alliance.walk.gait import (
     GaitParameter,
     check_params,
 )
+from alliance.walk.perturb import PRESETS as PERTURBATIONS
+from alliance.walk.perturb import Perturbation, PerturbationSample, Push
 from alliance.walk.robot import JOINT_NAMES, MODEL_VERSION, build_model
+from alliance.walk.state import BipedState
 from alliance.walk.task import (
     FALL_HEIGHT,
     FALL_TILT,
@@ -40,6 +46,7 @@ from alliance.walk.task import (
 )
 
 __all__ = [
+    "BipedState",
     "FALL_HEIGHT",
     "FALL_TILT",
     "GAIT_PARAMETERS",
@@ -48,11 +55,15 @@ __all__ = [
     "MODEL_VERSION",
     "PARAMETER_BOUNDS",
     "PARAMETER_NAMES",
+    "PERTURBATIONS",
     "PROBLEM_VERSION",
     "REFERENCE_GAIT",
     "TASK_VERSION",
     "Gait",
     "GaitParameter",
+    "Perturbation",
+    "PerturbationSample",
+    "Push",
     "SimulationDiverged",
     "WalkEvaluator",
     "WalkOutcome",

@@ -15,6 +15,7 @@ angles q read at the start of the control step and the gait's targets q*,
     ω_cmd = clip(K·(q* − q), −6.1395, 6.1395) rad/s,   K = 50 s⁻¹
 
 held for the whole 20 ms step; the motor (:mod:`alliance.walk.robot`) reaches ω_cmd with at most 10 N·m.
+:func:`velocity_commands` computes K·(q* − q); the clip is the motors' ``ctrlrange``.
 
 Example:
     >>> f, s, r = walking_commands(0.0, 0.0, 0.0, 10.0, 0.0)
@@ -66,19 +67,26 @@ def walking_commands(x: float, y: float, heading: float, target_x: float, target
     return scale * math.cos(bearing), scale * math.sin(bearing), turn
 
 
-def velocity_commands(targets: np.ndarray, angles: np.ndarray, out: np.ndarray, max_speed: float) -> np.ndarray:
-    """The position loop: commanded joint speeds from target and measured angles (written into ``out``).
+def velocity_commands(targets: np.ndarray, angles: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The position loop: commanded joint speeds ``K·(q* − q)``, rad/s, written into ``out``.
+
+    The clip to ±6.1395 rad/s is left to the motors: their ``ctrlrange`` makes MuJoCo clamp the control
+    before it computes the motor force, so clipping here as well would cost a NumPy call per control step
+    and change nothing.
 
     Args:
-        targets: Target angles, rad.
-        angles: Measured angles, rad.
-        out: Array written with the result (for example ``MjData.ctrl``).
-        max_speed: Speed limit of the motors, rad/s.
+        targets: Target angles q*, rad.
+        angles: Measured angles q, rad.
+        out: Array written with the result (in an episode, ``MjData.ctrl``).
 
     Returns:
         ``out``.
+
+    Example:
+        >>> out = np.zeros(2)
+        >>> velocity_commands(np.array([0.1, 0.0]), np.array([0.0, 0.2]), out).tolist()
+        [5.0, -10.0]
     """
     np.subtract(targets, angles, out=out)
     out *= POSITION_GAIN
-    np.clip(out, -max_speed, max_speed, out=out)
     return out

@@ -31,6 +31,7 @@ Example:
 
 from __future__ import annotations
 
+import copy
 import math
 import threading
 from collections.abc import Callable, Mapping, Sequence
@@ -52,14 +53,14 @@ from alliance.walk.gait import (
     Gait,
     check_params,
 )
+from alliance.walk.perturb import _PUSH_TICKS, Perturbation, PerturbationSample
 from alliance.walk.robot import (
     DEFAULT_TIMESTEP,
     JOINT_NAMES,
     MODEL_VERSION,
-    MOTOR_MAX_SPEED,
     build_model,
-    joint_ranges,
 )
+from alliance.walk.state import BipedState
 
 __all__ = [
     "TASK_VERSION",
@@ -85,8 +86,6 @@ FALL_TILT = math.radians(60.0)
 _COS_FALL_TILT = math.cos(FALL_TILT)
 
 _SOLE_CLEARANCE = 0.005  # m, soles above the ground at the start
-_N_ROOT_QPOS = 7  # free joint: x, y, z, quaternion
-_N_ROOT_DOF = 6
 _WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
 
 
@@ -110,6 +109,7 @@ class WalkOutcome:
             ``(n + 1, 3)``, m and rad (read-only).
         sim_time: Simulated time, s (the duration, or the fall time).
         initial_distance: Distance to the target at the start, m.
+        perturbation: The perturbation of the episode (:meth:`WalkTask.episode`), ``None`` for :meth:`WalkTask.run`.
     """
 
     distance: float
@@ -121,6 +121,7 @@ class WalkOutcome:
     trajectory: np.ndarray = field(repr=False, compare=False)
     sim_time: float = 0.0
     initial_distance: float = 0.0
+    perturbation: PerturbationSample | None = field(default=None, repr=False, compare=False)
 
     @property
     def joint_energy_by_name(self) -> dict[str, float]:
@@ -128,8 +129,10 @@ class WalkOutcome:
         return dict(zip(JOINT_NAMES, self.joint_energy))
 
     def to_dict(self) -> dict[str, Any]:
-        """The outcome as JSON-compatible data (the trajectory as a list of ``[x, y, heading]``)."""
-        return {
+        """The outcome as JSON-compatible data (the trajectory as a list of ``[x, y, heading]``; the
+        perturbation, when there was one, as :meth:`PerturbationSample.to_dict
+        <alliance.walk.PerturbationSample.to_dict>`)."""
+        out = {
             "distance": self.distance,
             "speed": self.speed,
             "energy": self.energy,
@@ -140,6 +143,9 @@ class WalkOutcome:
             "initial_distance": self.initial_distance,
             "trajectory": self.trajectory.tolist(),
         }
+        if self.perturbation is not None:
+            out["perturbation"] = self.perturbation.to_dict()
+        return out
 
 
 def _pair(value: Any, name: str) -> tuple[float, float]:
@@ -153,7 +159,8 @@ def _pair(value: Any, name: str) -> tuple[float, float]:
 
 
 # Per process (and thread): the MjData of each physics step, so that an evaluator shipped to a worker
-# builds its model once and never pickles one.
+# builds its model once and never pickles one; and, for perturbed episodes that change the model, a working
+# copy of the model per physics step (the cached model itself is never modified).
 _LOCAL = threading.local()
 
 
@@ -165,6 +172,35 @@ def _data_for(timestep: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
         model = build_model(timestep)
         cache[timestep] = (model, mujoco.MjData(model))
     return cache[timestep]
+
+
+def _state(model: mujoco.MjModel, data: mujoco.MjData) -> BipedState:
+    """The named views into ``data``, built once per ``MjData`` (and model) of this thread."""
+    cache = getattr(_LOCAL, "states", None)
+    if cache is None:
+        cache = _LOCAL.states = {}
+    entry = cache.get(id(data))
+    if entry is None or entry.data is not data or entry.model is not model:
+        if len(cache) > 16:  # data made by callers (render, tests) come and go
+            cache.clear()
+        entry = cache[id(data)] = BipedState(model, data)
+    return entry
+
+
+def _episode_data(sample: PerturbationSample, timestep: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The model and data a perturbed episode runs on: the cached ones, or the working copy, rewritten."""
+    step = timestep if sample.timestep is None else sample.timestep
+    if not sample.changes_model:
+        return _data_for(step)
+    cache = getattr(_LOCAL, "work", None)
+    if cache is None:
+        cache = _LOCAL.work = {}
+    if step not in cache:
+        work = copy.copy(build_model(step))  # a deep copy of the compiled model
+        cache[step] = (work, mujoco.MjData(work))
+    model, data = cache[step]
+    sample.apply_to(model, build_model(step), data)
+    return model, data
 
 
 @dataclass(frozen=True)
@@ -236,19 +272,34 @@ class WalkTask:
         """Physics steps per control step."""
         return int(round(CONTROL_PERIOD / self.timestep))
 
-    def initial_state(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Reset ``data`` to the start of an episode: nominal pose, soles 5 mm above the ground, at rest."""
+    def initial_state(
+        self, model: mujoco.MjModel, data: mujoco.MjData, sample: PerturbationSample | None = None
+    ) -> None:
+        """Reset ``data`` to the start of an episode: nominal pose, soles 5 mm above the ground, at rest.
+
+        Args:
+            model: The robot model.
+            data: Its data, overwritten.
+            sample: A perturbation sample whose start, heading and joint offsets are added (the rest of it is
+                applied by :meth:`episode`); ``None`` for the unperturbed start.
+        """
+        state = _state(model, data)
         mujoco.mj_resetData(model, data)
-        gait = Gait(REFERENCE_GAIT, joint_ranges(model))
-        pose = np.clip(gait.nominal, joint_ranges(model)[:, 0], joint_ranges(model)[:, 1])
-        data.qpos[_N_ROOT_QPOS:] = pose
-        data.qpos[:3] = (0.0, 0.0, 0.4)
-        data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        ranges = state.joint_ranges
+        pose = Gait(REFERENCE_GAIT, ranges).nominal
+        x, y, heading = self.start[0], self.start[1], self.heading
+        if sample is not None:
+            if sample.joint_offsets is not None:
+                pose += sample.joint_offsets
+            if sample.start_offset is not None:
+                x, y = x + sample.start_offset[0], y + sample.start_offset[1]
+            if sample.heading_offset is not None:
+                heading = heading + sample.heading_offset
+        state.joint_angles[:] = np.clip(pose, ranges[:, 0], ranges[:, 1])
+        state.place(0.0, 0.0, 0.4, 0.0)
         mujoco.mj_kinematics(model, data)
-        sole = min(_sole_height(model, data, name) for name in ("left_foot", "right_foot"))
-        half = math.radians(self.heading) / 2
-        data.qpos[:3] = (self.start[0], self.start[1], 0.4 + _SOLE_CLEARANCE - sole)
-        data.qpos[3:7] = (math.cos(half), 0.0, 0.0, math.sin(half))
+        sole = state.lowest_sole()
+        state.place(x, y, 0.4 + _SOLE_CLEARANCE - sole, math.radians(heading))
         mujoco.mj_forward(model, data)
 
     def run(self, params: Any, *, on_step: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> WalkOutcome:
@@ -274,6 +325,58 @@ class WalkTask:
         model, data = _data_for(self.timestep)
         return _simulate(self, x, model, data, on_step)
 
+    def episode(
+        self,
+        params: Any,
+        perturbation: Perturbation | PerturbationSample | None = None,
+        seed: int | np.random.Generator | None = None,
+        *,
+        on_step: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None,
+    ) -> WalkOutcome:
+        """Simulate one episode, perturbed: one seed gives one perturbed episode, exactly reproducible.
+
+        Args:
+            params: The 9 gait parameters.
+            perturbation: What to perturb and how much (:class:`~alliance.walk.Perturbation`, for example
+                :data:`alliance.walk.perturb.DEFAULT`), or a sample already drawn; ``None`` (or
+                :data:`~alliance.walk.perturb.NONE`) for the unperturbed episode of :meth:`run`, bit for bit.
+            seed: The seed of the draw (see :meth:`Perturbation.sample <alliance.walk.Perturbation.sample>`);
+                ignored without a perturbation or with a sample.
+            on_step: As for :meth:`run`.
+
+        Returns:
+            The :class:`WalkOutcome`, with the sample drawn in ``outcome.perturbation``. Its
+            ``initial_distance`` and ``speed`` count from the perturbed start.
+
+        Raises:
+            ProblemError: On bad gait parameters.
+            ConfigError: On a bad seed or something else than a perturbation.
+            SimulationDiverged: If the simulation became unstable.
+
+        Example:
+            >>> from alliance.walk.perturb import DEFAULT
+            >>> task = WalkTask(duration=1.0)
+            >>> a = task.episode(REFERENCE_GAIT, DEFAULT, seed=1)
+            >>> a.distance == task.episode(REFERENCE_GAIT, DEFAULT, seed=1).distance
+            True
+            >>> a.perturbation.seed
+            1
+        """
+        if perturbation is None:
+            return self.run(params, on_step=on_step)
+        x = check_params(params)
+        if isinstance(perturbation, Perturbation):
+            sample = perturbation.sample(seed, duration=self.duration)
+        elif isinstance(perturbation, PerturbationSample):
+            sample = perturbation
+        else:
+            raise ConfigError(
+                f"perturbation must be an alliance.walk.Perturbation (or a sample of one) or None, got "
+                f"{type(perturbation).__name__} {perturbation!r}; for a preset name use Perturbation.parse()"
+            )
+        model, data = _episode_data(sample, self.timestep)
+        return _simulate(self, x, model, data, on_step, sample)
+
     def problem(self, energy_limit: float | None = None) -> Problem:
         """The task as a problem: minimize the final distance, optionally with an energy limit (J).
 
@@ -282,7 +385,8 @@ class WalkTask:
 
         Returns:
             An :class:`alliance.Problem` named ``"walk"`` over the 9 gait parameters; its evaluations carry
-            ``speed``, ``energy``, ``fell`` and ``fall_time`` in ``info``.
+            ``speed``, ``energy``, ``joint_energy`` (joint name -> J), ``fell``, ``fall_time`` and
+            ``sim_time`` in ``info``.
 
         Raises:
             ConfigError: If the limit is not a positive number.
@@ -339,20 +443,13 @@ class WalkEvaluator:
         info = {
             "speed": outcome.speed,
             "energy": outcome.energy,
+            "joint_energy": outcome.joint_energy_by_name,
             "fell": outcome.fell,
             "fall_time": outcome.fall_time,
             "sim_time": outcome.sim_time,
         }
         resources = (outcome.energy,) if self.constrained else ()
         return Evaluation(outcome.distance, resources, info=info)
-
-
-def _sole_height(model: mujoco.MjModel, data: mujoco.MjData, geom: str) -> float:
-    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, geom)
-    # lowest corner of the foot box
-    half = model.geom_size[gid]
-    rot = data.geom_xmat[gid].reshape(3, 3)
-    return float(data.geom_xpos[gid][2] - np.abs(rot[2]) @ half)
 
 
 def _power_buffer(n_ticks: int, substeps: int, nu: int) -> tuple[np.ndarray, list[tuple[np.ndarray, ...]]]:
@@ -373,46 +470,58 @@ def _simulate(
     model: mujoco.MjModel,
     data: mujoco.MjData,
     on_step: Callable[[mujoco.MjModel, mujoco.MjData], None] | None,
+    sample: PerturbationSample | None = None,
 ) -> WalkOutcome:
-    task.initial_state(model, data)
-    gait = Gait(params, joint_ranges(model))
+    task.initial_state(model, data, sample)
+    state = _state(model, data)
+    gait = Gait(params, state.joint_ranges)
     n_ticks = task.n_control_steps
     h = float(model.opt.timestep)
+    substeps = int(round(CONTROL_PERIOD / h))
     tx, ty = task.target
 
     # preallocated views into MjData and a power buffer: the loop allocates nothing per physics step
-    power, tick_rows = _power_buffer(n_ticks, task.substeps, model.nu)
-    force = data.actuator_force
-    omega = data.qvel[_N_ROOT_DOF:]
-    angles = data.qpos[_N_ROOT_QPOS:]
-    root = data.qpos[:_N_ROOT_QPOS]
-    ctrl = data.ctrl
+    power, tick_rows = _power_buffer(n_ticks, substeps, model.nu)
+    force = state.motor_torques
+    omega = state.joint_speeds
+    angles = state.joint_angles
+    ctrl = state.motor_commands
+    ground_pose = state.ground_pose
+    torso_height = state.torso_height
+    uprightness = state.uprightness
     step = mujoco.mj_step
     multiply = np.multiply
-    subtract = np.subtract
     commands = controller.walking_commands
-    gain = controller.POSITION_GAIN
-    atan2 = math.atan2
-    # the motors' ctrlrange (±6.1395 rad/s) clips the commanded speed (controller.velocity_commands)
+    position_loop = controller.velocity_commands  # the motors' ctrlrange clips the commanded speed
+    push_on = push_off = -1
+    if sample is not None and sample.push is not None:
+        push_on = int(round(sample.push.time / CONTROL_PERIOD))
+        push_off = push_on + _PUSH_TICKS
+        push_force = sample.push.force
+    pushed = state.torso_force
 
     trajectory = []
     fell = False
     fall_time = None
     ticks_done = n_ticks
-    x, y, _, qw, qx, qy, qz = root.tolist()
+    x, y, heading = ground_pose()
+    start_x, start_y = x, y
     for tick, rows in enumerate(tick_rows):
-        heading = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         trajectory.append((x, y, heading))
+        if tick == push_on:
+            pushed[:2] = push_force
+        elif tick == push_off:
+            pushed[:2] = 0.0
         f, s, r = commands(x, y, heading, tx, ty)
-        subtract(gait.step(f, s, r), angles, out=ctrl)
-        ctrl *= gain
+        position_loop(gait.step(f, s, r), angles, ctrl)
         for row in rows:
             step(model, data)
             multiply(force, omega, out=row)
         if on_step is not None:
             on_step(model, data)
-        x, y, z, qw, qx, qy, qz = root.tolist()
-        up = 1.0 - 2.0 * (qx * qx + qy * qy)  # z component of the torso's up axis
+        x, y, heading = ground_pose()
+        z = torso_height()
+        up = uprightness()
         if not (z == z and up == up):  # NaN
             raise SimulationDiverged(f"NaN in the state at t = {data.time:.3f} s")
         if z < FALL_HEIGHT or up < _COS_FALL_TILT:
@@ -420,7 +529,8 @@ def _simulate(
             ticks_done = tick + 1
             fall_time = round(ticks_done * CONTROL_PERIOD, 10)
             break
-    heading = atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    if push_on >= 0:
+        pushed[:] = 0.0
     trajectory.append((x, y, heading))
     trajectory = np.array(trajectory)
     trajectory.setflags(write=False)
@@ -430,12 +540,15 @@ def _simulate(
                 f"MuJoCo warning {mujoco.mjtWarning(warning).name} at t = {data.time:.3f} s "
                 f"(step {data.warning[warning].lastinfo})"
             )
-    used = power[: ticks_done * task.substeps]
+    used = power[: ticks_done * substeps]
     joint_energy = np.abs(used).sum(axis=0) * h
     if not np.all(np.isfinite(joint_energy)):
         raise SimulationDiverged("non-finite motor power")
     distance = math.hypot(tx - x, ty - y)
-    initial = task.initial_distance
+    if sample is None or sample.start_offset is None:
+        initial = task.initial_distance
+    else:
+        initial = math.hypot(tx - start_x, ty - start_y)
     return WalkOutcome(
         distance=distance,
         speed=(initial - distance) / task.duration,
@@ -446,4 +559,5 @@ def _simulate(
         trajectory=trajectory,
         sim_time=fall_time if fell else round(n_ticks * CONTROL_PERIOD, 10),
         initial_distance=initial,
+        perturbation=sample,
     )
