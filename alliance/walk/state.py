@@ -139,7 +139,7 @@ class BipedState:
         return x, y, heading_of(qw, qx, qy, qz)
 
     def torso_height(self) -> float:
-        """Height of the torso's centre above the ground, m (0.36 m at the nominal pose)."""
+        """Height of the torso's centre above the ground, m (0.372 m at the start, about 0.36 m standing)."""
         return self._root.item(2)
 
     def uprightness(self) -> float:
