@@ -183,13 +183,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def status(args: argparse.Namespace) -> int:
+    """Print, per method, the runs done and the median wall seconds of one run in each dimension."""
+    print("| method | runs done | run time, s (sum) | " + " | ".join(f"median s/run, {d}-D" for d in args.dimensions) + " |")
+    print("|---|---:|---:|" + "---:|" * len(args.dimensions))
     for m in args.methods:
         records = [json.loads(p.read_text()) for p in sorted((args.out / "done" / m).glob("*.json"))]
-        secs = sum(r["seconds"] for r in records)
-        by_dim: dict[int, int] = {}
+        by_dim: dict[int, list[float]] = {}
         for r in records:
-            by_dim[int(r["problem"][-2:])] = by_dim.get(int(r["problem"][-2:]), 0) + 1
-        print(f"{m:18s} {len(records):5d} runs done, {secs:8.0f} s of run time; by dimension {dict(sorted(by_dim.items()))}")
+            by_dim.setdefault(int(r["problem"][-2:]), []).append(r["seconds"])
+        cells = [f"{np.median(by_dim[d]):.2f} ({len(by_dim[d])})" if d in by_dim else "–" for d in args.dimensions]
+        print(f"| `{m}` | {len(records)} | {sum(r['seconds'] for r in records):.0f} | " + " | ".join(cells) + " |")
     return 0
 
 
