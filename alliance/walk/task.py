@@ -22,6 +22,14 @@ control step. The distance is then taken where the robot fell.
 **Divergence**: a NaN in the state or a MuJoCo instability warning raises :class:`SimulationDiverged`; as a
 problem, it is a failed evaluation with the message.
 
+**State**: the episode reads and writes the robot through the named views of
+:class:`~alliance.walk.state.BipedState` (ground pose, torso height, uprightness, joint angles and speeds,
+motor torques), built once per ``MjData``.
+
+**Perturbed episodes** (:meth:`WalkTask.episode` with an :class:`~alliance.walk.perturb.Perturbation` and a
+seed): the same loop on a start, model and push drawn from the seed (:mod:`alliance.walk.perturb`); without
+one, :meth:`WalkTask.episode` is :meth:`WalkTask.run`, bit for bit.
+
 Example:
     >>> task = WalkTask(duration=2.0)
     >>> outcome = task.run(REFERENCE_GAIT)

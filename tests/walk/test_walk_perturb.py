@@ -326,3 +326,23 @@ def test_bad_gait_parameters_are_refused_before_drawing():
 
     with pytest.raises(ProblemError, match="expected 9 gait parameters"):
         TASK.episode([0.5] * 8, DEFAULT, seed=1)
+
+
+def _episode_in_a_worker(args):
+    task, params, perturbation, seed = args
+    o = task.episode(params, perturbation, seed)
+    return o.distance, o.energy, o.joint_energy, o.trajectory.tobytes()
+
+
+def test_the_same_episode_in_a_fresh_process():
+    """What a worker gets (pickled task, perturbation and seed; its own model and working copy) gives the same."""
+    import multiprocessing
+    import pickle
+    from concurrent.futures import ProcessPoolExecutor
+
+    assert pickle.loads(pickle.dumps(DEFAULT)) == DEFAULT
+    TASK.episode(REFERENCE_GAIT, Perturbation(mass=0.05), seed=99)  # some history here, none there
+    here = _episode_in_a_worker((TASK, REFERENCE_GAIT, DEFAULT, 21))
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        there = pool.submit(_episode_in_a_worker, (TASK, REFERENCE_GAIT, DEFAULT, 21)).result()
+    assert there == here
