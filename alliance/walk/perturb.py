@@ -59,7 +59,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -218,6 +218,22 @@ class PerturbationSample:
     motor_gain: tuple[float, ...] | None = None
     push: Push | None = None
     timestep: float | None = None
+
+    def __post_init__(self) -> None:
+        # normally made by Perturbation.sample; checked anyway, since one can be built by hand and replayed
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) or self.seed < 0:
+            raise ConfigError(f"a sample's seed must be an integer >= 0, got {self.seed!r}")
+        sizes = {"joint_offsets": len(JOINT_NAMES), "mass": len(BODY_NAMES), "motor_gain": len(JOINT_NAMES)}
+        for name, n in sizes.items():
+            value = getattr(self, name)
+            if value is not None and len(value) != n:
+                raise ConfigError(f"a sample's {name} must hold {n} values, got {len(value)}")
+        for name in ("friction", "mass", "motor_gain"):
+            value = getattr(self, name)
+            if value is not None and not all(math.isfinite(v) and v > 0 for v in np.atleast_1d(value)):
+                raise ConfigError(f"a sample's {name} factors must be positive and finite, got {value!r}")
+        if self.timestep is not None:
+            _check_timestep(self.timestep)
 
     @property
     def changes_model(self) -> bool:
@@ -395,8 +411,10 @@ class Perturbation:
 
     def to_dict(self) -> dict[str, Any]:
         """The kinds that are on and their scales, as JSON-compatible data (:meth:`parse` reads it back)."""
-        return {name: list(value) if name == "timesteps" else value for name in self.kinds
-                for value in (getattr(self, name),)}
+        out: dict[str, Any] = {name: getattr(self, name) for name in self.kinds}
+        if "timesteps" in out:
+            out["timesteps"] = list(out["timesteps"])
+        return out
 
     def sample(self, seed: int | np.random.Generator | None = None, *, duration: float = 20.0) -> PerturbationSample:
         """Draw the perturbation of one episode.

@@ -346,3 +346,18 @@ def test_the_same_episode_in_a_fresh_process():
     with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
         there = pool.submit(_episode_in_a_worker, (TASK, REFERENCE_GAIT, DEFAULT, 21)).result()
     assert there == here
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"seed": -2}, "seed must be an integer >= 0"),
+        ({"seed": 1, "mass": (1.0,) * 3}, "mass must hold 23 values, got 3"),
+        ({"seed": 1, "friction": 0.0}, "friction factors must be positive"),
+        ({"seed": 1, "motor_gain": (1.0,) * 21 + (math.nan,)}, "motor_gain factors must be positive and finite"),
+        ({"seed": 1, "timestep": 0.003}, "whole multiple of the physics step"),
+    ],
+)
+def test_a_bad_hand_made_sample_is_refused(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        PerturbationSample(**kwargs)

@@ -103,7 +103,8 @@ def test_the_start_pose_through_the_accessors():
 
 
 def test_a_model_of_another_robot_is_refused():
-    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody><body><joint/><geom size='1'/></body></worldbody></mujoco>")
+    xml = "<mujoco><worldbody><body><joint/><geom size='1'/></body></worldbody></mujoco>"
+    model = mujoco.MjModel.from_xml_string(xml)
     with pytest.raises(ConfigError, match="free joint named 'root'"):
         BipedState(model, mujoco.MjData(model))
 
