@@ -1,21 +1,28 @@
 """The harness: records of runs in SQLite, resume, and evaluation on a process pool or a Dask cluster.
 
-- :mod:`alliance.harness.storage`: :class:`Storage` (the contract), :class:`InMemoryStorage`,
+- :mod:`alliance.harness.storage` (a package): :class:`Storage` (the contract), :class:`InMemoryStorage`,
   :class:`SQLiteStorage`, and the frozen :class:`Record` and :class:`RunInfo`;
-- :mod:`alliance.harness.executors`: :func:`make_executor` (serial, process pool, Dask) and
-  :class:`SerialExecutor`;
+- :mod:`alliance.harness.executors`: the :class:`Executor` and :class:`RecoverableExecutor` protocols,
+  :func:`make_executor` and its kinds (:class:`SerialExecutor`, :class:`ProcessPool`,
+  :class:`DaskLocalExecutor`, :class:`DaskRemoteExecutor`), and :func:`recoverable`, which adapts any
+  other executor;
 - :mod:`alliance.harness.evaluator`: :class:`BatchEvaluator`, which feeds batches of points to an executor,
   records each result as it completes and serves recorded ones when a run resumes.
 """
 
 from alliance.harness.evaluator import BatchEvaluator, evaluate_with_worker
 from alliance.harness.executors import (
+    DaskLocalExecutor,
+    DaskRemoteExecutor,
     Executor,
     ManagedExecutor,
+    ProcessPool,
+    RecoverableExecutor,
     SerialExecutor,
     available_cores,
     make_executor,
     parse_dask_address,
+    recoverable,
 )
 from alliance.harness.storage import (
     APPLICATION_ID,
@@ -39,10 +46,14 @@ __all__ = [
     "RUN_STATUSES",
     "SCHEMA_VERSION",
     "BatchEvaluator",
+    "DaskLocalExecutor",
+    "DaskRemoteExecutor",
     "Executor",
     "InMemoryStorage",
     "ManagedExecutor",
+    "ProcessPool",
     "Record",
+    "RecoverableExecutor",
     "RunInfo",
     "SQLiteStorage",
     "SerialExecutor",
@@ -51,4 +62,5 @@ __all__ = [
     "evaluate_with_worker",
     "make_executor",
     "parse_dask_address",
+    "recoverable",
 ]

@@ -21,6 +21,9 @@ What the scheduler did for tasks, the dispatcher does for evaluations:
 - **Lost workers.** A worker that dies (its process is killed) drops its connection. Each evaluation it
   held fails with :class:`~alliance.errors.WorkerLost`, which the evaluation code retries once on another
   worker, as for a broken process pool (:mod:`alliance.harness.evaluator`). The worker is dropped.
+- **Departed workers.** A worker the scheduler no longer knows (it died idle, or while another client
+  used it, or a call to it waits for a reply that will not come) is dropped at the next look, and the
+  evaluations it held fail with :class:`~alliance.errors.WorkerLost`, so that nothing waits for it.
 - **New workers.** Workers that join (a worker restarted by its nanny, a new machine) are found by
   asking the scheduler every ``refresh`` seconds, every 0.2 s while no worker is known, and at once after
   a loss; each gets an actor.
@@ -122,6 +125,7 @@ class _Slot:
 class _Call:
     payload: bytes
     future: concurrent.futures.Future
+    slot: _Slot | None = None  # the worker it was sent to
 
 
 class ActorDispatcher:
@@ -159,6 +163,12 @@ class ActorDispatcher:
         """Number of workers that have an actor now."""
         with self._lock:
             return len(self._slots)
+
+    @property
+    def addresses(self) -> frozenset[str]:
+        """The addresses of the workers that have an actor now."""
+        with self._lock:
+            return frozenset(self._slots)
 
     def submit(self, fn: Callable[..., Any], /, *args: Any) -> concurrent.futures.Future:
         """Queue ``fn(*args)`` for the first worker with room; return its future.
@@ -210,10 +220,18 @@ class ActorDispatcher:
                 _log.debug("looking for Dask workers failed: %s", exc)
 
     def _discover(self) -> None:
-        """Give an actor to every worker the scheduler knows that has none (runs outside the event loop)."""
+        """Give an actor to every worker the scheduler knows that has none, and forget the workers it no
+        longer knows (runs outside the event loop)."""
         workers = self.client.scheduler_info(n_workers=-1)["workers"]
         with self._lock:
             new = {address: info for address, info in workers.items() if address not in self._slots}
+            # A worker that died idle (or while only another client used it) had no call of ours to
+            # fail, and a call to an actor whose worker died may wait for a reply that never comes: a
+            # worker the scheduler no longer knows is lost, and the calls it held fail.
+            gone = [slot for address, slot in self._slots.items() if address not in workers]
+        for slot in gone:
+            self._lose(slot)
+            self.client.loop.add_callback(self._abandon, slot)
         for address, info in new.items():
             if self._closed:
                 return
@@ -270,6 +288,7 @@ class ActorDispatcher:
                     return
                 slot = max(free, key=_Slot.preference)
                 slot.busy += 1
+                call.slot = slot
                 task = asyncio.get_running_loop().create_task(self._run(slot, call))
                 self._running[task] = call
             task.add_done_callback(self._finished)
@@ -300,6 +319,14 @@ class ActorDispatcher:
                 slot.busy -= 1
             if not self._closed:
                 self._dispatch()
+
+    def _abandon(self, slot: _Slot) -> None:
+        """Fail the calls still running on a lost worker with WorkerLost (in the event loop)."""
+        with self._lock:
+            stranded = [(task, call) for task, call in self._running.items() if call.slot is slot]
+        for task, call in stranded:
+            _settle(call.future, WorkerLost(f"Dask worker {slot.address} was lost: the scheduler no longer knows it"))
+            task.cancel()
 
     def _lose(self, slot: _Slot) -> None:
         with self._lock:

@@ -43,19 +43,17 @@ Example:
 from __future__ import annotations
 
 import concurrent.futures
-import dataclasses
 import pickle
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 import numpy as np
 
-from alliance.errors import ConfigError, ExecutorError, StorageError
-from alliance.harness.executors import SerialExecutor, worker_id
-from alliance.harness.storage import Record, Storage
+from alliance.errors import ConfigError, ExecutorError
+from alliance.harness.executors import RecoverableExecutor, recoverable, worker_id
+from alliance.harness.storage import Record, Storage, not_reproducible
 from alliance.optim.problem import Evaluation, Problem
 
 __all__ = ["BatchEvaluator", "evaluate_with_worker"]
@@ -63,28 +61,7 @@ __all__ = ["BatchEvaluator", "evaluate_with_worker"]
 
 def evaluate_with_worker(problem: Problem, point: np.ndarray) -> tuple[Evaluation, str]:
     """Evaluate ``point`` on ``problem`` and say where: ``(evaluation, "host:pid")``. Runs on a worker."""
-    evaluation = problem.evaluate(point)
-    if not isinstance(evaluation.info, dict):
-        # Problem.coerce may hand back a read-only mappingproxy, which cannot be pickled back to us.
-        evaluation = dataclasses.replace(evaluation, info=dict(evaluation.info))
-    return evaluation, worker_id()
-
-
-def _is_dask_client(executor: Any) -> bool:
-    return type(executor).__module__.startswith("distributed") and type(executor).__name__ == "Client"
-
-
-def _attempts_lost(executor: Any, exc: BaseException) -> int:
-    method = getattr(executor, "attempts_lost", None)
-    if method is not None:
-        return int(method(exc))
-    if isinstance(exc, BrokenProcessPool):
-        return 1
-    try:
-        from distributed import KilledWorker
-    except ImportError:  # pragma: no cover
-        return 0
-    return 1 if isinstance(exc, KilledWorker) else 0
+    return problem.evaluate(point), worker_id()
 
 
 def _wait_any(futures: list[Any]) -> list[Any]:
@@ -117,10 +94,12 @@ class BatchEvaluator:
 
     Args:
         problem: The problem; it must be picklable unless the executor runs in this process.
-        executor: Anything with ``submit(fn, *args)`` returning a future with ``done()``/``result()``,
-            for example from :func:`~alliance.harness.make_executor`; None evaluates serially here. An
-            executor with ``restart()`` (a :class:`~alliance.harness.ManagedExecutor`) survives a broken
-            process pool; a plain ``ProcessPoolExecutor`` does not.
+        executor: Any :class:`~alliance.harness.Executor` (``submit(fn, *args)`` returning a future with
+            ``done()``/``result()``), for example from :func:`~alliance.harness.make_executor`; None
+            evaluates serially here. It is used through its
+            :class:`~alliance.harness.RecoverableExecutor` (:func:`~alliance.harness.recoverable`): the
+            kinds of :func:`~alliance.harness.make_executor` survive dead workers; a plain
+            ``ProcessPoolExecutor`` cannot be restarted once broken.
         storage: Where evaluations are recorded and resumed from; the run must already exist
             (:meth:`~alliance.harness.Storage.open_run`). None records nothing.
         run_name: The run, required with ``storage``.
@@ -129,6 +108,7 @@ class BatchEvaluator:
             :attr:`replayed` and :attr:`simulated` already include it. For progress displays.
 
     Attributes:
+        executor: The :class:`~alliance.harness.RecoverableExecutor` evaluations go through.
         index: Number of points handed back so far: the index of the oldest outstanding point.
         replayed: Evaluations served from the records.
         simulated: Evaluations computed (successfully or not) by this evaluator.
@@ -150,12 +130,8 @@ class BatchEvaluator:
     ) -> None:
         if (storage is None) != (run_name is None):
             raise ConfigError("give both storage and run_name to record evaluations, or neither")
-        if executor is None:
-            executor = SerialExecutor()
-        if not callable(getattr(executor, "submit", None)):
-            raise ConfigError(f"an executor needs a submit(fn, *args) method; got {type(executor).__name__}")
         self.problem = problem
-        self.executor = executor
+        self.executor: RecoverableExecutor = recoverable(executor)
         self.storage = storage
         self.run_name = run_name
         self.on_result = on_result
@@ -171,8 +147,7 @@ class BatchEvaluator:
         self.simulated = 0
         self.lost_attempts = 0
         self._stored: dict[int, Record] = storage.completed(run_name) if storage is not None else {}
-        self._pure_false = _is_dask_client(executor)
-        if self._needs_pickling(executor):
+        if self.executor.needs_pickling:
             try:
                 pickle.dumps(problem)
             except Exception as exc:  # noqa: BLE001 - PicklingError, AttributeError, TypeError, ...
@@ -181,14 +156,6 @@ class BatchEvaluator:
                     "function must be picklable: a function defined at module level or an instance of a "
                     "module-level class, not a lambda or a nested function"
                 ) from exc
-
-    @staticmethod
-    def _needs_pickling(executor: Any) -> bool:
-        if isinstance(executor, SerialExecutor | concurrent.futures.ThreadPoolExecutor):
-            return False
-        if getattr(executor, "kind", None) == "dask" or _is_dask_client(executor):
-            return False  # Dask uses cloudpickle, which handles lambdas too
-        return not getattr(executor, "in_process", False)
 
     @property
     def recorded(self) -> int:
@@ -236,12 +203,7 @@ class BatchEvaluator:
         for index, point in enumerate(arrays, first):
             record = self._stored.get(index)
             if record is not None and not np.array_equal(record.point_array, point):
-                raise StorageError(
-                    f"run {self.run_name!r} is not reproducible: evaluation {index} was recorded at point "
-                    f"{record.point_array.tolist()} but the optimizer now asks for {point.tolist()}; the "
-                    "optimizer, its settings or the problem changed without the stored settings showing it. "
-                    "Start a new run under another --name."
-                )
+                raise not_reproducible(self.run_name, index, record.point, point.tolist())
         for index, point in enumerate(arrays, first):
             self._points[index] = point
             record = self._stored.get(index)
@@ -281,33 +243,25 @@ class BatchEvaluator:
     # -- evaluation ------------------------------------------------------------------------------
 
     def _submit(self, point: np.ndarray) -> tuple[Any, int]:
-        generation = getattr(self.executor, "generation", 0)
+        generation = self.executor.generation
         for _ in range(2):
             try:
-                if self._pure_false:
-                    future = self.executor.submit(evaluate_with_worker, self.problem, point, pure=False)
-                else:
-                    future = self.executor.submit(evaluate_with_worker, self.problem, point)
-                return future, generation
+                return self.executor.submit(evaluate_with_worker, self.problem, point), generation
             except Exception as exc:
                 # A process pool refuses work once broken; nothing ran, so no attempt is counted.
-                if not _attempts_lost(self.executor, exc):
+                if not self.executor.attempts_lost(exc):
                     raise
                 self._restart(generation, exc)
-                generation = getattr(self.executor, "generation", 0)
+                generation = self.executor.generation
         raise ExecutorError(f"{self.executor!r} keeps refusing work after a restart")
 
     def _restart(self, generation: int, exc: BaseException) -> None:
-        restart = getattr(self.executor, "restart", None)
-        if restart is None:
-            if isinstance(exc, BrokenProcessPool):
-                raise ExecutorError(
-                    f"a worker of the process pool died and the pool cannot be restarted ({exc}); "
-                    "build the executor with alliance.harness.make_executor() to survive dead workers"
-                ) from exc
-            return
-        if getattr(self.executor, "generation", 0) == generation:  # not yet replaced by a sibling's loss
-            restart()
+        if self.executor.generation != generation:
+            return  # already replaced after the loss of a sibling
+        try:
+            self.executor.restart()
+        except ExecutorError as error:
+            raise error from exc
 
     def _finish(self, index: int, point: np.ndarray, evaluation: Evaluation, worker: str) -> Evaluation:
         self.simulated += 1
@@ -326,7 +280,7 @@ class BatchEvaluator:
                 future, generation = self._submit(self._points[index])
                 self._in_flight[id(future)] = (future, index, generation)
             return
-        limit = getattr(self.executor, "max_in_flight", None)
+        limit = self.executor.max_in_flight
         while self._todo and (limit is None or len(self._in_flight) < limit):
             index = self._todo.popleft()
             future, generation = self._submit(self._points[index])
@@ -340,7 +294,7 @@ class BatchEvaluator:
             try:
                 evaluation, worker = future.result()
             except Exception as exc:
-                lost = _attempts_lost(self.executor, exc)
+                lost = self.executor.attempts_lost(exc)
                 if not lost:
                     raise
                 self.lost_attempts += lost

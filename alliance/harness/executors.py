@@ -1,13 +1,21 @@
 """Executors: where evaluations run. Serial, a local process pool, or a Dask cluster.
 
-The evaluation code accepts anything with ``submit(fn, *args) -> future`` whose future has ``done()``
-and ``result()`` (the executor protocol of ``concurrent.futures`` and Nevergrad). :func:`make_executor`
-builds the three kinds this package supports, wrapped in a :class:`ManagedExecutor` that also knows how
-to recover from a worker that died:
+Two protocols say what an executor offers:
+
+- :class:`Executor`: ``submit(fn, *args) -> future`` whose future has ``done()`` and ``result()`` (the
+  executor protocol of ``concurrent.futures`` and Nevergrad). The evaluation code accepts any.
+- :class:`RecoverableExecutor`: what the evaluation code (:class:`~alliance.harness.BatchEvaluator`)
+  needs beyond it to live with dead workers: whether calls must be picklable, how many to keep in
+  flight, how many attempts an error stands for, and a restart. :func:`recoverable` gives it for any
+  executor: the executor itself if it offers it, else an adapter (:class:`FuturesAdapter` for a plain
+  ``concurrent.futures`` executor, which cannot be restarted; :class:`DaskClientAdapter` for a
+  ``distributed.Client``).
+
+:func:`make_executor` builds the kinds this package supports, one :class:`ManagedExecutor` subclass each:
 
 - ``workers=0``: :class:`SerialExecutor`, every evaluation in the calling process, at ``submit`` time.
   For debugging; a crash of the simulator crashes the run.
-- ``workers=N`` (default: one per core this process may use): a ``ProcessPoolExecutor`` of ``N`` worker
+- ``workers=N`` (default: one per core this process may use): a :class:`ProcessPool` of ``N`` worker
   processes, ``workers=1`` included (a one-worker pool, so that a killed worker does not end the run and
   so that 1 and 2 workers are compared on equal terms). Workers are started with the ``"spawn"`` method:
   each begins with a fresh interpreter and imports what it needs, so no state (threads, an OpenGL or
@@ -16,9 +24,9 @@ to recover from a worker that died:
   mostly importing NumPy, MuJoCo and ``alliance`` and building the model in each worker (the peers'
   optimizer libraries are imported only by the methods that use them); ``start_method="forkserver"``
   measured the same, since its workers import the same modules. Against runs of minutes, this is noise.
-- ``dask="local:N"``: a ``distributed.LocalCluster`` of ``N`` single-threaded worker processes, listening
-  on 127.0.0.1 only, with no dashboard, configured by :data:`DASK_LOCAL_CONFIG`.
-- ``dask="tcp://HOST:PORT"``: a client of an existing Dask scheduler (``dask scheduler`` /
+- ``dask="local:N"``: a :class:`DaskLocalExecutor`, a ``distributed.LocalCluster`` of ``N`` single-threaded
+  worker processes, listening on 127.0.0.1 only, with no dashboard, configured by :data:`DASK_LOCAL_CONFIG`.
+- ``dask="tcp://HOST:PORT"``: a :class:`DaskRemoteExecutor`, a client of an existing Dask scheduler (``dask scheduler`` /
   ``dask worker``); an address that does not answer within ``connect_timeout`` seconds raises
   :class:`~alliance.errors.ExecutorError`.
 
@@ -28,9 +36,9 @@ actor per worker (straight to the worker for a local cluster, relayed by the sch
 one) and balances them itself (docs/parallel.md).
 
 A worker killed mid-evaluation surfaces as ``BrokenProcessPool`` (process pool: the whole pool breaks,
-and :meth:`ManagedExecutor.restart` starts a new one) or as :class:`~alliance.errors.WorkerLost` (Dask:
+and :meth:`ProcessPool.restart` starts a new one) or as :class:`~alliance.errors.WorkerLost` (Dask:
 the worker's connection dropped; the other workers go on, and a restarted or new worker is used once
-the scheduler knows it). :meth:`ManagedExecutor.attempts_lost` tells the evaluation code how many
+the scheduler knows it). :meth:`RecoverableExecutor.attempts_lost` tells the evaluation code how many
 attempts such an error stands for, so that each evaluation is attempted twice in all before it is
 recorded as failed (see :mod:`alliance.harness.evaluator`).
 
@@ -42,8 +50,10 @@ Example:
 
 from __future__ import annotations
 
+import abc
 import asyncio
 import contextlib
+import functools
 import logging
 import multiprocessing
 import os
@@ -52,20 +62,29 @@ import signal
 import socket
 import threading
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 from alliance.errors import ConfigError, ExecutorError, WorkerLost
 from alliance.harness.dask_actors import ActorDispatcher
 
 __all__ = [
+    "DaskClientAdapter",
+    "DaskExecutor",
+    "DaskLocalExecutor",
+    "DaskRemoteExecutor",
     "Executor",
+    "FuturesAdapter",
     "ManagedExecutor",
+    "ProcessPool",
+    "RecoverableExecutor",
     "SerialExecutor",
     "available_cores",
+    "is_worker_loss",
     "make_executor",
     "parse_dask_address",
+    "recoverable",
     "worker_id",
 ]
 
@@ -86,10 +105,60 @@ _TCP = re.compile(r"tcp://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):(\d+)")
 
 @runtime_checkable
 class Executor(Protocol):
-    """What the evaluation code needs of an executor: ``submit(fn, *args)`` returning a future."""
+    """What every executor offers: ``submit(fn, *args)`` returning a future.
+
+    The future has ``done()``, ``result()`` and ``cancel()``, as a ``concurrent.futures.Future`` (or a
+    Dask future) has. ``concurrent.futures`` pools, a ``distributed.Client`` and every
+    :class:`ManagedExecutor` are executors.
+    """
 
     def submit(self, fn: Callable[..., Any], /, *args: Any) -> Any:  # pragma: no cover - protocol
+        """Start ``fn(*args)``; return its future."""
         ...
+
+
+@runtime_checkable
+class RecoverableExecutor(Executor, Protocol):
+    """What the evaluation code needs of an executor beyond ``submit``: how to live with dead workers.
+
+    :class:`~alliance.harness.BatchEvaluator` takes any :class:`Executor` and, through
+    :func:`recoverable`, talks to it only through this protocol: every :class:`ManagedExecutor` implements
+    it, and :class:`FuturesAdapter` and :class:`DaskClientAdapter` implement it for a plain
+    ``concurrent.futures`` executor and a ``distributed.Client``.
+
+    Attributes:
+        needs_pickling: Whether what is submitted must be picklable by :mod:`pickle` (False when it runs
+            in this process, or when the executor sends it with cloudpickle, as Dask does).
+        max_in_flight: How many evaluations to keep submitted at once; None for no limit.
+        generation: Increases at each :meth:`restart`: futures of an earlier generation belong to
+            workers that are gone.
+    """
+
+    needs_pickling: bool
+    max_in_flight: int | None
+    generation: int
+
+    def attempts_lost(self, exc: BaseException) -> int:  # pragma: no cover - protocol
+        """How many evaluation attempts the error ``exc`` from a future stands for: 0 if it is the
+        evaluation's own error, 1 if the worker running it died (worth one retry)."""
+        ...
+
+    def restart(self) -> None:  # pragma: no cover - protocol
+        """Make the executor usable again after a worker died (a no-op for one that heals alone).
+
+        Raises:
+            ExecutorError: If it cannot be made usable again.
+        """
+        ...
+
+
+def is_worker_loss(exc: BaseException) -> bool:
+    """Whether an error from a future means that the worker running it died, not that the call failed.
+
+    A process pool raises ``BrokenProcessPool``, the Dask dispatcher :class:`~alliance.errors.WorkerLost`,
+    and Dask's scheduler ``KilledWorker``.
+    """
+    return isinstance(exc, BrokenProcessPool | WorkerLost) or _is_killed_worker(exc)
 
 
 def worker_id() -> str:
@@ -103,39 +172,6 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # not Linux
         return max(1, os.cpu_count() or 1)
-
-
-class SerialExecutor:
-    """Runs each function at ``submit`` time in the calling process; returns a completed future.
-
-    An exception raised by the function is set on the future, as a pool would do.
-
-    Example:
-        >>> SerialExecutor().submit(divmod, 7, 2).result()
-        (3, 1)
-    """
-
-    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
-        """Call ``fn(*args, **kwargs)`` now; return a done future holding its result or exception."""
-        future: Future = Future()
-        try:
-            result = fn(*args, **kwargs)
-        except BaseException as exc:  # noqa: BLE001 - the future carries it, as in a pool
-            if isinstance(exc, KeyboardInterrupt | SystemExit):
-                raise
-            future.set_exception(exc)
-        else:
-            future.set_result(result)
-        return future
-
-    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        """Nothing to release."""
-
-    def __enter__(self) -> "SerialExecutor":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.shutdown()
 
 
 def parse_dask_address(spec: str) -> tuple[str, Any]:
@@ -165,73 +201,47 @@ def parse_dask_address(spec: str) -> tuple[str, Any]:
     )
 
 
-class ManagedExecutor:
-    """An executor made by :func:`make_executor`: ``submit`` plus a description, restart and shutdown.
+class ManagedExecutor(abc.ABC):
+    """Base of the executors :func:`make_executor` builds: one subclass per kind, each a
+    :class:`RecoverableExecutor` with a description, a worker count and a shutdown.
+
+    The kinds: :class:`SerialExecutor`, :class:`ProcessPool`, :class:`DaskLocalExecutor` and
+    :class:`DaskRemoteExecutor`. Each is a context manager that shuts its workers down at the end; a shut
+    down executor refuses work with :class:`~alliance.errors.ExecutorError`.
 
     Attributes:
-        kind: ``"serial"``, ``"process"`` or ``"dask"``.
+        kind: ``"serial"``, ``"process"`` or ``"dask"``: what runs the evaluations, for displays.
         workers: Number of workers (for a remote Dask scheduler, the number connected at start).
         description: One line saying what runs the evaluations, for progress displays and logs.
-        max_in_flight: How many evaluations the evaluation code should keep submitted at once (None: no
-            limit). A broken process pool loses every evaluation it holds, so the pool is fed a little
-            more than one per worker; the Dask dispatcher keeps its own queue.
-        generation: Increases by one at each :meth:`restart`; futures of an earlier generation belong to
-            a pool that is gone.
-        client: The ``distributed.Client`` for Dask, else None.
-        cluster: The ``distributed.LocalCluster`` this executor started, else None.
+        in_process: Whether evaluations run in this process.
+        needs_pickling: See :class:`RecoverableExecutor`.
+        max_in_flight: See :class:`RecoverableExecutor`.
+        generation: See :class:`RecoverableExecutor`.
     """
 
-    def __init__(
-        self,
-        kind: str,
-        workers: int,
-        description: str,
-        *,
-        start_method: str = "spawn",
-        client: Any = None,
-        cluster: Any = None,
-    ) -> None:
-        self.kind = kind
+    kind: ClassVar[str]
+    in_process: ClassVar[bool] = False
+    needs_pickling: ClassVar[bool] = True
+
+    def __init__(self, workers: int, description: str) -> None:
         self.workers = workers
         self.description = description
-        self.start_method = start_method
-        self.client = client
-        self.cluster = cluster
+        self.max_in_flight: int | None = None
         self.generation = 0
-        self.max_in_flight: int | None = 2 * workers if kind == "process" else None
         self._closed = False
-        self._pool: Any = self._new_pool()
-        if kind == "dask":
-            logging.getLogger("tornado.application").addFilter(_DROP_CANCELLED)
-
-    def _new_pool(self) -> Any:
-        if self.kind == "serial":
-            return SerialExecutor()
-        if self.kind == "dask":
-            return ActorDispatcher(self.client)
-        return ProcessPoolExecutor(
-            max_workers=self.workers,
-            mp_context=multiprocessing.get_context(self.start_method),
-            initializer=_ignore_sigint,
-        )
 
     def __repr__(self) -> str:
-        return f"ManagedExecutor({self.description!r})"
+        return f"{type(self).__name__}({self.description!r})"
 
-    @property
-    def in_process(self) -> bool:
-        """Whether evaluations run in this process (nothing needs to be picklable)."""
-        return self.kind == "serial"
-
-    def submit(self, fn: Callable[..., Any], /, *args: Any) -> Any:
-        """Start ``fn(*args)`` on a worker; return its future (``done()``, ``result()``).
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
+        """Start ``fn(*args, **kwargs)`` on a worker; return its future (``done()``, ``result()``).
 
         Raises:
             ExecutorError: If the executor was shut down.
         """
         if self._closed:
             raise ExecutorError(f"{self.description} was shut down; make a new executor")
-        return self._pool.submit(fn, *args)
+        return self._submit(fn, *args, **kwargs)
 
     def attempts_lost(self, exc: BaseException) -> int:
         """How many evaluation attempts the error ``exc`` from a future stands for.
@@ -240,41 +250,323 @@ class ManagedExecutor:
             0 if ``exc`` is not the loss of a worker (the error belongs to the evaluation itself); 1 if
             the worker running it died (worth one retry).
         """
-        return 1 if isinstance(exc, BrokenProcessPool | WorkerLost) or _is_killed_worker(exc) else 0
+        return 1 if is_worker_loss(exc) else 0
 
     def restart(self) -> None:
-        """Replace a broken process pool by a fresh one (a no-op for serial and Dask, which heal alone)."""
-        if self.kind != "process" or self._closed:
-            return
-        old = self._pool
-        self._pool = self._new_pool()
-        self.generation += 1
-        old.shutdown(wait=False, cancel_futures=True)
+        """Make the executor usable after a worker died; a no-op for the kinds that heal alone."""
 
-    def shutdown(self, wait: bool = True) -> None:
-        """Stop the workers (and a local Dask cluster); idempotent."""
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = True) -> None:
+        """Stop the workers; idempotent. Evaluations not yet started are cancelled."""
         if self._closed:
             return
         self._closed = True
-        if self.kind == "dask":
-            # Tasks cancelled by an interrupted run make Tornado and Distributed log CancelledError
-            # tracebacks while the client closes: noise about futures we no longer want.
-            with _quiet_loggers("tornado.application", "distributed"):
-                try:
-                    self._pool.close()
-                    self.client.close()
-                finally:
-                    if self.cluster is not None:
-                        self.cluster.close()
-                    logging.getLogger("tornado.application").removeFilter(_DROP_CANCELLED)
-        else:
-            self._pool.shutdown(wait=wait, cancel_futures=True)
+        self._close(wait)
 
     def __enter__(self) -> "ManagedExecutor":
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.shutdown()
+
+    @abc.abstractmethod
+    def _submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
+        """Start the call on a worker; return its future."""
+
+    @abc.abstractmethod
+    def _close(self, wait: bool) -> None:
+        """Release the workers."""
+
+
+class SerialExecutor(ManagedExecutor):
+    """Runs each function at ``submit`` time in the calling process; returns a completed future.
+
+    An exception raised by the function is set on the future, as a pool would do. For debugging: a crash
+    of the simulator crashes the run, and nothing needs to be picklable.
+
+    Example:
+        >>> SerialExecutor().submit(divmod, 7, 2).result()
+        (3, 1)
+    """
+
+    kind = "serial"
+    in_process = True
+    needs_pickling = False
+
+    def __init__(self) -> None:
+        super().__init__(1, "serial: in this process")
+
+    def _submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        future: Future = Future()
+        try:
+            result = fn(*args, **kwargs)
+        except BaseException as exc:  # noqa: BLE001 - the future carries it, as in a pool
+            if isinstance(exc, KeyboardInterrupt | SystemExit):
+                raise
+            future.set_exception(exc)
+        else:
+            future.set_result(result)
+        return future
+
+    def attempts_lost(self, exc: BaseException) -> int:
+        """0: an error of a call run here is always the call's own."""
+        return 0
+
+    def _close(self, wait: bool) -> None:
+        pass
+
+
+class ProcessPool(ManagedExecutor):
+    """A ``concurrent.futures.ProcessPoolExecutor`` that is replaced by a fresh one when a worker dies.
+
+    A broken pool loses every evaluation it holds, so it is fed a little more than one evaluation per
+    worker (:attr:`max_in_flight` is twice the number of workers). Workers ignore Ctrl-C: it is the
+    driving process's to handle.
+
+    Args:
+        workers: Number of worker processes, at least 1.
+        start_method: Multiprocessing start method (``"spawn"``, ``"forkserver"``, ...).
+
+    Raises:
+        ConfigError: On a bad worker count or an unknown start method.
+    """
+
+    kind = "process"
+
+    def __init__(self, workers: int, start_method: str = "spawn") -> None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ConfigError(f"a process pool needs an integer >= 1 of workers, got {workers!r}")
+        methods = multiprocessing.get_all_start_methods()
+        if start_method not in methods:
+            raise ConfigError(f"start_method must be one of {', '.join(methods)} here, got {start_method!r}")
+        plural = "es" if workers != 1 else ""
+        super().__init__(workers, f"process pool: {workers} worker process{plural} ({start_method})")
+        self.start_method = start_method
+        self.max_in_flight = 2 * workers
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(
+            max_workers=self.workers,
+            mp_context=multiprocessing.get_context(self.start_method),
+            initializer=_ignore_sigint,
+        )
+
+    def _submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def restart(self) -> None:
+        """Replace the broken pool by a fresh one (a new :attr:`generation`)."""
+        if self._closed:
+            return
+        old = self._pool
+        self._pool = self._new_pool()
+        self.generation += 1
+        old.shutdown(wait=False, cancel_futures=True)
+
+    def _close(self, wait: bool) -> None:
+        self._pool.shutdown(wait=wait, cancel_futures=True)
+
+
+class DaskExecutor(ManagedExecutor):
+    """Base of the Dask kinds: evaluations go to one actor per worker (:class:`ActorDispatcher`).
+
+    A dead worker's evaluations fail with :class:`~alliance.errors.WorkerLost`; the other workers go on,
+    and a restarted or new worker is used once the scheduler knows it, so :meth:`restart` has nothing to
+    do. What is submitted travels with cloudpickle when pickle refuses it.
+
+    Args:
+        workers: Number of workers at start.
+        description: What runs the evaluations.
+        client: A connected ``distributed.Client``; closed with the executor.
+        cluster: The ``distributed.LocalCluster`` this executor started, closed with it; None otherwise.
+
+    Raises:
+        ExecutorError: If the evaluation actors cannot be placed on the workers (the client and the
+            cluster are closed first).
+    """
+
+    kind = "dask"
+    needs_pickling = False
+
+    def __init__(self, workers: int, description: str, client: Any, cluster: Any = None) -> None:
+        super().__init__(workers, description)
+        self.client = client
+        self.cluster = cluster
+        try:
+            self._dispatcher = ActorDispatcher(client)
+        except Exception as exc:  # noqa: BLE001 - any failure to set up is reported the same way
+            with _quiet_loggers("tornado.application", "distributed"):
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+            raise ExecutorError(f"could not place evaluation actors on the Dask workers of {description}: {exc}") from exc
+        logging.getLogger("tornado.application").addFilter(_DROP_CANCELLED)
+
+    def _submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
+        return self._dispatcher.submit(functools.partial(fn, **kwargs) if kwargs else fn, *args)
+
+    def _close(self, wait: bool) -> None:
+        # Tasks cancelled by an interrupted run make Tornado and Distributed log CancelledError
+        # tracebacks while the client closes: noise about futures we no longer want.
+        with _quiet_loggers("tornado.application", "distributed"):
+            try:
+                self._dispatcher.close()
+                self.client.close()
+            finally:
+                if self.cluster is not None:
+                    self.cluster.close()
+                logging.getLogger("tornado.application").removeFilter(_DROP_CANCELLED)
+
+
+class DaskLocalExecutor(DaskExecutor):
+    """A ``distributed.LocalCluster`` of single-threaded worker processes started for this run.
+
+    It listens on 127.0.0.1 only, has no dashboard, and is configured by :data:`DASK_LOCAL_CONFIG`; the
+    client talks to the workers directly. Its workers ignore Ctrl-C.
+
+    Args:
+        n_workers: Number of worker processes, at least 1.
+
+    Raises:
+        ExecutorError: If the cluster cannot start.
+    """
+
+    def __init__(self, n_workers: int) -> None:
+        import dask.config
+        from distributed import Client, LocalCluster
+
+        try:
+            # The scheduler runs in this process and reads its settings when it is created.
+            with dask.config.set(DASK_LOCAL_CONFIG), _sigint_ignored():
+                cluster = LocalCluster(
+                    n_workers=n_workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                )
+        except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
+            raise ExecutorError(f"could not start a local Dask cluster of {n_workers} workers: {exc}") from exc
+        try:
+            # Direct: the actors' calls go from this process to the workers, not relayed by the scheduler.
+            client = Client(cluster, direct_to_workers=True)
+        except Exception as exc:  # noqa: BLE001
+            cluster.close()
+            raise ExecutorError(f"could not connect to the local Dask cluster: {exc}") from exc
+        plural = "es" if n_workers != 1 else ""
+        description = f"Dask local cluster: {n_workers} worker process{plural} (scheduler {cluster.scheduler_address})"
+        super().__init__(n_workers, description, client, cluster)
+
+
+class DaskRemoteExecutor(DaskExecutor):
+    """A client of a running Dask scheduler (``dask scheduler`` / ``dask worker``); the actors' calls are
+    relayed by the scheduler.
+
+    Args:
+        address: ``"tcp://HOST:PORT"``.
+        connect_timeout: Seconds to wait for the scheduler to answer.
+
+    Raises:
+        ExecutorError: If no scheduler answers in time.
+    """
+
+    def __init__(self, address: str, connect_timeout: float = 5.0) -> None:
+        from distributed import Client
+
+        try:
+            client = Client(address, timeout=connect_timeout)
+        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ... all mean "did not answer"
+            raise ExecutorError(f"no Dask scheduler answered at {address}: {exc}") from exc
+        n_workers = len(client.nthreads())
+        super().__init__(n_workers, f"Dask scheduler at {address}: {n_workers} worker(s) connected", client)
+
+
+class FuturesAdapter:
+    """The :class:`RecoverableExecutor` of any plain ``concurrent.futures``-style executor.
+
+    Such an executor cannot be restarted: when its workers die (a ``ProcessPoolExecutor`` breaks),
+    :meth:`restart` raises :class:`~alliance.errors.ExecutorError` saying to use :func:`make_executor`.
+    A ``ThreadPoolExecutor`` runs in this process, so nothing needs to be picklable.
+
+    Args:
+        executor: Anything with ``submit(fn, *args)`` returning a future with ``done()``/``result()``.
+    """
+
+    max_in_flight = None
+    generation = 0
+
+    def __init__(self, executor: Any) -> None:
+        self.executor = executor
+        self.needs_pickling = not isinstance(executor, ThreadPoolExecutor)
+
+    def __repr__(self) -> str:
+        return f"FuturesAdapter({self.executor!r})"
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any) -> Any:
+        """Start ``fn(*args)`` on the executor; return its future."""
+        return self.executor.submit(fn, *args)
+
+    def attempts_lost(self, exc: BaseException) -> int:
+        """1 if ``exc`` is the loss of a worker (see :func:`is_worker_loss`), else 0."""
+        return 1 if is_worker_loss(exc) else 0
+
+    def restart(self) -> None:
+        """Refuse: a plain executor cannot be restarted.
+
+        Raises:
+            ExecutorError: Always.
+        """
+        raise ExecutorError(
+            f"a worker of {type(self.executor).__name__} died and it cannot be restarted; build the executor "
+            "with alliance.harness.make_executor() to survive dead workers"
+        )
+
+
+class DaskClientAdapter(FuturesAdapter):
+    """The :class:`RecoverableExecutor` of a plain ``distributed.Client``: plain Dask tasks.
+
+    Tasks are submitted with ``pure=False`` (each evaluation is run, never taken from Dask's cache of
+    identical calls); the scheduler reschedules a dead worker's tasks, so :meth:`restart` has nothing to do.
+    """
+
+    needs_pickling = False
+
+    def __init__(self, client: Any) -> None:
+        self.executor = client
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any) -> Any:
+        """Submit ``fn(*args)`` as a Dask task; return its Dask future."""
+        return self.executor.submit(fn, *args, pure=False)
+
+    def restart(self) -> None:
+        """Nothing to do: Dask's scheduler replaces dead workers' tasks itself."""
+
+
+def recoverable(executor: Any) -> RecoverableExecutor:
+    """The :class:`RecoverableExecutor` to evaluate through, for any executor.
+
+    Args:
+        executor: None (evaluate in this process), a :class:`RecoverableExecutor` (every
+            :class:`ManagedExecutor`), a ``distributed.Client``, or anything with ``submit``.
+
+    Returns:
+        ``executor`` itself if it is recoverable; a :class:`SerialExecutor` for None; otherwise its
+        adapter (:class:`DaskClientAdapter`, :class:`FuturesAdapter`).
+
+    Raises:
+        ConfigError: If ``executor`` has no ``submit`` method.
+    """
+    if executor is None:
+        return SerialExecutor()
+    if isinstance(executor, ManagedExecutor | FuturesAdapter):
+        return executor
+    if not callable(getattr(executor, "submit", None)):
+        raise ConfigError(f"an executor needs a submit(fn, *args) method; got {type(executor).__name__}")
+    if type(executor).__module__.startswith("distributed") and type(executor).__name__ == "Client":
+        return DaskClientAdapter(executor)
+    if isinstance(executor, RecoverableExecutor):
+        return executor
+    return FuturesAdapter(executor)
 
 
 def _ignore_sigint() -> None:
@@ -373,68 +665,11 @@ def make_executor(
         raise ConfigError("choose either a number of workers or a Dask cluster, not both (--workers or --dask)")
     if dask is not None:
         kind, target = parse_dask_address(dask)
-        return _local_dask(target) if kind == "local" else _remote_dask(target, connect_timeout)
+        return DaskLocalExecutor(target) if kind == "local" else DaskRemoteExecutor(target, connect_timeout)
     if workers is None:
         workers = available_cores()
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise ConfigError(f"workers must be an integer >= 0 (0: serial in this process), got {workers!r}")
     if workers == 0:
-        return ManagedExecutor("serial", 1, "serial: in this process")
-    methods = multiprocessing.get_all_start_methods()
-    if start_method not in methods:
-        raise ConfigError(f"start_method must be one of {', '.join(methods)} here, got {start_method!r}")
-    plural = "es" if workers != 1 else ""
-    return ManagedExecutor(
-        "process", workers, f"process pool: {workers} worker process{plural} ({start_method})", start_method=start_method
-    )
-
-
-def _local_dask(n_workers: int) -> ManagedExecutor:
-    import dask.config
-    from distributed import Client, LocalCluster
-
-    try:
-        # The scheduler runs in this process and reads its settings when it is created.
-        with dask.config.set(DASK_LOCAL_CONFIG), _sigint_ignored():
-            cluster = LocalCluster(
-                n_workers=n_workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-            )
-    except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
-        raise ExecutorError(f"could not start a local Dask cluster of {n_workers} workers: {exc}") from exc
-    try:
-        # Direct: the actors' calls go from this process to the workers, not relayed by the scheduler.
-        client = Client(cluster, direct_to_workers=True)
-    except Exception as exc:  # noqa: BLE001
-        cluster.close()
-        raise ExecutorError(f"could not connect to the local Dask cluster: {exc}") from exc
-    plural = "es" if n_workers != 1 else ""
-    description = f"Dask local cluster: {n_workers} worker process{plural} (scheduler {cluster.scheduler_address})"
-    return _dask_executor(n_workers, description, client, cluster)
-
-
-def _remote_dask(address: str, connect_timeout: float) -> ManagedExecutor:
-    from distributed import Client
-
-    try:
-        client = Client(address, timeout=connect_timeout)
-    except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ... all mean "did not answer"
-        raise ExecutorError(f"no Dask scheduler answered at {address}: {exc}") from exc
-    n_workers = len(client.nthreads())
-    description = f"Dask scheduler at {address}: {n_workers} worker(s) connected"
-    return _dask_executor(n_workers, description, client, None)
-
-
-def _dask_executor(n_workers: int, description: str, client: Any, cluster: Any) -> ManagedExecutor:
-    """The executor of a connected client; if its evaluation actors cannot be placed, close what was started."""
-    try:
-        return ManagedExecutor("dask", n_workers, description, client=client, cluster=cluster)
-    except Exception as exc:  # noqa: BLE001 - any failure to set up is reported the same way
-        with _quiet_loggers("tornado.application", "distributed"):
-            client.close()
-            if cluster is not None:
-                cluster.close()
-        raise ExecutorError(f"could not place evaluation actors on the Dask workers of {description}: {exc}") from exc
+        return SerialExecutor()
+    return ProcessPool(workers, start_method)

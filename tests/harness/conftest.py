@@ -1,16 +1,19 @@
-"""Fixtures shared by the harness's tests: every storage backend, a cheap picklable problem, call logs.
+"""Fixtures shared by the harness's tests: every storage backend, a cheap picklable problem, call logs,
+and one local Dask cluster for the session.
 
 The problems' functions live in :mod:`alliance.harness._testing` (worker processes import them by name).
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from alliance import Problem
-from alliance.harness import InMemoryStorage, SQLiteStorage
+from alliance.harness import InMemoryStorage, SQLiteStorage, make_executor
 from alliance.harness._testing import shifted_sphere
 
 #: The box of the test problems: three variables in [-1, 1].
@@ -37,6 +40,58 @@ def sphere():
     return _sphere
 
 
+def _batches(seed=0, sizes=(4, 1, 6, 3)):
+    rng = np.random.default_rng(seed)
+    # x[0] stays below 0.9 so that only the points a test marks can trigger Scripted's kill (x[0] > 0.9)
+    return [rng.uniform([-1, -1, -1], [0.8, 1, 1], size=(n, 3)) for n in sizes]
+
+
+@pytest.fixture
+def batches():
+    """``batches(seed=0, sizes=(4, 1, 6, 3))``: batches of random points of the test box, ``x[0] < 0.8``."""
+    return _batches
+
+
+def _run_all(evaluator, point_batches):
+    return [e for batch in point_batches for e in evaluator(list(batch))]
+
+
+@pytest.fixture
+def run_all():
+    """``run_all(evaluator, batches)``: every batch through the evaluator; all the evaluations, in order."""
+    return _run_all
+
+
+def _expected(problem, point_batches):
+    return [problem.evaluate(x) for batch in point_batches for x in batch]
+
+
+@pytest.fixture
+def expected():
+    """``expected(problem, batches)``: the evaluations of a serial run, one point after the other."""
+    return _expected
+
+
+def _stream_all(evaluator, point_batches):
+    out_points, out = [], []
+    pending = list(point_batches)
+    while pending or evaluator.outstanding:
+        if pending:
+            evaluator.start(list(pending.pop(0)))
+        points, evaluations = evaluator.collect()
+        assert points, "collect returns at least the oldest outstanding point"
+        out_points += points
+        out += evaluations
+    return out_points, out
+
+
+@pytest.fixture
+def stream_all():
+    """``stream_all(evaluator, batches)``: start each batch as soon as the previous collect returned,
+    collect everything; ``(points, evaluations)`` in the order handed back."""
+    return _stream_all
+
+
 def _calls(path: Path) -> list[tuple[float, ...]]:
     if not path.exists():
         return []
@@ -60,3 +115,51 @@ def _history(storage, name):
 def history():
     """``history(storage, name)``: what a run's result depends on, record by record (not timings or workers)."""
     return _history
+
+
+# --------------------------------------------------------------------------------------------- executors
+
+
+def _wait_for(condition, seconds=60.0):
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+@pytest.fixture(scope="session")
+def pool():
+    """One process pool of two workers for the whole session (a test that kills a worker restarts it)."""
+    with make_executor(workers=2) as executor:
+        yield executor
+
+
+@pytest.fixture(scope="session")
+def dask_local():
+    """One local Dask cluster of two single-threaded workers for the whole session (it takes seconds to
+    start); a test that kills a worker waits for the cluster to heal (``healed``)."""
+    with make_executor(dask="local:2") as executor:
+        yield executor
+
+
+@pytest.fixture
+def wait_for():
+    """``wait_for(condition, seconds=60)``: poll until ``condition()`` is true; False if it never was."""
+    return _wait_for
+
+
+def _healed(*executors) -> bool:
+    def whole() -> bool:
+        workers = set(executors[0].client.scheduler_info(n_workers=-1)["workers"])
+        return len(workers) == 2 and all(e._dispatcher.addresses == workers for e in executors)
+
+    return _wait_for(whole)
+
+
+@pytest.fixture
+def healed():
+    """``healed(*dask_executors)``: wait until their cluster has both workers again, and each executor an
+    evaluation actor on each of them (no more, no fewer); False if not within a minute."""
+    return _healed

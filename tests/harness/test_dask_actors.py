@@ -1,8 +1,8 @@
 """The Dask dispatcher: evaluations sent to one actor per worker, errors, cancellation, lost and new workers.
 
-One local cluster of two single-threaded worker processes serves the module (the executors' own checks,
-with BatchEvaluator, are in ``test_executors.py``). The test that kills a worker waits for the cluster to
-heal, so that it leaves the cluster as it found it.
+The session's local cluster of two single-threaded worker processes (``conftest.py``) serves the module
+(what every executor must do, Dask's included, is ``test_executor_contract.py``). The test that kills a
+worker waits for the cluster to heal, so that it leaves the cluster as it found it.
 """
 
 from __future__ import annotations
@@ -14,15 +14,13 @@ import time
 import pytest
 
 from alliance import ConfigError, ExecutorError, WorkerLost
-from alliance.harness import make_executor
 from alliance.harness._testing import pid_after
 from alliance.harness.dask_actors import ActorDispatcher
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    with make_executor(dask="local:2") as executor:
-        yield executor
+@pytest.fixture
+def cluster(dask_local):
+    return dask_local
 
 
 @pytest.fixture
@@ -30,15 +28,6 @@ def dispatcher(cluster):
     dispatcher = ActorDispatcher(cluster.client, refresh=0.5)
     yield dispatcher
     dispatcher.close()
-
-
-def _wait_for(condition, seconds=30.0):
-    deadline = time.monotonic() + seconds
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 def test_every_worker_gets_an_actor_and_calls_run_on_the_workers(dispatcher):
@@ -100,7 +89,7 @@ def test_cancelled_calls_that_were_still_queued_never_run(dispatcher, tmp_path):
     assert len(ran) == len(futures) - len(cancelled)
 
 
-def test_a_killed_worker_fails_its_calls_with_worker_lost_and_its_successor_is_used(dispatcher, cluster):
+def test_a_killed_worker_fails_its_calls_with_worker_lost_and_its_successor_is_used(dispatcher, cluster, wait_for):
     before = {f.result(timeout=30) for f in [dispatcher.submit(pid_after, 0.05) for _ in range(6)]}
     doomed = dispatcher.submit(pid_after, 0.2, None, True)
     with pytest.raises(WorkerLost, match="was lost") as info:
@@ -108,8 +97,8 @@ def test_a_killed_worker_fails_its_calls_with_worker_lost_and_its_successor_is_u
     assert cluster.attempts_lost(info.value) == 1
     assert dispatcher.submit(pid_after, 0.0).result(timeout=60) in before  # the survivor works on
     # the nanny restarts the worker; the dispatcher finds it and sends it work
-    assert _wait_for(lambda: dispatcher.workers == 2)
-    assert _wait_for(lambda: len(cluster.client.scheduler_info(n_workers=-1)["workers"]) == 2)
+    assert wait_for(lambda: dispatcher.workers == 2)
+    assert wait_for(lambda: len(cluster.client.scheduler_info(n_workers=-1)["workers"]) == 2)
     after = {f.result(timeout=30) for f in [dispatcher.submit(pid_after, 0.05) for _ in range(8)]}
     assert len(after) == 2 and after != before
 
