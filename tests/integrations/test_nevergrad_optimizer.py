@@ -7,7 +7,7 @@ import pytest
 
 ng = pytest.importorskip("nevergrad")
 
-from conftest import BOUNDS, DIM, LIMIT, evaluate, objective, resource  # noqa: E402
+from integration_problem import BOUNDS, DIM, LIMIT, evaluate, objective, resource, recorded_minimize  # noqa: E402
 
 from alliance.integrations import nevergrad as ang  # noqa: E402
 from alliance.optim.minimize import METHODS  # noqa: E402
@@ -47,7 +47,7 @@ def test_registered_budget_respected_recommendation_in_bounds(name):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_candidates_are_the_points_minimize_evaluates(name, recorded_minimize):
+def test_candidates_are_the_points_minimize_evaluates(name):
     method = "alliance" if name == "AllianceAlgorithm" else "alliance-adaptive"
     points, result = recorded_minimize(budget=150, seed=ang.aa_seed(np.random.RandomState(11)), method=method)
     opt = ng.optimizers.registry[name](array(11), budget=150)
@@ -75,7 +75,7 @@ def test_deterministic_under_the_parametrization_random_state():
 
 
 @pytest.mark.parametrize("workers", [2, 4])
-def test_executor_streams_the_same_run(workers, recorded_minimize):
+def test_executor_streams_the_same_run(workers):
     seed = ang.aa_seed(np.random.RandomState(5))
     points, result = recorded_minimize(budget=120, seed=seed, batch=workers, schedule="pipeline")
     opt = ang.AllianceAlgorithm(array(5), budget=120, num_workers=workers)
@@ -87,7 +87,7 @@ def test_executor_streams_the_same_run(workers, recorded_minimize):
     np.testing.assert_array_equal(recommendation.value, result.x)
 
 
-def test_ask_tell_with_constraint_violation_as_hard_limits(recorded_minimize):
+def test_ask_tell_with_constraint_violation_as_hard_limits():
     points, result = recorded_minimize(budget=100, seed=ang.aa_seed(np.random.RandomState(2)))
     opt = ang.AllianceAlgorithm(array(2), budget=100)
     for i in range(100):

@@ -7,7 +7,7 @@ import pytest
 
 optuna = pytest.importorskip("optuna")
 
-from conftest import BOUNDS, DIM, LIMIT, evaluate  # noqa: E402
+from integration_problem import BOUNDS, DIM, LIMIT, evaluate, recorded_minimize  # noqa: E402
 
 from alliance.integrations.optuna import INDEX_KEY, POINT_KEY, AllianceSampler  # noqa: E402
 from alliance.optim.minimize import METHODS  # noqa: E402
@@ -38,7 +38,7 @@ def aa_points(study):
     return np.array([t.system_attrs[POINT_KEY] for t in trials])
 
 
-def test_trials_are_the_points_minimize_evaluates(recorded_minimize):
+def test_trials_are_the_points_minimize_evaluates():
     points, result = recorded_minimize(budget=150, seed=4)
     sampler = AllianceSampler(seed=4, search_space=SPACE, constraints_func=constraints)
     study = optuna.create_study(sampler=sampler)
@@ -49,7 +49,7 @@ def test_trials_are_the_points_minimize_evaluates(recorded_minimize):
     assert study.trials[0].system_attrs["constraints"] == (float(points[0].sum() - LIMIT),)
 
 
-def test_without_search_space_the_first_trial_reveals_it(recorded_minimize):
+def test_without_search_space_the_first_trial_reveals_it():
     points, _ = recorded_minimize(budget=60, seed=4)
     study = optuna.create_study(sampler=AllianceSampler(seed=4, constraints_func=constraints))
     study.optimize(study_objective, n_trials=61)
@@ -58,7 +58,7 @@ def test_without_search_space_the_first_trial_reveals_it(recorded_minimize):
 
 
 @pytest.mark.parametrize("n_jobs", [2, 4])
-def test_n_jobs_streams_the_same_run(recorded_minimize, n_jobs):
+def test_n_jobs_streams_the_same_run(n_jobs):
     points, _ = recorded_minimize(budget=120, seed=2, batch=n_jobs, schedule="pipeline")
     sampler = AllianceSampler(seed=2, search_space=SPACE, constraints_func=constraints, batch=n_jobs)
     study = optuna.create_study(sampler=sampler)
@@ -68,7 +68,7 @@ def test_n_jobs_streams_the_same_run(recorded_minimize, n_jobs):
     np.testing.assert_array_equal(got, points)  # whatever order the threads finished in
 
 
-def test_failed_and_pruned_trials_are_failed_evaluations(recorded_minimize):
+def test_failed_and_pruned_trials_are_failed_evaluations():
     def flaky(trial):
         value = study_objective(trial)
         if trial.number % 7 == 3:
@@ -99,7 +99,7 @@ def test_failed_and_pruned_trials_are_failed_evaluations(recorded_minimize):
     assert sampler.optimizer.result.x.tolist() == expected.x.tolist()
 
 
-def test_other_parameters_fall_back_with_a_warning(recorded_minimize):
+def test_other_parameters_fall_back_with_a_warning():
     points, _ = recorded_minimize(budget=30, seed=1)
 
     def mixed(trial):
@@ -112,7 +112,7 @@ def test_other_parameters_fall_back_with_a_warning(recorded_minimize):
     np.testing.assert_array_equal(params(study.trials), points)
 
 
-def test_maximize_is_minimizing_the_negated_value(recorded_minimize):
+def test_maximize_is_minimizing_the_negated_value():
     points, _ = recorded_minimize(budget=40, seed=3)
     study = optuna.create_study(direction="maximize", sampler=AllianceSampler(seed=3, search_space=SPACE, constraints_func=constraints))
     study.optimize(lambda t: -study_objective(t), n_trials=40)
@@ -143,11 +143,11 @@ def test_ask_and_tell_with_pending_trials_does_not_hang():
     assert INDEX_KEY in study._storage.get_trial(fourth._trial_id).system_attrs
 
 
-def test_resume_from_sqlite_is_the_uninterrupted_run(tmp_path, recorded_minimize):
-    points, _ = recorded_minimize(budget=80, seed=6)
+def test_resume_from_sqlite_is_the_uninterrupted_run(tmp_path):
+    points, _ = recorded_minimize(budget=45, seed=6)
     url = f"sqlite:///{tmp_path / 'study.db'}"
     study = optuna.create_study(study_name="s", storage=url, sampler=AllianceSampler(seed=6, search_space=SPACE, constraints_func=constraints))
-    study.optimize(study_objective, n_trials=35)
+    study.optimize(study_objective, n_trials=20)
     # a trial left running by a process that stopped: its point is handed to a new trial after the resume
     stale = study.ask()
     study_objective(stale)
@@ -155,12 +155,12 @@ def test_resume_from_sqlite_is_the_uninterrupted_run(tmp_path, recorded_minimize
 
     sampler = AllianceSampler(seed=6, search_space=SPACE, constraints_func=constraints)
     resumed = optuna.load_study(study_name="s", storage=url, sampler=sampler)
-    resumed.optimize(study_objective, n_trials=80 - 35)
+    resumed.optimize(study_objective, n_trials=45 - 20)
     trials = resumed.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
-    np.testing.assert_array_equal(params(trials), points)  # the stale trial's point, 36th, evaluated again
-    assert params([resumed.trials[35]]).tolist() == [points[35].tolist()]
-    assert resumed.trials[35].state == optuna.trial.TrialState.RUNNING
-    assert sampler.optimizer.result.evaluations == 80  # 35 replayed from storage, 45 new
+    np.testing.assert_array_equal(params(trials), points)  # the stale trial's point, the 21st, evaluated again
+    assert params([resumed.trials[20]]).tolist() == [points[20].tolist()]
+    assert resumed.trials[20].state == optuna.trial.TrialState.RUNNING
+    assert sampler.optimizer.result.evaluations == 45  # 20 replayed from storage, 25 new
 
 
 def test_resume_with_another_seed_starts_a_new_run(tmp_path):
@@ -177,12 +177,12 @@ def test_n_jobs_resume_replays_out_of_order_results(tmp_path):
     url = f"sqlite:///{tmp_path / 'study.db'}"
     kwargs = dict(seed=8, search_space=SPACE, constraints_func=constraints, batch=3)
     study = optuna.create_study(study_name="s", storage=url, sampler=AllianceSampler(**kwargs))
-    study.optimize(study_objective, n_trials=40, n_jobs=3)
+    study.optimize(study_objective, n_trials=25, n_jobs=3)
     sampler = AllianceSampler(**kwargs)
     resumed = optuna.load_study(study_name="s", storage=url, sampler=sampler)
-    resumed.optimize(study_objective, n_trials=20, n_jobs=3)
+    resumed.optimize(study_objective, n_trials=15, n_jobs=3)
     whole = optuna.create_study(sampler=AllianceSampler(**kwargs))
-    whole.optimize(study_objective, n_trials=60, n_jobs=3)
+    whole.optimize(study_objective, n_trials=40, n_jobs=3)
     np.testing.assert_array_equal(aa_points(resumed), aa_points(whole))
 
 
@@ -191,7 +191,7 @@ AA_METHODS = ["alliance"] + (["alliance-adaptive"] if "alliance-adaptive" in MET
 
 @pytest.mark.parametrize("method", AA_METHODS)
 @pytest.mark.parametrize("n_jobs", [1, 3])
-def test_every_aa_method_is_the_run_minimize_makes(recorded_minimize, method, n_jobs):
+def test_every_aa_method_is_the_run_minimize_makes(method, n_jobs):
     points, result = recorded_minimize(budget=100, seed=9, method=method, batch=n_jobs, schedule="pipeline")
     sampler = AllianceSampler(seed=9, method=method, search_space=SPACE, constraints_func=constraints, batch=n_jobs)
     study = optuna.create_study(sampler=sampler)

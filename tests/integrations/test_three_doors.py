@@ -20,7 +20,7 @@ import pytest
 optuna = pytest.importorskip("optuna")
 ng = pytest.importorskip("nevergrad")
 
-from conftest import BOUNDS, DIM, LIMIT, Recorder  # noqa: E402
+from integration_problem import BOUNDS, DIM, LIMIT, Recorder  # noqa: E402
 
 from alliance import Problem, minimize  # noqa: E402
 from alliance.integrations.nevergrad import AllianceAlgorithm, aa_seed  # noqa: E402
@@ -35,7 +35,7 @@ OPTIONS = {"n_tribes": 8, "shrink": 0.1}
 
 def through_optuna(seed, excess, n_jobs=1):
     """Points of a study whose objective is ``objective`` and constraints ``excess(x)`` (<= 0 feasible)."""
-    from conftest import objective
+    from integration_problem import objective
 
     space = {n: optuna.distributions.FloatDistribution(lo, hi) for n, (lo, hi) in zip(NAMES, BOUNDS)}
     sampler = AllianceSampler(seed=seed, search_space=space, constraints_func=lambda t: t.user_attrs["c"], **OPTIONS)
@@ -52,7 +52,7 @@ def through_optuna(seed, excess, n_jobs=1):
 
 
 def through_nevergrad(excess):
-    from conftest import objective
+    from integration_problem import objective
 
     param = ng.p.Array(shape=(DIM,), lower=BOUNDS[0][0], upper=BOUNDS[0][1])
     param.random_state.seed(RANDOM_STATE)
@@ -97,7 +97,7 @@ def test_several_resources_where_the_doors_differ():
         return [float(x[0] + x[1]) - limits[0], float(x @ x) - limits[1]]
 
     def summed(x):
-        from conftest import objective
+        from integration_problem import objective
 
         return objective(x), [sum(max(0.0, c) for c in excess(x))]
 

@@ -1,9 +1,10 @@
-"""A small constrained problem shared by the integration tests, with a recorder of the points evaluated."""
+"""A small constrained problem shared by the integration tests, with a recorder of the points evaluated.
+
+(A module of its own, not conftest.py: every test folder has a conftest, and only one of them can be the
+module named ``conftest``.)
+"""
 
 import numpy as np
-import pytest
-
-from alliance import Problem
 
 LIMIT = 2.0
 DIM = 3
@@ -34,14 +35,10 @@ class Recorder:
         return evaluate(x)
 
 
-@pytest.fixture
-def recorded_minimize():
-    """``run(budget, seed, **options) -> (points, result)`` of :func:`alliance.minimize` on the problem."""
-    from alliance import minimize
+def recorded_minimize(budget: int, seed: int, method: str = "alliance", **options):
+    """The points :func:`alliance.minimize` evaluates on the problem, in order, and its result."""
+    from alliance import Problem, minimize
 
-    def run(budget: int, seed: int, method: str = "alliance", **options):
-        rec = Recorder()
-        result = minimize(Problem(BOUNDS, rec, resource_limits=[LIMIT]), method=method, budget=budget, seed=seed, **options)
-        return np.array(rec.points), result
-
-    return run
+    rec = Recorder()
+    result = minimize(Problem(BOUNDS, rec, resource_limits=[LIMIT]), method=method, budget=budget, seed=seed, **options)
+    return np.array(rec.points), result
