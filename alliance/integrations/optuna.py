@@ -29,7 +29,8 @@ study loaded from storage (``optuna.load_study(..., storage="sqlite:///...")``) 
 replays the run: its AA is asked again from the start, and each point whose trial finished (complete,
 failed or pruned) gets that trial's stored result instead of a new trial, so the run continues exactly as
 if it had never stopped. A point whose trial did not finish (left ``RUNNING`` by a process that stopped) is
-handed to a new trial and evaluated again. Trials of other runs (another seed, other options, another
+handed to a new trial and evaluated again (with Optuna's heartbeat, such a trial is marked failed instead, and
+is replayed as a failed evaluation). Trials of other runs (another seed, other options, another
 sampler) are not told to the AA. One sampler drives one run: trials of the same study asked at the same
 time from another process are not coordinated with it.
 
