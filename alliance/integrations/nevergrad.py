@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import math
 import typing as tp
-import warnings
 from collections import deque
 
 import nevergrad as ng

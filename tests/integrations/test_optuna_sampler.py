@@ -1,6 +1,5 @@
 """AllianceSampler: the AA's points as Optuna trials, constraints, failures, n_jobs and resume from storage."""
 
-import warnings
 
 import numpy as np
 import pytest
