@@ -45,6 +45,7 @@ Example:
 from __future__ import annotations
 
 import math
+import time
 import typing as tp
 from collections import deque
 
@@ -275,8 +276,6 @@ class _AllianceOptimizer(base.Optimizer):
             return super().minimize(objective_function, executor, batch_mode, verbosity, constraint_violation, max_time)
         if self.budget is None:
             raise ConfigError("minimize() needs a budget: create the optimizer with budget=...")
-        import time
-
         start = time.time()
         running: deque[tuple[ng.p.Parameter, tp.Any]] = deque()
         while max_time is None or time.time() < start + max_time:
