@@ -18,6 +18,7 @@ from alliance.errors import AllianceError
 _COMMANDS = (
     "alliance.walk.cli",
     "alliance.harness.cli",
+    "alliance.harness.experiment_cli",
 )
 
 
