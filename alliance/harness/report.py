@@ -1,0 +1,798 @@
+"""The report of the paper's experiments: figures 1, 3 and 4, table 2, a summary per arm, and the claims tested.
+
+:func:`write_report` reads the experiments of a records file (see :mod:`alliance.harness.experiments`) and
+writes ``report.md`` with its figures (PNG and SVG) into a folder. The same records give the same report,
+byte for byte, apart from its ``Date:`` line: every number comes from the records or from deterministic
+re-simulations, the bootstrap has a fixed seed, and the figures are written without dates or random ids.
+
+Definitions (stated again in the report, before the numbers). For an experiment, ``d*`` is the best final
+distance any run of any arm reached (feasible, for the constrained one), and for each run ``d`` is the
+distance of its best (feasible) gait; a run that found no feasible gait counts as the robot staying at
+the start (the initial distance, 21.63 m).
+
+- A run reaches a **good** gait if ``d <= d* + 2 m`` (within 0.1 m/s of the best speed any run reached).
+- A run gets **close** at the first episode after which its best so far is ``<= d* + 1 m``.
+- Arms are compared by a two-sided Mann–Whitney U test (``scipy.stats.mannwhitneyu``) of their runs'
+  ``d``, with the Vargha–Delaney effect size ``A = P(X < Y) + P(X = Y) / 2`` (the probability that a run
+  of the first arm ends nearer), and Holm's correction over each family of tests; medians have 95%
+  percentile bootstrap intervals (``scipy.stats.bootstrap``, 2,000 resamples, seed 0).
+
+The claims (the paper's sections 5 and 6), each given a verdict *holds*, *does not hold* or
+*inconclusive* by these rules (α = 0.05, ``p`` Holm-adjusted over the claims' three tests; every verdict is
+*inconclusive* with fewer than 3 runs in a group it compares):
+
+(a) every AA run reaches a good gait and half of them get close within 500 episodes: holds if both
+    are true, does not hold otherwise; inconclusive with fewer than 3 AA runs.
+(b) the GA is less reliable than the AA (unconstrained): holds if ``p < α`` and ``A(AA, GA) > 0.5``;
+    does not hold if ``p < α`` and ``A < 0.5``, or if the GA reaches a good gait in as many of its runs
+    as the AA and ``A <= 0.5``; inconclusive otherwise.
+(c) with the energy budget the gap widens: the gap is ``median d(GA) − median d(AA)`` in each
+    experiment; holds if the 95% bootstrap interval of ``gap(constrained) − gap(unconstrained)`` lies
+    above 0, does not hold if it lies below 0, inconclusive otherwise (the Mann–Whitney test of AA
+    against GA in the constrained experiment is reported beside it).
+(d) constrained gaits prefer lower frequencies: the periods of every run's best gait (all arms),
+    constrained against unconstrained; holds if ``p < α`` and ``A > 0.5`` (constrained periods longer),
+    does not hold if ``p < α`` and ``A < 0.5``, inconclusive otherwise.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime
+import math
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.harness.experiments import Experiment, best_record, experiment_record_name, load_experiment, stored_experiments
+from alliance.harness.storage import FINISHED, Record, Storage
+
+__all__ = [
+    "ALPHA",
+    "CLOSE_MARGIN",
+    "GOOD_MARGIN",
+    "PAPER_TABLE2",
+    "ArmRuns",
+    "Claim",
+    "ExperimentData",
+    "ReportFiles",
+    "RunData",
+    "claims",
+    "holm",
+    "load_experiment_data",
+    "vargha_delaney",
+    "write_report",
+]
+
+CLOSE_MARGIN = 1.0  # m over the best final distance any run reached: "close"
+GOOD_MARGIN = 2.0  # m over it (0.1 m/s over 20 s): "good"
+EARLY = 500  # episodes: "half of them get close within 500 evaluations"
+ALPHA = 0.05
+MIN_RUNS = 3  # runs per group below which a verdict is "inconclusive"
+RECHECK_TIMESTEP = 0.001  # s, the physics step the best gaits are simulated again at
+N_BOOTSTRAP = 2000
+#: The paper's table 2: average speeds, m/s (measured in another simulator, mostly on straight walks).
+PAPER_TABLE2 = (
+    ("the paper's AA (Proposed Approach)", 0.93),
+    ("Shafii et al", 0.77),
+    ("BoldHearts", 0.68),
+    ("Wright Eagle", 0.67),
+    ("SEU", 1.20),
+    ("Bats", 0.43),
+)
+
+
+# -- the data ----------------------------------------------------------------------------------------
+
+
+@dataclass
+class RunData:
+    """One run, read from the records."""
+
+    name: str
+    arm: str
+    seed: int
+    status: str
+    budget: int
+    objectives: np.ndarray  # per episode; inf when failed
+    feasible: np.ndarray  # per episode
+    curve: np.ndarray  # best feasible distance so far after each episode (the initial distance before any)
+    best: Record | None
+    records: list[Record] = field(repr=False, default_factory=list)
+    recheck: Any = None  # the best gait's WalkOutcome at 1 ms
+
+    @property
+    def final(self) -> float:
+        return float(self.curve[-1]) if len(self.curve) else math.nan
+
+    @property
+    def period(self) -> float:
+        return float(self.best.point_array[0]) if self.best is not None else math.nan
+
+    def info(self, key: str, default: Any = math.nan) -> Any:
+        return self.best.info.get(key, default) if self.best is not None else default
+
+
+@dataclass
+class ArmRuns:
+    name: str
+    method: str
+    options: dict
+    runs: list[RunData]
+
+    def finals(self) -> np.ndarray:
+        return np.array([r.final for r in self.runs if len(r.curve)], dtype=float)
+
+
+@dataclass
+class ExperimentData:
+    """An experiment's settings and runs, and what is missing from the records."""
+
+    experiment: Experiment
+    limit: float | None
+    choice: dict | None
+    status: str
+    arms: list[ArmRuns]
+    missing: list[str]
+    initial_distance: float
+
+    @property
+    def name(self) -> str:
+        return self.experiment.name
+
+    def all_runs(self) -> list[RunData]:
+        return [r for a in self.arms for r in a.runs]
+
+    def arm(self, name: str) -> ArmRuns | None:
+        return next((a for a in self.arms if a.name == name), None)
+
+    def best_final(self) -> float:
+        finals = [r.final for r in self.all_runs() if len(r.curve)]
+        return min(finals) if finals else math.nan
+
+
+def load_experiment_data(storage: Storage, name: str) -> ExperimentData | None:
+    """The experiment ``name`` from the records (None if it is not there)."""
+    info = storage.get_run(experiment_record_name(name))
+    if info is None:
+        return None
+    experiment = load_experiment(info)
+    limit = info.settings.get("energy_limit")
+    limits = () if limit is None else (float(limit),)
+    initial = experiment.task().initial_distance
+    arms: list[ArmRuns] = []
+    missing: list[str] = []
+    for arm in experiment.arms:
+        runs = []
+        for seed in experiment.seeds:
+            run_name = experiment.run_name(arm, seed)
+            run = storage.get_run(run_name)
+            if run is None:
+                missing.append(f"{run_name} (not started)")
+                continue
+            records = storage.evaluations(run_name)
+            if run.status != FINISHED:
+                missing.append(f"{run_name} ({len(records)}/{experiment.budget} episodes)")
+            objectives = np.array([r.objective if not r.failed else math.inf for r in records], dtype=float)
+            feasible = np.array([not r.failed and all(u <= L for u, L in zip(r.resources, limits)) for r in records], dtype=bool)
+            curve = np.minimum.accumulate(np.where(feasible, objectives, initial)) if len(records) else np.zeros(0)
+            curve = np.minimum(curve, initial) if len(records) else curve
+            runs.append(RunData(run_name, arm.name, seed, run.status, experiment.budget, objectives, feasible, curve,
+                                best_record(records, limits), records))
+        arms.append(ArmRuns(arm.name, arm.method, dict(arm.options), runs))
+    choice = (info.result or {}).get("energy_limit_choice")
+    return ExperimentData(experiment, None if limit is None else float(limit), choice, info.status, arms, missing, initial)
+
+
+# -- statistics --------------------------------------------------------------------------------------
+
+
+def vargha_delaney(x: Sequence[float], y: Sequence[float]) -> float:
+    """``A = P(X < Y) + P(X = Y) / 2``: the probability that a value of ``x`` is smaller (nearer).
+
+    Example:
+        >>> vargha_delaney([1, 2], [3, 4]), vargha_delaney([1, 2], [1, 2])
+        (1.0, 0.5)
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if not len(x) or not len(y):
+        return math.nan
+    less = (x[:, None] < y[None, :]).sum()
+    ties = (x[:, None] == y[None, :]).sum()
+    return float((less + 0.5 * ties) / (len(x) * len(y)))
+
+
+def mann_whitney(x: Sequence[float], y: Sequence[float]) -> float:
+    """Two-sided Mann–Whitney U test's p-value (NaN with fewer than 2 values on a side or all equal)."""
+    from scipy.stats import mannwhitneyu
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 2 or len(y) < 2 or np.all(np.concatenate([x, y]) == x[0]):
+        return math.nan
+    return float(mannwhitneyu(x, y, alternative="two-sided").pvalue)
+
+
+def holm(pvalues: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values (NaN stays NaN and is not counted).
+
+    Example:
+        >>> [round(p, 3) for p in holm([0.01, 0.04, 0.03])]
+        [0.03, 0.06, 0.06]
+    """
+    p = np.asarray(pvalues, float)
+    out = np.full(len(p), math.nan)
+    valid = np.flatnonzero(~np.isnan(p))
+    m = len(valid)
+    running = 0.0
+    for rank, i in enumerate(valid[np.argsort(p[valid], kind="stable")]):
+        running = max(running, min(1.0, (m - rank) * p[i]))
+        out[i] = running
+    return out.tolist()
+
+
+def _bootstrap(data: Sequence[Sequence[float]], statistic: Callable[..., float]) -> tuple[float, float]:
+    """95% percentile bootstrap interval, seed 0 (NaN when a sample has fewer than 2 values)."""
+    from scipy.stats import bootstrap
+
+    samples = tuple(np.asarray(d, float) for d in data)
+    if any(len(s) < 2 for s in samples):
+        return math.nan, math.nan
+    if all(np.all(s == s[0]) for s in samples):
+        value = statistic(*samples)
+        return value, value
+    kwargs: dict[str, Any] = dict(confidence_level=0.95, n_resamples=N_BOOTSTRAP, method="percentile", vectorized=False)
+    try:
+        res = bootstrap(samples, statistic, rng=np.random.default_rng(0), **kwargs)
+    except TypeError:  # scipy < 1.15 names it random_state
+        res = bootstrap(samples, statistic, random_state=np.random.default_rng(0), **kwargs)
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def median_ci(values: Sequence[float]) -> tuple[float, float]:
+    return _bootstrap([values], lambda s: float(np.median(s)))
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A claim of the paper with its verdict, the rule applied and the numbers it read."""
+
+    key: str
+    text: str
+    verdict: str  # "holds", "does not hold" or "inconclusive"
+    rule: str
+    numbers: str
+
+
+def _close_at(run: RunData, target: float) -> int | None:
+    hits = np.flatnonzero(run.curve <= target + CLOSE_MARGIN + 1e-12)
+    return int(hits[0]) + 1 if len(hits) else None
+
+
+def claims(free: ExperimentData | None, bound: ExperimentData | None, aa: str = "alliance", ga: str = "ga") -> list[Claim]:
+    """The verdicts on the paper's claims (a)-(d) (rules in the module docstring)."""
+    out: list[Claim] = []
+    # The three tests of the family, Holm-adjusted together.
+    raw: dict[str, float] = {}
+    a_free = free.arm(aa) if free else None
+    g_free = free.arm(ga) if free else None
+    a_bound = bound.arm(aa) if bound else None
+    g_bound = bound.arm(ga) if bound else None
+    if a_free and g_free:
+        raw["b"] = mann_whitney(a_free.finals(), g_free.finals())
+    if a_bound and g_bound:
+        raw["c"] = mann_whitney(a_bound.finals(), g_bound.finals())
+    periods_free = [r.period for r in free.all_runs() if r.best is not None] if free else []
+    periods_bound = [r.period for r in bound.all_runs() if r.best is not None] if bound else []
+    if free and bound:
+        raw["d"] = mann_whitney(periods_bound, periods_free)
+    keys = list(raw)
+    adjusted = dict(zip(keys, holm([raw[k] for k in keys])))
+
+    def fmt_p(key: str) -> str:
+        return f"p = {_num(raw.get(key, math.nan), 3)} (Holm-adjusted {_num(adjusted.get(key, math.nan), 3)})"
+
+    # (a)
+    text_a = "every AA run reaches a good gait, and half of them get close within 500 episodes"
+    rule_a = (f"holds if every AA run ends within {GOOD_MARGIN:g} m of d* and at least half get within "
+              f"{CLOSE_MARGIN:g} m of d* by episode {EARLY}; inconclusive with fewer than 3 AA runs")
+    if not a_free or not a_free.runs:
+        out.append(Claim("a", text_a, "inconclusive", rule_a, "no AA runs in the unconstrained experiment"))
+    else:
+        best = free.best_final()
+        finals = a_free.finals()
+        good = int(np.sum(finals <= best + GOOD_MARGIN + 1e-12))
+        early = sum(1 for r in a_free.runs if (c := _close_at(r, best)) is not None and c <= EARLY)
+        n = len(a_free.runs)
+        if n < MIN_RUNS:
+            verdict = "inconclusive"
+        else:
+            verdict = "holds" if good == n and 2 * early >= n else "does not hold"
+        out.append(Claim("a", text_a, verdict, rule_a,
+                         f"d* = {_num(best)} m; {good} of {n} AA runs good; {early} of {n} close by episode {EARLY}"))
+    # (b)
+    text_b = "the GA is less reliable than the AA"
+    rule_b = ("two-sided Mann–Whitney U of the runs' final distances, AA against GA; holds if p < 0.05 and "
+              "A(AA nearer) > 0.5; does not hold if p < 0.05 and A < 0.5, or if the GA has as many good runs as "
+              "the AA and A <= 0.5; inconclusive otherwise")
+    if not (a_free and g_free and a_free.runs and g_free.runs):
+        out.append(Claim("b", text_b, "inconclusive", rule_b, "the unconstrained experiment lacks the AA or the GA"))
+    else:
+        best = free.best_final()
+        fa, fg = a_free.finals(), g_free.finals()
+        A = vargha_delaney(fa, fg)
+        share_a = float(np.mean(fa <= best + GOOD_MARGIN + 1e-12))
+        share_g = float(np.mean(fg <= best + GOOD_MARGIN + 1e-12))
+        p = adjusted.get("b", math.nan)
+        if min(len(fa), len(fg)) < MIN_RUNS:
+            verdict = "inconclusive"
+        elif p < ALPHA and A > 0.5:
+            verdict = "holds"
+        elif (p < ALPHA and A < 0.5) or (share_g >= share_a and A <= 0.5):
+            verdict = "does not hold"
+        else:
+            verdict = "inconclusive"
+        out.append(Claim("b", text_b, verdict, rule_b,
+                         f"median final distance AA {_num(np.median(fa))} m, GA {_num(np.median(fg))} m; "
+                         f"A = {_num(A)}; {fmt_p('b')}; good runs AA {share_a:.0%}, GA {share_g:.0%}"))
+    # (c)
+    text_c = "with the energy budget the gap between the AA and the GA widens"
+    rule_c = ("gap = median final distance of the GA − that of the AA, in each experiment; holds if the 95% "
+              "bootstrap interval of gap(constrained) − gap(unconstrained) lies above 0, does not hold if it lies "
+              "below 0, inconclusive otherwise")
+    if not (a_free and g_free and a_bound and g_bound and a_free.runs and g_free.runs and a_bound.runs and g_bound.runs):
+        out.append(Claim("c", text_c, "inconclusive", rule_c, "both experiments with the AA and the GA are needed"))
+    else:
+        samples = [a_free.finals(), g_free.finals(), a_bound.finals(), g_bound.finals()]
+
+        def widening(au: Any, gu: Any, ac: Any, gc: Any) -> float:
+            return float((np.median(gc) - np.median(ac)) - (np.median(gu) - np.median(au)))
+
+        delta = widening(*samples)
+        low, high = _bootstrap(samples, widening)
+        verdict = "holds" if low > 0 else "does not hold" if high < 0 else "inconclusive"
+        if min(len(x) for x in samples) < MIN_RUNS:
+            verdict = "inconclusive"
+        gap_u = float(np.median(samples[1]) - np.median(samples[0]))
+        gap_c = float(np.median(samples[3]) - np.median(samples[2]))
+        out.append(Claim("c", text_c, verdict, rule_c,
+                         f"gap unconstrained {_num(gap_u)} m, constrained {_num(gap_c)} m; difference {_num(delta)} m, "
+                         f"95% CI [{_num(low)}, {_num(high)}]; constrained AA against GA: "
+                         f"A = {_num(vargha_delaney(samples[2], samples[3]))}, {fmt_p('c')}"))
+    # (d)
+    text_d = "constrained gaits prefer lower frequencies (longer periods)"
+    rule_d = ("two-sided Mann–Whitney U of the period of every run's best gait, constrained against unconstrained; "
+              "holds if p < 0.05 and A(constrained longer) > 0.5, does not hold if p < 0.05 and A < 0.5, "
+              "inconclusive otherwise")
+    if not (periods_free and periods_bound):
+        out.append(Claim("d", text_d, "inconclusive", rule_d, "both experiments are needed"))
+    else:
+        A = 1.0 - vargha_delaney(periods_bound, periods_free)  # the probability that a constrained period is longer
+        p = adjusted.get("d", math.nan)
+        verdict = "holds" if p < ALPHA and A > 0.5 else "does not hold" if p < ALPHA and A < 0.5 else "inconclusive"
+        if min(len(periods_free), len(periods_bound)) < MIN_RUNS:
+            verdict = "inconclusive"
+        out.append(Claim("d", text_d, verdict, rule_d,
+                         f"median period unconstrained {_num(np.median(periods_free), 3)} s "
+                         f"({len(periods_free)} runs), constrained {_num(np.median(periods_bound), 3)} s "
+                         f"({len(periods_bound)} runs); A = {_num(A)}; {fmt_p('d')}"))
+    return out
+
+
+# -- formatting --------------------------------------------------------------------------------------
+
+
+def _num(value: Any, digits: int = 2) -> str:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return "–"
+    if math.isnan(v):
+        return "–"
+    if math.isinf(v):
+        return "∞" if v > 0 else "−∞"
+    text = f"{v:.{digits}f}"
+    return "0." + "0" * digits if text in (f"-0.{'0' * digits}",) else text
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return lines
+
+
+# -- figures -----------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _deterministic_figures() -> Any:
+    """Figures without dates or random ids (SVG ids are salted, dates taken from SOURCE_DATE_EPOCH)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    previous = os.environ.get("SOURCE_DATE_EPOCH")
+    os.environ["SOURCE_DATE_EPOCH"] = "0"
+    try:
+        with matplotlib.rc_context({"svg.hashsalt": "alliance-report", "svg.fonttype": "path", "path.simplify": True}):
+            yield
+    finally:
+        if previous is None:
+            os.environ.pop("SOURCE_DATE_EPOCH", None)
+        else:
+            os.environ["SOURCE_DATE_EPOCH"] = previous
+
+
+def _save(fig: Any, folder: Path, stem: str, written: list[str]) -> None:
+    import matplotlib.pyplot as plt
+
+    for ext in ("png", "svg"):
+        path = folder / f"{stem}.{ext}"
+        fig.savefig(path, dpi=110, metadata={"Date": None} if ext == "svg" else None)
+        written.append(path.name)
+    plt.close(fig)
+
+
+_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#7f7f7f", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
+
+
+def _colors(arms: Sequence[str]) -> dict[str, str]:
+    return {a: _COLORS[i % len(_COLORS)] for i, a in enumerate(arms)}
+
+
+def _figure1(data: ExperimentData, folder: Path, stem: str, written: list[str]) -> dict[str, Any]:
+    """Each arm's best gait on the field (the render module's figure 1); returns the outcomes."""
+    from alliance.walk.render import plot_trajectory
+
+    task = data.experiment.task()
+    outcomes = []
+    for arm in data.arms:
+        runs = [r for r in arm.runs if r.best is not None]
+        if not runs:
+            continue
+        best = min(runs, key=lambda r: (r.final, r.seed))
+        outcomes.append((f"{arm.name} (seed {best.seed})", task.run(best.best.point_array)))
+    if not outcomes:
+        return {}
+    main_label, main = min(outcomes, key=lambda o: o[1].distance)
+    title = (f"{data.name}: each arm's best gait; thick red: {main_label}"
+             + (f" (limit {data.limit:g} J)" if data.limit else ""))
+    for ext in ("png", "svg"):
+        plot_trajectory(task, main, folder / f"{stem}.{ext}", title=title,
+                        others=[(lab, o) for lab, o in outcomes if lab != main_label])
+        written.append(f"{stem}.{ext}")
+    return dict(outcomes)
+
+
+def _curves(data: ExperimentData, folder: Path, stem: str, written: list[str]) -> None:
+    import matplotlib.pyplot as plt
+
+    colors = _colors([a.name for a in data.arms])
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for arm in data.arms:
+        curves = [r.curve for r in arm.runs if len(r.curve)]
+        if not curves:
+            continue
+        for c in curves:
+            ax.plot(np.arange(1, len(c) + 1), c, color=colors[arm.name], lw=0.6, alpha=0.35)
+        n = min(len(c) for c in curves)
+        stack = np.vstack([c[:n] for c in curves])
+        q25, med, q75 = np.percentile(stack, [25, 50, 75], axis=0)
+        x = np.arange(1, n + 1)
+        ax.fill_between(x, q25, q75, color=colors[arm.name], alpha=0.18, lw=0)
+        ax.plot(x, med, color=colors[arm.name], lw=2.2, label=f"{arm.name} (median of {len(curves)})")
+    ax.set_xlabel("cumulative episodes")
+    ax.set_ylabel("best " + ("feasible " if data.limit else "") + "distance to B so far (m)")
+    ax.set_title(f"{data.name}: best so far, every run (thin), median and interquartile band (thick)")
+    ax.title.set_fontsize(9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, folder, stem, written)
+
+
+def _energy_speed(data: ExperimentData, folder: Path, stem: str, written: list[str]) -> None:
+    import matplotlib.pyplot as plt
+
+    colors = _colors([a.name for a in data.arms])
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for arm in data.arms:
+        speeds, energies = [], []
+        for r in arm.runs:
+            for rec in r.records:
+                info = rec.info or {}
+                if not rec.failed and not info.get("fell", True) and "speed" in info:
+                    speeds.append(info["speed"])
+                    energies.append(info["energy"])
+        ax.scatter(speeds, energies, s=4, color=colors[arm.name], alpha=0.25, lw=0, rasterized=True, label=f"{arm.name}")
+        bests = [(r.info("speed"), r.info("energy")) for r in arm.runs if r.best is not None]
+        if bests:
+            bx, by = zip(*bests)
+            ax.scatter(bx, by, s=40, color=colors[arm.name], edgecolor="black", lw=0.8, zorder=3)
+    if data.limit:
+        ax.axhline(data.limit, color="black", ls="--", lw=1, label=f"energy limit {data.limit:g} J")
+    ax.set_xlabel("average speed (m/s)")
+    ax.set_ylabel("energy of the episode (J)")
+    ax.set_title(f"{data.name}: every gait that did not fall; each run's best outlined", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, markerscale=2)
+    fig.tight_layout()
+    _save(fig, folder, stem, written)
+
+
+def _periods(free: ExperimentData | None, bound: ExperimentData | None, folder: Path, stem: str, written: list[str]) -> None:
+    import matplotlib.pyplot as plt
+
+    names: list[str] = []
+    for data in (free, bound):
+        for arm in data.arms if data else ():
+            if arm.name not in names:
+                names.append(arm.name)
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for offset, data, marker, label in ((-0.15, free, "o", "unconstrained"), (0.15, bound, "s", "constrained")):
+        if data is None:
+            continue
+        xs, ys = [], []
+        for i, name in enumerate(names):
+            arm = data.arm(name)
+            for j, r in enumerate(arm.runs if arm else ()):
+                if r.best is not None:
+                    xs.append(i + offset + 0.02 * ((j % 5) - 2))
+                    ys.append(r.period)
+        ax.scatter(xs, ys, marker=marker, s=28, label=label, alpha=0.8)
+    ax.set_xticks(range(len(names)), names)
+    ax.set_ylabel("gait period of the run's best gait (s)")
+    ax.set_title("gait period of each run's best gait, unconstrained against constrained", fontsize=9)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, folder, stem, written)
+
+
+# -- the report --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """What :func:`write_report` wrote, and what was missing from the records."""
+
+    markdown: Path
+    figures: tuple[str, ...]
+    missing: tuple[str, ...]
+
+
+def _recheck(data: ExperimentData) -> None:
+    from alliance.walk import WalkTask
+
+    task = WalkTask(duration=data.experiment.duration, timestep=RECHECK_TIMESTEP)
+    for run in data.all_runs():
+        if run.best is not None:
+            run.recheck = task.run(run.best.point_array)
+
+
+def _summary(data: ExperimentData) -> list[str]:
+    best = data.best_final()
+    rows = []
+    for arm in data.arms:
+        finals = arm.finals()
+        if not len(finals):
+            rows.append([arm.name] + ["–"] * 12)
+            continue
+        q25, med, q75 = np.percentile(finals, [25, 50, 75])
+        low, high = median_ci(finals)
+        speeds = [r.info("speed") for r in arm.runs if r.best is not None]
+        energies = [r.info("energy") for r in arm.runs if r.best is not None]
+        episodes = sum(len(r.records) for r in arm.runs)
+        feasible = sum(int(r.feasible.sum()) for r in arm.runs)
+        fell = sum(1 for r in arm.runs if r.best is not None and r.info("fell", False))
+        n_best = sum(1 for r in arm.runs if r.best is not None)
+        close = [_close_at(r, best) for r in arm.runs]
+        reached = [c for c in close if c is not None]
+        seconds = sum(rec.seconds for r in arm.runs for rec in r.records)
+        rechecked = [r.recheck for r in arm.runs if r.recheck is not None]
+        walks = sum(1 for o in rechecked if not o.fell)
+        recheck = (f"{walks}/{len(rechecked)} walk, median {_num(np.median([o.distance for o in rechecked]))} m"
+                   if rechecked else "–")
+        rows.append([
+            arm.name, f"{len(finals)}", f"{_num(med)} [{_num(low)}, {_num(high)}]", f"{_num(q25)}–{_num(q75)}",
+            _num(finals.min()), _num(finals.max()), _num(np.median(speeds), 3) if speeds else "–",
+            _num(np.median(energies), 1) if energies else "–", f"{feasible / episodes:.0%}" if episodes else "–",
+            f"{fell}/{n_best}", (f"{_num(np.median(reached), 0)} ({len(reached)}/{len(close)} runs)" if reached else f"never (0/{len(close)})"),
+            _num(episodes / seconds, 1) if seconds > 0 else "–", recheck,
+        ])
+    header = ["arm", "runs", "final distance, median [95% CI] (m)", "IQR (m)", "best (m)", "worst (m)",
+              "speed, median (m/s)", "energy, median (J)", "feasible episodes", "best gaits that fall",
+              f"episodes to within {CLOSE_MARGIN:g} m of d*, median", "episodes per worker-second",
+              "best gait at a 1 ms step"]
+    return _table(header, rows)
+
+
+def _comparisons(data: ExperimentData, reference: str = "alliance") -> list[str]:
+    ref = data.arm(reference)
+    if ref is None or not ref.runs:
+        return [f"(no {reference} arm to compare with)"]
+    others = [a for a in data.arms if a.name != reference and a.runs]
+    raw = [mann_whitney(ref.finals(), a.finals()) for a in others]
+    adjusted = holm(raw)
+    rows = [[f"{reference} vs {a.name}", _num(vargha_delaney(ref.finals(), a.finals())), _num(p, 4), _num(q, 4)]
+            for a, p, q in zip(others, raw, adjusted)]
+    return _table(["comparison", f"A ({reference} nearer)", "p (Mann–Whitney U, two-sided)", "p (Holm)"], rows)
+
+
+def _runs_table(data: ExperimentData) -> list[str]:
+    rows = []
+    for r in data.all_runs():
+        o = r.recheck
+        rows.append([
+            r.name, f"{len(r.records)}/{r.budget}", _num(r.final), _num(r.info("speed"), 3), _num(r.info("energy"), 1),
+            "yes" if r.info("fell", False) else "no", _num(r.period, 3),
+            "–" if o is None else _num(o.distance), "–" if o is None else ("yes" if o.fell else "no"),
+        ])
+    return _table(["run", "episodes", "final distance (m)", "speed (m/s)", "energy (J)", "best gait falls",
+                   "period (s)", "at 1 ms: distance (m)", "at 1 ms: falls"], rows)
+
+
+def _settings(data: ExperimentData) -> list[str]:
+    e = data.experiment
+    lines = [f"### `{e.name}`", "", f"{e.description}.", "",
+             f"- status: {data.status}; {len(e.arms)} arms × {len(e.seeds)} seeds ({', '.join(map(str, e.seeds))}), "
+             f"{e.budget} episodes per run of {e.duration:g} s simulated",
+             "- arms: " + "; ".join(f"`{a.name}` = {a.method}" + (f" {a.options}" if a.options else "") for a in data.arms)]
+    if data.limit is None:
+        lines.append("- energy limit: none")
+    elif data.choice:
+        c = data.choice
+        lines.append(f"- energy limit: **{data.limit:g} J**, chosen by the rule: {c['rule']}; it read the best gaits of "
+                     f"`{c['source']}` (median energy {_num(c['median_best_energy'], 1)} J over "
+                     f"{len(c['best_energies'])} runs) and the reference gait ({_num(c['reference_energy'], 1)} J); "
+                     f"it binds for {c['binds_for']}")
+    else:
+        lines.append(f"- energy limit: **{data.limit:g} J** (given)")
+    if data.missing:
+        lines.append(f"- **unfinished**: {len(data.missing)} runs: " + ", ".join(data.missing[:10])
+                     + (" ..." if len(data.missing) > 10 else ""))
+    return lines
+
+
+def _table2(free: ExperimentData | None, bound: ExperimentData | None) -> list[str]:
+    rows = []
+    for data in (free, bound):
+        if data is None:
+            continue
+        for arm in data.arms:
+            speeds = [r.info("speed") for r in arm.runs if r.best is not None]
+            if speeds:
+                rows.append([f"ours: {arm.name} ({'constrained' if data.limit else 'unconstrained'})",
+                             _num(max(speeds)), _num(np.median(speeds))])
+    rows += [[f"paper: {team}", _num(speed), ""] for team, speed in PAPER_TABLE2]
+    return _table(["gait", "speed of the best gait (m/s)", "median over runs (m/s)"], rows)
+
+
+def write_report(
+    storage: Storage,
+    folder: str | os.PathLike[str],
+    *,
+    unconstrained: str = "paper-unconstrained",
+    constrained: str = "paper-constrained",
+    recheck: bool = True,
+    source: str = "the records",
+    warn: Callable[[str], None] = lambda message: None,
+    date: str | None = None,
+) -> ReportFiles:
+    """Write ``report.md`` and its figures into ``folder``.
+
+    Args:
+        storage: The records.
+        folder: Where to write (created if needed; the report's files in it are replaced).
+        unconstrained: The unconstrained experiment's name in the records.
+        constrained: The constrained experiment's name.
+        recheck: Re-simulate every run's best gait at a 1 ms physics step (the summary's last column).
+        source: How to name the records in the report (the file's name).
+        warn: Called with a one-line message for each experiment that is missing or unfinished.
+        date: The date line's text (default: now, UTC).
+
+    Returns:
+        The :class:`ReportFiles`.
+
+    Raises:
+        ConfigError: If neither experiment is in the records (nothing is written).
+    """
+    free = load_experiment_data(storage, unconstrained)
+    bound = load_experiment_data(storage, constrained)
+    if free is None and bound is None:
+        known = [info.name.split(":", 1)[1] for info in stored_experiments(storage)]
+        raise ConfigError(
+            f"{source} holds neither {unconstrained!r} nor {constrained!r} (experiments there: "
+            f"{', '.join(known) or 'none'}); run `alliance experiment {unconstrained}` first, or name them with "
+            "--unconstrained/--constrained"
+        )
+    missing: list[str] = []
+    for name, data in ((unconstrained, free), (constrained, bound)):
+        if data is None:
+            missing.append(f"{name}: not in the records")
+            warn(f"{name!r} is not in {source}: its parts of the report are left out")
+        elif data.missing:
+            missing.append(f"{name}: {len(data.missing)} runs unfinished")
+            warn(f"{name!r} is unfinished in {source}: {len(data.missing)} runs missing or unfinished "
+                 f"(first: {data.missing[0]}); the report draws what exists")
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    present = [d for d in (free, bound) if d is not None]
+    if recheck:
+        for data in present:
+            _recheck(data)
+    written: list[str] = []
+    figures: dict[str, list[str]] = {}
+    with _deterministic_figures():
+        for data in present:
+            tag = "unconstrained" if data is free else "constrained"
+            number = 3 if data is free else 4
+            before = len(written)
+            _figure1(data, out, f"figure1-{tag}", written)
+            _curves(data, out, f"figure{number}-{tag}", written)
+            _energy_speed(data, out, f"energy-speed-{tag}", written)
+            figures[tag] = written[before:]
+        _periods(free, bound, out, "gait-periods", written)
+
+    verdicts = claims(free, bound)
+    when = date if date is not None else datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    md: list[str] = [
+        "# The paper's experiments, reproduced: report",
+        "",
+        f"Written by `alliance report` from `{Path(source).name}`. The same records give the same report, byte for "
+        "byte, apart from the date line.",
+        "",
+        f"Date: {when}",
+        "",
+        "## Experiments",
+        "",
+    ]
+    for data in present:
+        md += _settings(data) + [""]
+    if missing:
+        md += ["**Missing from the records:** " + "; ".join(missing) + ".", ""]
+    md += [
+        "## Definitions",
+        "",
+        "For an experiment, *d\\** is the best final distance to B any run of any arm reached (feasible, when there "
+        "is an energy limit), and a run's *final distance* is that of its best (feasible) gait; a run without a "
+        "feasible gait counts as staying at A (the initial distance).",
+        "",
+        f"- **good**: a run whose final distance is within {GOOD_MARGIN:g} m of d\\* (0.1 m/s of the best speed);",
+        f"- **close**: a run is close from the first episode after which its best so far is within {CLOSE_MARGIN:g} m of d\\*;",
+        "- arms are compared with a two-sided Mann–Whitney U test (scipy.stats) and the Vargha–Delaney A (the "
+        "probability that a run of the first arm ends nearer; 0.5 is no difference), with Holm's correction over "
+        "each family of tests; the intervals are 95% percentile bootstrap intervals (2,000 resamples, seed 0).",
+        "",
+        "## The paper's claims",
+        "",
+    ]
+    for c in verdicts:
+        md += [f"**({c.key}) {c.text}: {c.verdict.upper()}.**", "", f"- rule: {c.rule};", f"- numbers: {c.numbers}.", ""]
+    for data in present:
+        tag = "unconstrained" if data is free else "constrained"
+        number = 3 if data is free else 4
+        md += [f"## `{data.name}`", ""]
+        if f"figure1-{tag}.png" in written:
+            md += [f"Figure 1: each arm's best gait on the field, A → B.", "", f"![figure 1, {tag}](figure1-{tag}.png)", ""]
+        md += [f"Figure {number}: best {'feasible ' if data.limit else ''}distance so far against cumulative episodes.", "",
+               f"![figure {number}](figure{number}-{tag}.png)", "",
+               "Energy against speed of every gait that did not fall.", "", f"![energy against speed](energy-speed-{tag}.png)", "",
+               "Summary per arm:", ""]
+        md += _summary(data) + [""]
+        if not recheck:
+            md += ["(the 1 ms re-simulation was skipped: `--no-recheck`)", ""]
+        md += ["Comparisons with the paper's AA (final distances):", ""] + _comparisons(data) + [""]
+        md += ["Every run:", ""] + _runs_table(data) + [""]
+    md += ["## Gait periods", "", "![gait periods](gait-periods.png)", "",
+           "## Table 2: speeds next to the paper's", ""]
+    md += _table2(free, bound) + [""]
+    md += ["The paper's speeds were measured in the RoboCup 3D simulator (SimSpark), the teams' mostly on straight "
+           "walks; ours are in MuJoCo with our NAO-scale model and motor model, on the paper's scenario (turn, then "
+           "walk from A to B in 20 s): speed = (21.63 m − final distance) / 20 s.", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(md))
+    return ReportFiles(path, tuple(written), tuple(missing))
