@@ -550,6 +550,7 @@ def run_experiment(
     concurrent: int | None = None,
     progress: Any = None,
     where: str = "the records",
+    problem: Any = None,
 ) -> ExperimentOutcome:
     """Run (or resume) every run of an experiment into one storage, several at once over one executor.
 
@@ -565,6 +566,8 @@ def run_experiment(
             :data:`ProgressHook`-like callable per evaluation), ``run_done(name, arm, info)`` and
             ``close()``; None shows nothing.
         where: How to name the storage in messages (the file's path).
+        problem: Every run's problem instead of the experiment's walking task (for benchmarks of the
+            driver itself; the records then are not the walking task's).
 
     Returns:
         The :class:`ExperimentOutcome`.
@@ -601,7 +604,8 @@ def run_experiment(
         storage.set_status(record_name, RUNNING, result={"energy_limit_choice": choice})
     else:
         storage.set_status(record_name, RUNNING)
-    problem = experiment.problem(limit)
+    if problem is None:
+        problem = experiment.problem(limit)
     in_process = executor is None or getattr(executor, "in_process", False)
     workers = max(1, int(getattr(executor, "workers", 1) or 1))
     if concurrent is None:
