@@ -216,3 +216,32 @@ def test_killed_experiment_resumes_to_the_uninterrupted_records(tmp_path, sig):
     assert subprocess.run(cmd, capture_output=True, text=True, timeout=300).returncode == 0
     with SQLiteStorage(reference) as ref, SQLiteStorage(db) as got:
         assert snapshot(got) == snapshot(ref)
+
+
+class _Terminal:
+    """A stream that says it is a terminal, so that the progress display is tqdm's bar."""
+
+    def __init__(self) -> None:
+        self.parts: list[str] = []
+
+    def isatty(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        self.parts.append(text)
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+def test_progress_is_a_tqdm_bar_on_a_terminal():
+    from alliance.harness.experiment_cli import ExperimentProgress
+
+    terminal = _Terminal()
+    progress = ExperimentProgress(stream=terminal)
+    exp = PAPER_UNCONSTRAINED.changed(budget=5, seeds=(0, 1), only=("random",), duration=0.2)
+    run_experiment(exp, InMemoryStorage(), progress=progress)
+    out = "".join(terminal.parts)
+    assert "\r" in out and "2/2 runs" in out and "10/10" in out and "best random" in out
+    assert progress.bar is None  # closed at the end
