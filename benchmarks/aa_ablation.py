@@ -3,14 +3,15 @@
 For every problem of ``benchmarks/problems.py`` and seeds 0..9 at a budget of 2,000 evaluations, runs the
 adaptive AA with its defaults, then with one component at a time set back to the paper's choice (the
 success-adapted box to the 5% shrink, the carried alliance to plain elitism, the learned box shape to the
-fixed one, ``replace="none"`` to ``"weakest"``, N = 10 tribes, the violation rule to the hard rule), and
+fixed one, ``replace="none"`` to ``"weakest"``, N = 10 tribes, the violation rule to the hard rule, no
+restarts), and
 the paper's AA itself (every component off). It prints, per problem and variant, the median final gap
 ``f - f*`` (a run without a feasible point counts as ``inf``), how many runs ended feasible, and the
 effect of switching the component off: the Vargha–Delaney A of the defaults against the variant (the
 probability that a run with the defaults ends lower; above 0.5 the component helps) with the two-sided
 Mann–Whitney U p-value.
 
-``--tried`` runs instead what was tried and left off: rank weights, restarts, ``memory="keep"``, other
+``--tried`` runs instead what was tried and left off: rank weights, sooner restarts, ``memory="keep"``, other
 success thresholds and factors, a faster shape, each switched on in turn on top of the defaults.
 
 Run: ``python benchmarks/aa_ablation.py`` (about 10 minutes on 2 cores); ``--raw FILE`` saves every run,
@@ -47,13 +48,14 @@ VARIANTS: dict[str, dict[str, Any]] = {
     'replace: "weakest"': {"replace": "weakest"},
     "n_tribes: 10": {"n_tribes": 10},
     "infeasible: hard rule": {"infeasible": "hard"},
+    "restarts: none": {"restart_below": None},
     "paper's AA (all off)": dict(PAPER),
 }
 #: What was tried and left off (``--tried``): each switched on in turn, on top of the defaults.
 TRIED: dict[str, dict[str, Any]] = {
     "defaults": {},
     'weights: "rank"': {"weights": "rank"},
-    "restarts below 1e-3": {"restart_below": 1e-3},
+    "restarts sooner (5%, 6 iterations)": {"restart_below": 0.05, "patience": 6},
     'memory: "keep"': {"memory": "keep"},
     "success 0.02": {"success": 0.02},
     "success 0.10": {"success": 0.10},
@@ -65,7 +67,8 @@ TRIED: dict[str, dict[str, Any]] = {
 def defaults_text() -> str:
     """The adaptive AA's defaults that differ from the paper's AA, as ``key=value`` text."""
     base = AdaptiveConfig()
-    return ", ".join(f"{k}={getattr(base, k)!r}" for k in ("n_tribes", "replace", "box", "carry", "shape", "weights", "restart_below", "infeasible"))
+    keys = ("n_tribes", "replace", "box", "carry", "shape", "weights", "restart_below", "patience", "tribe_growth", "infeasible")
+    return ", ".join(f"{k}={getattr(base, k)!r}" for k in keys)
 
 
 def run(args: argparse.Namespace) -> list[optimizers.Run]:

@@ -29,10 +29,13 @@ finer step than any fresh pair. When :math:`m > N - 2` (fewer than two new tribe
 :math:`i = 1..m`, get weights :math:`w_i \propto \ln(m + \tfrac12) - \ln i` (CMA-ES's recombination
 weights), so the alliance's point leans towards its strongest tribes; ``"mean"`` is the paper's mean.
 
-**Restarts** (``restart_below``). When every side of the box has fallen below ``restart_below`` times the
-range, the search has converged: the box returns to the whole range and the number of tribes is multiplied
+**Restarts** (``restart_below``, ``patience``). When every side of the box has fallen below
+``restart_below`` times the range and the last ``patience`` iterations improved nothing at all (the search
+has stalled on a plateau or in a local optimum, rather than converging, which keeps improving now and
+then), the box returns to the whole range and the number of tribes is multiplied
 by ``tribe_growth`` (capped at ``max_tribes``), as IPOP-CMA-ES does with its population, so the method
-stays global; :math:`x^*` is kept and carried.
+stays global: a new search starts, as iteration 0 does, and the box then follows the best point found
+since the restart (the run's result is still its best point overall).
 
 **Reaching a small feasible region** (``infeasible="violation"``). While no feasible point is known,
 no join can pass the resource test, and with one linear resource an alliance (a mean) of infeasible
@@ -53,8 +56,10 @@ problems. ``"fixed"`` keeps the sides proportional to the ranges.
 
 The defaults are the best combination measured (docs/alliance-algorithm.md, "The adaptive Alliance
 Algorithm", with the ablation table): ``box="success"``, ``carry=True``, ``shape="elite"``,
-``weights="mean"``, ``replace="none"``, ``n_tribes=7``, ``infeasible="violation"``, no restarts
-(``restart_below=None``: at the budgets measured, a restart never helped).
+``weights="mean"``, ``replace="none"``, ``n_tribes=7``, ``infeasible="violation"``, restarts when the box
+is below 2% of the range and 8 iterations in a row improved nothing, with 1.5 times the tribes
+(``restart_below=0.02``, ``patience=8``, ``tribe_growth=1.5``: on the walking task a run can otherwise settle
+on a gait that barely moves).
 """
 
 from __future__ import annotations
@@ -66,7 +71,15 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError
-from alliance.optim.alliance import AllianceAlgorithm, AllianceConfig, Iteration, Members, Value, restart_box
+from alliance.optim.alliance import (
+    AllianceAlgorithm,
+    AllianceConfig,
+    Iteration,
+    Members,
+    Value,
+    check_positive_int,
+    restart_box,
+)
 from alliance.optim._rng import Seed
 from alliance.optim.problem import Evaluation, Problem, rank_key
 
@@ -97,6 +110,7 @@ class AdaptiveConfig(AllianceConfig):
         shape_rate: Learning rate of the shape, in (0, 1].
         restart_below: Restart with the whole range when every side of the box is below this fraction of
             the range; ``None`` never restarts.
+        patience: Iterations in a row without any improvement that, with a collapsed box, trigger a restart.
         tribe_growth: Factor on the number of tribes at each restart (>= 1).
         max_tribes: Most tribes an iteration may have after restarts; ``None``: six times ``n_tribes``.
         infeasible: ``"violation"``: while no feasible point is known, joins compare total excess over the
@@ -113,8 +127,9 @@ class AdaptiveConfig(AllianceConfig):
     weights: str = "mean"
     shape: str = "elite"
     shape_rate: float = 0.2
-    restart_below: float | None = None
-    tribe_growth: float = 2.0
+    restart_below: float | None = 0.02
+    patience: int = 8
+    tribe_growth: float = 1.5
     max_tribes: int | None = None
     infeasible: str = "violation"
 
@@ -134,6 +149,7 @@ class AdaptiveConfig(AllianceConfig):
         _number("shape_rate", self.shape_rate, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]")
         if self.restart_below is not None:
             _number("restart_below", self.restart_below, lambda v: 0.0 < v < 1.0, "a fraction in (0, 1) or None")
+        check_positive_int("patience", self.patience)
         _number("tribe_growth", self.tribe_growth, lambda v: v >= 1.0, "a number >= 1")
         if self.max_tribes is not None and (
             isinstance(self.max_tribes, bool) or not isinstance(self.max_tribes, int) or self.max_tribes < self.n_tribes
@@ -200,10 +216,15 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         self._best_members: tuple[np.ndarray, list[Evaluation]] | None = None
         self._member_evals: dict[Members, Evaluation] = {}
         self._restarts = 0
+        self._stalled = 0  # iterations in a row that improved nothing
         self._sides: list[float] = []
         self._scale = 1.0  # box="success": the box's side as a fraction of the range (times the shape)
         self._log_shape = np.zeros(problem.dim)  # shape="elite": log of each side's factor, mean 0
         self._scored: list[tuple[tuple, np.ndarray]] = []  # this iteration's (rank key, point)
+        # the best point since the last restart, which the box follows (the run's best is the base class's)
+        self._search_key: tuple = (3, math.inf, math.inf)
+        self._search_x: np.ndarray | None = None
+        self._search_eval: Evaluation | None = None
 
     # -- hooks of the paper's algorithm ---------------------------------------------------------------
     def _value_of(self, evaluation: Evaluation) -> Value:
@@ -221,19 +242,24 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
             self._scored.append((key, point))
         if len(members) == 1:
             self._member_evals[members] = evaluation
-        if self._best_eval is evaluation:
+        if key < self._search_key:
+            self._search_key, self._search_x, self._search_eval = key, point.copy(), evaluation
             order = sorted(members)
             self._best_members = (self._it.points[order].copy(), [self._member_evals[frozenset((t,))] for t in order])
 
     def _new_iteration(self) -> Iteration:
         cfg, problem = self.config, self.problem
         d, full = problem.dim, problem.upper - problem.lower
-        best_x, best_eval = self.best
         self.iteration += 1
         self._evals_per_iteration.append(0)
         if self.iteration > 0:
-            self._side = self._next_side(full)
-            self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
+            self._side = self._next_side(full)  # after a restart, a new search: no best point to follow
+            best_x, best_eval = self._search_x, self._search_eval
+            if best_x is None:
+                self._box = (problem.lower.copy(), problem.upper.copy())
+            else:
+                self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
+        best_x, best_eval = self._search_x, self._search_eval
         self._sides.append(float(np.max(self._side / full)))
         self._start_key = rank_key(best_eval, problem.resource_limits) if best_eval is not None else (3, math.inf, math.inf)
         self._improved = self._evaluated = 0
@@ -265,13 +291,18 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
             side = self._side * (1.0 - cfg.shrink)
         else:
             successful = self._evaluated > 0 and self._improved >= cfg.success * self._evaluated
+            self._stalled = 0 if self._improved else self._stalled + 1
             self._scale = min(1.0, self._scale * (cfg.grow if successful else cfg.contract))
             if cfg.shape == "elite":
                 self._learn_shape(full)
             side = np.minimum(full, self._scale * np.exp(self._log_shape) * full)
         self._scored = []
-        if cfg.restart_below is not None and np.all(side < cfg.restart_below * full):
+        stalled = cfg.box == "shrink" or self._stalled >= cfg.patience
+        if cfg.restart_below is not None and stalled and np.all(side < cfg.restart_below * full):
             self._restarts += 1
+            self._stalled = 0
+            self._search_key, self._search_x, self._search_eval = (3, math.inf, math.inf), None, None
+            self._best_members = None
             most = cfg.max_tribes if cfg.max_tribes is not None else 6 * cfg.n_tribes
             self._n = min(most, max(self._n + 1, int(round(self._n * cfg.tribe_growth))))
             self._scale, self._log_shape = 1.0, np.zeros_like(self._log_shape)

@@ -113,12 +113,20 @@ def test_rank_weights_lean_towards_the_strongest_member():
     pytest.fail("no two-member alliance was evaluated")
 
 
-def test_a_collapsed_box_restarts_over_the_whole_range_with_more_tribes():
-    problem = Problem([(-5, 5)] * 3, lambda x: float(((x - 1) ** 2).sum()))
-    result = minimize(problem, "alliance-adaptive", 3000, 0, restart_below=0.05, contract=0.5, n_tribes=5, tribe_growth=2.0)
+def test_a_collapsed_box_on_a_plateau_restarts_over_the_whole_range_with_more_tribes():
+    def plateau(x):
+        """Flat but for a narrow well that uniform samples rarely find."""
+        return float(min(1.0, 50.0 * ((x - 3.9) ** 2).sum()))
+
+    problem = Problem([(-5, 5)] * 3, plateau)
+    options = dict(restart_below=0.05, patience=3, contract=0.5, n_tribes=5, tribe_growth=2.0)
+    result = minimize(problem, "alliance-adaptive", 3000, 0, **options)
     assert result.extra["restarts"] >= 2
     assert 1.0 in result.extra["box_side"][1:], "a restart samples the whole range again"
     assert max(result.evaluations_per_iteration) > 30, "iterations with more tribes cost more"
+    for seed in range(3):  # with the default restart rule, a search that keeps improving does not restart
+        sphere = Problem([(-5, 5)] * 9, lambda x: float(((x - 1) ** 2).sum()))
+        assert minimize(sphere, "alliance-adaptive", 2000, seed).extra["restarts"] == 0
 
 
 def test_infeasible_tribes_travel_to_a_small_feasible_region():
