@@ -489,7 +489,8 @@ def _curves(data: ExperimentData, folder: Path, stem: str, written: list[str]) -
     ax.set_title(f"{data.name}: best so far, every run (thin), median and interquartile band (thick)")
     ax.title.set_fontsize(9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, folder, stem, written)
 
@@ -518,7 +519,8 @@ def _energy_speed(data: ExperimentData, folder: Path, stem: str, written: list[s
     ax.set_ylabel("energy of the episode (J)")
     ax.set_title(f"{data.name}: every gait that did not fall; each run's best outlined", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, markerscale=2)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, markerscale=2)
     fig.tight_layout()
     _save(fig, folder, stem, written)
 
@@ -547,7 +549,8 @@ def _periods(free: ExperimentData | None, bound: ExperimentData | None, folder: 
     ax.set_ylabel("gait period of the run's best gait (s)")
     ax.set_title("gait period of each run's best gait, unconstrained against constrained", fontsize=9)
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, folder, stem, written)
 

@@ -156,3 +156,17 @@ def test_report_of_an_unfinished_experiment_warns_and_draws_what_exists(tmp_path
     text = (out / "report.md").read_text()
     assert "**unfinished**: 6 runs" in text and "paper-unconstrained/alliance/s0 (5/600 episodes)" in text
     assert (out / "figure3-unconstrained.png").exists()
+
+
+def test_report_of_an_empty_experiment(tmp_path, capsys):
+    db = tmp_path / "runs.sqlite"
+    with SQLiteStorage(db) as storage:
+        exp = PAPER_CONSTRAINED.changed(budget=10, seeds=range(2), only=["alliance", "ga"], duration=0.2)
+        storage.open_run(experiment_record_name(exp.name), exp.settings(300.0))
+    out = tmp_path / "out"
+    assert main(["report", "--db", str(db), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "'paper-constrained' is unfinished" in err and "4 runs missing or unfinished" in err
+    text = (out / "report.md").read_text()
+    assert "paper-constrained/alliance/s0 (not started)" in text and text.count("INCONCLUSIVE") == 4
+    assert "energy limit: **300 J** (given)" in text
