@@ -7,7 +7,6 @@ Every optimizer follows the protocol of :mod:`alliance.optim.base` (``ask``/``te
 from alliance.optim.adaptive import AdaptiveAllianceAlgorithm, AdaptiveConfig
 from alliance.optim.alliance import AllianceAlgorithm, AllianceConfig, AllianceState
 from alliance.optim.base import Optimizer, drive, executor_evaluator, serial_evaluator
-from alliance.optim.ga import GAConfig, GeneticAlgorithm
 from alliance.optim.minimize import METHODS, make_optimizer, minimize, optimizer_class
 from alliance.optim.problem import Evaluation, Problem, rank_key
 from alliance.optim.random_search import RandomSearch
@@ -41,10 +40,14 @@ __all__ = [
     "serial_evaluator",
 ]
 
-_LAZY = {"CMAES": "cma", "NevergradOptimizer": "nevergrad:", "OptunaTPE": "optuna"}
+_LAZY = {"CMAES": "cma", "NevergradOptimizer": "nevergrad:", "OptunaTPE": "optuna", "GeneticAlgorithm": "ga"}
 
 
-def __getattr__(name: str):  # the peers' adapters import their libraries only when first used
+def __getattr__(name: str):  # the GA (DEAP) and the peers' adapters import their libraries only when first used
     if name in _LAZY:
         return optimizer_class(_LAZY[name])
+    if name == "GAConfig":
+        from alliance.optim.ga import GAConfig
+
+        return GAConfig
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

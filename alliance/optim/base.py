@@ -35,20 +35,14 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.optim._checks import check_budget
 from alliance.optim._rng import Seed, as_generator
-from alliance.optim.problem import Evaluation, Problem, rank_key
+from alliance.optim.problem import Evaluation, Problem, excess, rank_key
 from alliance.optim.result import Result
 
 __all__ = ["Optimizer", "Evaluator", "serial_evaluator", "executor_evaluator", "drive", "FailureStandIn", "excesses"]
 
 Evaluator = Callable[[list[np.ndarray]], list[Evaluation]]
-
-
-def check_budget(budget: Any) -> int:
-    """Validate a budget: a positive whole number of evaluations."""
-    if isinstance(budget, bool) or not isinstance(budget, int | np.integer) or budget <= 0:
-        raise ConfigError(f"budget must be a positive whole number of evaluations, got {budget!r}")
-    return int(budget)
 
 
 class Optimizer:
@@ -194,6 +188,7 @@ class Optimizer:
             seed=self.seed if not isinstance(self.seed, np.random.Generator) else None,
             failed=self._failed,
             feasible_count=self._feasible_count,
+            info=dict(ev.info),
             **self._result_extra(),
         )
 
@@ -291,4 +286,4 @@ def excesses(evaluation: Evaluation, limits: Sequence[float], failed_value: floa
     """``resources - limits`` per resource (``<= 0`` is feasible); ``failed_value`` for a failed evaluation."""
     if evaluation.failed:
         return [failed_value] * len(limits)
-    return [float(r - L) for r, L in zip(evaluation.resources, limits)]
+    return [excess(r, L) for r, L in zip(evaluation.resources, limits)]

@@ -35,7 +35,7 @@ from deap import tools
 from alliance.errors import ConfigError
 from alliance.optim._rng import IsolatedGlobalRNG, Seed, seed_int
 from alliance.optim.base import Optimizer
-from alliance.optim.problem import Evaluation, Problem
+from alliance.optim.problem import Evaluation, Problem, excess
 
 __all__ = ["GAConfig", "GeneticAlgorithm", "penalized_key"]
 
@@ -79,8 +79,8 @@ def penalized_key(evaluation: Evaluation, limits: tuple[float, ...]) -> tuple[in
     """The GA's ranking key, lower is better: ``(infeasible, objective + total excess)``."""
     if evaluation.failed:
         return (2, math.inf)
-    excess = sum(max(0.0, r - L) for r, L in zip(evaluation.resources, limits))
-    return (int(excess > 0), evaluation.objective + excess)
+    total = sum(max(0.0, excess(r, L)) for r, L in zip(evaluation.resources, limits))
+    return (int(total > 0), evaluation.objective + total)
 
 
 class _Individual(list):

@@ -33,6 +33,7 @@ from nevergrad.optimization import optimizerlib as _optimizerlib
 
 from alliance.errors import ConfigError
 from alliance.optim._rng import IsolatedGlobalRNG, Seed, seed_int
+from alliance.optim._checks import check_batch
 from alliance.optim.base import FailureStandIn, Optimizer, excesses
 from alliance.optim.problem import Evaluation, Problem
 
@@ -85,8 +86,7 @@ class NevergradOptimizer(Optimizer):
             close = difflib.get_close_matches(name, nevergrad_names(), n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else "; see alliance.optim.ng.nevergrad_names()"
             raise ConfigError(f"unknown Nevergrad optimizer {name!r}{hint}")
-        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-            raise ConfigError(f"batch must be an integer >= 1, got {batch!r}")
+        check_batch(batch)
         self.name, self.batch = name, batch
         self.method = f"nevergrad:{name}"
         seed32 = seed_int(self.rng)

@@ -23,7 +23,7 @@ import numpy as np
 
 from alliance.errors import EvaluationShapeError, ProblemError
 
-__all__ = ["Evaluation", "Problem", "rank_key"]
+__all__ = ["Evaluation", "Problem", "excess", "rank_key"]
 
 OK = "ok"
 FAILED = "failed"
@@ -67,12 +67,20 @@ class Evaluation:
         )
 
 
+def excess(used: float, limit: float) -> float:
+    """How far a consumption is over its limit: ``used - limit`` (``<= 0`` within it), ``inf`` for NaN.
+
+    The one formula every ranking and every peer's constraint is built on.
+    """
+    return math.inf if math.isnan(used) else float(used - limit)
+
+
 def _violation(resources: Sequence[float], limits: Sequence[float]) -> float:
     total = 0.0
     for used, limit in zip(resources, limits):
-        if not used <= limit:  # also true for NaN
-            excess = used - limit if math.isfinite(used) else math.inf
-            total += excess / max(abs(limit), 1e-12)
+        over = excess(used, limit)
+        if over > 0:
+            total += over / max(abs(limit), 1e-12)
     return total
 
 

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from alliance.errors import ConfigError
 from alliance.optim._rng import Seed
+from alliance.optim._checks import check_batch
 from alliance.optim.base import Optimizer
 from alliance.optim.problem import Evaluation, Problem
 
@@ -39,8 +39,7 @@ class RandomSearch(Optimizer):
 
     def __init__(self, problem: Problem, budget: int, seed: Seed = 0, batch: int = 100) -> None:
         super().__init__(problem, budget, seed)
-        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-            raise ConfigError(f"batch must be an integer >= 1, got {batch!r}")
+        check_batch(batch)
         self.batch = batch
 
     def _ask(self, limit: int) -> list[np.ndarray]:

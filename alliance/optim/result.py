@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -31,6 +32,8 @@ class Result:
         iterations: Iterations run (Alliance Algorithm), else ``None``.
         evaluations_per_iteration: Evaluations each iteration took (Alliance Algorithm), else ``()``.
         extra: Method-specific details.
+        info: The ``info`` of the best point's evaluation (for the walking task: speed, energy, fell,
+            fall time), so that nobody has to look the best point up in the records; ``{}`` if none.
     """
 
     method: str
@@ -47,6 +50,7 @@ class Result:
     iterations: int | None = None
     evaluations_per_iteration: tuple[int, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)
+    info: Mapping[str, Any] = field(default_factory=dict)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Result):

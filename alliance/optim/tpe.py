@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import optuna
 
-from alliance.errors import ConfigError
 from alliance.optim._rng import Seed, seed_int
+from alliance.optim._checks import check_batch
 from alliance.optim.base import Optimizer, excesses
 from alliance.optim.problem import Evaluation, Problem
 
@@ -53,8 +53,7 @@ class OptunaTPE(Optimizer):
         self, problem: Problem, budget: int, seed: Seed = 0, batch: int = 1, n_startup_trials: int = 10
     ) -> None:
         super().__init__(problem, budget, seed)
-        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-            raise ConfigError(f"batch must be an integer >= 1, got {batch!r}")
+        check_batch(batch)
         self.batch = batch
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         with warnings.catch_warnings():

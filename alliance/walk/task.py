@@ -50,6 +50,7 @@ import mujoco
 import numpy as np
 
 from alliance.errors import AllianceError, ConfigError
+from alliance.optim._checks import check_limit
 from alliance.optim.problem import Evaluation, Problem
 from alliance.walk import controller
 from alliance.walk.gait import (
@@ -406,13 +407,7 @@ class WalkTask:
         """
         limits: tuple[float, ...] = ()
         if energy_limit is not None:
-            try:
-                limit = float(energy_limit)
-            except (TypeError, ValueError) as exc:
-                raise ConfigError(f"energy_limit must be a number of joules, got {energy_limit!r}") from exc
-            if not (limit > 0 and math.isfinite(limit)):
-                raise ConfigError(f"energy_limit must be a positive number of joules, got {energy_limit!r}")
-            limits = (limit,)
+            limits = (check_limit(energy_limit, "energy_limit", "joules"),)
         return Problem(
             PARAMETER_BOUNDS,
             WalkEvaluator(self, constrained=bool(limits)),
