@@ -21,6 +21,7 @@ import os
 import statistics
 import tempfile
 import time
+from typing import Any
 
 import numpy as np
 
@@ -57,6 +58,37 @@ def _summary(label: str, times: list[float]) -> float:
     median, p95 = statistics.median(ms), float(np.percentile(ms, 95))
     print(f"  {label:<34} median {median:7.3f} ms   p95 {p95:7.3f} ms   mean {statistics.fmean(ms):7.3f} ms")
     return statistics.fmean(ms)
+
+
+def row_building(n: int) -> tuple[float, float]:
+    """Milliseconds to encode one record's point, resources and info: the codec's fast paths, and the
+    general encoder on the same values.
+
+    The fast paths (a list of finite floats, a flat info dict) write the same text as the general encoder
+    (``tests/harness/storage/test_codec.py``); this says what they save, to decide whether they stay.
+    """
+    from alliance.harness.storage import _codec
+
+    rows = [(tuple(point.tolist()), evaluation.resources, evaluation.info) for point, evaluation in _evaluations(n)]
+
+    def fast() -> None:
+        for point, resources, info in rows:
+            _codec.floats_json(point, "point"), _codec.floats_json(resources, "resources"), _codec.info_json(info)
+
+    def general() -> None:
+        for point, resources, info in rows:
+            _codec.dumps(point, "point"), _codec.dumps(resources, "resources")
+            _codec.dumps(info, "info"), _codec.decode(_codec.encode(info, "info"))
+
+    def best_of(work: Any) -> float:
+        times = []
+        for _ in range(5):
+            start = time.perf_counter()
+            work()
+            times.append(time.perf_counter() - start)
+        return 1000 * min(times) / n
+
+    return best_of(fast), best_of(general)
 
 
 def walking_problem():
@@ -105,6 +137,9 @@ def main() -> None:
             storage._connection().execute("PRAGMA synchronous = FULL")
             full = _summary("SQLite, WAL, synchronous=FULL", time_records(storage, args.records))
     _summary("in memory", time_records(InMemoryStorage(), args.records))
+    fast, general = row_building(args.records)
+    print(f"  encoding a record's point, resources and info: {fast:.3f} ms with the codec's fast paths, "
+          f"{general:.3f} ms with the general JSON encoder")
 
     print("\nRecording as a share of evaluation time (default storage, synchronous=NORMAL):")
     for seconds in (0.1, 0.2):

@@ -11,19 +11,19 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from alliance.errors import ConfigError
 from alliance.harness.executors import make_executor
-from alliance.harness.runner import result_summary, run_recorded
-from alliance.harness.storage import SQLiteStorage
-from alliance.optim.minimize import make_optimizer
+from alliance.harness.runner import RunPlan
+from alliance.harness.storage import SQLiteStorage, check_records_path, dumps
+from alliance.optim._checks import check_budget, check_limit
 from alliance.optim.problem import Evaluation
 
 DEFAULT_DB = "alliance-runs.sqlite"
@@ -79,140 +79,151 @@ def default_name(method: str, budget: int, seed: int, energy_limit: float | None
 
 
 class Progress:
-    """One status line: evaluations, best distance and speed, feasible count, rate and time left."""
+    """The progress display of ``alliance optimize``, an ``on_result`` callback of :func:`run_recorded`.
 
-    def __init__(
-        self, budget: int, problem: Any, stream: Any = None, quiet: bool = False, served: Any = ()
-    ) -> None:
-        stream = sys.stderr if stream is None else stream  # looked up now, not when the module was imported
-        self.budget, self.problem, self.stream, self.quiet = budget, problem, stream, quiet
-        self.served = frozenset(served)  # indices already recorded: served on resume, not simulated now
-        self.tty = hasattr(stream, "isatty") and stream.isatty()
-        self.done = self.feasible = self.replayed_at_start = 0
+    On a terminal, a live tqdm bar; otherwise (a log file, a pipe) one plain line every 10 s and at the
+    end. Both say: evaluations done of the budget, the best distance and its speed, how many evaluations
+    were feasible, the rate of the evaluations simulated now and the time left. A resumed run starts at
+    the records already served, and the rate counts only what is simulated.
+
+    Args:
+        budget: The run's budget.
+        problem: The problem (to tell feasible evaluations).
+        served: Indices already recorded: served on resume, not simulated now.
+        stream: Where to write (default: standard error, looked up at creation).
+        quiet: Show nothing.
+    """
+
+    #: Seconds between two plain lines when the stream is not a terminal.
+    PLAIN_INTERVAL = 10.0
+
+    def __init__(self, budget: int, problem: Any, served: Any = (), stream: Any = None, quiet: bool = False) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.budget, self.problem = budget, problem
+        self.served = frozenset(served)
+        self.done = len(self.served)
+        self.feasible = 0
         self.best: Evaluation | None = None
-        self.start = time.perf_counter()
-        self.last = 0.0
-        self.simulated = 0
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last = -math.inf
+        self._bar = tqdm(
+            total=budget,
+            initial=self.done,
+            file=self.stream,
+            unit="eval",
+            desc=self._summary(),
+            dynamic_ncols=True,
+            mininterval=0.5,
+            smoothing=0.1,
+            disable=quiet or not self.tty,
+            bar_format="{n_fmt}/{total_fmt} evaluations |{bar}| {desc} [{elapsed}<{remaining}, {rate_fmt}]",
+        )
+        self._quiet = quiet
+        self._start = time.monotonic()
 
     def __call__(self, index: int, point: np.ndarray, evaluation: Evaluation) -> None:
-        self.done = index + 1
         if self.problem.feasible(evaluation):
             self.feasible += 1
             if self.best is None or evaluation.objective < self.best.objective:
                 self.best = evaluation
-        now = time.perf_counter()
-        if index not in self.served:
-            self.simulated += 1
-        if not self.quiet and (now - self.last > (0.5 if self.tty else 10.0) or self.done == self.budget):
-            self.last = now
-            self.show(now)
+        if index in self.served:  # counted from the start
+            return
+        self.done += 1
+        self._bar.set_description_str(self._summary(), refresh=False)
+        self._bar.update(1)
+        if not self.tty and not self._quiet:
+            now = time.monotonic()
+            if now - self._last >= self.PLAIN_INTERVAL or self.done == self.budget:
+                self._last = now
+                self.stream.write(self._plain_line() + "\n")
+                self.stream.flush()
 
-    def show(self, now: float) -> None:
-        elapsed = max(now - self.start, 1e-9)
-        rate = self.simulated / elapsed
-        left = (self.budget - self.done) / rate if rate > 0 else math.inf
-        if self.best is not None:
-            speed = self.best.info.get("speed")
-            best = f"best {self.best.objective:.2f} m" + (f" ({speed:.3f} m/s)" if speed is not None else "")
-        else:
-            best = "no feasible gait yet"
-        eta = f"{left:.0f} s left" if math.isfinite(left) else "--"
-        line = f"{self.done}/{self.budget} evaluations | {best} | {self.feasible} feasible | {rate:.1f} eval/s | {eta}"
-        if self.tty:
-            self.stream.write("\r" + line.ljust(100))
-            if self.done == self.budget:
-                self.stream.write("\n")
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+    def _summary(self) -> str:
+        if self.best is None:
+            return f"no feasible gait yet | {self.feasible} feasible"
+        speed = self.best.info.get("speed")
+        best = f"best {self.best.objective:.2f} m" + (f" ({speed:.3f} m/s)" if speed is not None else "")
+        return f"{best} | {self.feasible} feasible"
 
+    def _plain_line(self) -> str:
+        return tqdm.format_meter(
+            n=self.done,
+            total=self.budget,
+            elapsed=time.monotonic() - self._start,
+            initial=len(self.served),
+            unit="eval",
+            bar_format="{n_fmt}/{total_fmt} evaluations | " + self._summary() + " | {rate_fmt} | {remaining} left",
+        )
 
-def _check_db_path(path: str) -> None:
-    parent = Path(path).expanduser().resolve().parent
-    if not parent.is_dir():
-        raise ConfigError(f"--db {path}: the folder {parent} does not exist")
-    if Path(path).exists() and not os.access(path, os.R_OK | os.W_OK):
-        raise ConfigError(f"--db {path}: the file cannot be read and written")
+    def close(self) -> None:
+        """End the display (the bar's last state stays on the terminal)."""
+        self._bar.close()
 
 
 def run_optimize(args: argparse.Namespace) -> int:
     """Carry out ``alliance optimize``."""
     from alliance.walk import PARAMETER_NAMES, WalkTask
 
-    if args.budget <= 0:
-        raise ConfigError(f"--budget must be a positive number of evaluations, got {args.budget}")
-    if args.energy_limit is not None and not (args.energy_limit > 0 and math.isfinite(args.energy_limit)):
-        raise ConfigError(f"--energy-limit must be a positive number of joules, got {args.energy_limit:g}")
+    check_budget(args.budget, "--budget")
+    if args.energy_limit is not None:
+        check_limit(args.energy_limit, "--energy-limit", "joules")
     options = parse_options(args.option)
     problem = WalkTask().problem(energy_limit=args.energy_limit)
-    make_optimizer(problem, args.method, args.budget, args.seed, **options)  # unknown method/option: fail now
+    plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, options)
-    _check_db_path(args.db)
     # An existing file is checked (read-only) before any worker starts; a new one is only created once the
     # executor is up, so that a Dask address that does not answer leaves no file behind.
-    storage = SQLiteStorage(args.db) if Path(args.db).exists() else None
+    storage = None if check_records_path(args.db) else SQLiteStorage(args.db)
     try:
         with make_executor(workers=args.workers, dask=args.dask) as executor:
             if storage is None:
                 storage = SQLiteStorage(args.db)
-            existing = storage.get_run(name)
-            served = storage.completed(name).keys() if existing is not None else ()
+            served = storage.completed(name).keys() if storage.get_run(name) is not None else ()
             if not args.quiet:
                 print(f"run {name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
                       f"{'energy limit %g J' % args.energy_limit if args.energy_limit else 'no energy limit'}; "
                       f"{executor.description}", file=sys.stderr)
-            progress = Progress(args.budget, problem, quiet=args.quiet, served=served)
+            progress = Progress(args.budget, problem, served=served, quiet=args.quiet)
             try:
-                outcome = run_recorded(
-                    problem, args.method, args.budget, args.seed, options, storage, name,
-                    executor=None if executor.in_process else executor, on_result=progress,
-                )
+                outcome = plan.run(storage, name, executor=executor, on_result=progress)
             except KeyboardInterrupt:
+                progress.close()
                 done = len(storage.completed(name))
                 print(f"\ninterrupted: {done} evaluations are recorded in {args.db}; "
                       "run the same command again to resume", file=sys.stderr)
                 return 130
+            progress.close()
     finally:
         if storage is not None:
             storage.close()
     result = outcome.result
-    summary = result_summary(problem, result)
+    info = result.info
     record = {
         "run": name,
         "method": args.method,
         "seed": args.seed,
         "budget": args.budget,
         "energy_limit": args.energy_limit,
-        "params": dict(zip(PARAMETER_NAMES, summary["x"])),
-        "distance": summary["objective"],
-        "energy": summary["resources"][0] if summary["resources"] else None,
-        "feasible": summary["feasible"],
+        "params": dict(zip(PARAMETER_NAMES, (float(v) for v in result.x))),
+        "distance": float(result.objective),
+        "energy": float(result.resources[0]) if result.resources else None,
+        "feasible": result.feasible,
         "evaluations": result.evaluations,
+        **{k: info[k] for k in ("speed", "energy", "fell", "fall_time") if k in info},
     }
-    record.update(_best_info(args.db, name, result.x))
     output = args.output or f"best-{name}.json"
-    Path(output).write_text(json.dumps(record, indent=2) + "\n")
+    Path(output).write_text(dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print(f"{'resumed' if outcome.resumed else 'finished'} run {name!r}: {result.evaluations} evaluations "
           f"({outcome.simulated} simulated now, {outcome.replayed} from the records)")
     distance = record["distance"]
-    print((f"best distance {distance:.3f} m" if distance is not None else "no evaluation succeeded")
-          + ("" if record["feasible"] or distance is None else " (infeasible: over the energy limit)")
-          + (f", speed {record.get('speed', float('nan')):.3f} m/s" if "speed" in record else "")
+    print((f"best distance {distance:.3f} m" if math.isfinite(distance) else "no evaluation succeeded")
+          + ("" if record["feasible"] or not math.isfinite(distance) else " (infeasible: over the energy limit)")
+          + (f", speed {record['speed']:.3f} m/s" if "speed" in record else "")
           + (f", energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
           + (f", fell at {record['fall_time']:.1f} s" if record.get("fell") else ", did not fall"))
     print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in record["params"].items()))
     print(f"wrote {output} (alliance walk --params-file {output})")
     return 0
-
-
-def _best_info(storage_path: str, name: str, x: np.ndarray) -> dict[str, Any]:
-    """Speed, energy and fall of the best point, read back from its record."""
-    with SQLiteStorage(storage_path) as storage:
-        for rec in storage.evaluations(name):
-            if np.array_equal(rec.point_array, x):
-                info = dict(rec.evaluation.info)
-                return {k: info[k] for k in ("speed", "energy", "fell", "fall_time") if k in info}
-    return {}
 
 
 def run_runs(args: argparse.Namespace) -> int:

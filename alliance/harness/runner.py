@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from alliance.errors import ConfigError
 from alliance.harness.evaluator import BatchEvaluator
 from alliance.harness.storage import FINISHED, INTERRUPTED, RUNNING, Storage
 from alliance.optim.base import drive
@@ -31,7 +32,7 @@ from alliance.optim.minimize import make_optimizer
 from alliance.optim.problem import Evaluation, Problem
 from alliance.optim.result import Result
 
-__all__ = ["RunOutcome", "run_settings", "run_recorded", "result_summary"]
+__all__ = ["RunOutcome", "RunPlan", "run_settings", "run_recorded", "result_summary"]
 
 
 def run_settings(problem: Problem, method: str, budget: int, seed: int, options: Mapping[str, Any]) -> dict[str, Any]:
@@ -71,6 +72,7 @@ def result_summary(problem: Problem, result: Result) -> dict[str, Any]:
         "params": {n: float(v) for n, v in zip(names, result.x)},
         "objective": float(result.objective),
         "resources": [float(r) for r in result.resources],
+        "info": dict(result.info),
         "feasible": result.feasible,
         "evaluations": result.evaluations,
         "failed": result.failed,
@@ -97,6 +99,60 @@ class RunOutcome:
     replayed: int
     simulated: int
     resumed: bool
+
+
+class RunPlan:
+    """A run's settings, validated once: the optimizer is built (and so every option checked) at creation.
+
+    Build the plan before touching any file or starting any worker, so that a bad method, option or
+    budget is refused with nothing written; then :meth:`run` it once.
+
+    Args:
+        problem: The problem.
+        method: Any method of :func:`alliance.minimize`.
+        budget: Evaluations.
+        seed: Seed.
+        options: The method's options (JSON-compatible values, since they are stored).
+
+    Attributes:
+        settings: What is stored with the run (:func:`run_settings`).
+
+    Raises:
+        ConfigError: On a bad method, option or budget.
+    """
+
+    def __init__(self, problem: Problem, method: str, budget: int, seed: int, options: Mapping[str, Any]) -> None:
+        self.problem = problem
+        self._optimizer: Any = make_optimizer(problem, method, budget, seed, **dict(options))
+        self.settings = run_settings(problem, method, budget, seed, options)
+
+    def run(
+        self,
+        storage: Storage,
+        name: str,
+        executor: Any = None,
+        on_result: Callable[[int, np.ndarray, Evaluation], None] | None = None,
+    ) -> RunOutcome:
+        """Run (or resume) the named run, recording every evaluation (see :func:`run_recorded`).
+
+        Raises:
+            ConfigError: If the plan was run already (an optimizer runs once).
+            StorageError: If the name is taken by a run with other settings (nothing is touched).
+        """
+        optimizer, self._optimizer = self._optimizer, None
+        if optimizer is None:
+            raise ConfigError("this RunPlan was run already; make a new one to run again")
+        existed = storage.get_run(name) is not None
+        storage.open_run(name, self.settings)
+        storage.set_status(name, RUNNING)
+        evaluator = BatchEvaluator(self.problem, executor, storage=storage, run_name=name, on_result=on_result)
+        try:
+            result = drive(optimizer, evaluator)
+        except BaseException:
+            storage.set_status(name, INTERRUPTED)
+            raise
+        storage.set_status(name, FINISHED, result=result_summary(self.problem, result))
+        return RunOutcome(name, result, evaluator.replayed, evaluator.simulated, existed)
 
 
 def run_recorded(
@@ -140,16 +196,4 @@ def run_recorded(
         >>> again.result == first.result, again.simulated, again.replayed
         (True, 0, 20)
     """
-    optimizer = make_optimizer(problem, method, budget, seed, **dict(options))  # validates before writing
-    settings = run_settings(problem, method, budget, seed, options)
-    existed = storage.get_run(name) is not None
-    storage.open_run(name, settings)
-    storage.set_status(name, RUNNING)
-    evaluator = BatchEvaluator(problem, executor, storage=storage, run_name=name, on_result=on_result)
-    try:
-        result = drive(optimizer, evaluator)
-    except BaseException:
-        storage.set_status(name, INTERRUPTED)
-        raise
-    storage.set_status(name, FINISHED, result=result_summary(problem, result))
-    return RunOutcome(name, result, evaluator.replayed, evaluator.simulated, existed)
+    return RunPlan(problem, method, budget, seed, options).run(storage, name, executor, on_result)

@@ -8,13 +8,19 @@ each.
 
 from __future__ import annotations
 
+import fcntl
+import io
 import json
 import os
+import pty
 import re
+import select
 import signal
 import sqlite3
+import struct
 import subprocess
 import sys
+import termios
 import time
 import urllib.parse
 from pathlib import Path
@@ -315,3 +321,84 @@ def test_runs_errors_are_one_line(tmp_path, capsys):
     assert main(["runs", "b", "--db", str(db)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no run named 'b'" in err and "(runs: a)" in err
+
+
+# --------------------------------------------------------------------------------------------- progress
+
+
+def _read_all(fd, process, timeout=120.0) -> str:
+    chunks, deadline = [], time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([fd], [], [], 0.2)
+        if ready:
+            try:
+                data = os.read(fd, 65536)
+            except OSError:  # the terminal closed: the process is gone
+                break
+            if not data:
+                break
+            chunks.append(data)
+        elif process.poll() is not None:
+            break
+    return b"".join(chunks).decode(errors="replace")
+
+
+def test_optimize_shows_a_live_bar_on_a_terminal(tmp_path):
+    primary, secondary = pty.openpty()
+    fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))  # 40 rows, 120 columns
+    process = subprocess.Popen(
+        [*PYTHON, "optimize", "--budget", "12", "--workers", "0", "--db", str(tmp_path / "runs.sqlite")],
+        cwd=tmp_path, stdin=secondary, stdout=secondary, stderr=secondary, close_fds=True,
+    )
+    os.close(secondary)
+    try:
+        shown = _read_all(primary, process)
+        assert process.wait(timeout=60) == 0, shown
+    finally:
+        os.close(primary)
+    frames = [frame for frame in re.split(r"[\r\n]", shown) if "evaluations |" in frame]
+    assert frames and frames[-1].startswith("12/12 evaluations |")
+    assert re.search(r"\|[#█]+\|", frames[-1]), frames[-1]  # the bar itself, full
+    assert "\r" in shown and "eval/s" in frames[-1] and "feasible" in frames[-1]
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def _walk_problem():
+    from alliance.walk import WalkTask
+
+    return WalkTask(duration=1.0).problem()
+
+
+def test_a_resumed_run_starts_its_bar_at_the_records_served():
+    from alliance import Evaluation
+    from alliance.harness.cli import Progress
+
+    terminal = _Terminal()
+    progress = Progress(10, _walk_problem(), served=range(4), stream=terminal)
+    for index in range(10):  # the evaluator hands back the served ones first, then those simulated now
+        progress(index, None, Evaluation(5.0 - index * 0.1, (), info={"speed": 0.25}))
+    progress.close()
+    frames = [frame for frame in terminal.getvalue().split("\r") if frame.strip()]
+    assert frames[0].startswith("4/10 evaluations")  # not 0/10: four were served from the records
+    assert frames[-1].startswith("10/10 evaluations") and "best 4.10 m (0.250 m/s) | 10 feasible" in frames[-1]
+    assert not any(frame.startswith(("0/10", "1/10", "2/10", "3/10")) for frame in frames)
+
+
+def test_progress_off_a_terminal_is_plain_lines():
+    from alliance import Evaluation
+    from alliance.harness.cli import Progress
+
+    log = io.StringIO()
+    progress = Progress(6, _walk_problem(), served=range(2), stream=log)
+    for index in range(6):
+        progress(index, None, Evaluation(1.0, (), info={}))
+    progress.close()
+    lines = log.getvalue().splitlines()
+    assert "\r" not in log.getvalue() and "|#" not in log.getvalue()  # no bar, no carriage returns
+    assert lines[0].startswith("3/6 evaluations | best 1.00 m | 3 feasible | ")  # the first, at once
+    assert lines[-1].startswith("6/6 evaluations | best 1.00 m | 6 feasible | ") and "eval/s" in lines[-1]
+    assert len(lines) == 2  # then one every 10 s, and the last

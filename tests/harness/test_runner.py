@@ -7,6 +7,8 @@ a real subprocess is in ``test_cli_optimize.py``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -36,11 +38,10 @@ def history(storage, name):
     ]
 
 
-@pytest.fixture(params=["memory", "sqlite"])
-def storage(request, tmp_path):
-    store = InMemoryStorage() if request.param == "memory" else SQLiteStorage(tmp_path / "runs.sqlite")
-    yield store
-    store.close()
+def _with_info(x):
+    from alliance import Evaluation
+
+    return Evaluation(*shifted_sphere(x), info={"first": float(x[0])})
 
 
 class Stop(Exception):
@@ -187,6 +188,26 @@ def test_bad_settings_raise_before_anything_is_recorded(storage, method, budget,
     with pytest.raises(ConfigError, match=match):
         run_recorded(sphere(), method, budget, 0, options, storage, "r")
     assert storage.runs() == []
+
+
+def test_a_run_whose_every_evaluation_failed_stores_an_infinite_objective(storage):
+    # One convention for non-finite numbers: the codec's tag, read back as a float (never None).
+    failing = Problem(BOUNDS, Scripted(raise_above=-2.0), (2.0,), name="failing", version="1")
+    outcome = run_recorded(failing, "random", 6, 0, {}, storage, "r")
+    assert outcome.result.failed == 6 and outcome.result.objective == math.inf
+    result = storage.get_run("r").result
+    assert result["objective"] == math.inf and result["resources"] == [math.inf]
+    assert result["info"] == {} and result["feasible"] is False
+
+
+def test_the_stored_result_carries_the_best_evaluations_info(storage):
+    from alliance import Evaluation
+
+    problem = Problem(BOUNDS, _with_info, (2.0,), name="info", version="1")
+    outcome = run_recorded(problem, "alliance", 20, 0, {}, storage, "r")
+    best = next(r for r in storage.evaluations("r") if r.point == tuple(outcome.result.x))
+    assert outcome.result.info == best.info == storage.get_run("r").result["info"]
+    assert isinstance(best.evaluation, Evaluation)
 
 
 def test_an_evaluation_error_marks_the_run_interrupted_and_keeps_its_records(storage):

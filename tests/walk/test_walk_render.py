@@ -9,10 +9,23 @@ from alliance.walk import render
 
 
 def test_plot_marks_the_field(tmp_path):
+    import matplotlib
+    import matplotlib.image
+    import numpy as np
+
     task = WalkTask(duration=0.5)
     outcome = task.run(REFERENCE_GAIT)
     path = render.plot_trajectory(task, outcome, tmp_path / "fig1.png")
-    assert (tmp_path / "fig1.png").stat().st_size > 5000 and path.endswith("fig1.png")
+    assert path.endswith("fig1.png")
+    pixels = matplotlib.image.imread(path)[..., :3]
+    assert pixels.shape[:2] == (572, 792)  # 7.2 x 5.2 inches at 110 dpi
+    colours = {tuple(p) for p in np.round(pixels.reshape(-1, 3) * 255).astype(int)}
+    assert (0xE8, 0xF3, 0xE8) in colours and (0xC0, 0x39, 0x2B) in colours  # the field and the torso's path
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # text as text, to read it back
+        svg = (tmp_path / "fig1.svg").read_text() if render.plot_trajectory(task, outcome, tmp_path / "fig1.svg") else ""
+    title = f"{outcome.speed:.2f} m/s, {outcome.distance:.2f} m left, {outcome.energy:.0f} J"
+    for text in ("A", "B", "C", "target", "torso", title):  # the corners, the legend, the outcome's figures
+        assert f">{text}<" in svg, text
 
 
 def test_no_opengl_gives_a_clear_error(monkeypatch, tmp_path):

@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from alliance.errors import StorageError
-from alliance.harness.storage._codec import settings_diff, short
+from alliance.harness.storage._codec import Row, row_to_record, same_point, settings_diff, short
 from alliance.harness.storage._records import Record, RunInfo
 from alliance.optim.problem import Evaluation
 
@@ -177,6 +177,26 @@ def not_reproducible(run_name: str | None, index: int, stored: Sequence[float], 
         f"but is now asked at {_format_point(asked)}; the optimizer, its settings or the problem changed "
         "without the stored settings showing it. Start a new run under another --name."
     )
+
+
+def already_recorded(run_name: str, existing: Row, fresh: Record) -> Record:
+    """What :meth:`Storage.record` returns for an index recorded already: the record stored first.
+
+    Args:
+        run_name: The run.
+        existing: The row stored at the index.
+        fresh: The record that would have been written.
+
+    Returns:
+        The stored record, if it holds the same point (recording is idempotent).
+
+    Raises:
+        StorageError: If it holds another point (:func:`not_reproducible`).
+    """
+    stored = row_to_record(run_name, existing)
+    if not same_point(stored.point, fresh.point):
+        raise not_reproducible(run_name, stored.index, stored.point, fresh.point)
+    return stored
 
 
 def settings_conflict(name: str, stored: dict, asked: dict) -> StorageError | None:

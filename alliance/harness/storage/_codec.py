@@ -100,13 +100,22 @@ def decode(value: Any) -> Any:
     return value
 
 
-def dumps(value: Any, where: str, indent: int | None = None) -> str:
-    """``value`` as canonical JSON text (see :func:`encode`); ``indent`` for a file people read.
+def dumps(value: Any, where: str, *, indent: int | None = None, sort_keys: bool = True) -> str:
+    """``value`` as JSON text (see :func:`encode`): canonical unless a file for people asks otherwise.
+
+    Args:
+        value: A JSON-compatible value.
+        where: What it is, for the error message.
+        indent: Indentation, for a file people read; None for the compact form that is stored.
+        sort_keys: False keeps the order of the keys (for a file people read).
+
+    Returns:
+        The text.
 
     Raises:
         ConfigError: If ``value`` is not JSON-compatible.
     """
-    return _dumps_encoded(encode(value, where), indent)
+    return _dumps_encoded(encode(value, where), indent, sort_keys)
 
 
 def loads(text: str | None) -> Any:
@@ -114,9 +123,9 @@ def loads(text: str | None) -> Any:
     return None if text is None else decode(json.loads(text))
 
 
-def _dumps_encoded(encoded: Any, indent: int | None = None) -> str:
+def _dumps_encoded(encoded: Any, indent: int | None = None, sort_keys: bool = True) -> str:
     separators = (",", ": ") if indent is not None else (",", ":")
-    return json.dumps(encoded, sort_keys=True, allow_nan=False, separators=separators, indent=indent)
+    return json.dumps(encoded, sort_keys=sort_keys, allow_nan=False, separators=separators, indent=indent)
 
 
 def floats_json(values: tuple[float, ...], where: str) -> str:

@@ -7,8 +7,8 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-from alliance.harness.storage._base import Storage, missing_run, not_reproducible, settings_conflict
-from alliance.harness.storage._codec import Row, canonical_settings, dumps, loads, make_row, row_to_record, same_point
+from alliance.harness.storage._base import Storage, already_recorded, missing_run, settings_conflict
+from alliance.harness.storage._codec import Row, canonical_settings, dumps, loads, make_row, row_to_record
 from alliance.harness.storage._records import RUNNING, Record, RunInfo, check_name, check_status
 from alliance.optim.problem import Evaluation
 
@@ -78,10 +78,7 @@ class InMemoryStorage(Storage):
                 rows[row[0]] = row
                 self._runs[run_name]["updated"] = now
                 return fresh
-        stored = row_to_record(run_name, existing)
-        if not same_point(stored.point, fresh.point):
-            raise not_reproducible(run_name, row[0], stored.point, fresh.point)
-        return stored
+        return already_recorded(run_name, existing, fresh)
 
     def evaluations(self, run_name: str) -> list[Record]:
         with self._lock:

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from alliance.errors import StorageError
-from alliance.harness.storage._base import Storage, missing_run, not_reproducible, settings_conflict
+from alliance.harness.storage._base import Storage, already_recorded, missing_run, settings_conflict
 from alliance.harness.storage._codec import (
     EVALUATION_COLUMNS as _EVAL_COLUMNS,
     canonical_settings,
@@ -20,7 +20,6 @@ from alliance.harness.storage._codec import (
     loads,
     make_row,
     row_to_record,
-    same_point,
 )
 from alliance.harness.storage._records import RUNNING, Record, RunInfo, check_name, check_status
 from alliance.optim.problem import Evaluation
@@ -344,10 +343,7 @@ class SQLiteStorage(Storage):
                 ).fetchone()
             except sqlite3.Error as exc:
                 raise StorageError(f"cannot write records file {self.path}: {exc}") from exc
-        stored = row_to_record(run_name, existing)
-        if not same_point(stored.point, fresh.point):
-            raise not_reproducible(run_name, row[0], stored.point, fresh.point)
-        return stored
+        return already_recorded(run_name, existing, fresh)
 
     def evaluations(self, run_name: str) -> list[Record]:
         with self._lock:
