@@ -524,7 +524,8 @@ class ExperimentOutcome:
         simulated: Episodes simulated in this call.
         replayed: Episodes served from the records in this call (runs that were interrupted).
         energy_limit: The energy limit, J (None unconstrained).
-        energy_choice: What ``--energy-limit auto`` chose it from (None when given or unconstrained).
+        energy_choice: What ``--energy-limit auto`` chose it from, now or when the experiment began (None
+            when given or unconstrained).
         seconds: Wall time of this call, s.
     """
 
@@ -586,8 +587,11 @@ def run_experiment(
             raise ConfigError(f"experiment {experiment.name!r} is unconstrained: it takes no energy limit")
         limit = None
     else:
-        if energy_limit is None:
-            energy_limit = stored.settings.get("energy_limit") if stored is not None else "auto"
+        if energy_limit is None and stored is not None:  # the same command again: the stored limit
+            energy_limit = stored.settings.get("energy_limit")
+            choice = (stored.result or {}).get("energy_limit_choice")
+        elif energy_limit is None:
+            energy_limit = "auto"
         if energy_limit == "auto":
             limit, choice = choose_energy_limit(storage, experiment, where)
         else:

@@ -117,7 +117,8 @@ def test_energy_limit_auto_follows_the_stated_rule_and_is_kept():
     run = storage.get_run(bound.run_name("alliance", 0))
     assert run.settings["problem"]["resource_limits"] == [out.energy_limit]
     # The same command again takes the stored limit; another limit is refused.
-    assert run_experiment(bound, storage).simulated == 0
+    again = run_experiment(bound, storage)
+    assert again.simulated == 0 and again.energy_limit == out.energy_limit and again.energy_choice == choice
     with pytest.raises(StorageError, match="other settings"):
         run_experiment(bound, storage, energy_limit=out.energy_limit * 2)
 
