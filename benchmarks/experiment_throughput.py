@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -65,14 +66,21 @@ def main(argv: list[str] | None = None) -> int:
     first = None
     snapshots = []
     for workers in (int(w) for w in args.workers.split(",")):
+        own0 = resource.getrusage(resource.RUSAGE_SELF)
+        kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         with tempfile.TemporaryDirectory() as folder:
             with SQLiteStorage(Path(folder) / "runs.sqlite") as storage, make_executor(workers=workers) as executor:
                 start = time.perf_counter()
                 run_experiment(experiment, storage, executor, problem=problem)
                 wall = time.perf_counter() - start
                 snapshots.append({r.name: [(e.index, e.objective) for e in storage.evaluations(r.name)] for r in storage.runs()})
+        own1 = resource.getrusage(resource.RUSAGE_SELF)
+        kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers, reaped when the pool shut down
+        driver = (own1.ru_utime + own1.ru_stime) - (own0.ru_utime + own0.ru_stime)
+        pool = (kids1.ru_utime + kids1.ru_stime) - (kids0.ru_utime + kids0.ru_stime)
         first = first or wall
-        print(f"{workers} workers: {wall:.1f} s, {episodes / wall:.2f} episodes/s, speed-up {first / wall:.2f}x "
+        print(f"{workers} workers: {wall:.1f} s, {episodes / wall:.2f} episodes/s, speed-up {first / wall:.2f}x; "
+              f"CPU per episode: driver {1000 * driver / episodes:.1f} ms, workers {1000 * pool / episodes:.1f} ms "
               f"(load average {os.getloadavg()[0]:.1f})", flush=True)
     same = all(s == snapshots[0] for s in snapshots)
     print("records identical across worker counts" if same else "RECORDS DIFFER across worker counts")
