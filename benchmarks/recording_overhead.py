@@ -61,24 +61,23 @@ def _summary(label: str, times: list[float]) -> float:
 
 
 def row_building(n: int) -> tuple[float, float]:
-    """Milliseconds to encode one record's point, resources and info: the codec's fast paths, and the
-    general encoder on the same values.
+    """Milliseconds to encode one record's point and resources: the codec's fast path for a list of
+    finite floats, and the general encoder on the same values.
 
-    The fast paths (a list of finite floats, a flat info dict) write the same text as the general encoder
-    (``tests/harness/storage/test_codec.py``); this says what they save, to decide whether they stay.
+    The fast path writes the same text as the general encoder (``tests/harness/storage/test_codec.py``);
+    this says what it saves, to decide whether it stays.
     """
     from alliance.harness.storage import _codec
 
-    rows = [(tuple(point.tolist()), evaluation.resources, evaluation.info) for point, evaluation in _evaluations(n)]
+    rows = [(tuple(point.tolist()), evaluation.resources) for point, evaluation in _evaluations(n)]
 
     def fast() -> None:
-        for point, resources, info in rows:
-            _codec.floats_json(point, "point"), _codec.floats_json(resources, "resources"), _codec.info_json(info)
+        for point, resources in rows:
+            _codec.floats_json(point, "point"), _codec.floats_json(resources, "resources")
 
     def general() -> None:
-        for point, resources, info in rows:
+        for point, resources in rows:
             _codec.dumps(point, "point"), _codec.dumps(resources, "resources")
-            _codec.dumps(info, "info"), _codec.decode(_codec.encode(info, "info"))
 
     def best_of(work: Any) -> float:
         times = []
@@ -138,7 +137,7 @@ def main() -> None:
             full = _summary("SQLite, WAL, synchronous=FULL", time_records(storage, args.records))
     _summary("in memory", time_records(InMemoryStorage(), args.records))
     fast, general = row_building(args.records)
-    print(f"  encoding a record's point, resources and info: {fast:.3f} ms with the codec's fast paths, "
+    print(f"  encoding a record's point and resources: {fast:.3f} ms with the codec's fast path, "
           f"{general:.3f} ms with the general JSON encoder")
 
     print("\nRecording as a share of evaluation time (default storage, synchronous=NORMAL):")

@@ -10,9 +10,10 @@ Everything is stored as JSON text, never pickles, so that any program can read a
 - Objects are written with sorted keys and no spaces (a canonical form: two settings are the same when
   their texts are equal).
 
-Two fast paths give the same text as the general encoder for what almost every record holds, a list of
-finite Python floats and a flat info dict of plain values; they halve the cost of building a record
-(``benchmarks/recording_overhead.py`` measures both).
+A fast path gives the same text as the general encoder for what almost every record holds, a list of
+finite Python floats (a point, the resources); the encoder itself tests the common types first and
+builds the path of a bad value only when there is one (``benchmarks/recording_overhead.py`` measures
+what the fast path saves).
 
 A record is stored as one *row* (:data:`EVALUATION_COLUMNS`), the same tuple in both backends, so that
 they decode identically.
@@ -44,8 +45,6 @@ __all__ = [
 #: The columns of one evaluation row, in order (``idx`` is the record's index).
 EVALUATION_COLUMNS = "idx, point, objective, resources, status, message, info, seconds, worker, written"
 
-_PLAIN_TYPES = (str, int, bool, type(None))
-
 
 def encode(value: Any, where: str) -> Any:
     """``value`` as plain JSON types, with non-finite floats tagged.
@@ -56,37 +55,72 @@ def encode(value: Any, where: str) -> Any:
         where: What the value is, for the error message (``"settings"``, ``"info"``, ...).
 
     Returns:
-        The value built from ``dict``, ``list``, ``str``, ``int``, ``float`` (finite), ``bool`` and None.
+        A fresh value built from ``dict``, ``list``, ``str``, ``int``, ``float`` (finite), ``bool`` and None.
 
     Raises:
         ConfigError: If something in ``value`` is not JSON-compatible; the message says where.
     """
-    if value is None or isinstance(value, bool | str):
+    try:
+        return _encode(value)
+    except _Unencodable as bad:
+        place = where + bad.path
+        if bad.key is not None:
+            raise ConfigError(f"{place} must have string keys (JSON), got key {bad.key!r}") from None
+        raise ConfigError(
+            f"{place} must be JSON-compatible (numbers, strings, booleans, None, lists, dicts), "
+            f"got {type(bad.value).__name__}: {bad.value!r}"
+        ) from None
+
+
+class _Unencodable(Exception):
+    """What :func:`_encode` could not encode, and where (the path is built only when this happens)."""
+
+    def __init__(self, value: Any, key: Any = None) -> None:
+        self.value, self.key, self.path = value, key, ""
+
+
+def _encode(value: Any) -> Any:
+    kind = type(value)
+    if kind is float:  # the common cases first, by exact type
+        return value if math.isfinite(value) else _tag(value)
+    if kind is str or kind is int or kind is bool or value is None:
         return value
-    if isinstance(value, int | np.integer) and not isinstance(value, np.bool_):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        number = float(value)
-        if math.isfinite(number):
-            return number
-        return {"$float": "nan" if math.isnan(number) else ("inf" if number > 0 else "-inf")}
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.ndarray):
-        return [encode(v, f"{where}[{i}]") for i, v in enumerate(value.tolist())]
-    if isinstance(value, Mapping):
+    if kind is dict or isinstance(value, Mapping):
         out = {}
         for key, item in value.items():
             if not isinstance(key, str):
-                raise ConfigError(f"{where} must have string keys (JSON), got key {key!r}")
-            out[key] = encode(item, f"{where}.{key}")
+                bad = _Unencodable(key, key)
+                raise bad
+            try:
+                out[key] = _encode(item)
+            except _Unencodable as bad:
+                bad.path = f".{key}{bad.path}"
+                raise
         return out
-    if isinstance(value, list | tuple):
-        return [encode(v, f"{where}[{i}]") for i, v in enumerate(value)]
-    raise ConfigError(
-        f"{where} must be JSON-compatible (numbers, strings, booleans, None, lists, dicts), "
-        f"got {type(value).__name__}: {value!r}"
-    )
+    if kind is list or kind is tuple or isinstance(value, list | tuple | np.ndarray):
+        items = value.tolist() if isinstance(value, np.ndarray) else value
+        out_list = []
+        for index, item in enumerate(items):
+            try:
+                out_list.append(_encode(item))
+            except _Unencodable as bad:
+                bad.path = f"[{index}]{bad.path}"
+                raise
+        return out_list
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        number = float(value)
+        return number if math.isfinite(number) else _tag(number)
+    if isinstance(value, str):
+        return str(value)
+    raise _Unencodable(value)
+
+
+def _tag(number: float) -> dict[str, str]:
+    return {"$float": "nan" if math.isnan(number) else ("inf" if number > 0 else "-inf")}
 
 
 def decode(value: Any) -> Any:
@@ -141,20 +175,15 @@ def floats_json(values: tuple[float, ...], where: str) -> str:
 def info_json(info: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
     """An evaluation's info as JSON text, and the dict that reading it back gives.
 
-    The common case, a flat dict of strings, Python ints, booleans, None and finite Python floats (what
-    the walking task reports), is written directly; anything else goes through :func:`encode`, which
-    converts NumPy scalars and tags non-finite floats. Both give the same text for the same content.
+    The encoded copy is what reading the text back gives, unless a non-finite float was tagged (then it
+    is decoded); so the common case pays for one copy and one ``json.dumps``, not for a round trip.
 
     Raises:
         ConfigError: If the info is not JSON-compatible.
     """
-    info = dict(info)
-    plain = all(
-        type(key) is str and (type(value) in _PLAIN_TYPES or (type(value) is float and math.isfinite(value)))
-        for key, value in info.items()
-    )
-    encoded = info if plain else encode(info, "info")
-    return _dumps_encoded(encoded), (info if plain else decode(encoded))
+    encoded = encode(dict(info), "info")
+    text = _dumps_encoded(encoded)
+    return text, (decode(encoded) if '"$float"' in text else encoded)
 
 
 def point_json(point: Any) -> tuple[str, tuple[float, ...]]:
