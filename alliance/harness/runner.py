@@ -133,7 +133,16 @@ class RunPlan:
         executor: Any = None,
         on_result: Callable[[int, np.ndarray, Evaluation], None] | None = None,
     ) -> RunOutcome:
-        """Run (or resume) the named run, recording every evaluation (see :func:`run_recorded`).
+        """Run (or resume) the named run, recording every evaluation (see the module docstring).
+
+        Args:
+            storage: Where the records go.
+            name: The run's name.
+            executor: Any executor (:func:`~alliance.harness.recoverable`); ``None`` evaluates here.
+            on_result: Called after each evaluation (recorded or served) with ``(index, point, evaluation)``.
+
+        Returns:
+            The :class:`RunOutcome`.
 
         Raises:
             ConfigError: If the plan was run already (an optimizer runs once).
