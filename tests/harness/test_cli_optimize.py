@@ -402,3 +402,26 @@ def test_progress_off_a_terminal_is_plain_lines():
     assert lines[0].startswith("3/6 evaluations | best 1.00 m | 3 feasible | ")  # the first, at once
     assert lines[-1].startswith("6/6 evaluations | best 1.00 m | 6 feasible | ") and "eval/s" in lines[-1]
     assert len(lines) == 2  # then one every 10 s, and the last
+
+
+def test_optimize_builds_its_optimizer_once_and_opens_the_records_once(tmp_path, monkeypatch, capsys):
+    import alliance.harness.cli as cli_module
+    import alliance.harness.runner as runner
+
+    built, opened = [], []
+    real_make = runner.make_optimizer
+    monkeypatch.setattr(runner, "make_optimizer", lambda *a, **k: built.append(a[1]) or real_make(*a, **k))
+
+    class CountingStorage(SQLiteStorage):
+        def __init__(self, path):
+            opened.append(path)
+            super().__init__(path)
+
+    monkeypatch.setattr(cli_module, "SQLiteStorage", CountingStorage)
+    db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
+    assert main(["optimize", "--budget", "4", "--workers", "0", "--db", str(db), "--quiet", "--output", str(out)]) == 0
+    assert built == ["alliance"]  # the settings were checked by building the one optimizer that ran
+    assert opened == [str(db)]  # the best gait's speed came with the result, not from reading the records again
+    best = json.loads(out.read_text())
+    assert {"speed", "energy", "fell", "fall_time"} <= set(best)
+    assert f"speed {best['speed']:.3f} m/s" in capsys.readouterr().out
