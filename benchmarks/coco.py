@@ -23,7 +23,8 @@ Afterwards ``--postprocess`` takes, per dimension, the instances done for every 
 runs ``cocopp`` on their data (its ECDF figures, in ``OUT/ppdata``; the single-function, scatter and table
 outputs are switched off), copies the ECDF figure of all functions per dimension to
 ``docs/img/coco-ecdf-<d>D.svg`` and prints the Markdown table of the share of (problem, target) pairs each
-method reaches within the budget, by dimension and function group, with COCO's 51 targets ``10^k`` for
+method reaches within the budget, by dimension and function group (and over all functions within a tenth
+of the budget), with COCO's 51 targets ``10^k`` for
 ``k`` in ``2, 1.8, ..., -8`` on its quality indicator (best ``f - f_opt`` of a feasible point; an
 infeasible point counts with its summed violations added).
 
@@ -225,35 +226,38 @@ def gather(args: argparse.Namespace, instances: dict[int, list[int]]) -> list[Pa
     return folders
 
 
-def solved_shares(folders: list[Path], budget_multiplier: int) -> dict:
-    """Share of (problem, target) pairs reached within the budget: {method: {(dim, group): (share, n)}}.
+def solved_shares(folders: list[Path], fractions: tuple[float, ...] = (1.0,), budget_multiplier: int = 1000) -> dict:
+    """Share of (run, target) pairs reached within a fraction of the budget.
 
-    Read from COCO's data through ``cocopp.load``: a target is reached when the run's quality indicator
-    went below it at an evaluation count (COCO's cost: function plus constraint evaluations) within the
+    Returns ``{fraction: {method: {(dim, group): (share, n)}}}``. Read from COCO's data through
+    ``cocopp.load``: a target is reached when the run's quality indicator went below it at an evaluation
+    count (COCO's cost: function plus constraint evaluations, two per point) within ``fraction`` of the
     run's budget.
     """
     import cocopp
 
-    shares: dict = {}
+    shares: dict = {fr: {} for fr in fractions}
     for folder in folders:
-        cells: dict = {}
+        cells: dict = {fr: {} for fr in fractions}
         for ds in cocopp.load(str(folder)):
-            budget = 2 * budget_multiplier * ds.dim  # one f and one g evaluation per point
             evals = np.array([np.asarray(e, dtype=float) for e in ds.detEvals(list(TARGETS))])  # targets x runs
-            hit = np.isfinite(evals) & (evals <= budget)
-            for name, group in [("all", range(1, 55)), *GROUPS.items()]:
-                if ds.funcId in group:
-                    cell = cells.setdefault((ds.dim, name), [0, 0])
-                    cell[0] += int(hit.sum())
-                    cell[1] += hit.size
-        shares[folder.name] = {k: (v[0] / v[1], v[1]) for k, v in cells.items() if v[1]}
+            for fr in fractions:
+                budget = fr * 2 * budget_multiplier * ds.dim  # one f and one g evaluation per point
+                hit = np.isfinite(evals) & (evals <= budget)
+                for name, group in [("all", range(1, 55)), *GROUPS.items()]:
+                    if ds.funcId in group:
+                        cell = cells[fr].setdefault((ds.dim, name), [0, 0])
+                        cell[0] += int(hit.sum())
+                        cell[1] += hit.size
+        for fr in fractions:
+            shares[fr][folder.name] = {k: (v[0] / v[1], v[1]) for k, v in cells[fr].items() if v[1]}
     return shares
 
 
-def table(shares: dict, instances: dict[int, list[int]]) -> str:
+def table(shares: dict, instances: dict[int, list[int]], groups: bool = True) -> str:
     methods = list(shares)
     lines = []
-    for name in ["all", *GROUPS]:
+    for name in ["all", *GROUPS] if groups else ["all"]:
         lines.append(f"\n**{'all functions (f1-f54)' if name == 'all' else name}**\n")
         lines.append("| dimension | instances | " + " | ".join(f"`{m}`" for m in methods) + " |")
         lines.append("|---|---|" + "---:|" * len(methods))
@@ -292,7 +296,11 @@ def postprocess(args: argparse.Namespace) -> int:
             target = img / f"coco-ecdf-{d}D.svg"
             shutil.copyfile(path, target)
             print(f"copied {path.relative_to(args.out)} -> {target.relative_to(ROOT)}", file=sys.stderr)
-    print(table(solved_shares(folders, args.budget_multiplier), instances))
+    shares = solved_shares(folders, (1.0, 0.1), args.budget_multiplier)
+    print(f"### Within the budget, {args.budget_multiplier}·d evaluations\n")
+    print(table(shares[1.0], instances))
+    print(f"\n### Within a tenth of the budget, {args.budget_multiplier // 10}·d evaluations\n")
+    print(table(shares[0.1], instances, groups=False))
     return 0
 
 
