@@ -9,7 +9,7 @@ import numpy as np
 
 from alliance.errors import ConfigError
 
-__all__ = ["check_batch", "check_budget", "check_limit"]
+__all__ = ["check_batch", "check_budget", "check_integer", "check_limit"]
 
 
 def check_budget(budget: Any, name: str = "budget") -> int:
@@ -43,9 +43,26 @@ def check_batch(batch: Any, name: str = "batch") -> int:
     Raises:
         ConfigError: If it is not an integer >= 1.
     """
-    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-        raise ConfigError(f"{name} must be an integer >= 1, got {batch!r}")
-    return batch
+    return check_integer(batch, name, 1)
+
+
+def check_integer(value: Any, name: str, minimum: int) -> int:
+    """An integer setting (not a bool) of at least ``minimum``.
+
+    Args:
+        value: The value to check.
+        name: How the caller names it in the message.
+        minimum: The smallest value allowed.
+
+    Returns:
+        The value as an ``int``.
+
+    Raises:
+        ConfigError: If it is not an integer >= ``minimum``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def check_limit(limit: Any, name: str, unit: str) -> float:

@@ -77,9 +77,9 @@ from alliance.optim.alliance import (
     Iteration,
     Members,
     Value,
-    check_positive_int,
     restart_box,
 )
+from alliance.optim._checks import check_integer
 from alliance.optim._rng import Seed
 from alliance.optim.problem import Evaluation, Problem, rank_key
 
@@ -149,7 +149,7 @@ class AdaptiveConfig(AllianceConfig):
         _number("shape_rate", self.shape_rate, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]")
         if self.restart_below is not None:
             _number("restart_below", self.restart_below, lambda v: 0.0 < v < 1.0, "a fraction in (0, 1) or None")
-        check_positive_int("patience", self.patience)
+        check_integer(self.patience, "patience", 1)
         _number("tribe_growth", self.tribe_growth, lambda v: v >= 1.0, "a number >= 1")
         if self.max_tribes is not None and (
             isinstance(self.max_tribes, bool) or not isinstance(self.max_tribes, int) or self.max_tribes < self.n_tribes

@@ -80,6 +80,7 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.optim._checks import check_batch, check_integer
 from alliance.optim._rng import Seed
 from alliance.optim.base import Optimizer
 from alliance.optim.problem import Evaluation, Problem
@@ -120,12 +121,6 @@ def uniform_tribe(rng: np.random.Generator, options: Sequence[int], algorithm: A
     return int(rng.integers(len(options)))
 
 
-def check_positive_int(name: str, value: Any, minimum: int = 1) -> None:
-    """Raise :class:`ConfigError` unless ``value`` is an integer (not a bool) of at least ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
-
-
 @dataclass(frozen=True)
 class AllianceConfig:
     """Settings of the Alliance Algorithm; defaults are the paper's.
@@ -164,7 +159,7 @@ class AllianceConfig:
     schedule: str = "batch"
 
     def __post_init__(self) -> None:
-        check_positive_int("n_tribes", self.n_tribes, 2)
+        check_integer(self.n_tribes, "n_tribes", 2)
         if isinstance(self.shrink, bool) or not isinstance(self.shrink, int | float) or not 0.0 <= self.shrink < 1.0:
             raise ConfigError(f"shrink must be a number in [0, 1), got {self.shrink!r}")
         for name in ("combine", "token_policy", "tribe_policy"):
@@ -178,7 +173,7 @@ class AllianceConfig:
             raise ConfigError(f"memory must be one of {MEMORY_MODES}, got {self.memory!r}")
         if self.step_cap is not None and (isinstance(self.step_cap, bool) or not isinstance(self.step_cap, int) or self.step_cap < 1):
             raise ConfigError(f"step_cap must be a positive integer or None, got {self.step_cap!r}")
-        check_positive_int("batch", self.batch)
+        check_batch(self.batch)
         if self.speculate not in ("eager", "lazy"):
             raise ConfigError(f"speculate must be 'eager' or 'lazy', got {self.speculate!r}")
         if self.schedule not in SCHEDULES:
