@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import itertools
+import json
 import math
 import os
 import platform
@@ -50,13 +51,14 @@ def run_name(label: str, budget: int, seed: int, energy_limit: float | None) -> 
     return f"{label}-b{budget}-s{seed}-" + ("free" if energy_limit is None else f"e{energy_limit:g}")
 
 
-def run_one(label: str, seed: int, budget: int, energy_limit: float | None, records: str) -> dict[str, Any]:
+def run_one(
+    label: str, method: str, options: dict[str, Any], seed: int, budget: int, energy_limit: float | None, records: str
+) -> dict[str, Any]:
     """Run (or resume, or read back) one recorded run; its best distance, energy and wall time."""
     from alliance.harness.runner import run_recorded
     from alliance.harness.storage import SQLiteStorage
     from alliance.walk import WalkTask
 
-    method, options = METHODS[label]
     name = run_name(label, budget, seed, energy_limit)
     problem = WalkTask().problem(energy_limit=energy_limit)
     start = time.perf_counter()
@@ -124,6 +126,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--methods", default="alliance,alliance-adaptive,cma",
                         help=f"comma-separated, of {', '.join(METHODS)} (default: alliance,alliance-adaptive,cma)")
+    parser.add_argument("--arm", action="append", default=[], metavar="LABEL=METHOD[,key=value...]",
+                        help="another method or variant, e.g. adaptive-norestart=alliance-adaptive,restart_below=None "
+                             "(values are read as JSON, None as null); repeatable, added to --methods")
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
     parser.add_argument("--budget", type=int, default=3000, help="episodes per run (default 3000)")
     parser.add_argument("--energy-limit", type=float, default=None, metavar="J", help="energy limit in joules")
@@ -131,7 +136,21 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
     parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
     args = parser.parse_args(argv)
-    args.methods = args.methods.split(",")
+    args.methods = args.methods.split(",") if args.methods else []
+    for arm in args.arm:
+        label, _, spec = arm.partition("=")
+        method, *pairs = spec.split(",")
+        if not label or not method or any("=" not in p for p in pairs):
+            parser.error(f"--arm expects LABEL=METHOD[,key=value...], got {arm!r}")
+        options = {}
+        for pair in pairs:
+            key, _, text = pair.partition("=")
+            try:
+                options[key] = json.loads("null" if text == "None" else text)
+            except json.JSONDecodeError:
+                options[key] = text
+        METHODS[label] = (method, options)
+        args.methods.append(label)
     unknown = [m for m in args.methods if m not in METHODS]
     if unknown:
         parser.error(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(METHODS)}")
@@ -142,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs) as pool:
-        futures = [pool.submit(run_one, label, seed, args.budget, args.energy_limit, str(args.records)) for label, seed in tasks]
+        futures = [pool.submit(run_one, label, *METHODS[label], seed, args.budget, args.energy_limit, str(args.records)) for label, seed in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()
             rows.append(row)
