@@ -36,7 +36,7 @@ def add_parser(subparsers: Any) -> None:
         help="optimize the gait on the walking task, recorded and resumable",
         description=__doc__.split("\n\n")[1],
     )
-    opt.add_argument("--method", default="alliance", help="alliance, ga, cma, optuna, random or nevergrad:<Name> (default: alliance)")
+    opt.add_argument("--method", default="alliance", help="alliance (the paper's AA), alliance-adaptive, ga, cma, optuna, random or nevergrad:<Name> (default: alliance)")
     opt.add_argument("--budget", type=int, default=2000, help="number of episodes to simulate (default: 2000)")
     opt.add_argument("--seed", type=int, default=0, help="seed of the optimizer (default: 0)")
     opt.add_argument("--energy-limit", type=float, default=None, metavar="J", help="energy budget per episode in joules (default: none, unconstrained)")
