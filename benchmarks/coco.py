@@ -30,7 +30,8 @@ infeasible point counts with its summed violations added).
 
 Run: ``nice -n 19 python benchmarks/coco.py`` (the full benchmark: every function, instances 1-15,
 dimensions 2, 3, 5, 10; see docs/coco.md for its wall time), then
-``python benchmarks/coco.py --postprocess``. ``--instances 1-3`` or ``--dimensions 2,3`` run a part;
+``python benchmarks/coco.py --postprocess`` (``--table-only``: the table without the figures, in seconds).
+``--instances 1-3`` or ``--dimensions 2,3`` run a part;
 ``--methods alliance,cma`` some methods; ``--status`` says what is done.
 """
 
@@ -59,6 +60,7 @@ GROUPS = {
     "multimodal (separable and rotated Rastrigin; f43-f54)": range(43, 55),
 }
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
+COARSE, FINE = "coarse targets (10^2 to 10^0, 11 of 51), all functions", "fine targets (10^-0.2 to 10^-8, 40 of 51), all functions"
 
 
 def available_methods() -> tuple[str, ...]:
@@ -244,11 +246,13 @@ def solved_shares(folders: list[Path], fractions: tuple[float, ...] = (1.0,), bu
             for fr in fractions:
                 budget = fr * 2 * budget_multiplier * ds.dim  # one f and one g evaluation per point
                 hit = np.isfinite(evals) & (evals <= budget)
-                for name, group in [("all", range(1, 55)), *GROUPS.items()]:
+                parts = [(name, group, hit) for name, group in [("all", range(1, 55)), *GROUPS.items()]]
+                parts += [(COARSE, range(1, 55), hit[TARGETS >= 1]), (FINE, range(1, 55), hit[TARGETS < 1])]
+                for name, group, part in parts:
                     if ds.funcId in group:
                         cell = cells[fr].setdefault((ds.dim, name), [0, 0])
-                        cell[0] += int(hit.sum())
-                        cell[1] += hit.size
+                        cell[0] += int(part.sum())
+                        cell[1] += part.size
         for fr in fractions:
             shares[fr][folder.name] = {k: (v[0] / v[1], v[1]) for k, v in cells[fr].items() if v[1]}
     return shares
@@ -257,7 +261,7 @@ def solved_shares(folders: list[Path], fractions: tuple[float, ...] = (1.0,), bu
 def table(shares: dict, instances: dict[int, list[int]], groups: bool = True) -> str:
     methods = list(shares)
     lines = []
-    for name in ["all", *GROUPS] if groups else ["all"]:
+    for name in ["all", *GROUPS, COARSE, FINE] if groups else ["all"]:
         lines.append(f"\n**{'all functions (f1-f54)' if name == 'all' else name}**\n")
         lines.append("| dimension | instances | " + " | ".join(f"`{m}`" for m in methods) + " |")
         lines.append("|---|---|" + "---:|" * len(methods))
@@ -284,6 +288,8 @@ def postprocess(args: argparse.Namespace) -> int:
         return 1
     print(f"instances done for every method and function, by dimension: {instances}", file=sys.stderr)
     folders = gather(args, instances)
+    if args.table_only:
+        return _print_tables(args, folders, instances)
     settings = cocopp.genericsettings
     settings.isConv = settings.isRldOnSingleFcts = settings.isScatter = settings.isTab = False
     pp = args.out / "ppdata"
@@ -296,6 +302,10 @@ def postprocess(args: argparse.Namespace) -> int:
             target = img / f"coco-ecdf-{d}D.svg"
             shutil.copyfile(path, target)
             print(f"copied {path.relative_to(args.out)} -> {target.relative_to(ROOT)}", file=sys.stderr)
+    return _print_tables(args, folders, instances)
+
+
+def _print_tables(args: argparse.Namespace, folders: list[Path], instances: dict[int, list[int]]) -> int:
     shares = solved_shares(folders, (1.0, 0.1), args.budget_multiplier)
     print(f"### Within the budget, {args.budget_multiplier}·d evaluations\n")
     print(table(shares[1.0], instances))
@@ -316,6 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
     parser.add_argument("--status", action="store_true", help="say what is done and stop")
     parser.add_argument("--postprocess", action="store_true", help="run cocopp and print the table; no runs")
+    parser.add_argument("--table-only", action="store_true", help="with --postprocess: the table only, without cocopp's figures")
     args = parser.parse_args(argv)
     args.methods = args.methods.split(",") if args.methods else list(available_methods())
     args.dimensions = parse_range(args.dimensions)
