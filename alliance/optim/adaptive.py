@@ -254,14 +254,14 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         self._evals_per_iteration.append(0)
         if self.iteration > 0:
             self._side = self._next_side(full)  # after a restart, a new search: no best point to follow
-            best_x, best_eval = self._search_x, self._search_eval
+        best_x, best_eval = self._search_x, self._search_eval
+        if self.iteration > 0:
             if best_x is None:
                 self._box = (problem.lower.copy(), problem.upper.copy())
             else:
                 self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
-        best_x, best_eval = self._search_x, self._search_eval
         self._sides.append(float(np.max(self._side / full)))
-        self._start_key = rank_key(best_eval, problem.resource_limits) if best_eval is not None else (3, math.inf, math.inf)
+        self._start_key = self._search_key  # what this iteration's evaluations must beat to count as successes
         self._improved = self._evaluated = 0
         self._phase_one = cfg.infeasible == "violation" and self._start_key[0] == 1
         carried_points, carried_evals = self._carried(best_x, best_eval)
@@ -280,8 +280,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
             it.values[allied] = self._value_of(best_eval)
             for t in range(m):
                 it.alliance_of[t] = allied
-            for t in range(m):
-                it.asked_by.pop(frozenset((t,)), None)
+                del it.asked_by[frozenset((t,))]
             it.asked_by[allied] = set()
         return it
 

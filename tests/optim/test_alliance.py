@@ -117,18 +117,22 @@ def test_alliance_points_are_the_mean_of_their_members():
     assert checked > 100
 
 
-@pytest.mark.parametrize("replace", ["weakest", "all", "none"])
-@pytest.mark.parametrize("elitist", [True, False])
-@pytest.mark.parametrize("constrained", [False, True])
-def test_same_evaluated_points_as_the_reference(replace, elitist, constrained):
+def _reference_problem(constrained):
+    """The 5-D problems on which the fast AA is compared with the reference, point for point."""
     if constrained:
-        problem = Problem(
+        return Problem(
             [(-4, 4)] * 5,
             lambda x: (float(((x - 1) ** 2).sum()), [float(np.abs(x).sum())]),
             resource_limits=(6.0,),
         )
-    else:
-        problem = Problem([(-4, 4)] * 5, lambda x: float(((x - 1) ** 2).sum() + np.sin(3 * x).sum()))
+    return Problem([(-4, 4)] * 5, lambda x: float(((x - 1) ** 2).sum() + np.sin(3 * x).sum()))
+
+
+@pytest.mark.parametrize("replace", ["weakest", "all", "none"])
+@pytest.mark.parametrize("elitist", [True, False])
+@pytest.mark.parametrize("constrained", [False, True])
+def test_same_evaluated_points_as_the_reference(replace, elitist, constrained):
+    problem = _reference_problem(constrained)
     for seed in (0, 7):
         reference = reference_alliance(problem, budget=600, seed=seed, replace=replace, elitist=elitist)
         aa, evaluated = _run_checked(problem, 600, seed, replace=replace, elitist=elitist)
@@ -300,14 +304,7 @@ def test_bad_configuration_is_refused(sphere9):
 @pytest.mark.parametrize("replace", ["weakest", "none"])
 @pytest.mark.parametrize("constrained", [False, True])
 def test_kept_memory_gives_the_same_points_as_the_reference(replace, constrained):
-    if constrained:
-        problem = Problem(
-            [(-4, 4)] * 5,
-            lambda x: (float(((x - 1) ** 2).sum()), [float(np.abs(x).sum())]),
-            resource_limits=(6.0,),
-        )
-    else:
-        problem = Problem([(-4, 4)] * 5, lambda x: float(((x - 1) ** 2).sum() + np.sin(3 * x).sum()))
+    problem = _reference_problem(constrained)
     reference = reference_alliance(problem, budget=600, seed=3, replace=replace, memory="keep")
     _, kept = _run_checked(problem, 600, 3, replace=replace, memory="keep")
     reset = reference_alliance(problem, budget=600, seed=3, replace=replace)
