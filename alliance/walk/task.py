@@ -67,6 +67,7 @@ from alliance.walk.robot import (
     DEFAULT_TIMESTEP,
     JOINT_NAMES,
     MODEL_VERSION,
+    _check_timestep,
     build_model,
 )
 from alliance.walk.state import BipedState
@@ -93,6 +94,11 @@ FALL_HEIGHT = 0.20
 #: Torso tilt from upright beyond which the robot has fallen, rad (60°).
 FALL_TILT = math.radians(60.0)
 _COS_FALL_TILT = math.cos(FALL_TILT)
+#: The largest |x| or |y| of a start or target, m (a football pitch is at most 120 m × 90 m).
+MAX_COORDINATE = 100.0
+#: The longest episode, s.
+MAX_DURATION = 3600.0
+_MAX_POWER_BUFFER = 2**30  # bytes: the per-step motor power an episode keeps (steps × joints × 8)
 
 _SOLE_CLEARANCE = 0.005  # m, soles above the ground at the start
 _WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
@@ -159,11 +165,18 @@ class WalkOutcome:
 
 def _pair(value: Any, name: str) -> tuple[float, float]:
     try:
+        if isinstance(value, str | bytes) or any(isinstance(v, bool | str | bytes) for v in value):
+            raise TypeError
         x, y = (float(v) for v in value)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{name} must be a pair of numbers (x, y) in metres, got {value!r}") from exc
     if not (math.isfinite(x) and math.isfinite(y)):
         raise ConfigError(f"{name} must be finite, got {(x, y)}")
+    if max(abs(x), abs(y)) > MAX_COORDINATE:
+        raise ConfigError(
+            f"{name} must lie within ±{MAX_COORDINATE:g} m of the field's centre in x and y (the paper's field is "
+            f"18 m × 12 m), got {(x, y)}"
+        )
     return (x, y)
 
 
@@ -220,8 +233,9 @@ class WalkTask:
         start: Torso start position on the ground ``(x, y)``, m (paper: corner A = (−9, −6)).
         heading: Initial heading, degrees, 0 along +x, counter-clockwise positive (paper: 0, facing C).
         target: Target ``(x, y)``, m (paper: corner B = (9, 6)).
-        duration: Simulated time of an episode, s (paper: 20).
-        timestep: Physics step, s: at most 0.005, dividing the 0.02 s control period.
+        duration: Simulated time of an episode, s (paper: 20), at most :data:`MAX_DURATION` (an hour).
+        timestep: Physics step, s: at most 0.005, dividing the 0.02 s control period (and with the duration,
+            at most 2³⁰ bytes of per-step motor power: 6.1 million steps).
 
     Raises:
         ConfigError: On a malformed setting.
@@ -243,6 +257,10 @@ class WalkTask:
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", _pair(self.start, "start"))
         object.__setattr__(self, "target", _pair(self.target, "target"))
+        for name in ("heading", "duration", "timestep"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+                raise ConfigError(f"{name} must be a number, got {type(value).__name__} {value!r}")
         try:
             heading = float(self.heading)
             duration = float(self.duration)
@@ -256,7 +274,18 @@ class WalkTask:
         ticks = duration / CONTROL_PERIOD
         if abs(ticks - round(ticks)) > 1e-6:
             raise ConfigError(f"duration must be a whole number of 0.02 s control steps, got {duration} s")
-        build_model(timestep)  # validates the step (ConfigError)
+        if duration > MAX_DURATION:
+            raise ConfigError(f"duration must be at most {MAX_DURATION:g} s, got {duration:g} s")
+        _check_timestep(timestep)  # before anything is compiled
+        steps = round(ticks) * round(CONTROL_PERIOD / timestep)
+        needed = steps * len(JOINT_NAMES) * 8
+        if needed > _MAX_POWER_BUFFER:
+            raise ConfigError(
+                f"an episode of {duration:g} s at a {timestep:g} s physics step is {steps} steps, whose motor "
+                f"power needs {needed / 2**20:.0f} MiB; at most {_MAX_POWER_BUFFER / 2**20:.0f} MiB: shorten the "
+                "duration or coarsen the step"
+            )
+        build_model(timestep)
         object.__setattr__(self, "heading", heading)
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "timestep", timestep)
@@ -386,35 +415,82 @@ class WalkTask:
         model, data = _episode_data(sample, self.timestep)
         return _simulate(self, x, model, data, on_step, sample)
 
-    def problem(self, energy_limit: float | None = None) -> Problem:
+    def problem(
+        self,
+        energy_limit: float | None = None,
+        *,
+        episodes: int = 1,
+        perturbation: Perturbation | str | None = None,
+        seed: int = 0,
+        objective: str = "mean",
+        cvar_level: float = 0.25,
+        fall_limit: float | None = None,
+    ) -> Problem:
         """The task as a problem: minimize the final distance, optionally with an energy limit (J).
 
+        With the defaults it is the paper's problem, one unperturbed episode per candidate. Any of
+        ``episodes`` > 1, a ``perturbation``, an ``objective`` other than the mean or a ``fall_limit`` makes it
+        a robust problem (:mod:`alliance.walk.robust`): each candidate scored over the same K perturbed
+        episodes, the energy resource their mean energy, and with ``fall_limit`` the share of episodes that
+        fall a second resource with that limit.
+
         Args:
-            energy_limit: Upper limit on the episode's energy, J; ``None`` for the unconstrained problem.
+            energy_limit: Upper limit on the episode's energy (a robust problem: the mean energy), J; ``None``
+                for no energy limit.
+            episodes: K, the episodes each candidate is scored on.
+            perturbation: What each episode perturbs (a :class:`~alliance.walk.Perturbation`, a preset name or
+                JSON); ``None``: the ``default`` preset when the problem is robust.
+            seed: Seed of the K episodes (common to every candidate).
+            objective: ``"mean"``, ``"cvar"`` (at ``cvar_level``) or ``"worst"`` of the final distances.
+            cvar_level: Share of the worst episodes the CVaR averages, in (0, 1].
+            fall_limit: Upper limit on the share of the K episodes that fall, in [0, 1]; ``None`` for none.
 
         Returns:
             An :class:`alliance.Problem` named ``"walk"`` over the 9 gait parameters; its evaluations carry
             ``speed``, ``energy``, ``joint_energy`` (joint name -> J), ``fell``, ``fall_time`` and
-            ``sim_time`` in ``info``.
+            ``sim_time`` in ``info`` (a robust problem: see :mod:`alliance.walk.robust`).
 
         Raises:
-            ConfigError: If the limit is not a positive number.
+            ConfigError: If a limit, count, seed, objective or perturbation is malformed.
 
         Example:
             >>> p = WalkTask(duration=1.0).problem(energy_limit=500.0)
             >>> p.dim, p.resource_limits
             (9, (500.0,))
+            >>> WalkTask(duration=1.0).problem(episodes=8, fall_limit=0.1).resource_limits
+            (0.1,)
         """
+        from alliance.walk.robust import RobustWalkEvaluator
+
         limits: tuple[float, ...] = ()
         if energy_limit is not None:
             limits = (check_limit(energy_limit, "energy_limit", "joules"),)
+        if isinstance(episodes, bool):
+            raise ConfigError(f"episodes must be a whole number in [1, 65536], got {episodes!r}")
+        robust = episodes != 1 or perturbation is not None or objective != "mean" or fall_limit is not None
+        if not robust:
+            function: Any = WalkEvaluator(self, constrained=bool(limits))
+            tag = ""
+        else:
+            function = RobustWalkEvaluator(
+                self,
+                episodes=episodes,
+                perturbation="default" if perturbation is None else perturbation,
+                seed=seed,
+                objective=objective,
+                cvar_level=cvar_level,
+                energy_limit=energy_limit,
+                fall_limit=fall_limit,
+            )
+            limits = function.resource_limits
+            tag = function.version_tag
         return Problem(
             PARAMETER_BOUNDS,
-            WalkEvaluator(self, constrained=bool(limits)),
+            function,
             resource_limits=limits,
             names=PARAMETER_NAMES,
             name="walk",
-            version=PROBLEM_VERSION + self._scenario_tag(),
+            version=PROBLEM_VERSION + self._scenario_tag() + tag,
         )
 
     def _scenario_tag(self) -> str:

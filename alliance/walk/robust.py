@@ -1,0 +1,225 @@
+r"""Robust walking problems: each candidate gait scored over the same K perturbed episodes.
+
+A robust problem (:meth:`WalkTask.problem <alliance.walk.WalkTask.problem>` with ``episodes``,
+``perturbation``, ``objective`` or ``fall_limit``) evaluates a gait x on K episodes, episode j perturbed by the
+sample of seed s_j (:meth:`Perturbation.sample <alliance.walk.Perturbation.sample>`), with
+
+    s_j = seed · 2¹⁶ + j,        j = 0, …, K − 1,  K ≤ 2¹⁶,  0 ≤ seed < 2⁴⁶
+
+so every candidate of a search meets the same K episodes (common random numbers): the problem stays a
+deterministic function of x, and a resumed run is served exactly what it recorded. These training seeds lie in
+[0, 2⁶²); held-out validation (:mod:`alliance.walk.validate`) draws its seeds from outside that range.
+
+With d_j the final distance to the target of episode j, e_j its energy and f_j ∈ {0, 1} whether it fell:
+
+- **objective** ``"mean"``: (1/K) Σ_j d_j; ``"worst"``: max_j d_j; ``"cvar"``: the conditional value at risk
+  at level α (``cvar_level``, default 0.25) of the distance, the mean of its worst ⌈α·K⌉ values
+  (α = 1 is the mean, α → 0 the worst);
+- **resources**, in this order, each only when its limit is given: the mean energy (1/K) Σ_j e_j ≤
+  ``energy_limit`` J, and the share of falls (1/K) Σ_j f_j ≤ ``fall_limit`` (a hard limit, as the energy is;
+  the Alliance Algorithm treats it natively);
+- **info**: ``speed`` (the mean speed), ``energy`` (the mean energy), ``joint_energy`` (the mean per joint),
+  ``fall_share``, ``fell`` (whether any episode fell), ``fall_time`` (the earliest fall, s, or ``None``) and
+  ``episodes``, one entry per episode: ``seed``, ``distance``, ``speed``, ``energy``, ``fell``, ``fall_time``.
+
+An episode that diverges makes the candidate's evaluation failed, with the episode and its seed in the message.
+
+**Pieces.** The K episodes are independent, so the evaluation function is *divisible*: it has ``n_pieces``
+(= K), ``piece(x, j)`` (episode j, run anywhere, returning a small dict) and ``join(x, pieces)`` (the
+evaluation from the K dicts, in the driver). Calling it runs ``join(x, [piece(x, j) for j in range(K)])``, so
+the harness's :class:`~alliance.harness.BatchEvaluator`, which sends the pieces to the workers separately and
+joins them, gives the same evaluation bit for bit.
+
+Example:
+    >>> from alliance.walk import REFERENCE_GAIT, WalkTask
+    >>> from alliance.walk.perturb import START
+    >>> problem = WalkTask(duration=1.0).problem(episodes=2, perturbation=START, objective="worst", fall_limit=0.5)
+    >>> problem.resource_limits
+    (0.5,)
+    >>> evaluation = problem.evaluate(REFERENCE_GAIT)
+    >>> evaluation.objective == max(e["distance"] for e in evaluation.info["episodes"])
+    True
+    >>> evaluation.resources, len(evaluation.info["episodes"])
+    ((0.0,), 2)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.optim._checks import check_limit
+from alliance.optim.problem import Evaluation
+from alliance.walk.perturb import DEFAULT, Perturbation
+from alliance.walk.robot import JOINT_NAMES
+
+__all__ = ["OBJECTIVES", "MAX_EPISODES", "SEED_STRIDE", "RobustWalkEvaluator", "episode_seeds"]
+
+#: The robust objectives over the K episodes' final distances.
+OBJECTIVES = ("mean", "cvar", "worst")
+#: The most episodes one candidate is scored on (the stride of the training seeds).
+MAX_EPISODES = 2**16
+#: Episode j of a problem with seed S is drawn with seed ``S * SEED_STRIDE + j``.
+SEED_STRIDE = 2**16
+_MAX_SEED = 2**46  # so that every training seed is below 2**62
+
+
+def episode_seeds(seed: int, episodes: int) -> tuple[int, ...]:
+    """The perturbation seeds of the K training episodes of a robust problem with ``seed``.
+
+    Example:
+        >>> episode_seeds(0, 3), episode_seeds(1, 2)
+        ((0, 1, 2), (65536, 65537))
+    """
+    return tuple(seed * SEED_STRIDE + j for j in range(episodes))
+
+
+def _check_count(value: Any, name: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or not low <= value <= high:
+        raise ConfigError(f"{name} must be a whole number in [{low}, {high}], got {value!r}")
+    return int(value)
+
+
+def _check_share(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ConfigError(f"{name} must be a number in [0, 1], got {value!r}")
+    share = float(value)
+    if not 0.0 <= share <= 1.0:  # NaN fails too
+        raise ConfigError(f"{name} must be a number in [0, 1] (a share of episodes), got {value!r}")
+    return share
+
+
+@dataclass(frozen=True)
+class RobustWalkEvaluator:
+    """The divisible, picklable evaluation function of a robust walking problem (see the module doc).
+
+    Args:
+        task: The scenario (:class:`~alliance.walk.WalkTask`).
+        episodes: K, the episodes per candidate, 1 to :data:`MAX_EPISODES`.
+        perturbation: What each episode perturbs (:class:`~alliance.walk.Perturbation`, a preset name or
+            JSON, see :meth:`Perturbation.parse <alliance.walk.Perturbation.parse>`).
+        seed: Seed of the K episodes, 0 ≤ seed < 2⁴⁶.
+        objective: ``"mean"``, ``"cvar"`` or ``"worst"`` of the final distances.
+        cvar_level: α of ``"cvar"``, in (0, 1].
+        energy_limit: The limit on the mean energy, J, or ``None``.
+        fall_limit: The limit on the share of episodes that fall, in [0, 1], or ``None``.
+
+    Raises:
+        ConfigError: On a setting out of its range.
+    """
+
+    task: Any
+    episodes: int = 8
+    perturbation: Perturbation = DEFAULT
+    seed: int = 0
+    objective: str = "mean"
+    cvar_level: float = 0.25
+    energy_limit: float | None = None
+    fall_limit: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "episodes", _check_count(self.episodes, "episodes", 1, MAX_EPISODES))
+        object.__setattr__(self, "seed", _check_count(self.seed, "seed", 0, _MAX_SEED - 1))
+        object.__setattr__(self, "perturbation", Perturbation.parse(self.perturbation))
+        if self.objective not in OBJECTIVES:
+            raise ConfigError(f"objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
+        level = _check_share(self.cvar_level, "cvar_level")
+        if level == 0.0:
+            raise ConfigError("cvar_level must be in (0, 1]: the share of the worst episodes averaged; got 0")
+        object.__setattr__(self, "cvar_level", level)
+        if self.energy_limit is not None:
+            object.__setattr__(self, "energy_limit", check_limit(self.energy_limit, "energy_limit", "joules"))
+        if self.fall_limit is not None:
+            object.__setattr__(self, "fall_limit", _check_share(self.fall_limit, "fall_limit"))
+
+    @property
+    def resource_limits(self) -> tuple[float, ...]:
+        """The limits of the resources, in order: mean energy, share of falls (each when given)."""
+        return tuple(v for v in (self.energy_limit, self.fall_limit) if v is not None)
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        """The perturbation seeds of the K episodes."""
+        return episode_seeds(self.seed, self.episodes)
+
+    @property
+    def n_pieces(self) -> int:
+        """The number of pieces of one evaluation: the K episodes."""
+        return self.episodes
+
+    @property
+    def version_tag(self) -> str:
+        """What this makes of the problem's version string: everything that changes a candidate's evaluation."""
+        perturbation = json.dumps(self.perturbation.to_dict(), sort_keys=True, separators=(",", ":"))
+        objective = f"cvar@{self.cvar_level:g}" if self.objective == "cvar" else self.objective
+        tag = f"/robust:episodes={self.episodes};seed={self.seed};perturbation={perturbation};objective={objective}"
+        if self.fall_limit is not None:
+            tag += ";falls"
+        return tag
+
+    def piece(self, x: Sequence[float], j: int) -> dict[str, Any]:
+        """Simulate episode j of candidate x (on any worker): its results as a small dict."""
+        from alliance.walk.task import SimulationDiverged
+
+        seed = self.seeds[j]
+        try:
+            outcome = self.task.episode(x, self.perturbation, seed)
+        except SimulationDiverged as exc:
+            return {"seed": seed, "diverged": str(exc)}
+        return {
+            "seed": seed,
+            "distance": outcome.distance,
+            "speed": outcome.speed,
+            "energy": outcome.energy,
+            "joint_energy": list(outcome.joint_energy),
+            "fell": outcome.fell,
+            "fall_time": outcome.fall_time,
+        }
+
+    def join(self, x: Sequence[float], pieces: Sequence[dict[str, Any]]) -> Evaluation:
+        """The evaluation of candidate x from its K episodes' pieces, in episode order."""
+        n_resources = len(self.resource_limits)
+        if len(pieces) != self.episodes:
+            raise ConfigError(f"expected the results of {self.episodes} episodes, got {len(pieces)}")
+        for j, piece in enumerate(pieces):
+            if "diverged" in piece:
+                return Evaluation.failure(
+                    f"simulation diverged in episode {j} (seed {piece['seed']}): {piece['diverged']}", n_resources
+                )
+        distances = np.array([p["distance"] for p in pieces])
+        falls = [bool(p["fell"]) for p in pieces]
+        if self.objective == "mean":
+            objective = float(distances.mean())
+        elif self.objective == "worst":
+            objective = float(distances.max())
+        else:
+            worst = math.ceil(self.cvar_level * self.episodes - 1e-9)
+            objective = float(np.sort(distances)[-worst:].mean())
+        energy = float(np.mean([p["energy"] for p in pieces]))
+        fall_share = sum(falls) / self.episodes
+        resources = []
+        if self.energy_limit is not None:
+            resources.append(energy)
+        if self.fall_limit is not None:
+            resources.append(fall_share)
+        fall_times = [p["fall_time"] for p in pieces if p["fell"]]
+        joint_energy = np.mean([p["joint_energy"] for p in pieces], axis=0)
+        info = {
+            "speed": float(np.mean([p["speed"] for p in pieces])),
+            "energy": energy,
+            "joint_energy": dict(zip(JOINT_NAMES, joint_energy.tolist())),
+            "fall_share": fall_share,
+            "fell": any(falls),
+            "fall_time": min(fall_times) if fall_times else None,
+            "episodes": [{k: v for k, v in p.items() if k != "joint_energy"} for p in pieces],
+        }
+        return Evaluation(objective, tuple(resources), info=info)
+
+    def __call__(self, x: Sequence[float]) -> Evaluation:
+        return self.join(x, [self.piece(x, j) for j in range(self.episodes)])

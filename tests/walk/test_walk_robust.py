@@ -1,0 +1,142 @@
+"""Robust walking problems: K perturbed episodes per candidate, robust objectives, the fall share as a limit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from alliance import minimize
+from alliance.errors import ConfigError
+from alliance.harness import InMemoryStorage
+from alliance.harness.runner import run_recorded
+from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, Perturbation, WalkTask
+from alliance.walk.perturb import START
+from alliance.walk.robust import RobustWalkEvaluator, episode_seeds
+
+TASK = WalkTask(duration=2.0)
+PUSHED = Perturbation(push=2.0)  # the reference gait falls in 2 of the first 8 episodes of 2 s
+
+
+def test_the_unperturbed_problem_keeps_its_version_and_function():
+    problem = WalkTask().problem()
+    assert problem.version == PROBLEM_VERSION
+    assert not isinstance(problem.function, RobustWalkEvaluator)
+    assert WalkTask().problem(energy_limit=900.0).version == PROBLEM_VERSION
+
+
+def test_a_robust_problem_is_deterministic_and_its_seed_chooses_the_episodes():
+    problem = TASK.problem(episodes=3, perturbation=START)
+    a, b = problem.evaluate(REFERENCE_GAIT), problem.evaluate(REFERENCE_GAIT)
+    assert a.objective == b.objective and a.info == b.info
+    other = TASK.problem(episodes=3, perturbation=START, seed=1).evaluate(REFERENCE_GAIT)
+    assert other.objective != a.objective
+    assert [e["seed"] for e in a.info["episodes"]] == list(episode_seeds(0, 3))
+
+
+def test_each_candidate_meets_the_same_episodes():
+    problem = TASK.problem(episodes=2, perturbation=START)
+    gait = np.array(REFERENCE_GAIT)
+    gait[0] *= 0.9
+    for params in (REFERENCE_GAIT, gait):
+        episodes = problem.evaluate(params).info["episodes"]
+        assert [e["seed"] for e in episodes] == [0, 1]
+        assert [e["distance"] for e in episodes] == [TASK.episode(params, START, seed=s).distance for s in (0, 1)]
+
+
+def test_the_objectives_are_the_mean_the_cvar_and_the_worst_of_the_distances():
+    values = {}
+    for objective, level in (("mean", 0.25), ("worst", 0.25), ("cvar", 0.25), ("cvar", 1.0), ("cvar", 0.1)):
+        problem = TASK.problem(episodes=8, perturbation=PUSHED, objective=objective, cvar_level=level)
+        values[objective, level] = problem.evaluate(REFERENCE_GAIT)
+    distances = np.array([e["distance"] for e in values["mean", 0.25].info["episodes"]])
+    assert values["mean", 0.25].objective == pytest.approx(distances.mean())
+    assert values["worst", 0.25].objective == distances.max()
+    assert values["cvar", 0.25].objective == pytest.approx(np.sort(distances)[-2:].mean())  # worst ⌈0.25·8⌉ = 2
+    assert values["cvar", 1.0].objective == pytest.approx(distances.mean())
+    assert values["cvar", 0.1].objective == distances.max()  # ⌈0.8⌉ = 1
+    assert distances.mean() < values["cvar", 0.25].objective < distances.max()
+
+
+def test_the_fall_limit_resource_is_the_share_of_episodes_that_fall():
+    problem = TASK.problem(episodes=8, perturbation=PUSHED, fall_limit=0.1, energy_limit=2000.0)
+    assert problem.resource_limits == (2000.0, 0.1)
+    evaluation = problem.evaluate(REFERENCE_GAIT)
+    falls = [e["fell"] for e in evaluation.info["episodes"]]
+    energy, share = evaluation.resources
+    assert share == sum(falls) / 8 == evaluation.info["fall_share"]
+    assert 0 < share < 1  # some fall, some do not: the share is not trivially 0 or 1
+    assert energy == pytest.approx(np.mean([e["energy"] for e in evaluation.info["episodes"]]))
+    assert not problem.feasible(evaluation)  # 2 of 8 is over 0.1
+    assert evaluation.info["fell"] and evaluation.info["fall_time"] == min(
+        e["fall_time"] for e in evaluation.info["episodes"] if e["fell"]
+    )
+
+
+def test_the_pieces_joined_are_the_evaluation():
+    function = TASK.problem(episodes=3, perturbation=START).function
+    pieces = [function.piece(np.array(REFERENCE_GAIT), j) for j in reversed(range(3))][::-1]
+    assert function.join(REFERENCE_GAIT, pieces) == function(np.array(REFERENCE_GAIT))
+    assert function.n_pieces == 3
+
+
+def test_the_version_names_every_setting_that_changes_an_evaluation():
+    base = dict(episodes=4, perturbation=START)
+    versions = {
+        TASK.problem(**base).version,
+        TASK.problem(**{**base, "episodes": 5}).version,
+        TASK.problem(**{**base, "seed": 1}).version,
+        TASK.problem(**{**base, "perturbation": PUSHED}).version,
+        TASK.problem(**{**base, "objective": "worst"}).version,
+        TASK.problem(**{**base, "objective": "cvar"}).version,
+        TASK.problem(**{**base, "objective": "cvar", "cvar_level": 0.5}).version,
+    }
+    assert len(versions) == 7
+    # the robust problem with the default perturbation, and with K = 1 and a perturbation, are robust
+    assert "robust" in WalkTask().problem(episodes=8).version
+    assert "robust" in WalkTask().problem(perturbation="start").version
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_a_robust_search_resumes_exactly():
+    problem = WalkTask(duration=1.0).problem(episodes=2, perturbation=START, fall_limit=0.5)
+    whole = run_recorded(problem, "alliance", 30, 3, {}, InMemoryStorage(), "r")
+    storage, seen = InMemoryStorage(), []
+
+    def stop_after_11(index, point, evaluation):
+        seen.append(index)
+        if len(seen) == 11:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        run_recorded(problem, "alliance", 30, 3, {}, storage, "r", on_result=stop_after_11)
+    resumed = run_recorded(problem, "alliance", 30, 3, {}, storage, "r")
+    assert resumed.result == whole.result
+    assert (resumed.simulated, resumed.replayed) == (30 - 11, 11)
+    assert whole.result == minimize(problem, "alliance", budget=30, seed=3)
+    assert len(whole.result.info["episodes"]) == 2
+
+
+@pytest.mark.parametrize(
+    "settings, message",
+    [
+        ({"episodes": 0}, "episodes must be a whole number"),
+        ({"episodes": 2.5}, "episodes must be a whole number"),
+        ({"episodes": True}, "episodes must be a whole number"),
+        ({"fall_limit": 1.5}, "fall_limit must be a number in \\[0, 1\\]"),
+        ({"fall_limit": -0.1}, "fall_limit must be a number in \\[0, 1\\]"),
+        ({"fall_limit": math.nan}, "fall_limit must be a number in \\[0, 1\\]"),
+        ({"objective": "median"}, "objective must be one of mean, cvar, worst"),
+        ({"objective": "cvar", "cvar_level": 0.0}, "cvar_level must be in \\(0, 1\\]"),
+        ({"perturbation": "shaky"}, "unknown perturbation 'shaky'"),
+        ({"perturbation": {"mass": -0.05}}, "mass must be a scale >= 0"),
+        ({"episodes": 2, "seed": -1}, "seed must be a whole number"),
+    ],
+)
+def test_bad_robust_settings_get_a_clear_error(settings, message):
+    with pytest.raises(ConfigError, match=message):
+        TASK.problem(**settings)
