@@ -164,6 +164,23 @@ def test_bad_settings_are_refused():
         WalkTask().problem(energy_limit=-5)
 
 
+@pytest.mark.parametrize(
+    "settings, match",
+    [
+        ({"duration": True}, "duration must be a number, got bool"),
+        ({"timestep": "0.002"}, "timestep must be a number, got str"),
+        ({"start": (True, 0.0)}, "start must be a pair of numbers"),
+        ({"target": "9,6"}, "target must be a pair of numbers"),
+        ({"target": (1e6, 6.0)}, "within ±100 m"),
+        ({"duration": 1e9}, "at most 3600 s"),
+        ({"duration": 3600.0, "timestep": 1e-4}, "needs 6042 MiB; at most 1024 MiB"),
+    ],
+)
+def test_settings_that_are_not_numbers_or_would_not_fit_in_memory_are_refused_before_allocating(settings, match):
+    with pytest.raises(ConfigError, match=match):
+        WalkTask(**settings)
+
+
 def test_heading_is_an_argument_away():
     task = WalkTask(start=(0.0, 0.0), heading=90.0, target=(0.0, 5.0), duration=4.0)
     o = task.run(REFERENCE_GAIT)
