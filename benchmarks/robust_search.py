@@ -1,0 +1,148 @@
+"""Robust gait searches: CMA-ES and the Alliance Algorithms on K perturbed episodes per candidate.
+
+Each run searches the paper's scenario as a robust problem (:mod:`alliance.walk.robust`): every candidate is
+scored on the same K perturbed episodes (default 8, the ``default`` perturbation: start, heading, joints,
+friction, masses, motor gains, a push, and a 2 ms or 1 ms step), by the mean final distance; with a fall limit
+the share of the K episodes that fall is a hard limit. Every run is recorded, one SQLite file per run in
+``--records`` (default ``robust-search/``), so an interrupted benchmark resumes episode by episode and a
+finished run is read back, not simulated again; runs go ``--jobs`` at a time.
+
+It prints, per run, the best gait's training figures (mean distance, mean speed and fall share over the K
+training episodes, whether it meets the limit) and writes every run's best gait to ``--gaits`` (JSON: label ->
+the 9 parameters and the run's figures), the input of the held-out validation
+(``python benchmarks/validate_gaits.py`` or ``alliance validate --params-file``).
+
+Run: ``python benchmarks/robust_search.py --methods cma,alliance,alliance-adaptive --fall-limits none,0.1
+--budget 2000 --episodes 8 --write docs/data/robust-search.md --gaits docs/data/robust-gaits.json``
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+METHODS = ("cma", "alliance", "alliance-adaptive")
+DURATION = 20.0  # s, one episode
+
+
+def run_name(method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None) -> str:
+    limit = "free" if fall_limit is None else f"falls{fall_limit:g}"
+    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturb}-{limit}"
+
+
+def run_one(
+    method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str
+) -> dict[str, Any]:
+    """Run (or resume, or read back) one recorded robust search; its best gait and training figures."""
+    from alliance.harness.runner import run_recorded
+    from alliance.harness.storage import SQLiteStorage
+    from alliance.walk import WalkTask
+
+    name = run_name(method, budget, seed, episodes, perturb, fall_limit)
+    problem = WalkTask().problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit)
+    start = time.perf_counter()
+
+    def progress(index: int, point: Any, evaluation: Any) -> None:
+        if (index + 1) % 100 == 0:
+            print(f"  {name}: {index + 1}/{budget} candidates, {time.perf_counter() - start:.0f} s",
+                  file=sys.stderr, flush=True)
+
+    with SQLiteStorage(str(Path(records) / f"{name}.sqlite")) as storage:
+        outcome = run_recorded(problem, method, budget, seed, {}, storage, name, on_result=progress)
+    result = outcome.result
+    info = dict(result.info)
+    return {
+        "label": name, "method": method, "seed": seed, "fall_limit": fall_limit, "episodes": episodes,
+        "perturbation": perturb, "params": [float(v) for v in result.x], "distance": float(result.objective),
+        "feasible": bool(result.feasible), "speed": float(info.get("speed", math.nan)),
+        "fall_share": float(info.get("fall_share", math.nan)), "energy": float(info.get("energy", math.nan)),
+        "simulated": outcome.simulated, "seconds": time.perf_counter() - start,
+    }
+
+
+def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) -> str:
+    lines = [
+        f"Robust searches on the paper's scenario: K = {args.episodes} episodes per candidate, perturbation "
+        f"`{args.perturb}`, training episode seeds 0..{args.episodes - 1}, a budget of {args.budget} candidates "
+        f"({args.budget * args.episodes} episodes) per run.",
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; {args.jobs} runs "
+        f"at a time; wall time of this invocation {wall / 60:.1f} min (runs read back from the records cost nothing).",
+        "",
+        "| method | fall limit | search seed | mean distance, m | mean speed, m/s | training falls | meets limit | mean energy, J |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in sorted(rows, key=lambda r: (r["fall_limit"] is not None, r["fall_limit"] or 0, r["method"], r["seed"])):
+        limit = "none" if r["fall_limit"] is None else f"{r['fall_limit']:g}"
+        lines.append(
+            f"| {r['method']} | {limit} | {r['seed']} | {r['distance']:.2f} | {r['speed']:.3f} | "
+            f"{round(r['fall_share'] * r['episodes'])}/{r['episodes']} | {'yes' if r['feasible'] else 'no'} | "
+            f"{r['energy']:.0f} |"
+        )
+    lines += ["", "Training figures are over the K training episodes; held-out figures come from `alliance validate`."]
+    return "\n".join(lines)
+
+
+def _limits(text: str) -> list[float | None]:
+    out: list[float | None] = []
+    for item in text.split(","):
+        out.append(None if item.strip().lower() == "none" else float(item))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated methods (default: {','.join(METHODS)})")
+    parser.add_argument("--fall-limits", default="none,0.1", help="comma-separated fall limits, none for unconstrained (default: none,0.1)")
+    parser.add_argument("--seeds", type=int, default=1, help="search seeds 0..N-1 (default 1)")
+    parser.add_argument("--budget", type=int, default=2000, help="candidates per run (default 2000)")
+    parser.add_argument("--episodes", type=int, default=8, help="K, perturbed episodes per candidate (default 8)")
+    parser.add_argument("--perturb", default="default", help="perturbation preset name (default: default)")
+    parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
+    parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
+    parser.add_argument("--gaits", type=Path, help="write each run's best gait and figures to FILE.json")
+    args = parser.parse_args(argv)
+    try:
+        limits = _limits(args.fall_limits)
+    except ValueError:
+        parser.error(f"--fall-limits expects numbers in [0, 1] or none, comma-separated; got {args.fall_limits!r}")
+    methods = args.methods.split(",")
+    if args.budget < 1 or args.seeds < 1 or args.jobs < 1 or args.episodes < 1:
+        parser.error("--budget, --seeds, --episodes and --jobs must be at least 1")
+    args.records.mkdir(parents=True, exist_ok=True)
+    tasks = [(m, s, limit) for limit in limits for m in methods for s in range(args.seeds)]
+    rows: list[dict[str, Any]] = []
+    start = time.perf_counter()
+    with concurrent.futures.ProcessPoolExecutor(args.jobs) as pool:
+        futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records))
+                   for m, s, limit in tasks]
+        for future in concurrent.futures.as_completed(futures):
+            row = future.result()
+            rows.append(row)
+            print(f"[{len(rows)}/{len(tasks)} {time.perf_counter() - start:6.0f} s] {row['label']}: "
+                  f"{row['distance']:.2f} m, {row['speed']:.3f} m/s, falls {row['fall_share']:.3f}, "
+                  f"{row['simulated']} candidates simulated", file=sys.stderr, flush=True)
+    text = report(rows, args, time.perf_counter() - start)
+    print(text)
+    if args.write:
+        args.write.parent.mkdir(parents=True, exist_ok=True)
+        args.write.write_text(text + "\n")
+    if args.gaits:
+        args.gaits.parent.mkdir(parents=True, exist_ok=True)
+        args.gaits.write_text(json.dumps({r["label"]: r for r in rows}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
