@@ -17,6 +17,7 @@ from alliance.errors import AllianceError
 # Modules that declare subcommands with add_parser(subparsers).
 _COMMANDS = (
     "alliance.walk.cli",
+    "alliance.walk.validate_cli",
     "alliance.harness.cli",
     "alliance.harness.experiment_cli",
 )

@@ -1,0 +1,570 @@
+r"""Validation of a gait on held-out perturbed episodes: how often it falls, how fast it walks, at 2 ms and 1 ms.
+
+:func:`validate` runs one gait on N perturbed episodes (:mod:`alliance.walk.perturb`) drawn from a seed
+space that no training problem uses, each at every physics step asked for (by default 2 ms and 1 ms), plus
+the unperturbed episode at each step, and summarizes them per physics step in a :class:`ValidationReport`.
+It is what ``alliance validate`` prints.
+
+**Held-out seeds.** Episode i (0-based) of validation seed S gets the perturbation seed ::
+
+    seed_i = 2**62 + (w_i >> 2),    (w_0, ..., w_{N−1}) = SeedSequence([VALIDATION_TAG, S]).generate_state(N, uint64)
+
+with :data:`VALIDATION_TAG` = ``0x56414C49`` (the bytes ``"VALI"``). Every held-out seed lies in
+[2**62, 2**63) (:data:`HELD_OUT_BASE` and up), so a training problem whose episodes use seeds below 2**62
+(seeds 0..K−1, or any small offset scheme) never meets one of them. The words come from a hash of
+(tag, S), so the episodes of two validation seeds are unrelated, and ``generate_state`` yields the same
+first words whatever N: the first 10 episodes of a 100-episode validation are those of a 10-episode one.
+
+**Physics steps.** The perturbation's ``timesteps`` kind is turned off; instead every held-out episode runs
+once at each step of ``timesteps`` (default 2 ms, the task's, and 1 ms) with the same sample (start, joints,
+ground, masses, motors, push: a sample does not depend on the step), so that the 1 ms column shows the same
+perturbed episodes simulated more finely.
+
+**Statistics**, per physics step, over the N perturbed episodes (z = 1.959964, the 97.5% normal quantile):
+
+- *fall share* p̂ = k / N, where k counts the episodes that fell or failed (a simulator failure, such as a
+  diverged simulation, is an episode that did not walk; the failures are also counted apart). Its 95%
+  interval is Wilson's score interval::
+
+      (p̂ + z²/2N ± z·sqrt(p̂(1 − p̂)/N + z²/4N²)) / (1 + z²/N)
+
+  (``scipy.stats.binomtest(k, N).proportion_ci(method="wilson")``), which stays inside [0, 1] and is not
+  empty at k = 0, unlike the normal approximation.
+- *distance*, *speed* and *energy* over the n episodes that did not fail (fallen ones included, with the
+  distance where they fell): the mean x̄ with Student's t interval ::
+
+      x̄ ± t_{0.975, n−1} · s / sqrt(n),     s² = Σ (x_i − x̄)² / (n − 1)
+
+  (undefined for n < 2), and the worst episode: the largest distance and energy, the lowest speed. With
+  falls the distribution is skewed, so the t interval is approximate: from N = 100 episodes its coverage
+  is close to 95% by the central limit theorem.
+- *time of falls*: the median and the earliest fall time of the episodes that fell (``None`` when none did).
+
+The episodes run through an executor (:func:`alliance.harness.make_executor`: a process pool of one worker
+per core by default) via :class:`alliance.harness.BatchEvaluator`, so that results come back in the order
+of the episodes whatever the completion order, and a worker that dies runs its episode once more, alone,
+before the episode is counted as failed. Each episode is deterministic, so the report does not depend on
+the number of workers.
+
+Example:
+    >>> from alliance.walk import REFERENCE_GAIT, WalkTask
+    >>> report = validate(REFERENCE_GAIT, episodes=2, task=WalkTask(duration=1.0), workers=0)
+    >>> [(s.timestep, s.episodes, s.falls) for s in report.summaries]
+    [(0.002, 2, 0), (0.001, 2, 0)]
+    >>> report.summary(0.002).unperturbed.speed == WalkTask(duration=1.0).run(REFERENCE_GAIT).speed
+    True
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from alliance.errors import ConfigError
+from alliance.harness import BatchEvaluator, make_executor
+from alliance.optim.problem import Evaluation, Problem
+from alliance.walk.gait import PARAMETER_NAMES, check_params
+from alliance.walk.perturb import DEFAULT, Perturbation
+from alliance.walk.robot import DEFAULT_TIMESTEP
+from alliance.walk.task import PROBLEM_VERSION, WalkTask
+
+__all__ = [
+    "HELD_OUT_BASE",
+    "VALIDATION_TAG",
+    "DEFAULT_TIMESTEPS",
+    "EpisodeResult",
+    "Estimate",
+    "TimestepSummary",
+    "ValidationReport",
+    "held_out_seeds",
+    "validate",
+    "plot_validation",
+]
+
+#: The first seed of the held-out space [2**62, 2**63): training problems keep their seeds below it.
+HELD_OUT_BASE = 2**62
+#: Mixed into the held-out seeds (the bytes ``"VALI"``), so that they differ from any other use of S.
+VALIDATION_TAG = int.from_bytes(b"VALI", "big")
+#: The physics steps a gait is validated at, s: the task's 2 ms and the finer 1 ms.
+DEFAULT_TIMESTEPS: tuple[float, ...] = (DEFAULT_TIMESTEP, 0.001)
+
+_Z = 1.959963984540054  # the 97.5% quantile of the standard normal distribution
+
+
+def _check_seed(seed: Any) -> int:
+    """The validation seed as a non-negative int (fresh entropy for None, one draw from a Generator)."""
+    if seed is None:
+        return int(np.random.SeedSequence().entropy)
+    if isinstance(seed, np.random.Generator):
+        return int(seed.integers(0, 2**63))
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ConfigError(f"seed must be an integer >= 0, a numpy.random.Generator or None, got {seed!r}")
+    return int(seed)
+
+
+def _check_episodes(episodes: Any) -> int:
+    if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1:
+        raise ConfigError(f"episodes must be an integer >= 1 (the number of held-out episodes), got {episodes!r}")
+    return int(episodes)
+
+
+def held_out_seeds(seed: int, episodes: int) -> tuple[int, ...]:
+    """The perturbation seeds of the held-out episodes of validation seed ``seed`` (module docstring).
+
+    Args:
+        seed: The validation seed, an int >= 0.
+        episodes: How many, at least 1.
+
+    Returns:
+        ``episodes`` ints in [:data:`HELD_OUT_BASE`, 2**63); a longer tuple starts with the shorter one.
+
+    Raises:
+        ConfigError: On a negative seed or fewer than one episode.
+
+    Example:
+        >>> seeds = held_out_seeds(0, 3)
+        >>> all(HELD_OUT_BASE <= s < 2**63 for s in seeds), held_out_seeds(0, 2) == seeds[:2]
+        (True, True)
+    """
+    if isinstance(seed, np.random.Generator) or seed is None:
+        raise ConfigError(f"held_out_seeds needs the validation seed as an integer >= 0, got {seed!r}")
+    seed = _check_seed(seed)
+    words = np.random.SeedSequence([VALIDATION_TAG, seed]).generate_state(_check_episodes(episodes), np.uint64)
+    return tuple(HELD_OUT_BASE | (int(w) >> 2) for w in words)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One episode of a validation.
+
+    Attributes:
+        timestep: Its physics step, s.
+        seed: Its perturbation seed (held out), or ``None`` for the unperturbed episode.
+        distance: Final distance to the target, m (NaN when it failed).
+        speed: ``(initial distance − distance) / duration``, m/s, from the perturbed start (NaN when failed).
+        energy: Motor energy, J (NaN when failed).
+        fell: Whether the robot fell.
+        fall_time: When it fell, s, or ``None``.
+        error: Why the episode failed (a simulator failure, a worker that died twice), or ``None``.
+        trajectory: Torso ``(x, y, heading)`` per control step, shape ``(n + 1, 3)`` (``None`` when failed).
+    """
+
+    timestep: float
+    seed: int | None
+    distance: float = math.nan
+    speed: float = math.nan
+    energy: float = math.nan
+    fell: bool = False
+    fall_time: float | None = None
+    error: str | None = None
+    trajectory: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def failed(self) -> bool:
+        """Whether the episode failed (no outcome)."""
+        return self.error is not None
+
+    @property
+    def walked(self) -> bool:
+        """Whether the episode ended on its feet: neither fell nor failed."""
+        return not (self.fell or self.failed)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The result as JSON-compatible data (without the trajectory; ``None`` for the values of a failure)."""
+        if self.failed:
+            return {"timestep": self.timestep, "seed": self.seed, "failed": True, "error": self.error}
+        return {
+            "timestep": self.timestep,
+            "seed": self.seed,
+            "distance": self.distance,
+            "speed": self.speed,
+            "energy": self.energy,
+            "fell": self.fell,
+            "fall_time": self.fall_time,
+        }
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A mean with its 95% t interval, and the worst value (see the module docstring).
+
+    Attributes:
+        mean: The sample mean (NaN for no values).
+        low: Lower end of the 95% interval (NaN for fewer than 2 values).
+        high: Upper end of the 95% interval (NaN for fewer than 2 values).
+        worst: The worst value (the largest distance or energy, the lowest speed).
+        n: Number of values.
+    """
+
+    mean: float
+    low: float
+    high: float
+    worst: float
+    n: int
+
+    @classmethod
+    def of(cls, values: Sequence[float], *, worst: Callable[[Any], Any]) -> Estimate:
+        """The estimate of ``values``; ``worst`` is ``max`` or ``min``."""
+        x = np.asarray(values, dtype=float)
+        n = int(x.size)
+        if n == 0:
+            return cls(math.nan, math.nan, math.nan, math.nan, 0)
+        mean = float(x.mean())
+        low = high = math.nan
+        if n >= 2:
+            from scipy import stats  # imported here: `import alliance.walk` stays free of scipy
+
+            half = float(stats.t.ppf(0.975, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n)
+            low, high = mean - half, mean + half
+        return cls(mean, low, high, float(worst(x)), n)
+
+    def to_dict(self) -> dict[str, Any]:
+        """As JSON-compatible data (``None`` for an undefined value)."""
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in dataclasses.asdict(self).items()}
+
+
+def _wilson(k: int, n: int) -> tuple[float, float]:
+    from scipy import stats
+
+    interval = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(interval.low), float(interval.high)
+
+
+@dataclass(frozen=True)
+class TimestepSummary:
+    """What the held-out episodes at one physics step gave (formulas in the module docstring).
+
+    Attributes:
+        timestep: The physics step, s.
+        episodes: Number of perturbed episodes N.
+        falls: Episodes that fell.
+        failures: Episodes that failed (no outcome: a simulator failure).
+        fall_share: ``(falls + failures) / N``: the share that did not walk to the end.
+        fall_share_interval: Its 95% Wilson interval ``(low, high)``.
+        distance: Final distance to the target, m, over the episodes that did not fail.
+        speed: Speed, m/s, over the episodes that did not fail.
+        energy: Energy, J, over the episodes that did not fail.
+        fall_time_median: Median time of the falls, s (``None`` when none fell).
+        fall_time_min: Earliest fall, s (``None`` when none fell).
+        unperturbed: The unperturbed episode at this physics step.
+    """
+
+    timestep: float
+    episodes: int
+    falls: int
+    failures: int
+    fall_share: float
+    fall_share_interval: tuple[float, float]
+    distance: Estimate
+    speed: Estimate
+    energy: Estimate
+    fall_time_median: float | None
+    fall_time_min: float | None
+    unperturbed: EpisodeResult
+
+    @classmethod
+    def of(cls, timestep: float, results: Sequence[EpisodeResult], unperturbed: EpisodeResult) -> TimestepSummary:
+        """Summarize the perturbed ``results`` of one physics step."""
+        n = len(results)
+        done = [r for r in results if not r.failed]
+        falls = sum(r.fell for r in done)
+        failures = n - len(done)
+        fall_times = [r.fall_time for r in done if r.fell]
+        return cls(
+            timestep=timestep,
+            episodes=n,
+            falls=falls,
+            failures=failures,
+            fall_share=(falls + failures) / n,
+            fall_share_interval=_wilson(falls + failures, n),
+            distance=Estimate.of([r.distance for r in done], worst=np.max),
+            speed=Estimate.of([r.speed for r in done], worst=np.min),
+            energy=Estimate.of([r.energy for r in done], worst=np.max),
+            fall_time_median=float(np.median(fall_times)) if fall_times else None,
+            fall_time_min=float(min(fall_times)) if fall_times else None,
+            unperturbed=unperturbed,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """As JSON-compatible data."""
+        return {
+            "timestep": self.timestep,
+            "episodes": self.episodes,
+            "falls": self.falls,
+            "failures": self.failures,
+            "fall_share": self.fall_share,
+            "fall_share_interval": list(self.fall_share_interval),
+            "distance": self.distance.to_dict(),
+            "speed": self.speed.to_dict(),
+            "energy": self.energy.to_dict(),
+            "fall_time_median": self.fall_time_median,
+            "fall_time_min": self.fall_time_min,
+            "unperturbed": self.unperturbed.to_dict(),
+        }
+
+
+@dataclass(frozen=True)
+class ValidationReport:
+    """The result of :func:`validate`.
+
+    Attributes:
+        params: The 9 gait parameters.
+        perturbation: The perturbation of the episodes (its ``timesteps`` kind off).
+        seed: The validation seed actually used.
+        timesteps: The physics steps, s, in the order of :attr:`summaries`.
+        task: The scenario (its physics step replaced by each of :attr:`timesteps`).
+        summaries: One :class:`TimestepSummary` per physics step.
+        results: Every perturbed episode, those of the first physics step first, each step in the order of
+            :attr:`seeds`.
+        seeds: The held-out perturbation seeds (:func:`held_out_seeds`).
+    """
+
+    params: tuple[float, ...]
+    perturbation: Perturbation
+    seed: int
+    timesteps: tuple[float, ...]
+    task: WalkTask
+    summaries: tuple[TimestepSummary, ...]
+    results: tuple[EpisodeResult, ...] = field(repr=False)
+    seeds: tuple[int, ...] = field(repr=False)
+
+    @property
+    def episodes(self) -> int:
+        """Number of held-out episodes (at each physics step)."""
+        return len(self.seeds)
+
+    def summary(self, timestep: float) -> TimestepSummary:
+        """The summary at ``timestep`` s.
+
+        Raises:
+            ConfigError: If the validation did not run at that physics step.
+        """
+        for summary in self.summaries:
+            if math.isclose(summary.timestep, timestep, rel_tol=1e-9):
+                return summary
+        raise ConfigError(f"no validation at a {timestep!r} s physics step; the steps were {list(self.timesteps)}")
+
+    def results_at(self, timestep: float) -> tuple[EpisodeResult, ...]:
+        """The perturbed episodes at ``timestep`` s, in the order of :attr:`seeds`."""
+        step = self.summary(timestep).timestep
+        return tuple(r for r in self.results if r.timestep == step)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The report as JSON-compatible data: settings, summaries, every episode (without trajectories)."""
+        return {
+            "version": PROBLEM_VERSION,
+            "params": dict(zip(PARAMETER_NAMES, self.params)),
+            "perturbation": self.perturbation.to_dict(),
+            "seed": self.seed,
+            "episodes": self.episodes,
+            "timesteps": list(self.timesteps),
+            "scenario": {
+                "start": list(self.task.start),
+                "heading": self.task.heading,
+                "target": list(self.task.target),
+                "duration": self.task.duration,
+            },
+            "summaries": [s.to_dict() for s in self.summaries],
+            "results": [r.to_dict() for r in self.results],
+        }
+
+
+@dataclass(frozen=True)
+class _Episodes:
+    """The evaluation function that runs job ``int(x[0])``: ``(timestep, seed)``, seed ``None`` unperturbed.
+
+    Picklable (settings only); each worker process builds and caches its own models.
+    """
+
+    task: WalkTask
+    params: tuple[float, ...]
+    perturbation: Perturbation
+    jobs: tuple[tuple[float, int | None], ...]
+
+    def __call__(self, x: np.ndarray) -> Evaluation:
+        timestep, seed = self.jobs[int(x[0])]
+        task = dataclasses.replace(self.task, timestep=timestep)
+        if seed is None:
+            outcome = task.run(self.params)
+        else:
+            outcome = task.episode(self.params, self.perturbation, seed)
+        result = EpisodeResult(
+            timestep, seed, outcome.distance, outcome.speed, outcome.energy, outcome.fell, outcome.fall_time,
+            trajectory=outcome.trajectory,
+        )
+        return Evaluation(outcome.distance, (), info={"result": result})
+
+
+def _result(job: tuple[float, int | None], evaluation: Evaluation) -> EpisodeResult:
+    if evaluation.failed:
+        return EpisodeResult(job[0], job[1], error=evaluation.message or "failed")
+    return evaluation.info["result"]
+
+
+def _check_timesteps(timesteps: Any, task: WalkTask) -> tuple[float, ...]:
+    if isinstance(timesteps, int | float) and not isinstance(timesteps, bool):
+        timesteps = (timesteps,)
+    try:
+        steps = tuple(float(h) for h in timesteps)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"timesteps must be physics steps in s, such as (0.002, 0.001), got {timesteps!r}") from exc
+    if not steps:
+        raise ConfigError("timesteps must name at least one physics step, s (such as (0.002, 0.001))")
+    if len(set(steps)) != len(steps):
+        raise ConfigError(f"timesteps must be distinct, got {list(steps)}")
+    for h in steps:
+        dataclasses.replace(task, timestep=h)  # the robot refuses a bad step (ConfigError)
+    return steps
+
+
+def validate(
+    params: Any,
+    episodes: int = 100,
+    seed: int | np.random.Generator | None = 0,
+    perturbation: Perturbation | str | Mapping[str, Any] = DEFAULT,
+    *,
+    timesteps: Sequence[float] = DEFAULT_TIMESTEPS,
+    task: WalkTask | None = None,
+    workers: int | None = None,
+    executor: Any = None,
+    on_episode: Callable[[EpisodeResult], None] | None = None,
+) -> ValidationReport:
+    """Run a gait on held-out perturbed episodes at each physics step and summarize them.
+
+    Args:
+        params: The 9 gait parameters.
+        episodes: Number N of held-out perturbed episodes, at least 1 (each run at every physics step).
+        seed: The validation seed: an int >= 0 (the seeds of the episodes are derived from it, see
+            :func:`held_out_seeds`), a ``numpy.random.Generator`` (one int is drawn) or ``None`` (fresh
+            entropy); the report keeps the int used.
+        perturbation: A :class:`~alliance.walk.Perturbation`, a preset name or JSON
+            (:meth:`Perturbation.parse <alliance.walk.Perturbation.parse>`); its ``timesteps`` kind is
+            turned off (the physics steps are ``timesteps``).
+        timesteps: The physics steps, s, each episode runs at (default 2 ms and 1 ms).
+        task: The scenario (default: the paper's, ``WalkTask()``); its own physics step is replaced.
+        workers: Worker processes (None: one per core; 0: serially in this process); not with ``executor``.
+        executor: Any executor with ``submit()`` (for example a Dask client) to use instead; it is not
+            shut down.
+        on_episode: Called with each :class:`EpisodeResult` as it completes (completion order), for
+            progress displays; the unperturbed episodes included.
+
+    Returns:
+        The :class:`ValidationReport`; the same arguments give the same report, whatever the workers.
+
+    Raises:
+        ProblemError: On bad gait parameters.
+        ConfigError: On a bad number of episodes, seed, perturbation, physics step, task or worker count.
+
+    Example:
+        >>> from alliance.walk import REFERENCE_GAIT, WalkTask
+        >>> report = validate(REFERENCE_GAIT, episodes=2, seed=1, task=WalkTask(duration=1.0),
+        ...                   timesteps=(0.002,), workers=0)
+        >>> s = report.summary(0.002)
+        >>> s.falls, s.fall_share, s.speed.n
+        (0, 0.0, 2)
+    """
+    x = tuple(check_params(params).tolist())
+    n = _check_episodes(episodes)
+    used_seed = _check_seed(seed)
+    perturbation = dataclasses.replace(Perturbation.parse(perturbation), timesteps=None)
+    if task is None:
+        task = WalkTask()
+    if not isinstance(task, WalkTask):
+        raise ConfigError(f"task must be an alliance.walk.WalkTask, got {type(task).__name__}")
+    steps = _check_timesteps(timesteps, task)
+    if executor is not None and workers is not None:
+        raise ConfigError("give either workers or an executor, not both")
+    seeds = held_out_seeds(used_seed, n)
+    jobs = tuple((h, None) for h in steps) + tuple((h, s) for h in steps for s in seeds)
+    problem = Problem([(0.0, float(len(jobs)))], _Episodes(task, x, perturbation, jobs), name="validate",
+                      version=PROBLEM_VERSION)
+
+    def report(index: int, point: np.ndarray, evaluation: Evaluation) -> None:
+        if on_episode is not None:
+            on_episode(_result(jobs[index], evaluation))
+
+    points = [np.array([float(i)]) for i in range(len(jobs))]
+    if executor is not None:
+        evaluations = BatchEvaluator(problem, executor, on_result=report)(points)
+    else:
+        with make_executor(workers=workers) as pool:
+            evaluations = BatchEvaluator(problem, pool, on_result=report)(points)
+    results = [_result(job, e) for job, e in zip(jobs, evaluations)]
+    unperturbed, perturbed = results[: len(steps)], results[len(steps) :]
+    summaries = tuple(
+        TimestepSummary.of(h, perturbed[i * n : (i + 1) * n], unperturbed[i]) for i, h in enumerate(steps)
+    )
+    return ValidationReport(x, perturbation, used_seed, steps, task, summaries, tuple(perturbed), seeds)
+
+
+def _draw_field(ax: Any, task: WalkTask) -> None:
+    """The 18 m × 12 m field with A, B, C, the target and the straight line to it (as in render.py)."""
+    import matplotlib.pyplot as plt
+
+    ax.add_patch(plt.Rectangle((-9, -6), 18, 12, fill=True, facecolor="#e8f3e8", edgecolor="#2b6a2b", lw=1.5))
+    ax.plot([0, 0], [-6, 6], color="#2b6a2b", lw=0.8)
+    ax.add_patch(plt.Circle((0, 0), 1.8, fill=False, edgecolor="#2b6a2b", lw=0.8))
+    for label, (x, y) in (("A", (-9, -6)), ("B", (9, 6)), ("C", (9, -6))):
+        ax.plot(x, y, "ko", ms=5)
+        ax.annotate(label, (x, y), textcoords="offset points", xytext=(-14 if x < 0 else 6, -14 if y < 0 else 6),
+                    fontsize=13, fontweight="bold")
+    ax.plot(*task.target, marker="*", color="#d4a017", ms=14, ls="")
+    ax.plot([task.start[0], task.target[0]], [task.start[1], task.target[1]], ls=":", color="gray", lw=1)
+    ax.set_xlim(-10, 10)
+    ax.set_ylim(-7, 7)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+
+
+def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title: str | None = None) -> str:
+    """Overlay every trajectory of a validation on the field, one panel per physics step.
+
+    Episodes that walked to the end are blue, those that fell red with a cross where they fell; the
+    unperturbed episode is black.
+
+    Args:
+        report: What :func:`validate` returned.
+        path: Image file to write (.png, .pdf, .svg).
+        title: Optional title over the panels.
+
+    Returns:
+        The path written, as a string.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    k = len(report.summaries)
+    fig, axes = plt.subplots(1, k, figsize=(6.4 * k, 5.0), squeeze=False)
+    for ax, summary in zip(axes[0], report.summaries):
+        _draw_field(ax, report.task)
+        for r in report.results_at(summary.timestep):
+            if r.trajectory is None:
+                continue
+            color = "#c0392b" if r.fell else "#2e6fb5"
+            ax.plot(r.trajectory[:, 0], r.trajectory[:, 1], color=color, lw=0.7, alpha=0.35)
+            if r.fell:
+                ax.plot(r.trajectory[-1, 0], r.trajectory[-1, 1], "x", color=color, ms=5, alpha=0.7)
+        base = summary.unperturbed
+        if base.trajectory is not None:
+            ax.plot(base.trajectory[:, 0], base.trajectory[:, 1], color="black", lw=1.8, label="unperturbed")
+        ax.plot([], [], color="#2e6fb5", lw=1, label="walked")
+        ax.plot([], [], color="#c0392b", lw=1, label="fell")
+        ax.legend(loc="center right", fontsize=8)
+        failed = f", {summary.failures} failed" if summary.failures else ""
+        ax.set_title(f"{summary.timestep * 1000:g} ms: {summary.falls}/{summary.episodes} fell{failed}, "
+                     f"{summary.speed.mean:.2f} m/s mean", fontsize=11)
+    axes[0][0].set_ylabel("y (m)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(os.fspath(path), dpi=110)
+    plt.close(fig)
+    return os.fspath(path)

@@ -1,0 +1,185 @@
+"""``alliance validate``: held-out perturbed episodes at 2 ms and 1 ms, their statistics, the command line."""
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from alliance.cli import main
+from alliance.errors import ConfigError
+from alliance.walk import PARAMETER_NAMES, REFERENCE_GAIT, Perturbation, SimulationDiverged, WalkTask
+from alliance.walk import cli as walk_cli
+from alliance.walk.perturb import DEFAULT
+from alliance.walk.validate import (
+    HELD_OUT_BASE,
+    EpisodeResult,
+    Estimate,
+    TimestepSummary,
+    held_out_seeds,
+    validate,
+)
+
+TASK = WalkTask(duration=1.0)
+SHORT = ["--duration", "1", "--workers", "0"]
+
+
+def test_each_episode_is_the_perturbed_episode_of_its_held_out_seed():
+    report = validate(REFERENCE_GAIT, episodes=3, seed=5, task=TASK, workers=0)
+    assert report.timesteps == (0.002, 0.001)
+    assert report.seeds == held_out_seeds(5, 3)
+    assert report.perturbation == dataclasses.replace(DEFAULT, timesteps=None)
+    for summary in report.summaries:
+        task = dataclasses.replace(TASK, timestep=summary.timestep)
+        results = report.results_at(summary.timestep)
+        assert [r.seed for r in results] == list(report.seeds)
+        for r in results:
+            outcome = task.episode(REFERENCE_GAIT, report.perturbation, r.seed)
+            assert (r.distance, r.speed, r.energy, r.fell) == (outcome.distance, outcome.speed, outcome.energy, outcome.fell)
+            assert np.array_equal(r.trajectory, outcome.trajectory)
+        unperturbed = task.run(REFERENCE_GAIT)
+        assert (summary.unperturbed.distance, summary.unperturbed.speed) == (unperturbed.distance, unperturbed.speed)
+        assert summary.episodes == 3 and summary.falls == sum(r.fell for r in results)
+        assert summary.speed.mean == pytest.approx(np.mean([r.speed for r in results]), abs=1e-12)
+        assert summary.speed.worst == min(r.speed for r in results)
+        assert summary.distance.worst == max(r.distance for r in results)
+    # the 1 ms episodes are the same perturbed episodes (same start), simulated more finely
+    fine, coarse = report.results_at(0.001), report.results_at(0.002)
+    assert all(np.array_equal(a.trajectory[0], b.trajectory[0]) for a, b in zip(fine, coarse))
+    assert any(a.distance != b.distance for a, b in zip(fine, coarse))
+
+
+def test_held_out_seeds_lie_apart_from_training_seeds():
+    seeds = held_out_seeds(0, 100)
+    assert all(HELD_OUT_BASE <= s < 2**63 for s in seeds)
+    assert len(set(seeds)) == 100
+    assert held_out_seeds(0, 10) == seeds[:10]  # more episodes extend a validation, never reshuffle it
+    assert held_out_seeds(0, 100) == seeds
+    assert not set(held_out_seeds(1, 100)) & set(seeds)
+    with pytest.raises(ConfigError, match="episodes must be an integer >= 1"):
+        held_out_seeds(0, 0)
+
+
+def test_the_report_does_not_depend_on_the_number_of_workers():
+    serial = validate(REFERENCE_GAIT, episodes=3, seed=2, task=TASK, workers=0)
+    pooled = validate(REFERENCE_GAIT, episodes=3, seed=2, task=TASK, workers=2)
+    assert serial.to_dict() == pooled.to_dict()
+    assert all(np.array_equal(a.trajectory, b.trajectory) for a, b in zip(serial.results, pooled.results))
+
+
+def test_a_simulator_failure_is_a_failed_episode_not_a_crash(monkeypatch):
+    doomed = held_out_seeds(0, 3)[1]
+    episode = WalkTask.episode
+
+    def diverging(self, params, perturbation=None, seed=None, **kwargs):
+        if seed == doomed:
+            raise SimulationDiverged("NaN in the state at t = 0.500 s")
+        return episode(self, params, perturbation, seed, **kwargs)
+
+    monkeypatch.setattr(WalkTask, "episode", diverging)
+    report = validate(REFERENCE_GAIT, episodes=3, seed=0, task=TASK, workers=0)
+    for summary in report.summaries:
+        failed = [r for r in report.results_at(summary.timestep) if r.failed]
+        assert [r.seed for r in failed] == [doomed]
+        assert "SimulationDiverged: NaN in the state" in failed[0].error
+        assert summary.failures == 1
+        assert summary.fall_share == (summary.falls + 1) / 3
+        assert summary.speed.n == 2
+    json.dumps(report.to_dict())  # a failure stays JSON-compatible (no NaN)
+    assert report.to_dict()["results"][1] == {"timestep": 0.002, "seed": doomed, "failed": True,
+                                              "error": failed[0].error}
+
+
+def _results(falls: int, n: int, speeds=None) -> list[EpisodeResult]:
+    speeds = speeds if speeds is not None else [0.5] * n
+    return [EpisodeResult(0.002, i, distance=10.0, speed=s, energy=500.0, fell=i < falls,
+                          fall_time=float(1 + i) if i < falls else None) for i, s in enumerate(speeds)]
+
+
+def test_fall_share_has_wilson_interval_and_means_a_t_interval():
+    base = EpisodeResult(0.002, None, 10.0, 0.5, 500.0)
+    summary = TimestepSummary.of(0.002, _results(3, 100), base)
+    assert summary.fall_share == 0.03
+    assert summary.fall_share_interval == pytest.approx((0.01025, 0.08452), abs=1e-5)  # Wilson, 3 of 100
+    assert summary.fall_time_median == 2.0 and summary.fall_time_min == 1.0
+    none_fell = TimestepSummary.of(0.002, _results(0, 100), base)
+    assert none_fell.fall_share_interval[0] == 0.0 and none_fell.fall_share_interval[1] == pytest.approx(0.03699, abs=1e-5)
+    assert none_fell.fall_time_median is None
+    # mean 2.5, s = 1.2910, t(0.975, 3) = 3.1824: 2.5 ± 2.0543
+    speed = TimestepSummary.of(0.002, _results(0, 4, [1.0, 2.0, 3.0, 4.0]), base).speed
+    assert (speed.mean, speed.worst, speed.n) == (2.5, 1.0, 4)
+    assert (speed.low, speed.high) == pytest.approx((2.5 - 2.0543, 2.5 + 2.0543), abs=1e-4)
+    one = Estimate.of([1.0], worst=np.min)
+    assert math.isnan(one.low) and one.to_dict()["low"] is None
+
+
+def test_bad_arguments_are_refused_before_any_episode():
+    with pytest.raises(ConfigError, match="episodes must be an integer >= 1"):
+        validate(REFERENCE_GAIT, episodes=0, task=TASK)
+    with pytest.raises(ConfigError, match="seed must be an integer >= 0"):
+        validate(REFERENCE_GAIT, episodes=1, seed=-1, task=TASK)
+    with pytest.raises(ConfigError, match="unknown perturbation 'wobbly'"):
+        validate(REFERENCE_GAIT, episodes=1, perturbation="wobbly", task=TASK)
+    with pytest.raises(ConfigError, match="at least one physics step"):
+        validate(REFERENCE_GAIT, episodes=1, timesteps=(), task=TASK)
+    with pytest.raises(ConfigError, match="workers must be an integer >= 0"):
+        validate(REFERENCE_GAIT, episodes=1, task=TASK, workers=-1)
+
+
+def test_validate_command_prints_each_physics_step(capsys):
+    assert main(["validate", "--preset", "reference", "--episodes", "2", *SHORT]) == 0
+    out = capsys.readouterr().out
+    assert "2 held-out perturbed episodes per physics step (seed 0)" in out
+    header = next(line for line in out.splitlines() if "2 ms" in line)
+    assert "1 ms" in header
+    for label in ("unperturbed speed", "fell or failed (95%)", "speed m/s", "energy (mean)", "time of falls"):
+        assert label in out
+
+
+def test_validate_command_json_plot_and_the_gait_sources(tmp_path, capsys):
+    record = {"run": "x", "params": dict(zip(PARAMETER_NAMES, REFERENCE_GAIT)), "distance": 13.7}  # as optimize writes
+    path = tmp_path / "best.json"
+    path.write_text(json.dumps(record))
+    png = tmp_path / "validate.png"
+    argv = ["validate", "--params-file", str(path), "--episodes", "2", "--seed", "3", "--perturb", "start",
+            "--timesteps", "0.002", "--json", "--plot", str(png), *SHORT]
+    assert main(argv) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["source"] == str(path) and data["seed"] == 3 and data["perturbation"] == Perturbation.of(
+        "start_position", "start_heading").to_dict()
+    assert [s["timestep"] for s in data["summaries"]] == [0.002] and len(data["results"]) == 2
+    assert png.stat().st_size > 1000
+    comma = ",".join(str(v) for v in REFERENCE_GAIT)
+    assert main(["validate", "--params", comma, "--episodes", "2", "--seed", "3", "--perturb", "start",
+                 "--timesteps", "0.002", "--json", *SHORT]) == 0
+    assert json.loads(capsys.readouterr().out)["summaries"] == data["summaries"]
+
+
+def test_a_gait_preset_added_for_walk_is_one_for_validate(monkeypatch, capsys):
+    monkeypatch.setitem(walk_cli.PRESETS, "slow", (0.5, 10.0, 10.0, 5.0, 10.0, 5.0, 10.0, 0.0, 0.1))
+    assert main(["validate", "--preset", "slow", "--episodes", "1", "--timesteps", "0.002", *SHORT]) == 0
+    assert "gait (preset slow): period=0.5 amp_up=10" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--episodes", "-5"], "--episodes must be at least 1, got -5"),
+        (["--episodes", "0"], "--episodes must be at least 1"),
+        (["--seed", "-1"], "--seed must be an integer >= 0"),
+        (["--perturb", "wobbly"], "unknown perturbation 'wobbly'"),
+        (["--perturb", '{"mass": -1}'], "mass must be a scale >= 0"),
+        (["--params-file", "/nonexistent/best.json"], "cannot read the parameters file"),
+        (["--params", "1,2,3"], "expected 9 values"),
+        (["--workers", "-2"], "--workers must be >= 0"),
+        (["--timesteps", "0.003"], "whole multiple"),
+    ],
+    ids=["negative-episodes", "no-episodes", "negative-seed", "unknown-perturbation", "bad-scale", "unreadable-file",
+         "short-params", "bad-workers", "bad-timestep"],
+)
+def test_bad_input_is_a_one_line_error_and_status_2(argv, message, capsys):
+    assert main(["validate", *argv, "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert err.startswith("alliance validate: error:") and err.count("\n") == 1
