@@ -25,6 +25,11 @@ too, the evaluation is recorded as failed: ``Evaluation.failure("worker died twi
 cluster reports a dead worker's tasks at once (``KilledWorker``, see ``DASK_LOCAL_CONFIG``) and they are
 retried the same way.
 
+An evaluation that runs past the executor's time limit (``make_executor(eval_timeout=S)``) fails its
+future with :class:`~alliance.harness.executors.EvaluationTimeout`; it is recorded as failed with that
+message (``"evaluation timed out after S s"``), not retried, and the run goes on. A resumed run is served
+that failure, like any other recorded one.
+
 Example:
     >>> import numpy as np
     >>> from alliance import Problem
@@ -52,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError, ExecutorError
-from alliance.harness.executors import RecoverableExecutor, recoverable, worker_id
+from alliance.harness.executors import EvaluationTimeout, RecoverableExecutor, recoverable, worker_id
 from alliance.harness.storage import Record, Storage, not_reproducible
 from alliance.optim.problem import Evaluation, Problem
 
@@ -293,6 +298,9 @@ class BatchEvaluator:
             _, index, generation = self._in_flight.pop(id(future))
             try:
                 evaluation, worker = future.result()
+            except EvaluationTimeout as exc:  # the evaluation's own outcome: recorded, not retried
+                evaluation = Evaluation.failure(str(exc), self.problem.n_resources, exc.seconds)
+                worker = exc.worker
             except Exception as exc:
                 lost = self.executor.attempts_lost(exc)
                 if not lost:

@@ -60,7 +60,10 @@ import os
 import re
 import signal
 import socket
+import ssl
+import struct
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -74,6 +77,7 @@ __all__ = [
     "DaskExecutor",
     "DaskLocalExecutor",
     "DaskRemoteExecutor",
+    "EvaluationTimeout",
     "Executor",
     "FuturesAdapter",
     "ManagedExecutor",
@@ -81,8 +85,10 @@ __all__ = [
     "RecoverableExecutor",
     "SerialExecutor",
     "available_cores",
+    "check_eval_timeout",
     "is_worker_loss",
     "make_executor",
+    "max_workers",
     "parse_dask_address",
     "recoverable",
     "worker_id",
@@ -99,8 +105,43 @@ DASK_LOCAL_CONFIG = {
     "distributed.worker.memory.monitor-interval": "1s",
 }
 
+#: The most workers :func:`make_executor` starts per core of this machine, and in all. Beyond them the
+#: processes (40-85 MB each) only compete for the cores, and a slip (``--workers 2000``) would fill the memory.
+MAX_WORKERS_PER_CORE = 8
+MAX_WORKERS = 256
+
+#: Seconds between two looks of a pool worker at its driver: a worker outlives a killed driver by at most this.
+ORPHAN_POLL_INTERVAL = 0.5
+
+#: Seconds a process-pool worker is given, after its evaluation's time limit, to stop by itself (the limit
+#: interrupts Python code; code stuck in a C call does not see it) before it exits and the pool is restarted.
+HARD_STOP_GRACE = 5.0
+
+#: Most bytes of the first message a Dask scheduler sends (its handshake: a few hundred bytes): a peer whose
+#: first frame header announces more is not speaking Dask's protocol.
+_HANDSHAKE_MAX_BYTES = 1 << 20
+
 _LOCAL = re.compile(r"local:(\d+)")
-_TCP = re.compile(r"tcp://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):(\d+)")
+_TCP = re.compile(r"(tcp|tls)://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):(\d+)")
+
+
+class EvaluationTimeout(ExecutorError):
+    """An evaluation ran past the executor's time limit (``eval_timeout``); the future raises it.
+
+    The evaluation code records it as a failed evaluation with this message, and the run goes on.
+
+    Attributes:
+        seconds: The limit it ran past, s.
+        worker: ``"host:pid"`` of the worker that ran it.
+    """
+
+    def __init__(self, seconds: float, worker: str = "") -> None:
+        super().__init__(seconds, worker)  # the arguments, so that it pickles back from a worker
+        self.seconds = float(seconds)
+        self.worker = worker
+
+    def __str__(self) -> str:
+        return f"evaluation timed out after {self.seconds:g} s"
 
 
 @runtime_checkable
@@ -174,11 +215,43 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def parse_dask_address(spec: str) -> tuple[str, Any]:
-    """Parse a ``--dask`` value: ``("local", n_workers)`` or ``("tcp", "tcp://HOST:PORT")``.
+def max_workers() -> int:
+    """The most workers :func:`make_executor` starts here: :data:`MAX_WORKERS_PER_CORE` per available core,
+    at most :data:`MAX_WORKERS`."""
+    return min(MAX_WORKERS, MAX_WORKERS_PER_CORE * available_cores())
+
+
+def _check_worker_limit(n: int, what: str) -> None:
+    limit = max_workers()
+    if n > limit:
+        raise ConfigError(
+            f"{n} {what} is beyond the limit of {limit} on this machine ({MAX_WORKERS_PER_CORE} per core for its "
+            f"{available_cores()} core(s), at most {MAX_WORKERS}); more only compete for the cores: use at most {limit}"
+        )
+
+
+def check_eval_timeout(seconds: Any) -> float | None:
+    """An evaluation time limit: None (no limit) or a positive, finite number of seconds.
 
     Raises:
-        ConfigError: If the value is neither ``local:N`` with ``N >= 1`` nor ``tcp://HOST:PORT``.
+        ConfigError: On anything else (a bool, a string, zero, a negative number, infinity, NaN).
+    """
+    if seconds is None:
+        return None
+    if isinstance(seconds, bool) or not isinstance(seconds, int | float):
+        raise ConfigError(f"eval_timeout must be a number of seconds or None, got {seconds!r}")
+    if not (seconds > 0 and seconds < float("inf")):
+        raise ConfigError(f"eval_timeout must be a positive, finite number of seconds, got {seconds!r}")
+    return float(seconds)
+
+
+def parse_dask_address(spec: str) -> tuple[str, Any]:
+    """Parse a ``--dask`` value: ``("local", n_workers)``, or ``("tcp", address)`` for
+    ``tcp://HOST:PORT`` and ``tls://HOST:PORT`` (a scheduler secured with TLS, see docs/parallel.md).
+
+    Raises:
+        ConfigError: If the value is none of ``local:N`` with ``1 <= N <=`` :func:`max_workers`,
+            ``tcp://HOST:PORT`` and ``tls://HOST:PORT``.
     """
     if not isinstance(spec, str):
         raise ConfigError(f"a Dask address must be a string like 'local:4' or 'tcp://HOST:8786', got {spec!r}")
@@ -188,16 +261,17 @@ def parse_dask_address(spec: str) -> tuple[str, Any]:
         n = int(match.group(1))
         if n < 1:
             raise ConfigError(f"a local Dask cluster needs at least 1 worker: 'local:N' with N >= 1, got {spec!r}")
+        _check_worker_limit(n, "workers of a local Dask cluster")
         return "local", n
     match = _TCP.fullmatch(text)
     if match:
-        port = int(match.group(2))
+        port = int(match.group(3))
         if not 1 <= port <= 65535:
             raise ConfigError(f"the port of a Dask scheduler address must be 1-65535, got {port} in {spec!r}")
         return "tcp", text
     raise ConfigError(
         f"expected a Dask address 'local:N' (start a local cluster of N workers) or 'tcp://HOST:PORT' "
-        f"(join a running scheduler), got {spec!r}"
+        f"(join a running scheduler; 'tls://HOST:PORT' for one secured with TLS), got {spec!r}"
     )
 
 
@@ -217,17 +291,26 @@ class ManagedExecutor(abc.ABC):
         needs_pickling: See :class:`RecoverableExecutor`.
         max_in_flight: See :class:`RecoverableExecutor`.
         generation: See :class:`RecoverableExecutor`.
+        eval_timeout: Seconds a submitted call may run before its future fails with
+            :class:`EvaluationTimeout`; None for no limit. The call is interrupted where it runs: by an
+            alarm in a pool worker or in this process's main thread, by an exception raised into its
+            thread on a Dask worker. Either reaches Python code (an episode's loop of simulator steps),
+            not a single C call that never returns: a pool worker stuck so is ended
+            :data:`HARD_STOP_GRACE` seconds later (its evaluation is then retried as for any dead worker).
     """
 
     kind: ClassVar[str]
     in_process: ClassVar[bool] = False
     needs_pickling: ClassVar[bool] = True
+    #: Whether a worker stuck past its time limit (plus :data:`HARD_STOP_GRACE`) ends its own process.
+    _hard_stop: ClassVar[bool] = False
 
-    def __init__(self, workers: int, description: str) -> None:
+    def __init__(self, workers: int, description: str, eval_timeout: float | None = None) -> None:
         self.workers = workers
         self.description = description
         self.max_in_flight: int | None = None
         self.generation = 0
+        self.eval_timeout = check_eval_timeout(eval_timeout)
         self._closed = False
 
     def __repr__(self) -> str:
@@ -241,6 +324,8 @@ class ManagedExecutor(abc.ABC):
         """
         if self._closed:
             raise ExecutorError(f"{self.description} was shut down; make a new executor")
+        if self.eval_timeout is not None:
+            fn = functools.partial(_call_timed, self.eval_timeout, self._hard_stop, fn)
         return self._submit(fn, *args, **kwargs)
 
     def attempts_lost(self, exc: BaseException) -> int:
@@ -292,15 +377,15 @@ class SerialExecutor(ManagedExecutor):
     in_process = True
     needs_pickling = False
 
-    def __init__(self) -> None:
-        super().__init__(1, "serial: in this process")
+    def __init__(self, eval_timeout: float | None = None) -> None:
+        super().__init__(1, "serial: in this process", eval_timeout)
 
     def _submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
         future: Future = Future()
         try:
             result = fn(*args, **kwargs)
         except BaseException as exc:  # noqa: BLE001 - the future carries it, as in a pool
-            if isinstance(exc, KeyboardInterrupt | SystemExit):
+            if not isinstance(exc, Exception):  # Ctrl-C, SystemExit: not the call's to keep
                 raise
             future.set_exception(exc)
         else:
@@ -320,51 +405,78 @@ class ProcessPool(ManagedExecutor):
 
     A broken pool loses every evaluation it holds, so it is fed a little more than one evaluation per
     worker (:attr:`max_in_flight` is twice the number of workers). Workers ignore Ctrl-C: it is the
-    driving process's to handle.
+    driving process's to handle. Each worker watches its driver (every :data:`ORPHAN_POLL_INTERVAL`
+    seconds) and exits when the driver is gone, killed with SIGKILL included; nothing else would end it,
+    since a worker holds both ends of the pipe it takes its work from. Multiprocessing's resource tracker
+    then exits too: it lives until the last process holding its pipe, the workers, has ended.
+
+    One pool may serve several runs at once (threads of one process): :meth:`restart` replaces a broken
+    pool once, however many runs saw it break.
 
     Args:
-        workers: Number of worker processes, at least 1.
+        workers: Number of worker processes, from 1 to :func:`max_workers`.
         start_method: Multiprocessing start method (``"spawn"``, ``"forkserver"``, ...).
+        eval_timeout: Seconds an evaluation may run (see :class:`ManagedExecutor`); None for no limit.
 
     Raises:
-        ConfigError: On a bad worker count or an unknown start method.
+        ConfigError: On a bad worker count or time limit, or an unknown start method.
     """
 
     kind = "process"
+    _hard_stop = True
 
-    def __init__(self, workers: int, start_method: str = "spawn") -> None:
+    def __init__(self, workers: int, start_method: str = "spawn", eval_timeout: float | None = None) -> None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ConfigError(f"a process pool needs an integer >= 1 of workers, got {workers!r}")
+        _check_worker_limit(workers, "worker processes")
         methods = multiprocessing.get_all_start_methods()
         if start_method not in methods:
             raise ConfigError(f"start_method must be one of {', '.join(methods)} here, got {start_method!r}")
         plural = "es" if workers != 1 else ""
-        super().__init__(workers, f"process pool: {workers} worker process{plural} ({start_method})")
+        super().__init__(workers, f"process pool: {workers} worker process{plural} ({start_method})", eval_timeout)
         self.start_method = start_method
         self.max_in_flight = 2 * workers
+        self._lock = threading.Lock()  # one restart at a time, and none during shutdown
         self._pool = self._new_pool()
 
     def _new_pool(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
             max_workers=self.workers,
             mp_context=multiprocessing.get_context(self.start_method),
-            initializer=_ignore_sigint,
+            initializer=_init_pool_worker,
+            initargs=(os.getpid(),),
         )
 
     def _submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
-        return self._pool.submit(fn, *args, **kwargs)
+        while True:
+            pool = self._pool
+            try:
+                return pool.submit(fn, *args, **kwargs)
+            except BrokenProcessPool:
+                raise
+            except RuntimeError:  # "cannot schedule new futures after shutdown"
+                if pool is self._pool or self._closed:
+                    raise
+                # replaced by another thread's restart meanwhile: submit to the new pool
 
     def restart(self) -> None:
-        """Replace the broken pool by a fresh one (a new :attr:`generation`)."""
-        if self._closed:
-            return
-        old = self._pool
-        self._pool = self._new_pool()
-        self.generation += 1
+        """Replace a broken pool by a fresh one (a new :attr:`generation`).
+
+        Thread-safe, and once per broken pool: a caller that comes after another thread replaced it (both
+        saw the same pool break) finds the new pool healthy and leaves it.
+        """
+        with self._lock:
+            if self._closed or not getattr(self._pool, "_broken", True):
+                return
+            old = self._pool
+            self._pool = self._new_pool()
+            self.generation += 1
         old.shutdown(wait=False, cancel_futures=True)
 
     def _close(self, wait: bool) -> None:
-        self._pool.shutdown(wait=wait, cancel_futures=True)
+        with self._lock:
+            pool = self._pool
+        pool.shutdown(wait=wait, cancel_futures=True)
 
 
 class DaskExecutor(ManagedExecutor):
@@ -569,15 +681,134 @@ def recoverable(executor: Any) -> RecoverableExecutor:
     return FuturesAdapter(executor)
 
 
-def _ignore_sigint() -> None:
-    """Initializer of pool workers: Ctrl-C is the driving process's to handle, not theirs.
+def _init_pool_worker(driver: int) -> None:
+    """Initializer of pool workers: ignore Ctrl-C, and exit when the driving process ``driver`` is gone.
 
     A terminal delivers Ctrl-C (SIGINT) to the whole foreground process group, workers included. A worker
     that took it would die with a ``KeyboardInterrupt`` traceback (one per idle worker) and break the pool
     while the driver is still recording; ignoring it lets the driver stop cleanly, shut the pool down and
     report how to resume.
+
+    A driver killed with SIGKILL shuts nothing down, and a worker waiting for work would wait for ever
+    (it holds both ends of its work pipe, so it never reads an end of file). A daemon thread looks at its
+    parent every :data:`ORPHAN_POLL_INTERVAL` seconds and ends the process once the parent has changed
+    (the worker was re-parented) or the driver no longer exists. (Not ``PR_SET_PDEATHSIG``: it fires when
+    the *thread* that started the worker ends, and pools are restarted from any thread.)
     """
+    global _IN_POOL_WORKER
+    _IN_POOL_WORKER = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+    threading.Thread(target=_exit_with_driver, args=(driver, parent), name="alliance-orphan-watch", daemon=True).start()
+
+
+#: Set in the workers of a :class:`ProcessPool` by their initializer.
+_IN_POOL_WORKER = False
+
+
+def _exit_with_driver(driver: int, parent: int) -> None:
+    while True:
+        time.sleep(ORPHAN_POLL_INTERVAL)
+        if os.getppid() != parent or not _exists(driver):
+            os._exit(1)  # nothing to clean up that the driver still wants: its evaluations are lost with it
+
+
+def _exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # the number was taken by another user's process: ours is gone
+        return False
+    return True
+
+
+class _Expired(BaseException):
+    """Raised into an evaluation whose time is up. Not an ``Exception``, so that the evaluation's own
+    ``except Exception`` (``Problem.evaluate`` turns errors into failed evaluations) lets it through."""
+
+
+def _call_timed(seconds: float, hard_stop: bool, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
+    """Run ``fn(*args, **kwargs)`` with a time limit; past it, raise :class:`EvaluationTimeout`.
+
+    In a main thread (a pool worker, the serial executor) a ``SIGALRM`` timer interrupts the call, blocking
+    waits such as ``time.sleep`` included; in another thread (a Dask worker's) the exception is raised into
+    the thread, which interrupts Python code but not one blocking C call. With ``hard_stop`` (pool
+    workers), a process still stuck :data:`HARD_STOP_GRACE` seconds after the limit exits.
+    """
+    on_main = threading.current_thread() is threading.main_thread()
+    alarm = _SignalAlarm(seconds) if on_main and hasattr(signal, "setitimer") else _ThreadAlarm(seconds)
+    backstop = None
+    if hard_stop and _IN_POOL_WORKER:
+        backstop = threading.Timer(seconds + HARD_STOP_GRACE, os._exit, (1,))
+        backstop.daemon = True
+        backstop.start()
+    try:
+        with alarm:
+            return fn(*args, **kwargs)
+    except _Expired:
+        raise EvaluationTimeout(seconds, worker_id()) from None
+    finally:
+        if backstop is not None:
+            backstop.cancel()
+
+
+class _SignalAlarm:
+    """Raises :class:`_Expired` in the main thread after ``seconds`` (``setitimer``), restoring the previous
+    ``SIGALRM`` handler after."""
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = seconds
+
+    def __enter__(self) -> None:
+        self._previous = signal.signal(signal.SIGALRM, _raise_expired)
+        signal.setitimer(signal.ITIMER_REAL, self.seconds)
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+        finally:
+            signal.signal(signal.SIGALRM, self._previous)
+
+
+def _raise_expired(signum: int, frame: Any) -> None:
+    raise _Expired
+
+
+class _ThreadAlarm:
+    """Raises :class:`_Expired` in the calling thread after ``seconds`` (``PyThreadState_SetAsyncExc``).
+
+    Disarming clears an exception set but not yet raised, so that none escapes the block.
+    """
+
+    def __init__(self, seconds: float) -> None:
+        self.seconds = seconds
+        self._lock = threading.Lock()
+        self._armed = False
+
+    def __enter__(self) -> None:
+        self._thread = threading.get_ident()
+        self._armed = True
+        self._timer = threading.Timer(self.seconds, self._fire)
+        self._timer.daemon = True
+        self._timer.start()
+
+    def _fire(self) -> None:
+        with self._lock:
+            if self._armed:
+                _set_async_exc(self._thread, _Expired)
+
+    def __exit__(self, *exc: object) -> None:
+        self._timer.cancel()
+        with self._lock:
+            self._armed = False
+            _set_async_exc(self._thread, None)
+
+
+def _set_async_exc(thread: int, exc: type[BaseException] | None) -> None:
+    import ctypes
+
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread), ctypes.py_object(exc) if exc is not None else None)
 
 
 @contextlib.contextmanager
