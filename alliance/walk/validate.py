@@ -67,7 +67,6 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError
-from alliance.harness import BatchEvaluator, make_executor
 from alliance.optim.problem import Evaluation, Problem
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.perturb import DEFAULT, Perturbation
@@ -469,6 +468,9 @@ def validate(
         >>> s.falls, s.fall_share, s.speed.n
         (0, 0.0, 2)
     """
+    # imported here so that `import alliance.walk` does not import the harness, which may import alliance.walk
+    from alliance.harness import BatchEvaluator, make_executor
+
     x = tuple(check_params(params).tolist())
     n = _check_episodes(episodes)
     used_seed = _check_seed(seed)

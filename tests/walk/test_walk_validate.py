@@ -11,6 +11,7 @@ from alliance.cli import main
 from alliance.errors import ConfigError
 from alliance.walk import PARAMETER_NAMES, REFERENCE_GAIT, Perturbation, SimulationDiverged, WalkTask
 from alliance.walk import cli as walk_cli
+from alliance.walk import robust
 from alliance.walk.perturb import DEFAULT
 from alliance.walk.validate import (
     HELD_OUT_BASE,
@@ -57,6 +58,8 @@ def test_held_out_seeds_lie_apart_from_training_seeds():
     assert held_out_seeds(0, 10) == seeds[:10]  # more episodes extend a validation, never reshuffle it
     assert held_out_seeds(0, 100) == seeds
     assert not set(held_out_seeds(1, 100)) & set(seeds)
+    # the last training seed a robust problem can use (seed 2**46 - 1, the most episodes) is below them
+    assert robust.episode_seeds(2**46 - 1, robust.MAX_EPISODES)[-1] < HELD_OUT_BASE
     with pytest.raises(ConfigError, match="episodes must be an integer >= 1"):
         held_out_seeds(0, 0)
 

@@ -1,0 +1,147 @@
+"""How fragile the deterministic search's gaits are: each seed's best gait through ``alliance validate``.
+
+Reads the best gait of each records file ``DIR/<pattern>`` (by default the CMA-ES walking runs of
+``benchmarks/walk_methods.py``, ``cma-b1000-s{seed}-free.sqlite`` for seeds 0-9: the best gait of 10
+deterministic searches of 1,000 episodes), and the reference gait, and runs each on the same N held-out
+perturbed episodes (:func:`alliance.walk.validate.validate`, the ``default`` perturbation unless told,
+validation seed 0) at 2 ms and at 1 ms. Writes a Markdown table (gait; unperturbed speed at 2 ms and
+1 ms; per step the share of the held-out episodes that fell, with its 95% Wilson interval, and their mean
+speed with its 95% t interval) and a JSON file of every report (every episode, no trajectories). A
+records file that is missing is named in the table and skipped.
+
+Run:  nice -n 10 python benchmarks/validate_gaits.py --records walk-methods --episodes 100 \\
+          --out validate-out/fragility.md --json validate-out/fragility.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from alliance.harness import SQLiteStorage, make_executor
+from alliance.walk import REFERENCE_GAIT
+from alliance.walk.perturb import Perturbation
+from alliance.walk.validate import ValidationReport, validate
+
+
+def _seeds(text: str) -> list[int]:
+    if "-" in text:
+        first, last = (int(v) for v in text.split("-"))
+        return list(range(first, last + 1))
+    return [int(v) for v in text.split(",")]
+
+
+def best_gait(path: Path) -> tuple[str, tuple[float, ...], float]:
+    """The best gait of the (one) run in a records file: its name, parameters and objective (m)."""
+    with SQLiteStorage(path) as storage:
+        runs = storage.runs()
+        if len(runs) != 1:
+            raise SystemExit(f"{path}: expected one run, found {len(runs)}")
+        info = runs[0]
+        if info.result and "x" in info.result:
+            return info.name, tuple(float(v) for v in info.result["x"]), float(info.result["objective"])
+        # an unfinished run: its best recorded evaluation
+        best = min((r for r in storage.evaluations(info.name) if not r.failed), key=lambda r: r.objective)
+        return info.name, best.point, best.objective
+
+
+def _share(summary) -> str:
+    low, high = summary["fall_share_interval"]
+    did_not = summary["falls"] + summary["failures"]
+    return f"{did_not}/{summary['episodes']} [{100 * low:.0f}–{100 * high:.0f}%]"
+
+
+def _speed(summary) -> str:
+    s = summary["speed"]
+    if s["mean"] is None:
+        return "–"
+    if s["low"] is None:
+        return f"{s['mean']:.3f}"
+    return f"{s['mean']:.3f} [{s['low']:.2f}, {s['high']:.2f}]"
+
+
+def _unperturbed(summary) -> str:
+    u = summary["unperturbed"]
+    if u.get("failed"):
+        return "failed"
+    return f"{u['speed']:.3f}" + (f" (fell {u['fall_time']:g} s)" if u["fell"] else "")
+
+
+def table(rows: list[tuple[str, dict]], missing: list[str]) -> str:
+    """The Markdown table of the reports (as ``to_dict()``), one row per gait."""
+    lines = [
+        "| gait | unperturbed speed 2 ms / 1 ms, m/s | 2 ms: fell [95%] | 2 ms: mean speed [95%], m/s "
+        "| 1 ms: fell [95%] | 1 ms: mean speed [95%], m/s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, report in rows:
+        by_step = {s["timestep"]: s for s in report["summaries"]}
+        coarse, fine = by_step[0.002], by_step[0.001]
+        lines.append(f"| {label} | {_unperturbed(coarse)} / {_unperturbed(fine)} | {_share(coarse)} | {_speed(coarse)} "
+                     f"| {_share(fine)} | {_speed(fine)} |")
+    for name in missing:
+        lines.append(f"| {name} | records file missing | | | | |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--records", default="walk-methods", metavar="DIR", help="folder of the records files")
+    parser.add_argument("--pattern", default="cma-b1000-s{seed}-free.sqlite",
+                        help="records file name, {seed} replaced (default: cma-b1000-s{seed}-free.sqlite)")
+    parser.add_argument("--seeds", default="0-9", help="search seeds: 0-9, or 0,2,5 (default: 0-9)")
+    parser.add_argument("--episodes", type=int, default=100, help="held-out episodes per gait (default: 100)")
+    parser.add_argument("--seed", type=int, default=0, help="validation seed (default: 0)")
+    parser.add_argument("--perturb", default="default", help="perturbation preset or JSON (default: default)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    parser.add_argument("--no-reference", action="store_true", help="leave the reference gait out")
+    parser.add_argument("--out", default=None, metavar="FILE.md", help="write the table here too")
+    parser.add_argument("--json", default=None, metavar="FILE.json", help="write every report here")
+    args = parser.parse_args()
+
+    gaits: list[tuple[str, tuple[float, ...]]] = []
+    missing: list[str] = []
+    if not args.no_reference:
+        gaits.append(("reference", tuple(REFERENCE_GAIT)))
+    for seed in _seeds(args.seeds):
+        path = Path(args.records) / args.pattern.format(seed=seed)
+        if not path.exists():
+            missing.append(path.name)
+            print(f"missing: {path}", file=sys.stderr)
+            continue
+        name, x, objective = best_gait(path)
+        gaits.append((f"{name} (best, {objective:.2f} m left)", x))
+    perturbation = Perturbation.parse(args.perturb)
+    reports: list[tuple[str, dict]] = []
+    start = time.perf_counter()
+    with make_executor(workers=args.workers) as executor:
+        print(f"{len(gaits)} gaits x {args.episodes} held-out episodes x (2 ms + 1 ms), validation seed {args.seed}, "
+              f"perturbation {perturbation!r}; {executor.description}", file=sys.stderr)
+        for label, x in gaits:
+            t0 = time.perf_counter()
+            report: ValidationReport = validate(x, args.episodes, args.seed, perturbation, executor=executor)
+            data = report.to_dict()
+            reports.append((label, data))
+            coarse, fine = report.summaries
+            print(f"{label}: 2 ms {coarse.falls + coarse.failures}/{coarse.episodes} fell, {coarse.speed.mean:.3f} m/s; "
+                  f"1 ms {fine.falls + fine.failures}/{fine.episodes} fell, {fine.speed.mean:.3f} m/s "
+                  f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+    elapsed = time.perf_counter() - start
+    text = table(reports, missing)
+    print(text)
+    print(f"\n{len(gaits)} gaits in {elapsed / 60:.1f} min", file=sys.stderr)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text + "\n", encoding="utf-8")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        payload = {"command": " ".join(sys.argv), "seconds": elapsed, "missing": missing,
+                   "gaits": [{"label": label, **data} for label, data in reports]}
+        Path(args.json).write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
