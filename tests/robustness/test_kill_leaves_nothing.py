@@ -1,0 +1,111 @@
+"""A driver killed with SIGKILL leaves no process behind: its pool workers, their resource tracker, a local
+Dask cluster's workers all exit within seconds (issue 12, item 2).
+
+Each test starts a real driver in a subprocess, waits until its workers are up and evaluating, kills the
+driver with SIGKILL (nothing of ours runs after it) and watches every process the driver had started.
+Processes are found through ``/proc`` (no psutil: the test runs under ``.[test]``); a zombie counts as gone.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc (Linux)")
+
+#: Seconds a killed driver's processes may outlive it (the pool workers look at their driver every 0.5 s).
+WITHIN = 10.0
+
+POOL_DRIVER = """
+import sys, time
+from alliance.harness import make_executor
+
+executor = make_executor(workers=2)
+busy = executor.submit(time.sleep, 120)                        # one worker mid-evaluation
+assert executor.submit(sum, [1, 2]).result(timeout=60) == 3   # the other idle, after an evaluation
+print("ready", flush=True)
+time.sleep(120)
+"""
+
+DASK_DRIVER = """
+import time
+from alliance.harness import make_executor
+
+executor = make_executor(dask="local:1")
+assert executor.submit(sum, [1, 2]).result(timeout=60) == 3
+print("ready", flush=True)
+time.sleep(120)
+"""
+
+
+def _children() -> dict[int, list[int]]:
+    tree: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:  # ended meanwhile
+                continue
+            tree.setdefault(int(fields[1]), []).append(int(entry.name))
+    return tree
+
+
+def _descendants(pid: int) -> set[int]:
+    tree, found, todo = _children(), set(), [pid]
+    while todo:
+        for child in tree.get(todo.pop(), []):
+            if child not in found:
+                found.add(child)
+                todo.append(child)
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+def _kill_and_watch(code: str, expected: int) -> tuple[set[int], float]:
+    """Run the driver ``code``; once ready, SIGKILL it; return the processes it had started that are still
+    alive after :data:`WITHIN` seconds (empty when all went), and how long the last one took."""
+    driver = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert driver.stdout.readline().strip() == "ready", "the driver did not start its workers"
+        started = _descendants(driver.pid)
+        assert len(started) >= expected, f"expected at least {expected} processes under the driver, found {started}"
+        driver.send_signal(signal.SIGKILL)
+        driver.wait(timeout=10)
+        killed = time.monotonic()
+        deadline = killed + WITHIN
+        while any(_alive(p) for p in started) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        return {p for p in started if _alive(p)}, time.monotonic() - killed
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+            driver.wait()
+
+
+def test_a_killed_driver_leaves_no_pool_worker_nor_resource_tracker():
+    left, seconds = _kill_and_watch(POOL_DRIVER, expected=3)  # two workers and the resource tracker
+    for pid in left:  # do not leave them to the next test either
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"processes {sorted(left)} outlived their killed driver by {WITHIN} s"
+    print(f"the pool's processes were gone {seconds:.1f} s after the driver was killed")
+
+
+def test_a_killed_driver_leaves_no_dask_worker():
+    left, seconds = _kill_and_watch(DASK_DRIVER, expected=1)
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"processes {sorted(left)} outlived their killed driver by {WITHIN} s"
+    print(f"the Dask cluster's processes were gone {seconds:.1f} s after the driver was killed")
