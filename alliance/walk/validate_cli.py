@@ -14,6 +14,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
 from alliance.errors import ConfigError
@@ -26,6 +27,8 @@ from alliance.walk.task import PROBLEM_VERSION, WalkTask
 from alliance.walk.validate import DEFAULT_TIMESTEPS, TimestepSummary, ValidationReport, plot_validation, validate
 
 __all__ = ["add_parser", "run", "parse_params"]
+
+_PLOT_TYPES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".webp")  # what Matplotlib's Agg writes
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -105,6 +108,8 @@ def parse_params(tokens: list[str]) -> list[float]:
                                   f"missing {missing}, unknown {extra}")
             value = [value[n] for n in PARAMETER_NAMES]
         items = value if isinstance(value, list) else [value]
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in items):
+            raise ConfigError(f"--params: the parameters must be numbers (not booleans or strings), got {text!r}")
     else:
         items = [item for item in text.replace(",", " ").split() if item]
     if len(items) != len(PARAMETER_NAMES):
@@ -123,6 +128,18 @@ def _gait(args: argparse.Namespace) -> tuple[list[float], str]:
         return load_params_file(args.params_file), args.params_file
     name = args.preset or "reference"
     return list(PRESETS[name]), f"preset {name}"
+
+
+def _check_plot_path(path: str) -> None:
+    """Refuse a ``--plot`` file that could not be written: a folder, a missing folder, an unknown type."""
+    out = Path(path)
+    if out.is_dir():
+        raise ConfigError(f"--plot {path} is a folder; give a file name such as {out / 'validate.png'}")
+    if not out.parent.is_dir():
+        raise ConfigError(f"--plot {path}: folder {out.parent} does not exist; create it first")
+    if out.suffix.lower() not in _PLOT_TYPES:
+        raise ConfigError(f"--plot {path}: cannot draw {out.suffix or 'a file without an extension'}; "
+                          f"expected one of {', '.join(_PLOT_TYPES)}")
 
 
 def _progress(total: int) -> Any:
@@ -200,6 +217,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--workers must be >= 0 (0: in this process), got {args.workers}")
     perturbation = Perturbation.parse(args.perturb)
     task = WalkTask(duration=args.duration)
+    if args.plot:
+        _check_plot_path(args.plot)  # before the episodes, which may take minutes
     workers = available_cores() if args.workers is None else args.workers
     description = ("in this process" if workers == 0
                    else f"{workers} worker process{'es' if workers != 1 else ''}")

@@ -177,9 +177,12 @@ def test_a_gait_preset_added_for_walk_is_one_for_validate(monkeypatch, capsys):
         (["--params", "1,2,3"], "expected 9 values"),
         (["--workers", "-2"], "--workers must be >= 0"),
         (["--timesteps", "0.003"], "whole multiple"),
+        (["--params", "[true, 1, 1, 1, 1, 1, 1, 1, 1]"], "must be numbers"),
+        (["--plot", "/nonexistent/v.png"], "folder /nonexistent does not exist"),
+        (["--plot", "v.txt"], "cannot draw .txt"),
     ],
     ids=["negative-episodes", "no-episodes", "negative-seed", "unknown-perturbation", "bad-scale", "unreadable-file",
-         "short-params", "bad-workers", "bad-timestep"],
+         "short-params", "bad-workers", "bad-timestep", "boolean-params", "plot-folder", "plot-type"],
 )
 def test_bad_input_is_a_one_line_error_and_status_2(argv, message, capsys):
     assert main(["validate", *argv, "--duration", "1"]) == 2
