@@ -37,11 +37,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "validate",
         help="run a gait on held-out perturbed episodes at 2 ms and 1 ms: fall share, speed, energy",
         description=(
-            f"Run a gait ({PROBLEM_VERSION}) on N held-out perturbed episodes, each at every physics step, plus "
-            "the unperturbed episode; report per step the share that fall (95%% Wilson interval), distance, "
-            "speed and energy (mean, 95%% t interval, worst) and when the falls happen. The episodes' seeds "
-            "are derived from --seed in a space [2**62, 2**63) that training seeds never reach "
-            "(alliance.walk.validate)."
+            f"Run a gait ({PROBLEM_VERSION}) on N held-out perturbed episodes, each at every physics step,\n"
+            "plus the unperturbed episode; report per step the share that fall (95% Wilson interval),\n"
+            "distance, speed and energy (mean, 95% t interval, worst) and when the falls happen. The\n"
+            "episodes' seeds are derived from --seed in [2**62, 2**63), where no training seed lies\n"
+            "(alliance.walk.validate). A simulator failure counts as an episode that did not walk."
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=__doc__.split("Examples::", 1)[1],
