@@ -16,6 +16,7 @@ __all__ = [
     "ExecutorError",
     "WorkerLost",
     "RenderError",
+    "OutputError",
 ]
 
 
@@ -49,3 +50,7 @@ class RenderError(AllianceError, RuntimeError):
 
 class WorkerLost(ExecutorError):
     """The worker running an evaluation died or became unreachable; the evaluation may be retried."""
+
+
+class OutputError(AllianceError, OSError):
+    """A file the command was asked to write (the best parameters, a plot, a video) cannot be written."""

@@ -11,7 +11,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import signal
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -19,12 +22,14 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from alliance.errors import ConfigError
+from alliance.errors import ConfigError, OutputError, StorageError
 from alliance.harness.executors import make_executor
 from alliance.harness.runner import RunPlan
-from alliance.harness.storage import SQLiteStorage, check_records_path, dumps
+from alliance.harness.storage import RUNNING, SQLiteStorage, check_records_path, dumps
+from alliance.harness.storage._records import check_new_name
 from alliance.optim._checks import check_budget, check_limit
 from alliance.optim.problem import Evaluation
+from alliance.walk.cli import check_output_file, one_line_errors
 
 DEFAULT_DB = "alliance-runs.sqlite"
 
@@ -49,25 +54,42 @@ def add_parser(subparsers: Any) -> None:
     opt.add_argument("--output", default=None, metavar="FILE.json", help="where to write the best parameters (default: best-<name>.json)")
     opt.add_argument("--quiet", action="store_true", help="no progress display")
     opt.set_defaults(handler=run_optimize)
+    one_line_errors(opt)
 
     runs = subparsers.add_parser("runs", help="list the runs in a records file, or show one")
     runs.add_argument("name", nargs="?", help="the run to show")
     runs.add_argument("--db", default=DEFAULT_DB, help=f"SQLite records file (default: ./{DEFAULT_DB})")
     runs.set_defaults(handler=run_runs)
+    one_line_errors(runs)
+
+
+#: Arguments of ``alliance optimize`` itself: an ``--option`` of one of these names is a mistake.
+MAIN_ARGUMENTS = ("method", "budget", "seed", "energy_limit", "workers", "dask", "db", "name", "option", "output",
+                  "quiet", "problem")
 
 
 def parse_options(items: list[str]) -> dict[str, Any]:
-    """Parse ``KEY=VALUE`` items; values are read as JSON when they parse, else kept as strings."""
+    """Parse ``KEY=VALUE`` items; values are read as JSON when they parse, else kept as strings.
+
+    Raises:
+        ConfigError: On an item without ``=``, or a key that names an argument of ``alliance optimize``
+            itself (``--option seed=5`` is ``--seed 5``).
+    """
     options: dict[str, Any] = {}
     for item in items:
         key, sep, text = item.partition("=")
-        if not sep or not key.strip():
+        key = key.strip()
+        if not sep or not key:
             raise ConfigError(f"--option expects KEY=VALUE, got {item!r}")
+        if key.replace("-", "_") in MAIN_ARGUMENTS:
+            flag = "--" + key.replace("_", "-")
+            raise ConfigError(f"--option {item}: {key} is an argument of alliance optimize itself, not an option of "
+                              f"the method; give {flag} {text}".rstrip())
         try:
             value = json.loads(text)
-        except json.JSONDecodeError:
+        except (json.JSONDecodeError, RecursionError):
             value = text
-        options[key.strip()] = value
+        options[key] = value
     return options
 
 
@@ -160,21 +182,121 @@ class Progress:
         self._bar.close()
 
 
+def is_our_output(path: Path) -> bool:
+    """Whether an existing file is a parameters file written by ``alliance optimize`` (so may be replaced)."""
+    try:
+        if path.stat().st_size > 1 << 20:
+            return False
+        content = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(content, dict) and {"run", "method", "params", "distance"} <= content.keys()
+
+
+def check_output(output: str, db: str, name: str, derived: bool) -> Path:
+    """Check, before the run, that the best parameters can be written to ``output`` without destroying anything.
+
+    Args:
+        output: The file.
+        db: The records file, which it must not be.
+        name: The run's name.
+        derived: Whether ``output`` was derived from the name (no ``--output``).
+
+    Returns:
+        The path.
+
+    Raises:
+        ConfigError: If it is the records file (or one of SQLite's files beside it), an existing file that
+            is not a previous output of ``alliance optimize``, or a path that cannot be written.
+    """
+    if derived and ("/" in name or os.sep in name or ".." in name or "\x00" in name):
+        raise ConfigError(
+            f"--name {name!r}: the default output file best-<name>.json cannot be made of a name with '/' or '..'; "
+            "give another --name or an --output file"
+        )
+    path = check_output_file(output, "--output" if not derived else "the output file (best-<name>.json)")
+    records = Path(db).resolve()
+    target = path.resolve()
+    if target in {records, *(records.with_name(records.name + s) for s in ("-wal", "-shm", "-journal"))}:
+        raise ConfigError(f"--output {output} is the records file {db}: writing it would destroy the records; "
+                          "give another --output")
+    if path.exists() and not is_our_output(path):
+        raise ConfigError(
+            f"--output {output} exists and is not a parameters file written by alliance optimize; it was left "
+            "untouched. Remove it yourself or give another --output"
+        )
+    return path
+
+
+def write_output(path: Path, text: str) -> None:
+    """Write a file whole or not at all (a temporary file beside it, then renamed over it)."""
+    handle = None
+    try:
+        fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        handle = temporary
+        with os.fdopen(fd, "w", encoding="utf-8") as out:
+            out.write(text)
+        os.replace(temporary, path)
+        handle = None
+    except OSError as exc:
+        reason = "file too large for the file-size limit (ulimit -f)" if exc.errno == 27 else exc.strerror or str(exc)
+        raise OutputError(f"cannot write {path}: {reason}; the run is recorded, so the same command writes it "
+                          "again without simulating anything") from exc
+    finally:
+        if handle is not None:
+            try:
+                os.unlink(handle)
+            except OSError:
+                pass
+
+
+def ignore_file_size_signal() -> None:
+    """Let a write past the file-size limit (``ulimit -f``) fail with an error instead of killing the process.
+
+    The default action of SIGXFSZ ends the process on the spot; ignored, the write raises ``EFBIG``, which
+    the records and the output turn into a message. Only the main thread can set it.
+    """
+    if hasattr(signal, "SIGXFSZ"):
+        try:
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            pass
+
+
+def check_not_running(storage: SQLiteStorage, name: str) -> None:
+    """Refuse, before any worker starts, a run that another live process is running."""
+    info = storage.get_run(name)
+    if info is not None and info.status == RUNNING and info.holder:
+        raise StorageError(
+            f"run {name!r} in {storage.path} is being run by another process ({info.holder}); nothing was changed. "
+            "Wait for it to end or stop it, or start a new run under another --name"
+        )
+
+
 def run_optimize(args: argparse.Namespace) -> int:
     """Carry out ``alliance optimize``."""
     from alliance.walk import PARAMETER_NAMES, WalkTask
 
+    ignore_file_size_signal()
     check_budget(args.budget, "--budget")
     if args.energy_limit is not None:
         check_limit(args.energy_limit, "--energy-limit", "joules")
+    if args.name is not None:
+        check_new_name(args.name)
     options = parse_options(args.option)
     problem = WalkTask().problem(energy_limit=args.energy_limit)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, options)
+    check_new_name(name)
+    output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
     # An existing file is checked (read-only) before any worker starts; a new one is only created once the
     # executor is up, so that a Dask address that does not answer leaves no file behind.
     storage = None if check_records_path(args.db) else SQLiteStorage(args.db)
     try:
+        if storage is not None:
+            check_not_running(storage, name)
+            if storage.get_run(name) is not None:
+                storage.evaluations(name)  # a damaged run is refused now, before any worker starts
         with make_executor(workers=args.workers, dask=args.dask) as executor:
             if storage is None:
                 storage = SQLiteStorage(args.db)
@@ -211,8 +333,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         "evaluations": result.evaluations,
         **{k: info[k] for k in ("speed", "energy", "fell", "fall_time") if k in info},
     }
-    output = args.output or f"best-{name}.json"
-    Path(output).write_text(dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
+    write_output(output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print(f"{'resumed' if outcome.resumed else 'finished'} run {name!r}: {result.evaluations} evaluations "
           f"({outcome.simulated} simulated now, {outcome.replayed} from the records)")
     distance = record["distance"]
@@ -226,31 +347,63 @@ def run_optimize(args: argparse.Namespace) -> int:
     return 0
 
 
+_EXPERIMENT_PREFIX = "experiment:"
+
+
+def clean(value: Any) -> str:
+    """Text from a records file, safe to print: every control character (escape sequences) shown as ``?``."""
+    return "".join(c if c.isprintable() else "?" for c in str(value))
+
+
 def run_runs(args: argparse.Namespace) -> int:
-    """Carry out ``alliance runs``."""
-    if not Path(args.db).exists():
+    """Carry out ``alliance runs``.
+
+    Every run's records are read (and so checked: a damaged file is refused, naming the run and the row).
+    Experiment records (``experiment:NAME``, which hold an experiment's settings, not evaluations) are listed
+    apart, under the runs.
+    """
+    if not str(args.db).strip():
+        raise ConfigError("--db is empty; give the records file, e.g. --db alliance-runs.sqlite")
+    if not os.path.lexists(args.db):
         raise ConfigError(f"no records file at {args.db} (run `alliance optimize` first, or give --db)")
+    check_records_path(args.db)  # a FIFO, a device, a path SQLite would read as a URI: refused, untouched
     with SQLiteStorage(args.db) as storage:
         if args.name is None:
-            runs = storage.runs()
-            if not runs:
-                print(f"no runs in {args.db}")
+            everything = storage.runs()
+            for info in everything:
+                storage.evaluations(info.name)  # checks every row
+            experiments = [i for i in everything if i.name.startswith(_EXPERIMENT_PREFIX)
+                           and i.settings.get("kind") == "experiment"]
+            runs = [i for i in everything if i not in experiments]
+            if not everything:
+                print(f"no runs in {clean(args.db)}")
                 return 0
-            width = max(4, *(len(info.name) for info in runs))  # the name column fits the longest name
-            print(f"{'name':{width}} {'method':16} {'seed':>4} {'evals':>11} {'status':11} {'best':>9}")
-            for info in runs:
-                s = info.settings
-                best = (info.result or {}).get("objective")
-                print(f"{info.name:{width}} {s['method']:16} {s['seed']:>4} {info.n_evaluations:>5}/{s['budget']:<5} "
-                      f"{info.status:11} {best if best is None else f'{best:9.3f}'}")
+            if runs:
+                width = max(4, *(len(clean(info.name)) for info in runs))  # the name column fits the longest name
+                print(f"{'name':{width}} {'method':16} {'seed':>4} {'evals':>11} {'status':11} {'best':>9}")
+                for info in runs:
+                    s = info.settings
+                    best = (info.result or {}).get("objective") if isinstance(info.result, dict) else None
+                    best_text = f"{best:9.3f}" if isinstance(best, int | float) and not isinstance(best, bool) else "--"
+                    print(f"{clean(info.name):{width}} {clean(s.get('method', '?')):16} {clean(s.get('seed', '?')):>4} "
+                          f"{info.n_evaluations:>5}/{clean(s.get('budget', '?')):<5} {info.status:11} {best_text}")
+            if experiments:
+                print(("\n" if runs else "") + "experiments (their runs are listed above):")
+                for info in experiments:
+                    s = info.settings
+                    arms, seeds = s.get("arms"), s.get("seeds")
+                    size = (f"{len(arms)} arms x {len(seeds)} seeds" if isinstance(arms, list) and isinstance(seeds, list)
+                            else "")
+                    print(f"  {clean(info.name[len(_EXPERIMENT_PREFIX):])}: {info.status}" + (f", {size}" if size else ""))
             return 0
         info = storage.get_run(args.name)
         if info is None:
-            names = ", ".join(r.name for r in storage.runs()) or "none"
-            raise ConfigError(f"no run named {args.name!r} in {args.db} (runs: {names})")
+            names = ", ".join(clean(r.name) for r in storage.runs()) or "none"
+            raise ConfigError(f"no run named {clean(args.name)!r} in {args.db} (runs: {names})")
         records = storage.evaluations(args.name)
-        print(f"run {info.name!r}: {info.status}, {len(records)}/{info.settings['budget']} evaluations, "
-              f"{sum(r.failed for r in records)} failed")
+        budget = info.settings.get("budget", "?")
+        print(f"run {clean(info.name)!r}: {info.status}, {len(records)}/{clean(budget)} evaluations, "
+              f"{sum(r.failed for r in records)} failed" + (f", run by {clean(info.holder)}" if info.holder else ""))
         print("settings: " + json.dumps(info.settings, indent=2))
         if info.result:
             print("best: " + json.dumps(info.result, indent=2))

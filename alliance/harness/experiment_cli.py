@@ -28,7 +28,9 @@ from alliance.harness.experiments import (
     run_experiment,
 )
 from alliance.harness.storage import FINISHED, SQLiteStorage, check_records_path
+from alliance.harness.storage._records import check_new_name
 from alliance.optim.problem import Evaluation
+from alliance.walk.cli import one_line_errors
 
 DEFAULT_DB = "alliance-experiments.sqlite"
 DEFAULT_REPORT = "alliance-report"
@@ -63,6 +65,7 @@ def add_parser(subparsers: Any) -> None:
     exp.add_argument("--concurrent", type=int, default=None, help="runs at once (default: twice the workers)")
     exp.add_argument("--quiet", action="store_true", help="no progress display")
     exp.set_defaults(handler=run_experiment_command)
+    one_line_errors(exp)
 
     rep = subparsers.add_parser("report", help="write the report of the experiments in a records file (Markdown, PNG, SVG)")
     rep.add_argument("--db", default=DEFAULT_DB, help=f"SQLite records file (default: ./{DEFAULT_DB})")
@@ -71,6 +74,7 @@ def add_parser(subparsers: Any) -> None:
     rep.add_argument("--constrained", default="paper-constrained", help="the constrained experiment (default: paper-constrained)")
     rep.add_argument("--no-recheck", action="store_true", help="skip re-simulating every best gait at a 1 ms step")
     rep.set_defaults(handler=run_report_command)
+    one_line_errors(rep)
 
 
 def build_experiment(args: argparse.Namespace) -> Experiment:
@@ -117,8 +121,13 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     """Carry out ``alliance experiment``."""
     from alliance.harness.executors import make_executor
 
+    from alliance.harness.cli import ignore_file_size_signal
+
     if args.list:
         return _list()
+    ignore_file_size_signal()
+    if args.store_name is not None:
+        check_new_name(args.store_name)
     experiment = build_experiment(args)
     limit = _energy_limit(args.energy_limit)
     if limit is not None and not experiment.constrained:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from alliance.errors import ConfigError
+from alliance.errors import ConfigError, StorageError
 from alliance.harness.evaluator import BatchEvaluator
 from alliance.harness.storage import FINISHED, INTERRUPTED, RUNNING, Storage
 from alliance.optim.base import drive
@@ -146,7 +146,9 @@ class RunPlan:
 
         Raises:
             ConfigError: If the plan was run already (an optimizer runs once).
-            StorageError: If the name is taken by a run with other settings (nothing is touched).
+            StorageError: If the name is taken by a run with other settings, or is being run by another
+                process (nothing is touched), or the records file cannot be written (a full disk: what
+                was recorded stays, and the same call resumes).
         """
         optimizer, self._optimizer = self._optimizer, None
         if optimizer is None:
@@ -158,7 +160,10 @@ class RunPlan:
         try:
             result = drive(optimizer, evaluator)
         except BaseException:
-            storage.set_status(name, INTERRUPTED)
+            try:
+                storage.set_status(name, INTERRUPTED)
+            except StorageError:
+                pass  # a full disk: the error that stopped the run says so; the run reads as interrupted anyway
             raise
         storage.set_status(name, FINISHED, result=result_summary(self.problem, result))
         return RunOutcome(name, result, evaluator.replayed, evaluator.simulated, existed)

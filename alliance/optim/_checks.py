@@ -9,7 +9,31 @@ import numpy as np
 
 from alliance.errors import ConfigError
 
-__all__ = ["check_batch", "check_budget", "check_integer", "check_limit"]
+__all__ = ["check_batch", "check_budget", "check_integer", "check_limit", "check_number", "is_number"]
+
+
+def is_number(value: Any) -> bool:
+    """Whether a value is a real number: an int or float (NumPy's included), not a bool or a string."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+
+
+def check_number(value: Any, name: str, what: str = "a number") -> float:
+    """A number given where one is expected: ``True`` and ``"1.5"`` are refused, not read as 1 and 1.5.
+
+    Args:
+        value: The value to check.
+        name: How the caller names it in the message.
+        what: What is expected, in words (``"a number of joules"``).
+
+    Returns:
+        The value as a float.
+
+    Raises:
+        ConfigError: If it is a bool, a string, or anything else that is not a real number.
+    """
+    if not is_number(value):
+        raise ConfigError(f"{name} must be {what}, got {type(value).__name__} {value!r}")
+    return float(value)
 
 
 def check_budget(budget: Any, name: str = "budget") -> int:
@@ -77,12 +101,9 @@ def check_limit(limit: Any, name: str, unit: str) -> float:
         The limit as a float.
 
     Raises:
-        ConfigError: If it is not a number, or not positive and finite.
+        ConfigError: If it is not a number (a bool or a string is not), or not positive and finite.
     """
-    try:
-        value = float(limit)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{name} must be a number of {unit}, got {limit!r}") from exc
+    value = check_number(limit, name, f"a number of {unit}")
     if not (value > 0 and math.isfinite(value)):
         raise ConfigError(f"{name} must be a positive number of {unit}, got {limit!r}")
     return value

@@ -39,6 +39,10 @@ class CMAES(Optimizer):
         popsize: Population size (pycma's default ``4 + 3 ln d`` when None).
         cma_options: Further options passed to ``cma.CMAEvolutionStrategy``.
 
+    Raises:
+        ConfigError: On a problem of one variable (pycma does not support 1-D), a ``sigma0`` outside
+            (0, 1] or not a number (a boolean is not), or a ``popsize`` that is not an integer >= 2.
+
     Example:
         >>> from alliance import Problem
         >>> p = Problem([(-5, 5)] * 3, lambda x: float(x @ x))
@@ -59,10 +63,17 @@ class CMAES(Optimizer):
         cma_options: dict[str, Any] | None = None,
     ) -> None:
         super().__init__(problem, budget, seed)
-        if not isinstance(sigma0, int | float) or not 0 < sigma0 <= 1:
+        if problem.dim < 2:
+            raise ConfigError(
+                f"CMA-ES needs at least 2 variables; this problem has {problem.dim} (pycma does not support 1-D "
+                "optimization: it may bail out or work poorly). Use method alliance, ga, random or optuna instead"
+            )
+        if isinstance(sigma0, bool) or not isinstance(sigma0, int | float) or not 0 < sigma0 <= 1:
             raise ConfigError(f"sigma0 must be a fraction of the range in (0, 1], got {sigma0!r}")
-        if popsize is not None and (not isinstance(popsize, int) or popsize < 2):
+        if popsize is not None and (isinstance(popsize, bool) or not isinstance(popsize, int) or popsize < 2):
             raise ConfigError(f"popsize must be an integer >= 2 or None, got {popsize!r}")
+        if cma_options is not None and not isinstance(cma_options, dict):
+            raise ConfigError(f"cma_options must be a dict of pycma options, got {cma_options!r}")
         self.sigma0, self.popsize = float(sigma0), popsize
         self.cma_options = dict(cma_options or {})
         self._span = problem.upper - problem.lower

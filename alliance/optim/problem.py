@@ -67,6 +67,11 @@ class Evaluation:
         )
 
 
+def _is_number(value: Any) -> bool:
+    """A real number (Python's or NumPy's), not a bool and not a string: ``True`` must not pass for 1."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+
+
 def excess(used: float, limit: float) -> float:
     """How far a consumption is over its limit: ``used - limit`` (``<= 0`` within it), ``inf`` for NaN.
 
@@ -129,6 +134,9 @@ class Problem:
         version: str = "1",
     ) -> None:
         try:
+            raw = np.array(bounds, dtype=object) if not isinstance(bounds, np.ndarray) else bounds
+            if raw.dtype.kind not in "iuf" and not all(_is_number(v) for v in raw.reshape(-1)):
+                raise TypeError("not numbers")
             array = np.array(bounds, dtype=float)
         except (TypeError, ValueError) as exc:
             raise ProblemError(f"bounds must be a (d, 2) array of numbers (low, high), got {bounds!r}") from exc
@@ -146,6 +154,8 @@ class Problem:
         if not callable(evaluate):
             raise ProblemError(f"evaluate must be callable, got {type(evaluate).__name__}")
         try:
+            if isinstance(resource_limits, str | bytes) or not all(_is_number(v) for v in resource_limits):
+                raise TypeError("not numbers")
             limits = tuple(float(v) for v in resource_limits)
         except (TypeError, ValueError) as exc:
             raise ProblemError(f"resource_limits must be a sequence of numbers, got {resource_limits!r}") from exc
@@ -235,6 +245,8 @@ class Problem:
                     f"expected (objective, resources) with {self.n_resources} resource value(s), got {raw!r}"
                 )
             try:
+                if isinstance(resources, str | bytes) or not all(_is_number(v) for v in np.asarray(resources, dtype=object).reshape(-1)):
+                    raise TypeError("not numbers")
                 resources = np.asarray(resources, dtype=float).reshape(-1)
             except (TypeError, ValueError) as exc:
                 raise EvaluationShapeError(f"resources must be numbers, got {resources!r}") from exc
@@ -242,10 +254,14 @@ class Problem:
                 raise EvaluationShapeError(
                     f"expected {self.n_resources} resource value(s), got {resources.size}: {resources.tolist()}"
                 )
-        try:
-            objective = float(objective)
-        except (TypeError, ValueError) as exc:
-            raise EvaluationShapeError(f"the objective must be a number, got {objective!r}") from exc
+        if not _is_number(objective) and not (isinstance(objective, np.ndarray) and objective.shape == ()
+                                               and objective.dtype.kind in "iuf"):
+            raise EvaluationShapeError(
+                f"the objective must be a number, got {type(objective).__name__} {objective!r} (a bool or a string is not)"
+            )
+        objective = float(objective)
+        if not all(_is_number(r) for r in resources):
+            raise EvaluationShapeError(f"resources must be numbers, got {list(resources)!r}")
         resources = tuple(float(r) for r in resources)
         if math.isnan(objective) or any(math.isnan(r) for r in resources):
             return Evaluation.failure(

@@ -13,6 +13,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import re
+from pathlib import Path
 from typing import Any
 
 from alliance.errors import ConfigError
@@ -20,10 +23,96 @@ from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES, REFERENCE_GAIT,
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
 
-__all__ = ["add_parser", "run", "load_params_file", "PRESETS"]
+__all__ = ["PRESETS", "add_parser", "check_output_file", "load_params_file", "one_line_errors", "run"]
 
 #: Named parameter sets for ``--preset``.
 PRESETS: dict[str, tuple[float, ...]] = {"reference": REFERENCE_GAIT}
+
+
+#: What argparse should read as a negative number, not an option: -1, -0.5, -1e3, -inf, -nan.
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+#: File types ``--plot`` writes (Matplotlib's), and ``--video``.
+PLOT_TYPES = (".png", ".pdf", ".svg", ".svgz", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
+VIDEO_TYPES = (".mp4", ".gif")
+
+
+def one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Make a subcommand's parser report a bad argument in one line, and take ``-inf`` or ``-1e3`` as values.
+
+    argparse prints its usage block before an error, and reads an argument such as ``-inf`` as an
+    option (its own test of a negative number knows only ``-1`` and ``-.5``); both are changed through
+    the hooks argparse has for them (``error`` and ``_negative_number_matcher``), and arguments it does not
+    know are reported by the subcommand itself, in one line, rather than by the main parser.
+
+    Args:
+        parser: The subcommand's parser.
+
+    Returns:
+        The same parser.
+    """
+    parser._negative_number_matcher = _NEGATIVE_NUMBER  # argparse's own hook for negative numbers
+
+    def error(message: str) -> None:
+        parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
+
+    parser.error = error  # type: ignore[method-assign]
+    known = parser.parse_known_args
+
+    def parse_known_args(args: Any = None, namespace: Any = None) -> Any:
+        # The main parser would report what is left with its own usage block; say it here, in one line.
+        namespace, extras = known(args, namespace)
+        if extras:
+            error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace, extras
+
+    parser.parse_known_args = parse_known_args  # type: ignore[method-assign]
+    return parser
+
+
+def check_output_file(path: Any, what: str, types: tuple[str, ...] | None = None) -> Path:
+    """Check, before any work, that a file can be written at ``path``; touching nothing.
+
+    Args:
+        path: Where the file goes.
+        what: What it is, for the message (``"--plot"``).
+        types: The extensions that can be written (lower case, with the dot); None for any.
+
+    Returns:
+        The path.
+
+    Raises:
+        ConfigError: If the extension is not one of ``types``, the path is a folder or not a regular file,
+            its folder does not exist or is not writable, the name is too long, or the file is read-only.
+    """
+    text = os.fspath(path)
+    if not str(text).strip():
+        raise ConfigError(f"{what}: the file name is empty")
+    out = Path(text)
+    if types is not None and out.suffix.lower() not in types:
+        raise ConfigError(f"{what} {text}: cannot write {out.suffix or 'a file without an extension'}; "
+                          f"expected one of {', '.join(types)}")
+    try:
+        if out.is_dir():
+            raise ConfigError(f"{what} {text} is a folder; give a file name, e.g. {out / ('out' + (types or ('.json',))[0])}")
+        folder = out.parent
+        if not folder.is_dir():
+            raise ConfigError(f"{what} {text}: folder {folder} does not exist; create it first")
+        try:
+            name_max = int(os.pathconf(folder, "PC_NAME_MAX"))
+        except (OSError, ValueError):
+            name_max = 255
+        if len(os.fsencode(out.name)) > name_max:
+            raise ConfigError(f"{what} {text[:60]}...: the file name is longer than {name_max} bytes")
+        if out.exists():
+            if not out.is_file():
+                raise ConfigError(f"{what} {text} exists and is not a regular file (a FIFO or a device?)")
+            if not os.access(out, os.W_OK):
+                raise ConfigError(f"{what} {text} exists and is read-only")
+        elif not os.access(folder, os.W_OK | os.X_OK):
+            raise ConfigError(f"{what} {text}: folder {folder} is not writable")
+    except OSError as exc:
+        raise ConfigError(f"{what} {text[:80]}: {exc.strerror or exc}") from exc
+    return out
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -61,7 +150,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                      help="render the episode offscreen to .mp4 (needs ffmpeg) or .gif (needs MUJOCO_GL=egl/osmesa)")
     out.add_argument("--view", action="store_true", help="watch the episode in MuJoCo's interactive viewer")
     parser.set_defaults(handler=run)
-    return parser
+    return one_line_errors(parser)
 
 
 def load_params_file(path: str) -> list[float]:
@@ -78,6 +167,10 @@ def load_params_file(path: str) -> list[float]:
             content = json.load(handle)
     except OSError as exc:
         raise ConfigError(f"cannot read the parameters file {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"the parameters file {path} is not UTF-8 text (byte {exc.start}); expected JSON") from exc
+    except RecursionError:
+        raise ConfigError(f"the parameters file {path} is JSON nested too deeply; expected a list of 9 numbers") from None
     except json.JSONDecodeError as exc:
         raise ConfigError(f"the parameters file {path} is not valid JSON: {exc}") from exc
     params = content.get("params") if isinstance(content, dict) else content
@@ -94,10 +187,9 @@ def load_params_file(path: str) -> list[float]:
         raise ConfigError(
             f"{path}: expected a list of 9 numbers or an object with \"params\" (a list or a name -> value mapping)"
         )
-    try:
-        return [float(v) for v in params]
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{path}: the parameters must be numbers, got {params!r}") from exc
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in params):
+        raise ConfigError(f"{path}: the parameters must be numbers (not booleans or strings), got {params!r}")
+    return [float(v) for v in params]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -110,6 +202,10 @@ def run(args: argparse.Namespace) -> int:
         name = args.preset or "reference"
         params, source = list(PRESETS[name]), f"preset {name}"
     params = check_params(params).tolist()
+    if args.plot:
+        check_output_file(args.plot, "--plot", PLOT_TYPES)
+    if args.video:
+        check_output_file(args.video, "--video", VIDEO_TYPES)
     task = WalkTask(
         start=tuple(args.start), heading=args.heading, target=tuple(args.target),
         duration=args.duration, timestep=args.timestep,

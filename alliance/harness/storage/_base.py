@@ -179,13 +179,14 @@ def not_reproducible(run_name: str | None, index: int, stored: Sequence[float], 
     )
 
 
-def already_recorded(run_name: str, existing: Row, fresh: Record) -> Record:
+def already_recorded(run_name: str, existing: Row, fresh: Record, limits: tuple = (None, None, None)) -> Record:
     """What :meth:`Storage.record` returns for an index recorded already: the record stored first.
 
     Args:
         run_name: The run.
         existing: The row stored at the index.
         fresh: The record that would have been written.
+        limits: The run's ``(budget, dimension, resources)``, to check the stored row against.
 
     Returns:
         The stored record, if it holds the same point (recording is idempotent).
@@ -193,7 +194,7 @@ def already_recorded(run_name: str, existing: Row, fresh: Record) -> Record:
     Raises:
         StorageError: If it holds another point (:func:`not_reproducible`).
     """
-    stored = row_to_record(run_name, existing)
+    stored = row_to_record(run_name, existing, limits)
     if not same_point(stored.point, fresh.point):
         raise not_reproducible(run_name, stored.index, stored.point, fresh.point)
     return stored

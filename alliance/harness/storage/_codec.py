@@ -30,6 +30,7 @@ import numpy as np
 
 from alliance.errors import ConfigError
 from alliance.harness.storage._records import Record
+from alliance.harness.storage._validate import check_evaluation_row
 from alliance.optim.problem import Evaluation
 
 __all__ = [
@@ -279,18 +280,21 @@ def make_row(run_name: str, index: int, point: Any, evaluation: Evaluation, work
     return row, Record(run_name, row[0], values, stored, row[8], row[9])
 
 
-def row_to_record(run_name: str, row: Row) -> Record:
-    """The :class:`~alliance.harness.Record` of a stored row."""
-    index, point, objective, resources, status, message, info, seconds, worker, written = row
-    evaluation = Evaluation(
-        math.nan if objective is None else float(objective),
-        tuple(float(v) for v in loads(resources)),
-        status,
-        message,
-        loads(info),
-        float(seconds),
-    )
-    return Record(run_name, int(index), tuple(float(v) for v in loads(point)), evaluation, worker, float(written))
+def row_to_record(run_name: str, row: Row, limits: tuple = (None, None, None)) -> Record:
+    """The :class:`~alliance.harness.Record` of a stored row, checked field by field.
+
+    Args:
+        run_name: The run the row belongs to.
+        row: The row (:data:`EVALUATION_COLUMNS`).
+        limits: The run's ``(budget, dimension, resources)``, to check the row against
+            (:func:`~alliance.harness.storage._validate.run_limits`); None where unknown.
+
+    Raises:
+        Damaged: If the row holds what this package never writes (the message names the field).
+    """
+    index, point, objective, resources, status, message, info, seconds, worker, written = check_evaluation_row(row, limits)
+    evaluation = Evaluation(objective, resources, status, message, info, seconds)
+    return Record(run_name, index, point, evaluation, worker, written)
 
 
 def same_point(a: Sequence[float], b: Sequence[float]) -> bool:

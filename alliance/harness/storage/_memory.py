@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import socket
 import threading
 import time
 from collections.abc import Mapping
@@ -9,10 +11,12 @@ from typing import Any
 
 from alliance.harness.storage._base import Storage, already_recorded, missing_run, settings_conflict
 from alliance.harness.storage._codec import Row, canonical_settings, dumps, loads, make_row, row_to_record
-from alliance.harness.storage._records import RUNNING, Record, RunInfo, check_name, check_status
+from alliance.harness.storage._records import RUNNING, Record, RunInfo, check_new_name, check_status
 from alliance.optim.problem import Evaluation
 
 __all__ = ["InMemoryStorage"]
+
+_HERE = f"{socket.gethostname()}:{os.getpid()}"  # who runs a running run: this process, the only one
 
 
 class InMemoryStorage(Storage):
@@ -46,6 +50,7 @@ class InMemoryStorage(Storage):
             created=run["created"],
             updated=run["updated"],
             n_evaluations=len(self._rows[name]),
+            holder=_HERE if run["status"] == RUNNING else "",
         )
 
     def _check_run(self, name: str) -> None:
@@ -53,7 +58,7 @@ class InMemoryStorage(Storage):
             raise missing_run(name, self, list(self._runs))
 
     def open_run(self, name: str, settings: Mapping[str, Any]) -> RunInfo:
-        name = check_name(name)
+        name = check_new_name(name)
         canonical = canonical_settings(settings)
         with self._lock:
             run = self._runs.get(name)

@@ -27,6 +27,16 @@ def check_name(name: Any) -> str:
     return name
 
 
+def check_new_name(name: Any) -> str:
+    """The name of a run to create: :func:`check_name`, and not all spaces nor with spaces around it."""
+    check_name(name)
+    if name != name.strip():
+        raise ConfigError(
+            f"a run name must not be all spaces or begin or end with spaces (they are easy to miss), got {name!r}"
+        )
+    return name
+
+
 def check_status(status: Any) -> str:
     """A run status, or ConfigError: one of :data:`RUN_STATUSES`."""
     if status not in RUN_STATUSES:
@@ -46,6 +56,9 @@ class RunInfo:
         created: When the run was created, Unix time (s).
         updated: When the run last changed (status or a new record), Unix time (s).
         n_evaluations: Number of recorded evaluations.
+        holder: Who is running it now (``"host:pid"`` of the live process that holds it), empty when
+            nobody is; a ``"running"`` run always has one (in a records file, a run whose process died
+            reads as ``"interrupted"``).
 
     Raises:
         ConfigError: On a bad name, status, settings or count.
@@ -58,6 +71,7 @@ class RunInfo:
     created: float = 0.0
     updated: float = 0.0
     n_evaluations: int = 0
+    holder: str = ""
 
     def __post_init__(self) -> None:
         check_name(self.name)
