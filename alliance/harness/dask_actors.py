@@ -222,7 +222,9 @@ class ActorDispatcher:
     def _discover(self) -> None:
         """Give an actor to every worker the scheduler knows that has none, and forget the workers it no
         longer knows (runs outside the event loop)."""
-        workers = self.client.scheduler_info(n_workers=-1)["workers"]
+        # Bounded: a scheduler that stopped answering must not hang the run (nor the watcher for ever).
+        identity = self.client.sync(self.client.scheduler.identity, n_workers=-1, callback_timeout=self.start_timeout)
+        workers = identity["workers"]
         with self._lock:
             new = {address: info for address, info in workers.items() if address not in self._slots}
             # A worker that died idle (or while only another client used it) had no call of ours to

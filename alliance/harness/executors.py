@@ -25,10 +25,16 @@ Two protocols say what an executor offers:
   optimizer libraries are imported only by the methods that use them); ``start_method="forkserver"``
   measured the same, since its workers import the same modules. Against runs of minutes, this is noise.
 - ``dask="local:N"``: a :class:`DaskLocalExecutor`, a ``distributed.LocalCluster`` of ``N`` single-threaded
-  worker processes, listening on 127.0.0.1 only, with no dashboard, configured by :data:`DASK_LOCAL_CONFIG`.
-- ``dask="tcp://HOST:PORT"``: a :class:`DaskRemoteExecutor`, a client of an existing Dask scheduler (``dask scheduler`` /
-  ``dask worker``); an address that does not answer within ``connect_timeout`` seconds raises
+  worker processes, listening on 127.0.0.1 only, secured with TLS and temporary credentials, with no
+  dashboard, configured by :data:`DASK_LOCAL_CONFIG`.
+- ``dask="tcp://HOST:PORT"`` (or ``tls://`` for a scheduler secured with TLS): a :class:`DaskRemoteExecutor`,
+  a client of an existing Dask scheduler (``dask scheduler`` / ``dask worker``); an address that does not
+  answer within ``connect_timeout`` seconds, or answers with bytes that are not Dask's, raises
   :class:`~alliance.errors.ExecutorError`.
+
+Worker counts beyond :func:`max_workers` (8 per core, 256 in all) are refused. With ``eval_timeout=S``
+an evaluation that runs past ``S`` seconds fails with :class:`EvaluationTimeout`, recorded as a failed
+evaluation, and the run goes on.
 
 With Dask, evaluations are not submitted as Dask tasks, which cost several milliseconds of CPU each, as
 much as a short episode: an :class:`~alliance.harness.dask_actors.ActorDispatcher` sends them to one
@@ -491,6 +497,7 @@ class DaskExecutor(ManagedExecutor):
         description: What runs the evaluations.
         client: A connected ``distributed.Client``; closed with the executor.
         cluster: The ``distributed.LocalCluster`` this executor started, closed with it; None otherwise.
+        eval_timeout: Seconds an evaluation may run (see :class:`ManagedExecutor`); None for no limit.
 
     Raises:
         ExecutorError: If the evaluation actors cannot be placed on the workers (the client and the
@@ -500,8 +507,10 @@ class DaskExecutor(ManagedExecutor):
     kind = "dask"
     needs_pickling = False
 
-    def __init__(self, workers: int, description: str, client: Any, cluster: Any = None) -> None:
-        super().__init__(workers, description)
+    def __init__(
+        self, workers: int, description: str, client: Any, cluster: Any = None, eval_timeout: float | None = None
+    ) -> None:
+        super().__init__(workers, description, eval_timeout)
         self.client = client
         self.cluster = cluster
         try:
@@ -533,64 +542,198 @@ class DaskExecutor(ManagedExecutor):
 class DaskLocalExecutor(DaskExecutor):
     """A ``distributed.LocalCluster`` of single-threaded worker processes started for this run.
 
-    It listens on 127.0.0.1 only, has no dashboard, and is configured by :data:`DASK_LOCAL_CONFIG`; the
-    client talks to the workers directly. Its workers ignore Ctrl-C.
+    It listens on 127.0.0.1 only, and only to whoever holds its credentials: scheduler, workers and
+    client talk TLS with temporary credentials made for this cluster (Dask's
+    ``Security.temporary()``, a fresh certificate authority in this process's memory), so another local
+    process can neither join it nor send its workers code to run. It has no dashboard unless asked for:
+    the scheduler's HTTP server is stopped once the cluster runs, and the workers' serve nothing. It is
+    configured by :data:`DASK_LOCAL_CONFIG`; the client talks to the workers directly. Its workers ignore
+    Ctrl-C.
 
     Args:
-        n_workers: Number of worker processes, at least 1.
+        n_workers: Number of worker processes, from 1 to :func:`max_workers`.
+        eval_timeout: Seconds an evaluation may run (see :class:`ManagedExecutor`); None for no limit.
+        dashboard_address: Where the scheduler's dashboard listens (``"127.0.0.1:8787"``; it needs bokeh);
+            None for no dashboard.
 
     Raises:
-        ExecutorError: If the cluster cannot start.
+        ConfigError: On a bad worker count.
+        ExecutorError: If the cluster cannot start, or the TLS credentials cannot be made (the
+            ``cryptography`` package is missing).
     """
 
-    def __init__(self, n_workers: int) -> None:
+    def __init__(self, n_workers: int, eval_timeout: float | None = None, dashboard_address: str | None = None) -> None:
         import dask.config
         from distributed import Client, LocalCluster
+        from distributed.security import Security
 
+        if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+            raise ConfigError(f"a local Dask cluster needs an integer >= 1 of workers, got {n_workers!r}")
+        _check_worker_limit(n_workers, "workers of a local Dask cluster")
+        check_eval_timeout(eval_timeout)
+        try:
+            security = Security.temporary()
+        except ImportError as exc:
+            raise ExecutorError(
+                f"a local Dask cluster is secured with TLS, and making its credentials needs the cryptography "
+                f"package ({exc}); install it: pip install cryptography"
+            ) from exc
+        config = dict(DASK_LOCAL_CONFIG)
+        options: dict[str, Any] = {"dashboard_address": dashboard_address}
+        if dashboard_address is None:
+            # Dask's scheduler serves its HTTP routes (scheduler info, a proxy to the workers) on port
+            # 8787 even with the dashboard off; the workers serve metrics. No routes, and a loopback port
+            # of the system's choosing until the scheduler's server is stopped below.
+            config["distributed.scheduler.http.routes"] = []
+            config["distributed.worker.http.routes"] = []
+            options["scheduler_kwargs"] = {"dashboard": False, "dashboard_address": "127.0.0.1:0"}
         try:
             # The scheduler runs in this process and reads its settings when it is created.
-            with dask.config.set(DASK_LOCAL_CONFIG), _sigint_ignored():
+            with dask.config.set(config), _sigint_ignored():
                 cluster = LocalCluster(
                     n_workers=n_workers,
                     threads_per_worker=1,
                     processes=True,
                     host="127.0.0.1",
-                    dashboard_address=None,
+                    security=security,
+                    **options,
                 )
         except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
             raise ExecutorError(f"could not start a local Dask cluster of {n_workers} workers: {exc}") from exc
+        if dashboard_address is None:
+            cluster.scheduler.http_server.stop()
         try:
             # Direct: the actors' calls go from this process to the workers, not relayed by the scheduler.
-            client = Client(cluster, direct_to_workers=True)
+            client = Client(cluster, direct_to_workers=True, security=security)
         except Exception as exc:  # noqa: BLE001
             cluster.close()
             raise ExecutorError(f"could not connect to the local Dask cluster: {exc}") from exc
         plural = "es" if n_workers != 1 else ""
         description = f"Dask local cluster: {n_workers} worker process{plural} (scheduler {cluster.scheduler_address})"
-        super().__init__(n_workers, description, client, cluster)
+        super().__init__(n_workers, description, client, cluster, eval_timeout)
 
 
 class DaskRemoteExecutor(DaskExecutor):
     """A client of a running Dask scheduler (``dask scheduler`` / ``dask worker``); the actors' calls are
     relayed by the scheduler.
 
+    Every wait on the network is bounded: the peer must send the first bytes of Dask's handshake within
+    ``connect_timeout`` seconds, and they must look like Dask's (so that a peer that accepts the
+    connection and then says nothing, or speaks another protocol, is an error within seconds, not a hang or
+    an attempt to allocate what its bytes announce), before Dask's client connects with the same timeout.
+
     Args:
-        address: ``"tcp://HOST:PORT"``.
+        address: ``"tcp://HOST:PORT"``, or ``"tls://HOST:PORT"`` for a scheduler secured with TLS.
         connect_timeout: Seconds to wait for the scheduler to answer.
+        eval_timeout: Seconds an evaluation may run (see :class:`ManagedExecutor`); None for no limit.
+        security: A ``distributed.security.Security`` with the TLS credentials; None takes Dask's
+            configuration (``distributed.comm.tls.*``, see docs/parallel.md).
 
     Raises:
-        ExecutorError: If no scheduler answers in time.
+        ConfigError: On a bad time limit.
+        ExecutorError: If no scheduler answers in time, the peer is not a Dask scheduler, or ``tls://``
+            has no credentials.
     """
 
-    def __init__(self, address: str, connect_timeout: float = 5.0) -> None:
+    def __init__(
+        self,
+        address: str,
+        connect_timeout: float = 5.0,
+        eval_timeout: float | None = None,
+        security: Any = None,
+    ) -> None:
         from distributed import Client
+        from distributed.security import Security
 
+        check_eval_timeout(eval_timeout)
+        if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, int | float) or not 0 < connect_timeout < float("inf"):
+            raise ConfigError(f"connect_timeout must be a positive, finite number of seconds, got {connect_timeout!r}")
+        if security is None:
+            security = Security()  # from Dask's configuration
+        context = None
+        if address.startswith("tls://"):
+            context = security.get_connection_args("client").get("ssl_context")
+            if context is None:
+                raise ExecutorError(
+                    f"{address} is a TLS address, and no TLS credentials are configured: set distributed.comm.tls.ca-file, "
+                    "distributed.comm.tls.client.cert and .key in Dask's configuration (docs/parallel.md)"
+                )
+        _probe_scheduler(address, connect_timeout, context)
         try:
-            client = Client(address, timeout=connect_timeout)
+            client = Client(address, timeout=connect_timeout, security=security)
         except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ... all mean "did not answer"
             raise ExecutorError(f"no Dask scheduler answered at {address}: {exc}") from exc
-        n_workers = len(client.nthreads())
-        super().__init__(n_workers, f"Dask scheduler at {address}: {n_workers} worker(s) connected", client)
+        try:
+            n_workers = len(client.sync(client.scheduler.ncores, callback_timeout=connect_timeout))
+        except Exception as exc:  # noqa: BLE001
+            with _quiet_loggers("tornado.application", "distributed"):
+                client.close()
+            raise ExecutorError(f"the Dask scheduler at {address} did not say its workers within {connect_timeout:g} s: {exc}") from exc
+        description = f"Dask scheduler at {address}: {n_workers} worker(s) connected"
+        super().__init__(n_workers, description, client, eval_timeout=eval_timeout)
+
+
+def _probe_scheduler(address: str, timeout: float, context: ssl.SSLContext | None) -> None:
+    """Check, within ``timeout`` seconds, that a Dask scheduler answers at ``address``.
+
+    A Dask server sends its handshake as soon as it accepts a connection: a little-endian 8-byte length,
+    then that many bytes of frames holding a small dict (compression, pickle protocol). Dask's own client
+    waits for it without a time limit, and allocates whatever the length announces; the probe reads it
+    within the timeout (after the TLS handshake for ``tls://``) and decodes it without unpickling.
+
+    Raises:
+        ExecutorError: If nothing listens, the handshake does not come within the timeout, or it is not
+            Dask's.
+    """
+    from distributed.protocol import loads
+    from distributed.protocol.utils import unpack_frames
+
+    host, _, port = address.split("://", 1)[1].rpartition(":")
+    host = host.strip("[]")
+    deadline = time.monotonic() + timeout
+    not_dask = (
+        f"the peer at {address} does not speak Dask's protocol: what it sent is no Dask handshake; check the "
+        "address (a Dask scheduler listens on 8786 by default)"
+    )
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout) as raw:
+            stream = context.wrap_socket(raw, server_hostname=host) if context is not None else raw
+            with stream:
+                (length,) = struct.unpack("<Q", _receive(stream, 8, deadline, address))
+                if not 0 < length <= _HANDSHAKE_MAX_BYTES:
+                    raise ExecutorError(not_dask)
+                payload = _receive(stream, length, deadline, address)
+    except TimeoutError as exc:
+        raise ExecutorError(
+            f"no Dask scheduler answered at {address} within {timeout:g} s: the peer accepted the connection but sent "
+            "no Dask handshake (not a Dask scheduler, or one that hangs; for one secured with TLS, use tls://)"
+        ) from exc
+    except ssl.SSLError as exc:
+        raise ExecutorError(f"the TLS handshake with the Dask scheduler at {address} failed: {exc}") from exc
+    except OSError as exc:
+        raise ExecutorError(f"no Dask scheduler answered at {address}: {exc}") from exc
+    try:
+        frames, missing = unpack_frames(payload, partial=True)
+        handshake = loads(frames, deserialize=False) if not missing else None
+    except Exception:  # noqa: BLE001 - whatever the bytes break in the decoder: not Dask's
+        handshake = None
+    if not (isinstance(handshake, dict) and "pickle-protocol" in handshake):
+        raise ExecutorError(not_dask)
+
+
+def _receive(stream: socket.socket, n: int, deadline: float, address: str) -> bytes:
+    """Exactly ``n`` bytes from ``stream`` before ``deadline`` (``time.monotonic()``)."""
+    data = b""
+    while len(data) < n:
+        stream.settimeout(max(0.01, deadline - time.monotonic()))
+        chunk = stream.recv(n - len(data))
+        if not chunk:
+            raise ExecutorError(
+                f"the peer at {address} closed the connection without a Dask handshake: not a Dask scheduler "
+                "(for a scheduler secured with TLS, use tls://)"
+            )
+        data += chunk
+    return data
 
 
 class FuturesAdapter:
@@ -869,6 +1012,8 @@ def make_executor(
     *,
     start_method: str = "spawn",
     connect_timeout: float = 5.0,
+    eval_timeout: float | None = None,
+    dashboard_address: str | None = None,
 ) -> ManagedExecutor:
     """Build the executor chosen on the command line (``--workers`` or ``--dask``).
 
@@ -879,12 +1024,18 @@ def make_executor(
             ``"tcp://HOST:PORT"`` to join a running scheduler.
         start_method: Multiprocessing start method of a process pool (``"spawn"``, ``"forkserver"``).
         connect_timeout: Seconds to wait for a remote Dask scheduler to answer.
+        eval_timeout: Seconds one evaluation may run; one that runs longer fails with
+            :class:`EvaluationTimeout`, which :class:`~alliance.harness.BatchEvaluator` records as a failed
+            evaluation (``"evaluation timed out after S s"``). None (default): no limit.
+        dashboard_address: With ``dask="local:N"``: where its dashboard listens (e.g.
+            ``"127.0.0.1:8787"``); None (default): no dashboard.
 
     Returns:
         A :class:`ManagedExecutor`; use it as a context manager so its workers stop at the end.
 
     Raises:
-        ConfigError: On a bad worker count, a malformed Dask address, or both ``workers`` and ``dask``.
+        ConfigError: On a bad worker count (more than :func:`max_workers` included), a malformed Dask
+            address, a bad time limit, or both ``workers`` and ``dask``.
         ExecutorError: If the Dask scheduler does not answer or the local cluster cannot start.
 
     Example:
@@ -894,13 +1045,18 @@ def make_executor(
     """
     if workers is not None and dask is not None:
         raise ConfigError("choose either a number of workers or a Dask cluster, not both (--workers or --dask)")
+    eval_timeout = check_eval_timeout(eval_timeout)
+    if dashboard_address is not None and not (dask or "").strip().startswith("local:"):
+        raise ConfigError("a dashboard is started only with a local Dask cluster (dask='local:N')")
     if dask is not None:
         kind, target = parse_dask_address(dask)
-        return DaskLocalExecutor(target) if kind == "local" else DaskRemoteExecutor(target, connect_timeout)
+        if kind == "local":
+            return DaskLocalExecutor(target, eval_timeout, dashboard_address)
+        return DaskRemoteExecutor(target, connect_timeout, eval_timeout)
     if workers is None:
         workers = available_cores()
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise ConfigError(f"workers must be an integer >= 0 (0: serial in this process), got {workers!r}")
     if workers == 0:
-        return SerialExecutor()
-    return ProcessPool(workers, start_method)
+        return SerialExecutor(eval_timeout)
+    return ProcessPool(workers, start_method, eval_timeout)

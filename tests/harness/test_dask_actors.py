@@ -41,7 +41,7 @@ def test_every_worker_gets_an_actor_and_calls_run_on_the_workers(dispatcher):
 def test_an_evaluation_error_is_its_own_and_keeps_the_worker(dispatcher, cluster):
     with pytest.raises(ZeroDivisionError) as info:
         dispatcher.submit(divmod, 1, 0).result(timeout=30)
-    assert "raised on Dask worker tcp://127.0.0.1:" in info.value.__notes__[0]  # where, with its traceback
+    assert "raised on Dask worker tls://127.0.0.1:" in info.value.__notes__[0]  # where, with its traceback
     failed = dispatcher.submit(pid_after, 0.0, None, False, "disk full")
     with pytest.raises(OSError, match="disk full") as info:
         failed.result(timeout=30)

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from alliance import minimize
-from alliance.harness import BatchEvaluator, InMemoryStorage, RecoverableExecutor, make_executor, recoverable
+from alliance.harness import BatchEvaluator, DaskRemoteExecutor, InMemoryStorage, RecoverableExecutor, make_executor, recoverable
 from alliance.harness._testing import Scripted
 
 ALL_KINDS = ["serial", "process", "dask-local", "dask-remote", "threads-plain", "processes-plain", "dask-client-plain"]
@@ -31,7 +31,8 @@ RECOVERABLE_KINDS = ["process", "dask-local", "dask-remote"]
 
 @pytest.fixture(scope="module")
 def dask_remote(dask_local):
-    with make_executor(dask=dask_local.client.scheduler.address) as executor:
+    # the local cluster talks TLS with its own temporary credentials: a client joins it with them
+    with DaskRemoteExecutor(dask_local.client.scheduler.address, security=dask_local.cluster.security) as executor:
         yield executor
 
 

@@ -104,18 +104,16 @@ def test_the_local_cluster_listens_on_loopback_only(dask_local):
     assert isinstance(dask_local, DaskLocalExecutor) and dask_local.kind == "dask" and dask_local.workers == 2
     assert "Dask local cluster: 2 worker processes" in dask_local.description
     info = dask_local.client.scheduler_info(n_workers=-1)
-    assert info["address"].startswith("tcp://127.0.0.1:")
+    assert info["address"].startswith("tls://127.0.0.1:")  # TLS: see tests/robustness/test_dask_security.py
     assert len(info["workers"]) == 2
-    assert all(address.startswith("tcp://127.0.0.1:") for address in info["workers"])
+    assert all(address.startswith("tls://127.0.0.1:") for address in info["workers"])
     assert all(w["nthreads"] == 1 for w in info["workers"].values())
-    # no dashboard; the scheduler's HTTP endpoints (health, metrics) listen on loopback too
-    assert dask_local.cluster.scheduler.http_server.address == "127.0.0.1"
 
 
 def test_joining_a_running_scheduler(dask_local):
     # (its evaluations, resume and dead workers: test_executor_contract.py)
     address = dask_local.client.scheduler.address
-    with make_executor(dask=address) as remote:
+    with DaskRemoteExecutor(address, security=dask_local.cluster.security) as remote:
         assert isinstance(remote, DaskRemoteExecutor) and remote.kind == "dask" and remote.workers == 2
         assert address in remote.description
         assert remote.cluster is None and remote.submit(pow, 2, 10).result(timeout=30) == 1024
