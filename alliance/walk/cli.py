@@ -88,21 +88,21 @@ def check_output_file(path: Any, what: str, types: tuple[str, ...] | None = None
     if not str(text).strip():
         raise ConfigError(f"{what}: the file name is empty")
     out = Path(text)
-    if types is not None and out.suffix.lower() not in types:
-        raise ConfigError(f"{what} {text}: cannot write {out.suffix or 'a file without an extension'}; "
-                          f"expected one of {', '.join(types)}")
+    folder = out.parent
+    try:
+        name_max = int(os.pathconf(folder if folder.is_dir() else ".", "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        name_max = 255
+    if len(os.fsencode(out.name)) > name_max:
+        raise ConfigError(f"{what} {text[:40]}...: the file name is too long (longer than {name_max} bytes)")
     try:
         if out.is_dir():
             raise ConfigError(f"{what} {text} is a folder; give a file name, e.g. {out / ('out' + (types or ('.json',))[0])}")
-        folder = out.parent
+        if types is not None and out.suffix.lower() not in types:
+            raise ConfigError(f"{what} {text}: cannot write {out.suffix or 'a file without an extension'}; "
+                              f"expected one of {', '.join(types)}")
         if not folder.is_dir():
             raise ConfigError(f"{what} {text}: folder {folder} does not exist; create it first")
-        try:
-            name_max = int(os.pathconf(folder, "PC_NAME_MAX"))
-        except (OSError, ValueError):
-            name_max = 255
-        if len(os.fsencode(out.name)) > name_max:
-            raise ConfigError(f"{what} {text[:60]}...: the file name is longer than {name_max} bytes")
         if out.exists():
             if not out.is_file():
                 raise ConfigError(f"{what} {text} exists and is not a regular file (a FIFO or a device?)")

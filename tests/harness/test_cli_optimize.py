@@ -175,7 +175,7 @@ def test_sigkill_part_way_then_resume_gives_the_uninterrupted_history(tmp_path):
     killed_at = time.time()
     before = records(cut, LONG_NAME)
     assert 40 <= len(before) < 200
-    assert run_info(cut, LONG_NAME).status == RUNNING  # it had no chance to say otherwise
+    assert run_info(cut, LONG_NAME).status == INTERRUPTED  # its process is dead: nobody holds the run
 
     resumed = cli(*LONG, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path)
     assert resumed.returncode == 0, resumed.stderr

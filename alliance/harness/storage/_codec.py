@@ -30,7 +30,7 @@ import numpy as np
 
 from alliance.errors import ConfigError
 from alliance.harness.storage._records import Record
-from alliance.harness.storage._validate import check_evaluation_row
+from alliance.harness.storage._validate import EVALUATION_STATUSES, check_evaluation_row
 from alliance.optim.problem import Evaluation
 
 __all__ = [
@@ -264,6 +264,8 @@ def make_row(run_name: str, index: int, point: Any, evaluation: Evaluation, work
     resources = tuple(float(r) for r in evaluation.resources)
     info_text, info = info_json(evaluation.info)
     status, message, seconds = str(evaluation.status), str(evaluation.message), float(evaluation.seconds)
+    if status not in EVALUATION_STATUSES:
+        raise ConfigError(f"an evaluation's status must be one of {', '.join(EVALUATION_STATUSES)}, got {status!r}")
     row = (
         int(index),
         point_text,

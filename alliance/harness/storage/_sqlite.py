@@ -186,8 +186,10 @@ def _pid_alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, OverflowError, ValueError):
-        return pid > 0
+    except PermissionError:  # another user's process: alive
+        return True
+    except (OverflowError, ValueError):
+        return False
     return True
 
 
@@ -344,7 +346,7 @@ class SQLiteStorage(Storage):
             if kind == "table" and name.startswith("sqlite_stat"):
                 continue  # ANALYZE's statistics: SQLite's own, harmless
             if (kind, name) not in expected:
-                foreign.append(f"a {kind} {name!r}")
+                foreign.append(f"{'an' if kind[0] in 'aeiou' else 'a'} {kind} {name!r}")
             elif expected[(kind, name)] is not None and _normal(sql) != expected[(kind, name)]:
                 foreign.append(f"table {name!r} with other columns or constraints than alliance creates")
         if foreign:
@@ -510,11 +512,11 @@ class SQLiteStorage(Storage):
         """Whether a lease is live: ours, or of a process that is alive and beating."""
         if owner == self._token:
             return True
-        if not isinstance(beat, int | float) or now - beat > LEASE_TIMEOUT:
+        if isinstance(beat, bool) or not isinstance(beat, int | float) or not -LEASE_TIMEOUT <= now - beat <= LEASE_TIMEOUT:
+            return False  # stale, or from the future (a forged or broken row)
+        if isinstance(pid, bool) or not isinstance(pid, int) or not 0 < pid < 1 << 22:  # Linux's pid_max at most
             return False
-        if host == _HOST and isinstance(pid, int):
-            return _pid_alive(pid)
-        return True
+        return _pid_alive(pid) if host == _HOST else True
 
     def _check_free(self, con: sqlite3.Connection, run_id: int, name: str) -> None:
         row = con.execute("SELECT owner, host, pid, heartbeat FROM leases WHERE run_id = ?", (run_id,)).fetchone()
