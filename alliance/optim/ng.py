@@ -16,14 +16,19 @@ instead of mixing two runs. Prefer a fixed optimizer (``nevergrad:DE``, ``neverg
 
 Compatibility: Nevergrad 1.0.x's meta-model step (used by ``NGOpt`` and the ``MetaModel`` family) calls
 ``float()`` on a one-element array, which NumPy 2.4 turned from a deprecation into a ``TypeError``. Nevergrad
-already falls back to its base optimizer when the meta-model fails (``MetaModelFailure``); this module makes
-that ``TypeError`` count as such a failure, so those optimizers behave as they do on older NumPy.
+already falls back to its base optimizer when the meta-model fails (``MetaModelFailure``); during this
+module's own calls into Nevergrad (and only then: importing it changes nothing), that ``TypeError`` counts
+as such a failure, so those optimizers behave as they do on older NumPy. Nevergrad is left as it was after
+each call; calls from other threads meanwhile see the same tolerance.
 """
 
 from __future__ import annotations
 
+import contextlib
 import difflib
+import threading
 import warnings
+from collections.abc import Iterator
 from typing import Any
 
 import nevergrad as ng
@@ -51,8 +56,32 @@ def _tolerant(learn: Any) -> Any:
     return learn_on_k_best
 
 
-if not getattr(_optimizerlib.learn_on_k_best, "alliance_tolerant", False):
-    _optimizerlib.learn_on_k_best = _tolerant(_optimizerlib.learn_on_k_best)
+_patch_lock = threading.Lock()
+_patch_depth = 0  # our calls into Nevergrad now running, in any thread
+_patched_original: Any = None
+
+
+@contextlib.contextmanager
+def _nevergrad_call(random: IsolatedGlobalRNG) -> Iterator[None]:
+    """Around each call into Nevergrad: its warnings silenced, the isolated global random states, and the
+    meta-model's ``TypeError`` tolerated (the original function is restored once the last of our calls
+    running in this process has returned)."""
+    global _patch_depth, _patched_original
+    with _patch_lock:
+        if _patch_depth == 0:
+            _patched_original = _optimizerlib.learn_on_k_best
+            _optimizerlib.learn_on_k_best = _tolerant(_patched_original)
+        _patch_depth += 1
+    try:
+        with random, warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        with _patch_lock:
+            _patch_depth -= 1
+            if _patch_depth == 0:
+                _optimizerlib.learn_on_k_best = _patched_original
+                _patched_original = None
 
 
 def nevergrad_names() -> list[str]:
@@ -93,21 +122,18 @@ class NevergradOptimizer(Optimizer):
         self._random = IsolatedGlobalRNG(seed32)
         param = ng.p.Array(shape=(problem.dim,), lower=problem.lower, upper=problem.upper)
         param.random_state = np.random.RandomState(seed32)
-        with self._random, warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with _nevergrad_call(self._random):
             self._opt = ng.optimizers.registry[name](parametrization=param, budget=budget, num_workers=batch)
         self._stand_in = FailureStandIn()
         self._candidates: list[Any] = []
 
     def _ask(self, limit: int) -> list[np.ndarray]:
-        with self._random, warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with _nevergrad_call(self._random):
             self._candidates = [self._opt.ask() for _ in range(min(limit, self.batch))]
         return [np.clip(np.asarray(c.value, dtype=float), self.problem.lower, self.problem.upper) for c in self._candidates]
 
     def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
-        with self._random, warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with _nevergrad_call(self._random):
             for candidate, evaluation in zip(self._candidates, evaluations):
                 loss = self._stand_in.objective(evaluation)
                 if self.problem.n_resources:
