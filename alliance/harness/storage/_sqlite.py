@@ -472,7 +472,8 @@ class SQLiteStorage(Storage):
             con,
             "SELECT r.name, r.settings, r.status, r.result, r.created, r.updated, "
             "(SELECT COUNT(*) FROM evaluations e WHERE e.run_id = r.id), "
-            "(SELECT MAX(written) FROM evaluations e WHERE e.run_id = r.id), "
+            "(SELECT MAX(CASE WHEN typeof(written) IN ('real', 'integer') THEN written END) "
+            "FROM evaluations e WHERE e.run_id = r.id), "  # a damaged row is reported when it is read
             "l.owner, l.host, l.pid, l.heartbeat "
             f"FROM runs r LEFT JOIN leases l ON l.run_id = r.id {where} ORDER BY r.id",
             args,
