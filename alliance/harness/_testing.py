@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Scripted", "pid_after", "shifted_sphere"]
+__all__ = ["Divided", "Scripted", "pid_after", "shifted_sphere"]
 
 
 def shifted_sphere(x: np.ndarray) -> tuple[float, list[float]]:
@@ -73,6 +73,45 @@ class Scripted:
         if self.raise_above is not None and x[0] > self.raise_above:
             raise ValueError(f"x[0] = {x[0]} > {self.raise_above}")
         return shifted_sphere(x)
+
+
+@dataclass(frozen=True)
+class Divided:
+    """A divisible function (``n_pieces``, ``piece``, ``join``): :func:`shifted_sphere`'s objective as the sum
+    of ``pieces`` terms, piece j the terms of the coordinates ``j, j + pieces, ...``, its resource too.
+
+    Attributes:
+        pieces: How many pieces an evaluation divides into.
+        sleep: Seconds each piece sleeps, to keep pieces in flight at once.
+        raise_above: If set, piece 1 of a point whose ``x[0]`` exceeds it raises ``ValueError``.
+        kill_once_marker: If set, piece 1 of the first point to get there kills its own process with SIGKILL
+            (and creates the file, so that its retry succeeds).
+    """
+
+    pieces: int = 3
+    sleep: float = 0.0
+    raise_above: float | None = None
+    kill_once_marker: str | None = None
+
+    @property
+    def n_pieces(self) -> int:
+        return self.pieces
+
+    def piece(self, x: np.ndarray, j: int) -> dict[str, float | int]:
+        if self.sleep:
+            time.sleep(self.sleep)
+        if j == 1 and self.raise_above is not None and x[0] > self.raise_above:
+            raise ValueError(f"x[0] = {x[0]} > {self.raise_above}")
+        if j == 1 and self.kill_once_marker is not None and _create(self.kill_once_marker):
+            os.kill(os.getpid(), signal.SIGKILL)
+        part = np.asarray(x, dtype=float)[j :: self.pieces]
+        return {"objective": float(np.sum((part - 0.3) ** 2)), "resource": float(np.sum(np.abs(part))), "pid": os.getpid()}
+
+    def join(self, x: np.ndarray, pieces: list[dict[str, float | int]]) -> tuple[float, list[float]]:
+        return sum(p["objective"] for p in pieces), [sum(p["resource"] for p in pieces)]
+
+    def __call__(self, x: np.ndarray) -> tuple[float, list[float]]:
+        return self.join(x, [self.piece(x, j) for j in range(self.pieces)])
 
 
 def _create(path: str) -> bool:

@@ -18,6 +18,14 @@ Besides being called with a batch, an evaluator *streams* (for a streaming optim
 are running, and :meth:`BatchEvaluator.collect` waits for the oldest outstanding point and returns it
 with every point after it that is done too, in order. Workers are kept busy by whatever is queued.
 
+**Divisible evaluations.** When the problem's function is divisible, with ``n_pieces`` (an int), ``piece(x, j)``
+and ``join(x, pieces)`` (as :class:`~alliance.walk.robust.RobustWalkEvaluator`'s K episodes are), each of a
+point's ``n_pieces`` pieces goes to the executor as work of its own, and the driver joins their results, in
+piece order, into the point's evaluation once all are back: one point keeps several workers busy, even for a
+sequential optimizer. The evaluation is the one ``problem.evaluate`` gives, since the function's own call is
+``join(x, [piece(x, j) for j in range(n_pieces)])``; it is recorded as one record. A piece that raises makes
+the point's evaluation failed with its message.
+
 A worker that dies mid-evaluation does not end the run. Its evaluation is attempted once more, alone
 (nothing else in flight, so that a second death can only be its own; a broken process pool loses every
 evaluation it holds, the innocent ones included, and these pass their retry), and if that worker dies
@@ -28,7 +36,8 @@ retried the same way.
 An evaluation that runs past the executor's time limit (``make_executor(eval_timeout=S)``) fails its
 future with :class:`~alliance.harness.executors.EvaluationTimeout`; it is recorded as failed with that
 message (``"evaluation timed out after S s"``), not retried, and the run goes on. A resumed run is served
-that failure, like any other recorded one.
+that failure, like any other recorded one. The limit holds for each piece of a divisible evaluation (a
+robust problem's episode); a piece past it fails its point.
 
 Example:
     >>> import numpy as np
@@ -67,6 +76,38 @@ __all__ = ["BatchEvaluator", "evaluate_with_worker"]
 def evaluate_with_worker(problem: Problem, point: np.ndarray) -> tuple[Evaluation, str]:
     """Evaluate ``point`` on ``problem`` and say where: ``(evaluation, "host:pid")``. Runs on a worker."""
     return problem.evaluate(point), worker_id()
+
+
+class _PieceFailed:
+    """What a piece that raised sends back in place of its result: the error's message."""
+
+    def __init__(self, message: str) -> None:
+        self.message = message
+
+
+def evaluate_piece(problem: Problem, point: np.ndarray, j: int) -> tuple[Any, str, float]:
+    """Compute piece ``j`` of ``point`` on a divisible problem: ``(result, "host:pid", seconds)``. Runs on a worker.
+
+    An error of the piece comes back as data (a :class:`_PieceFailed`), as ``problem.evaluate`` makes an error
+    of the function a failed evaluation.
+    """
+    start = time.perf_counter()
+    try:
+        result: Any = problem.function.piece(point.copy(), j)
+    except Exception as exc:  # the function's failure is data, not a crash
+        result = _PieceFailed(f"piece {j}: {type(exc).__name__}: {exc}")
+    return result, worker_id(), time.perf_counter() - start
+
+
+def n_pieces(problem: Problem) -> int | None:
+    """How many pieces each evaluation of ``problem`` divides into; ``None`` when it is not divisible."""
+    function = problem.function
+    count = getattr(function, "n_pieces", None)
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        return None
+    if not (callable(getattr(function, "piece", None)) and callable(getattr(function, "join", None))):
+        return None
+    return count
 
 
 def _wait_any(futures: list[Any]) -> list[Any]:
@@ -145,10 +186,13 @@ class BatchEvaluator:
         # points started and not yet handed back: index -> point; their evaluations once done
         self._points: dict[int, np.ndarray] = {}
         self._done: dict[int, Evaluation] = {}
-        self._todo: deque[int] = deque()
-        self._suspects: deque[int] = deque()  # lost once: retried one at a time, alone
-        self._attempts: dict[int, int] = {}
-        self._in_flight: dict[int, tuple[Any, int, int]] = {}  # id(future) -> (future, index, generation)
+        # units of work: (index, None) for a whole evaluation, (index, j) for piece j of a divisible one
+        self._pieces = n_pieces(problem)
+        self._parts: dict[int, dict[int, tuple[Any, str, float]]] = {}  # index -> piece -> (result, worker, s)
+        self._todo: deque[tuple[int, int | None]] = deque()
+        self._suspects: deque[tuple[int, int | None]] = deque()  # lost once: retried one at a time, alone
+        self._attempts: dict[tuple[int, int | None], int] = {}
+        self._in_flight: dict[int, tuple[Any, tuple[int, int | None], int]] = {}  # id(future) -> (future, unit, generation)
         self.simulated = 0
         self.lost_attempts = 0
         self._stored: dict[int, Record] = storage.completed(run_name) if storage is not None else {}
@@ -213,7 +257,11 @@ class BatchEvaluator:
             self._points[index] = point
             record = self._stored.get(index)
             if record is None:
-                self._todo.append(index)
+                if self._pieces is None:
+                    self._todo.append((index, None))
+                else:
+                    self._parts[index] = {}
+                    self._todo.extend((index, j) for j in range(self._pieces))
                 continue
             self._done[index] = record.evaluation
             self.replayed += 1
@@ -247,11 +295,14 @@ class BatchEvaluator:
 
     # -- evaluation ------------------------------------------------------------------------------
 
-    def _submit(self, point: np.ndarray) -> tuple[Any, int]:
+    def _submit(self, unit: tuple[int, int | None]) -> tuple[Any, int]:
+        index, piece = unit
+        point = self._points[index]
+        call = (evaluate_with_worker, self.problem, point) if piece is None else (evaluate_piece, self.problem, point, piece)
         generation = self.executor.generation
         for _ in range(2):
             try:
-                return self.executor.submit(evaluate_with_worker, self.problem, point), generation
+                return self.executor.submit(*call), generation
             except Exception as exc:
                 # A process pool refuses work once broken; nothing ran, so no attempt is counted.
                 if not self.executor.attempts_lost(exc):
@@ -281,41 +332,71 @@ class BatchEvaluator:
     def _submit_waiting(self) -> None:
         if self._suspects:  # a suspect runs alone, so that its worker's death can only be its own
             if not self._in_flight:
-                index = self._suspects.popleft()
-                future, generation = self._submit(self._points[index])
-                self._in_flight[id(future)] = (future, index, generation)
+                unit = self._suspects.popleft()
+                future, generation = self._submit(unit)
+                self._in_flight[id(future)] = (future, unit, generation)
             return
         limit = self.executor.max_in_flight
         while self._todo and (limit is None or len(self._in_flight) < limit):
-            index = self._todo.popleft()
-            future, generation = self._submit(self._points[index])
-            self._in_flight[id(future)] = (future, index, generation)
+            unit = self._todo.popleft()
+            future, generation = self._submit(unit)
+            self._in_flight[id(future)] = (future, unit, generation)
 
     def _step(self) -> None:
-        """Submit what may run, wait for at least one evaluation to finish, record what finished."""
+        """Submit what may run, wait for at least one unit of work to finish, record what finished."""
         self._submit_waiting()
         for future in _wait_any([entry[0] for entry in self._in_flight.values()]):
-            _, index, generation = self._in_flight.pop(id(future))
+            _, unit, generation = self._in_flight.pop(id(future))
+            index, piece = unit
             try:
-                evaluation, worker = future.result()
+                outcome = future.result()
             except EvaluationTimeout as exc:  # the evaluation's own outcome: recorded, not retried
-                evaluation = Evaluation.failure(str(exc), self.problem.n_resources, exc.seconds)
-                worker = exc.worker
+                if piece is None:
+                    outcome = (Evaluation.failure(str(exc), self.problem.n_resources, exc.seconds), exc.worker)
+                else:
+                    outcome = (_PieceFailed(f"piece {piece}: {exc}"), exc.worker, exc.seconds)
             except Exception as exc:
                 lost = self.executor.attempts_lost(exc)
                 if not lost:
                     raise
                 self.lost_attempts += lost
-                self._attempts[index] = self._attempts.get(index, 0) + lost
+                self._attempts[unit] = self._attempts.get(unit, 0) + lost
                 self._restart(generation, exc)
-                if self._attempts[index] < 2:
-                    self._suspects.append(index)
+                if self._attempts[unit] < 2:
+                    self._suspects.append(unit)
                     continue
-                evaluation = Evaluation.failure(f"worker died twice: {type(exc).__name__}: {exc}", self.problem.n_resources)
-                worker = ""
-            self._attempts.pop(index, None)
-            self._done[index] = self._finish(index, self._points[index], evaluation, worker)
+                message = f"worker died twice: {type(exc).__name__}: {exc}"
+                if piece is None:
+                    outcome = (Evaluation.failure(message, self.problem.n_resources), "")
+                else:
+                    outcome = (_PieceFailed(f"piece {piece}: {message}"), "", 0.0)
+            self._attempts.pop(unit, None)
+            if piece is None:
+                evaluation, worker = outcome
+                self._done[index] = self._finish(index, self._points[index], evaluation, worker)
+                continue
+            parts = self._parts[index]
+            parts[piece] = outcome
+            if len(parts) == self._pieces:
+                del self._parts[index]
+                evaluation, worker = self._join(index, parts)
+                self._done[index] = self._finish(index, self._points[index], evaluation, worker)
         self._submit_waiting()  # keep the workers busy while the caller takes in what finished
+
+    def _join(self, index: int, parts: dict[int, tuple[Any, str, float]]) -> tuple[Evaluation, str]:
+        """The evaluation of a divisible point from its pieces' results, and the workers that computed them."""
+        results = [parts[j][0] for j in range(len(parts))]
+        seconds = sum(parts[j][2] for j in range(len(parts)))
+        workers = ",".join(sorted({parts[j][1] for j in range(len(parts)) if parts[j][1]}))
+        n = self.problem.n_resources
+        failed = [r.message for r in results if isinstance(r, _PieceFailed)]
+        if failed:
+            return Evaluation.failure("; ".join(failed), n, seconds), workers
+        try:
+            raw = self.problem.function.join(self._points[index].copy(), results)
+        except Exception as exc:  # as problem.evaluate: the function's failure is data
+            return Evaluation.failure(f"{type(exc).__name__}: {exc}", n, seconds), workers
+        return self.problem.coerce(raw, seconds), workers
 
     def _drop(self) -> None:
         for future, _, _ in self._in_flight.values():
@@ -324,5 +405,6 @@ class BatchEvaluator:
         self._points.clear()
         self._done.clear()
         self._todo.clear()
+        self._parts.clear()
         self._suspects.clear()
         self._attempts.clear()
