@@ -91,3 +91,11 @@ def test_a_robust_walking_run_is_the_same_with_any_number_of_workers(workers):
         run = run_recorded(problem, "random", 4, 2, {}, InMemoryStorage(), "r", executor=executor)
     assert run.result == serial.result
     assert run.result.info["episodes"] == serial.result.info["episodes"]
+
+
+def test_a_piece_past_the_evaluation_timeout_fails_its_point():
+    problem = divided(pieces=2, sleep=2.0)
+    with make_executor(workers=2, eval_timeout=0.5) as executor:
+        results = BatchEvaluator(problem, executor)(POINTS[:1])
+    assert results[0].failed
+    assert "piece 0: evaluation timed out after 0.5 s" in results[0].message
