@@ -73,6 +73,7 @@ import numpy as np
 from alliance.errors import ConfigError
 from alliance.optim.alliance import (
     AllianceAlgorithm,
+    MAX_TRIBES,
     AllianceConfig,
     Iteration,
     Members,
@@ -208,6 +209,9 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         self, problem: Problem, budget: int, seed: Seed = 0, config: AdaptiveConfig | None = None, **options: Any
     ) -> None:
         super().__init__(problem, budget, seed, config, **options)
+        cfg = self.config
+        most = cfg.max_tribes if cfg.max_tribes is not None else 6 * cfg.n_tribes
+        self._check_size(most, "max_tribes" if cfg.max_tribes is not None else "max_tribes (6 x n_tribes)", most=MAX_TRIBES)
         self._n = self.config.n_tribes
         self._start_key: tuple = (3, math.inf, math.inf)
         self._improved = 0

@@ -121,6 +121,12 @@ def uniform_tribe(rng: np.random.Generator, options: Sequence[int], algorithm: A
     return int(rng.integers(len(options)))
 
 
+#: The most tribes an iteration may have: an iteration may take up to ``50 * n_tribes**2`` steps, and what an
+#: alliance remembers grows with the tribes it asked, so beyond this the bookkeeping, not the evaluations,
+#: would fill the run.
+MAX_TRIBES = 10_000
+
+
 @dataclass(frozen=True)
 class AllianceConfig:
     """Settings of the Alliance Algorithm; defaults are the paper's.
@@ -596,6 +602,8 @@ class AllianceAlgorithm(Optimizer):
         except TypeError as exc:
             known = ", ".join(cls.__dataclass_fields__)
             raise ConfigError(f"unknown {self.label} option: {exc}; known options: {known}") from None
+        self._check_size(self.config.n_tribes, "n_tribes", cls.n_tribes, most=MAX_TRIBES)
+        self._check_size(self.config.batch, "batch")
         self.iteration = -1
         self._evals_per_iteration: list[int] = []
         self._side = problem.upper - problem.lower

@@ -40,7 +40,23 @@ from alliance.optim._rng import Seed, as_generator
 from alliance.optim.problem import Evaluation, Problem, excess, rank_key
 from alliance.optim.result import Result
 
-__all__ = ["Optimizer", "Evaluator", "serial_evaluator", "executor_evaluator", "drive", "FailureStandIn", "excesses"]
+__all__ = [
+    "MAX_BYTES_AT_ONCE",
+    "MAX_POINTS_AT_ONCE",
+    "Optimizer",
+    "Evaluator",
+    "serial_evaluator",
+    "executor_evaluator",
+    "drive",
+    "FailureStandIn",
+    "excesses",
+]
+
+#: The most points an optimizer may hold at once in one generation, iteration or batch (a GA population,
+#: the AA's tribes, a batch), and the most memory their coordinates may take (count x dimension x 8 bytes).
+#: Beyond either, a setting is a slip that would exhaust the memory before the first evaluation.
+MAX_POINTS_AT_ONCE = 100_000
+MAX_BYTES_AT_ONCE = 1 << 30  # 1 GiB
 
 Evaluator = Callable[[list[np.ndarray]], list[Evaluation]]
 
@@ -82,6 +98,35 @@ class Optimizer:
         self._history: list[tuple[int, float]] = []
         self._failed = 0
         self._feasible_count = 0
+
+    def _check_size(self, count: int, name: str, default: int | None = None, most: int = MAX_POINTS_AT_ONCE) -> None:
+        """Refuse a count of points held at once that cannot fit the memory or (above its default) the budget.
+
+        Args:
+            count: The setting's value (a population, a number of tribes, a batch size).
+            name: The setting's name, for the message.
+            default: Its default; a count above it that exceeds the budget is refused, since its first
+                generation (or iteration) alone would need more evaluations than the whole run (the default
+                itself is accepted with any budget). None: the budget does not bound it (a batch is cut to
+                the budget left).
+            most: The largest count accepted, whatever the memory.
+
+        Raises:
+            ConfigError: Naming the setting, the limit and what to do.
+        """
+        if count > most:
+            raise ConfigError(f"{name}={count} is beyond the limit of {most:,} for one generation, iteration or batch; use fewer")
+        nbytes = count * self.problem.dim * 8
+        if nbytes > MAX_BYTES_AT_ONCE:
+            raise ConfigError(
+                f"{name}={count} points of {self.problem.dim} variables would take {nbytes / 2**30:.1f} GiB at once, beyond "
+                f"the limit of {MAX_BYTES_AT_ONCE / 2**30:g} GiB; use at most {MAX_BYTES_AT_ONCE // (8 * self.problem.dim):,}"
+            )
+        if default is not None and count > default and count > self.budget:
+            raise ConfigError(
+                f"{name}={count} cannot fit the budget of {self.budget} evaluations: one generation (or iteration) alone needs "
+                f"{count}; use at most {max(default, self.budget)}, or a larger budget"
+            )
 
     # -- protocol -------------------------------------------------------------------------------------
     streaming = False

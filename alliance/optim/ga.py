@@ -111,6 +111,7 @@ class GeneticAlgorithm(Optimizer):
             self.config = config if config is not None else GAConfig(**options)
         except TypeError as exc:
             raise ConfigError(f"unknown GA option: {exc}; known options: {', '.join(GAConfig.__dataclass_fields__)}") from None
+        self._check_size(self.config.population, "population", GAConfig.population)
         self._random = IsolatedGlobalRNG(seed_int(self.rng))
         self._sigma = list(self.config.sigma * (problem.upper - problem.lower))
         self.generation = -1

@@ -116,6 +116,7 @@ class NevergradOptimizer(Optimizer):
             hint = f"; did you mean {', '.join(close)}?" if close else "; see alliance.optim.ng.nevergrad_names()"
             raise ConfigError(f"unknown Nevergrad optimizer {name!r}{hint}")
         check_batch(batch)
+        self._check_size(batch, "batch")
         self.name, self.batch = name, batch
         self.method = f"nevergrad:{name}"
         seed32 = seed_int(self.rng)

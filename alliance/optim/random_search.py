@@ -40,6 +40,7 @@ class RandomSearch(Optimizer):
     def __init__(self, problem: Problem, budget: int, seed: Seed = 0, batch: int = 100) -> None:
         super().__init__(problem, budget, seed)
         check_batch(batch)
+        self._check_size(batch, "batch")
         self.batch = batch
 
     def _ask(self, limit: int) -> list[np.ndarray]:

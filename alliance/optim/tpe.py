@@ -54,6 +54,7 @@ class OptunaTPE(Optimizer):
     ) -> None:
         super().__init__(problem, budget, seed)
         check_batch(batch)
+        self._check_size(batch, "batch")
         self.batch = batch
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         with warnings.catch_warnings():
