@@ -4,8 +4,8 @@
   :class:`SQLiteStorage`, and the frozen :class:`Record` and :class:`RunInfo`;
 - :mod:`alliance.harness.executors`: the :class:`Executor` and :class:`RecoverableExecutor` protocols,
   :func:`make_executor` and its kinds (:class:`SerialExecutor`, :class:`ProcessPool`,
-  :class:`DaskLocalExecutor`, :class:`DaskRemoteExecutor`), and :func:`recoverable`, which adapts any
-  other executor;
+  :class:`DaskLocalExecutor`, :class:`DaskRemoteExecutor`), :func:`recoverable`, which adapts any
+  other executor, and :class:`EvaluationTimeout`, what an evaluation past ``eval_timeout`` raises;
 - :mod:`alliance.harness.evaluator`: :class:`BatchEvaluator`, which feeds batches of points to an executor,
   records each result as it completes and serves recorded ones when a run resumes.
 """
@@ -14,13 +14,16 @@ from alliance.harness.evaluator import BatchEvaluator, evaluate_with_worker
 from alliance.harness.executors import (
     DaskLocalExecutor,
     DaskRemoteExecutor,
+    EvaluationTimeout,
     Executor,
     ManagedExecutor,
     ProcessPool,
     RecoverableExecutor,
     SerialExecutor,
     available_cores,
+    check_eval_timeout,
     make_executor,
+    max_workers,
     parse_dask_address,
     recoverable,
 )
@@ -48,6 +51,7 @@ __all__ = [
     "BatchEvaluator",
     "DaskLocalExecutor",
     "DaskRemoteExecutor",
+    "EvaluationTimeout",
     "Executor",
     "InMemoryStorage",
     "ManagedExecutor",
@@ -59,8 +63,10 @@ __all__ = [
     "SerialExecutor",
     "Storage",
     "available_cores",
+    "check_eval_timeout",
     "evaluate_with_worker",
     "make_executor",
+    "max_workers",
     "parse_dask_address",
     "recoverable",
 ]

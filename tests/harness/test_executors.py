@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
 from concurrent.futures import Future
 
 import numpy as np
@@ -95,6 +96,30 @@ def test_restart_replaces_a_broken_pool():
         assert executor.submit(shifted_sphere, np.zeros(3)).result() == shifted_sphere(np.zeros(3))
     with pytest.raises(ExecutorError, match="shut down"):
         executor.submit(os.getpid)
+
+
+def test_concurrent_restarts_of_one_broken_pool_replace_it_once():
+    # runs sharing a pool (experiment arms in threads) all see the same break and all ask for a restart
+    with make_executor(workers=1) as executor:
+        with pytest.raises(Exception) as info:
+            executor.submit(Scripted(kill_above=0.0), np.ones(3)).result()
+        assert executor.attempts_lost(info.value) == 1
+        start = threading.Barrier(8)
+
+        def restart():
+            start.wait()
+            executor.restart()
+
+        threads = [threading.Thread(target=restart) for _ in range(8)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(60)
+        assert executor.generation == 1, "the broken pool was replaced more than once (or never)"
+        futures = [executor.submit(shifted_sphere, np.zeros(3)) for _ in range(4)]
+        assert [f.result(timeout=60) for f in futures] == [shifted_sphere(np.zeros(3))] * 4
+        executor.restart()  # a healthy pool is left as it is
+        assert executor.generation == 1
 
 
 # --------------------------------------------------------------------------------------------- Dask
