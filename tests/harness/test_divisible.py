@@ -83,11 +83,11 @@ def test_a_piece_whose_worker_dies_is_retried_and_the_point_completes(tmp_path):
     assert [r.objective for r in results] == [problem.evaluate(p).objective for p in POINTS[:2]]
 
 
-@pytest.mark.parametrize("workers", [0, 2])
-def test_a_robust_walking_run_is_the_same_with_any_number_of_workers(workers):
+@pytest.mark.parametrize("where", [{"workers": 0}, {"workers": 2}, {"dask": "local:2"}], ids=["serial", "pool", "dask"])
+def test_a_robust_walking_run_is_the_same_with_any_number_of_workers(where):
     problem = WalkTask(duration=0.5).problem(episodes=3, perturbation=START, fall_limit=0.5)
     serial = run_recorded(problem, "random", 4, 2, {}, InMemoryStorage(), "r")
-    with make_executor(workers=workers) as executor:
+    with make_executor(**where) as executor:
         run = run_recorded(problem, "random", 4, 2, {}, InMemoryStorage(), "r", executor=executor)
     assert run.result == serial.result
     assert run.result.info["episodes"] == serial.result.info["episodes"]
