@@ -9,6 +9,10 @@ validation seed 0) at 2 ms and at 1 ms. Writes a Markdown table (gait; unperturb
 speed with its 95% t interval) and a JSON file of every report (every episode, no trajectories). A
 records file that is missing is named in the table and skipped.
 
+With ``--each-kind`` it also runs every gait under each kind of the perturbation alone, on the same held-out
+seeds (a kind's draw depends only on the seed, so each episode gets exactly the start, masses or push it
+had under the whole perturbation), and adds a table of the falls per kind.
+
 Run:  nice -n 10 python benchmarks/validate_gaits.py --records walk-methods --episodes 100 \\
           --out validate-out/fragility.md --json validate-out/fragility.json
 """
@@ -87,6 +91,19 @@ def table(rows: list[tuple[str, dict]], missing: list[str]) -> str:
     return "\n".join(lines)
 
 
+def kind_table(rows: list[tuple[str, dict[str, dict]]], kinds: tuple[str, ...], episodes: int) -> str:
+    """The Markdown table of falls per kind alone: ``falls at 2 ms / falls at 1 ms`` of ``episodes``."""
+    lines = [f"| gait (falls of {episodes}, 2 ms / 1 ms) | " + " | ".join(f"`{k}`" for k in kinds) + " |",
+             "|---|" + "---|" * len(kinds)]
+    for label, by_kind in rows:
+        cells = []
+        for kind in kinds:
+            by_step = {s["timestep"]: s for s in by_kind[kind]["summaries"]}
+            cells.append(" / ".join(str(by_step[h]["falls"] + by_step[h]["failures"]) for h in (0.002, 0.001)))
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--records", default="walk-methods", metavar="DIR", help="folder of the records files")
@@ -98,6 +115,8 @@ def main() -> None:
     parser.add_argument("--perturb", default="default", help="perturbation preset or JSON (default: default)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--no-reference", action="store_true", help="leave the reference gait out")
+    parser.add_argument("--each-kind", action="store_true",
+                        help="also run each kind of the perturbation alone, on the same seeds (a second table)")
     parser.add_argument("--out", default=None, metavar="FILE.md", help="write the table here too")
     parser.add_argument("--json", default=None, metavar="FILE.json", help="write every report here")
     args = parser.parse_args()
@@ -129,8 +148,19 @@ def main() -> None:
             print(f"{label}: 2 ms {coarse.falls + coarse.failures}/{coarse.episodes} fell, {coarse.speed.mean:.3f} m/s; "
                   f"1 ms {fine.falls + fine.failures}/{fine.episodes} fell, {fine.speed.mean:.3f} m/s "
                   f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+        kinds = tuple(k for k in perturbation.kinds if k != "timesteps")
+        per_kind: list[tuple[str, dict[str, dict]]] = []
+        for label, x in gaits if args.each_kind else ():
+            by_kind = {}
+            for kind in kinds:
+                alone = Perturbation(**{kind: getattr(perturbation, kind)})
+                by_kind[kind] = validate(x, args.episodes, args.seed, alone, executor=executor).to_dict()
+            per_kind.append((label, by_kind))
+            print(f"{label}: each kind alone done", file=sys.stderr, flush=True)
     elapsed = time.perf_counter() - start
     text = table(reports, missing)
+    if per_kind:
+        text += "\n\n" + kind_table(per_kind, kinds, args.episodes)
     print(text)
     print(f"\n{len(gaits)} gaits in {elapsed / 60:.1f} min", file=sys.stderr)
     if args.out:
@@ -139,7 +169,8 @@ def main() -> None:
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         payload = {"command": " ".join(sys.argv), "seconds": elapsed, "missing": missing,
-                   "gaits": [{"label": label, **data} for label, data in reports]}
+                   "gaits": [{"label": label, **data} for label, data in reports],
+                   "each_kind": [{"label": label, "kinds": by_kind} for label, by_kind in per_kind]}
         Path(args.json).write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
 
 
