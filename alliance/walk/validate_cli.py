@@ -14,12 +14,11 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 from typing import Any
 
 from alliance.errors import ConfigError
 from alliance.harness import available_cores
-from alliance.walk.cli import PRESETS, load_params_file
+from alliance.walk.cli import PLOT_TYPES, PRESETS, check_output_file, load_params_file, one_line_errors
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.perturb import PRESETS as PERTURBATION_PRESETS
 from alliance.walk.perturb import Perturbation
@@ -27,8 +26,6 @@ from alliance.walk.task import PROBLEM_VERSION, WalkTask
 from alliance.walk.validate import DEFAULT_TIMESTEPS, TimestepSummary, ValidationReport, plot_validation, validate
 
 __all__ = ["add_parser", "run", "parse_params"]
-
-_PLOT_TYPES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".webp")  # what Matplotlib's Agg writes
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -81,7 +78,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     out.add_argument("--json", action="store_true", help="print the report as JSON (every episode, no trajectories)")
     out.add_argument("--plot", metavar="FILE.png", help="overlay every trajectory on the field, one panel per step")
     parser.set_defaults(handler=run)
-    return parser
+    return one_line_errors(parser)
 
 
 def parse_params(tokens: list[str]) -> list[float]:
@@ -128,18 +125,6 @@ def _gait(args: argparse.Namespace) -> tuple[list[float], str]:
         return load_params_file(args.params_file), args.params_file
     name = args.preset or "reference"
     return list(PRESETS[name]), f"preset {name}"
-
-
-def _check_plot_path(path: str) -> None:
-    """Refuse a ``--plot`` file that could not be written: a folder, a missing folder, an unknown type."""
-    out = Path(path)
-    if out.is_dir():
-        raise ConfigError(f"--plot {path} is a folder; give a file name such as {out / 'validate.png'}")
-    if not out.parent.is_dir():
-        raise ConfigError(f"--plot {path}: folder {out.parent} does not exist; create it first")
-    if out.suffix.lower() not in _PLOT_TYPES:
-        raise ConfigError(f"--plot {path}: cannot draw {out.suffix or 'a file without an extension'}; "
-                          f"expected one of {', '.join(_PLOT_TYPES)}")
 
 
 def _progress(total: int) -> Any:
@@ -218,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
     perturbation = Perturbation.parse(args.perturb)
     task = WalkTask(duration=args.duration)
     if args.plot:
-        _check_plot_path(args.plot)  # before the episodes, which may take minutes
+        check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
     workers = available_cores() if args.workers is None else args.workers
     description = ("in this process" if workers == 0
                    else f"{workers} worker process{'es' if workers != 1 else ''}")

@@ -179,13 +179,19 @@ def test_a_gait_preset_added_for_walk_is_one_for_validate(monkeypatch, capsys):
         (["--timesteps", "0.003"], "whole multiple"),
         (["--params", "[true, 1, 1, 1, 1, 1, 1, 1, 1]"], "must be numbers"),
         (["--plot", "/nonexistent/v.png"], "folder /nonexistent does not exist"),
-        (["--plot", "v.txt"], "cannot draw .txt"),
+        (["--plot", "v.txt"], "cannot write .txt"),
+        (["--episodes", "many"], "invalid int value: 'many'"),
     ],
     ids=["negative-episodes", "no-episodes", "negative-seed", "unknown-perturbation", "bad-scale", "unreadable-file",
-         "short-params", "bad-workers", "bad-timestep", "boolean-params", "plot-folder", "plot-type"],
+         "short-params", "bad-workers", "bad-timestep", "boolean-params", "plot-folder", "plot-type",
+         "episodes-not-a-number"],
 )
 def test_bad_input_is_a_one_line_error_and_status_2(argv, message, capsys):
-    assert main(["validate", *argv, "--duration", "1"]) == 2
+    try:
+        status = main(["validate", *argv, "--duration", "1"])
+    except SystemExit as exc:  # argparse's own errors exit from parse_args
+        status = exc.code
+    assert status == 2
     err = capsys.readouterr().err
     assert message in err
     assert err.startswith("alliance validate: error:") and err.count("\n") == 1
