@@ -425,3 +425,44 @@ def test_optimize_builds_its_optimizer_once_and_opens_the_records_once(tmp_path,
     best = json.loads(out.read_text())
     assert {"speed", "energy", "fell", "fall_time"} <= set(best)
     assert f"speed {best['speed']:.3f} m/s" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------------------------- alliance runs
+
+
+def test_runs_lists_experiment_records_apart_and_prints_no_control_characters(tmp_path, capsys):
+    """An experiment's own record (``experiment:NAME``: its settings, no evaluations) is not a run: it is
+    listed apart, under the runs. Whatever a records file holds is printed without terminal escapes."""
+    db = tmp_path / "runs.sqlite"
+    with SQLiteStorage(db) as storage:
+        storage.open_run("experiment:paper-unconstrained", {"kind": "experiment", "name": "paper-unconstrained",
+                                                            "arms": [{"name": "aa"}, {"name": "ga"}], "seeds": [0, 1, 2]})
+        storage.set_status("experiment:paper-unconstrained", FINISHED)
+        storage.open_run("paper-unconstrained/aa/s0", {"method": "alliance\x1b[2J", "seed": 0, "budget": 10})
+        storage.set_status("paper-unconstrained/aa/s0", FINISHED, result={"objective": 1.5})
+    assert main(["runs", "--db", str(db)]) == 0
+    out = capsys.readouterr().out
+    assert "\x1b" not in out and "alliance?[2J" in out
+    lines = out.splitlines()
+    assert lines[0].startswith("name") and lines[1].startswith("paper-unconstrained/aa/s0")
+    assert "finished" in lines[1] and "1.500" in lines[1]
+    assert not any(line.startswith("experiment:") for line in lines)  # not in the table of runs
+    assert "experiments (their runs are listed above):" in out
+    assert "  paper-unconstrained: finished, 2 arms x 3 seeds" in lines
+
+
+def test_runs_reports_a_damaged_file_naming_run_and_row_in_one_line(tmp_path, capsys):
+    db = tmp_path / "runs.sqlite"
+    assert main(["optimize", "--method", "random", "--budget", "3", "--workers", "0", "--db", str(db), "--quiet",
+                 "--name", "a", "--output", str(tmp_path / "a.json")]) == 0
+    con = sqlite3.connect(db)
+    con.execute("UPDATE evaluations SET objective = 'far' WHERE idx = 1")
+    con.commit()
+    con.close()
+    capsys.readouterr()
+    for argv in (["runs", "--db", str(db)], ["runs", "a", "--db", str(db)],
+                 ["optimize", "--method", "random", "--budget", "3", "--workers", "0", "--db", str(db), "--quiet",
+                  "--name", "a", "--output", str(tmp_path / "a.json")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "is damaged: run 'a', evaluation 1: the objective is text 'far'" in err, err

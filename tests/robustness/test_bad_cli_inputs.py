@@ -139,3 +139,39 @@ def test_a_bad_command_line_is_one_line_exit_2_and_changes_nothing(template, tmp
     assert err.startswith(f"alliance {argv[0]}: error: "), err
     assert "Traceback" not in err and message in err, err
     assert snapshot(here) == before
+
+
+# --------------------------------------------------------------------------------------------- the library
+
+from alliance import Evaluation, Problem, minimize  # noqa: E402
+from alliance.errors import ConfigError, EvaluationShapeError, ProblemError  # noqa: E402
+from alliance.optim._checks import check_limit  # noqa: E402
+
+LIBRARY = [
+    ("objective True", lambda: Problem([(-1, 1)] * 2, lambda x: True).evaluate([0, 0]), EvaluationShapeError, "objective"),
+    ("objective string", lambda: Problem([(-1, 1)] * 2, lambda x: "1.5").evaluate([0, 0]), EvaluationShapeError, "objective"),
+    ("resource True", lambda: Problem([(-1, 1)] * 2, lambda x: (1.0, [True]), [2.0]).evaluate([0, 0]),
+     EvaluationShapeError, "resources must be numbers"),
+    ("limit True", lambda: Problem([(-1, 1)] * 2, lambda x: 1.0, resource_limits=[True]), ProblemError, "resource_limits"),
+    ("bounds strings", lambda: Problem([("-1", "1")] * 2, lambda x: 1.0), ProblemError, "bounds"),
+    ("check_limit True", lambda: check_limit(True, "energy_limit", "joules"), ConfigError, "a number of joules"),
+    ("check_limit string", lambda: check_limit("800", "energy_limit", "joules"), ConfigError, "a number of joules"),
+    ("cma sigma0 True", lambda: minimize(Problem([(-1, 1)] * 2, lambda x: 1.0), method="cma", budget=4, sigma0=True),
+     ConfigError, "sigma0"),
+    ("cma in one dimension", lambda: minimize(Problem([(-1, 1)], lambda x: 1.0), method="cma", budget=4), ConfigError,
+     "CMA-ES needs at least 2 variables"),
+]
+
+
+@pytest.mark.parametrize("call,error,message", [c[1:] for c in LIBRARY], ids=[c[0] for c in LIBRARY])
+def test_the_library_refuses_booleans_and_strings_where_numbers_belong(call, error, message):
+    with pytest.raises(error, match=message):
+        call()
+
+
+def test_numbers_of_numpy_still_pass():
+    import numpy as np
+
+    problem = Problem(np.array([[-1.0, 1.0]] * 2), lambda x: (np.float64(x @ x), np.array([1])),
+                      resource_limits=[np.float32(2.0)])
+    assert problem.evaluate([0.5, 0.0]) == Evaluation(0.25, (1.0,))

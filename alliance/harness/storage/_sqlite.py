@@ -182,6 +182,8 @@ def _harden(con: sqlite3.Connection) -> None:
 
 
 def _pid_alive(pid: int) -> bool:
+    if os.name == "nt":  # os.kill(pid, 0) would send Ctrl-C there: rely on the heartbeat alone
+        return True
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
