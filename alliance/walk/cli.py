@@ -15,10 +15,12 @@ import json
 import math
 import os
 import re
+import stat
+import tempfile
 from pathlib import Path
 from typing import Any
 
-from alliance.errors import ConfigError
+from alliance.errors import ConfigError, OutputError
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES, REFERENCE_GAIT, check_params
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
@@ -107,11 +109,15 @@ def check_output_file(path: Any, what: str, types: tuple[str, ...] | None = None
             if not out.is_file():
                 raise ConfigError(f"{what} {text} exists and is not a regular file (a FIFO or a device?)")
             if not os.access(out, os.W_OK):
-                raise ConfigError(f"{what} {text} exists and is read-only")
+                raise ConfigError(f"{what} {text}: cannot write there (the file exists and is read-only)")
         elif not os.access(folder, os.W_OK | os.X_OK):
-            raise ConfigError(f"{what} {text}: folder {folder} is not writable")
+            raise ConfigError(f"{what} {text}: cannot write there (folder {folder} is not writable)")
+        else:  # try it: permissions do not tell of a read-only mount, or of /proc for root
+            fd, probe = tempfile.mkstemp(prefix=".alliance-probe-", dir=folder)
+            os.close(fd)
+            os.unlink(probe)
     except OSError as exc:
-        raise ConfigError(f"{what} {text[:80]}: {exc.strerror or exc}") from exc
+        raise ConfigError(f"{what} {text[:80]}: cannot write there ({exc.strerror or exc})") from exc
     return out
 
 
@@ -163,6 +169,8 @@ def load_params_file(path: str) -> list[float]:
         ConfigError: If the file cannot be read or has another shape.
     """
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):  # a FIFO would block the read for ever
+            raise ConfigError(f"the parameters file {path} is not a regular file (a FIFO, a device or a folder?)")
         with open(path, encoding="utf-8") as handle:
             content = json.load(handle)
     except OSError as exc:
@@ -213,7 +221,10 @@ def run(args: argparse.Namespace) -> int:
     if args.video:
         from alliance.walk.render import render_video
 
-        outcome = render_video(task, params, args.video)
+        try:
+            outcome = render_video(task, params, args.video)
+        except OSError as exc:
+            raise OutputError(f"cannot write --video {args.video}: {exc.strerror or exc}") from exc
     elif args.view:
         from alliance.walk.render import view
 
@@ -239,7 +250,10 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from alliance.walk.render import plot_trajectory
 
-        print(f"wrote {plot_trajectory(task, outcome, args.plot)}")
+        try:
+            print(f"wrote {plot_trajectory(task, outcome, args.plot)}")
+        except OSError as exc:
+            raise OutputError(f"cannot write --plot {args.plot}: {exc.strerror or exc}") from exc
     if args.video:
         print(f"wrote {args.video}")
     return 0 if math.isfinite(outcome.distance) else 1
