@@ -40,6 +40,14 @@ class Storage(abc.ABC):
       returned object is a fresh, frozen copy: changing it changes nothing stored.
     - :meth:`set_status` marks a run ``"running"``, ``"finished"`` or ``"interrupted"`` and optionally
       stores its result (JSON-compatible, for example the best point and its evaluation).
+    - A run is *held* by the storage that created it or last set it ``"running"``, until it sets another
+      status or is closed; :attr:`RunInfo.holder` names the holder (``"host:pid"``), empty when nobody
+      holds it. A run whose status is ``"running"`` but that nobody holds (its process died) reads as
+      ``"interrupted"``. Where several processes share the records (SQLite), another process cannot
+      change the status of a held run: :meth:`set_status` raises :class:`~alliance.errors.StorageError`.
+    - Whatever is read back was checked: a stored row that this package never writes (a damaged or
+      forged file) raises :class:`~alliance.errors.StorageError` naming the run and the row; it is never
+      returned as a record.
     - A storage is used by one process, the one that drives the optimizer (workers never touch it);
       calls from several threads of that process are serialized: each call happens as if alone.
 

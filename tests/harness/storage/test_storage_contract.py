@@ -244,3 +244,25 @@ def test_calls_from_several_threads_are_serialized(storage):
     for record in stored:
         assert returned[record.index] == [record] * n_threads
     assert storage.get_run("a").n_evaluations == n_indices
+
+
+def test_a_run_is_held_by_the_storage_running_it(storage):
+    import os
+
+    created = storage.open_run("a", SETTINGS)
+    assert created.status == "running" and created.holder.endswith(f":{os.getpid()}")
+    done = storage.set_status("a", "finished")
+    assert (done.status, done.holder) == ("finished", "")
+    again = storage.set_status("a", "running")
+    assert (again.status, again.holder) == ("running", created.holder)
+    assert storage.get_run("a").holder == created.holder
+
+
+def test_names_of_spaces_and_statuses_we_do_not_write_are_refused(storage):
+    for name in (" ", "   ", " a", "a "):
+        with pytest.raises(ConfigError, match="spaces"):
+            storage.open_run(name, SETTINGS)
+    storage.open_run("a", SETTINGS)
+    with pytest.raises(ConfigError, match="status"):
+        storage.record("a", 0, [0.1, 0.2], Evaluation(1.0, (1.0,), status="timeout"))
+    assert storage.evaluations("a") == [] and [r.name for r in storage.runs()] == ["a"]
