@@ -36,9 +36,11 @@ def _json(text: Any, field: str) -> Any:
         raise Damaged(f"{field} is JSON nested too deeply (more than {MAX_DEPTH} levels)") from None
     except ValueError as exc:
         raise Damaged(f"{field} is not valid JSON ({exc})") from None
-    if _depth(value) > MAX_DEPTH:
+    # The walks only where they can matter (str.count is fast): nesting needs that many brackets, and
+    # only a tagged float needs decoding.
+    if text.count("[") + text.count("{") > MAX_DEPTH and _depth(value) > MAX_DEPTH:
         raise Damaged(f"{field} is JSON nested too deeply (more than {MAX_DEPTH} levels)")
-    return _decode(value, field)
+    return _decode(value, field) if '"$float"' in text else value
 
 
 def _depth(value: Any) -> int:
