@@ -30,7 +30,9 @@ def build_parser() -> argparse.ArgumentParser:
     for module_name in _COMMANDS:
         module = importlib.import_module(module_name)
         module.add_parser(sub)
-    return parser
+    from alliance.walk.cli import one_line_errors
+
+    return one_line_errors(parser)  # an unknown or missing subcommand is one line too
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 
 from alliance.errors import ConfigError, OutputError, StorageError
-from alliance.harness.executors import make_executor
+from alliance.harness.executors import check_eval_timeout, make_executor
 from alliance.harness.runner import RunPlan
 from alliance.harness.storage import RUNNING, SQLiteStorage, check_records_path, dumps
 from alliance.harness.storage._records import check_new_name
@@ -42,12 +42,20 @@ def add_parser(subparsers: Any) -> None:
         description=__doc__.split("\n\n")[1],
     )
     opt.add_argument("--method", default="alliance", help="alliance (the paper's AA), alliance-adaptive, ga, cma, optuna, random or nevergrad:<Name> (default: alliance)")
-    opt.add_argument("--budget", type=int, default=2000, help="number of episodes to simulate (default: 2000)")
+    opt.add_argument("--budget", type=int, default=2000, help="number of candidate gaits to evaluate, each on --episodes episodes (default: 2000)")
     opt.add_argument("--seed", type=int, default=0, help="seed of the optimizer (default: 0)")
-    opt.add_argument("--energy-limit", type=float, default=None, metavar="J", help="energy budget per episode in joules (default: none, unconstrained)")
+    opt.add_argument("--energy-limit", type=float, default=None, metavar="J", help="energy budget per episode in joules (with --episodes: of the mean episode; default: none, unconstrained)")
+    robust = opt.add_argument_group("robust gaits", "score each candidate over K perturbed episodes (the same K for every candidate)")
+    robust.add_argument("--episodes", type=int, default=1, metavar="K", help="perturbed episodes per candidate (default: 1, the paper's single unperturbed episode)")
+    robust.add_argument("--perturb", default=None, metavar="NAME_OR_JSON", help="what each episode perturbs: a preset (none, start, default) or JSON such as '{\"push\": 2.0}' (default: default when robust)")
+    robust.add_argument("--objective", default="mean", choices=("mean", "cvar", "worst"), help="of the K final distances (default: mean)")
+    robust.add_argument("--cvar-level", type=float, default=0.25, metavar="A", help="share of the worst episodes --objective cvar averages (default: 0.25)")
+    robust.add_argument("--fall-limit", type=float, default=None, metavar="P", help="hard limit on the share of the K episodes that fall, in [0, 1] (default: none)")
+    robust.add_argument("--episode-seed", type=int, default=0, metavar="S", help="seed of the K episodes' perturbations (default: 0)")
     where = opt.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core; 0: in this process)")
-    where.add_argument("--dask", metavar="ADDRESS", help="local:N to start a local Dask cluster, or tcp://HOST:PORT to join a scheduler")
+    where.add_argument("--dask", metavar="ADDRESS", help="local:N to start a local Dask cluster, or tcp://HOST:PORT (tls://HOST:PORT if secured with TLS) to join a scheduler")
+    opt.add_argument("--eval-timeout", type=float, default=None, metavar="S", help="seconds one episode may run; a longer one is recorded as failed and the run goes on (default: no limit)")
     opt.add_argument("--db", default=DEFAULT_DB, help=f"SQLite records file (default: ./{DEFAULT_DB})")
     opt.add_argument("--name", default=None, help="run name (default: derived from the settings, so that the same command resumes)")
     opt.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help="an option of the method, e.g. --option n_tribes=10 --option batch=4 (values are JSON)")
@@ -65,7 +73,8 @@ def add_parser(subparsers: Any) -> None:
 
 #: Arguments of ``alliance optimize`` itself: an ``--option`` of one of these names is a mistake.
 MAIN_ARGUMENTS = ("method", "budget", "seed", "energy_limit", "workers", "dask", "db", "name", "option", "output",
-                  "quiet", "problem")
+                  "quiet", "problem", "episodes", "perturb", "objective", "cvar_level", "fall_limit", "episode_seed",
+                  "eval_timeout")
 
 
 def parse_options(items: list[str]) -> dict[str, Any]:
@@ -93,11 +102,33 @@ def parse_options(items: list[str]) -> dict[str, Any]:
     return options
 
 
-def default_name(method: str, budget: int, seed: int, energy_limit: float | None, options: dict[str, Any]) -> str:
-    """A run name derived from the settings, so that re-running a command resumes its run."""
+def default_name(
+    method: str, budget: int, seed: int, energy_limit: float | None, options: dict[str, Any], robust: str = ""
+) -> str:
+    """A run name derived from the settings, so that re-running a command resumes its run (``robust``: the
+    robust problem's settings, as :func:`robust_name` writes them)."""
     parts = [method.replace(":", "-"), f"b{budget}", f"s{seed}", f"e{energy_limit:g}" if energy_limit is not None else "free"]
+    if robust:
+        parts.append(robust)
     parts += [f"{k}{v}" for k, v in sorted(options.items())]
     return "-".join(str(p) for p in parts)
+
+
+def robust_name(args: argparse.Namespace) -> str:
+    """The part of the default run name that says the robust settings; empty for the paper's problem."""
+    if args.episodes == 1 and args.perturb is None and args.objective == "mean" and args.fall_limit is None:
+        return ""
+    perturb = "default" if args.perturb is None else args.perturb
+    if perturb.strip().startswith("{"):  # JSON: a short digest, so that the name stays a file-name-safe word
+        import hashlib
+
+        perturb = "p" + hashlib.sha256(perturb.encode()).hexdigest()[:8]
+    parts = [f"k{args.episodes}", perturb, args.objective + (f"{args.cvar_level:g}" if args.objective == "cvar" else "")]
+    if args.fall_limit is not None:
+        parts.append(f"falls{args.fall_limit:g}")
+    if args.episode_seed:
+        parts.append(f"es{args.episode_seed}")
+    return "-".join(parts)
 
 
 class Progress:
@@ -284,9 +315,19 @@ def run_optimize(args: argparse.Namespace) -> int:
     if args.name is not None:
         check_new_name(args.name)
     options = parse_options(args.option)
-    problem = WalkTask().problem(energy_limit=args.energy_limit)
+    problem = WalkTask().problem(
+        energy_limit=args.energy_limit,
+        episodes=args.episodes,
+        perturbation=args.perturb,
+        seed=args.episode_seed,
+        objective=args.objective,
+        cvar_level=args.cvar_level,
+        fall_limit=args.fall_limit,
+    )
+    check_eval_timeout(args.eval_timeout)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
-    name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, options)
+    robust = robust_name(args)
+    name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, options, robust)
     check_new_name(name)
     output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
     # An existing file is checked (read-only) before any worker starts; a new one is only created once the
@@ -297,13 +338,14 @@ def run_optimize(args: argparse.Namespace) -> int:
             check_not_running(storage, name)
             if storage.get_run(name) is not None:
                 storage.evaluations(name)  # a damaged run is refused now, before any worker starts
-        with make_executor(workers=args.workers, dask=args.dask) as executor:
+        with make_executor(workers=args.workers, dask=args.dask, eval_timeout=args.eval_timeout) as executor:
             if storage is None:
                 storage = SQLiteStorage(args.db)
             served = storage.completed(name).keys() if storage.get_run(name) is not None else ()
             if not args.quiet:
                 print(f"run {name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
-                      f"{'energy limit %g J' % args.energy_limit if args.energy_limit else 'no energy limit'}; "
+                      f"{'energy limit %g J' % args.energy_limit if args.energy_limit else 'no energy limit'}"
+                      f"{'; ' + problem_summary(args) if robust else ''}; "
                       f"{executor.description}", file=sys.stderr)
             progress = Progress(args.budget, problem, served=served, quiet=args.quiet)
             try:
@@ -333,18 +375,41 @@ def run_optimize(args: argparse.Namespace) -> int:
         "evaluations": result.evaluations,
         **{k: info[k] for k in ("speed", "energy", "fell", "fall_time") if k in info},
     }
+    if robust:
+        record.update(
+            episodes=args.episodes, perturbation=args.perturb or "default", objective=args.objective,
+            fall_limit=args.fall_limit, episode_seed=args.episode_seed, fall_share=info.get("fall_share"),
+        )
     write_output(output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print(f"{'resumed' if outcome.resumed else 'finished'} run {name!r}: {result.evaluations} evaluations "
           f"({outcome.simulated} simulated now, {outcome.replayed} from the records)")
     distance = record["distance"]
     print((f"best distance {distance:.3f} m" if math.isfinite(distance) else "no evaluation succeeded")
-          + ("" if record["feasible"] or not math.isfinite(distance) else " (infeasible: over the energy limit)")
-          + (f", speed {record['speed']:.3f} m/s" if "speed" in record else "")
-          + (f", energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
-          + (f", fell at {record['fall_time']:.1f} s" if record.get("fell") else ", did not fall"))
+          + ("" if record["feasible"] or not math.isfinite(distance) else f" (infeasible: over {over_what(problem, result)})")
+          + (f", {'mean ' if robust else ''}speed {record['speed']:.3f} m/s" if "speed" in record else "")
+          + (f", {'mean ' if robust else ''}energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
+          + (f", fell in {round(record['fall_share'] * args.episodes)} of {args.episodes} episodes"
+             if robust and record.get("fall_share") is not None
+             else f", fell at {record['fall_time']:.1f} s" if record.get("fell") else ", did not fall"))
     print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in record["params"].items()))
     print(f"wrote {output} (alliance walk --params-file {output})")
     return 0
+
+
+def problem_summary(args: argparse.Namespace) -> str:
+    """The robust settings, for the first line of ``alliance optimize``."""
+    objective = f"cvar at {args.cvar_level:g}" if args.objective == "cvar" else args.objective
+    falls = f", fall limit {args.fall_limit:g}" if args.fall_limit is not None else ""
+    return f"{args.episodes} episodes per candidate ({args.perturb or 'default'} perturbation, {objective}{falls})"
+
+
+def over_what(problem: Any, result: Any) -> str:
+    """Which limits an infeasible result is over, in words (a robust problem's fall limit is its last resource)."""
+    names = ["the energy limit"] * problem.n_resources
+    if getattr(problem.function, "fall_limit", None) is not None:
+        names[-1] = "the fall limit"
+    over = [n for n, used, limit in zip(names, result.resources, problem.resource_limits) if used > limit]
+    return " and ".join(over) or "a limit"
 
 
 _EXPERIMENT_PREFIX = "experiment:"

@@ -61,7 +61,8 @@ def add_parser(subparsers: Any) -> None:
     exp.add_argument("--duration", type=float, default=None, help="simulated seconds per episode (default: 20, the paper's)")
     where = exp.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core; 0: in this process)")
-    where.add_argument("--dask", metavar="ADDRESS", help="local:N to start a local Dask cluster, or tcp://HOST:PORT to join a scheduler")
+    where.add_argument("--dask", metavar="ADDRESS", help="local:N to start a local Dask cluster, or tcp://HOST:PORT (tls://HOST:PORT if secured with TLS) to join a scheduler")
+    exp.add_argument("--eval-timeout", type=float, default=None, metavar="S", help="seconds one episode may run; a longer one is recorded as failed and the run goes on (default: no limit)")
     exp.add_argument("--concurrent", type=int, default=None, help="runs at once (default: twice the workers)")
     exp.add_argument("--quiet", action="store_true", help="no progress display")
     exp.set_defaults(handler=run_experiment_command)
@@ -150,7 +151,7 @@ def run_experiment_command(args: argparse.Namespace) -> int:
             f"at {args.db}: run `alliance experiment {experiment.energy_from} --db {args.db}` first, or give --energy-limit J"
         )
     try:
-        with make_executor(workers=args.workers, dask=args.dask) as executor:
+        with make_executor(workers=args.workers, dask=args.dask, eval_timeout=args.eval_timeout) as executor:
             if storage is None:
                 storage = SQLiteStorage(args.db)
             progress = ExperimentProgress(quiet=args.quiet)

@@ -67,9 +67,9 @@ class GAConfig:
                 raise ConfigError(f"{name} must be an integer >= {2 - (name == 'tournament')}, got {value!r}")
         for name in ("crossover", "mutation"):
             value = getattr(self, name)
-            if not isinstance(value, int | float) or not 0.0 <= value <= 1.0:
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value <= 1.0:
                 raise ConfigError(f"{name} must be a probability in [0, 1], got {value!r}")
-        if not isinstance(self.sigma, int | float) or not self.sigma > 0:
+        if isinstance(self.sigma, bool) or not isinstance(self.sigma, int | float) or not self.sigma > 0:
             raise ConfigError(f"sigma must be a positive fraction of the range, got {self.sigma!r}")
         if not isinstance(self.reevaluate, bool):
             raise ConfigError(f"reevaluate must be True or False, got {self.reevaluate!r}")

@@ -466,3 +466,29 @@ def test_runs_reports_a_damaged_file_naming_run_and_row_in_one_line(tmp_path, ca
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "is damaged: run 'a', evaluation 1: the objective is text 'far'" in err, err
+
+
+# --------------------------------------------------------------------------------------------- robust gaits
+
+
+def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(tmp_path, capsys):
+    db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
+    argv = ["optimize", "--method", "random", "--budget", "4", "--episodes", "2", "--perturb", "start",
+            "--fall-limit", "0.5", "--workers", "0", "--db", str(db), "--output", str(out), "--quiet"]
+    assert main(argv) == 0
+    first = capsys.readouterr().out
+    name = "random-b4-s0-free-k2-start-mean-falls0.5"
+    assert f"run {name!r}: 4 evaluations (4 simulated now, 0 from the records)" in first
+    assert "episodes" in first and "mean speed" in first
+    best = json.loads(out.read_text())
+    assert (best["episodes"], best["perturbation"], best["fall_limit"]) == (2, "start", 0.5)
+    assert best["fall_share"] in (0.0, 0.5, 1.0)
+    record = records(db, name)[0]
+    assert len(record.evaluation.info["episodes"]) == 2  # one record per candidate, its episodes in it
+    assert record.evaluation.resources == (record.evaluation.info["fall_share"],)
+    assert main(argv) == 0
+    assert counts(capsys.readouterr().out) == (0, 4)
+    # the same command without the robust settings is another run, not a resume of this one
+    assert main(["optimize", "--method", "random", "--budget", "4", "--workers", "0", "--db", str(db),
+                 "--output", str(tmp_path / "plain.json"), "--quiet"]) == 0
+    assert "random-b4-s0-free'" in capsys.readouterr().out

@@ -30,6 +30,17 @@ CASES = [
     ("option bool for a number", [*OPT, "--method", "cma", "--option", "sigma0=true"], "sigma0"),
     ("option bool for an integer", [*OPT, "--option", "n_tribes=true"], "n_tribes"),
     ("option string for an integer", [*OPT, "--option", 'batch="4"'], "batch must be an integer"),
+    ("ga option bool for a probability", [*OPT, "--method", "ga", "--option", "crossover=true"], "crossover must be a probability"),
+    ("ga option bool for sigma", [*OPT, "--method", "ga", "--option", "sigma=true"], "sigma must be a positive"),
+    # robust problems and the evaluation time limit
+    ("episodes 0", [*OPT, "--episodes", "0"], "episodes must be a whole number in [1, 65536]"),
+    ("fall limit over 1", [*OPT, "--fall-limit", "1.5"], "fall_limit must be a number in [0, 1]"),
+    ("fall limit -inf", [*OPT, "--fall-limit", "-inf"], "fall_limit must be a number in [0, 1]"),
+    ("unknown perturbation", [*OPT, "--perturb", "shaky"], "unknown perturbation 'shaky'"),
+    ("negative perturbation scale", [*OPT, "--perturb", '{{"mass": -0.1}}'], "mass must be a scale >= 0"),
+    ("cvar level 0", [*OPT, "--episodes", "4", "--objective", "cvar", "--cvar-level", "0"], "cvar_level must be in (0, 1]"),
+    ("unknown objective", [*OPT, "--objective", "median"], "invalid choice: 'median'"),
+    ("eval timeout negative", [*OPT, "--eval-timeout", "-1"], "eval_timeout must be a positive, finite number"),
     # numbers argparse would take for options, numbers that are not
     ("energy limit -inf", [*OPT, "--energy-limit", "-inf"], "--energy-limit must be a positive number of joules"),
     ("energy limit -1e3", [*OPT, "--energy-limit", "-1e3"], "--energy-limit must be a positive number of joules"),
@@ -142,6 +153,19 @@ def test_a_bad_command_line_is_one_line_exit_2_and_changes_nothing(template, tmp
     assert err.startswith(f"alliance {argv[0]}: error: "), err
     assert "Traceback" not in err and message in err, err
     assert snapshot(here) == before
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [(["optimise"], "invalid choice: 'optimise'"), ([], "the following arguments are required: COMMAND")],
+    ids=["unknown subcommand", "no subcommand"],
+)
+def test_an_unknown_or_missing_subcommand_is_one_line_exit_2(capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2
+    assert err.count("\n") == 1 and err.startswith("alliance: error: ") and message in err, err
 
 
 # --------------------------------------------------------------------------------------------- the library
