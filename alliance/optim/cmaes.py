@@ -14,6 +14,8 @@ that global state.
 
 from __future__ import annotations
 
+import math
+
 import warnings
 from typing import Any
 
@@ -74,6 +76,8 @@ class CMAES(Optimizer):
             raise ConfigError(f"popsize must be an integer >= 2 or None, got {popsize!r}")
         if cma_options is not None and not isinstance(cma_options, dict):
             raise ConfigError(f"cma_options must be a dict of pycma options, got {cma_options!r}")
+        if popsize is not None:
+            self._check_size(popsize, "popsize", 4 + int(3 * math.log(problem.dim)))
         self.sigma0, self.popsize = float(sigma0), popsize
         self.cma_options = dict(cma_options or {})
         self._span = problem.upper - problem.lower

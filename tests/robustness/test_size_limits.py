@@ -38,6 +38,7 @@ def test_too_many_workers_are_refused_before_any_starts(build):
 
 @pytest.mark.parametrize("method, options, limit", [
     ("ga", {"population": 10**9}, "population=1000000000 is beyond the limit of 100,000"),
+    ("cma", {"popsize": 10**6}, "popsize=1000000 is beyond the limit of 100,000"),
     ("alliance", {"n_tribes": 10**6}, "n_tribes=1000000 is beyond the limit of 10,000"),
     ("alliance-adaptive", {"max_tribes": 10**6}, "max_tribes=1000000 is beyond the limit of 10,000"),
     ("alliance-adaptive", {"n_tribes": 5000}, r"max_tribes \(6 x n_tribes\)=30000 is beyond the limit of 10,000"),
@@ -51,7 +52,7 @@ def test_counts_beyond_the_limit_are_refused(method, options, limit):
         minimize(SMALL, method, budget=10**7, seed=0, **options)
 
 
-@pytest.mark.parametrize("method, options", [("ga", {"population": 500}), ("alliance", {"n_tribes": 300})])
+@pytest.mark.parametrize("method, options", [("ga", {"population": 500}), ("alliance", {"n_tribes": 300}), ("cma", {"popsize": 500})])
 def test_a_population_larger_than_the_budget_is_refused(method, options):
     name = next(iter(options))
     with pytest.raises(ConfigError, match=f"{name}={options[name]} cannot fit the budget of 200 evaluations.*at most 200"):
