@@ -390,7 +390,8 @@ def run_optimize(args: argparse.Namespace) -> int:
           + (f", {'mean ' if robust else ''}energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
           + (f", fell in {round(record['fall_share'] * args.episodes)} of {args.episodes} episodes"
              if robust and record.get("fall_share") is not None
-             else f", fell at {record['fall_time']:.1f} s" if record.get("fell") else ", did not fall"))
+             else f", fell at {record['fall_time']:.1f} s" if record.get("fell")
+             else ", did not fall" if math.isfinite(distance) else ""))
     print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in record["params"].items()))
     print(f"wrote {output} (alliance walk --params-file {output})")
     return 0
