@@ -11,7 +11,8 @@ It is what ``alliance validate`` prints.
 
 with :data:`VALIDATION_TAG` = ``0x56414C49`` (the bytes ``"VALI"``). Every held-out seed lies in
 [2**62, 2**63) (:data:`HELD_OUT_BASE` and up), so a training problem whose episodes use seeds below 2**62
-(seeds 0..K−1, or any small offset scheme) never meets one of them. The words come from a hash of
+never meets one of them: the robust problems of :meth:`WalkTask.problem <alliance.walk.WalkTask.problem>`
+draw theirs as S·2**16 + j with S < 2**46 (:func:`alliance.walk.robust.episode_seeds`). The words come from a hash of
 (tag, S), so the episodes of two validation seeds are unrelated, and ``generate_state`` yields the same
 first words whatever N: the first 10 episodes of a 100-episode validation are those of a 10-episode one.
 
@@ -484,6 +485,9 @@ def validate(
         raise ConfigError("give either workers or an executor, not both")
     seeds = held_out_seeds(used_seed, n)
     jobs = tuple((h, None) for h in steps) + tuple((h, s) for h in steps for s in seeds)
+    # Episode i is the point [i] of a one-variable problem, so that the harness's BatchEvaluator runs the
+    # episodes: results in episode order whatever the completion order, a simulator error a failed
+    # evaluation, and a dead worker's episode retried once, alone, before it counts as failed.
     problem = Problem([(0.0, float(len(jobs)))], _Episodes(task, x, perturbation, jobs), name="validate",
                       version=PROBLEM_VERSION)
 
