@@ -380,12 +380,13 @@ class SQLiteStorage(Storage):
         con = self._con
         assert con is not None
         try:
-            for attempt in range(100):  # another process creating the file holds it for a moment
+            deadline = time.monotonic() + 30.0  # as the connection's busy timeout
+            while True:  # another process creating the file holds it for a moment (longer on a loaded machine)
                 try:
                     mode = con.execute("PRAGMA journal_mode = WAL").fetchone()[0]
                     break
                 except sqlite3.OperationalError as exc:
-                    if "locked" not in str(exc) or attempt == 99:
+                    if "locked" not in str(exc) or time.monotonic() > deadline:
                         raise
                     time.sleep(0.05)
             if str(mode).lower() != "wal":
