@@ -457,6 +457,12 @@ class ProcessPool(ManagedExecutor):
         while True:
             pool = self._pool
             try:
+                if len(getattr(pool, "_processes", None) or ()) < self.workers:
+                    # This submit may start a worker (the pool starts them on demand): with SIGINT ignored
+                    # meanwhile, it starts ignoring it, so that Ctrl-C during its start-up (its imports, before
+                    # the initializer runs) cannot print a KeyboardInterrupt traceback from it.
+                    with _sigint_ignored():
+                        return pool.submit(fn, *args, **kwargs)
                 return pool.submit(fn, *args, **kwargs)
             except BrokenProcessPool:
                 raise
