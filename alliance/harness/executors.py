@@ -458,10 +458,12 @@ class ProcessPool(ManagedExecutor):
             pool = self._pool
             try:
                 if len(getattr(pool, "_processes", None) or ()) < self.workers:
-                    # This submit may start a worker (the pool starts them on demand): with SIGINT ignored
-                    # meanwhile, it starts ignoring it, so that Ctrl-C during its start-up (its imports, before
-                    # the initializer runs) cannot print a KeyboardInterrupt traceback from it.
-                    with _sigint_ignored():
+                    # This submit may start a worker (the pool starts them on demand): with SIGINT blocked in
+                    # this thread meanwhile, the worker starts with it blocked (the mask is inherited across
+                    # fork and exec), so that Ctrl-C during its start-up (its imports, before the initializer
+                    # runs) cannot print a KeyboardInterrupt traceback from it. Blocked, not ignored: a Ctrl-C
+                    # in that moment is delivered to the driver right after, not lost.
+                    with _sigint_blocked():
                         return pool.submit(fn, *args, **kwargs)
                 return pool.submit(fn, *args, **kwargs)
             except BrokenProcessPool:
@@ -847,6 +849,7 @@ def _init_pool_worker(driver: int) -> None:
     global _IN_POOL_WORKER
     _IN_POOL_WORKER = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked while it started (a pending one is dropped)
     parent = os.getppid()
     threading.Thread(target=_exit_with_driver, args=(driver, parent), name="alliance-orphan-watch", daemon=True).start()
 
@@ -977,6 +980,17 @@ def _sigint_ignored() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """Block SIGINT in the calling thread meanwhile (it stays pending, and is delivered after); the processes
+    it starts inherit the mask, so they never see a SIGINT sent to the process group."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 class _DropCancelled(logging.Filter):

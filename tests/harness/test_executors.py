@@ -149,3 +149,16 @@ def test_joining_a_running_scheduler(dask_local):
     assert dask_local.attempts_lost(killed) == 1  # the scheduler does not retry: we do, alone
 
 
+
+
+def test_a_ctrl_c_while_a_pool_starts_a_worker_is_delivered_after_not_lost():
+    import signal
+
+    from alliance.harness.executors import _sigint_blocked
+
+    with pytest.raises(KeyboardInterrupt):
+        with _sigint_blocked():
+            os.kill(os.getpid(), signal.SIGINT)
+            reached = True  # still here: the signal waits while blocked
+        pytest.fail("the blocked Ctrl-C was lost")  # pragma: no cover
+    assert reached
