@@ -151,14 +151,26 @@ def test_joining_a_running_scheduler(dask_local):
 
 
 
-def test_a_ctrl_c_while_a_pool_starts_a_worker_is_delivered_after_not_lost():
+def test_a_process_started_while_sigint_is_blocked_starts_with_it_blocked_and_the_ctrl_c_is_not_lost():
     import signal
+    import subprocess
+    import sys
+    import time
 
     from alliance.harness.executors import _sigint_blocked
 
-    with pytest.raises(KeyboardInterrupt):
-        with _sigint_blocked():
-            os.kill(os.getpid(), signal.SIGINT)
-            reached = True  # still here: the signal waits while blocked
-        pytest.fail("the blocked Ctrl-C was lost")  # pragma: no cover
-    assert reached
+    status = "print(open('/proc/self/status').read().split('SigBlk:')[1].split()[0])"
+    # Python's own Ctrl-C handler, also when the tests run as a background job (which inherits SIGINT ignored)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with _sigint_blocked():
+                child = subprocess.Popen([sys.executable, "-c", status], stdout=subprocess.PIPE, text=True)
+                os.kill(os.getpid(), signal.SIGINT)  # taken by another thread at once, or by this one after
+            for _ in range(200):
+                time.sleep(0.01)
+            pytest.fail("the Ctrl-C was lost")  # pragma: no cover
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    blocked = int(child.communicate(timeout=30)[0], 16)
+    assert blocked & (1 << (signal.SIGINT - 1))  # the child started with SIGINT blocked, as pool workers do

@@ -187,6 +187,12 @@ def _count(db: Path) -> int:
         return 0
 
 
+def _as_a_terminal_job():
+    # Tests started as a background job (as CI may start them) inherit SIGINT ignored, and so would the
+    # experiment, which would then never see the Ctrl-C: give it the default disposition a terminal job has.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
 def test_killed_experiment_resumes_to_the_uninterrupted_records(tmp_path, sig):
     # A real subprocess, killed while its runs are under way; the same command then finishes it.
@@ -200,7 +206,8 @@ def test_killed_experiment_resumes_to_the_uninterrupted_records(tmp_path, sig):
     with open(log, "w") as err:
         # Its own process group, like a shell job: the signal goes to the driver and its workers, as a
         # terminal's Ctrl-C does (SIGKILL of the whole group: the machine going down).
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
+                                preexec_fn=_as_a_terminal_job)
         deadline = time.monotonic() + 120
         while _count(db) < 25 and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
