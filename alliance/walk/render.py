@@ -23,12 +23,32 @@ from alliance.errors import ConfigError, RenderError
 from alliance.walk.gait import REFERENCE_GAIT
 from alliance.walk.task import WalkOutcome, WalkTask
 
-__all__ = ["plot_trajectory", "render_video", "view"]
+__all__ = ["draw_field", "plot_trajectory", "render_video", "view"]
 
 _GL_HELP = (
     "set MUJOCO_GL=egl (GPU, needs libegl1) or MUJOCO_GL=osmesa (software, needs libosmesa6: "
     "apt-get install libosmesa6) and try again"
 )
+
+
+def draw_field(ax: Any, task: WalkTask) -> None:
+    """Draw the 18 m × 12 m field on a matplotlib ``ax``: its lines, the corners A, B and C, the task's target
+    (a star, labelled "target") and the straight line from its start to it; x from −10 to 10 m, y from −7 to 7."""
+    import matplotlib.pyplot as plt
+
+    ax.add_patch(plt.Rectangle((-9, -6), 18, 12, fill=True, facecolor="#e8f3e8", edgecolor="#2b6a2b", lw=1.5))
+    ax.plot([0, 0], [-6, 6], color="#2b6a2b", lw=0.8)
+    ax.add_patch(plt.Circle((0, 0), 1.8, fill=False, edgecolor="#2b6a2b", lw=0.8))
+    for label, (x, y) in (("A", (-9, -6)), ("B", (9, 6)), ("C", (9, -6))):
+        ax.plot(x, y, "ko", ms=5)
+        ax.annotate(label, (x, y), textcoords="offset points", xytext=(-14 if x < 0 else 6, -14 if y < 0 else 6),
+                    fontsize=13, fontweight="bold")
+    ax.plot(*task.target, marker="*", color="#d4a017", ms=14, ls="", label="target")
+    ax.plot([task.start[0], task.target[0]], [task.start[1], task.target[1]], ls=":", color="gray", lw=1)
+    ax.set_xlim(-10, 10)
+    ax.set_ylim(-7, 7)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
 
 
 def plot_trajectory(
@@ -57,25 +77,13 @@ def plot_trajectory(
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.2, 5.2))
-    ax.add_patch(plt.Rectangle((-9, -6), 18, 12, fill=True, facecolor="#e8f3e8", edgecolor="#2b6a2b", lw=1.5))
-    ax.plot([0, 0], [-6, 6], color="#2b6a2b", lw=0.8)
-    ax.add_patch(plt.Circle((0, 0), 1.8, fill=False, edgecolor="#2b6a2b", lw=0.8))
-    for label, (x, y) in (("A", (-9, -6)), ("B", (9, 6)), ("C", (9, -6))):
-        ax.plot(x, y, "ko", ms=5)
-        ax.annotate(label, (x, y), textcoords="offset points", xytext=(-14 if x < 0 else 6, -14 if y < 0 else 6),
-                    fontsize=13, fontweight="bold")
-    ax.plot(*task.target, marker="*", color="#d4a017", ms=14, ls="", label="target")
-    ax.plot([task.start[0], task.target[0]], [task.start[1], task.target[1]], ls=":", color="gray", lw=1)
+    draw_field(ax, task)
     for label, other in others:
         ax.plot(other.trajectory[:, 0], other.trajectory[:, 1], lw=1.2, alpha=0.8, label=label)
     traj = outcome.trajectory
     ax.plot(traj[:, 0], traj[:, 1], color="#c0392b", lw=2.0, label="torso")
     if outcome.fell:
         ax.plot(traj[-1, 0], traj[-1, 1], "x", color="#c0392b", ms=10, mew=2, label=f"fell at {outcome.fall_time:g} s")
-    ax.set_xlim(-10, 10)
-    ax.set_ylim(-7, 7)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if title is None:
         title = (f"{outcome.speed:.2f} m/s, {outcome.distance:.2f} m left, {outcome.energy:.0f} J"

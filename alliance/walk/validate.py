@@ -509,25 +509,6 @@ def validate(
     return ValidationReport(x, perturbation, used_seed, steps, task, summaries, tuple(perturbed), seeds)
 
 
-def _draw_field(ax: Any, task: WalkTask) -> None:
-    """The 18 m × 12 m field with A, B, C, the target and the straight line to it (as in render.py)."""
-    import matplotlib.pyplot as plt
-
-    ax.add_patch(plt.Rectangle((-9, -6), 18, 12, fill=True, facecolor="#e8f3e8", edgecolor="#2b6a2b", lw=1.5))
-    ax.plot([0, 0], [-6, 6], color="#2b6a2b", lw=0.8)
-    ax.add_patch(plt.Circle((0, 0), 1.8, fill=False, edgecolor="#2b6a2b", lw=0.8))
-    for label, (x, y) in (("A", (-9, -6)), ("B", (9, 6)), ("C", (9, -6))):
-        ax.plot(x, y, "ko", ms=5)
-        ax.annotate(label, (x, y), textcoords="offset points", xytext=(-14 if x < 0 else 6, -14 if y < 0 else 6),
-                    fontsize=13, fontweight="bold")
-    ax.plot(*task.target, marker="*", color="#d4a017", ms=14, ls="")
-    ax.plot([task.start[0], task.target[0]], [task.start[1], task.target[1]], ls=":", color="gray", lw=1)
-    ax.set_xlim(-10, 10)
-    ax.set_ylim(-7, 7)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-
-
 def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title: str | None = None) -> str:
     """Overlay every trajectory of a validation on the field, one panel per physics step.
 
@@ -547,10 +528,12 @@ def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    from alliance.walk.render import draw_field
+
     k = len(report.summaries)
     fig, axes = plt.subplots(1, k, figsize=(6.4 * k, 5.0), squeeze=False)
     for ax, summary in zip(axes[0], report.summaries):
-        _draw_field(ax, report.task)
+        draw_field(ax, report.task)
         for r in report.results_at(summary.timestep):
             if r.trajectory is None:
                 continue
