@@ -164,8 +164,12 @@ def _scale(name: str, value: Any) -> float | tuple[float, ...] | None:
     return scale
 
 
-def _entropy(seed: Any) -> int:
-    """The seed as the non-negative integer entropy of a ``SeedSequence`` (drawn for a Generator or None)."""
+def seed_entropy(seed: Any) -> int:
+    """The seed as the non-negative integer entropy of a ``SeedSequence`` (drawn for a Generator or None).
+
+    Raises:
+        ConfigError: If it is not an int >= 0, a ``numpy.random.Generator`` or None.
+    """
     if seed is None:
         return int(np.random.SeedSequence().entropy)
     if isinstance(seed, np.random.Generator):
@@ -434,7 +438,7 @@ class Perturbation:
             >>> START.sample(3) == START.sample(3), START.sample(3) == START.sample(4)
             (True, False)
         """
-        entropy = _entropy(seed)
+        entropy = seed_entropy(seed)
         try:
             ticks = int(round(float(duration) / CONTROL_PERIOD))
         except (TypeError, ValueError) as exc:

@@ -70,7 +70,7 @@ import numpy as np
 from alliance.errors import ConfigError
 from alliance.optim.problem import Evaluation, Problem
 from alliance.walk.gait import PARAMETER_NAMES, check_params
-from alliance.walk.perturb import DEFAULT, Perturbation
+from alliance.walk.perturb import DEFAULT, Perturbation, seed_entropy
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
 
@@ -95,17 +95,6 @@ VALIDATION_TAG = int.from_bytes(b"VALI", "big")
 DEFAULT_TIMESTEPS: tuple[float, ...] = (DEFAULT_TIMESTEP, 0.001)
 
 _Z = 1.959963984540054  # the 97.5% quantile of the standard normal distribution
-
-
-def _check_seed(seed: Any) -> int:
-    """The validation seed as a non-negative int (fresh entropy for None, one draw from a Generator)."""
-    if seed is None:
-        return int(np.random.SeedSequence().entropy)
-    if isinstance(seed, np.random.Generator):
-        return int(seed.integers(0, 2**63))
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ConfigError(f"seed must be an integer >= 0, a numpy.random.Generator or None, got {seed!r}")
-    return int(seed)
 
 
 def _check_episodes(episodes: Any) -> int:
@@ -134,7 +123,7 @@ def held_out_seeds(seed: int, episodes: int) -> tuple[int, ...]:
     """
     if isinstance(seed, np.random.Generator) or seed is None:
         raise ConfigError(f"held_out_seeds needs the validation seed as an integer >= 0, got {seed!r}")
-    seed = _check_seed(seed)
+    seed = seed_entropy(seed)
     words = np.random.SeedSequence([VALIDATION_TAG, seed]).generate_state(_check_episodes(episodes), np.uint64)
     return tuple(HELD_OUT_BASE | (int(w) >> 2) for w in words)
 
@@ -474,7 +463,7 @@ def validate(
 
     x = tuple(check_params(params).tolist())
     n = _check_episodes(episodes)
-    used_seed = _check_seed(seed)
+    used_seed = seed_entropy(seed)
     perturbation = dataclasses.replace(Perturbation.parse(perturbation), timesteps=None)
     if task is None:
         task = WalkTask()
