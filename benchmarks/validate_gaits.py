@@ -13,8 +13,18 @@ With ``--each-kind`` it also runs every gait under each kind of the perturbation
 seeds (a kind's draw depends only on the seed, so each episode gets exactly the start, masses or push it
 had under the whole perturbation), and adds a table of the falls per kind.
 
+With ``--gaits FILE.json`` it validates the gaits of that file instead of the records' (the ``--gaits`` output
+of ``benchmarks/robust_search.py``: label -> an object with the 9 ``params``; several files may be named). With
+``--figure FILE.png`` it draws the speed-robustness trade-off: each gait a point, its held-out mean speed (95% t
+interval) against the share of its held-out episodes that fell (95% Wilson interval), at 2 ms; ``--with
+FILE.json`` adds the gaits of earlier ``--json`` outputs to the figure (validated with the same episodes, they
+are not run again).
+
 Run:  nice -n 10 python benchmarks/validate_gaits.py --records walk-methods --episodes 100 \\
           --out validate-out/fragility.md --json validate-out/fragility.json
+      nice -n 10 python benchmarks/validate_gaits.py --gaits docs/data/robust-gaits.json --episodes 100 \\
+          --out validate-out/robust.md --json validate-out/robust.json \\
+          --figure docs/img/robust_tradeoff.png --with validate-out/fragility.json
 """
 
 from __future__ import annotations
@@ -74,6 +84,79 @@ def _unperturbed(summary) -> str:
     return f"{u['speed']:.3f}" + (f" (fell {u['fall_time']:g} s)" if u["fell"] else "")
 
 
+def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...]]]:
+    """The gaits of a JSON file of ``benchmarks/robust_search.py --gaits``: (label, parameters), in its order."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"--gaits {path}: cannot read it as JSON ({exc})") from None
+    if not isinstance(data, dict) or not data:
+        raise SystemExit(f"--gaits {path}: expected an object of label -> {{\"params\": [9 numbers], ...}}")
+    gaits = []
+    for label, row in data.items():
+        params = row.get("params") if isinstance(row, dict) else None
+        if not isinstance(params, list) or len(params) != 9:
+            raise SystemExit(f"--gaits {path}: {label!r} has no list of 9 \"params\"")
+        gaits.append((str(label), tuple(float(v) for v in params)))
+    return gaits
+
+
+def _group(label: str) -> str:
+    """The figure's legend group of a gait label."""
+    if label == "reference":
+        return "reference (hand-tuned)"
+    if "-k" not in label:
+        return "deterministic search (CMA-ES, 1 episode)"
+    method = label.split("-b")[0]
+    limit = "fall limit 0.1" if "falls" in label else "unconstrained"
+    return f"robust {method}, {limit}" + (", reselected" if "reselected" in label else "")
+
+
+def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> None:
+    """Speed against held-out fall share at ``timestep``, each gait a point with its 95% intervals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    styles = {"reference (hand-tuned)": ("k", "*", 14), "deterministic search (CMA-ES, 1 episode)": ("0.55", "o", 7)}
+    palette = iter(["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink"])
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    ax.axvspan(0.0, 0.02, ymin=0.0, ymax=1.0, color="tab:green", alpha=0.08, lw=0)
+    ax.axhline(0.70, color="tab:green", lw=0.8, ls="--")
+    ax.text(0.025, 0.705, "issue 13's target: >= 0.70 m/s, <= 2/100 falls", color="tab:green", fontsize=8, va="bottom")
+    seen: set[str] = set()
+    for label, report in rows:
+        summary = next(s for s in report["summaries"] if abs(s["timestep"] - timestep) < 1e-12)
+        group = _group(label)
+        if group not in styles:
+            base = group.replace(", reselected", "")
+            if base not in styles:
+                styles[base] = (next(palette, "tab:gray"), "s" if "fall limit" in base else "D", 8)
+            colour, marker, size = styles[base]
+            # a reselected gait: the colour of its search, a hollow marker
+            styles[group] = (colour, {"s": "P", "D": "X"}[marker] if "reselected" in group else marker, size)
+        colour, marker, size = styles[group]
+        share = (summary["falls"] + summary["failures"]) / summary["episodes"]
+        low, high = summary["fall_share_interval"]
+        speed = summary["speed"]
+        yerr = None if speed["low"] is None else [[speed["mean"] - speed["low"]], [speed["high"] - speed["mean"]]]
+        ax.errorbar(share, speed["mean"], xerr=[[share - low], [high - share]], yerr=yerr, fmt=marker, color=colour,
+                    ms=size, elinewidth=0.8, capsize=2, label=None if group in seen else group)
+        seen.add(group)
+    ax.set_xlabel(f"share of 100 held-out perturbed episodes that fell, at {timestep * 1000:g} ms (95% Wilson)")
+    ax.set_ylabel("held-out mean speed, m/s (95% t interval)")
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_ylim(0.0, max(0.95, ax.get_ylim()[1]))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    ax.set_title("Speed against robustness: each gait on the same held-out episodes", fontsize=10)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def table(rows: list[tuple[str, dict]], missing: list[str]) -> str:
     """The Markdown table of the reports (as ``to_dict()``), one row per gait."""
     lines = [
@@ -117,6 +200,11 @@ def main() -> None:
     parser.add_argument("--no-reference", action="store_true", help="leave the reference gait out")
     parser.add_argument("--each-kind", action="store_true",
                         help="also run each kind of the perturbation alone, on the same seeds (a second table)")
+    parser.add_argument("--gaits", nargs="+", type=Path, metavar="FILE.json",
+                        help="validate the gaits of these files (robust_search.py --gaits) instead of the records'")
+    parser.add_argument("--figure", default=None, metavar="FILE.png", help="draw speed against held-out fall share")
+    parser.add_argument("--with", dest="also", nargs="+", type=Path, default=[], metavar="FILE.json",
+                        help="add the gaits of earlier --json outputs to the figure")
     parser.add_argument("--out", default=None, metavar="FILE.md", help="write the table here too")
     parser.add_argument("--json", default=None, metavar="FILE.json", help="write every report here")
     args = parser.parse_args()
@@ -125,7 +213,9 @@ def main() -> None:
     missing: list[str] = []
     if not args.no_reference:
         gaits.append(("reference", tuple(REFERENCE_GAIT)))
-    for seed in _seeds(args.seeds):
+    for path in args.gaits or ():
+        gaits.extend(gaits_file(path))
+    for seed in _seeds(args.seeds) if not args.gaits else ():
         path = Path(args.records) / args.pattern.format(seed=seed)
         if not path.exists():
             missing.append(path.name)
@@ -172,6 +262,15 @@ def main() -> None:
                    "gaits": [{"label": label, **data} for label, data in reports],
                    "each_kind": [{"label": label, "kinds": by_kind} for label, by_kind in per_kind]}
         Path(args.json).write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
+    if args.figure:
+        earlier: list[tuple[str, dict]] = []
+        for path in args.also:
+            labels = {label for label, _ in reports}
+            for row in json.loads(path.read_text(encoding="utf-8"))["gaits"]:
+                if row["label"] not in labels:  # a gait of this run is drawn from this run's report
+                    earlier.append((row["label"], row))
+        figure(earlier + reports, args.figure)
+        print(f"figure: {args.figure}", file=sys.stderr)
 
 
 if __name__ == "__main__":

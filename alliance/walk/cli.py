@@ -3,6 +3,7 @@
 Examples::
 
     alliance walk --preset reference
+    alliance walk --preset robust --plot robust.png
     alliance walk --params 0.47 14 13.5 9 17 5 17 0 0.09 --plot walk.png
     alliance walk --params-file best.json --target 9 -6 --duration 10 --json
     MUJOCO_GL=egl alliance walk --preset reference --video walk.mp4
@@ -21,14 +22,15 @@ from pathlib import Path
 from typing import Any
 
 from alliance.errors import ConfigError, OutputError
-from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES, REFERENCE_GAIT, check_params
+from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES, REFERENCE_GAIT, ROBUST_GAIT, check_params
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
 
 __all__ = ["PRESETS", "add_parser", "check_output_file", "load_params_file", "one_line_errors", "run"]
 
-#: Named parameter sets for ``--preset``.
-PRESETS: dict[str, tuple[float, ...]] = {"reference": REFERENCE_GAIT}
+#: Named parameter sets for ``--preset``: the hand-tuned reference gait, and the robust search's gait
+#: (docs/robustness.md).
+PRESETS: dict[str, tuple[float, ...]] = {"reference": REFERENCE_GAIT, "robust": ROBUST_GAIT}
 
 
 #: What argparse should read as a negative number, not an option: -1, -0.5, -1e3, -inf, -nan.

@@ -68,6 +68,7 @@ __all__ = [
     "PARAMETER_NAMES",
     "PARAMETER_BOUNDS",
     "REFERENCE_GAIT",
+    "ROBUST_GAIT",
     "NOMINAL_POSE",
     "CONTROL_PERIOD",
     "check_params",
@@ -110,6 +111,23 @@ PARAMETER_BOUNDS: tuple[tuple[float, float], ...] = tuple((p.low, p.high) for p 
 
 #: A hand-tuned gait that walks the paper's scenario without falling (see docs/walking.md).
 REFERENCE_GAIT: tuple[float, ...] = (0.47, 14.0, 13.5, 9.0, 17.0, 5.0, 17.0, 0.0, 0.09)
+
+#: The most robust fast gait found so far (docs/robustness.md, issue 13): a candidate of the CMA-ES robust search
+#: (8 perturbed episodes per candidate, 2,000 candidates), picked on 16 fresh episodes. Unperturbed it walks
+#: 0.766 m/s at 2 ms and 0.779 m/s at 1 ms; on 100 held-out episodes of the ``default`` perturbation it falls in
+#: 34 (24 at 1 ms) at a mean 0.643 m/s, against the reference gait's 24 (31) at 0.357 m/s. Full precision: the
+#: gait is marginal, and rounding its parameters changes what it does.
+ROBUST_GAIT: tuple[float, ...] = (
+    0.32678144782990276,
+    8.245790661947412,
+    0.4023106192129321,
+    17.125943628277867,
+    8.424149803637743,
+    0.4089049416871418,
+    26.096404794536983,
+    0.01460119754804092,
+    0.0953850483097416,
+)
 
 _DEG = math.pi / 180.0
 _COS45 = math.cos(math.pi / 4)

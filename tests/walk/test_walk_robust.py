@@ -11,7 +11,9 @@ from alliance import minimize
 from alliance.errors import ConfigError
 from alliance.harness import InMemoryStorage
 from alliance.harness.runner import run_recorded
-from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, Perturbation, WalkTask
+from alliance.cli import main
+from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, ROBUST_GAIT, Perturbation, WalkTask
+from alliance.walk.cli import PRESETS
 from alliance.walk.perturb import START
 from alliance.walk.robust import RobustWalkEvaluator, episode_seeds
 
@@ -140,3 +142,20 @@ def test_a_robust_search_resumes_exactly():
 def test_bad_robust_settings_get_a_clear_error(settings, message):
     with pytest.raises(ConfigError, match=message):
         TASK.problem(**settings)
+
+
+# ------------------------------------------------------------------ the shipped robust gait
+
+
+@pytest.mark.parametrize("timestep", [0.002, 0.001])
+def test_the_robust_gait_walks_the_scenario_at_both_physics_steps_nearly_twice_as_fast_as_the_reference(timestep):
+    task = WalkTask(timestep=timestep)
+    robust, reference = task.run(ROBUST_GAIT), task.run(REFERENCE_GAIT)
+    assert not robust.fell
+    assert robust.speed > 0.75 > 1.8 * reference.speed
+
+
+def test_the_robust_gait_is_a_preset_of_walk_and_validate(capsys):
+    assert PRESETS["robust"] == ROBUST_GAIT
+    assert main(["walk", "--preset", "robust", "--duration", "1"]) == 0
+    assert "gait (preset robust): period=0.326781" in capsys.readouterr().out
