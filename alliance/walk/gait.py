@@ -112,21 +112,22 @@ PARAMETER_BOUNDS: tuple[tuple[float, float], ...] = tuple((p.low, p.high) for p 
 #: A hand-tuned gait that walks the paper's scenario without falling (see docs/walking.md).
 REFERENCE_GAIT: tuple[float, ...] = (0.47, 14.0, 13.5, 9.0, 17.0, 5.0, 17.0, 0.0, 0.09)
 
-#: The most robust fast gait found so far (docs/robustness.md, issue 13): a candidate of the CMA-ES robust search
-#: (8 perturbed episodes per candidate, 2,000 candidates), picked on 16 fresh episodes. Unperturbed it walks
-#: 0.766 m/s at 2 ms and 0.779 m/s at 1 ms; on 100 held-out episodes of the ``default`` perturbation it falls in
-#: 34 (24 at 1 ms) at a mean 0.643 m/s, against the reference gait's 24 (31) at 0.357 m/s. Full precision: the
-#: gait is marginal, and rounding its parameters changes what it does.
+#: The most robust gait found so far (docs/robustness.md, issue 13): a candidate of the adaptive Alliance
+#: Algorithm's robust search with the fall share as a hard limit (8 perturbed episodes per candidate, at most 0.1
+#: of them may fall, 2,000 candidates), picked on 16 fresh episodes. Unperturbed it walks 0.513 m/s at 2 ms and
+#: 0.517 m/s at 1 ms; on 100 held-out episodes of the ``default`` perturbation it falls in 5 at either step, at a
+#: mean 0.500 m/s, against the reference gait's 24 (31 at 1 ms) at 0.357 m/s. It spends 3 times the reference's
+#: energy: 1,648 J in the unperturbed episode at 2 ms, against 546 J.
 ROBUST_GAIT: tuple[float, ...] = (
-    0.32678144782990276,
-    8.245790661947412,
-    0.4023106192129321,
-    17.125943628277867,
-    8.424149803637743,
-    0.4089049416871418,
-    26.096404794536983,
-    0.01460119754804092,
-    0.0953850483097416,
+    0.22691976429046493,
+    26.498416378839476,
+    11.129936125042756,
+    7.508893207123999,
+    14.0455825331837,
+    5.625643337355075,
+    29.261367309022095,
+    11.03675522964712,
+    0.044290031497994764,
 )
 
 _DEG = math.pi / 180.0

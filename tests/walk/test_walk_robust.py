@@ -2,20 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from alliance import minimize
+from alliance.cli import main
 from alliance.errors import ConfigError
 from alliance.harness import InMemoryStorage
 from alliance.harness.runner import run_recorded
-from alliance.cli import main
 from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, ROBUST_GAIT, Perturbation, WalkTask
 from alliance.walk.cli import PRESETS
-from alliance.walk.perturb import START
+from alliance.walk.perturb import DEFAULT, START
 from alliance.walk.robust import RobustWalkEvaluator, episode_seeds
+from alliance.walk.validate import held_out_seeds
 
 TASK = WalkTask(duration=2.0)
 PUSHED = Perturbation(push=2.0)  # the reference gait falls in 2 of the first 8 episodes of 2 s
@@ -148,14 +150,22 @@ def test_bad_robust_settings_get_a_clear_error(settings, message):
 
 
 @pytest.mark.parametrize("timestep", [0.002, 0.001])
-def test_the_robust_gait_walks_the_scenario_at_both_physics_steps_nearly_twice_as_fast_as_the_reference(timestep):
+def test_the_robust_gait_walks_the_scenario_at_both_physics_steps_faster_than_the_reference(timestep):
     task = WalkTask(timestep=timestep)
     robust, reference = task.run(ROBUST_GAIT), task.run(REFERENCE_GAIT)
     assert not robust.fell
-    assert robust.speed > 0.75 > 1.8 * reference.speed
+    assert robust.speed > 0.5 > 1.2 * reference.speed
+
+
+def test_the_robust_gait_keeps_walking_in_held_out_episodes_that_fell_the_reference():
+    # held-out episodes 6, 13 and 14 of validation seed 0 (docs/robustness.md): the reference gait falls in each
+    seeds = [held_out_seeds(0, 15)[i] for i in (6, 13, 14)]
+    task, at_2ms = WalkTask(), dataclasses.replace(DEFAULT, timesteps=None)  # validation's 2 ms episodes
+    assert all(task.episode(REFERENCE_GAIT, at_2ms, seed).fell for seed in seeds)
+    assert not any(task.episode(ROBUST_GAIT, at_2ms, seed).fell for seed in seeds)
 
 
 def test_the_robust_gait_is_a_preset_of_walk_and_validate(capsys):
     assert PRESETS["robust"] == ROBUST_GAIT
     assert main(["walk", "--preset", "robust", "--duration", "1"]) == 0
-    assert "gait (preset robust): period=0.326781" in capsys.readouterr().out
+    assert "gait (preset robust): period=0.22692" in capsys.readouterr().out
