@@ -36,7 +36,7 @@ import time
 from pathlib import Path
 
 from alliance.harness import SQLiteStorage, make_executor
-from alliance.walk import REFERENCE_GAIT
+from alliance.walk import REFERENCE_GAIT, ROBUST_GAIT
 from alliance.walk.perturb import Perturbation
 from alliance.walk.validate import ValidationReport, validate
 
@@ -121,7 +121,7 @@ def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> 
 
     styles = {"reference (hand-tuned)": ("k", "*", 14), "deterministic search (CMA-ES, 1 episode)": ("0.55", "o", 7)}
     palette = iter(["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink"])
-    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    fig, ax = plt.subplots(figsize=(11.0, 5.2))
     ax.axvspan(0.0, 0.02, ymin=0.0, ymax=1.0, color="tab:green", alpha=0.08, lw=0)
     ax.axhline(0.70, color="tab:green", lw=0.8, ls="--")
     ax.text(0.025, 0.705, "issue 13's target: >= 0.70 m/s, <= 2/100 falls", color="tab:green", fontsize=8, va="bottom")
@@ -144,16 +144,19 @@ def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> 
         ax.errorbar(share, speed["mean"], xerr=[[share - low], [high - share]], yerr=yerr, fmt=marker, color=colour,
                     ms=size, elinewidth=0.8, capsize=2, label=None if group in seen else group)
         seen.add(group)
+        if tuple(report["params"].values()) == tuple(ROBUST_GAIT):
+            ax.annotate("ROBUST_GAIT", (share, speed["mean"]), xytext=(12, 14), textcoords="offset points", fontsize=8,
+                        arrowprops={"arrowstyle": "-", "lw": 0.6})
     ax.set_xlabel(f"share of 100 held-out perturbed episodes that fell, at {timestep * 1000:g} ms (95% Wilson)")
     ax.set_ylabel("held-out mean speed, m/s (95% t interval)")
     ax.set_xlim(-0.02, 1.02)
     ax.set_ylim(0.0, max(0.95, ax.get_ylim()[1]))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower left")
+    ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.set_title("Speed against robustness: each gait on the same held-out episodes", fontsize=10)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
 
 
