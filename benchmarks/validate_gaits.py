@@ -108,6 +108,7 @@ def _group(label: str) -> str:
     if "-k" not in label:
         return "deterministic search (CMA-ES, 1 episode)"
     method = label.split("-b")[0]
+    method = {"alliance": "paper's AA", "alliance-adaptive": "adaptive AA", "cma": "CMA-ES"}.get(method, method)
     limit = "fall limit 0.1" if "falls" in label else "unconstrained"
     return f"robust {method}, {limit}" + (", reselected" if "reselected" in label else "")
 
