@@ -148,6 +148,9 @@ def run_one(task: tuple) -> dict:
 
 
 def _worker_init() -> None:
+    from alliance.harness import watch_driver
+
+    watch_driver()  # a killed driver leaves no worker running
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
     import warnings

@@ -127,7 +127,10 @@ class TimedFunction:
 
 # -- worker ---------------------------------------------------------------------------------------------
 def _warm_up() -> None:
-    """Import every library in the worker before any run is timed."""
+    """Import every library in the worker before any run is timed; end the worker with its driver."""
+    from alliance.harness import watch_driver
+
+    watch_driver()
     import cma  # noqa: F401
     import deap  # noqa: F401
     import nevergrad  # noqa: F401

@@ -32,6 +32,8 @@ from typing import Any
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
+
 METHODS = ("cma", "alliance", "alliance-adaptive")
 DURATION = 20.0  # s, one episode
 
@@ -124,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     tasks = [(m, s, limit) for limit in limits for m in methods for s in range(args.seeds)]
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
-    with concurrent.futures.ProcessPoolExecutor(args.jobs) as pool:
+    with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
         futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records))
                    for m, s, limit in tasks]
         for future in concurrent.futures.as_completed(futures):

@@ -64,7 +64,9 @@ def machine_ceiling(workers: int, episodes: int, duration: float) -> float:
     the most any scheduling can reach on this machine."""
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(workers) as pool:
+    from alliance.harness import watch_driver
+
+    with ProcessPoolExecutor(workers, initializer=watch_driver) as pool:
         list(pool.map(_bare_episodes, [1] * workers, [duration] * workers))  # started and warm
         start = time.perf_counter()
         list(pool.map(_bare_episodes, [episodes], [duration]))

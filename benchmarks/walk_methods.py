@@ -34,6 +34,8 @@ from typing import Any
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
+
 DISTANCE = 21.63  # m, from A to B
 DURATION = 20.0  # s, one episode
 CHECKPOINTS = (500, 1000, 2000)  # episodes at which the best distance so far is also reported
@@ -160,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     tasks = [(label, seed) for label in args.methods for seed in range(args.seeds)]
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
-    with concurrent.futures.ProcessPoolExecutor(args.jobs) as pool:
+    with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
         futures = [pool.submit(run_one, label, *METHODS[label], seed, args.budget, args.energy_limit, str(args.records)) for label, seed in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()

@@ -20,6 +20,7 @@ from concurrent.futures import ProcessPoolExecutor
 import cma
 import numpy as np
 
+from alliance.harness import watch_driver
 from alliance.walk import PARAMETER_BOUNDS, PARAMETER_NAMES, PROBLEM_VERSION, REFERENCE_GAIT, WalkTask
 
 LOW = np.array([b[0] for b in PARAMETER_BOUNDS])
@@ -52,7 +53,7 @@ def main() -> None:
     )
     records: list[dict] = []
     start = time.perf_counter()
-    with ProcessPoolExecutor(args.workers) as pool:
+    with ProcessPoolExecutor(args.workers, initializer=watch_driver) as pool:
         while len(records) < args.budget and not es.stop():
             xs = es.ask()
             params = [tuple((LOW + (HIGH - LOW) * np.clip(x, 0, 1)).tolist()) for x in xs]

@@ -24,6 +24,7 @@ from alliance.harness.executors import (
     check_eval_timeout,
     make_executor,
     max_workers,
+    watch_driver,
     parse_dask_address,
     recoverable,
 )
@@ -69,4 +70,5 @@ __all__ = [
     "max_workers",
     "parse_dask_address",
     "recoverable",
+    "watch_driver",
 ]

@@ -97,6 +97,7 @@ __all__ = [
     "max_workers",
     "parse_dask_address",
     "recoverable",
+    "watch_driver",
     "worker_id",
 ]
 
@@ -850,8 +851,30 @@ def _init_pool_worker(driver: int) -> None:
     _IN_POOL_WORKER = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # blocked while it started (a pending one is dropped)
+    watch_driver(driver)
+
+
+def watch_driver(driver: int | None = None) -> None:
+    """In a worker process: end it once its driver is gone, even mid-task (a pool initializer's job).
+
+    Starts a daemon thread that looks every :data:`ORPHAN_POLL_INTERVAL` seconds at the process's parent and
+    ends the process once it has been re-parented or ``driver`` no longer exists. :class:`ProcessPool` does
+    this in its own workers; any other pool (``concurrent.futures.ProcessPoolExecutor``,
+    ``multiprocessing.Pool``, as the benchmarks build) gets it with ``initializer=watch_driver``, so that a
+    driver killed with SIGKILL leaves no worker running or waiting for ever.
+
+    Args:
+        driver: The driving process's id; None for this process's parent.
+
+    Example:
+        >>> import concurrent.futures
+        >>> with concurrent.futures.ProcessPoolExecutor(1, initializer=watch_driver) as pool:
+        ...     pool.submit(sum, [1, 2]).result()
+        3
+    """
     parent = os.getppid()
-    threading.Thread(target=_exit_with_driver, args=(driver, parent), name="alliance-orphan-watch", daemon=True).start()
+    threading.Thread(target=_exit_with_driver, args=(parent if driver is None else driver, parent),
+                     name="alliance-orphan-watch", daemon=True).start()
 
 
 #: Set in the workers of a :class:`ProcessPool` by their initializer.

@@ -33,6 +33,18 @@ print("ready", flush=True)
 time.sleep(120)
 """
 
+PLAIN_POOL_DRIVER = """
+import concurrent.futures, time
+from alliance.harness import watch_driver
+
+# a pool as the benchmarks build theirs: the standard library's, with watch_driver as its initializer
+pool = concurrent.futures.ProcessPoolExecutor(2, initializer=watch_driver)
+busy = pool.submit(time.sleep, 120)                        # one worker mid-task (a whole recorded run, in a benchmark)
+assert pool.submit(sum, [1, 2]).result(timeout=60) == 3   # the other idle
+print("ready", flush=True)
+time.sleep(120)
+"""
+
 DASK_DRIVER = """
 import time
 from alliance.harness import make_executor
@@ -98,6 +110,14 @@ def _kill_and_watch(code: str, expected: int) -> tuple[set[int], float]:
 def test_a_killed_driver_leaves_no_pool_worker_nor_resource_tracker():
     left, seconds = _kill_and_watch(POOL_DRIVER, expected=3)  # two workers and the resource tracker
     for pid in left:  # do not leave them to the next test either
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"processes {sorted(left)} outlived their killed driver by {WITHIN} s"
+    print(f"the pool's processes were gone {seconds:.1f} s after the driver was killed")
+
+
+def test_a_killed_benchmark_driver_leaves_no_worker_of_its_standard_library_pool():
+    left, seconds = _kill_and_watch(PLAIN_POOL_DRIVER, expected=2)
+    for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert not left, f"processes {sorted(left)} outlived their killed driver by {WITHIN} s"
     print(f"the pool's processes were gone {seconds:.1f} s after the driver was killed")
