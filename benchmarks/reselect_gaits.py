@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import platform
-import sqlite3
 import sys
 import time
 from pathlib import Path
@@ -32,33 +31,25 @@ from typing import Any
 
 import numpy as np
 
-from alliance.harness import BatchEvaluator, make_executor
+from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
 from alliance.walk import WalkTask
 
 
-def candidates(path: Path, top: int) -> list[dict[str, Any]]:
-    """The ``top`` distinct candidates of a records file, most robust then fastest first."""
+def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
+    """The ``top`` distinct candidates of run ``run`` in a records file, most robust then fastest first."""
     if not path.exists():
         raise SystemExit(f"{path}: no such records file")
-    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
-    try:
-        rows = con.execute(
-            "SELECT idx, point, objective, info FROM evaluations WHERE status = 'ok' AND objective IS NOT NULL"
-        ).fetchall()
-    finally:
-        con.close()
-    ranked = []
-    for idx, point, objective, info in rows:
-        data = json.loads(info)
-        ranked.append((float(data["fall_share"]), float(objective), int(idx), point, data))
-    ranked.sort(key=lambda r: (r[0], r[1], r[2]))
+    with SQLiteStorage(path) as storage:
+        records = [r for r in storage.evaluations(run) if not r.evaluation.failed]
+    records.sort(key=lambda r: (r.evaluation.info["fall_share"], r.evaluation.objective, r.index))
     out, seen = [], set()
-    for share, objective, idx, point, data in ranked:
-        if point in seen:
+    for r in records:
+        if r.point in seen:
             continue
-        seen.add(point)
-        out.append({"idx": idx, "params": [float(v) for v in json.loads(point)], "train_distance": objective,
-                    "train_fall_share": share, "train_speed": float(data["speed"])})
+        seen.add(r.point)
+        info = r.evaluation.info
+        out.append({"idx": r.index, "params": list(r.point), "train_distance": float(r.evaluation.objective),
+                    "train_fall_share": float(info["fall_share"]), "train_speed": float(info["speed"])})
         if len(out) == top:
             break
     return out
@@ -92,7 +83,7 @@ def main() -> int:
     start = time.perf_counter()
     with make_executor(workers=args.workers) as pool:
         for label, row in runs.items():
-            pool_rows = candidates(args.records / f"{label}.sqlite", args.top)
+            pool_rows = candidates(args.records / f"{label}.sqlite", label, args.top)
             problem = WalkTask().problem(episodes=args.episodes, perturbation=row.get("perturbation", "default"),
                                          seed=args.seed)
             evaluations = BatchEvaluator(problem, pool)([np.array(c["params"]) for c in pool_rows])

@@ -268,8 +268,8 @@ def main() -> None:
         Path(args.json).write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
     if args.figure:
         earlier: list[tuple[str, dict]] = []
+        labels = {label for label, _ in reports}
         for path in args.also:
-            labels = {label for label, _ in reports}
             for row in json.loads(path.read_text(encoding="utf-8"))["gaits"]:
                 if row["label"] not in labels:  # a gait of this run is drawn from this run's report
                     earlier.append((row["label"], row))

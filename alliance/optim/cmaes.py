@@ -15,7 +15,6 @@ that global state.
 from __future__ import annotations
 
 import math
-
 import warnings
 from typing import Any
 

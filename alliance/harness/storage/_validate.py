@@ -36,7 +36,7 @@ def _json(text: Any, field: str) -> Any:
         raise Damaged(f"{field} is JSON nested too deeply (more than {MAX_DEPTH} levels)") from None
     except ValueError as exc:
         raise Damaged(f"{field} is not valid JSON ({exc})") from None
-    # The walks only where they can matter (str.count is fast): nesting needs that many brackets, and
+    # Walk the value only where it can matter (str.count is fast): nesting needs that many brackets, and
     # only a tagged float needs decoding.
     if text.count("[") + text.count("{") > MAX_DEPTH and _depth(value) > MAX_DEPTH:
         raise Damaged(f"{field} is JSON nested too deeply (more than {MAX_DEPTH} levels)")
