@@ -108,7 +108,7 @@ Members = frozenset[int]
 
 def mean_combination(points: np.ndarray) -> np.ndarray:
     """The paper's combination: the mean of the member tribes' points (rows of ``points``)."""
-    return points.mean(axis=0)
+    return np.add.reduce(points, axis=0) / len(points)  # what ndarray.mean computes, without its overhead
 
 
 def uniform_token(rng: np.random.Generator, options: Sequence[tuple[int, ...]], algorithm: Any) -> int:

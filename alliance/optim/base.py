@@ -183,6 +183,10 @@ class Optimizer:
                 f"got {len(points)} point(s) and {len(evaluations)} evaluation(s)"
             )
         for given, asked in zip(points, self._pending):
+            if given is asked or (
+                type(given) is np.ndarray and given.dtype == asked.dtype and given.tobytes() == asked.tobytes()
+            ):
+                continue  # the points as asked (the common case), compared without array_equal's overhead
             if not np.array_equal(np.asarray(given, dtype=float), asked):
                 raise ConfigError(
                     "tell() received points that differ from those of the last ask()"

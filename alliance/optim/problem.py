@@ -67,9 +67,34 @@ class Evaluation:
         )
 
 
+#: Exact types that are real numbers without further checks: the common returns of an evaluation function.
+_PLAIN_REALS = frozenset({float, int, np.float64})
+
+
 def _is_number(value: Any) -> bool:
     """A real number (Python's or NumPy's), not a bool and not a string: ``True`` must not pass for 1."""
+    if type(value) in _PLAIN_REALS:  # ``type(True)`` is bool, so a bool never takes this path
+        return True
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool | np.bool_)
+
+
+def _resource_values(resources: Any) -> tuple[float, ...]:
+    """``resources`` flattened to floats; :class:`TypeError` or :class:`ValueError` if one is not a real number.
+
+    A flat tuple or list of floats, or a real-valued NumPy array, takes a fast path; anything else is
+    checked element by element (so a bool, a string or ``None`` among them is refused).
+    """
+    if isinstance(resources, np.ndarray) and resources.dtype.kind in "iuf":
+        return tuple(resources.astype(float, copy=False).reshape(-1).tolist())
+    if type(resources) is tuple or type(resources) is list:
+        kinds = set(map(type, resources))
+        if kinds <= {float}:
+            return tuple(resources)
+        if kinds <= {float, np.float64}:
+            return tuple(map(float, resources))
+    if isinstance(resources, str | bytes) or not all(_is_number(v) for v in np.asarray(resources, dtype=object).reshape(-1)):
+        raise TypeError("not numbers")
+    return tuple(np.asarray(resources, dtype=float).reshape(-1).tolist())
 
 
 def excess(used: float, limit: float) -> float:
@@ -81,11 +106,13 @@ def excess(used: float, limit: float) -> float:
 
 
 def _violation(resources: Sequence[float], limits: Sequence[float]) -> float:
+    """``v`` of the module docstring; :func:`excess` written out, since every ranking calls it."""
     total = 0.0
     for used, limit in zip(resources, limits):
-        over = excess(used, limit)
-        if over > 0:
-            total += over / max(abs(limit), 1e-12)
+        if used > limit:
+            total += (used - limit) / max(abs(limit), 1e-12)
+        elif used != used:  # NaN: an infinite excess, as excess() has it
+            total += math.inf / max(abs(limit), 1e-12)
     return total
 
 
@@ -236,7 +263,9 @@ class Problem:
             objective, resources, info = evaluation.objective, evaluation.resources, evaluation.info
         else:
             info = {}
-            if isinstance(raw, tuple | list) and len(raw) == 2 and not np.isscalar(raw[1]):
+            if isinstance(raw, tuple | list) and len(raw) == 2 and (
+                type(raw[1]) in (tuple, list) or isinstance(raw[1], np.ndarray) or not np.isscalar(raw[1])
+            ):
                 objective, resources = raw
             elif self.n_resources == 0:
                 objective, resources = raw, ()
@@ -245,14 +274,12 @@ class Problem:
                     f"expected (objective, resources) with {self.n_resources} resource value(s), got {raw!r}"
                 )
             try:
-                if isinstance(resources, str | bytes) or not all(_is_number(v) for v in np.asarray(resources, dtype=object).reshape(-1)):
-                    raise TypeError("not numbers")
-                resources = np.asarray(resources, dtype=float).reshape(-1)
+                resources = _resource_values(resources)
             except (TypeError, ValueError) as exc:
                 raise EvaluationShapeError(f"resources must be numbers, got {resources!r}") from exc
-            if resources.size != self.n_resources:
+            if len(resources) != self.n_resources:
                 raise EvaluationShapeError(
-                    f"expected {self.n_resources} resource value(s), got {resources.size}: {resources.tolist()}"
+                    f"expected {self.n_resources} resource value(s), got {len(resources)}: {list(resources)}"
                 )
         if not _is_number(objective) and not (isinstance(objective, np.ndarray) and objective.shape == ()
                                                and objective.dtype.kind in "iuf"):
@@ -260,10 +287,11 @@ class Problem:
                 f"the objective must be a number, got {type(objective).__name__} {objective!r} (a bool or a string is not)"
             )
         objective = float(objective)
-        if not all(_is_number(r) for r in resources):
-            raise EvaluationShapeError(f"resources must be numbers, got {list(resources)!r}")
-        resources = tuple(float(r) for r in resources)
-        if math.isnan(objective) or any(math.isnan(r) for r in resources):
+        if type(resources) is not tuple or not all(type(r) is float for r in resources):  # an Evaluation's own
+            if not all(_is_number(r) for r in resources):
+                raise EvaluationShapeError(f"resources must be numbers, got {list(resources)!r}")
+            resources = tuple(float(r) for r in resources)
+        if math.isnan(objective) or any(map(math.isnan, resources)):
             return Evaluation.failure(
                 f"NaN in evaluation (objective={objective}, resources={resources})", self.n_resources, seconds
             )

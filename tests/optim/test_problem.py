@@ -86,3 +86,31 @@ def test_bad_method_budget_and_options_are_refused():
         minimize(p, "nevergrad:PSOO")
     with pytest.raises(ConfigError, match="seed must be"):
         minimize(p, "random", seed=-1)
+
+
+@pytest.mark.parametrize(
+    "resources",
+    [(3.0, 4.0), [3.0, 4.0], (np.float64(3.0), 4.0), np.array([3.0, 4.0]), np.array([3, 4]),
+     np.array([3.0, 4.0], dtype=np.float32), (3, 4), [[3.0], [4.0]], (np.int64(3), np.float32(4.0))],
+)
+def test_every_real_valued_form_of_resources_gives_the_same_plain_float_evaluation(resources):
+    p = Problem([(0, 1)], lambda x: (np.float64(1.5), resources), resource_limits=(5.0, 5.0))
+    e = p.evaluate([0.2])
+    assert e == Evaluation(1.5, (3.0, 4.0))
+    assert type(e.objective) is float and all(type(r) is float for r in e.resources)
+
+
+@pytest.mark.parametrize(
+    "resources",
+    [(3.0, True), [3.0, None], (3.0, "4"), np.array([True, False]), [3.0, [4.0, 5.0]], "34"],
+)
+def test_resources_that_are_not_all_real_numbers_are_refused(resources):
+    p = Problem([(0, 1)], lambda x: (1.0, resources), resource_limits=(5.0, 5.0))
+    with pytest.raises(EvaluationShapeError, match="resources must be numbers|expected 2 resource value|expected \\(objective, resources\\)"):
+        p.evaluate([0.2])
+
+
+def test_a_nan_resource_is_a_failed_evaluation_in_every_form():
+    for resources in ((1.0, math.nan), np.array([1.0, np.nan]), [np.float64("nan"), 1.0]):
+        p = Problem([(0, 1)], lambda x, r=resources: (1.0, r), resource_limits=(5.0, 5.0))
+        assert p.evaluate([0.2]).failed
