@@ -37,10 +37,10 @@ def _json(text: Any, field: str) -> Any:
     except ValueError as exc:
         raise Damaged(f"{field} is not valid JSON ({exc})") from None
     # Walk the value only where it can matter (str.count is fast): nesting needs that many brackets, and
-    # only a tagged float needs decoding.
+    # only a tagged float needs decoding, whose key is in the text as written, or escaped (``\u0024float``).
     if text.count("[") + text.count("{") > MAX_DEPTH and _depth(value) > MAX_DEPTH:
         raise Damaged(f"{field} is JSON nested too deeply (more than {MAX_DEPTH} levels)")
-    return _decode(value, field) if '"$float"' in text else value
+    return _decode(value, field) if '"$float"' in text or "\\u" in text else value
 
 
 def _depth(value: Any) -> int:

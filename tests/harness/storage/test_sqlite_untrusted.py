@@ -6,6 +6,7 @@ Each planted change is refused with a message that names it, and the file is lef
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import sqlite3
 import time
@@ -98,6 +99,11 @@ DAMAGE = {
     "an unknown run status": ("UPDATE runs SET status = 'done'", "run 'a'", "the status"),
     "settings that are not an object": ("UPDATE runs SET settings = '[1]'", "run 'a'", "a JSON object"),
     "a broken result": ("UPDATE runs SET result = '{'", "run 'a'", "the result"),
+    "an unknown float tag": ("UPDATE evaluations SET info = '{\"k\": {\"$float\": \"huge\"}}' WHERE idx = 1",
+                             "evaluation 1", "unknown float tag"),
+    "an unknown float tag, its key escaped": (
+        "UPDATE evaluations SET info = '{\"k\": {\"\\u0024float\": \"huge\"}}' WHERE idx = 1",
+        "evaluation 1", "unknown float tag"),
 }
 
 
@@ -189,3 +195,12 @@ def test_the_heartbeat_is_renewed_while_the_run_is_held(tmp_path, monkeypatch):
             time.sleep(0.02)
         assert read() > first
     assert sqlite3.connect(path).execute("SELECT COUNT(*) FROM leases").fetchone()[0] == 0  # given up at close
+
+
+def test_a_tagged_float_reads_back_as_a_float_however_its_key_is_spelled(tmp_path):
+    path = make(tmp_path / "runs.db")
+    tamper(path, "UPDATE evaluations SET info = ? WHERE idx = 0", args=('{"k": {"\\u0024float": "-inf"}}',))
+    tamper(path, "UPDATE evaluations SET info = ? WHERE idx = 1", args=('{"k": {"$float": "inf"}}',))
+    with SQLiteStorage(path) as storage:
+        infos = [dict(record.evaluation.info) for record in storage.evaluations("a")]
+    assert infos[:2] == [{"k": -math.inf}, {"k": math.inf}]
