@@ -9,7 +9,7 @@ the sequential AA evaluates one episode at a time, so runs side by side are what
 
 It prints, per method: the final distance to the target and the speed ``(21.63 - distance) / 20`` of each
 run's best gait (median, interquartile range, each seed), the share of runs whose best gait is within the
-energy limit, and the wall time; then each pair of methods compared by a two-sided Mann–Whitney U test of the
+energy limit, and the wall time; per run, the first episode whose gait did not fall and how many did not; then each pair of methods compared by a two-sided Mann–Whitney U test of the
 final distances, with the Vargha–Delaney A (the probability that a run of the first method ends nearer).
 
 Run: ``python benchmarks/walk_methods.py --methods alliance,alliance-adaptive,cma --seeds 10 --budget 3000``
@@ -66,6 +66,8 @@ def run_one(
     start = time.perf_counter()
     with SQLiteStorage(str(Path(records) / f"{name}.sqlite")) as storage:
         outcome = run_recorded(problem, method, budget, seed, options, storage, name)
+        upright = [r.index for r in storage.evaluations(name)
+                   if not r.evaluation.failed and r.evaluation.info.get("fell") is False]
     result = outcome.result
     checkpoints = {n: float(best) for n, best in result.history if n in CHECKPOINTS}
     return {
@@ -73,6 +75,7 @@ def run_one(
         "label": label, "seed": seed, "distance": float(result.objective), "feasible": bool(result.feasible),
         "energy": float(result.resources[0]) if result.resources else math.nan,
         "simulated": outcome.simulated, "seconds": time.perf_counter() - start,
+        "upright": len(upright), "first_upright": upright[0] + 1 if upright else None,
     }
 
 
@@ -114,6 +117,13 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
             mine = [r for r in rows if r["label"] == label]
             cells = [f"{statistics.median(speed(r['checkpoints'].get(c, DISTANCE)) for r in mine):.3f}" for c in shown]
             lines.append(f"| {label} | " + " | ".join(cells) + f" | {statistics.median(speed(r['distance']) for r in mine):.3f} |")
+    lines += ["", "Episodes whose gait did not fall within the 20 s, per seed: the first one (its number in the run) / how many "
+              "in all (– : none):", "", "| method | " + " | ".join(f"s{k}" for k in range(args.seeds)) + " |",
+              "|---|" + "---:|" * args.seeds]
+    for label in labels:
+        by_seed = {r["seed"]: r for r in rows if r["label"] == label}
+        cells = [f"{by_seed[k]['first_upright'] or '–'} / {by_seed[k]['upright']}" if k in by_seed else "" for k in range(args.seeds)]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += ["", "| comparison | A | p (two-sided Mann–Whitney U) |", "|---|---:|---:|"]
     for a, b in itertools.combinations(labels, 2):
         if len(finals[a]) > 1 and len(finals[b]) > 1:

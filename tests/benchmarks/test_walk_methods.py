@@ -1,0 +1,30 @@
+"""``benchmarks/walk_methods.py`` on a tiny budget: its tables agree with the records it wrote, and a second
+invocation reads the runs back instead of simulating them again."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import walk_methods  # noqa: E402
+
+from alliance.harness import SQLiteStorage  # noqa: E402
+
+
+def test_the_upright_table_counts_the_recorded_episodes_that_did_not_fall(tmp_path, capsys):
+    args = ["--methods", "cma", "--seeds", "3", "--budget", "6", "--jobs", "1", "--records", str(tmp_path)]
+    assert walk_methods.main(args) == 0
+    first = capsys.readouterr()
+    assert "6 episodes simulated" in first.err
+    expected = []
+    for seed in range(3):
+        name = walk_methods.run_name("cma", 6, seed, None)
+        with SQLiteStorage(str(tmp_path / f"{name}.sqlite")) as storage:
+            up = [r.index for r in storage.evaluations(name) if r.evaluation.info.get("fell") is False]
+        expected.append(f"{up[0] + 1 if up else '–'} / {len(up)}")
+    row = next(line for line in first.out.splitlines() if line.startswith("| cma |") and " / " in line)
+    assert any(not e.startswith("–") for e in expected)  # seed 2 of CMA-ES stands up in its 2nd episode
+    assert row == "| cma | " + " | ".join(expected) + " |"
+    assert walk_methods.main(args) == 0
+    second = capsys.readouterr()
+    assert "0 episodes simulated" in second.err and row in second.out
