@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
-from alliance.errors import ConfigError
+from alliance.errors import AllianceError, ConfigError, OutputError
 from alliance.harness.experiments import (
     EXPERIMENTS,
     Arm,
@@ -193,11 +194,34 @@ def run_report_command(args: argparse.Namespace) -> int:
     if not Path(args.db).exists():
         raise ConfigError(f"no records file at {args.db} (run `alliance experiment paper-unconstrained` first, or give --db)")
     check_records_path(args.db)
+    _writable_folder(args.out)
     with SQLiteStorage(args.db) as storage:
-        written = write_report(storage, args.out, unconstrained=args.unconstrained, constrained=args.constrained,
-                               recheck=not args.no_recheck, source=args.db, warn=lambda m: print(f"alliance report: warning: {m}", file=sys.stderr))
+        try:
+            written = write_report(storage, args.out, unconstrained=args.unconstrained, constrained=args.constrained,
+                                   recheck=not args.no_recheck, source=args.db,
+                                   warn=lambda m: print(f"alliance report: warning: {m}", file=sys.stderr))
+        except AllianceError:
+            raise
+        except OSError as exc:  # the folder filled up or went away while the figures were written
+            raise OutputError(f"cannot write the report into --out {args.out}: {exc.strerror or exc}") from exc
     print(f"wrote {written.markdown} and {len(written.figures)} figures")
     return 0  # what is missing was warned about; what exists is drawn
+
+
+def _writable_folder(folder: str) -> None:
+    """Raise :class:`OutputError` unless ``folder`` is, or can be made as, a folder this process may write.
+
+    Nothing is created here: the report makes the folder once the records are known to hold something.
+    """
+    path = Path(folder)
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        what = "it is a file" if existing == path else f"{existing} is a file"
+        raise OutputError(f"cannot write the report into --out {folder}: {what}, not a folder; give a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write the report into --out {folder}: {existing} is not writable; give a folder you can write")
 
 
 class ExperimentProgress:

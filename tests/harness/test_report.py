@@ -170,3 +170,18 @@ def test_report_of_an_empty_experiment(tmp_path, capsys):
     text = (out / "report.md").read_text()
     assert "paper-constrained/alliance/s0 (not started)" in text and text.count("INCONCLUSIVE") == 4
     assert "energy limit: **300 J** (given)" in text
+
+
+def test_report_into_a_place_that_cannot_hold_a_folder_is_one_line_and_writes_nothing(tmp_path, capsys):
+    db = tmp_path / "runs.sqlite"
+    with SQLiteStorage(db) as storage:
+        exp = PAPER_UNCONSTRAINED.changed(budget=10, seeds=range(1), only=["alliance"], duration=0.2)
+        storage.open_run(experiment_record_name(exp.name), exp.settings(None))
+    data = db.read_bytes()
+    a_file = tmp_path / "report.md"
+    a_file.write_text("mine")
+    for out, fragment in ((a_file, "it is a file, not a folder"), (a_file / "sub", "report.md is a file, not a folder")):
+        assert main(["report", "--db", str(db), "--out", str(out), "--no-recheck"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("alliance report: error: cannot write the report") and fragment in err[0]
+    assert a_file.read_text() == "mine" and db.read_bytes() == data
