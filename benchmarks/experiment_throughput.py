@@ -2,10 +2,11 @@
 
 A reduced experiment (``--arms``, ``--seeds``, ``--budget``) is run from scratch once per worker count, into a
 fresh records file each time, and the wall time and episodes per second are printed with the speed-up over
-the first count. ``--task walk`` simulates the walking task (``--duration`` seconds per episode); ``--task
-sleep`` replaces every episode by a fixed ``--sleep`` seconds of waiting, which measures the driver's
-scheduling alone, unaffected by how busy the machine's cores are. The records of every worker count are
-checked to be the same.
+the first count. ``--task walk`` simulates the walking task (``--duration`` seconds per episode), and then
+measures the machine's ceiling: how much faster the largest worker count of bare processes runs episodes
+than one process does (no harness: the most any scheduling can reach). ``--task sleep`` replaces every
+episode by a fixed ``--sleep`` seconds of waiting, which measures the driver's scheduling alone, unaffected
+by how busy the machine's cores are. The records of every worker count are checked to be the same.
 
 Run: ``python benchmarks/experiment_throughput.py --workers 1,2 --task walk --duration 4 --budget 40 --seeds 2``
 """
@@ -82,6 +83,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{workers} workers: {wall:.1f} s, {episodes / wall:.2f} episodes/s, speed-up {first / wall:.2f}x; "
               f"CPU per episode: driver {1000 * driver / episodes:.1f} ms, workers {1000 * pool / episodes:.1f} ms "
               f"(load average {os.getloadavg()[0]:.1f})", flush=True)
+    if args.task == "walk":
+        from robust_throughput import machine_ceiling  # benchmarks/ is on the path (above)
+
+        most = max(int(w) for w in args.workers.split(","))
+        if most > 1:
+            print(f"the machine's ceiling: {most} processes run {8 * most} bare reference episodes of {args.duration:g} s "
+                  f"{machine_ceiling(most, 8 * most, args.duration):.2f}x as fast as one process does", flush=True)
     same = all(s == snapshots[0] for s in snapshots)
     print("records identical across worker counts" if same else "RECORDS DIFFER across worker counts")
     return 0 if same else 1
