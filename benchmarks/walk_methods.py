@@ -13,7 +13,8 @@ energy limit, and the wall time; per run, the first episode whose gait did not f
 final distances, with the Vargha–Delaney A (the probability that a run of the first method ends nearer).
 
 Run: ``python benchmarks/walk_methods.py --methods alliance,alliance-adaptive,cma --seeds 10 --budget 3000``
-(add ``--energy-limit 900`` for the constrained task); ``--write FILE`` also writes the Markdown.
+(add ``--energy-limit 900`` for the constrained task; ``--fall-limit 0`` makes a gait that falls infeasible, the
+fall a second hard limit); ``--write FILE`` also writes the Markdown.
 """
 
 from __future__ import annotations
@@ -49,20 +50,28 @@ METHODS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
-def run_name(label: str, budget: int, seed: int, energy_limit: float | None) -> str:
-    return f"{label}-b{budget}-s{seed}-" + ("free" if energy_limit is None else f"e{energy_limit:g}")
+def run_name(label: str, budget: int, seed: int, energy_limit: float | None, fall_limit: float | None = None) -> str:
+    name = f"{label}-b{budget}-s{seed}-" + ("free" if energy_limit is None else f"e{energy_limit:g}")
+    return name if fall_limit is None else f"{name}-falls{fall_limit:g}"
 
 
 def run_one(
-    label: str, method: str, options: dict[str, Any], seed: int, budget: int, energy_limit: float | None, records: str
+    label: str, method: str, options: dict[str, Any], seed: int, budget: int, energy_limit: float | None, records: str,
+    fall_limit: float | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume, or read back) one recorded run; its best distance, energy and wall time."""
+    """Run (or resume, or read back) one recorded run; its best distance, energy and wall time.
+
+    With ``fall_limit``, the same unperturbed episode with its fall (0 or 1) as a second hard limit.
+    """
     from alliance.harness.runner import run_recorded
     from alliance.harness.storage import SQLiteStorage
     from alliance.walk import WalkTask
 
-    name = run_name(label, budget, seed, energy_limit)
-    problem = WalkTask().problem(energy_limit=energy_limit)
+    name = run_name(label, budget, seed, energy_limit, fall_limit)
+    if fall_limit is None:
+        problem = WalkTask().problem(energy_limit=energy_limit)
+    else:
+        problem = WalkTask().problem(energy_limit=energy_limit, episodes=1, perturbation="none", fall_limit=fall_limit)
     start = time.perf_counter()
     with SQLiteStorage(str(Path(records) / f"{name}.sqlite")) as storage:
         outcome = run_recorded(problem, method, budget, seed, options, storage, name)
@@ -73,7 +82,7 @@ def run_one(
     return {
         "checkpoints": checkpoints,
         "label": label, "seed": seed, "distance": float(result.objective), "feasible": bool(result.feasible),
-        "energy": float(result.resources[0]) if result.resources else math.nan,
+        "energy": float(result.info.get("energy", math.nan)),
         "simulated": outcome.simulated, "seconds": time.perf_counter() - start,
         "upright": len(upright), "first_upright": upright[0] + 1 if upright else None,
     }
@@ -88,6 +97,8 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
 
     labels = [m for m in args.methods if any(r["label"] == m for r in rows)]
     limit = "none" if args.energy_limit is None else f"{args.energy_limit:g} J"
+    if args.fall_limit is not None:
+        limit += f"; the fall as a hard limit ({args.fall_limit:g}: a gait that falls is infeasible)"
     lines = [
         f"Walking task, paper's scenario; budget {args.budget} episodes, seeds 0..{args.seeds - 1}, energy limit {limit}.",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores; {args.jobs} runs at a time; "
@@ -144,6 +155,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
     parser.add_argument("--budget", type=int, default=3000, help="episodes per run (default 3000)")
     parser.add_argument("--energy-limit", type=float, default=None, metavar="J", help="energy limit in joules")
+    parser.add_argument("--fall-limit", type=float, default=None, metavar="P",
+                        help="the episode's fall (0 or 1) as a hard limit P (0: a gait that falls is infeasible)")
     parser.add_argument("--records", type=Path, default=Path("walk-methods"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
     parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
@@ -173,7 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
-        futures = [pool.submit(run_one, label, *METHODS[label], seed, args.budget, args.energy_limit, str(args.records)) for label, seed in tasks]
+        futures = [pool.submit(run_one, label, *METHODS[label], seed, args.budget, args.energy_limit, str(args.records),
+                               args.fall_limit) for label, seed in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()
             rows.append(row)
