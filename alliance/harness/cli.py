@@ -382,7 +382,8 @@ def run_optimize(args: argparse.Namespace) -> int:
         )
     write_output(output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print(f"{'resumed' if outcome.resumed else 'finished'} run {name!r}: {result.evaluations} evaluations "
-          f"({outcome.simulated} simulated now, {outcome.replayed} from the records)")
+          f"({outcome.simulated} simulated now, {outcome.replayed} from the records"
+          + (f", {outcome.copied} copies of points asked again" if outcome.copied else "") + ")")
     distance = record["distance"]
     print((f"best distance {distance:.3f} m" if math.isfinite(distance) else "no evaluation succeeded")
           + ("" if record["feasible"] or not math.isfinite(distance) else f" (infeasible: over {over_what(problem, result)})")

@@ -158,6 +158,9 @@ class BatchEvaluator:
         index: Number of points handed back so far: the index of the oldest outstanding point.
         replayed: Evaluations served from the records.
         simulated: Evaluations computed (successfully or not) by this evaluator.
+        copied: Evaluations of a deterministic problem's point asked again in the run, copied from its
+            first successful evaluation instead of computed (recorded with ``seconds`` 0 and worker
+            ``"copy of I"``, I its first index).
         lost_attempts: Evaluation attempts lost to dead workers.
 
     Raises:
@@ -196,6 +199,11 @@ class BatchEvaluator:
         self.simulated = 0
         self.lost_attempts = 0
         self._stored: dict[int, Record] = storage.completed(run_name) if storage is not None else {}
+        self.copied = 0
+        # a deterministic problem's successful evaluations by point, each the first of its point
+        self._known: dict[bytes, tuple[int, Evaluation]] | None = {} if problem.deterministic else None
+        for index in sorted(self._stored) if self._known is not None else ():
+            self._learn(index, self._stored[index].point_array, self._stored[index].evaluation)
         if self.executor.needs_pickling:
             try:
                 pickle.dumps(problem)
@@ -256,6 +264,10 @@ class BatchEvaluator:
         for index, point in enumerate(arrays, first):
             self._points[index] = point
             record = self._stored.get(index)
+            known = self._known.get(point.tobytes()) if self._known is not None and record is None else None
+            if known is not None:
+                self._done[index] = self._copy(index, point, *known)
+                continue
             if record is None:
                 if self._pieces is None:
                     self._todo.append((index, None))
@@ -325,9 +337,30 @@ class BatchEvaluator:
             record = self.storage.record(self.run_name, index, point, evaluation, worker)
             self._stored[index] = record
             evaluation = record.evaluation  # exactly what a resumed run will be served
+        if self._known is not None:
+            self._learn(index, point, evaluation)
         if self.on_result is not None:
             self.on_result(index, point, evaluation)
         return evaluation
+
+    def _learn(self, index: int, point: np.ndarray, evaluation: Evaluation) -> None:
+        """Remember a deterministic problem's successful evaluation of ``point`` (a failure may be the
+        worker's or a time limit's, not the point's, so it is never copied)."""
+        if not evaluation.failed:
+            self._known.setdefault(np.asarray(point, dtype=float).tobytes(), (index, evaluation))  # type: ignore[union-attr]
+
+    def _copy(self, index: int, point: np.ndarray, source: int, evaluation: Evaluation) -> Evaluation:
+        """Record, at ``index``, the evaluation of the same point at ``source``: a deterministic problem's."""
+        self.copied += 1
+        copy = Evaluation(evaluation.objective, evaluation.resources, evaluation.status, evaluation.message,
+                          dict(evaluation.info), 0.0)
+        if self.storage is not None:
+            record = self.storage.record(self.run_name, index, point, copy, f"copy of {source}")
+            self._stored[index] = record
+            copy = record.evaluation
+        if self.on_result is not None:
+            self.on_result(index, point, copy)
+        return copy
 
     def _submit_waiting(self) -> None:
         if self._suspects:  # a suspect runs alone, so that its worker's death can only be its own

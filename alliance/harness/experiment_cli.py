@@ -182,7 +182,9 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     elif outcome.energy_limit is not None:
         print(f"energy limit {outcome.energy_limit:g} J (given)")
     print(f"experiment {experiment.name!r}: {outcome.runs} runs finished in {args.db} "
-          f"({outcome.simulated} episodes simulated now, {outcome.replayed} from the records, {outcome.seconds:.1f} s); "
+          f"({outcome.simulated} episodes simulated now, {outcome.replayed} from the records"
+          + (f", {outcome.copied} copies of points asked again" if outcome.copied else "")
+          + f", {outcome.seconds:.1f} s); "
           f"`alliance report --db {args.db}` writes the report")
     return 0
 

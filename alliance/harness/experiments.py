@@ -527,6 +527,8 @@ class ExperimentOutcome:
         energy_choice: What ``--energy-limit auto`` chose it from, now or when the experiment began (None
             when given or unconstrained).
         seconds: Wall time of this call, s.
+        copied: Episodes of a point asked again in its run, copied from its first episode (the walking
+            task is deterministic) instead of simulated, in this call.
     """
 
     name: str
@@ -536,6 +538,7 @@ class ExperimentOutcome:
     energy_limit: float | None
     energy_choice: dict[str, Any] | None
     seconds: float
+    copied: int = 0
 
 
 #: ``(run name, arm, index, evaluation, feasible, served from the records)``, after each evaluation.
@@ -623,7 +626,7 @@ def run_experiment(
         if info is None or info.status != FINISHED:
             todo.append((arm, seed))
     guarded = _GuardedStorage(storage)
-    counts = {"simulated": 0, "replayed": 0}
+    counts = {"simulated": 0, "replayed": 0, "copied": 0}
     lock = threading.Lock()
     errors: list[BaseException] = []
     if progress is not None:
@@ -644,6 +647,7 @@ def run_experiment(
         with lock:
             counts["simulated"] += outcome.simulated
             counts["replayed"] += outcome.replayed
+            counts["copied"] += outcome.copied
         if progress is not None:
             progress.run_done(name, arm, outcome)
 
@@ -692,5 +696,5 @@ def run_experiment(
     storage.set_status(record_name, FINISHED)
     return ExperimentOutcome(
         experiment.name, len(experiment.jobs()), counts["simulated"], counts["replayed"], limit, choice,
-        time.perf_counter() - start,
+        time.perf_counter() - start, counts["copied"],
     )

@@ -35,9 +35,17 @@ from alliance.optim.result import Result
 __all__ = ["RunOutcome", "RunPlan", "run_settings", "run_recorded", "result_summary"]
 
 
-def run_settings(problem: Problem, method: str, budget: int, seed: int, options: Mapping[str, Any]) -> dict[str, Any]:
-    """The settings that define a run's result, as stored with it."""
-    return {
+def run_settings(
+    problem: Problem, method: str, budget: int, seed: int, options: Mapping[str, Any],
+    configuration: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The settings that define a run's result, as stored with it.
+
+    ``configuration`` is the optimizer's :meth:`~alliance.optim.base.Optimizer.configuration` (every setting,
+    its defaults included): stored under ``"configuration"``, so that a run resumed after the method's
+    defaults changed is refused. A run recorded before configurations were stored is resumed as before.
+    """
+    settings = {
         "method": method,
         "options": dict(options),
         "seed": int(seed),
@@ -50,6 +58,9 @@ def run_settings(problem: Problem, method: str, budget: int, seed: int, options:
             "resource_limits": list(problem.resource_limits),
         },
     }
+    if configuration is not None:
+        settings["configuration"] = dict(configuration)
+    return settings
 
 
 def result_summary(problem: Problem, result: Result) -> dict[str, Any]:
@@ -92,6 +103,8 @@ class RunOutcome:
         replayed: Evaluations served from the records.
         simulated: Evaluations computed in this call.
         resumed: Whether the run existed before this call.
+        copied: Evaluations of a deterministic problem's repeated points, copied in this call from the
+            point's first evaluation instead of computed (:attr:`BatchEvaluator.copied`).
     """
 
     name: str
@@ -99,6 +112,7 @@ class RunOutcome:
     replayed: int
     simulated: int
     resumed: bool
+    copied: int = 0
 
 
 class RunPlan:
@@ -124,7 +138,7 @@ class RunPlan:
     def __init__(self, problem: Problem, method: str, budget: int, seed: int, options: Mapping[str, Any]) -> None:
         self.problem = problem
         self._optimizer: Any = make_optimizer(problem, method, budget, seed, **dict(options))
-        self.settings = run_settings(problem, method, budget, seed, options)
+        self.settings = run_settings(problem, method, budget, seed, options, self._optimizer.configuration())
 
     def run(
         self,
@@ -166,7 +180,7 @@ class RunPlan:
                 pass  # a full disk: the error that stopped the run says so; the run reads as interrupted anyway
             raise
         storage.set_status(name, FINISHED, result=result_summary(self.problem, result))
-        return RunOutcome(name, result, evaluator.replayed, evaluator.simulated, existed)
+        return RunOutcome(name, result, evaluator.replayed, evaluator.simulated, existed, evaluator.copied)
 
 
 def run_recorded(

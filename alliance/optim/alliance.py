@@ -648,6 +648,9 @@ class AllianceAlgorithm(Optimizer):
         self._inflight.update(fits)
         return len(fits) == len(todo)
 
+    def configuration(self) -> dict[str, Any]:
+        return {k: _describe(v) for k, v in sorted(vars(self.config).items())}
+
     def _result_extra(self) -> dict[str, Any]:
         return {
             "iterations": len(self._evals_per_iteration),
@@ -725,6 +728,8 @@ def _checked(index: Any, n: int, what: str) -> int:
 
 
 def _describe(value: Any) -> Any:
+    """A setting as JSON-compatible data: a function by its dotted name (its type's, if it has none)."""
     if callable(value):
-        return f"{getattr(value, '__module__', '')}.{getattr(value, '__qualname__', repr(value))}"
+        named = value if hasattr(value, "__qualname__") else type(value)
+        return f"{getattr(named, '__module__', '')}.{named.__qualname__}"
     return value

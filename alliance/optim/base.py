@@ -251,6 +251,15 @@ class Optimizer:
     def _result_extra(self) -> dict[str, Any]:
         return {}
 
+    def configuration(self) -> dict[str, Any]:
+        """Every setting that shapes this run besides the problem, seed and budget, defaults included.
+
+        JSON-compatible. The harness stores it with a recorded run, so that resuming a run whose method's
+        defaults have changed since (a newer version of the package) is refused instead of mixing two
+        algorithms in one run.
+        """
+        return {}
+
     def _observe(self, point: np.ndarray, evaluation: Evaluation) -> None:
         self._told += 1
         key = rank_key(evaluation, self.problem.resource_limits)

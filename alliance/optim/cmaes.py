@@ -132,5 +132,8 @@ class CMAES(Optimizer):
             else:
                 self._es.tell(self._asked_z, [self._stand_in.objective(e) for e in evaluations])
 
+    def configuration(self) -> dict[str, Any]:
+        return {"sigma0": self.sigma0, "popsize": self.popsize, "cma_options": dict(self.cma_options)}
+
     def _result_extra(self) -> dict[str, Any]:
         return {"extra": {"restarts": max(self.restarts, 0), "sigma0": self.sigma0, "popsize": self.popsize}}

@@ -163,5 +163,8 @@ class GeneticAlgorithm(Optimizer):
         if self.generation == 0 and not complete:
             self._stop_reasons.setdefault("budget", self.budget)
 
+    def configuration(self) -> dict[str, Any]:
+        return dict(sorted(vars(self.config).items()))
+
     def _result_extra(self) -> dict[str, Any]:
         return {"iterations": self.generation + 1, "extra": {"config": vars(self.config)}}

@@ -143,5 +143,8 @@ class NevergradOptimizer(Optimizer):
                 else:
                     self._opt.tell(candidate, loss)
 
+    def configuration(self) -> dict[str, Any]:
+        return {"name": self.name, "batch": self.batch}
+
     def _result_extra(self) -> dict[str, Any]:
         return {"extra": {"name": self.name, "batch": self.batch}}

@@ -139,6 +139,10 @@ class Problem:
         name: Name of the problem, stored with records.
         version: Version of the problem's definition, stored with records so that results obtained with
             a different definition are never mixed up.
+        deterministic: Whether the same point always gives the same evaluation (a simulation with no
+            randomness of its own, as the walking task's). A recorded run then simulates a point asked
+            again (the paper's GA evaluates every individual in every generation) only once, and records
+            the copy; the result is the same either way.
 
     Raises:
         ProblemError: On malformed bounds, limits or names.
@@ -159,6 +163,7 @@ class Problem:
         *,
         name: str = "problem",
         version: str = "1",
+        deterministic: bool = False,
     ) -> None:
         try:
             raw = np.array(bounds, dtype=object) if not isinstance(bounds, np.ndarray) else bounds
@@ -199,6 +204,9 @@ class Problem:
         self.names = names
         self.name = str(name)
         self.version = str(version)
+        if not isinstance(deterministic, bool):
+            raise ProblemError(f"deterministic must be True or False, got {deterministic!r}")
+        self.deterministic = deterministic
 
     @property
     def dim(self) -> int:

@@ -50,5 +50,8 @@ class RandomSearch(Optimizer):
     def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
         pass
 
+    def configuration(self) -> dict[str, Any]:
+        return {"batch": self.batch}
+
     def _result_extra(self) -> dict[str, Any]:
         return {"extra": {"batch": self.batch}}

@@ -55,7 +55,7 @@ class OptunaTPE(Optimizer):
         super().__init__(problem, budget, seed)
         check_batch(batch)
         self._check_size(batch, "batch")
-        self.batch = batch
+        self.batch, self.n_startup_trials = batch, n_startup_trials
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -90,6 +90,9 @@ class OptunaTPE(Optimizer):
                     continue
                 trial.set_user_attr(_CONSTRAINTS, excesses(evaluation, self.problem.resource_limits))
                 self._study.tell(trial, evaluation.objective)
+
+    def configuration(self) -> dict[str, Any]:
+        return {"batch": self.batch, "n_startup_trials": self.n_startup_trials}
 
     def _result_extra(self) -> dict[str, Any]:
         return {"extra": {"batch": self.batch}}

@@ -491,6 +491,7 @@ class WalkTask:
             names=PARAMETER_NAMES,
             name="walk",
             version=PROBLEM_VERSION + self._scenario_tag() + tag,
+            deterministic=True,  # every episode, perturbed or not, is the same bit for bit (tested)
         )
 
     def _scenario_tag(self) -> str:

@@ -7,7 +7,9 @@ a real subprocess is in ``test_cli_optimize.py``.
 
 from __future__ import annotations
 
+import json
 import math
+import sqlite3
 
 import numpy as np
 import pytest
@@ -22,6 +24,7 @@ from alliance.harness import (
 )
 from alliance.harness._testing import Scripted, shifted_sphere
 from alliance.harness.runner import run_recorded, run_settings
+from alliance.optim.minimize import make_optimizer
 
 BOUNDS = [(-1.0, 1.0)] * 3
 
@@ -75,7 +78,9 @@ def test_a_recorded_run_gives_the_result_of_minimize(storage, method, options):
     assert (outcome.simulated, outcome.replayed, outcome.resumed) == (40, 0, False)
     info = storage.get_run("r")
     assert info.status == FINISHED and info.n_evaluations == 40
-    assert info.settings == run_settings(problem, method, 40, 7, options)
+    configuration = make_optimizer(problem, method, 40, 7, **options).configuration()
+    assert info.settings == run_settings(problem, method, 40, 7, options, configuration)
+    assert info.settings["configuration"] and info.settings["configuration"] == configuration
     assert info.result["x"] == [float(v) for v in outcome.result.x]
     assert info.result["objective"] == outcome.result.objective
     assert [r.index for r in storage.evaluations("r")] == list(range(40))
@@ -248,3 +253,39 @@ def test_walking_same_seed_same_result_serial_pool_and_dask():
     for run, (budget, _) in runs.items():
         assert len(histories["serial", run]) == budget
         assert np.isfinite(outcomes["serial", run].result.objective)
+
+
+
+def test_a_run_resumed_after_its_method_s_defaults_changed_is_refused_and_left_as_it_was(tmp_path):
+    problem = sphere()
+    path = tmp_path / "runs.sqlite"
+    with SQLiteStorage(path) as storage:
+        storage.open_run("r", {**run_settings(problem, "alliance-adaptive", 40, 7, {}),
+                               "configuration": {**make_optimizer(problem, "alliance-adaptive", 40, 7).configuration(),
+                                                 "restart_below": 0.05}})  # as an older version's defaults
+    before = path.read_bytes()
+    with SQLiteStorage(path) as storage:
+        with pytest.raises(StorageError) as caught:
+            run_recorded(problem, "alliance-adaptive", 40, 7, {}, storage, "r")
+    message = str(caught.value)
+    assert "configuration.restart_below: stored 0.05, given 0.02" in message and "defaults must have changed" in message
+    assert path.read_bytes() == before
+
+
+def test_a_run_recorded_before_configurations_were_stored_resumes_exactly(tmp_path):
+    problem = sphere()
+    path = tmp_path / "runs.sqlite"
+    with SQLiteStorage(path) as storage:
+        first = run_recorded(problem, "alliance", 40, 7, {}, storage, "r")
+    con = sqlite3.connect(path)
+    (text,) = con.execute("SELECT settings FROM runs WHERE name = 'r'").fetchone()
+    legacy = {k: v for k, v in json.loads(text).items() if k != "configuration"}
+    con.execute("UPDATE runs SET settings = ?, status = 'interrupted' WHERE name = 'r'",
+                (json.dumps(legacy, sort_keys=True, separators=(",", ":")),))
+    con.execute("DELETE FROM evaluations WHERE idx >= 25")
+    con.commit()
+    con.close()
+    with SQLiteStorage(path) as storage:
+        again = run_recorded(problem, "alliance", 40, 7, {}, storage, "r")
+        assert again.result == first.result and (again.replayed, again.simulated) == (25, 15)
+        assert "configuration" not in storage.get_run("r").settings

@@ -112,3 +112,14 @@ def test_failed_evaluations_do_not_stop_a_run(method):
     problem = Problem([(-1, 1)] * 3, fragile)
     result = minimize(problem, method[0], budget=80, seed=0, **method[1])
     assert result.evaluations == 80 and result.feasible and np.isfinite(result.objective)
+
+
+def test_the_configuration_names_every_option_given_and_is_the_same_data_every_time(method, sphere9):
+    import json
+
+    name, options = method
+    configuration = make_optimizer(sphere9, name, BUDGET, 0, **options).configuration()
+    assert configuration, "every method shapes its run by settings worth storing"
+    assert all(configuration[k] == v for k, v in options.items()), "a given option must appear as given"
+    text = json.dumps(configuration, sort_keys=True)
+    assert text == json.dumps(make_optimizer(sphere9, name, BUDGET, 5, **options).configuration(), sort_keys=True)

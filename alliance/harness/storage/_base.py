@@ -209,14 +209,24 @@ def already_recorded(run_name: str, existing: Row, fresh: Record, limits: tuple 
 
 
 def settings_conflict(name: str, stored: dict, asked: dict) -> StorageError | None:
-    """The error for opening run ``name`` with other settings than the stored ones; None if they agree."""
+    """The error for opening run ``name`` with other settings than the stored ones; None if they agree.
+
+    A run stored without a ``"configuration"`` (recorded before the optimizer's full configuration was
+    kept) is compared on the rest.
+    """
+    if isinstance(stored, dict) and isinstance(asked, dict) and "configuration" not in stored:
+        asked = {k: v for k, v in asked.items() if k != "configuration"}
     keys = settings_diff(stored, asked)
     if not keys:
         return None
     detail = "; ".join(f"{k}: stored {short(_lookup(stored, k))}, given {short(_lookup(asked, k))}" for k in keys[:8])
     more = f" (and {len(keys) - 8} more)" if len(keys) > 8 else ""
+    why = ""
+    if all(k.startswith("configuration") for k in keys):
+        why = (" The method's options are the same, so its defaults must have changed since the run was recorded "
+               "(another version of alliance): resuming would mix two algorithms in one run.")
     return StorageError(
-        f"run {name!r} already exists with other settings ({detail}{more}); nothing was changed. "
+        f"run {name!r} already exists with other settings ({detail}{more}); nothing was changed.{why} "
         "Resume it with the same settings, or start a new run under another --name."
     )
 
