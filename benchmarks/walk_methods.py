@@ -83,7 +83,7 @@ def run_one(
         "checkpoints": checkpoints,
         "label": label, "seed": seed, "distance": float(result.objective), "feasible": bool(result.feasible),
         "energy": float(result.info.get("energy", math.nan)),
-        "simulated": outcome.simulated, "seconds": time.perf_counter() - start,
+        "simulated": outcome.simulated, "copied": outcome.copied, "seconds": time.perf_counter() - start,
         "upright": len(upright), "first_upright": upright[0] + 1 if upright else None,
     }
 
@@ -194,7 +194,8 @@ def main(argv: list[str] | None = None) -> int:
             energy = f"{row['energy']:.0f} J, " if math.isfinite(row["energy"]) else ""
             print(f"[{len(rows)}/{len(tasks)} {time.perf_counter() - start:6.0f} s] {row['label']} seed {row['seed']}: "
                   f"{row['distance']:.2f} m, {speed(row['distance']):.3f} m/s, {energy}"
-                  f"{row['simulated']} episodes simulated", file=sys.stderr, flush=True)
+                  f"{row['simulated']} episodes simulated"
+                  + (f", {row['copied']} copied (points asked again)" if row["copied"] else ""), file=sys.stderr, flush=True)
     text = report(rows, args, time.perf_counter() - start)
     print(text)
     if args.write:
