@@ -55,6 +55,7 @@ TRIED: dict[str, dict[str, Any]] = {
     "defaults": {},
     'weights: "rank"': {"weights": "rank"},
     "restarts sooner (5%, 6 iterations)": {"restart_below": 0.05, "patience": 6},
+    "restarts sooner still (10%, 4 iterations)": {"restart_below": 0.1, "patience": 4},
     'memory: "keep"': {"memory": "keep"},
     "success 0.02": {"success": 0.02},
     "success 0.10": {"success": 0.10},
@@ -135,8 +136,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--render", type=Path, help="print the table from saved runs instead of running")
     parser.add_argument("--tried", action="store_true",
                         help="run what was tried and left off (each option switched on in turn) instead of the ablation")
+    parser.add_argument("--only", action="append", metavar="NAME",
+                        help="run only this variant (its name as in the table's header); repeatable")
     args = parser.parse_args(argv)
     args.variants = TRIED if args.tried else VARIANTS
+    if args.only:
+        wanted = [name.strip() for name in args.only]
+        unknown = [name for name in wanted if name not in args.variants]
+        if unknown:
+            parser.error(f"unknown variant(s) {unknown}; expected some of {list(args.variants)}")
+        args.variants = {name: args.variants[name] for name in args.variants if name in wanted}
     args.problems = args.problems.split(",") if args.problems else list(bench_problems.PROBLEMS)
     if args.render:
         saved = json.loads(args.render.read_text())
