@@ -70,7 +70,10 @@ from alliance.harness.executors import EvaluationTimeout, RecoverableExecutor, r
 from alliance.harness.storage import Record, Storage, not_reproducible
 from alliance.optim.problem import Evaluation, Problem
 
-__all__ = ["BatchEvaluator", "evaluate_with_worker"]
+__all__ = ["BatchEvaluator", "COPY_PREFIX", "evaluate_with_worker"]
+
+#: The worker column of a copied evaluation: this, then the index of the evaluation it copies.
+COPY_PREFIX = "copy of "
 
 
 def evaluate_with_worker(problem: Problem, point: np.ndarray) -> tuple[Evaluation, str]:
@@ -355,7 +358,7 @@ class BatchEvaluator:
         copy = Evaluation(evaluation.objective, evaluation.resources, evaluation.status, evaluation.message,
                           dict(evaluation.info), 0.0)
         if self.storage is not None:
-            record = self.storage.record(self.run_name, index, point, copy, f"copy of {source}")
+            record = self.storage.record(self.run_name, index, point, copy, f"{COPY_PREFIX}{source}")
             self._stored[index] = record
             copy = record.evaluation
         if self.on_result is not None:

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.harness.evaluator import COPY_PREFIX
 from alliance.harness.experiments import Experiment, best_record, experiment_record_name, load_experiment, stored_experiments
 from alliance.harness.storage import FINISHED, Record, Storage
 
@@ -594,7 +595,8 @@ def _summary(data: ExperimentData) -> list[str]:
         n_best = sum(1 for r in arm.runs if r.best is not None)
         close = [_close_at(r, best) for r in arm.runs]
         reached = [c for c in close if c is not None]
-        seconds = sum(rec.seconds for r in arm.runs for rec in r.records)
+        simulated = [rec for r in arm.runs for rec in r.records if not rec.worker.startswith(COPY_PREFIX)]
+        seconds = sum(rec.seconds for rec in simulated)  # a copied episode (worker "copy of I") took no time
         rechecked = [r.recheck for r in arm.runs if r.recheck is not None]
         walks = sum(1 for o in rechecked if not o.fell)
         recheck = (f"{walks}/{len(rechecked)} walk, median {_num(np.median([o.distance for o in rechecked]))} m"
@@ -604,11 +606,11 @@ def _summary(data: ExperimentData) -> list[str]:
             _num(finals.min()), _num(finals.max()), _num(np.median(speeds), 3) if speeds else "–",
             _num(np.median(energies), 1) if energies else "–", f"{feasible / episodes:.0%}" if episodes else "–",
             f"{fell}/{n_best}", (f"{_num(np.median(reached), 0)} ({len(reached)}/{len(close)} runs)" if reached else f"never (0/{len(close)})"),
-            _num(episodes / seconds, 1) if seconds > 0 else "–", recheck,
+            _num(len(simulated) / seconds, 1) if seconds > 0 else "–", recheck,
         ])
     header = ["arm", "runs", "final distance, median [95% CI] (m)", "IQR (m)", "best (m)", "worst (m)",
               "speed, median (m/s)", "energy, median (J)", "feasible episodes", "best gaits that fall",
-              f"episodes to within {CLOSE_MARGIN:g} m of d*, median", "episodes per worker-second",
+              f"episodes to within {CLOSE_MARGIN:g} m of d*, median", "episodes simulated per worker-second",
               "best gait at a 1 ms step"]
     return _table(header, rows)
 

@@ -185,3 +185,25 @@ def test_report_into_a_place_that_cannot_hold_a_folder_is_one_line_and_writes_no
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("alliance report: error: cannot write the report") and fragment in err[0]
     assert a_file.read_text() == "mine" and db.read_bytes() == data
+
+
+def test_the_rate_column_counts_the_simulated_episodes_only(tmp_path):
+    db = tmp_path / "runs.sqlite"
+    with SQLiteStorage(db) as storage:
+        exp = PAPER_UNCONSTRAINED.changed(budget=3, seeds=range(1), only=["ga"], duration=0.2)
+        storage.open_run(experiment_record_name(exp.name), exp.settings(None))
+        name = exp.run_name("ga", 0)
+        storage.open_run(name, {"method": "ga", "seed": 0})
+        point = [0.5] * 9
+        info = {"speed": 0.1, "energy": 50.0, "fell": False}
+        storage.record(name, 0, point, Evaluation(20.0, (), info=info, seconds=2.0), "vm:1")
+        storage.record(name, 1, [0.4] + point[1:], Evaluation(19.0, (), info=info, seconds=2.0), "vm:1")
+        storage.record(name, 2, point, Evaluation(20.0, (), info=info, seconds=0.0), "copy of 0")
+        storage.set_status(name, FINISHED)
+    out = tmp_path / "out"
+    assert main(["report", "--db", str(db), "--out", str(out), "--no-recheck"]) == 0
+    text = (out / "report.md").read_text()
+    header = next(line for line in text.splitlines() if "episodes simulated per worker-second" in line)
+    row = next(line for line in text.splitlines() if line.startswith("| ga | 1 |"))
+    column = header.split(" | ").index("episodes simulated per worker-second")
+    assert row.split(" | ")[column] == "0.5"  # 2 simulated episodes in 4 s; the copy is not one of them
