@@ -492,3 +492,23 @@ def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(t
     assert main(["optimize", "--method", "random", "--budget", "4", "--workers", "0", "--db", str(db),
                  "--output", str(tmp_path / "plain.json"), "--quiet"]) == 0
     assert "random-b4-s0-free'" in capsys.readouterr().out
+
+
+def test_sigterm_stops_like_ctrl_c_marks_the_run_interrupted_and_the_same_command_resumes(tmp_path):
+    db = tmp_path / "runs.sqlite"
+    process = start(*SERIAL_AA, "--workers", "2", "--db", db, cwd=tmp_path)
+    try:
+        wait_for_records(process, db, 20)
+        process.send_signal(signal.SIGTERM)  # `kill PID`, or a batch scheduler ending the job: the driver only
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 143, err
+    kept = records(db, SERIAL_AA_NAME)
+    assert f"interrupted: {len(kept)} evaluations are recorded in {db}" in err and "Traceback" not in err
+    assert run_info(db, SERIAL_AA_NAME).status == INTERRUPTED
+    again = cli(*SERIAL_AA, "--workers", "2", "--db", db, cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert counts(again.stdout) == (200 - len(kept), len(kept))
+    assert all({r.index: r for r in records(db, SERIAL_AA_NAME)}[r.index] == r for r in kept)
