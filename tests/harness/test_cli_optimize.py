@@ -196,17 +196,24 @@ def test_sigkill_part_way_then_resume_gives_the_uninterrupted_history(tmp_path):
     assert run_info(cut, LONG_NAME).result == run_info(whole, LONG_NAME).result
 
 
-@pytest.mark.parametrize("where", [["--workers", "2"], ["--dask", "local:2"]], ids=["pool", "dask"])
-def test_ctrl_c_stops_cleanly_and_the_same_command_resumes(tmp_path, where):
-    db = tmp_path / "runs.sqlite"
-    process = start(*SERIAL_AA, *where, "--db", db, cwd=tmp_path)
+def stop_part_way(where, db, cwd, send):
+    """Start the serial AA run, ``send(process)`` once 20 evaluations are recorded; the process and its stderr."""
+    process = start(*SERIAL_AA, *where, "--db", db, cwd=cwd)
     try:
         wait_for_records(process, db, 20)
-        os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole process group
-        out, err = process.communicate(timeout=60)
+        send(process)
+        _, err = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
+    return process, err
+
+
+@pytest.mark.parametrize("where", [["--workers", "2"], ["--dask", "local:2"]], ids=["pool", "dask"])
+def test_ctrl_c_stops_cleanly_and_the_same_command_resumes(tmp_path, where):
+    db = tmp_path / "runs.sqlite"
+    # what Ctrl-C in a terminal does: SIGINT to the whole process group
+    process, err = stop_part_way(where, db, tmp_path, lambda p: os.killpg(p.pid, signal.SIGINT))
     assert process.returncode == 130, err
     kept = records(db, SERIAL_AA_NAME)
     assert f"interrupted: {len(kept)} evaluations are recorded in {db}" in err
@@ -496,14 +503,8 @@ def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(t
 
 def test_sigterm_stops_like_ctrl_c_marks_the_run_interrupted_and_the_same_command_resumes(tmp_path):
     db = tmp_path / "runs.sqlite"
-    process = start(*SERIAL_AA, "--workers", "2", "--db", db, cwd=tmp_path)
-    try:
-        wait_for_records(process, db, 20)
-        process.send_signal(signal.SIGTERM)  # `kill PID`, or a batch scheduler ending the job: the driver only
-        out, err = process.communicate(timeout=60)
-    finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
+    # `kill PID`, or a batch scheduler ending the job: SIGTERM to the driver only
+    process, err = stop_part_way(["--workers", "2"], db, tmp_path, lambda p: p.send_signal(signal.SIGTERM))
     assert process.returncode == 143, err
     kept = records(db, SERIAL_AA_NAME)
     assert f"interrupted: {len(kept)} evaluations are recorded in {db}" in err and "Traceback" not in err

@@ -107,25 +107,22 @@ def _kill_and_watch(code: str, expected: int) -> tuple[set[int], float]:
             driver.wait()
 
 
-def test_a_killed_driver_leaves_no_pool_worker_nor_resource_tracker():
-    left, seconds = _kill_and_watch(POOL_DRIVER, expected=3)  # two workers and the resource tracker
+def _assert_all_gone(driver: str, expected: int, what: str) -> None:
+    """Kill ``driver`` and check that its ``expected`` helper processes end too (killing any that do not)."""
+    left, seconds = _kill_and_watch(driver, expected=expected)
     for pid in left:  # do not leave them to the next test either
         os.kill(pid, signal.SIGKILL)
     assert not left, f"processes {sorted(left)} outlived their killed driver by {WITHIN} s"
-    print(f"the pool's processes were gone {seconds:.1f} s after the driver was killed")
+    print(f"{what} were gone {seconds:.1f} s after the driver was killed")
+
+
+def test_a_killed_driver_leaves_no_pool_worker_nor_resource_tracker():
+    _assert_all_gone(POOL_DRIVER, 3, "the pool's processes")  # two workers and the resource tracker
 
 
 def test_a_killed_benchmark_driver_leaves_no_worker_of_its_standard_library_pool():
-    left, seconds = _kill_and_watch(PLAIN_POOL_DRIVER, expected=2)
-    for pid in left:
-        os.kill(pid, signal.SIGKILL)
-    assert not left, f"processes {sorted(left)} outlived their killed driver by {WITHIN} s"
-    print(f"the pool's processes were gone {seconds:.1f} s after the driver was killed")
+    _assert_all_gone(PLAIN_POOL_DRIVER, 2, "the pool's processes")
 
 
 def test_a_killed_driver_leaves_no_dask_worker():
-    left, seconds = _kill_and_watch(DASK_DRIVER, expected=1)
-    for pid in left:
-        os.kill(pid, signal.SIGKILL)
-    assert not left, f"processes {sorted(left)} outlived their killed driver by {WITHIN} s"
-    print(f"the Dask cluster's processes were gone {seconds:.1f} s after the driver was killed")
+    _assert_all_gone(DASK_DRIVER, 1, "the Dask cluster's processes")
