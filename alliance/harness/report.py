@@ -4,6 +4,8 @@
 writes ``report.md`` with its figures (PNG and SVG) into a folder. The same records give the same report,
 byte for byte, apart from its ``Date:`` line: every number comes from the records or from deterministic
 re-simulations, the bootstrap has a fixed seed, and the figures are written without dates or random ids.
+Each experiment's wall time is read from its records' write times: the gaps between consecutive records of
+at most :data:`PAUSE_S` are summed, and a longer gap counts as a stop (an experiment run in parts).
 
 Definitions (stated again in the report, before the numbers). For an experiment, ``d*`` is the best final
 distance any run of any arm reached (feasible, for the constrained one), and for each run ``d`` is the
@@ -640,6 +642,30 @@ def _runs_table(data: ExperimentData) -> list[str]:
                    "period (s)", "at 1 ms: distance (m)", "at 1 ms: falls"], rows)
 
 
+#: A gap between two records longer than this (s) is a stop of the experiment, not running time.
+PAUSE_S = 300.0
+
+
+def running_time(written: Sequence[float], pause: float = PAUSE_S) -> tuple[float, float, int]:
+    """The wall time an experiment ran, from its records' write times (Unix s).
+
+    Returns:
+        ``(running, span, stops)``: the sum of the gaps between consecutive records that are at most
+        ``pause`` long, the time from the first record to the last, and the number of longer gaps.
+    """
+    times = np.sort(np.asarray(written, dtype=float))
+    gaps = np.diff(times)
+    return float(gaps[gaps <= pause].sum()), float(times[-1] - times[0]) if len(times) else 0.0, int((gaps > pause).sum())
+
+
+def _duration(seconds: float) -> str:
+    if seconds >= 3600:
+        return f"{seconds / 3600:.1f} h"
+    if seconds >= 60:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds:.0f} s"
+
+
 def _settings(data: ExperimentData) -> list[str]:
     e = data.experiment
     lines = [f"### `{e.name}`", "", f"{e.description}.", "",
@@ -656,6 +682,14 @@ def _settings(data: ExperimentData) -> list[str]:
                      f"it binds for {c['binds_for']}")
     else:
         lines.append(f"- energy limit: **{data.limit:g} J** (given)")
+    written = [rec.written for r in data.all_runs() for rec in r.records]
+    if written:
+        active, span, pauses = running_time(written)
+        worker = sum(rec.seconds for r in data.all_runs() for rec in r.records)
+        lines.append(f"- time: **{_duration(active)} of wall time while running** (its records were written over "
+                     f"{_duration(span)}, in {pauses + 1} part{'s' if pauses else ''}: gaps of more than "
+                     f"{PAUSE_S / 60:g} min between two records are counted as stops); the episodes took "
+                     f"{_duration(worker)} of worker time")
     if data.missing:
         lines.append(f"- **unfinished**: {len(data.missing)} runs: " + ", ".join(data.missing[:10])
                      + (" ..." if len(data.missing) > 10 else ""))

@@ -10,7 +10,7 @@ import pytest
 from alliance.cli import main
 from alliance.harness import FINISHED, InMemoryStorage, SQLiteStorage
 from alliance.harness.experiments import PAPER_CONSTRAINED, PAPER_UNCONSTRAINED, experiment_record_name
-from alliance.harness.report import claims, holm, load_experiment_data, vargha_delaney, write_report
+from alliance.harness.report import claims, holm, load_experiment_data, running_time, vargha_delaney, write_report
 from alliance.optim.problem import Evaluation
 
 TINY = ["--budget", "8", "--seeds", "2", "--arms", "alliance,ga", "--duration", "0.2", "--workers", "0", "--quiet"]
@@ -207,3 +207,17 @@ def test_the_rate_column_counts_the_simulated_episodes_only(tmp_path):
     row = next(line for line in text.splitlines() if line.startswith("| ga | 1 |"))
     column = header.split(" | ").index("episodes simulated per worker-second")
     assert row.split(" | ")[column] == "0.5"  # 2 simulated episodes in 4 s; the copy is not one of them
+
+
+def test_running_time_leaves_out_the_stops():
+    # two parts of 100 s each (records every 10 s), a stop of an hour between them
+    written = [1000.0 + 10 * k for k in range(11)] + [4700.0 + 10 * k for k in range(11)]
+    assert running_time(written[::-1]) == (200.0, 3800.0, 1)
+    assert running_time([5.0]) == (0.0, 0.0, 0)
+
+
+def test_the_report_says_how_long_the_experiment_ran(tiny_reports):
+    text = (tiny_reports / "one" / "report.md").read_text()
+    lines = [line for line in text.splitlines() if line.startswith("- time: **")]
+    assert len(lines) == 2, "one time line per experiment"
+    assert all("of wall time while running" in line and "of worker time" in line for line in lines)
