@@ -86,11 +86,36 @@ def replay(storage: SQLiteStorage, name: str) -> list[dict[str, Any]]:
     return rows
 
 
+def _side_at(rows: list[dict[str, Any]], evaluation: int) -> float:
+    """The box side of the iteration that holds ``evaluation``."""
+    return next((r["side"] for r in reversed(rows) if r["first"] <= evaluation), rows[0]["side"])
+
+
+def _summary(storage: SQLiteStorage, names: list[str]) -> int:
+    marks = (500, 1000, 2000)
+    print("| run | iterations | restarts (first at evaluation) | median evaluations per iteration | "
+          + " | ".join(f"box side at {m}" for m in marks) + " | best | found in evaluations | fell |")
+    print("|---|---:|---|---:|" + "---:|" * len(marks) + "---:|---:|---:|")
+    for name in names:
+        rows = replay(storage, name)
+        restarts = [r["first"] for r in rows if r["restart"]]
+        best = rows[-1]["best"]
+        found = next(r["first"] for r in rows if r["best"] == best)
+        known = sum(r["known_falls"] for r in rows)
+        fell = f"{sum(r['fell'] for r in rows) / known:.0%}" if known else "–"
+        print(f"| {name} | {len(rows)} | {len(restarts)}" + (f" ({restarts[0]})" if restarts else "")
+              + f" | {np.median([r['evaluations'] for r in rows]):.0f} | "
+              + " | ".join(f"{_side_at(rows, m):.3f}" for m in marks)
+              + f" | {best:.4g} | {found}–{found + next(r['evaluations'] for r in rows if r['first'] == found) - 1} | {fell} |")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--db", required=True, help="a records file")
     parser.add_argument("--run", required=True, action="append", help="a run's name; repeatable")
     parser.add_argument("--every", type=int, default=1, help="print every N-th iteration (default 1)")
+    parser.add_argument("--summary", action="store_true", help="one line per run instead of its iterations")
     args = parser.parse_args(argv)
     if args.every < 1:
         parser.error(f"--every must be at least 1, got {args.every}")
@@ -103,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     with storage:
+        if args.summary:
+            return _summary(storage, args.run)
         for name in args.run:
             rows = replay(storage, name)
             print(f"\n### {name}\n")

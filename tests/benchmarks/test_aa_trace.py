@@ -55,3 +55,13 @@ def test_the_command_prints_a_table_and_refuses_what_it_cannot_trace(tmp_path, c
         aa_trace.main(["--db", str(db), "--run", "nope"])
     assert aa_trace.main(["--db", str(tmp_path / "missing.sqlite"), "--run", "aa"]) == 2
     assert "no records file" in capsys.readouterr().err
+
+
+def test_the_summary_is_one_line_per_run(tmp_path, capsys):
+    db = tmp_path / "records.sqlite"
+    with SQLiteStorage(db) as storage:
+        for seed in (0, 1):
+            run_recorded(PROBLEM, "alliance-adaptive", 300, seed, {}, storage, f"s{seed}")
+    assert aa_trace.main(["--db", str(db), "--run", "s0", "--run", "s1", "--summary"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| s")]
+    assert [line.split(" | ")[0] for line in lines] == ["| s0", "| s1"]
