@@ -10,7 +10,9 @@ objective so far, and, where the records' ``info`` says so (the walking task), t
 that fell.
 
 Run: ``python benchmarks/aa_trace.py --db alliance-experiments.sqlite --run paper-unconstrained/alliance-adaptive/s1``
-(``--every N`` prints every N-th iteration; the summary line always comes).
+(``--every N`` prints every N-th iteration; the summary line always comes). ``--summary`` prints one line
+per run instead: its iterations, restarts, median evaluations per iteration, the box side at evaluations
+500, 1,000 and 2,000, its best, the evaluations of the iteration that found it, and the share that fell.
 """
 
 from __future__ import annotations
