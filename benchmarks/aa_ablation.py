@@ -61,6 +61,7 @@ TRIED: dict[str, dict[str, Any]] = {
     "success 0.10": {"success": 0.10},
     "grow 1.5, contract 0.7": {"grow": 1.5, "contract": 0.7},
     "shape_rate 0.5": {"shape_rate": 0.5},
+    'boundary: "clip"': {"boundary": "clip"},
 }
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from alliance.errors import ConfigError, StorageError
 from alliance.harness.evaluator import BatchEvaluator
-from alliance.harness.storage import FINISHED, INTERRUPTED, RUNNING, Storage
+from alliance.harness.storage import FINISHED, INTERRUPTED, RUNNING, RunInfo, Storage
 from alliance.optim.base import drive
 from alliance.optim.minimize import make_optimizer
 from alliance.optim.problem import Evaluation, Problem
@@ -61,6 +61,17 @@ def run_settings(
     if configuration is not None:
         settings["configuration"] = dict(configuration)
     return settings
+
+
+def settings_for(stored: RunInfo | None, settings: dict[str, Any], added: Mapping[str, Any]) -> dict[str, Any]:
+    """The settings to open a run with: ``settings``, less the settings of ``added`` (see
+    :attr:`~alliance.optim.base.Optimizer.added_settings`) that the stored run's configuration predates and
+    that have the value that reproduces it, so that such a run resumes as it was recorded."""
+    if stored is None or not added or not isinstance(stored.settings.get("configuration"), dict):
+        return settings
+    old, new = stored.settings["configuration"], settings.get("configuration", {})
+    keep = {k: v for k, v in new.items() if k in old or k not in added or v != added[k]}
+    return {**settings, "configuration": keep} if len(keep) < len(new) else settings
 
 
 def result_summary(problem: Problem, result: Result) -> dict[str, Any]:
@@ -139,6 +150,7 @@ class RunPlan:
         self.problem = problem
         self._optimizer: Any = make_optimizer(problem, method, budget, seed, **dict(options))
         self.settings = run_settings(problem, method, budget, seed, options, self._optimizer.configuration())
+        self._added = dict(getattr(self._optimizer, "added_settings", {}))
 
     def run(
         self,
@@ -167,8 +179,9 @@ class RunPlan:
         optimizer, self._optimizer = self._optimizer, None
         if optimizer is None:
             raise ConfigError("this RunPlan was run already; make a new one to run again")
-        existed = storage.get_run(name) is not None
-        storage.open_run(name, self.settings)
+        stored = storage.get_run(name)
+        existed = stored is not None
+        storage.open_run(name, settings_for(stored, self.settings, self._added))
         storage.set_status(name, RUNNING)
         evaluator = BatchEvaluator(self.problem, executor, storage=storage, run_name=name, on_result=on_result)
         try:

@@ -54,6 +54,14 @@ points (by rank key): :math:`h_{k+1} = (1 - c) h_k + c\,(g - \bar g)` with
 one on which they agree it narrows: a diagonal shape, as separable CMA-ES learns, for ill-conditioned
 problems. ``"fixed"`` keeps the sides proportional to the ranges.
 
+**Tribes on the bounds** (``boundary="clip"``). The paper's box is shifted inside the bounds, so it is
+never centred on a best point near a bound, and an alliance, a mean of tribes drawn inside the box, can
+only reach a bound when all its members lie on it. With ``"clip"`` the box stays centred on
+:math:`x^*`, :math:`[x^* - w_k/2,\; x^* + w_k/2]`, and each tribe drawn is clipped,
+:math:`t \leftarrow \min(u, \max(\ell, t))`: along a coordinate whose best value lies within
+:math:`w_k/2` of a bound, a share of the tribes sits exactly on it, as for a problem whose optimum has
+variables at their bounds (CEC 2006 G01). ``"shift"`` is the paper's box.
+
 The defaults are the best combination measured (docs/alliance-algorithm.md, "The adaptive Alliance
 Algorithm", with the ablation table): ``box="success"``, ``carry=True``, ``shape="elite"``,
 ``weights="mean"``, ``replace="none"``, ``n_tribes=7``, ``infeasible="violation"``, restarts when the box
@@ -90,6 +98,7 @@ BOX_MODES = ("success", "shrink")
 WEIGHT_MODES = ("mean", "rank")
 SHAPE_MODES = ("fixed", "elite")
 INFEASIBLE_MODES = ("hard", "violation")
+BOUNDARY_MODES = ("shift", "clip")
 
 
 @dataclass(frozen=True)
@@ -116,6 +125,9 @@ class AdaptiveConfig(AllianceConfig):
         max_tribes: Most tribes an iteration may have after restarts; ``None``: six times ``n_tribes``.
         infeasible: ``"violation"``: while no feasible point is known, joins compare total excess over the
             limits; ``"hard"``: the paper's rule throughout.
+        boundary: ``"shift"``: a box that would cross a bound is shifted inside the bounds (the paper's
+            restart); ``"clip"``: the box stays centred on the best point and the tribes sampled beyond a
+            bound are moved onto it, so that tribes, and the alliances they form, can lie on the bound.
     """
 
     n_tribes: int = 7
@@ -133,6 +145,7 @@ class AdaptiveConfig(AllianceConfig):
     tribe_growth: float = 1.5
     max_tribes: int | None = None
     infeasible: str = "violation"
+    boundary: str = "shift"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -158,12 +171,14 @@ class AdaptiveConfig(AllianceConfig):
             raise ConfigError(f"max_tribes must be an integer >= n_tribes ({self.n_tribes}), got {self.max_tribes!r}")
         if self.infeasible not in INFEASIBLE_MODES:
             raise ConfigError(f"infeasible must be one of {INFEASIBLE_MODES}, got {self.infeasible!r}")
+        if self.boundary not in BOUNDARY_MODES:
+            raise ConfigError(f"boundary must be one of {BOUNDARY_MODES}, got {self.boundary!r}")
 
 
 #: Every component off, and the paper's N = 10 and replacement: the paper's Alliance Algorithm, point for point.
 PAPER = dict(
     n_tribes=10, replace="weakest", box="shrink", carry=False, shape="fixed", weights="mean", restart_below=None,
-    infeasible="hard",
+    infeasible="hard", boundary="shift",
 )
 
 
@@ -204,6 +219,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
     method = "alliance-adaptive"
     label = "adaptive Alliance Algorithm"
     config_class = AdaptiveConfig
+    added_settings = {"boundary": "shift"}
 
     def __init__(
         self, problem: Problem, budget: int, seed: Seed = 0, config: AdaptiveConfig | None = None, **options: Any
@@ -262,6 +278,8 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         if self.iteration > 0:
             if best_x is None:
                 self._box = (problem.lower.copy(), problem.upper.copy())
+            elif cfg.boundary == "clip":
+                self._box = (best_x - self._side / 2.0, best_x + self._side / 2.0)
             else:
                 self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
         self._sides.append(float(np.max(self._side / full)))
@@ -272,6 +290,8 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         n, m = self._n, len(carried_points)
         points = np.empty((n, d))
         points[m:] = self.rng.uniform(self._box[0], self._box[1], size=(n - m, d))
+        if cfg.boundary == "clip":
+            np.clip(points[m:], problem.lower, problem.upper, out=points[m:])
         points[:m] = carried_points
         cls = _RankIteration if cfg.weights == "rank" else Iteration
         it = self._it = cls(cfg, problem, self.iteration, self._box, points)

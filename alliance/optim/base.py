@@ -77,6 +77,11 @@ class Optimizer:
     """
 
     method = "base"
+    #: Settings added to :meth:`configuration` after runs of this method were first recorded, each with the
+    #: value that does what the method did before the setting existed. A recorded run whose stored
+    #: configuration lacks such a setting resumes when the setting has that value (nothing changed), and is
+    #: refused otherwise.
+    added_settings: dict[str, Any] = {}
 
     def __init__(self, problem: Problem, budget: int, seed: Seed = 0) -> None:
         if not isinstance(problem, Problem):

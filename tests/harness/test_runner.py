@@ -289,3 +289,31 @@ def test_a_run_recorded_before_configurations_were_stored_resumes_exactly(tmp_pa
         again = run_recorded(problem, "alliance", 40, 7, {}, storage, "r")
         assert again.result == first.result and (again.replayed, again.simulated) == (25, 15)
         assert "configuration" not in storage.get_run("r").settings
+
+
+@pytest.mark.parametrize("options,resumes", [({}, True), ({"boundary": "clip"}, False)])
+def test_a_run_recorded_before_a_setting_was_added_resumes_only_at_its_old_value(tmp_path, options, resumes):
+    problem = sphere()
+    path = tmp_path / "runs.sqlite"
+    with SQLiteStorage(path) as storage:
+        first = run_recorded(problem, "alliance-adaptive", 60, 7, {}, storage, "r")
+    con = sqlite3.connect(path)
+    (text,) = con.execute("SELECT settings FROM runs WHERE name = 'r'").fetchone()
+    older = json.loads(text)
+    del older["configuration"]["boundary"]  # as recorded by a version without the setting
+    con.execute("UPDATE runs SET settings = ?, status = 'interrupted' WHERE name = 'r'",
+                (json.dumps(older, sort_keys=True, separators=(",", ":")),))
+    con.execute("DELETE FROM evaluations WHERE idx >= 30")
+    con.commit()
+    con.close()
+    before = path.read_bytes()
+    with SQLiteStorage(path) as storage:
+        if not resumes:
+            with pytest.raises(StorageError, match="other settings"):
+                run_recorded(problem, "alliance-adaptive", 60, 7, options, storage, "r")
+        else:
+            again = run_recorded(problem, "alliance-adaptive", 60, 7, options, storage, "r")
+            assert again.result == first.result and (again.replayed, again.simulated) == (30, 30)
+            assert "boundary" not in storage.get_run("r").settings["configuration"], "the run stays as it was recorded"
+    if not resumes:
+        assert path.read_bytes() == before

@@ -136,6 +136,19 @@ def test_infeasible_tribes_travel_to_a_small_feasible_region():
     assert result.resources[0] <= -12.0
 
 
+def test_clipped_tribes_reach_an_optimum_on_the_bounds():
+    """min sum(x) on [0, 1]^5: its optimum, x = 0, is a corner, which the shifted box never reaches."""
+    corner = Problem([(0, 1)] * 5, lambda x: float(x.sum()))
+    shift = [minimize(corner, "alliance-adaptive", 1000, seed) for seed in range(3)]
+    clip = [minimize(corner, "alliance-adaptive", 1000, seed, boundary="clip") for seed in range(3)]
+    assert all(r.objective == 0.0 for r in clip), [r.objective for r in clip]
+    assert all(r.objective > 0.05 for r in shift)
+    asked, _ = _asked(corner, 300, 1, boundary="clip")
+    on_bound = np.mean([np.any(p == 0.0) for p in asked[50:]])
+    assert on_bound > 0.5, "tribes drawn beyond the bound are moved onto it"
+    assert all(np.all((p >= 0) & (p <= 1)) for p in asked), "and never beyond it"
+
+
 def test_bad_options_are_refused(sphere9):
     for options, fragment in [
         ({"box": "grow"}, "box must be one of"),
@@ -147,6 +160,7 @@ def test_bad_options_are_refused(sphere9):
         ({"max_tribes": 3}, "max_tribes must be an integer >= n_tribes"),
         ({"infeasible": "soft"}, "infeasible must be one of"),
         ({"carry": 1}, "carry must be True or False"),
+        ({"boundary": "reflect"}, "boundary must be one of"),
         ({"tribes": 5}, "unknown adaptive Alliance Algorithm option"),
     ]:
         with pytest.raises(ConfigError, match=fragment):
