@@ -16,6 +16,10 @@ stopped (an unfinished run's folder is removed and the run is done again, from i
 process pool, one run per task, on every core by default, with a progress bar. Runs are ordered instance
 by instance, so a benchmark stopped early has every function and dimension for its first instances.
 
+Each run's record also holds its method's whole configuration (every setting, defaults included), and
+``--postprocess`` refuses to put together the runs of a method made with different configurations (its
+defaults changed between them, in another version of alliance), naming the settings that differ.
+
 Seeds: the run on function f, instance i, dimension d gets the seed ``SeedSequence([seed, f, i, d])``
 draws, the same for every method.
 
@@ -99,7 +103,7 @@ def run_one(task: tuple) -> dict:
     out, method, function, instance, dim, budget, seed = task
     import cocoex
 
-    from alliance import Problem, minimize
+    from alliance import Problem, make_optimizer, minimize
 
     pid = problem_id(function, instance, dim)
     folder = Path(out) / "exdata" / method / pid
@@ -124,6 +128,7 @@ def run_one(task: tuple) -> dict:
         name=pid,
     )
     s = run_seed(seed, function, instance, dim)
+    configuration = make_optimizer(problem, method, budget, s).configuration()  # every setting, defaults included
     start = time.perf_counter()
     result = minimize(problem, method=method, budget=budget, seed=s)
     record = {
@@ -136,6 +141,7 @@ def run_one(task: tuple) -> dict:
         "feasible": bool(result.feasible),
         "final_target_hit": bool(coco_problem.final_target_hit),
         "seconds": time.perf_counter() - start,
+        "configuration": configuration,
     }
     coco_problem.free()
     del observer  # flushes and closes COCO's files
@@ -215,6 +221,38 @@ def complete_instances(args: argparse.Namespace) -> dict[int, list[int]]:
     return {d: i for d, i in done.items() if i}
 
 
+def mixed_configurations(args: argparse.Namespace, instances: dict[int, list[int]]) -> str:
+    """What is wrong when a method's runs were made with different configurations (its defaults changed
+    between runs: another version of alliance); empty when each method's runs agree.
+
+    A run recorded before configurations were kept cannot be checked; their number is printed.
+    """
+    problems: list[str] = []
+    for m in args.methods:
+        seen: dict[str, list[str]] = {}
+        unknown = 0
+        for d, insts in instances.items():
+            for i in insts:
+                for f in args.functions:
+                    pid = problem_id(f, i, d)
+                    configuration = json.loads(done_path(args.out, m, pid).read_text()).get("configuration")
+                    if configuration is None:
+                        unknown += 1
+                    else:
+                        seen.setdefault(json.dumps(configuration, sort_keys=True), []).append(pid)
+        if unknown:
+            print(f"{m}: {unknown} runs were recorded before their configuration was kept; they are not checked",
+                  file=sys.stderr)
+        if len(seen) > 1:
+            variants = [json.loads(k) for k in seen]
+            keys = sorted({k for v in variants for k in v if len({json.dumps(w.get(k)) for w in variants}) > 1})
+            counts = ", ".join(f"{len(p)} runs (e.g. {p[0]})" for p in seen.values())
+            problems.append(f"{m}: its runs were made with {len(seen)} configurations ({counts}), differing in "
+                            f"{', '.join(keys)}: its defaults changed between runs; remove the runs of the old "
+                            f"configuration from {args.out / 'done' / m} and {args.out / 'exdata' / m} and run again")
+    return "; ".join(problems)
+
+
 def gather(args: argparse.Namespace, instances: dict[int, list[int]]) -> list[Path]:
     """Hard links to the data of the complete runs, one folder per method, for cocopp to read."""
     root = args.out / "ppinput"
@@ -290,6 +328,10 @@ def postprocess(args: argparse.Namespace) -> int:
         print("no dimension has an instance done for every method and function yet", file=sys.stderr)
         return 1
     print(f"instances done for every method and function, by dimension: {instances}", file=sys.stderr)
+    mixed = mixed_configurations(args, instances)
+    if mixed:
+        print(f"error: {mixed}", file=sys.stderr)
+        return 2
     folders = gather(args, instances)
     if args.table_only:
         return _print_tables(args, folders, instances)

@@ -37,3 +37,23 @@ def test_runs_write_coco_data_and_resume(tmp_path, capsys):
 def test_the_same_seed_for_every_method_and_a_new_one_per_problem():
     assert coco.run_seed(0, 3, 2, 5) == coco.run_seed(0, 3, 2, 5)
     assert len({coco.run_seed(0, f, i, d) for f in (1, 2) for i in (1, 2) for d in (2, 3)}) == 8
+
+
+def test_postprocess_refuses_a_method_whose_runs_have_different_configurations(tmp_path, capsys):
+    argv = ["--out", str(tmp_path), "--methods", "alliance-adaptive", "--dimensions", "2", "--functions", "1,2",
+            "--instances", "1", "--budget-multiplier", "5", "--workers", "1"]
+    assert coco.main(argv) == 0
+    path = tmp_path / "done" / "alliance-adaptive" / "bbob-constrained_f002_i01_d02.json"
+    record = json.loads(path.read_text())
+    assert record["configuration"]["n_tribes"] == 7 and record["configuration"]["shape"] == "elite"
+    record["configuration"] = {**record["configuration"], "shape": "fixed", "restart_below": None}  # older defaults
+    path.write_text(json.dumps(record))
+    capsys.readouterr()
+    assert coco.main([*argv, "--postprocess", "--table-only"]) == 2
+    err = capsys.readouterr().err
+    assert "alliance-adaptive: its runs were made with 2 configurations" in err
+    assert "differing in restart_below, shape" in err and "ppinput" not in err
+    del record["configuration"]  # a run recorded before configurations were kept is not checked
+    path.write_text(json.dumps(record))
+    assert coco.main([*argv, "--postprocess", "--table-only"]) == 0
+    assert "1 runs were recorded before their configuration was kept" in capsys.readouterr().err
