@@ -451,23 +451,25 @@ def _figure1(data: ExperimentData, folder: Path, stem: str, written: list[str]) 
     from alliance.walk.render import plot_trajectory
 
     task = data.experiment.task()
+    colors = _colors([a.name for a in data.arms])
     outcomes = []
     for arm in data.arms:
         runs = [r for r in arm.runs if r.best is not None]
         if not runs:
             continue
         best = min(runs, key=lambda r: (r.final, r.seed))
-        outcomes.append((f"{arm.name} (seed {best.seed})", task.run(best.best.point_array)))
+        outcomes.append((f"{arm.name} (seed {best.seed})", task.run(best.best.point_array), colors[arm.name]))
     if not outcomes:
         return {}
-    main_label, main = min(outcomes, key=lambda o: o[1].distance)
-    title = (f"{data.name}: each arm's best gait; thick red: {main_label}"
+    main_label, main, main_color = min(outcomes, key=lambda o: o[1].distance)
+    title = (f"{data.name}: each arm's best gait (thick: the nearest to B)"
              + (f" (limit {data.limit:g} J)" if data.limit else ""))
+    others = [(lab, o, c) for lab, o, c in outcomes if lab != main_label]
     for ext in ("png", "svg"):
-        plot_trajectory(task, main, folder / f"{stem}.{ext}", title=title,
-                        others=[(lab, o) for lab, o in outcomes if lab != main_label])
+        plot_trajectory(task, main, folder / f"{stem}.{ext}", title=title, label=main_label, color=main_color,
+                        others=[(lab, o) for lab, o, _ in others], other_colors=[c for _, _, c in others])
         written.append(f"{stem}.{ext}")
-    return dict(outcomes)
+    return {lab: o for lab, o, _ in outcomes}
 
 
 def _curves(data: ExperimentData, folder: Path, stem: str, written: list[str]) -> None:

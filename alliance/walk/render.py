@@ -58,6 +58,9 @@ def plot_trajectory(
     *,
     title: str | None = None,
     others: Sequence[tuple[str, WalkOutcome]] = (),
+    label: str = "torso",
+    color: str = "#c0392b",
+    other_colors: Sequence[str] | None = None,
 ) -> str:
     """Draw the torso's path on the 18 m × 12 m field with A, B and C marked, like the paper's figure 1.
 
@@ -67,6 +70,9 @@ def plot_trajectory(
         path: Image file to write (any format matplotlib knows: .png, .pdf, .svg).
         title: Optional title; by default the speed, distance, energy and fall.
         others: More ``(label, outcome)`` paths to draw on the same field.
+        label: The legend's label of ``outcome``'s path.
+        color: Its colour (drawn thick).
+        other_colors: The colours of ``others``' paths, in order; by default matplotlib's cycle.
 
     Returns:
         The path written, as a string.
@@ -78,12 +84,13 @@ def plot_trajectory(
 
     fig, ax = plt.subplots(figsize=(7.2, 5.2))
     draw_field(ax, task)
-    for label, other in others:
-        ax.plot(other.trajectory[:, 0], other.trajectory[:, 1], lw=1.2, alpha=0.8, label=label)
+    for k, (other_label, other) in enumerate(others):
+        style = {"color": other_colors[k]} if other_colors is not None else {}
+        ax.plot(other.trajectory[:, 0], other.trajectory[:, 1], lw=1.2, alpha=0.8, label=other_label, **style)
     traj = outcome.trajectory
-    ax.plot(traj[:, 0], traj[:, 1], color="#c0392b", lw=2.0, label="torso")
+    ax.plot(traj[:, 0], traj[:, 1], color=color, lw=2.0, label=label)
     if outcome.fell:
-        ax.plot(traj[-1, 0], traj[-1, 1], "x", color="#c0392b", ms=10, mew=2, label=f"fell at {outcome.fall_time:g} s")
+        ax.plot(traj[-1, 0], traj[-1, 1], "x", color=color, ms=10, mew=2, label=f"fell at {outcome.fall_time:g} s")
     ax.set_ylabel("y (m)")
     if title is None:
         title = (f"{outcome.speed:.2f} m/s, {outcome.distance:.2f} m left, {outcome.energy:.0f} J"
