@@ -272,19 +272,26 @@ def test_a_run_resumed_after_its_method_s_defaults_changed_is_refused_and_left_a
     assert path.read_bytes() == before
 
 
+def _as_if_recorded_by_an_older_version(path, edit, keep):
+    """Rewrite run 'r' of ``path``: its stored settings changed by ``edit`` (as an older version stored them),
+    interrupted after its first ``keep`` evaluations."""
+    con = sqlite3.connect(path)
+    (text,) = con.execute("SELECT settings FROM runs WHERE name = 'r'").fetchone()
+    settings = json.loads(text)
+    edit(settings)
+    con.execute("UPDATE runs SET settings = ?, status = 'interrupted' WHERE name = 'r'",
+                (json.dumps(settings, sort_keys=True, separators=(",", ":")),))
+    con.execute("DELETE FROM evaluations WHERE idx >= ?", (keep,))
+    con.commit()
+    con.close()
+
+
 def test_a_run_recorded_before_configurations_were_stored_resumes_exactly(tmp_path):
     problem = sphere()
     path = tmp_path / "runs.sqlite"
     with SQLiteStorage(path) as storage:
         first = run_recorded(problem, "alliance", 40, 7, {}, storage, "r")
-    con = sqlite3.connect(path)
-    (text,) = con.execute("SELECT settings FROM runs WHERE name = 'r'").fetchone()
-    legacy = {k: v for k, v in json.loads(text).items() if k != "configuration"}
-    con.execute("UPDATE runs SET settings = ?, status = 'interrupted' WHERE name = 'r'",
-                (json.dumps(legacy, sort_keys=True, separators=(",", ":")),))
-    con.execute("DELETE FROM evaluations WHERE idx >= 25")
-    con.commit()
-    con.close()
+    _as_if_recorded_by_an_older_version(path, lambda s: s.pop("configuration"), keep=25)
     with SQLiteStorage(path) as storage:
         again = run_recorded(problem, "alliance", 40, 7, {}, storage, "r")
         assert again.result == first.result and (again.replayed, again.simulated) == (25, 15)
@@ -297,15 +304,7 @@ def test_a_run_recorded_before_a_setting_was_added_resumes_only_at_its_old_value
     path = tmp_path / "runs.sqlite"
     with SQLiteStorage(path) as storage:
         first = run_recorded(problem, "alliance-adaptive", 60, 7, {}, storage, "r")
-    con = sqlite3.connect(path)
-    (text,) = con.execute("SELECT settings FROM runs WHERE name = 'r'").fetchone()
-    older = json.loads(text)
-    del older["configuration"]["boundary"]  # as recorded by a version without the setting
-    con.execute("UPDATE runs SET settings = ?, status = 'interrupted' WHERE name = 'r'",
-                (json.dumps(older, sort_keys=True, separators=(",", ":")),))
-    con.execute("DELETE FROM evaluations WHERE idx >= 30")
-    con.commit()
-    con.close()
+    _as_if_recorded_by_an_older_version(path, lambda s: s["configuration"].pop("boundary"), keep=30)
     before = path.read_bytes()
     with SQLiteStorage(path) as storage:
         if not resumes:
