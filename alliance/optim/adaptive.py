@@ -35,7 +35,12 @@ has stalled on a plateau or in a local optimum, rather than converging, which ke
 then), the box returns to the whole range and the number of tribes is multiplied
 by ``tribe_growth`` (capped at ``max_tribes``), as IPOP-CMA-ES does with its population, so the method
 stays global: a new search starts, as iteration 0 does, and the box then follows the best point found
-since the restart (the run's result is still its best point overall).
+since the restart (the run's result is still its best point overall). With ``restart="local"`` the box's
+scale returns to 1 and its shape to the range's, as at iteration 0, but the search goes on: the box keeps
+following the run's best point :math:`x^*`, whose alliance is carried as before, the number of tribes is
+kept, and an evaluation counts as a success only if it beats :math:`x^*`. The search sweeps again from
+wide to narrow onto what it has, the way the paper's AA keeps shrinking towards its best, instead of
+starting over.
 
 **Reaching a small feasible region** (``infeasible="violation"``). While no feasible point is known,
 no join can pass the resource test, and with one linear resource an alliance (a mean) of infeasible
@@ -99,6 +104,7 @@ WEIGHT_MODES = ("mean", "rank")
 SHAPE_MODES = ("fixed", "elite")
 INFEASIBLE_MODES = ("hard", "violation")
 BOUNDARY_MODES = ("shift", "clip")
+RESTART_MODES = ("global", "local")
 
 
 @dataclass(frozen=True)
@@ -121,7 +127,10 @@ class AdaptiveConfig(AllianceConfig):
         restart_below: Restart with the whole range when every side of the box is below this fraction of
             the range; ``None`` never restarts.
         patience: Iterations in a row without any improvement that, with a collapsed box, trigger a restart.
-        tribe_growth: Factor on the number of tribes at each restart (>= 1).
+        tribe_growth: Factor on the number of tribes at each restart (>= 1); with ``restart="global"`` only.
+        restart: ``"global"``: a restart starts a new search over the whole range, with more tribes;
+            ``"local"``: the box regains the whole range's size around the run's best point, which it keeps
+            following, with the same number of tribes.
         max_tribes: Most tribes an iteration may have after restarts; ``None``: six times ``n_tribes``.
         infeasible: ``"violation"``: while no feasible point is known, joins compare total excess over the
             limits; ``"hard"``: the paper's rule throughout.
@@ -143,6 +152,7 @@ class AdaptiveConfig(AllianceConfig):
     restart_below: float | None = 0.02
     patience: int = 8
     tribe_growth: float = 1.5
+    restart: str = "global"
     max_tribes: int | None = None
     infeasible: str = "violation"
     boundary: str = "shift"
@@ -165,6 +175,8 @@ class AdaptiveConfig(AllianceConfig):
             _number("restart_below", self.restart_below, lambda v: 0.0 < v < 1.0, "a fraction in (0, 1) or None")
         check_integer(self.patience, "patience", 1)
         _number("tribe_growth", self.tribe_growth, lambda v: v >= 1.0, "a number >= 1")
+        if self.restart not in RESTART_MODES:
+            raise ConfigError(f"restart must be one of {RESTART_MODES}, got {self.restart!r}")
         if self.max_tribes is not None and (
             isinstance(self.max_tribes, bool) or not isinstance(self.max_tribes, int) or self.max_tribes < self.n_tribes
         ):
@@ -219,7 +231,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
     method = "alliance-adaptive"
     label = "adaptive Alliance Algorithm"
     config_class = AdaptiveConfig
-    added_settings = {"boundary": "shift"}
+    added_settings = {"boundary": "shift", "restart": "global"}
 
     def __init__(
         self, problem: Problem, budget: int, seed: Seed = 0, config: AdaptiveConfig | None = None, **options: Any
@@ -273,7 +285,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         self.iteration += 1
         self._evals_per_iteration.append(0)
         if self.iteration > 0:
-            self._side = self._next_side(full)  # after a restart, a new search: no best point to follow
+            self._side = self._next_side(full)  # after a global restart, a new search: no best point to follow
         best_x, best_eval = self._search_x, self._search_eval
         if self.iteration > 0:
             if best_x is None:
@@ -324,10 +336,11 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         if cfg.restart_below is not None and stalled and np.all(side < cfg.restart_below * full):
             self._restarts += 1
             self._stalled = 0
-            self._search_key, self._search_x, self._search_eval = (3, math.inf, math.inf), None, None
-            self._best_members = None
-            most = cfg.max_tribes if cfg.max_tribes is not None else 6 * cfg.n_tribes
-            self._n = min(most, max(self._n + 1, int(round(self._n * cfg.tribe_growth))))
+            if cfg.restart == "global":  # a new search: nothing to follow, more tribes
+                self._search_key, self._search_x, self._search_eval = (3, math.inf, math.inf), None, None
+                self._best_members = None
+                most = cfg.max_tribes if cfg.max_tribes is not None else 6 * cfg.n_tribes
+                self._n = min(most, max(self._n + 1, int(round(self._n * cfg.tribe_growth))))
             self._scale, self._log_shape = 1.0, np.zeros_like(self._log_shape)
             side = full.copy()
         return side

@@ -129,6 +129,33 @@ def test_a_collapsed_box_on_a_plateau_restarts_over_the_whole_range_with_more_tr
         assert minimize(sphere, "alliance-adaptive", 2000, seed).extra["restarts"] == 0
 
 
+def test_a_local_restart_widens_the_box_around_the_best_point_and_keeps_the_tribes():
+    def plateau(x):
+        return float(min(1.0, 50.0 * ((x - 3.9) ** 2).sum()))
+
+    problem = Problem([(-5, 5)] * 3, plateau)
+    options = dict(restart_below=0.05, patience=3, contract=0.5, n_tribes=5, tribe_growth=2.0, restart="local")
+    result = minimize(problem, "alliance-adaptive", 3000, 0, **options)
+    assert result.extra["restarts"] >= 2
+    assert 1.0 in result.extra["box_side"][1:], "the box regains the whole range's size"
+    global_ = minimize(problem, "alliance-adaptive", 3000, 0, **{**options, "restart": "global"})
+    assert max(global_.evaluations_per_iteration) > max(result.evaluations_per_iteration), "the tribes are not multiplied"
+
+    # after a local restart the run's best point is carried: the new iteration's tribes include it
+    aa = AdaptiveAllianceAlgorithm(problem, 3000, 0, **options)
+    restarts_seen, carried = 0, 0
+    while not aa.stop():
+        points = aa.ask()
+        if not points:
+            break
+        aa.tell(points, [problem.evaluate(p) for p in points])
+        if aa._restarts > restarts_seen:
+            restarts_seen = aa._restarts
+            best_before = aa.result.x
+            carried += any(np.array_equal(best_before, t) for t in aa.state.tribe_points)
+    assert restarts_seen >= 2 and carried == restarts_seen, "every local restart keeps the best point"
+
+
 def test_infeasible_tribes_travel_to_a_small_feasible_region():
     found = [minimize(TIGHT, "alliance-adaptive", 800, seed, infeasible="violation").feasible for seed in range(6)]
     assert all(found)
@@ -161,6 +188,7 @@ def test_bad_options_are_refused(sphere9):
         ({"infeasible": "soft"}, "infeasible must be one of"),
         ({"carry": 1}, "carry must be True or False"),
         ({"boundary": "reflect"}, "boundary must be one of"),
+        ({"restart": "bipop"}, "restart must be one of"),
         ({"tribes": 5}, "unknown adaptive Alliance Algorithm option"),
     ]:
         with pytest.raises(ConfigError, match=fragment):
