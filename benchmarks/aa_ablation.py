@@ -62,6 +62,7 @@ TRIED: dict[str, dict[str, Any]] = {
     "grow 1.5, contract 0.7": {"grow": 1.5, "contract": 0.7},
     "shape_rate 0.5": {"shape_rate": 0.5},
     'boundary: "clip"': {"boundary": "clip"},
+    'restart: "local"': {"restart": "local"},
 }
 
 

@@ -1,0 +1,162 @@
+"""A variant of an experiment's recorded runs, at the cost of what it does differently.
+
+An experiment's arm, run again with other options (``alliance experiment ... --arm NAME=METHOD,key=value``),
+re-simulates every episode. But a variant usually asks the very points the recorded run asked until the
+moment its option first matters (for a restart rule, the first restart), and an episode is a deterministic
+function of its point. This forks each recorded run: the variant is run through the recorded runner
+(:func:`alliance.harness.runner.run_recorded`) into a records file of its own, and every point it asks that
+the source run evaluated is served that evaluation instead of being simulated (failed evaluations, which may
+be a worker's rather than the point's, are simulated again). The fork's records and result are the ones a
+fresh run of the variant gives, episode for episode, since nothing but the simulation is skipped; resume
+works as for any run (the same command continues).
+
+It then compares, over the seeds, the fork's final distances with the source arm's and with every other arm
+of the experiment: medians, the Vargha–Delaney A (the probability that a fork's run ends nearer B than the
+other arm's) and the two-sided Mann–Whitney U p-value.
+
+Run: ``python benchmarks/fork_runs.py --db alliance-experiments.sqlite --experiment paper-unconstrained
+--arm alliance-adaptive --option restart=local --as adaptive-local --out forks.sqlite``
+(``--seeds 0-4`` for some of them).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from alliance import Problem
+from alliance.errors import AllianceError
+from alliance.harness.experiments import best_record, experiment_record_name, load_experiment, parse_seeds
+from alliance.harness.report import mann_whitney, vargha_delaney
+from alliance.harness.runner import RunOutcome, run_recorded
+from alliance.harness.storage import SQLiteStorage, Storage
+from alliance.harness.cli import parse_options
+
+
+class Reuse:
+    """A problem's function that serves the recorded evaluation of a point asked again, else evaluates it."""
+
+    def __init__(self, problem: Problem, records: Any) -> None:
+        self.problem = problem
+        self.known = {np.asarray(r.point, float).tobytes(): r.evaluation for r in records if not r.evaluation.failed}
+        self.reused = self.simulated = 0
+
+    def __call__(self, x: np.ndarray) -> Any:
+        evaluation = self.known.get(np.asarray(x, float).tobytes())
+        if evaluation is not None:
+            self.reused += 1
+            return evaluation
+        self.simulated += 1
+        return self.problem.evaluate(x)
+
+
+def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any], target: Storage, name: str) -> tuple[RunOutcome, Reuse]:
+    """Run the recorded run ``run`` of ``source`` again with ``options`` added, as run ``name`` of ``target``.
+
+    Args:
+        source: The records holding ``run``.
+        run: The source run's name.
+        problem: The problem the source run was recorded on (its name and version are checked).
+        options: Options of the run's method that replace or add to the source run's.
+        target: Where the fork is recorded.
+        name: The fork's run name.
+
+    Returns:
+        The fork's outcome, and the function that counts what it reused and what it simulated (in this call:
+        a resumed fork serves its own records first).
+
+    Raises:
+        SystemExit: If the run does not exist or was recorded on another problem.
+    """
+    info = source.get_run(run)
+    if info is None:
+        raise SystemExit(f"error: no run named {run!r} in the source records")
+    s = info.settings
+    if (s["problem"]["name"], s["problem"]["version"]) != (problem.name, problem.version):
+        raise SystemExit(
+            f"error: run {run!r} was recorded on problem {s['problem']['name']!r} version {s['problem']['version']!r}, "
+            f"not on {problem.name!r} version {problem.version!r}"
+        )
+    reuse = Reuse(problem, source.evaluations(run))
+    served = Problem(problem.bounds, reuse, problem.resource_limits, problem.names, name=problem.name,
+                     version=problem.version)
+    outcome = run_recorded(served, s["method"], s["budget"], s["seed"], {**s["options"], **options}, target, name)
+    return outcome, reuse
+
+
+def _final(storage: Storage, name: str, limits: Any) -> float | None:
+    info = storage.get_run(name)
+    if info is None or info.status != "finished":
+        return None
+    best = best_record(storage.evaluations(name), limits)
+    return None if best is None else float(best.objective)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--db", required=True, help="the experiment's records file")
+    parser.add_argument("--experiment", required=True, help="the experiment's name (e.g. paper-unconstrained)")
+    parser.add_argument("--arm", required=True, help="the arm whose runs are forked")
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help="an option of the arm's method; repeatable")
+    parser.add_argument("--as", dest="label", required=True, help="the fork's arm name in the output records")
+    parser.add_argument("--out", required=True, help="records file for the forks (not the experiment's)")
+    parser.add_argument("--seeds", default=None, help="seeds to fork (default: the experiment's), e.g. 0-4 or 0,3")
+    args = parser.parse_args(argv)
+    if not Path(args.db).is_file():
+        print(f"error: no records file at {args.db}", file=sys.stderr)
+        return 2
+    if Path(args.out).resolve() == Path(args.db).resolve():
+        print("error: --out must be another file than --db: the experiment's records stay as the experiment made them", file=sys.stderr)
+        return 2
+    try:
+        options = parse_options(args.option)
+        with SQLiteStorage(args.db) as source, SQLiteStorage(args.out) as target:
+            record = source.get_run(experiment_record_name(args.experiment))
+            if record is None:
+                print(f"error: no experiment {args.experiment!r} in {args.db}", file=sys.stderr)
+                return 2
+            experiment = load_experiment(record)
+            arm_names = [arm.name for arm in experiment.arms]
+            if args.arm not in arm_names:
+                print(f"error: experiment {args.experiment!r} has no arm {args.arm!r}; arms: {', '.join(arm_names)}", file=sys.stderr)
+                return 2
+            seeds = parse_seeds(args.seeds) if args.seeds else experiment.seeds
+            limit = record.settings.get("energy_limit") if experiment.constrained else None
+            problem = experiment.problem(limit)
+            limits = problem.resource_limits
+            finals: dict[str, list[float]] = {args.label: []}
+            for seed in seeds:
+                start = time.perf_counter()
+                name = f"{args.experiment}/{args.label}/s{seed}"
+                outcome, reuse = fork(source, experiment.run_name(args.arm, seed), problem, options, target, name)
+                finals[args.label].append(float(outcome.result.objective))
+                print(f"{name}: {outcome.result.objective:.3f} m left ({args.arm}: "
+                      f"{_final(source, experiment.run_name(args.arm, seed), limits)}), {reuse.reused} evaluations "
+                      f"reused, {reuse.simulated} simulated, {time.perf_counter() - start:.0f} s", flush=True)
+            for arm in arm_names:
+                values = [_final(source, experiment.run_name(arm, seed), limits) for seed in seeds]
+                finals[arm] = [v for v in values if v is not None]
+    except (AllianceError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    mine = finals[args.label]
+    print(f"\n{args.label} = {args.arm} with {options}, seeds {', '.join(map(str, seeds))}; final distance to B, m "
+          f"(speed = (21.63 m - distance) / 20 s in the paper's scenario)\n")
+    print("| arm | runs | median | IQR | A (the fork nearer) | p (Mann–Whitney U, two-sided) |")
+    print("|---|---:|---:|---|---:|---:|")
+    for arm, values in finals.items():
+        if not values:
+            continue
+        q1, q3 = np.percentile(values, [25, 75])
+        compare = "" if arm == args.label else f" {vargha_delaney(mine, values):.2f} | {mann_whitney(mine, values):.3g} |"
+        print(f"| {arm} | {len(values)} | {np.median(values):.2f} | {q1:.2f}–{q3:.2f} |" + (compare or " – | – |"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

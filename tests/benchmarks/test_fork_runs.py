@@ -1,0 +1,58 @@
+"""``benchmarks/fork_runs.py`` runs a variant of a recorded run: the same records as a fresh run, fewer simulations."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import fork_runs  # noqa: E402
+
+from alliance import Problem  # noqa: E402
+from alliance.harness.runner import run_recorded  # noqa: E402
+from alliance.harness.storage import SQLiteStorage  # noqa: E402
+
+
+def plateau(x: np.ndarray) -> float:
+    return float(min(1.0, 50.0 * ((x - 3.9) ** 2).sum()))
+
+
+PROBLEM = Problem([(-5, 5)] * 3, plateau, name="plateau3")
+OPTIONS = {"restart_below": 0.05, "patience": 3, "contract": 0.5, "n_tribes": 5}
+
+
+def test_a_fork_is_the_fresh_run_of_the_variant_and_simulates_only_what_differs(tmp_path):
+    with SQLiteStorage(tmp_path / "source.sqlite") as source, SQLiteStorage(tmp_path / "forks.sqlite") as target, \
+            SQLiteStorage(tmp_path / "fresh.sqlite") as fresh:
+        run_recorded(PROBLEM, "alliance-adaptive", 1500, 2, OPTIONS, source, "src")
+        outcome, reuse = fork_runs.fork(source, "src", PROBLEM, {"restart": "local"}, target, "fork")
+        direct = run_recorded(PROBLEM, "alliance-adaptive", 1500, 2, {**OPTIONS, "restart": "local"}, fresh, "fresh")
+        assert outcome.result == direct.result
+        got = [(list(r.point), r.objective) for r in target.evaluations("fork")]
+        assert got == [(list(r.point), r.objective) for r in fresh.evaluations("fresh")]
+        assert reuse.reused > 100 and reuse.simulated > 100, "the variant shares its start with the source run"
+        assert reuse.reused + reuse.simulated == 1500
+        again, reuse_again = fork_runs.fork(source, "src", PROBLEM, {"restart": "local"}, target, "fork")
+        assert again.result == outcome.result and again.simulated == 0, "a finished fork is served from its records"
+        same, reuse_same = fork_runs.fork(source, "src", PROBLEM, {}, target, "same")
+        assert reuse_same.simulated == 0, "without a change nothing is simulated"
+
+
+def test_a_fork_refuses_another_problem_and_the_command_refuses_bad_input(tmp_path, capsys):
+    other = Problem([(-5, 5)] * 3, plateau, name="plateau3", version="2")
+    with SQLiteStorage(tmp_path / "source.sqlite") as source, SQLiteStorage(tmp_path / "forks.sqlite") as target:
+        run_recorded(PROBLEM, "alliance", 50, 0, {}, source, "src")
+        with pytest.raises(SystemExit, match="version '1', not on 'plateau3' version '2'"):
+            fork_runs.fork(source, "src", other, {}, target, "x")
+        with pytest.raises(SystemExit, match="no run named 'nope'"):
+            fork_runs.fork(source, "nope", PROBLEM, {}, target, "x")
+    base = ["--experiment", "paper-unconstrained", "--arm", "alliance", "--as", "v"]
+    assert fork_runs.main(["--db", str(tmp_path / "missing.sqlite"), "--out", str(tmp_path / "f.sqlite"), *base]) == 2
+    assert "no records file" in capsys.readouterr().err
+    db = str(tmp_path / "source.sqlite")
+    assert fork_runs.main(["--db", db, "--out", db, *base]) == 2
+    assert "another file than --db" in capsys.readouterr().err
+    assert fork_runs.main(["--db", db, "--out", str(tmp_path / "f.sqlite"), *base]) == 2
+    assert "no experiment 'paper-unconstrained'" in capsys.readouterr().err
