@@ -225,10 +225,15 @@ def mixed_configurations(args: argparse.Namespace, instances: dict[int, list[int
     """What is wrong when a method's runs were made with different configurations (its defaults changed
     between runs: another version of alliance); empty when each method's runs agree.
 
-    A run recorded before configurations were kept cannot be checked; their number is printed.
+    A run recorded before configurations were kept cannot be checked; their number is printed. A setting
+    added to a method later (:attr:`~alliance.optim.base.Optimizer.added_settings`) that a run's configuration
+    lacks is read as the value that reproduces the method as it was before.
     """
+    from alliance.optim.minimize import optimizer_class
+
     problems: list[str] = []
     for m in args.methods:
+        added = dict(getattr(optimizer_class(m), "added_settings", {}))
         seen: dict[str, list[str]] = {}
         unknown = 0
         for d, insts in instances.items():
@@ -239,6 +244,7 @@ def mixed_configurations(args: argparse.Namespace, instances: dict[int, list[int
                     if configuration is None:
                         unknown += 1
                     else:
+                        configuration = {**added, **configuration}
                         seen.setdefault(json.dumps(configuration, sort_keys=True), []).append(pid)
         if unknown:
             print(f"{m}: {unknown} runs were recorded before their configuration was kept; they are not checked",

@@ -46,6 +46,7 @@ def test_postprocess_refuses_a_method_whose_runs_have_different_configurations(t
     path = tmp_path / "done" / "alliance-adaptive" / "bbob-constrained_f002_i01_d02.json"
     record = json.loads(path.read_text())
     assert record["configuration"]["n_tribes"] == 7 and record["configuration"]["shape"] == "elite"
+    original = dict(record["configuration"])
     record["configuration"] = {**record["configuration"], "shape": "fixed", "restart_below": None}  # older defaults
     path.write_text(json.dumps(record))
     capsys.readouterr()
@@ -53,6 +54,10 @@ def test_postprocess_refuses_a_method_whose_runs_have_different_configurations(t
     err = capsys.readouterr().err
     assert "alliance-adaptive: its runs were made with 2 configurations" in err
     assert "differing in restart_below, shape" in err and "ppinput" not in err
+    record["configuration"] = {k: v for k, v in original.items() if k not in ("restart", "boundary")}
+    path.write_text(json.dumps(record))  # recorded before these two settings existed: the same method
+    assert coco.main([*argv, "--postprocess", "--table-only"]) == 0, "a setting added later is read at its old value"
+    capsys.readouterr()
     del record["configuration"]  # a run recorded before configurations were kept is not checked
     path.write_text(json.dumps(record))
     assert coco.main([*argv, "--postprocess", "--table-only"]) == 0
