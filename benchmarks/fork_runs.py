@@ -22,6 +22,7 @@ Run: ``python benchmarks/fork_runs.py --db alliance-experiments.sqlite --experim
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -31,10 +32,10 @@ import numpy as np
 
 from alliance import Problem
 from alliance.errors import AllianceError
-from alliance.harness.experiments import best_record, experiment_record_name, load_experiment, parse_seeds
-from alliance.harness.report import mann_whitney, vargha_delaney
+from alliance.harness.experiments import best_record, parse_seeds
+from alliance.harness.report import load_experiment_data, mann_whitney, vargha_delaney
 from alliance.harness.runner import RunOutcome, run_recorded
-from alliance.harness.storage import SQLiteStorage, Storage
+from alliance.harness.storage import FINISHED, SQLiteStorage, Storage
 from alliance.harness.cli import parse_options
 
 
@@ -89,12 +90,11 @@ def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any]
     return outcome, reuse
 
 
-def _final(storage: Storage, name: str, limits: Any) -> float | None:
-    info = storage.get_run(name)
-    if info is None or info.status != "finished":
-        return None
+def final_distance(storage: Storage, name: str, limits: Any, initial: float) -> float:
+    """A run's final distance as the report defines it: its best feasible objective, the initial distance if
+    it has none (:attr:`alliance.harness.report.RunData.final`)."""
     best = best_record(storage.evaluations(name), limits)
-    return None if best is None else float(best.objective)
+    return initial if best is None else min(initial, float(best.objective))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,37 +116,37 @@ def main(argv: list[str] | None = None) -> int:
     try:
         options = parse_options(args.option)
         with SQLiteStorage(args.db) as source, SQLiteStorage(args.out) as target:
-            record = source.get_run(experiment_record_name(args.experiment))
-            if record is None:
+            data = load_experiment_data(source, args.experiment)
+            if data is None:
                 print(f"error: no experiment {args.experiment!r} in {args.db}", file=sys.stderr)
                 return 2
-            experiment = load_experiment(record)
-            arm_names = [arm.name for arm in experiment.arms]
-            if args.arm not in arm_names:
-                print(f"error: experiment {args.experiment!r} has no arm {args.arm!r}; arms: {', '.join(arm_names)}", file=sys.stderr)
+            experiment = data.experiment
+            if data.arm(args.arm) is None:
+                print(f"error: experiment {args.experiment!r} has no arm {args.arm!r}; arms: "
+                      f"{', '.join(a.name for a in data.arms)}", file=sys.stderr)
                 return 2
             seeds = parse_seeds(args.seeds) if args.seeds else experiment.seeds
-            limit = record.settings.get("energy_limit") if experiment.constrained else None
-            problem = experiment.problem(limit)
-            limits = problem.resource_limits
+            problem = experiment.problem(data.limit)
             finals: dict[str, list[float]] = {args.label: []}
+            for arm in data.arms:
+                finals[arm.name] = [r.final for r in arm.runs if r.seed in seeds and r.status == FINISHED]
+            source_final = {r.seed: r.final for r in data.arm(args.arm).runs}
             for seed in seeds:
                 start = time.perf_counter()
                 name = f"{args.experiment}/{args.label}/s{seed}"
                 outcome, reuse = fork(source, experiment.run_name(args.arm, seed), problem, options, target, name)
-                finals[args.label].append(float(outcome.result.objective))
-                print(f"{name}: {outcome.result.objective:.3f} m left ({args.arm}: "
-                      f"{_final(source, experiment.run_name(args.arm, seed), limits)}), {reuse.reused} evaluations "
-                      f"reused, {reuse.simulated} simulated, {time.perf_counter() - start:.0f} s", flush=True)
-            for arm in arm_names:
-                values = [_final(source, experiment.run_name(arm, seed), limits) for seed in seeds]
-                finals[arm] = [v for v in values if v is not None]
+                final = final_distance(target, name, problem.resource_limits, data.initial_distance)
+                finals[args.label].append(final)
+                print(f"{name}: {final:.3f} m left ({args.arm}: {source_final.get(seed, math.nan):.3f}), "
+                      f"{reuse.reused} evaluations reused, {reuse.simulated} simulated, {outcome.replayed} served "
+                      f"from the fork's own records, "
+                      f"{time.perf_counter() - start:.0f} s", flush=True)
     except (AllianceError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     mine = finals[args.label]
-    print(f"\n{args.label} = {args.arm} with {options}, seeds {', '.join(map(str, seeds))}; final distance to B, m "
-          f"(speed = (21.63 m - distance) / 20 s in the paper's scenario)\n")
+    print(f"\n{args.label} = {args.arm} with {options}, seeds {', '.join(map(str, seeds))}; final distance to B of "
+          f"each run's best feasible gait, m (the initial distance, {data.initial_distance:.2f} m, if none)\n")
     print("| arm | runs | median | IQR | A (the fork nearer) | p (Mann–Whitney U, two-sided) |")
     print("|---|---:|---:|---|---:|---:|")
     for arm, values in finals.items():

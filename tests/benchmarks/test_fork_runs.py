@@ -56,3 +56,24 @@ def test_a_fork_refuses_another_problem_and_the_command_refuses_bad_input(tmp_pa
     assert "another file than --db" in capsys.readouterr().err
     assert fork_runs.main(["--db", db, "--out", str(tmp_path / "f.sqlite"), *base]) == 2
     assert "no experiment 'paper-unconstrained'" in capsys.readouterr().err
+
+
+def test_the_command_forks_an_experiment_s_arm_and_compares_it_with_every_arm(tmp_path, capsys):
+    from alliance.harness.experiments import PAPER_UNCONSTRAINED, run_experiment
+
+    db, out = tmp_path / "exp.sqlite", tmp_path / "forks.sqlite"
+    experiment = PAPER_UNCONSTRAINED.changed(budget=30, seeds=(0, 1), only=("alliance", "random"), duration=0.2)
+    with SQLiteStorage(db) as storage:
+        run_experiment(experiment, storage)
+    argv = ["--db", str(db), "--out", str(out), "--experiment", "paper-unconstrained", "--arm", "alliance",
+            "--option", "n_tribes=6", "--as", "aa6"]
+    assert fork_runs.main(argv) == 0
+    text = capsys.readouterr().out
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    assert {"aa6", "alliance", "random"} <= set(rows) and rows["aa6"].split(" | ")[1] == "2"
+    with SQLiteStorage(out) as forks:
+        assert [r.name for r in forks.runs()] == ["paper-unconstrained/aa6/s0", "paper-unconstrained/aa6/s1"]
+        assert forks.get_run("paper-unconstrained/aa6/s0").settings["options"] == {"n_tribes": 6}
+    assert fork_runs.main(argv) == 0 and "30 served from the fork's own records" in capsys.readouterr().out
+    assert fork_runs.main([*argv[:-4], "--arm", "cma", "--as", "x"]) == 2
+    assert "has no arm 'cma'; arms: alliance, random" in capsys.readouterr().err
