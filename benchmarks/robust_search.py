@@ -14,6 +14,11 @@ the 9 parameters and the run's figures), the input of the held-out validation
 
 Run: ``python benchmarks/robust_search.py --methods cma,alliance,alliance-adaptive --fall-limits none,0.1
 --budget 2000 --episodes 8 --write docs/data/robust-search.md --gaits docs/data/robust-gaits.json``
+
+A warm start, ``--start-from GAIT`` (a preset such as ``robust``, or a parameters file), starts CMA-ES and the
+adaptive AA at that gait (option ``x0``), with ``--start-side S`` their first search scale: CMA-ES's ``sigma0``
+and the adaptive AA's ``side0``, a fraction of each parameter's range (default 0.2). The paper's AA has no
+warm start and is refused with one.
 """
 
 from __future__ import annotations
@@ -35,23 +40,34 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
 
 METHODS = ("cma", "alliance", "alliance-adaptive")
+#: The option of each method that sets the first search scale of a warm start.
+START_SCALE = {"cma": "sigma0", "alliance-adaptive": "side0"}
 DURATION = 20.0  # s, one episode
 
 
-def run_name(method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None) -> str:
+def run_name(
+    method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None,
+    start: tuple[str, float] | None = None,
+) -> str:
     limit = "free" if fall_limit is None else f"falls{fall_limit:g}"
-    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturb}-{limit}"
+    warm = "" if start is None else f"-from{start[0]}-side{start[1]:g}"
+    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturb}-{limit}{warm}"
 
 
 def run_one(
-    method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str
+    method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str,
+    warm: tuple[str, float, list[float]] | None = None,
 ) -> dict[str, Any]:
-    """Run (or resume, or read back) one recorded robust search; its best gait and training figures."""
+    """Run (or resume, or read back) one recorded robust search; its best gait and training figures.
+
+    ``warm`` is a warm start: the gait's word (for the run's name), the first search scale, the gait.
+    """
     from alliance.harness.runner import run_recorded
     from alliance.harness.storage import SQLiteStorage
     from alliance.walk import WalkTask
 
-    name = run_name(method, budget, seed, episodes, perturb, fall_limit)
+    name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2])
+    options: dict[str, Any] = {} if warm is None else {"x0": warm[2], START_SCALE[method]: warm[1]}
     problem = WalkTask().problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit)
     start = time.perf_counter()
 
@@ -61,7 +77,7 @@ def run_one(
                   file=sys.stderr, flush=True)
 
     with SQLiteStorage(str(Path(records) / f"{name}.sqlite")) as storage:
-        outcome = run_recorded(problem, method, budget, seed, {}, storage, name, on_result=progress)
+        outcome = run_recorded(problem, method, budget, seed, options, storage, name, on_result=progress)
     result = outcome.result
     info = dict(result.info)
     return {
@@ -80,6 +96,9 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         f"({args.budget * args.episodes} episodes) per run.",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; {args.jobs} runs "
         f"at a time; wall time of this invocation {wall / 60:.1f} min (runs read back from the records cost nothing).",
+        *([f"Warm start: every run starts at the gait `{args.start_from}`, with a first search scale of "
+           f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."]
+          if args.start_from else []),
         "",
         "| method | fall limit | search seed | mean distance, m | mean speed, m/s | training falls | meets limit | mean energy, J |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
@@ -112,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--perturb", default="default", help="perturbation preset name (default: default)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
+    parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust) or a JSON parameters file (cma and alliance-adaptive)")
+    parser.add_argument("--start-side", type=float, default=0.2, metavar="S", help="with --start-from: the first search scale, a fraction of each range in (0, 1] (default 0.2)")
     parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
     parser.add_argument("--gaits", type=Path, help="write each run's best gait and figures to FILE.json")
     args = parser.parse_args(argv)
@@ -122,12 +143,27 @@ def main(argv: list[str] | None = None) -> int:
     methods = args.methods.split(",")
     if args.budget < 1 or args.seeds < 1 or args.jobs < 1 or args.episodes < 1:
         parser.error("--budget, --seeds, --episodes and --jobs must be at least 1")
+    warm = None
+    if args.start_from is not None:
+        from alliance.errors import ConfigError
+        from alliance.walk.cli import gait_from
+
+        cold = [m for m in methods if m not in START_SCALE]
+        if cold:
+            parser.error(f"--start-from: {', '.join(cold)} has no warm start; use {', '.join(START_SCALE)}")
+        if not 0 < args.start_side <= 1:
+            parser.error(f"--start-side must be a fraction of the range in (0, 1], got {args.start_side:g}")
+        try:
+            params, word = gait_from(args.start_from)
+        except ConfigError as exc:
+            parser.error(str(exc))
+        warm = (word, args.start_side, params)
     args.records.mkdir(parents=True, exist_ok=True)
     tasks = [(m, s, limit) for limit in limits for m in methods for s in range(args.seeds)]
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
-        futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records))
+        futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records), warm)
                    for m, s, limit in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()

@@ -58,6 +58,7 @@ def add_parser(subparsers: Any) -> None:
     opt.add_argument("--eval-timeout", type=float, default=None, metavar="S", help="seconds one episode may run; a longer one is recorded as failed and the run goes on (default: no limit)")
     opt.add_argument("--db", default=DEFAULT_DB, help=f"SQLite records file (default: ./{DEFAULT_DB})")
     opt.add_argument("--name", default=None, help="run name (default: derived from the settings, so that the same command resumes)")
+    opt.add_argument("--start-from", default=None, metavar="GAIT", help="start the search at a gait: a preset (reference, robust) or a JSON parameters file such as this command writes; for cma (pair with --option sigma0=0.1) and alliance-adaptive (pair with --option side0=0.2)")
     opt.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help="an option of the method, e.g. --option n_tribes=10 --option batch=4 (values are JSON)")
     opt.add_argument("--output", default=None, metavar="FILE.json", help="where to write the best parameters (default: best-<name>.json)")
     opt.add_argument("--quiet", action="store_true", help="no progress display")
@@ -74,7 +75,10 @@ def add_parser(subparsers: Any) -> None:
 #: Arguments of ``alliance optimize`` itself: an ``--option`` of one of these names is a mistake.
 MAIN_ARGUMENTS = ("method", "budget", "seed", "energy_limit", "workers", "dask", "db", "name", "option", "output",
                   "quiet", "problem", "episodes", "perturb", "objective", "cvar_level", "fall_limit", "episode_seed",
-                  "eval_timeout")
+                  "eval_timeout", "start_from")
+
+#: Methods that take a starting point (the option ``x0``), for ``--start-from``.
+WARM_START_METHODS = ("cma", "alliance-adaptive")
 
 
 def parse_options(items: list[str]) -> dict[str, Any]:
@@ -315,6 +319,16 @@ def run_optimize(args: argparse.Namespace) -> int:
     if args.name is not None:
         check_new_name(args.name)
     options = parse_options(args.option)
+    start_word = ""
+    if args.start_from is not None:
+        if args.method not in WARM_START_METHODS:
+            raise ConfigError(f"--start-from needs a method that takes a starting point "
+                              f"({', '.join(WARM_START_METHODS)}); got --method {args.method}")
+        if "x0" in options:
+            raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
+        from alliance.walk.cli import gait_from
+
+        options["x0"], start_word = gait_from(args.start_from)
     problem = WalkTask().problem(
         energy_limit=args.energy_limit,
         episodes=args.episodes,
@@ -327,7 +341,9 @@ def run_optimize(args: argparse.Namespace) -> int:
     check_eval_timeout(args.eval_timeout)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
-    name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, options, robust)
+    named = {k: v for k, v in options.items() if not (start_word and k == "x0")}  # the gait by its word
+    settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else ""]))
+    name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, named, settings)
     check_new_name(name)
     output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
     # An existing file is checked (read-only) before any worker starts; a new one is only created once the

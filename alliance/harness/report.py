@@ -818,7 +818,7 @@ def write_report(
         number = 3 if data is free else 4
         md += [f"## `{data.name}`", ""]
         if f"figure1-{tag}.png" in written:
-            md += [f"Figure 1: each arm's best gait on the field, A → B.", "", f"![figure 1, {tag}](figure1-{tag}.png)", ""]
+            md += ["Figure 1: each arm's best gait on the field, A → B.", "", f"![figure 1, {tag}](figure1-{tag}.png)", ""]
         md += [f"Figure {number}: best {'feasible ' if data.limit else ''}distance so far against cumulative episodes.", "",
                f"![figure {number}](figure{number}-{tag}.png)", "",
                "Energy against speed of every gait that did not fall.", "", f"![energy against speed](energy-speed-{tag}.png)", "",

@@ -9,7 +9,7 @@ import numpy as np
 
 from alliance.errors import ConfigError
 
-__all__ = ["check_batch", "check_budget", "check_integer", "check_limit", "check_number", "is_number"]
+__all__ = ["check_batch", "check_budget", "check_integer", "check_limit", "check_number", "check_start", "is_number"]
 
 
 def is_number(value: Any) -> bool:
@@ -34,6 +34,37 @@ def check_number(value: Any, name: str, what: str = "a number") -> float:
     if not is_number(value):
         raise ConfigError(f"{name} must be {what}, got {type(value).__name__} {value!r}")
     return float(value)
+
+
+def check_start(x0: Any, lower: np.ndarray, upper: np.ndarray, name: str = "x0") -> np.ndarray:
+    """A starting point: one finite number per variable, within the bounds.
+
+    Args:
+        x0: The point, in the problem's units (a list, a tuple or an array).
+        lower: The problem's lower bounds.
+        upper: The problem's upper bounds.
+        name: How the caller names it in the message.
+
+    Returns:
+        The point as a new float array.
+
+    Raises:
+        ConfigError: If it is not a flat sequence of ``len(lower)`` real numbers, or lies outside the bounds.
+    """
+    values = list(x0) if isinstance(x0, list | tuple | np.ndarray) else None
+    if values is None or not all(is_number(v) and math.isfinite(v) for v in values):
+        raise ConfigError(f"{name} must be a list of {len(lower)} finite numbers, got {x0!r}")
+    if len(values) != len(lower):
+        raise ConfigError(f"{name} must have one value per variable ({len(lower)}), got {len(values)}: {x0!r}")
+    point = np.array(values, dtype=float)
+    outside = [i for i in range(len(point)) if not lower[i] <= point[i] <= upper[i]]
+    if outside:
+        i = outside[0]
+        raise ConfigError(
+            f"{name} lies outside the bounds: variable {i} is {point[i]:g}, expected within [{lower[i]:g}, {upper[i]:g}]"
+            + (f" ({len(outside)} variables outside)" if len(outside) > 1 else "")
+        )
+    return point
 
 
 def check_budget(budget: Any, name: str = "budget") -> int:

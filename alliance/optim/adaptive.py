@@ -67,6 +67,13 @@ only reach a bound when all its members lie on it. With ``"clip"`` the box stays
 :math:`w_k/2` of a bound, a share of the tribes sits exactly on it, as for a problem whose optimum has
 variables at their bounds (CEC 2006 G01). ``"shift"`` is the paper's box.
 
+**A warm start** (``x0``, ``side0``). Given a point :math:`x_0` (such as a known gait), iteration 0 samples
+its tribes in the box of side :math:`w_0 = s_0 (u - \ell)` (``side0`` :math:`s_0`, default 1) around
+:math:`x_0` (shifted or clipped as ``boundary`` says), with :math:`x_0` itself as tribe 0, and the box's
+scale starts at :math:`s_0`; from then on the run goes as any other. A global restart forgets
+:math:`x_0` with everything else; ``restart="local"`` keeps following the best point. Without ``x0`` the
+first box is the whole range, as in the paper.
+
 The defaults are the best combination measured (docs/alliance-algorithm.md, "The adaptive Alliance
 Algorithm", with the ablation table): ``box="success"``, ``carry=True``, ``shape="elite"``,
 ``weights="mean"``, ``replace="none"``, ``n_tribes=7``, ``infeasible="violation"``, restarts when the box
@@ -93,7 +100,7 @@ from alliance.optim.alliance import (
     Value,
     restart_box,
 )
-from alliance.optim._checks import check_integer
+from alliance.optim._checks import check_integer, check_start, is_number
 from alliance.optim._rng import Seed
 from alliance.optim.problem import Evaluation, Problem, rank_key
 
@@ -137,6 +144,10 @@ class AdaptiveConfig(AllianceConfig):
         boundary: ``"shift"``: a box that would cross a bound is shifted inside the bounds (the paper's
             restart); ``"clip"``: the box stays centred on the best point and the tribes sampled beyond a
             bound are moved onto it, so that tribes, and the alliances they form, can lie on the bound.
+        x0: Optional point to start from, in the problem's units: tribe 0 of iteration 0, the centre of its
+            box. ``None``: the paper's start, tribes drawn over the whole range.
+        side0: With ``x0``: the side of iteration 0's box, as a fraction of each variable's range, in (0, 1]
+            (for example 0.2 to search near a known good point; 1 draws the other tribes from the whole range).
     """
 
     n_tribes: int = 7
@@ -156,6 +167,8 @@ class AdaptiveConfig(AllianceConfig):
     max_tribes: int | None = None
     infeasible: str = "violation"
     boundary: str = "shift"
+    x0: tuple[float, ...] | None = None
+    side0: float = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -185,6 +198,15 @@ class AdaptiveConfig(AllianceConfig):
             raise ConfigError(f"infeasible must be one of {INFEASIBLE_MODES}, got {self.infeasible!r}")
         if self.boundary not in BOUNDARY_MODES:
             raise ConfigError(f"boundary must be one of {BOUNDARY_MODES}, got {self.boundary!r}")
+        if self.x0 is not None:
+            if not isinstance(self.x0, list | tuple | np.ndarray) or not all(
+                is_number(v) and math.isfinite(v) for v in self.x0
+            ):
+                raise ConfigError(f"x0 must be a list of finite numbers, one per variable, or None, got {self.x0!r}")
+            object.__setattr__(self, "x0", tuple(float(v) for v in self.x0))
+        _number("side0", self.side0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
+        if self.x0 is None and self.side0 != 1.0:
+            raise ConfigError(f"side0={self.side0!r} sizes the box around x0; give x0 too, or leave side0 at 1")
 
 
 #: Every component off, and the paper's N = 10 and replacement: the paper's Alliance Algorithm, point for point.
@@ -231,7 +253,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
     method = "alliance-adaptive"
     label = "adaptive Alliance Algorithm"
     config_class = AdaptiveConfig
-    added_settings = {"boundary": "shift", "restart": "global"}
+    added_settings = {"boundary": "shift", "restart": "global", "x0": None, "side0": 1.0}
 
     def __init__(
         self, problem: Problem, budget: int, seed: Seed = 0, config: AdaptiveConfig | None = None, **options: Any
@@ -257,6 +279,15 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         self._search_key: tuple = (3, math.inf, math.inf)
         self._search_x: np.ndarray | None = None
         self._search_eval: Evaluation | None = None
+        self._x0 = None if cfg.x0 is None else check_start(cfg.x0, problem.lower, problem.upper)
+        if self._x0 is not None:  # a warm start: iteration 0's box around x0
+            full = problem.upper - problem.lower
+            self._scale = cfg.side0
+            self._side = cfg.side0 * full
+            if cfg.boundary == "clip":
+                self._box = (self._x0 - self._side / 2.0, self._x0 + self._side / 2.0)
+            else:
+                self._box = restart_box(self._x0, self._side, problem.lower, problem.upper)
 
     # -- hooks of the paper's algorithm ---------------------------------------------------------------
     def _value_of(self, evaluation: Evaluation) -> Value:
@@ -305,6 +336,8 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         if cfg.boundary == "clip":
             np.clip(points[m:], problem.lower, problem.upper, out=points[m:])
         points[:m] = carried_points
+        if self.iteration == 0 and self._x0 is not None:
+            points[0] = self._x0
         cls = _RankIteration if cfg.weights == "rank" else Iteration
         it = self._it = cls(cfg, problem, self.iteration, self._box, points)
         self._member_evals = {}

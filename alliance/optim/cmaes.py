@@ -2,12 +2,14 @@ r"""CMA-ES from pycma, in normalized coordinates, with pycma's own constraint ha
 
 Variables are mapped to :math:`z = (x - \ell)/(u - \ell) \in [0, 1]^d`; pycma runs with ``bounds=[0, 1]``
 (its ``BoundTransform``), ``sigma0`` (default 0.3) and a starting mean drawn uniformly from the box with the
-optimizer's seed. With resource limits, constraints :math:`g_i = r_i - L_i \le 0` go to
-``cma.ConstrainedFitnessAL`` (pycma's augmented Lagrangian), whose multipliers are updated after every
-generation; objective and constraints come from one evaluation (looked up, never recomputed).
+optimizer's seed, or, given ``x0`` (a warm start, in the problem's units), :math:`z_0 = (x_0 - \ell)/(u - \ell)`.
+With resource limits, constraints :math:`g_i = r_i - L_i \le 0` go to ``cma.ConstrainedFitnessAL`` (pycma's
+augmented Lagrangian), whose multipliers are updated after every generation; objective and constraints come
+from one evaluation (looked up, never recomputed).
 
 When pycma's own termination criteria fire before the budget is spent, a new run starts from a fresh
-random mean (plain restarts), so the whole budget is used. A last generation cut short by the budget is
+random mean (plain restarts; from ``x0`` again when one is given, as ``cma.fmin`` restarts), so the whole
+budget is used. A last generation cut short by the budget is
 evaluated but not told to pycma. pycma draws from :mod:`numpy.random`; it runs inside a private copy of
 that global state.
 """
@@ -22,6 +24,7 @@ import cma
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.optim._checks import check_start
 from alliance.optim._rng import IsolatedGlobalRNG, Seed, seed_int
 from alliance.optim.base import FailureStandIn, Optimizer, excesses
 from alliance.optim.problem import Evaluation, Problem
@@ -39,6 +42,8 @@ class CMAES(Optimizer):
         sigma0: Initial step size as a fraction of each variable's range.
         popsize: Population size (pycma's default ``4 + 3 ln d`` when None).
         cma_options: Further options passed to ``cma.CMAEvolutionStrategy``.
+        x0: Optional starting mean, in the problem's units (a warm start from a known point, such as a gait;
+            pair it with a smaller ``sigma0`` to search near it); ``None``: drawn uniformly from the box.
 
     Raises:
         ConfigError: On a problem of one variable (pycma does not support 1-D), a ``sigma0`` outside
@@ -53,6 +58,7 @@ class CMAES(Optimizer):
     """
 
     method = "cma"
+    added_settings = {"x0": None}
 
     def __init__(
         self,
@@ -62,6 +68,7 @@ class CMAES(Optimizer):
         sigma0: float = 0.3,
         popsize: int | None = None,
         cma_options: dict[str, Any] | None = None,
+        x0: Any = None,
     ) -> None:
         super().__init__(problem, budget, seed)
         if problem.dim < 2:
@@ -80,6 +87,7 @@ class CMAES(Optimizer):
         self.sigma0, self.popsize = float(sigma0), popsize
         self.cma_options = dict(cma_options or {})
         self._span = problem.upper - problem.lower
+        self.x0 = None if x0 is None else check_start(x0, problem.lower, problem.upper)
         self._stand_in = FailureStandIn()
         self._lookup: dict[bytes, Evaluation] = {}
         self.restarts = -1
@@ -94,7 +102,10 @@ class CMAES(Optimizer):
         if self.popsize is not None:
             options["popsize"] = self.popsize
         options.update(self.cma_options)
-        x0 = self.rng.uniform(0.0, 1.0, size=self.problem.dim)
+        if self.x0 is None:
+            x0 = self.rng.uniform(0.0, 1.0, size=self.problem.dim)
+        else:
+            x0 = (self.x0 - self.problem.lower) / self._span
         self._random = IsolatedGlobalRNG(seed)
         with self._random, warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -133,7 +144,10 @@ class CMAES(Optimizer):
                 self._es.tell(self._asked_z, [self._stand_in.objective(e) for e in evaluations])
 
     def configuration(self) -> dict[str, Any]:
-        return {"sigma0": self.sigma0, "popsize": self.popsize, "cma_options": dict(self.cma_options)}
+        return {
+            "sigma0": self.sigma0, "popsize": self.popsize, "cma_options": dict(self.cma_options),
+            "x0": None if self.x0 is None else self.x0.tolist(),
+        }
 
     def _result_extra(self) -> dict[str, Any]:
         return {"extra": {"restarts": max(self.restarts, 0), "sigma0": self.sigma0, "popsize": self.popsize}}

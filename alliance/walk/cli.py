@@ -12,6 +12,7 @@ Examples::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -26,7 +27,7 @@ from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES, REFERENCE_GAIT,
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
 
-__all__ = ["PRESETS", "add_parser", "check_output_file", "load_params_file", "one_line_errors", "run"]
+__all__ = ["PRESETS", "add_parser", "check_output_file", "gait_from", "load_params_file", "one_line_errors", "run"]
 
 #: Named parameter sets for ``--preset``: the hand-tuned reference gait, and the robust search's gait
 #: (docs/robustness.md).
@@ -200,6 +201,34 @@ def load_params_file(path: str) -> list[float]:
     if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in params):
         raise ConfigError(f"{path}: the parameters must be numbers (not booleans or strings), got {params!r}")
     return [float(v) for v in params]
+
+
+def gait_from(text: str, flag: str = "--start-from") -> tuple[list[float], str]:
+    """A gait named on the command line: a preset's name (:data:`PRESETS`) or a JSON parameters file.
+
+    Args:
+        text: The preset's name, or the path of a file that :func:`load_params_file` reads.
+        flag: How the caller names the argument in the message.
+
+    Returns:
+        The 9 parameters, checked against their ranges, and a short word for them: the preset's name, or
+        ``p`` and 8 hexadecimal digits of the parameters' digest (for a file, whose name says nothing of
+        its content), for run names.
+
+    Raises:
+        ConfigError: If ``text`` is neither a preset nor a readable parameters file, or a parameter is
+            out of range.
+    """
+    if text in PRESETS:
+        return list(PRESETS[text]), text
+    if not os.path.exists(text):
+        raise ConfigError(
+            f"{flag} {text}: expected a preset ({', '.join(sorted(PRESETS))}) or a JSON parameters file; "
+            "no such preset or file"
+        )
+    params = check_params(load_params_file(text)).tolist()
+    digest = hashlib.sha256(json.dumps(params).encode()).hexdigest()[:8]
+    return params, f"p{digest}"
 
 
 def run(args: argparse.Namespace) -> int:

@@ -12,7 +12,7 @@ class Stop(Exception):
     pass
 
 
-@pytest.mark.parametrize("options", [{}, {"batch": 3, "schedule": "pipeline"}])
+@pytest.mark.parametrize("options", [{}, {"batch": 3, "schedule": "pipeline"}, {"x0": [0.2, -0.3, 0.1], "side0": 0.3}])
 def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(options):
     problem = Problem([(-1.0, 1.0)] * 3, shifted_sphere, (2.0,), name="sphere", version="1")
     whole = run_recorded(problem, "alliance-adaptive", 120, 3, options, InMemoryStorage(), "r")

@@ -263,6 +263,10 @@ BAD = [
     (["--dask", "local:0"], "at least 1 worker"),
     (["--dask", "somewhere"], "local:N"),
     (["--dask", "tcp://127.0.0.1:9"], "no Dask scheduler answered at tcp://127.0.0.1:9"),
+    (["--method", "ga", "--start-from", "robust"], "--start-from needs a method that takes a starting point (cma"),
+    (["--method", "cma", "--start-from", "fastest"], "--start-from fastest: expected a preset (reference, robust)"),
+    (["--method", "cma", "--start-from", "robust", "--option", "x0=[0.5]"], "give the starting point once"),
+    (["--method", "cma", "--option", "x0=[0.5]"], "x0 must have one value per variable (9), got 1"),
 ]
 
 
@@ -476,6 +480,25 @@ def test_runs_reports_a_damaged_file_naming_run_and_row_in_one_line(tmp_path, ca
 
 
 # --------------------------------------------------------------------------------------------- robust gaits
+
+
+def test_a_search_started_from_a_gait_evaluates_it_first_and_resumes_by_its_name(tmp_path, capsys):
+    from alliance.walk import ROBUST_GAIT
+
+    db = tmp_path / "runs.sqlite"
+    argv = ["optimize", "--method", "alliance-adaptive", "--start-from", "robust", "--option", "side0=0.1",
+            "--budget", "3", "--workers", "0", "--db", str(db), "--quiet"]
+    assert main([*argv, "--output", str(tmp_path / "a.json")]) == 0
+    name = "alliance-adaptive-b3-s0-free-fromrobust-side00.1"
+    assert f"run {name!r}" in capsys.readouterr().out
+    first = records(db, name)[0]
+    assert list(first.point) == list(ROBUST_GAIT)
+    assert main([*argv, "--output", str(tmp_path / "a.json")]) == 0
+    assert counts(capsys.readouterr().out) == (0, 3)
+    # a parameters file (what this command writes) works the same; its run is named by the gait's digest
+    assert main(["optimize", "--method", "cma", "--start-from", str(tmp_path / "a.json"), "--budget", "2",
+                 "--workers", "0", "--db", str(db), "--output", str(tmp_path / "b.json"), "--quiet"]) == 0
+    assert re.search(r"run 'cma-b2-s0-free-fromp[0-9a-f]{8}'", capsys.readouterr().out)
 
 
 def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(tmp_path, capsys):

@@ -1,0 +1,41 @@
+"""``benchmarks/robust_search.py``: a warm-started robust search starts at its gait, under its own name."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import robust_search  # noqa: E402
+
+from alliance.harness.storage import SQLiteStorage  # noqa: E402
+from alliance.walk import ROBUST_GAIT  # noqa: E402
+
+
+def test_a_warm_started_search_evaluates_its_gait_first_and_names_the_start(tmp_path, capsys):
+    argv = ["--methods", "alliance-adaptive", "--fall-limits", "0.5", "--budget", "2", "--episodes", "1",
+            "--perturb", "start", "--records", str(tmp_path), "--jobs", "1", "--start-from", "robust",
+            "--start-side", "0.1", "--gaits", str(tmp_path / "gaits.json")]
+    assert robust_search.main(argv) == 0
+    name = "alliance-adaptive-b2-s0-k1-start-falls0.5-fromrobust-side0.1"
+    with SQLiteStorage(tmp_path / f"{name}.sqlite") as storage:
+        first = storage.evaluations(name)[0]
+        assert list(first.point) == list(ROBUST_GAIT)
+        assert storage.get_run(name).settings["options"]["side0"] == 0.1
+    assert name in json.loads((tmp_path / "gaits.json").read_text())
+    assert "Warm start: every run starts at the gait `robust`, with a first search scale of 0.1" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--methods", "alliance", "--start-from", "robust"], "alliance has no warm start"),
+    (["--methods", "cma", "--start-from", "robust", "--start-side", "0"], "--start-side must be a fraction"),
+    (["--methods", "cma", "--start-from", "nowhere.json"], "expected a preset (reference, robust)"),
+])
+def test_a_bad_warm_start_is_refused_before_anything_runs(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as stopped:
+        robust_search.main([*argv, "--records", str(tmp_path / "r")])
+    assert stopped.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
