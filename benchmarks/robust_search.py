@@ -19,6 +19,11 @@ A warm start, ``--start-from GAIT`` (a preset such as ``robust``, or a parameter
 adaptive AA at that gait (option ``x0``), with ``--start-side S`` their first search scale: CMA-ES's ``sigma0``
 and the adaptive AA's ``side0``, a fraction of each parameter's range (default 0.2). The paper's AA has no
 warm start and is refused with one.
+
+``--option KEY=VALUE`` passes an option to the methods (in the run names). ``--fork-from FILE.sqlite`` runs a
+variant of a recorded run at the cost of what differs: every point the variant asks that the recorded run
+evaluated is served that evaluation (the episodes are deterministic; ``benchmarks/fork_runs.py``), so the
+records are those of a fresh run.
 """
 
 from __future__ import annotations
@@ -37,7 +42,9 @@ from typing import Any
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
+from alliance.harness.cli import parse_options  # noqa: E402
 
 METHODS = ("cma", "alliance", "alliance-adaptive")
 #: The option of each method that sets the first search scale of a warm start.
@@ -47,27 +54,32 @@ DURATION = 20.0  # s, one episode
 
 def run_name(
     method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None,
-    start: tuple[str, float] | None = None,
+    start: tuple[str, float] | None = None, options: dict[str, Any] | None = None,
 ) -> str:
     limit = "free" if fall_limit is None else f"falls{fall_limit:g}"
     warm = "" if start is None else f"-from{start[0]}-side{start[1]:g}"
-    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturb}-{limit}{warm}"
+    more = "".join(f"-{k}{v}" for k, v in sorted((options or {}).items()))
+    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturb}-{limit}{warm}{more}"
 
 
 def run_one(
     method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str,
-    warm: tuple[str, float, list[float]] | None = None,
+    warm: tuple[str, float, list[float]] | None = None, extra: dict[str, Any] | None = None,
+    fork_from: str | None = None,
 ) -> dict[str, Any]:
     """Run (or resume, or read back) one recorded robust search; its best gait and training figures.
 
-    ``warm`` is a warm start: the gait's word (for the run's name), the first search scale, the gait.
+    ``warm`` is a warm start: the gait's word (for the run's name), the first search scale, the gait;
+    ``extra`` more options of the method. With ``fork_from``, a records file holding a run of the same method,
+    budget and seed, every point that run evaluated is served its evaluation (``fork_runs.py``).
     """
     from alliance.harness.runner import run_recorded
     from alliance.harness.storage import SQLiteStorage
     from alliance.walk import WalkTask
 
-    name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2])
+    name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2], extra)
     options: dict[str, Any] = {} if warm is None else {"x0": warm[2], START_SCALE[method]: warm[1]}
+    options.update(extra or {})
     problem = WalkTask().problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit)
     start = time.perf_counter()
 
@@ -77,7 +89,18 @@ def run_one(
                   file=sys.stderr, flush=True)
 
     with SQLiteStorage(str(Path(records) / f"{name}.sqlite")) as storage:
-        outcome = run_recorded(problem, method, budget, seed, options, storage, name, on_result=progress)
+        if fork_from is None:
+            outcome = run_recorded(problem, method, budget, seed, options, storage, name, on_result=progress)
+        else:
+            from fork_runs import fork
+
+            with SQLiteStorage(fork_from) as source:
+                found = [r.name for r in source.runs() if (r.settings["method"], r.settings["budget"],
+                                                           r.settings["seed"]) == (method, budget, seed)]
+                if len(found) != 1:
+                    raise SystemExit(f"error: --fork-from {fork_from}: expected one run of {method}, budget {budget}, "
+                                     f"seed {seed} in it, found {len(found)}")
+                outcome, _ = fork(source, found[0], problem, options, storage, name)
     result = outcome.result
     info = dict(result.info)
     return {
@@ -94,7 +117,7 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         f"Robust searches on the paper's scenario: K = {args.episodes} episodes per candidate, perturbation "
         f"`{args.perturb}`, training episode seeds 0..{args.episodes - 1}, a budget of {args.budget} candidates "
         f"({args.budget * args.episodes} episodes) per run.",
-        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; {args.jobs} runs "
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; {min(args.jobs, len(rows))} runs "
         f"at a time; wall time of this invocation {wall / 60:.1f} min (runs read back from the records cost nothing).",
         *([f"Warm start: every run starts at the gait `{args.start_from}`, with a first search scale of "
            f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."]
@@ -133,6 +156,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
     parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust) or a JSON parameters file (cma and alliance-adaptive)")
     parser.add_argument("--start-side", type=float, default=0.2, metavar="S", help="with --start-from: the first search scale, a fraction of each range in (0, 1] (default 0.2)")
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                        help="an option of the methods, e.g. --option restart=local (values are JSON); in the run names")
+    parser.add_argument("--fork-from", metavar="FILE.sqlite", help="a records file holding a run of the same method, "
+                        "budget and seed whose evaluations serve every point asked again (one run only)")
     parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
     parser.add_argument("--gaits", type=Path, help="write each run's best gait and figures to FILE.json")
     args = parser.parse_args(argv)
@@ -145,7 +172,6 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--budget, --seeds, --episodes and --jobs must be at least 1")
     warm = None
     if args.start_from is not None:
-        from alliance.errors import ConfigError
         from alliance.walk.cli import gait_from
 
         cold = [m for m in methods if m not in START_SCALE]
@@ -155,15 +181,22 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--start-side must be a fraction of the range in (0, 1], got {args.start_side:g}")
         try:
             params, word = gait_from(args.start_from)
-        except ConfigError as exc:
+        except AllianceError as exc:
             parser.error(str(exc))
         warm = (word, args.start_side, params)
+    try:
+        extra = parse_options(args.option)
+    except AllianceError as exc:
+        parser.error(str(exc))
+    if args.fork_from and (len(methods) != 1 or args.seeds != 1 or len(limits) != 1):
+        parser.error("--fork-from forks one run: give one method, one fall limit and --seeds 1")
     args.records.mkdir(parents=True, exist_ok=True)
     tasks = [(m, s, limit) for limit in limits for m in methods for s in range(args.seeds)]
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
-        futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records), warm)
+        futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records), warm, extra,
+                               args.fork_from)
                    for m, s, limit in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()

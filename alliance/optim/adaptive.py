@@ -70,8 +70,10 @@ variables at their bounds (CEC 2006 G01). ``"shift"`` is the paper's box.
 **A warm start** (``x0``, ``side0``). Given a point :math:`x_0` (such as a known gait), iteration 0 samples
 its tribes in the box of side :math:`w_0 = s_0 (u - \ell)` (``side0`` :math:`s_0`, default 1) around
 :math:`x_0` (shifted or clipped as ``boundary`` says), with :math:`x_0` itself as tribe 0, and the box's
-scale starts at :math:`s_0`; from then on the run goes as any other. A global restart forgets
-:math:`x_0` with everything else; ``restart="local"`` keeps following the best point. Without ``x0`` the
+scale starts at :math:`s_0`; from then on the run goes as any other. A restart returns the box to that
+first scale :math:`s_0`, not to the whole range: a global one starts a new search around :math:`x_0`
+(with more tribes, as IPOP-CMA-ES restarts from its starting mean, and as :class:`~alliance.optim.cmaes.CMAES`
+does with ``x0``), a local one goes on around the run's best point. Without ``x0``, :math:`s_0 = 1` and the
 first box is the whole range, as in the paper.
 
 The defaults are the best combination measured (docs/alliance-algorithm.md, "The adaptive Alliance
@@ -146,8 +148,9 @@ class AdaptiveConfig(AllianceConfig):
             bound are moved onto it, so that tribes, and the alliances they form, can lie on the bound.
         x0: Optional point to start from, in the problem's units: tribe 0 of iteration 0, the centre of its
             box. ``None``: the paper's start, tribes drawn over the whole range.
-        side0: With ``x0``: the side of iteration 0's box, as a fraction of each variable's range, in (0, 1]
-            (for example 0.2 to search near a known good point; 1 draws the other tribes from the whole range).
+        side0: With ``x0``: the side of iteration 0's box, and of the box after a restart, as a fraction of
+            each variable's range, in (0, 1] (for example 0.2 to search near a known good point; 1 draws the
+            other tribes from the whole range).
     """
 
     n_tribes: int = 7
@@ -205,6 +208,9 @@ class AdaptiveConfig(AllianceConfig):
                 raise ConfigError(f"x0 must be a list of finite numbers, one per variable, or None, got {self.x0!r}")
             object.__setattr__(self, "x0", tuple(float(v) for v in self.x0))
         _number("side0", self.side0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
+        if self.restart_below is not None and self.side0 <= self.restart_below:
+            raise ConfigError(f"side0 ({self.side0!r}) must exceed restart_below ({self.restart_below!r}): a box that "
+                              "starts collapsed would restart at once")
         if self.x0 is None and self.side0 != 1.0:
             raise ConfigError(f"side0={self.side0!r} sizes the box around x0; give x0 too, or leave side0 at 1")
 
@@ -319,12 +325,13 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
             self._side = self._next_side(full)  # after a global restart, a new search: no best point to follow
         best_x, best_eval = self._search_x, self._search_eval
         if self.iteration > 0:
-            if best_x is None:
+            center = best_x if best_x is not None else self._x0  # a new search starts where the run did
+            if center is None:
                 self._box = (problem.lower.copy(), problem.upper.copy())
             elif cfg.boundary == "clip":
-                self._box = (best_x - self._side / 2.0, best_x + self._side / 2.0)
+                self._box = (center - self._side / 2.0, center + self._side / 2.0)
             else:
-                self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
+                self._box = restart_box(center, self._side, problem.lower, problem.upper)
         self._sides.append(float(np.max(self._side / full)))
         self._start_key = self._search_key  # what this iteration's evaluations must beat to count as successes
         self._improved = self._evaluated = 0
@@ -374,8 +381,8 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
                 self._best_members = None
                 most = cfg.max_tribes if cfg.max_tribes is not None else 6 * cfg.n_tribes
                 self._n = min(most, max(self._n + 1, int(round(self._n * cfg.tribe_growth))))
-            self._scale, self._log_shape = 1.0, np.zeros_like(self._log_shape)
-            side = full.copy()
+            self._scale, self._log_shape = cfg.side0, np.zeros_like(self._log_shape)  # the first box's scale
+            side = cfg.side0 * full
         return side
 
     def _learn_shape(self, full: np.ndarray) -> None:

@@ -39,3 +39,27 @@ def test_a_bad_warm_start_is_refused_before_anything_runs(tmp_path, capsys, argv
     assert stopped.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_fork_with_an_option_is_named_by_it_and_repeats_the_recorded_run_where_the_option_does_not_matter(tmp_path):
+    base = ["--methods", "alliance-adaptive", "--fall-limits", "0.5", "--budget", "3", "--episodes", "1",
+            "--perturb", "start", "--records", str(tmp_path), "--jobs", "1", "--start-from", "robust",
+            "--start-side", "0.1"]
+    assert robust_search.main(base) == 0
+    source = tmp_path / "alliance-adaptive-b3-s0-k1-start-falls0.5-fromrobust-side0.1.sqlite"
+    assert robust_search.main([*base, "--option", "restart=local", "--fork-from", str(source)]) == 0
+    name = "alliance-adaptive-b3-s0-k1-start-falls0.5-fromrobust-side0.1-restartlocal"
+    with SQLiteStorage(source) as a, SQLiteStorage(tmp_path / f"{name}.sqlite") as b:
+        (recorded,), forked = a.runs(), b.get_run(name)
+        assert forked.settings["options"]["restart"] == "local"
+        assert [(list(r.point), r.objective) for r in b.evaluations(name)] == [
+            (list(r.point), r.objective) for r in a.evaluations(recorded.name)
+        ], "three candidates: no restart, the same run, every evaluation served from the source"
+
+
+def test_a_fork_of_several_runs_is_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        robust_search.main(["--methods", "cma,alliance-adaptive", "--fork-from", str(tmp_path / "x.sqlite"),
+                            "--records", str(tmp_path / "r")])
+    assert stopped.value.code == 2
+    assert "--fork-from forks one run" in capsys.readouterr().err

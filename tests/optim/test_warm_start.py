@@ -18,9 +18,9 @@ def _first_ask(method, **options):
 
 @pytest.mark.parametrize("method", WARM)
 def test_a_warm_start_searches_near_its_point(method):
-    points = _first_ask(method, x0=NEAR, **{SCALE[method]: 0.02})  # 0.2 of the range of 10
-    # CMA-ES samples a normal law of s.d. 0.2 around x0; the AA's box has half-side 0.1
-    reach = 5 * 0.2 if method == "cma" else 0.1 + 1e-12
+    points = _first_ask(method, x0=NEAR, **{SCALE[method]: 0.03})  # 0.3 of the range of 10
+    # CMA-ES samples a normal law of s.d. 0.3 around x0; the AA's box has half-side 0.15
+    reach = 5 * 0.3 if method == "cma" else 0.15 + 1e-12
     assert np.abs(points - 3.6).max() <= reach, "every first point within the scale of x0"
     assert np.abs(points.mean(axis=0) - 3.6).max() < 0.25
     cold = _first_ask(method)
@@ -42,6 +42,22 @@ def test_a_warm_start_near_the_optimum_beats_a_cold_start_and_repeats(method):
     assert warm.objective < 0.1 < cold.objective
     assert minimize(SPHERE, method, 300, 1, x0=NEAR, **{SCALE[method]: 0.05}) == warm
     assert make_optimizer(SPHERE, method, 10, 0, x0=NEAR).configuration()["x0"] == pytest.approx(NEAR)
+
+
+@pytest.mark.parametrize("restart", ["global", "local"])
+def test_an_adaptive_restart_returns_to_the_first_box_not_the_whole_range(restart):
+    def plateau(x):
+        return float(min(1.0, 50.0 * ((x - 3.9) ** 2).sum()))
+
+    problem = Problem([(-5, 5)] * 3, plateau)
+    options = dict(restart_below=0.05, patience=3, contract=0.5, n_tribes=5, restart=restart, shape="fixed")
+    warm = minimize(problem, "alliance-adaptive", 2000, 0, x0=[-4.0] * 3, side0=0.1, **options)
+    assert warm.extra["restarts"] >= 2
+    sides = warm.extra["box_side"]
+    assert max(sides) <= 0.1 * 1.2 + 1e-12, "never wider than side0 grown once (after a new search's first iteration)"
+    assert sum(abs(v - 0.1) < 1e-12 for v in sides) >= warm.extra["restarts"] + 1, "each restart's box is side0"
+    cold = minimize(problem, "alliance-adaptive", 2000, 0, **options)
+    assert cold.extra["restarts"] >= 2 and 1.0 in cold.extra["box_side"][1:], "without x0: the whole range"
 
 
 def test_cma_restarts_from_the_starting_point_too():
@@ -75,6 +91,8 @@ def test_a_bad_starting_point_is_refused_by_name(method, x0, message):
 def test_side0_needs_x0_and_a_fraction_of_the_range():
     with pytest.raises(ConfigError, match="side0=0.2 sizes the box around x0; give x0 too"):
         minimize(SPHERE, "alliance-adaptive", 10, 0, side0=0.2)
+    with pytest.raises(ConfigError, match=r"side0 \(0.01\) must exceed restart_below \(0.02\)"):
+        minimize(SPHERE, "alliance-adaptive", 10, 0, x0=NEAR, side0=0.01)
     for bad in (0.0, 1.5, "0.2"):
         with pytest.raises(ConfigError, match="side0 must be a fraction of the range in"):
             minimize(SPHERE, "alliance-adaptive", 10, 0, x0=NEAR, side0=bad)
