@@ -57,8 +57,8 @@ def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--gaits", type=Path, required=True, metavar="FILE.json",
-                        help="robust_search.py --gaits output: the runs (label -> row with perturbation)")
+    parser.add_argument("--gaits", type=Path, nargs="+", required=True, metavar="FILE.json",
+                        help="robust_search.py --gaits outputs: the runs (label -> row with perturbation)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--top", type=int, default=30, help="candidates per run (default 30)")
     parser.add_argument("--episodes", type=int, default=16, help="M, selection episodes per candidate (default 16)")
@@ -69,7 +69,9 @@ def main() -> int:
     args = parser.parse_args()
     if args.top < 1 or args.episodes < 1 or args.seed < 1:
         parser.error("--top and --episodes must be at least 1, and --seed at least 1 (seed 0 is the training set)")
-    runs = json.loads(args.gaits.read_text(encoding="utf-8"))
+    runs: dict[str, Any] = {}
+    for path in args.gaits:
+        runs.update(json.loads(path.read_text(encoding="utf-8")))
     lines = [
         f"Selection: the {args.top} best distinct candidates of each run (training fall share, then training "
         f"distance), each on {args.episodes} fresh episodes (robust problem seed {args.seed}); machine "

@@ -122,6 +122,9 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         *([f"Warm start: every run starts at the gait `{args.start_from}`, with a first search scale of "
            f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."]
           if args.start_from else []),
+        *([f"Options of the methods: {', '.join(args.option)}."] if args.option else []),
+        *([f"Forked from the recorded run in `{args.fork_from}` (its evaluations served where the points agree)."]
+          if args.fork_from else []),
         "",
         "| method | fall limit | search seed | mean distance, m | mean speed, m/s | training falls | meets limit | mean energy, J |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
