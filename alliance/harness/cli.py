@@ -319,6 +319,7 @@ def run_optimize(args: argparse.Namespace) -> int:
     if args.name is not None:
         check_new_name(args.name)
     options = parse_options(args.option)
+    named = dict(options)  # what the default run name lists: the options given, a start by its word
     start_word = ""
     if args.start_from is not None:
         if args.method not in WARM_START_METHODS:
@@ -341,7 +342,6 @@ def run_optimize(args: argparse.Namespace) -> int:
     check_eval_timeout(args.eval_timeout)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
-    named = {k: v for k, v in options.items() if not (start_word and k == "x0")}  # the gait by its word
     settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else ""]))
     name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, named, settings)
     check_new_name(name)

@@ -36,12 +36,15 @@ def check_number(value: Any, name: str, what: str = "a number") -> float:
     return float(value)
 
 
-def check_start(x0: Any, lower: np.ndarray, upper: np.ndarray, name: str = "x0") -> np.ndarray:
-    """A starting point: one finite number per variable, within the bounds.
+def check_start(
+    x0: Any, lower: np.ndarray | None = None, upper: np.ndarray | None = None, name: str = "x0"
+) -> np.ndarray:
+    """A starting point: finite numbers, and, given the bounds, one per variable within them.
 
     Args:
         x0: The point, in the problem's units (a list, a tuple or an array).
-        lower: The problem's lower bounds.
+        lower: The problem's lower bounds; ``None`` (with ``upper``) checks the numbers only, for a setting
+            made before the problem is known.
         upper: The problem's upper bounds.
         name: How the caller names it in the message.
 
@@ -49,11 +52,15 @@ def check_start(x0: Any, lower: np.ndarray, upper: np.ndarray, name: str = "x0")
         The point as a new float array.
 
     Raises:
-        ConfigError: If it is not a flat sequence of ``len(lower)`` real numbers, or lies outside the bounds.
+        ConfigError: If it is not a flat sequence of real numbers (``len(lower)`` of them), or lies outside
+            the bounds.
     """
     values = list(x0) if isinstance(x0, list | tuple | np.ndarray) else None
     if values is None or not all(is_number(v) and math.isfinite(v) for v in values):
-        raise ConfigError(f"{name} must be a list of {len(lower)} finite numbers, got {x0!r}")
+        count = "" if lower is None else f"{len(lower)} "
+        raise ConfigError(f"{name} must be a list of {count}finite numbers, one per variable, got {x0!r}")
+    if lower is None or upper is None:
+        return np.array(values, dtype=float)
     if len(values) != len(lower):
         raise ConfigError(f"{name} must have one value per variable ({len(lower)}), got {len(values)}: {x0!r}")
     point = np.array(values, dtype=float)

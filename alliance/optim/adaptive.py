@@ -102,7 +102,7 @@ from alliance.optim.alliance import (
     Value,
     restart_box,
 )
-from alliance.optim._checks import check_integer, check_start, is_number
+from alliance.optim._checks import check_integer, check_start
 from alliance.optim._rng import Seed
 from alliance.optim.problem import Evaluation, Problem, rank_key
 
@@ -201,12 +201,8 @@ class AdaptiveConfig(AllianceConfig):
             raise ConfigError(f"infeasible must be one of {INFEASIBLE_MODES}, got {self.infeasible!r}")
         if self.boundary not in BOUNDARY_MODES:
             raise ConfigError(f"boundary must be one of {BOUNDARY_MODES}, got {self.boundary!r}")
-        if self.x0 is not None:
-            if not isinstance(self.x0, list | tuple | np.ndarray) or not all(
-                is_number(v) and math.isfinite(v) for v in self.x0
-            ):
-                raise ConfigError(f"x0 must be a list of finite numbers, one per variable, or None, got {self.x0!r}")
-            object.__setattr__(self, "x0", tuple(float(v) for v in self.x0))
+        if self.x0 is not None:  # the numbers now; their count and bounds when the problem is known
+            object.__setattr__(self, "x0", tuple(check_start(self.x0).tolist()))
         _number("side0", self.side0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
         if self.restart_below is not None and self.side0 <= self.restart_below:
             raise ConfigError(f"side0 ({self.side0!r}) must exceed restart_below ({self.restart_below!r}): a box that "
