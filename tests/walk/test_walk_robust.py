@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,3 +173,18 @@ def test_the_robust_gait_is_a_preset_of_walk_and_validate(capsys):
     short = ["--episodes", "1", "--timesteps", "0.002", "--duration", "1", "--workers", "0"]
     assert main(["validate", "--preset", "robust", *short]) == 0
     assert "gait (preset robust): period=0.22692" in capsys.readouterr().out
+
+
+# the gaits that docs/robustness.md publishes as files, with their unperturbed speeds at 2 ms and 1 ms there
+DOCUMENTED_GAITS = {"robust-gait-727.json": (0.498, 0.524), "robust-gait-81.json": (0.666, 0.679)}
+
+
+@pytest.mark.parametrize("name", sorted(DOCUMENTED_GAITS))
+def test_a_gait_the_docs_publish_walks_as_they_say_at_both_physics_steps(name, capsys):
+    path = Path(__file__).resolve().parents[2] / "docs" / "data" / name
+    for timestep, documented in zip((0.002, 0.001), DOCUMENTED_GAITS[name]):
+        assert main(["walk", "--params-file", str(path), "--timestep", str(timestep)]) == 0
+        out = capsys.readouterr().out
+        assert "fell:               no" in out
+        speed = float(out.split("speed:")[1].split("m/s")[0])
+        assert speed == pytest.approx(documented, abs=0.0015)
