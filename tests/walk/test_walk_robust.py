@@ -15,7 +15,7 @@ from alliance.errors import ConfigError
 from alliance.harness import InMemoryStorage
 from alliance.harness.runner import run_recorded
 from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, ROBUST_GAIT, Perturbation, WalkTask
-from alliance.walk.cli import PRESETS
+from alliance.walk.cli import PRESETS, load_params_file
 from alliance.walk.perturb import DEFAULT, START
 from alliance.walk.robust import RobustWalkEvaluator, episode_seeds
 from alliance.walk.validate import held_out_seeds
@@ -180,11 +180,9 @@ DOCUMENTED_GAITS = {"robust-gait-727.json": (0.498, 0.524), "robust-gait-81.json
 
 
 @pytest.mark.parametrize("name", sorted(DOCUMENTED_GAITS))
-def test_a_gait_the_docs_publish_walks_as_they_say_at_both_physics_steps(name, capsys):
-    path = Path(__file__).resolve().parents[2] / "docs" / "data" / name
+def test_a_gait_the_docs_publish_walks_as_they_say_at_both_physics_steps(name):
+    params = load_params_file(str(Path(__file__).resolve().parents[2] / "docs" / "data" / name))
     for timestep, documented in zip((0.002, 0.001), DOCUMENTED_GAITS[name]):
-        assert main(["walk", "--params-file", str(path), "--timestep", str(timestep)]) == 0
-        out = capsys.readouterr().out
-        assert "fell:               no" in out
-        speed = float(out.split("speed:")[1].split("m/s")[0])
-        assert speed == pytest.approx(documented, abs=0.0015)
+        episode = WalkTask(timestep=timestep).run(params)
+        assert not episode.fell
+        assert episode.speed == pytest.approx(documented, abs=0.0015)
