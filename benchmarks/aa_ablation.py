@@ -63,6 +63,7 @@ TRIED: dict[str, dict[str, Any]] = {
     "shape_rate 0.5": {"shape_rate": 0.5},
     'boundary: "clip"': {"boundary": "clip"},
     'restart: "local"': {"restart": "local"},
+    'success_base: "feasible"': {"success_base": "feasible"},
 }
 
 

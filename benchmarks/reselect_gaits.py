@@ -11,6 +11,14 @@ the usual remedy, a selection set apart from training and test:
   ``seed=--seed`` (default 1, so seeds 65,536 + j, which neither the training episodes of seed 0 nor the
   held-out validation seeds, in [2⁶², 2⁶³), meet); the selected gait is the one with the lowest selection fall
   share, ties broken by the lowest mean final distance;
+- **stages** (``--episodes 32,64 --keep 10``): a selection in stages, a race. Stage i scores the candidates
+  still in it on its own fresh episodes (seed ``--seed`` + i, each stage's set disjoint from the others'), the
+  figures add up over the stages, and after each stage but the last only the ``--keep`` best go on, so the
+  finalists are scored on 96 episodes at the cost of 32 for the rest;
+- **the pick**: by default the lowest selection fall share, ties by the lowest mean final distance; with
+  ``--max-falls P``, the nearest to B (the fastest) of those whose selection fall share is at most P, and the
+  lowest fall share only if none is (the same order decides who goes on after each stage). ``--pool`` races the
+  candidates of all runs together for one pick instead of one per run;
 - **test**: the selected gaits go to ``benchmarks/validate_gaits.py --gaits OUT.json`` for 100 held-out
   episodes, the only figures to quote for them.
 
@@ -48,64 +56,148 @@ def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
             continue
         seen.add(r.point)
         info = r.evaluation.info
-        out.append({"idx": r.index, "params": list(r.point), "train_distance": float(r.evaluation.objective),
+        out.append({"run": run, "idx": r.index, "params": list(r.point), "train_distance": float(r.evaluation.objective),
                     "train_fall_share": float(info["fall_share"]), "train_speed": float(info["speed"])})
         if len(out) == top:
             break
     return out
 
 
-def main() -> int:
+def rank(max_falls: float | None):
+    """The order of a race: what goes on after a stage, and the pick (the first) after the last."""
+    def key(c: dict[str, Any]) -> tuple:
+        share, distance = c["sel_fall_share"], c["sel_distance"]
+        if max_falls is None:
+            return (share, distance, c["run"], c["idx"])
+        if share <= max_falls:
+            return (0, distance, 0.0, c["run"], c["idx"])
+        return (1, share, distance, c["run"], c["idx"])
+    return key
+
+
+def race(rows: list[dict[str, Any]], stages: list[int], keep: int, seed: int, perturbation: str, pool: Any,
+         max_falls: float | None) -> list[dict[str, Any]]:
+    """Score ``rows`` stage by stage, the best ``keep`` going on; the finalists, best first.
+
+    Stage i is the robust problem of ``perturbation`` on ``stages[i]`` episodes with seed ``seed + i``. Each
+    candidate gets ``sel_episodes``, ``sel_falls`` and ``sel_stage_falls`` (per stage), and the means over its
+    episodes so far ``sel_fall_share``, ``sel_distance`` and ``sel_speed``; a failed evaluation counts every
+    episode of its stage as a fall at an infinite distance.
+    """
+    alive = list(rows)
+    for c in alive:
+        c.update(sel_episodes=0, sel_falls=0, sel_stage_falls=[], _distance=0.0, _speed=0.0)
+    for i, m in enumerate(stages):
+        problem = WalkTask().problem(episodes=m, perturbation=perturbation, seed=seed + i)
+        evaluations = BatchEvaluator(problem, pool)([np.array(c["params"]) for c in alive])
+        for c, ev in zip(alive, evaluations):
+            falls = m if ev.failed else round(float(ev.info["fall_share"]) * m)
+            c["sel_episodes"] += m
+            c["sel_falls"] += falls
+            c["sel_stage_falls"].append(falls)
+            c["_distance"] += m * (float("inf") if ev.failed else float(ev.objective))
+            c["_speed"] += m * (0.0 if ev.failed else float(ev.info["speed"]))
+            c["sel_fall_share"] = c["sel_falls"] / c["sel_episodes"]
+            c["sel_distance"] = c["_distance"] / c["sel_episodes"]
+            c["sel_speed"] = c["_speed"] / c["sel_episodes"]
+        alive.sort(key=rank(max_falls))
+        if i < len(stages) - 1:
+            alive = alive[:keep]
+    for c in rows:
+        c.pop("_distance"), c.pop("_speed")
+    return alive
+
+
+def stage_sizes(text: str) -> list[int]:
+    """``--episodes``: one number, or stage sizes separated by commas; each at least 1."""
+    try:
+        sizes = [int(item) for item in text.split(",")]
+    except ValueError:
+        sizes = []
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"expected episodes per stage, whole numbers of at least 1 separated by "
+                                         f"commas (e.g. 32 or 32,64), got {text!r}")
+    return sizes
+
+
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gaits", type=Path, nargs="+", required=True, metavar="FILE.json",
                         help="robust_search.py --gaits outputs: the runs (label -> row with perturbation)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--top", type=int, default=30, help="candidates per run (default 30)")
-    parser.add_argument("--episodes", type=int, default=16, help="M, selection episodes per candidate (default 16)")
-    parser.add_argument("--seed", type=int, default=1, help="seed of the selection episodes (default 1; training is 0)")
+    parser.add_argument("--episodes", type=stage_sizes, default=[16], metavar="M[,M2,...]",
+                        help="selection episodes per candidate (default 16); several, comma-separated, for stages")
+    parser.add_argument("--keep", type=int, default=10, help="with stages: candidates that go on after each stage (default 10)")
+    parser.add_argument("--max-falls", type=float, default=None, metavar="P",
+                        help="pick the fastest candidate whose selection fall share is at most P (default: the fewest falls)")
+    parser.add_argument("--pool", action="store_true", help="race all runs' candidates together for one pick")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--out", type=Path, help="write the Markdown table here too")
     parser.add_argument("--write", type=Path, help="write each run's selected gait to FILE.json (validate_gaits --gaits)")
-    args = parser.parse_args()
-    if args.top < 1 or args.episodes < 1 or args.seed < 1:
-        parser.error("--top and --episodes must be at least 1, and --seed at least 1 (seed 0 is the training set)")
+    args = parser.parse_args(argv)
+    if args.top < 1 or args.keep < 1 or args.seed < 1:
+        parser.error("--top and --keep must be at least 1, and --seed at least 1 (seed 0 is the training set)")
+    if args.max_falls is not None and not 0 <= args.max_falls <= 1:
+        parser.error(f"--max-falls is a share of episodes in [0, 1], got {args.max_falls:g}")
     runs: dict[str, Any] = {}
     for path in args.gaits:
         runs.update(json.loads(path.read_text(encoding="utf-8")))
+    stages, total = args.episodes, sum(args.episodes)
+    perturbations = {row.get("perturbation", "default") for row in runs.values()}
+    if args.pool and len(perturbations) > 1:
+        parser.error(f"--pool races runs of one perturbation; these have {', '.join(sorted(perturbations))}")
+    staged = ""
+    if len(stages) > 1:
+        staged = (" Stages: " + ", then ".join(f"{m} episodes (seed {args.seed + i})" for i, m in enumerate(stages))
+                  + f"; the best {args.keep} go on after each stage but the last.")
+    rule = ("the fewest falls, then the nearest to B" if args.max_falls is None else
+            f"the nearest to B with a selection fall share of at most {args.max_falls:g}, else the fewest falls")
     lines = [
         f"Selection: the {args.top} best distinct candidates of each run (training fall share, then training "
-        f"distance), each on {args.episodes} fresh episodes (robust problem seed {args.seed}); machine "
-        f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}.",
+        f"distance), each on {stages[0]} fresh episodes (robust problem seed {args.seed}); machine "
+        f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}.{staged}"
+        + (f" Pick: {rule}." if len(stages) > 1 or args.max_falls is not None or args.pool else "")
+        + (" All runs' candidates race together." if args.pool else ""),
         "",
         "| run | candidates | selected: evaluation | training: falls, speed m/s | selection: falls, speed m/s "
         "| selection falls of all candidates: min / median / max |",
         "|---|---:|---:|---|---|---|",
     ]
+    groups = {"all runs": list(runs)} if args.pool else {label: [label] for label in runs}
     selected: dict[str, Any] = {}
+    finalists: list[dict[str, Any]] = []
     start = time.perf_counter()
     with make_executor(workers=args.workers) as pool:
-        for label, row in runs.items():
-            pool_rows = candidates(args.records / f"{label}.sqlite", label, args.top)
-            problem = WalkTask().problem(episodes=args.episodes, perturbation=row.get("perturbation", "default"),
-                                         seed=args.seed)
-            evaluations = BatchEvaluator(problem, pool)([np.array(c["params"]) for c in pool_rows])
-            for cand, ev in zip(pool_rows, evaluations):
-                failed = ev.failed
-                cand["sel_distance"] = float("inf") if failed else float(ev.objective)
-                cand["sel_fall_share"] = 1.0 if failed else float(ev.info["fall_share"])
-                cand["sel_speed"] = 0.0 if failed else float(ev.info["speed"])
-            best = min(pool_rows, key=lambda c: (c["sel_fall_share"], c["sel_distance"], c["idx"]))
-            shares = sorted(c["sel_fall_share"] for c in pool_rows)
-            m = args.episodes
+        for name, labels in groups.items():
+            rows = [c for label in labels for c in candidates(args.records / f"{label}.sqlite", label, args.top)]
+            first = runs[labels[0]]
+            final = race(rows, stages, args.keep, args.seed, first.get("perturbation", "default"), pool,
+                         args.max_falls)
+            best = final[0]
+            row = runs[best["run"]]
+            first_falls = sorted(c["sel_stage_falls"][0] for c in rows)
+            m = stages[0]
             lines.append(
-                f"| {label} | {len(pool_rows)} | {best['idx']} | {round(best['train_fall_share'] * row['episodes'])}"
-                f"/{row['episodes']}, {best['train_speed']:.3f} | {round(best['sel_fall_share'] * m)}/{m}, "
-                f"{best['sel_speed']:.3f} | {round(shares[0] * m)} / {round(float(np.median(shares)) * m)} / "
-                f"{round(shares[-1] * m)} of {m} |")
-            selected[f"{label} (reselected #{best['idx']})"] = {**best, "run": label, "method": row.get("method"),
-                                                               "fall_limit": row.get("fall_limit")}
-            print(f"{label}: #{best['idx']} selection falls {best['sel_fall_share']:.3f}, "
+                f"| {name} | {len(rows)} | {best['idx']} | {round(best['train_fall_share'] * row['episodes'])}"
+                f"/{row['episodes']}, {best['train_speed']:.3f} | {best['sel_falls']}/{best['sel_episodes']}, "
+                f"{best['sel_speed']:.3f} | {first_falls[0]} / {round(float(np.median(first_falls)))} / "
+                f"{first_falls[-1]} of {m} |")
+            selected[f"{best['run']} (reselected #{best['idx']})"] = {
+                **best, "method": row.get("method"), "fall_limit": row.get("fall_limit")}
+            finalists += final if len(stages) > 1 else []
+            print(f"{name}: {best['run']} #{best['idx']} selection falls {best['sel_falls']}/{best['sel_episodes']}, "
                   f"{best['sel_speed']:.3f} m/s ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+    if finalists:
+        lines += ["", f"Finalists (scored on all {total} selection episodes), in the order of the pick within each race:",
+                  "", "| run | evaluation | training: falls, speed m/s | falls per stage | selection: falls, mean speed m/s |",
+                  "|---|---:|---|---|---|"]
+        for c in finalists:
+            k = runs[c["run"]]["episodes"]
+            lines.append(f"| {c['run']} | {c['idx']} | {round(c['train_fall_share'] * k)}/{k}, {c['train_speed']:.3f} | "
+                         + ", ".join(f"{f}/{m}" for f, m in zip(c["sel_stage_falls"], stages))
+                         + f" | {c['sel_falls']}/{c['sel_episodes']}, {c['sel_speed']:.3f} |")
     text = "\n".join(lines)
     print(text)
     if args.out:

@@ -15,7 +15,10 @@ evaluations whose key beats :math:`K^*_k`. Then
 .. math:: w_{k+1} = \min\bigl(u - \ell,\; w_k \cdot (\gamma_+ \text{ if } q_k \ge q_0 \text{ else } \gamma_-)\bigr)
 
 with ``grow`` :math:`\gamma_+ = 1.2`, ``contract`` :math:`\gamma_- = 0.8`, ``success`` :math:`q_0 = 0.05`
-(a 1/20th success rule in the manner of the (1+1)-ES's 1/5th rule). ``box="shrink"`` is the paper's
+(a 1/20th success rule in the manner of the (1+1)-ES's 1/5th rule). With ``success_base="feasible"``,
+:math:`q_k` is the share among the iteration's evaluations that are within every limit (among all of them
+while no feasible point is known), as constrained (1+1)-ES variants judge steps by their feasible
+offspring; the default ``"all"`` counts every evaluation. ``box="shrink"`` is the paper's
 :math:`w_{k+1} = (1 - \sigma) w_k`.
 
 **The best alliance carried across restarts** (``carry=True``). If :math:`x^*` was the point of a member
@@ -114,6 +117,7 @@ SHAPE_MODES = ("fixed", "elite")
 INFEASIBLE_MODES = ("hard", "violation")
 BOUNDARY_MODES = ("shift", "clip")
 RESTART_MODES = ("global", "local")
+SUCCESS_BASES = ("all", "feasible")
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,9 @@ class AdaptiveConfig(AllianceConfig):
         grow: Factor on the box's side after a successful iteration (> 1).
         contract: Factor on the box's side after an unsuccessful one (in (0, 1)).
         success: Share of an iteration's evaluations that must improve for it to count as successful.
+        success_base: ``"all"``: the share is of all the iteration's evaluations; ``"feasible"``: of those
+            within every limit (once a feasible point is known), so that a box half across a limit, around an
+            optimum on it, is not contracted for the infeasible half.
         carry: Carry the member tribes of the best point's alliance into the next iteration, allied.
         weights: ``"mean"`` (the paper's combination) or ``"rank"`` (log weights by member strength).
         shape: ``"fixed"``: the box's sides stay proportional to the bounds' ranges; ``"elite"``: with
@@ -159,6 +166,7 @@ class AdaptiveConfig(AllianceConfig):
     grow: float = 1.2
     contract: float = 0.8
     success: float = 0.05
+    success_base: str = "all"
     carry: bool = True
     weights: str = "mean"
     shape: str = "elite"
@@ -180,6 +188,8 @@ class AdaptiveConfig(AllianceConfig):
         _number("grow", self.grow, lambda v: v > 1.0, "a number > 1")
         _number("contract", self.contract, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
         _number("success", self.success, lambda v: 0.0 < v <= 1.0, "a share in (0, 1]")
+        if self.success_base not in SUCCESS_BASES:
+            raise ConfigError(f"success_base must be one of {SUCCESS_BASES}, got {self.success_base!r}")
         if not isinstance(self.carry, bool):
             raise ConfigError(f"carry must be True or False, got {self.carry!r}")
         if self.weights not in WEIGHT_MODES:
@@ -299,8 +309,9 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         return Value(-key[1] if key[0] == 1 else 0.0, evaluation.resources, True)
 
     def _stored(self, members: Members, point: np.ndarray, evaluation: Evaluation) -> None:
-        self._evaluated += 1
         key = rank_key(evaluation, self.problem.resource_limits)
+        if self.config.success_base == "all" or self._start_key[0] != 0 or key[0] == 0:
+            self._evaluated += 1
         if key < self._start_key:
             self._improved += 1
         if self.config.shape == "elite":

@@ -176,6 +176,18 @@ def test_clipped_tribes_reach_an_optimum_on_the_bounds():
     assert all(np.all((p >= 0) & (p <= 1)) for p in asked), "and never beyond it"
 
 
+def test_successes_counted_among_feasible_evaluations_keep_a_box_across_a_limit_larger(sphere9):
+    """``success_base="feasible"``: without limits nothing changes; across one, the box contracts less."""
+    assert minimize(sphere9, "alliance-adaptive", 600, 0, success_base="feasible") == minimize(sphere9, "alliance-adaptive", 600, 0)
+    sides = {}
+    for base in ("all", "feasible"):
+        result = minimize(TIGHT, "alliance-adaptive", 1500, 0, success_base=base)
+        assert result.feasible
+        sides[base] = result.extra["box_side"]
+    first = next(i for i, (a, f) in enumerate(zip(sides["all"], sides["feasible"])) if a != f)
+    assert sides["feasible"][first] > sides["all"][first], "the same iteration, judged on its feasible share"
+
+
 def test_bad_options_are_refused(sphere9):
     for options, fragment in [
         ({"box": "grow"}, "box must be one of"),
@@ -189,6 +201,7 @@ def test_bad_options_are_refused(sphere9):
         ({"carry": 1}, "carry must be True or False"),
         ({"boundary": "reflect"}, "boundary must be one of"),
         ({"restart": "bipop"}, "restart must be one of"),
+        ({"success_base": "upright"}, "success_base must be one of"),
         ({"tribes": 5}, "unknown adaptive Alliance Algorithm option"),
     ]:
         with pytest.raises(ConfigError, match=fragment):

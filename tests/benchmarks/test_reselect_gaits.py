@@ -1,0 +1,83 @@
+"""``benchmarks/reselect_gaits.py``: a selection in stages scores its finalists on every stage's fresh episodes."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import reselect_gaits  # noqa: E402
+import robust_search  # noqa: E402
+
+from alliance.walk import WalkTask  # noqa: E402
+
+RUN = "alliance-adaptive-b4-s0-k1-start-falls0.5-fromrobust-side0.1"
+
+
+@pytest.fixture(scope="module")
+def records(tmp_path_factory):
+    """A recorded robust search of four candidates, on one episode each, and its gaits file."""
+    folder = tmp_path_factory.mktemp("records")
+    argv = ["--methods", "alliance-adaptive", "--fall-limits", "0.5", "--budget", "4", "--episodes", "1",
+            "--perturb", "start", "--records", str(folder), "--jobs", "1", "--start-from", "robust",
+            "--start-side", "0.1", "--gaits", str(folder / "gaits.json")]
+    assert robust_search.main(argv) == 0
+    return folder
+
+
+def test_finalists_are_scored_on_every_stage_and_the_rest_on_the_first(records, tmp_path, capsys):
+    out = tmp_path / "picked.json"
+    argv = ["--gaits", str(records / "gaits.json"), "--records", str(records), "--top", "3",
+            "--episodes", "1,2", "--keep", "2", "--workers", "1", "--write", str(out)]
+    assert reselect_gaits.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "Stages: 1 episodes (seed 1), then 2 episodes (seed 2); the best 2 go on" in text
+    finalists = [line for line in text.splitlines() if line.startswith(f"| {RUN} |") and "/1, " in line
+                 and line.count("|") == 6]
+    assert len(finalists) == 2, text
+    (label, picked), = json.loads(out.read_text()).items()
+    assert picked["sel_episodes"] == 3 and len(picked["sel_stage_falls"]) == 2
+    # The second stage is its own set of episodes: the robust problem of seed 2, not seed 1's again.
+    second = WalkTask().problem(episodes=2, perturbation="start", seed=2).evaluate(np.array(picked["params"]))
+    first = WalkTask().problem(episodes=1, perturbation="start", seed=1).evaluate(np.array(picked["params"]))
+    assert picked["sel_distance"] == pytest.approx((first.objective + 2 * second.objective) / 3, rel=1e-12)
+    assert label == f"{RUN} (reselected #{picked['idx']})"
+
+
+def test_one_stage_picks_as_before_the_stages_existed(records, tmp_path):
+    out = tmp_path / "picked.json"
+    argv = ["--gaits", str(records / "gaits.json"), "--records", str(records), "--top", "4",
+            "--episodes", "1", "--workers", "1", "--write", str(out)]
+    assert reselect_gaits.main(argv) == 0
+    (picked,) = json.loads(out.read_text()).values()
+    rows = reselect_gaits.candidates(records / f"{RUN}.sqlite", RUN, 4)
+    problem = WalkTask().problem(episodes=1, perturbation="start", seed=1)
+    scored = [(problem.evaluate(np.array(c["params"])), c["idx"]) for c in rows]
+    expected = min(scored, key=lambda s: (s[0].info["fall_share"], s[0].objective, s[1]))
+    assert picked["idx"] == expected[1] and picked["sel_episodes"] == 1
+
+
+def test_a_fall_limit_picks_the_fastest_within_it_not_the_fewest_falls():
+    slow_upright = {"run": "a", "idx": 1, "sel_fall_share": 0.0, "sel_distance": 12.0}
+    fast_one_fall = {"run": "a", "idx": 2, "sel_fall_share": 0.01, "sel_distance": 9.0}
+    fast_many_falls = {"run": "b", "idx": 3, "sel_fall_share": 0.2, "sel_distance": 5.0}
+    rows = [slow_upright, fast_one_fall, fast_many_falls]
+    assert sorted(rows, key=reselect_gaits.rank(None)) == [slow_upright, fast_one_fall, fast_many_falls]
+    assert sorted(rows, key=reselect_gaits.rank(0.02)) == [fast_one_fall, slow_upright, fast_many_falls]
+    assert sorted(rows, key=reselect_gaits.rank(0.0))[0] is slow_upright
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--episodes", "32,x"], "expected episodes per stage"),
+    (["--episodes", "32,0"], "expected episodes per stage"),
+    (["--max-falls", "2"], "--max-falls is a share of episodes in [0, 1]"),
+    (["--keep", "0"], "--top and --keep must be at least 1"),
+])
+def test_bad_selection_settings_are_refused_with_what_was_expected(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as stopped:
+        reselect_gaits.main(["--gaits", str(tmp_path / "none.json"), *argv])
+    assert stopped.value.code == 2
+    assert message in capsys.readouterr().err
