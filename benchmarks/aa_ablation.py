@@ -64,6 +64,7 @@ TRIED: dict[str, dict[str, Any]] = {
     'boundary: "clip"': {"boundary": "clip"},
     'restart: "local"': {"restart": "local"},
     'success_base: "feasible"': {"success_base": "feasible"},
+    "n_tribes: 5": {"n_tribes": 5},
 }
 
 
