@@ -56,7 +56,8 @@ class Reuse:
         return self.problem.evaluate(x)
 
 
-def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any], target: Storage, name: str) -> tuple[RunOutcome, Reuse]:
+def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any], target: Storage, name: str,
+         budget: int | None = None) -> tuple[RunOutcome, Reuse]:
     """Run the recorded run ``run`` of ``source`` again with ``options`` added, as run ``name`` of ``target``.
 
     Args:
@@ -66,6 +67,8 @@ def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any]
         options: Options of the run's method that replace or add to the source run's.
         target: Where the fork is recorded.
         name: The fork's run name.
+        budget: The fork's budget; ``None``, the source run's. A smaller one, with no options, gives the run
+            that budget would have given, served from the records of a longer run, finished or not.
 
     Returns:
         The fork's outcome, and the function that counts what it reused and what it simulated (in this call:
@@ -86,7 +89,8 @@ def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any]
     reuse = Reuse(problem, source.evaluations(run))
     served = Problem(problem.bounds, reuse, problem.resource_limits, problem.names, name=problem.name,
                      version=problem.version)
-    outcome = run_recorded(served, s["method"], s["budget"], s["seed"], {**s["options"], **options}, target, name)
+    outcome = run_recorded(served, s["method"], s["budget"] if budget is None else budget, s["seed"],
+                           {**s["options"], **options}, target, name)
     return outcome, reuse
 
 

@@ -23,7 +23,8 @@ warm start and is refused with one.
 ``--option KEY=VALUE`` passes an option to the methods (in the run names). ``--fork-from FILE.sqlite`` runs a
 variant of a recorded run at the cost of what differs: every point the variant asks that the recorded run
 evaluated is served that evaluation (the episodes are deterministic; ``benchmarks/fork_runs.py``), so the
-records are those of a fresh run.
+records are those of a fresh run. The recorded run may have a larger budget, finished or not: with the same
+options and a smaller ``--budget``, the fork is the shorter run, served entirely from the longer one's records.
 """
 
 from __future__ import annotations
@@ -95,12 +96,12 @@ def run_one(
             from fork_runs import fork
 
             with SQLiteStorage(fork_from) as source:
-                found = [r.name for r in source.runs() if (r.settings["method"], r.settings["budget"],
-                                                           r.settings["seed"]) == (method, budget, seed)]
+                found = [r.name for r in source.runs() if (r.settings["method"], r.settings["seed"]) == (method, seed)
+                         and r.settings["budget"] >= budget]
                 if len(found) != 1:
-                    raise SystemExit(f"error: --fork-from {fork_from}: expected one run of {method}, budget {budget}, "
-                                     f"seed {seed} in it, found {len(found)}")
-                outcome, _ = fork(source, found[0], problem, options, storage, name)
+                    raise SystemExit(f"error: --fork-from {fork_from}: expected one run of {method}, seed {seed}, "
+                                     f"a budget of at least {budget} in it, found {len(found)}")
+                outcome, _ = fork(source, found[0], problem, options, storage, name, budget)
     result = outcome.result
     info = dict(result.info)
     return {
@@ -161,8 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--start-side", type=float, default=0.2, metavar="S", help="with --start-from: the first search scale, a fraction of each range in (0, 1] (default 0.2)")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                         help="an option of the methods, e.g. --option restart=local (values are JSON); in the run names")
-    parser.add_argument("--fork-from", metavar="FILE.sqlite", help="a records file holding a run of the same method, "
-                        "budget and seed whose evaluations serve every point asked again (one run only)")
+    parser.add_argument("--fork-from", metavar="FILE.sqlite", help="a records file holding a run of the same method "
+                        "and seed, with a budget at least --budget, whose evaluations serve every point asked again (one run only)")
     parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
     parser.add_argument("--gaits", type=Path, help="write each run's best gait and figures to FILE.json")
     args = parser.parse_args(argv)

@@ -63,3 +63,17 @@ def test_a_fork_of_several_runs_is_refused(tmp_path, capsys):
                             "--records", str(tmp_path / "r")])
     assert stopped.value.code == 2
     assert "--fork-from forks one run" in capsys.readouterr().err
+
+
+def test_a_fork_with_a_smaller_budget_is_the_shorter_run_served_from_the_longer_ones_records(tmp_path):
+    base = ["--methods", "alliance-adaptive", "--fall-limits", "0.5", "--episodes", "1", "--perturb", "start",
+            "--jobs", "1"]
+    assert robust_search.main([*base, "--budget", "4", "--records", str(tmp_path / "long")]) == 0
+    assert robust_search.main([*base, "--budget", "3", "--records", str(tmp_path / "fresh")]) == 0
+    source = tmp_path / "long" / "alliance-adaptive-b4-s0-k1-start-falls0.5.sqlite"
+    assert robust_search.main([*base, "--budget", "3", "--records", str(tmp_path / "fork"), "--fork-from", str(source)]) == 0
+    name = "alliance-adaptive-b3-s0-k1-start-falls0.5"
+    with SQLiteStorage(tmp_path / "fresh" / f"{name}.sqlite") as a, SQLiteStorage(tmp_path / "fork" / f"{name}.sqlite") as b:
+        assert [(list(r.point), r.objective) for r in b.evaluations(name)] == [
+            (list(r.point), r.objective) for r in a.evaluations(name)], "the fork is the fresh 3-candidate run"
+        assert b.get_run(name).settings["budget"] == 3
