@@ -35,7 +35,7 @@ import platform
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -63,7 +63,7 @@ def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
     return out
 
 
-def rank(max_falls: float | None):
+def rank(max_falls: float | None) -> Callable[[dict[str, Any]], tuple]:
     """The order of a race: what goes on after a stage, and the pick (the first) after the last."""
     def key(c: dict[str, Any]) -> tuple:
         share, distance = c["sel_fall_share"], c["sel_distance"]
@@ -104,7 +104,7 @@ def race(rows: list[dict[str, Any]], stages: list[int], keep: int, seed: int, pe
         if i < len(stages) - 1:
             alive = alive[:keep]
     for c in rows:
-        c.pop("_distance"), c.pop("_speed")
+        del c["_distance"], c["_speed"]
     return alive
 
 
