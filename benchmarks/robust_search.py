@@ -152,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated methods (default: {','.join(METHODS)})")
     parser.add_argument("--fall-limits", default="none,0.1", help="comma-separated fall limits, none for unconstrained (default: none,0.1)")
-    parser.add_argument("--seeds", type=int, default=1, help="search seeds 0..N-1 (default 1)")
+    parser.add_argument("--seeds", type=int, default=1, help="how many search seeds, from --first-seed on (default 1)")
+    parser.add_argument("--first-seed", type=int, default=0, metavar="S", help="the first search seed (default 0)")
     parser.add_argument("--budget", type=int, default=2000, help="candidates per run (default 2000)")
     parser.add_argument("--episodes", type=int, default=8, help="K, perturbed episodes per candidate (default 8)")
     parser.add_argument("--perturb", default="default", help="perturbation preset name (default: default)")
@@ -174,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     methods = args.methods.split(",")
     if args.budget < 1 or args.seeds < 1 or args.jobs < 1 or args.episodes < 1:
         parser.error("--budget, --seeds, --episodes and --jobs must be at least 1")
+    if args.first_seed < 0:
+        parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
     warm = None
     if args.start_from is not None:
         from alliance.walk.cli import gait_from
@@ -195,7 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.fork_from and (len(methods) != 1 or args.seeds != 1 or len(limits) != 1):
         parser.error("--fork-from forks one run: give one method, one fall limit and --seeds 1")
     args.records.mkdir(parents=True, exist_ok=True)
-    tasks = [(m, s, limit) for limit in limits for m in methods for s in range(args.seeds)]
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    tasks = [(m, s, limit) for limit in limits for m in methods for s in seeds]
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:

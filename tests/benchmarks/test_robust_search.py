@@ -66,14 +66,15 @@ def test_a_fork_of_several_runs_is_refused(tmp_path, capsys):
 
 
 def test_a_fork_with_a_smaller_budget_is_the_shorter_run_served_from_the_longer_ones_records(tmp_path):
+    """Of search seed 1 (``--first-seed``): a seed other than 0 can be forked on its own."""
     base = ["--methods", "alliance-adaptive", "--fall-limits", "0.5", "--episodes", "1", "--perturb", "start",
-            "--jobs", "1"]
+            "--jobs", "1", "--first-seed", "1"]
     assert robust_search.main([*base, "--budget", "4", "--records", str(tmp_path / "long")]) == 0
     assert robust_search.main([*base, "--budget", "3", "--records", str(tmp_path / "fresh")]) == 0
-    source = tmp_path / "long" / "alliance-adaptive-b4-s0-k1-start-falls0.5.sqlite"
+    source = tmp_path / "long" / "alliance-adaptive-b4-s1-k1-start-falls0.5.sqlite"
     assert robust_search.main([*base, "--budget", "3", "--records", str(tmp_path / "fork"), "--fork-from", str(source)]) == 0
-    name = "alliance-adaptive-b3-s0-k1-start-falls0.5"
+    name = "alliance-adaptive-b3-s1-k1-start-falls0.5"
     with SQLiteStorage(tmp_path / "fresh" / f"{name}.sqlite") as a, SQLiteStorage(tmp_path / "fork" / f"{name}.sqlite") as b:
         assert [(list(r.point), r.objective) for r in b.evaluations(name)] == [
             (list(r.point), r.objective) for r in a.evaluations(name)], "the fork is the fresh 3-candidate run"
-        assert b.get_run(name).settings["budget"] == 3
+        assert (b.get_run(name).settings["budget"], b.get_run(name).settings["seed"]) == (3, 1)
