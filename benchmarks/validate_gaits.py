@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -109,7 +110,8 @@ def _group(label: str) -> str:
         return "deterministic search (CMA-ES, 1 episode)"
     method = label.split("-b")[0]
     method = {"alliance": "paper's AA", "alliance-adaptive": "adaptive AA", "cma": "CMA-ES"}.get(method, method)
-    limit = "fall limit 0.1" if "falls" in label else "unconstrained"
+    found = re.search(r"-falls([0-9.]+)", label)
+    limit = f"fall limit {float(found.group(1)):g}" if found else "unconstrained"
     return f"robust {method}, {limit}" + (", reselected" if "reselected" in label else "")
 
 
