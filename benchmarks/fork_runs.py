@@ -67,8 +67,9 @@ def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any]
         options: Options of the run's method that replace or add to the source run's.
         target: Where the fork is recorded.
         name: The fork's run name.
-        budget: The fork's budget; ``None``, the source run's. A smaller one, with no options, gives the run
-            that budget would have given, served from the records of a longer run, finished or not.
+        budget: The fork's budget; ``None``, the source run's. With a smaller one and no options, the fork is
+            the run of that budget, served from a longer run's records (finished or not) wherever the points
+            agree: everywhere for a method whose points do not depend on its budget, such as the AAs.
 
     Returns:
         The fork's outcome, and the function that counts what it reused and what it simulated (in this call:

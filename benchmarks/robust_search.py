@@ -24,7 +24,8 @@ warm start and is refused with one.
 variant of a recorded run at the cost of what differs: every point the variant asks that the recorded run
 evaluated is served that evaluation (the episodes are deterministic; ``benchmarks/fork_runs.py``), so the
 records are those of a fresh run. The recorded run may have a larger budget, finished or not: with the same
-options and a smaller ``--budget``, the fork is the shorter run, served entirely from the longer one's records.
+options and a smaller ``--budget``, the fork is the shorter run, served from the longer one's records (entirely
+for the AAs, whose points do not depend on the budget).
 """
 
 from __future__ import annotations
