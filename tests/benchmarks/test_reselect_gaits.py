@@ -81,3 +81,23 @@ def test_bad_selection_settings_are_refused_with_what_was_expected(tmp_path, cap
         reselect_gaits.main(["--gaits", str(tmp_path / "none.json"), *argv])
     assert stopped.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_pooled_race_gives_one_pick_for_all_runs(records, tmp_path, capsys):
+    out = tmp_path / "picked.json"
+    argv = ["--gaits", str(records / "gaits.json"), "--records", str(records), "--top", "2", "--episodes", "1",
+            "--pool", "--workers", "1", "--write", str(out)]
+    assert reselect_gaits.main(argv) == 0
+    assert "| all runs | 2 |" in capsys.readouterr().out
+    (label,) = json.loads(out.read_text())
+    assert label.startswith(RUN)
+
+
+def test_a_pooled_race_refuses_runs_of_different_perturbations(records, tmp_path, capsys):
+    other = json.loads((records / "gaits.json").read_text())
+    other = {f"{label}-other": {**row, "perturbation": "default"} for label, row in other.items()}
+    (tmp_path / "other.json").write_text(json.dumps(other))
+    with pytest.raises(SystemExit) as stopped:
+        reselect_gaits.main(["--gaits", str(records / "gaits.json"), str(tmp_path / "other.json"), "--pool"])
+    assert stopped.value.code == 2
+    assert "--pool races runs of one perturbation" in capsys.readouterr().err
