@@ -56,9 +56,9 @@ DURATION = 20.0  # s, one episode
 
 def run_name(
     method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None,
-    start: tuple[str, float] | None = None, options: dict[str, Any] | None = None,
+    start: tuple[str, float] | None = None, options: dict[str, Any] | None = None, verify: int = 0,
 ) -> str:
-    limit = "free" if fall_limit is None else f"falls{fall_limit:g}"
+    limit = ("free" if fall_limit is None else f"falls{fall_limit:g}") + (f"-verify{verify}" if verify else "")
     warm = "" if start is None else f"-from{start[0]}-side{start[1]:g}"
     more = "".join(f"-{k}{v}" for k, v in sorted((options or {}).items()))
     return f"{method}-b{budget}-s{seed}-k{episodes}-{perturb}-{limit}{warm}{more}"
@@ -67,22 +67,25 @@ def run_name(
 def run_one(
     method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str,
     warm: tuple[str, float, list[float]] | None = None, extra: dict[str, Any] | None = None,
-    fork_from: str | None = None,
+    fork_from: str | None = None, verify: int = 0,
 ) -> dict[str, Any]:
     """Run (or resume, or read back) one recorded robust search; its best gait and training figures.
 
     ``warm`` is a warm start: the gait's word (for the run's name), the first search scale, the gait;
-    ``extra`` more options of the method. With ``fork_from``, a records file holding a run of the same method,
+    ``extra`` more options of the method; ``verify`` the verification episodes of a candidate within the
+    fall limit on its K (:mod:`alliance.walk.robust`). With ``fork_from``, a records file holding a run of the same method,
     budget and seed, every point that run evaluated is served its evaluation (``fork_runs.py``).
     """
     from alliance.harness.runner import run_recorded
     from alliance.harness.storage import SQLiteStorage
     from alliance.walk import WalkTask
 
-    name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2], extra)
+    name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2], extra,
+                    verify)
     options: dict[str, Any] = {} if warm is None else {"x0": warm[2], START_SCALE[method]: warm[1]}
     options.update(extra or {})
-    problem = WalkTask().problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit)
+    problem = WalkTask().problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit,
+                                 verify_episodes=verify)
     start = time.perf_counter()
 
     def progress(index: int, point: Any, evaluation: Any) -> None:
@@ -110,6 +113,7 @@ def run_one(
         "perturbation": perturb, "params": [float(v) for v in result.x], "distance": float(result.objective),
         "feasible": bool(result.feasible), "speed": float(info.get("speed", math.nan)),
         "fall_share": float(info.get("fall_share", math.nan)), "energy": float(info.get("energy", math.nan)),
+        "scored_on": len(info.get("episodes", ())) or episodes,
         "simulated": outcome.simulated, "seconds": time.perf_counter() - start,
     }
 
@@ -125,6 +129,9 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
            f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."]
           if args.start_from else []),
         *([f"Options of the methods: {', '.join(args.option)}."] if args.option else []),
+        *([f"Verification: a candidate within the fall limit on its {args.episodes} episodes is scored on "
+           f"{args.verify_episodes} more (seeds {args.episodes}..{args.episodes + args.verify_episodes - 1}) and judged "
+           "on all of them."] if args.verify_episodes else []),
         *([f"Forked from the recorded run in `{args.fork_from}` (its evaluations served where the points agree)."]
           if args.fork_from else []),
         "",
@@ -135,10 +142,12 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         limit = "none" if r["fall_limit"] is None else f"{r['fall_limit']:g}"
         lines.append(
             f"| {r['method']} | {limit} | {r['seed']} | {r['distance']:.2f} | {r['speed']:.3f} | "
-            f"{round(r['fall_share'] * r['episodes'])}/{r['episodes']} | {'yes' if r['feasible'] else 'no'} | "
+            f"{round(r['fall_share'] * r['scored_on'])}/{r['scored_on']} | {'yes' if r['feasible'] else 'no'} | "
             f"{r['energy']:.0f} |"
         )
-    lines += ["", "Training figures are over the K training episodes; held-out figures come from `alliance validate`."]
+    scored = "the K training episodes" + (" (and the verification episodes of a candidate within the limit)"
+                                          if args.verify_episodes else "")
+    lines += ["", f"Training figures are over {scored}; held-out figures come from `alliance validate`."]
     return "\n".join(lines)
 
 
@@ -157,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first-seed", type=int, default=0, metavar="S", help="the first search seed (default 0)")
     parser.add_argument("--budget", type=int, default=2000, help="candidates per run (default 2000)")
     parser.add_argument("--episodes", type=int, default=8, help="K, perturbed episodes per candidate (default 8)")
+    parser.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the fall limit on its K episodes on M more, judged on all (default 0)")
     parser.add_argument("--perturb", default="default", help="perturbation preset name (default: default)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
@@ -176,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
     methods = args.methods.split(",")
     if args.budget < 1 or args.seeds < 1 or args.jobs < 1 or args.episodes < 1:
         parser.error("--budget, --seeds, --episodes and --jobs must be at least 1")
+    if args.verify_episodes < 0 or (args.verify_episodes and None in limits):
+        parser.error(f"--verify-episodes must be at least 0, and needs a fall limit on every run; got "
+                     f"{args.verify_episodes} with --fall-limits {args.fall_limits}")
     if args.first_seed < 0:
         parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
     warm = None
@@ -205,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
         futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records), warm, extra,
-                               args.fork_from)
+                               args.fork_from, args.verify_episodes)
                    for m, s, limit in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()

@@ -86,16 +86,24 @@ class Divided:
         raise_above: If set, piece 1 of a point whose ``x[0]`` exceeds it raises ``ValueError``.
         kill_once_marker: If set, piece 1 of the first point to get there kills its own process with SIGKILL
             (and creates the file, so that its retry succeeds).
+        more: A second stage: after its ``pieces`` pieces, a point whose ``x[0]`` is below ``more_below``
+            needs this many more (``more_pieces``); extra piece j adds ``0.01 · j · (1 + Σx²)`` to the objective.
+        more_below: The threshold of the second stage.
     """
 
     pieces: int = 3
     sleep: float = 0.0
     raise_above: float | None = None
     kill_once_marker: str | None = None
+    more: int = 0
+    more_below: float = 0.0
 
     @property
     def n_pieces(self) -> int:
         return self.pieces
+
+    def more_pieces(self, x: np.ndarray, pieces: list[dict[str, float | int]]) -> int:
+        return self.more if len(pieces) == self.pieces and x[0] < self.more_below else 0
 
     def piece(self, x: np.ndarray, j: int) -> dict[str, float | int]:
         if self.sleep:
@@ -104,6 +112,8 @@ class Divided:
             raise ValueError(f"x[0] = {x[0]} > {self.raise_above}")
         if j == 1 and self.kill_once_marker is not None and _create(self.kill_once_marker):
             os.kill(os.getpid(), signal.SIGKILL)
+        if j >= self.pieces:
+            return {"objective": 0.01 * j * (1.0 + float(np.sum(x**2))), "resource": 0.0, "pid": os.getpid()}
         part = np.asarray(x, dtype=float)[j :: self.pieces]
         return {"objective": float(np.sum((part - 0.3) ** 2)), "resource": float(np.sum(np.abs(part))), "pid": os.getpid()}
 
@@ -111,7 +121,9 @@ class Divided:
         return sum(p["objective"] for p in pieces), [sum(p["resource"] for p in pieces)]
 
     def __call__(self, x: np.ndarray) -> tuple[float, list[float]]:
-        return self.join(x, [self.piece(x, j) for j in range(self.pieces)])
+        pieces = [self.piece(x, j) for j in range(self.pieces)]
+        pieces += [self.piece(x, j) for j in range(self.pieces, self.pieces + self.more_pieces(x, pieces))]
+        return self.join(x, pieces)
 
 
 def _create(path: str) -> bool:

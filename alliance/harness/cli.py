@@ -51,6 +51,7 @@ def add_parser(subparsers: Any) -> None:
     robust.add_argument("--objective", default="mean", choices=("mean", "cvar", "worst"), help="of the K final distances (default: mean)")
     robust.add_argument("--cvar-level", type=float, default=0.25, metavar="A", help="share of the worst episodes --objective cvar averages (default: 0.25)")
     robust.add_argument("--fall-limit", type=float, default=None, metavar="P", help="hard limit on the share of the K episodes that fall, in [0, 1] (default: none)")
+    robust.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the limits on its K episodes on M more, and judge it on all K + M (needs --fall-limit or --energy-limit; default: 0)")
     robust.add_argument("--episode-seed", type=int, default=0, metavar="S", help="seed of the K episodes' perturbations (default: 0)")
     where = opt.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core; 0: in this process)")
@@ -75,7 +76,7 @@ def add_parser(subparsers: Any) -> None:
 #: Arguments of ``alliance optimize`` itself: an ``--option`` of one of these names is a mistake.
 MAIN_ARGUMENTS = ("method", "budget", "seed", "energy_limit", "workers", "dask", "db", "name", "option", "output",
                   "quiet", "problem", "episodes", "perturb", "objective", "cvar_level", "fall_limit", "episode_seed",
-                  "eval_timeout", "start_from")
+                  "verify_episodes", "eval_timeout", "start_from")
 
 #: Methods that take a starting point (the option ``x0``), for ``--start-from``.
 WARM_START_METHODS = ("cma", "alliance-adaptive")
@@ -120,7 +121,8 @@ def default_name(
 
 def robust_name(args: argparse.Namespace) -> str:
     """The part of the default run name that says the robust settings; empty for the paper's problem."""
-    if args.episodes == 1 and args.perturb is None and args.objective == "mean" and args.fall_limit is None:
+    if (args.episodes == 1 and args.perturb is None and args.objective == "mean" and args.fall_limit is None
+            and not args.verify_episodes):
         return ""
     perturb = "default" if args.perturb is None else args.perturb
     if perturb.strip().startswith("{"):  # JSON: a short digest, so that the name stays a file-name-safe word
@@ -130,6 +132,8 @@ def robust_name(args: argparse.Namespace) -> str:
     parts = [f"k{args.episodes}", perturb, args.objective + (f"{args.cvar_level:g}" if args.objective == "cvar" else "")]
     if args.fall_limit is not None:
         parts.append(f"falls{args.fall_limit:g}")
+    if args.verify_episodes:
+        parts.append(f"verify{args.verify_episodes}")
     if args.episode_seed:
         parts.append(f"es{args.episode_seed}")
     return "-".join(parts)
@@ -338,6 +342,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         objective=args.objective,
         cvar_level=args.cvar_level,
         fall_limit=args.fall_limit,
+        verify_episodes=args.verify_episodes,
     )
     check_eval_timeout(args.eval_timeout)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
@@ -395,6 +400,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         record.update(
             episodes=args.episodes, perturbation=args.perturb or "default", objective=args.objective,
             fall_limit=args.fall_limit, episode_seed=args.episode_seed, fall_share=info.get("fall_share"),
+            verify_episodes=args.verify_episodes, scored_on=len(info.get("episodes", ())) or None,
         )
     write_output(output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print(f"{'resumed' if outcome.resumed else 'finished'} run {name!r}: {result.evaluations} evaluations "
@@ -405,7 +411,7 @@ def run_optimize(args: argparse.Namespace) -> int:
           + ("" if record["feasible"] or not math.isfinite(distance) else f" (infeasible: over {over_what(problem, result)})")
           + (f", {'mean ' if robust else ''}speed {record['speed']:.3f} m/s" if "speed" in record else "")
           + (f", {'mean ' if robust else ''}energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
-          + (f", fell in {round(record['fall_share'] * args.episodes)} of {args.episodes} episodes"
+          + (f", fell in {round(record['fall_share'] * record['scored_on'])} of {record['scored_on']} episodes"
              if robust and record.get("fall_share") is not None
              else f", fell at {record['fall_time']:.1f} s" if record.get("fell")
              else ", did not fall" if math.isfinite(distance) else ""))
@@ -418,6 +424,8 @@ def problem_summary(args: argparse.Namespace) -> str:
     """The robust settings, for the first line of ``alliance optimize``."""
     objective = f"cvar at {args.cvar_level:g}" if args.objective == "cvar" else args.objective
     falls = f", fall limit {args.fall_limit:g}" if args.fall_limit is not None else ""
+    if args.verify_episodes:
+        falls += f", {args.verify_episodes} more within the limits"
     return f"{args.episodes} episodes per candidate ({args.perturb or 'default'} perturbation, {objective}{falls})"
 
 

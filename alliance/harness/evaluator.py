@@ -26,6 +26,13 @@ sequential optimizer. The evaluation is the one ``problem.evaluate`` gives, sinc
 ``join(x, [piece(x, j) for j in range(n_pieces)])``; it is recorded as one record. A piece that raises makes
 the point's evaluation failed with its message.
 
+A divisible function may also come in *stages*: with a method ``more_pieces(x, results)``, once the pieces
+asked so far are back (their results in piece order), it says how many more pieces the point needs (0: none,
+join now); pieces ``len(results), len(results) + 1, ...`` then go to the executor in turn, ahead of later
+points' pieces. The function's own call runs the same loop, so the evaluation is again the one
+``problem.evaluate`` gives (:class:`~alliance.walk.robust.RobustWalkEvaluator`'s verification episodes are
+such a second stage).
+
 A worker that dies mid-evaluation does not end the run. Its evaluation is attempted once more, alone
 (nothing else in flight, so that a second death can only be its own; a broken process pool loses every
 evaluation it holds, the innocent ones included, and these pass their retry), and if that worker dies
@@ -195,6 +202,9 @@ class BatchEvaluator:
         # units of work: (index, None) for a whole evaluation, (index, j) for piece j of a divisible one
         self._pieces = n_pieces(problem)
         self._parts: dict[int, dict[int, tuple[Any, str, float]]] = {}  # index -> piece -> (result, worker, s)
+        self._expected: dict[int, int] = {}  # index -> the pieces asked so far (a staged function asks for more)
+        more = getattr(problem.function, "more_pieces", None) if self._pieces is not None else None
+        self._more: Callable[[np.ndarray, list[Any]], int] | None = more if callable(more) else None
         self._todo: deque[tuple[int, int | None]] = deque()
         self._suspects: deque[tuple[int, int | None]] = deque()  # lost once: retried one at a time, alone
         self._attempts: dict[tuple[int, int | None], int] = {}
@@ -276,6 +286,7 @@ class BatchEvaluator:
                     self._todo.append((index, None))
                 else:
                     self._parts[index] = {}
+                    self._expected[index] = self._pieces
                     self._todo.extend((index, j) for j in range(self._pieces))
                 continue
             self._done[index] = record.evaluation
@@ -413,11 +424,35 @@ class BatchEvaluator:
                 continue
             parts = self._parts[index]
             parts[piece] = outcome
-            if len(parts) == self._pieces:
-                del self._parts[index]
+            if len(parts) == self._expected[index] and not self._ask_more(index, parts):
+                del self._parts[index], self._expected[index]
                 evaluation, worker = self._join(index, parts)
                 self._done[index] = self._finish(index, self._points[index], evaluation, worker)
         self._submit_waiting()  # keep the workers busy while the caller takes in what finished
+
+    def _ask_more(self, index: int, parts: dict[int, tuple[Any, str, float]]) -> bool:
+        """Queue the next stage of a staged divisible point, ahead of later points; whether there is one.
+
+        No stage follows a failed piece, and an error of ``more_pieces`` (or a count that is not a whole
+        number ≥ 0) is left for the join to report as the point's failure.
+        """
+        results = [parts[j][0] for j in range(len(parts))]
+        if self._more is None or any(isinstance(r, _PieceFailed) for r in results):
+            return False
+        try:
+            more = self._more(self._points[index].copy(), results)
+        except Exception as exc:  # noqa: BLE001 - the function's failure is data
+            parts[len(parts)] = (_PieceFailed(f"more_pieces: {type(exc).__name__}: {exc}"), "", 0.0)
+            return False
+        if isinstance(more, bool) or not isinstance(more, int | np.integer) or more < 0:
+            parts[len(parts)] = (_PieceFailed(f"more_pieces must return a whole number >= 0, got {more!r}"), "", 0.0)
+            return False
+        if more == 0:
+            return False
+        first = self._expected[index]
+        self._expected[index] = first + int(more)
+        self._todo.extendleft((index, j) for j in reversed(range(first, first + int(more))))
+        return True
 
     def _join(self, index: int, parts: dict[int, tuple[Any, str, float]]) -> tuple[Evaluation, str]:
         """The evaluation of a divisible point from its pieces' results, and the workers that computed them."""
@@ -442,5 +477,6 @@ class BatchEvaluator:
         self._done.clear()
         self._todo.clear()
         self._parts.clear()
+        self._expected.clear()
         self._suspects.clear()
         self._attempts.clear()

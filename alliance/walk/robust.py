@@ -24,11 +24,22 @@ With d_j the final distance to the target of episode j, e_j its energy and f_j �
 
 An episode that diverges makes the candidate's evaluation failed, with the episode and its seed in the message.
 
+**Verification episodes.** A fall share judged on K = 16 episodes cannot tell a gait that falls in 5% of
+them from one that never falls (0.95¹⁶ ≈ 0.44), so a search under a fall limit keeps candidates that fall
+held out. With ``verify_episodes`` M > 0, a candidate that is within every limit on its K episodes is scored
+on M more, episodes K, …, K + M − 1 of the same seeds (common to every candidate again), and its objective,
+mean energy and fall share are those of all K + M; a candidate outside a limit on the K episodes is not
+verified (it is infeasible either way: a verification can only confirm a feasible candidate or reject it).
+The evaluation stays a deterministic function of x, and the extra episodes are spent only where a limit
+is met, which late in a search is where the candidates that matter are. ``info["verified"]`` says whether the
+candidate got them.
+
 **Pieces.** The K episodes are independent, so the evaluation function is *divisible*: it has ``n_pieces``
-(= K), ``piece(x, j)`` (episode j, run anywhere, returning a small dict) and ``join(x, pieces)`` (the
-evaluation from the K dicts, in the driver). Calling it runs ``join(x, [piece(x, j) for j in range(K)])``, so
-the harness's :class:`~alliance.harness.BatchEvaluator`, which sends the pieces to the workers separately and
-joins them, gives the same evaluation bit for bit.
+(= K), ``piece(x, j)`` (episode j, run anywhere, returning a small dict), ``more_pieces(x, pieces)`` (M after
+the K pieces of a candidate within the limits, else 0) and ``join(x, pieces)`` (the evaluation from the K or
+K + M dicts, in the driver). Calling it runs the K pieces, then the M more when ``more_pieces`` asks for
+them, then ``join``, so the harness's :class:`~alliance.harness.BatchEvaluator`, which sends the pieces to the
+workers separately and joins them, gives the same evaluation bit for bit.
 
 Example:
     >>> from alliance.walk import REFERENCE_GAIT, WalkTask
@@ -109,6 +120,8 @@ class RobustWalkEvaluator:
         cvar_level: α of ``"cvar"``, in (0, 1].
         energy_limit: The limit on the mean energy, J, or ``None``.
         fall_limit: The limit on the share of episodes that fall, in [0, 1], or ``None``.
+        verify_episodes: M, the episodes more for a candidate within the limits on its K (0: none); needs a
+            limit, and K + M ≤ :data:`MAX_EPISODES`.
 
     Raises:
         ConfigError: On a setting out of its range.
@@ -122,6 +135,7 @@ class RobustWalkEvaluator:
     cvar_level: float = 0.25
     energy_limit: float | None = None
     fall_limit: float | None = None
+    verify_episodes: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "episodes", _check_count(self.episodes, "episodes", 1, MAX_EPISODES))
@@ -137,6 +151,13 @@ class RobustWalkEvaluator:
             object.__setattr__(self, "energy_limit", check_limit(self.energy_limit, "energy_limit", "joules"))
         if self.fall_limit is not None:
             object.__setattr__(self, "fall_limit", _check_share(self.fall_limit, "fall_limit"))
+        verify = _check_count(self.verify_episodes, "verify_episodes", 0, MAX_EPISODES - self.episodes)
+        if verify and not self.resource_limits:
+            raise ConfigError(
+                f"verify_episodes={verify} needs a fall_limit or an energy_limit: only a candidate within the "
+                "limits on its training episodes is verified on more"
+            )
+        object.__setattr__(self, "verify_episodes", verify)
 
     @property
     def resource_limits(self) -> tuple[float, ...]:
@@ -145,8 +166,8 @@ class RobustWalkEvaluator:
 
     @property
     def seeds(self) -> tuple[int, ...]:
-        """The perturbation seeds of the K episodes."""
-        return episode_seeds(self.seed, self.episodes)
+        """The perturbation seeds of the K episodes, then of the M verification episodes."""
+        return episode_seeds(self.seed, self.episodes + self.verify_episodes)
 
     @property
     def n_pieces(self) -> int:
@@ -161,6 +182,8 @@ class RobustWalkEvaluator:
         tag = f"/robust:episodes={self.episodes};seed={self.seed};perturbation={perturbation};objective={objective}"
         if self.fall_limit is not None:
             tag += ";falls"
+        if self.verify_episodes:
+            tag += f";verify={self.verify_episodes}"
         return tag
 
     def piece(self, x: Sequence[float], j: int) -> dict[str, Any]:
@@ -182,16 +205,35 @@ class RobustWalkEvaluator:
             "fall_time": outcome.fall_time,
         }
 
+    def more_pieces(self, x: Sequence[float], pieces: Sequence[dict[str, Any]]) -> int:
+        """How many episodes candidate x needs after ``pieces``: M after K within the limits, else 0."""
+        if not self.verify_episodes or len(pieces) != self.episodes or any("diverged" in p for p in pieces):
+            return 0
+        return self.verify_episodes if self._within_limits(pieces) else 0
+
+    def _within_limits(self, pieces: Sequence[dict[str, Any]]) -> bool:
+        return all(v <= limit for v, limit in zip(self._resources(pieces), self.resource_limits, strict=True))
+
+    def _resources(self, pieces: Sequence[dict[str, Any]]) -> list[float]:
+        resources = []
+        if self.energy_limit is not None:
+            resources.append(float(np.mean([p["energy"] for p in pieces])))
+        if self.fall_limit is not None:
+            resources.append(sum(bool(p["fell"]) for p in pieces) / len(pieces))
+        return resources
+
     def join(self, x: Sequence[float], pieces: Sequence[dict[str, Any]]) -> Evaluation:
-        """The evaluation of candidate x from its K episodes' pieces, in episode order."""
+        """The evaluation of candidate x from its K (or K + M) episodes' pieces, in episode order."""
         n_resources = len(self.resource_limits)
-        if len(pieces) != self.episodes:
-            raise ConfigError(f"expected the results of {self.episodes} episodes, got {len(pieces)}")
         for j, piece in enumerate(pieces):
             if "diverged" in piece:
                 return Evaluation.failure(
                     f"simulation diverged in episode {j} (seed {piece['seed']}): {piece['diverged']}", n_resources
                 )
+        verified = len(pieces) == self.episodes + self.verify_episodes > self.episodes
+        if len(pieces) != self.episodes and not (verified and self._within_limits(pieces[: self.episodes])):
+            expected = f"{self.episodes}" + (f" (or {len(self.seeds)} when within the limits)" if self.verify_episodes else "")
+            raise ConfigError(f"expected the results of {expected} episodes, got {len(pieces)}")
         distances = np.array([p["distance"] for p in pieces])
         falls = [bool(p["fell"]) for p in pieces]
         if self.objective == "mean":
@@ -199,15 +241,11 @@ class RobustWalkEvaluator:
         elif self.objective == "worst":
             objective = float(distances.max())
         else:
-            worst = math.ceil(self.cvar_level * self.episodes - 1e-9)
+            worst = math.ceil(self.cvar_level * len(pieces) - 1e-9)
             objective = float(np.sort(distances)[-worst:].mean())
         energy = float(np.mean([p["energy"] for p in pieces]))
-        fall_share = sum(falls) / self.episodes
-        resources = []
-        if self.energy_limit is not None:
-            resources.append(energy)
-        if self.fall_limit is not None:
-            resources.append(fall_share)
+        fall_share = sum(falls) / len(pieces)
+        resources = self._resources(pieces)
         fall_times = [p["fall_time"] for p in pieces if p["fell"]]
         joint_energy = np.mean([p["joint_energy"] for p in pieces], axis=0)
         info = {
@@ -219,7 +257,12 @@ class RobustWalkEvaluator:
             "fall_time": min(fall_times) if fall_times else None,
             "episodes": [{k: v for k, v in p.items() if k != "joint_energy"} for p in pieces],
         }
+        if self.verify_episodes:
+            info["verified"] = verified
         return Evaluation(objective, tuple(resources), info=info)
 
     def __call__(self, x: Sequence[float]) -> Evaluation:
-        return self.join(x, [self.piece(x, j) for j in range(self.episodes)])
+        pieces = [self.piece(x, j) for j in range(self.episodes)]
+        more = self.more_pieces(x, pieces)
+        pieces += [self.piece(x, j) for j in range(self.episodes, self.episodes + more)]
+        return self.join(x, pieces)

@@ -425,6 +425,7 @@ class WalkTask:
         objective: str = "mean",
         cvar_level: float = 0.25,
         fall_limit: float | None = None,
+        verify_episodes: int = 0,
     ) -> Problem:
         """The task as a problem: minimize the final distance, optionally with an energy limit (J).
 
@@ -432,7 +433,8 @@ class WalkTask:
         ``episodes`` > 1, a ``perturbation``, an ``objective`` other than the mean or a ``fall_limit`` makes it
         a robust problem (:mod:`alliance.walk.robust`): each candidate scored over the same K perturbed
         episodes, the energy resource their mean energy, and with ``fall_limit`` the share of episodes that
-        fall a second resource with that limit.
+        fall a second resource with that limit. With ``verify_episodes`` M, a candidate within the limits on
+        its K episodes is scored on M more, and judged on all K + M.
 
         Args:
             energy_limit: Upper limit on the episode's energy (a robust problem: the mean energy), J; ``None``
@@ -444,6 +446,7 @@ class WalkTask:
             objective: ``"mean"``, ``"cvar"`` (at ``cvar_level``) or ``"worst"`` of the final distances.
             cvar_level: Share of the worst episodes the CVaR averages, in (0, 1].
             fall_limit: Upper limit on the share of the K episodes that fall, in [0, 1]; ``None`` for none.
+            verify_episodes: M, the episodes more for a candidate within the limits on its K (0: none).
 
         Returns:
             An :class:`alliance.Problem` named ``"walk"`` over the 9 gait parameters; its evaluations carry
@@ -459,6 +462,8 @@ class WalkTask:
             (9, (500.0,))
             >>> WalkTask(duration=1.0).problem(episodes=8, fall_limit=0.1).resource_limits
             (0.1,)
+            >>> WalkTask(duration=1.0).problem(episodes=16, fall_limit=0.02, verify_episodes=48).function.seeds[-1]
+            63
         """
         from alliance.walk.robust import RobustWalkEvaluator
 
@@ -467,7 +472,8 @@ class WalkTask:
             limits = (check_limit(energy_limit, "energy_limit", "joules"),)
         if isinstance(episodes, bool):
             raise ConfigError(f"episodes must be a whole number in [1, 65536], got {episodes!r}")
-        robust = episodes != 1 or perturbation is not None or objective != "mean" or fall_limit is not None
+        robust = (episodes != 1 or perturbation is not None or objective != "mean" or fall_limit is not None
+                  or verify_episodes != 0)
         if not robust:
             function: Any = WalkEvaluator(self, constrained=bool(limits))
             tag = ""
@@ -481,6 +487,7 @@ class WalkTask:
                 cvar_level=cvar_level,
                 energy_limit=energy_limit,
                 fall_limit=fall_limit,
+                verify_episodes=verify_episodes,
             )
             limits = function.resource_limits
             tag = function.version_tag

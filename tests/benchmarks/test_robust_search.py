@@ -28,7 +28,20 @@ def test_a_warm_started_search_evaluates_its_gait_first_and_names_the_start(tmp_
     assert "Warm start: every run starts at the gait `robust`, with a first search scale of 0.1" in capsys.readouterr().out
 
 
+def test_a_verified_search_judges_a_candidate_within_the_limit_on_all_its_episodes(tmp_path, capsys):
+    argv = ["--methods", "random", "--fall-limits", "1", "--budget", "2", "--episodes", "1", "--perturb", "start",
+            "--verify-episodes", "2", "--records", str(tmp_path), "--jobs", "1"]
+    assert robust_search.main(argv) == 0
+    name = "random-b2-s0-k1-start-falls1-verify2"
+    with SQLiteStorage(tmp_path / f"{name}.sqlite") as storage:
+        assert [len(r.evaluation.info["episodes"]) for r in storage.evaluations(name)] == [3, 3]
+    out = capsys.readouterr().out
+    assert "| random | 1 | 0 |" in out and "/3 | yes |" in out
+    assert "is scored on 2 more (seeds 1..2)" in out
+
+
 @pytest.mark.parametrize("argv,message", [
+    (["--methods", "cma", "--fall-limits", "none", "--verify-episodes", "4"], "needs a fall limit on every run"),
     (["--methods", "alliance", "--start-from", "robust"], "alliance has no warm start"),
     (["--methods", "cma", "--start-from", "robust", "--start-side", "0"], "--start-side must be a fraction"),
     (["--methods", "cma", "--start-from", "nowhere.json"], "expected a preset (reference, robust)"),

@@ -524,6 +524,20 @@ def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(t
     assert "random-b4-s0-free'" in capsys.readouterr().out
 
 
+def test_verification_episodes_score_a_candidate_within_the_limits_on_more_and_name_the_run(tmp_path, capsys):
+    db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
+    argv = ["optimize", "--method", "random", "--budget", "3", "--episodes", "2", "--perturb", "start",
+            "--fall-limit", "1", "--verify-episodes", "3", "--workers", "0", "--db", str(db), "--output", str(out),
+            "--quiet"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    name = "random-b3-s0-free-k2-start-mean-falls1-verify3"
+    assert f"run {name!r}" in printed and "of 5 episodes" in printed  # every candidate is within a limit of 1
+    best = json.loads(out.read_text())
+    assert (best["verify_episodes"], best["scored_on"]) == (3, 5)
+    assert all(len(r.evaluation.info["episodes"]) == 5 and r.evaluation.info["verified"] for r in records(db, name))
+
+
 def test_sigterm_stops_like_ctrl_c_marks_the_run_interrupted_and_the_same_command_resumes(tmp_path):
     db = tmp_path / "runs.sqlite"
     # `kill PID`, or a batch scheduler ending the job: SIGTERM to the driver only

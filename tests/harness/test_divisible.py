@@ -83,6 +83,50 @@ def test_a_piece_whose_worker_dies_is_retried_and_the_point_completes(tmp_path):
     assert [r.objective for r in results] == [problem.evaluate(p).objective for p in POINTS[:2]]
 
 
+def test_a_staged_point_runs_its_second_stage_on_the_workers_and_joins_to_the_evaluation(tmp_path):
+    problem = divided(pieces=2, more=3, more_below=0.0, sleep=0.05)
+    staged = [p[0] < 0.0 for p in POINTS]
+    assert any(staged) and not all(staged)
+    with make_executor(workers=2) as executor, SQLiteStorage(tmp_path / "r.sqlite") as storage:
+        storage.open_run("r", {"seed": 0})
+        results = BatchEvaluator(problem, executor, storage, "r")(POINTS)
+        records = storage.evaluations("r")
+    assert [r.objective for r in results] == [problem.evaluate(p).objective for p in POINTS]
+    unstaged = divided(pieces=2)
+    assert [r.objective != unstaged.evaluate(p).objective for r, p in zip(results, POINTS)] == staged
+    assert len(records) == len(POINTS)  # still one record per point
+
+
+def test_a_staged_run_killed_midway_resumes_on_a_pool_to_the_serial_run():
+    problem = divided(pieces=2, more=2, more_below=0.2)
+    whole = run_recorded(problem, "alliance", 40, 4, {}, InMemoryStorage(), "r")
+    storage = InMemoryStorage()
+
+    def stop_after_12(index, point, evaluation):
+        if index == 11:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        run_recorded(problem, "alliance", 40, 4, {}, storage, "r", on_result=stop_after_12)
+    with make_executor(workers=2) as executor:
+        resumed = run_recorded(problem, "alliance", 40, 4, {}, storage, "r", executor=executor)
+    assert resumed.result == whole.result
+    assert (resumed.replayed, resumed.simulated) == (12, 28)
+
+
+class _BadStage(Divided):
+    def more_pieces(self, x, pieces):
+        return -1 if x[0] < 0.0 else 0
+
+
+def test_a_second_stage_that_cannot_be_counted_fails_its_point_only():
+    problem = Problem([(-1.0, 1.0)] * 5, _BadStage(pieces=2), (3.0,), name="bad", version="1")
+    with make_executor(workers=2) as executor:
+        results = BatchEvaluator(problem, executor)(POINTS)
+    assert [r.failed for r in results] == [p[0] < 0.0 for p in POINTS]
+    assert "more_pieces must return a whole number >= 0, got -1" in next(r for r in results if r.failed).message
+
+
 @pytest.mark.parametrize("where", [{"workers": 0}, {"workers": 2}, {"dask": "local:2"}], ids=["serial", "pool", "dask"])
 def test_a_robust_walking_run_is_the_same_with_any_number_of_workers(where):
     problem = WalkTask(duration=0.5).problem(episodes=3, perturbation=START, fall_limit=0.5)

@@ -36,6 +36,8 @@ CASES = [
     ("episodes 0", [*OPT, "--episodes", "0"], "episodes must be a whole number in [1, 65536]"),
     ("fall limit over 1", [*OPT, "--fall-limit", "1.5"], "fall_limit must be a number in [0, 1]"),
     ("fall limit -inf", [*OPT, "--fall-limit", "-inf"], "fall_limit must be a number in [0, 1]"),
+    ("verify without a limit", [*OPT, "--episodes", "4", "--verify-episodes", "8"], "verify_episodes=8 needs a fall_limit or an energy_limit"),
+    ("verify negative", [*OPT, "--fall-limit", "0.1", "--verify-episodes", "-2"], "verify_episodes must be a whole number in [0, 65535]"),
     ("unknown perturbation", [*OPT, "--perturb", "shaky"], "unknown perturbation 'shaky'"),
     ("negative perturbation scale", [*OPT, "--perturb", '{{"mass": -0.1}}'], "mass must be a scale >= 0"),
     ("cvar level 0", [*OPT, "--episodes", "4", "--objective", "cvar", "--cvar-level", "0"], "cvar_level must be in (0, 1]"),

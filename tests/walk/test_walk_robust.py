@@ -103,6 +103,42 @@ def test_the_version_names_every_setting_that_changes_an_evaluation():
     assert "robust" in WalkTask().problem(perturbation="start").version
 
 
+def test_a_candidate_within_the_limits_is_verified_on_more_episodes_and_judged_on_all_of_them():
+    verified = TASK.problem(episodes=4, perturbation=PUSHED, fall_limit=1.0, verify_episodes=4)
+    evaluation = verified.evaluate(REFERENCE_GAIT)
+    assert evaluation.info["verified"]
+    assert [e["seed"] for e in evaluation.info["episodes"]] == list(episode_seeds(0, 8))
+    # judged on all 8: the evaluation of the problem of 8 episodes (the same seeds), which falls in some
+    eight = TASK.problem(episodes=8, perturbation=PUSHED, fall_limit=1.0).evaluate(REFERENCE_GAIT)
+    assert (evaluation.objective, evaluation.resources) == (eight.objective, eight.resources)
+    assert 0 < evaluation.resources[0] < 1
+
+
+def test_a_candidate_over_a_limit_on_its_training_episodes_is_not_verified():
+    over = TASK.problem(episodes=4, perturbation=PUSHED, energy_limit=1.0, fall_limit=1.0, verify_episodes=4)
+    evaluation = over.evaluate(REFERENCE_GAIT)
+    four = TASK.problem(episodes=4, perturbation=PUSHED, energy_limit=1.0, fall_limit=1.0).evaluate(REFERENCE_GAIT)
+    assert not evaluation.info["verified"] and len(evaluation.info["episodes"]) == 4
+    assert (evaluation.objective, evaluation.resources) == (four.objective, four.resources)
+    assert not over.feasible(evaluation)
+
+
+def test_verification_is_a_second_stage_of_pieces_and_changes_the_version_only_when_asked():
+    function = TASK.problem(episodes=2, perturbation=START, fall_limit=1.0, verify_episodes=3).function
+    gait = np.array(REFERENCE_GAIT)
+    first = [function.piece(gait, j) for j in range(2)]
+    assert function.more_pieces(gait, first) == 3
+    pieces = first + [function.piece(gait, j) for j in range(2, 5)]
+    assert function.more_pieces(gait, pieces) == 0
+    assert function.join(gait, pieces) == function(gait)
+    with pytest.raises(ConfigError, match="expected the results of 2 \\(or 5 when within the limits\\) episodes"):
+        function.join(gait, pieces[:4])
+    plain = TASK.problem(episodes=2, perturbation=START, fall_limit=1.0)
+    assert plain.version + ";verify=3" == TASK.problem(episodes=2, perturbation=START, fall_limit=1.0,
+                                                       verify_episodes=3).version
+    assert "verify" not in plain.version and "verified" not in plain.evaluate(gait).info
+
+
 class _Stop(Exception):
     pass
 
@@ -140,6 +176,10 @@ def test_a_robust_search_resumes_exactly():
         ({"perturbation": "shaky"}, "unknown perturbation 'shaky'"),
         ({"perturbation": {"mass": -0.05}}, "mass must be a scale >= 0"),
         ({"episodes": 2, "seed": -1}, "seed must be a whole number"),
+        ({"fall_limit": 0.1, "verify_episodes": -1}, "verify_episodes must be a whole number in \\[0, 65535\\]"),
+        ({"fall_limit": 0.1, "verify_episodes": 2.5}, "verify_episodes must be a whole number"),
+        ({"episodes": 16, "fall_limit": 0.1, "verify_episodes": 2**16}, "verify_episodes must be a whole number in \\[0, 65520\\]"),
+        ({"episodes": 4, "verify_episodes": 4}, "verify_episodes=4 needs a fall_limit or an energy_limit"),
     ],
 )
 def test_bad_robust_settings_get_a_clear_error(settings, message):
