@@ -57,7 +57,8 @@ def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
         seen.add(r.point)
         info = r.evaluation.info
         out.append({"run": run, "idx": r.index, "params": list(r.point), "train_distance": float(r.evaluation.objective),
-                    "train_fall_share": float(info["fall_share"]), "train_speed": float(info["speed"])})
+                    "train_fall_share": float(info["fall_share"]), "train_speed": float(info["speed"]),
+                    "train_episodes": len(info["episodes"])})  # K, or K + M for a verified candidate
         if len(out) == top:
             break
     return out
@@ -180,8 +181,8 @@ def main(argv: list[str] | None = None) -> int:
             first_falls = sorted(c["sel_stage_falls"][0] for c in rows)
             m = stages[0]
             lines.append(
-                f"| {name} | {len(rows)} | {best['idx']} | {round(best['train_fall_share'] * row['episodes'])}"
-                f"/{row['episodes']}, {best['train_speed']:.3f} | {best['sel_falls']}/{best['sel_episodes']}, "
+                f"| {name} | {len(rows)} | {best['idx']} | {round(best['train_fall_share'] * best['train_episodes'])}"
+                f"/{best['train_episodes']}, {best['train_speed']:.3f} | {best['sel_falls']}/{best['sel_episodes']}, "
                 f"{best['sel_speed']:.3f} | {first_falls[0]} / {round(float(np.median(first_falls)))} / "
                 f"{first_falls[-1]} of {m} |")
             selected[f"{best['run']} (reselected #{best['idx']})"] = {
@@ -194,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
                   "", "| run | evaluation | training: falls, speed m/s | falls per stage | selection: falls, mean speed m/s |",
                   "|---|---:|---|---|---|"]
         for c in finalists:
-            k = runs[c["run"]]["episodes"]
+            k = c["train_episodes"]
             lines.append(f"| {c['run']} | {c['idx']} | {round(c['train_fall_share'] * k)}/{k}, {c['train_speed']:.3f} | "
                          + ", ".join(f"{f}/{m}" for f, m in zip(c["sel_stage_falls"], stages))
                          + f" | {c['sel_falls']}/{c['sel_episodes']}, {c['sel_speed']:.3f} |")

@@ -101,3 +101,14 @@ def test_a_pooled_race_refuses_runs_of_different_perturbations(records, tmp_path
         reselect_gaits.main(["--gaits", str(records / "gaits.json"), str(tmp_path / "other.json"), "--pool"])
     assert stopped.value.code == 2
     assert "--pool races runs of one perturbation" in capsys.readouterr().err
+
+
+def test_a_verified_candidate_shows_its_training_falls_over_all_its_episodes(tmp_path, capsys):
+    argv = ["--methods", "random", "--fall-limits", "1", "--budget", "2", "--episodes", "1", "--perturb", "start",
+            "--verify-episodes", "2", "--records", str(tmp_path), "--jobs", "1", "--gaits", str(tmp_path / "g.json")]
+    assert robust_search.main(argv) == 0
+    assert reselect_gaits.main(["--gaits", str(tmp_path / "g.json"), "--records", str(tmp_path), "--top", "2",
+                                "--episodes", "1,1", "--keep", "2", "--workers", "1"]) == 0
+    finalists = [line for line in capsys.readouterr().out.splitlines()
+                 if line.startswith("| random-b2-s0-k1-start-falls1-verify2 |") and line.count("|") == 6]
+    assert len(finalists) == 2 and all("/3, " in line for line in finalists)  # 1 training episode + 2 verifying
