@@ -89,7 +89,7 @@ def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any]
         )
     reuse = Reuse(problem, source.evaluations(run))
     served = Problem(problem.bounds, reuse, problem.resource_limits, problem.names, name=problem.name,
-                     version=problem.version)
+                     version=problem.version, engine=problem.engine)
     outcome = run_recorded(served, s["method"], s["budget"] if budget is None else budget, s["seed"],
                            {**s["options"], **options}, target, name)
     return outcome, reuse

@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         centre = np.array(REFERENCE_GAIT)
         bounds = np.column_stack([np.maximum(problem.lower, centre - half), np.minimum(problem.upper, centre + half)])
         problem = Problem(bounds, problem.function, problem.resource_limits, problem.names, name=problem.name,
-                          version=problem.version + f"/around-reference={args.around_reference:g}")
+                          version=problem.version + f"/around-reference={args.around_reference:g}", engine=problem.engine)
     counts = [int(c) for c in args.workers.split(",")]
     print(f"{args.method} on the robust walking problem: K = {args.episodes} episodes of {args.duration:g} s per "
           f"candidate, perturbation {args.perturb}, {args.budget} candidates"

@@ -44,6 +44,8 @@ def run_settings(
     ``configuration`` is the optimizer's :meth:`~alliance.optim.base.Optimizer.configuration` (every setting,
     its defaults included): stored under ``"configuration"``, so that a run resumed after the method's
     defaults changed is refused. A run recorded before configurations were stored is resumed as before.
+    The problem's ``engine`` (the walking task's: the MuJoCo version) is stored under ``"problem"``, so that a
+    run recorded under another engine is refused too; a run recorded before engines were stored is resumed.
     """
     settings = {
         "method": method,
@@ -58,6 +60,8 @@ def run_settings(
             "resource_limits": list(problem.resource_limits),
         },
     }
+    if problem.engine is not None:
+        settings["problem"]["engine"] = problem.engine
     if configuration is not None:
         settings["configuration"] = dict(configuration)
     return settings

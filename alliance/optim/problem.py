@@ -143,6 +143,9 @@ class Problem:
             randomness of its own, as the walking task's). A recorded run then simulates a point asked
             again (the paper's GA evaluates every individual in every generation) only once, and records
             the copy; the result is the same either way.
+        engine: The software that computes the function, with its version (the walking task's:
+            ``"mujoco 4.0.1"``), or ``None``. It is stored with a run's settings, so that a run recorded under
+            another engine, whose evaluations may differ in the last digits, is not resumed with this one.
 
     Raises:
         ProblemError: On malformed bounds, limits or names.
@@ -164,6 +167,7 @@ class Problem:
         name: str = "problem",
         version: str = "1",
         deterministic: bool = False,
+        engine: str | None = None,
     ) -> None:
         try:
             raw = np.array(bounds, dtype=object) if not isinstance(bounds, np.ndarray) else bounds
@@ -207,6 +211,9 @@ class Problem:
         if not isinstance(deterministic, bool):
             raise ProblemError(f"deterministic must be True or False, got {deterministic!r}")
         self.deterministic = deterministic
+        if engine is not None and (not isinstance(engine, str) or not engine.strip()):
+            raise ProblemError(f"engine must be a non-empty string such as 'mujoco 4.0.1', or None; got {engine!r}")
+        self.engine = engine
 
     @property
     def dim(self) -> int:

@@ -88,6 +88,9 @@ __all__ = [
 TASK_VERSION = "walk_v1"
 #: What defines a result of :meth:`WalkTask.problem`: robot model, task, gait.
 PROBLEM_VERSION = f"{MODEL_VERSION}/{TASK_VERSION}/{GAIT_VERSION}"
+#: The physics engine, with its version: stored with every run's settings (``Problem.engine``), so that a run
+#: recorded under another MuJoCo, whose episodes differ in the last digits, is refused on resume.
+ENGINE = f"mujoco {mujoco.__version__}"
 
 #: Torso centre height below which the robot has fallen, m.
 FALL_HEIGHT = 0.20
@@ -499,6 +502,7 @@ class WalkTask:
             name="walk",
             version=PROBLEM_VERSION + self._scenario_tag() + tag,
             deterministic=True,  # every episode, perturbed or not, is the same bit for bit (tested)
+            engine=ENGINE,
         )
 
     def _scenario_tag(self) -> str:

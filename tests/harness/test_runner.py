@@ -316,3 +316,36 @@ def test_a_run_recorded_before_a_setting_was_added_resumes_only_at_its_old_value
             assert "boundary" not in storage.get_run("r").settings["configuration"], "the run stays as it was recorded"
     if not resumes:
         assert path.read_bytes() == before
+
+
+def _engined(engine):
+    base = sphere()
+    return Problem(base.bounds, base.function, base.resource_limits, name=base.name, version=base.version,
+                   engine=engine)
+
+
+def test_a_run_recorded_under_another_engine_is_refused_and_left_as_it_was(tmp_path):
+    path = tmp_path / "runs.sqlite"
+    with SQLiteStorage(path) as storage:
+        run_recorded(_engined("physics 1.0"), "alliance", 40, 7, {}, storage, "r")
+        assert storage.get_run("r").settings["problem"]["engine"] == "physics 1.0"
+    before = path.read_bytes()
+    with SQLiteStorage(path) as storage:
+        with pytest.raises(StorageError) as caught:
+            run_recorded(_engined("physics 1.1"), "alliance", 40, 7, {}, storage, "r")
+    message = str(caught.value)
+    assert 'problem.engine: stored "physics 1.0", given "physics 1.1"' in message
+    assert "install that version to resume it" in message
+    assert path.read_bytes() == before
+
+
+def test_a_run_recorded_before_engines_were_stored_resumes_exactly(tmp_path):
+    path = tmp_path / "runs.sqlite"
+    with SQLiteStorage(path) as storage:
+        first = run_recorded(_engined("physics 1.0"), "alliance", 40, 7, {}, storage, "r")
+    _as_if_recorded_by_an_older_version(path, lambda s: s["problem"].pop("engine"), keep=25)
+    with SQLiteStorage(path) as storage:
+        again = run_recorded(_engined("physics 1.0"), "alliance", 40, 7, {}, storage, "r")
+        assert again.result == first.result and (again.replayed, again.simulated) == (25, 15)
+        assert "engine" not in storage.get_run("r").settings["problem"], "the run stays as it was recorded"
+

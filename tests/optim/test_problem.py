@@ -114,3 +114,9 @@ def test_a_nan_resource_is_a_failed_evaluation_in_every_form():
     for resources in ((1.0, math.nan), np.array([1.0, np.nan]), [np.float64("nan"), 1.0]):
         p = Problem([(0, 1)], lambda x, r=resources: (1.0, r), resource_limits=(5.0, 5.0))
         assert p.evaluate([0.2]).failed
+
+
+@pytest.mark.parametrize("engine", ["", "  ", 4.0])
+def test_an_engine_must_be_a_name_with_its_version(engine):
+    with pytest.raises(ProblemError, match="engine must be a non-empty string such as 'mujoco 4.0.1', or None"):
+        Problem([(0, 1)], lambda x: 0.0, engine=engine)

@@ -234,3 +234,9 @@ def test_a_real_nan_is_caught_as_divergence():
         _simulate(task, np.array(REFERENCE_GAIT), model, data, poison)
     # and the next episode is clean again
     assert not WalkTask(duration=1.0).run(REFERENCE_GAIT).fell
+
+
+def test_the_walking_problem_names_its_physics_engine_so_that_another_mujoco_does_not_resume_its_runs():
+    engine = f"mujoco {mujoco.__version__}"
+    assert WalkTask(duration=1.0).problem().engine == engine
+    assert WalkTask(duration=1.0).problem(energy_limit=500.0, episodes=2, fall_limit=0.5).engine == engine
