@@ -106,6 +106,8 @@ def run_one(
                     raise SystemExit(f"error: --fork-from {fork_from}: expected one run of {method}, seed {seed}, "
                                      f"a budget of at least {budget} in it, found {len(found)}")
                 outcome, _ = fork(source, found[0], problem, options, storage, name, budget)
+        scored = [r.evaluation for r in storage.evaluations(name)[:budget]]
+    verified = [e for e in scored if e.info.get("verified")]
     result = outcome.result
     info = dict(result.info)
     return {
@@ -114,6 +116,7 @@ def run_one(
         "feasible": bool(result.feasible), "speed": float(info.get("speed", math.nan)),
         "fall_share": float(info.get("fall_share", math.nan)), "energy": float(info.get("energy", math.nan)),
         "scored_on": len(info.get("episodes", ())) or episodes,
+        "verified": len(verified), "confirmed": sum(problem.feasible(e) for e in verified),
         "simulated": outcome.simulated, "seconds": time.perf_counter() - start,
     }
 
@@ -147,6 +150,12 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         )
     scored = "the K training episodes" + (" (and the verification episodes of a candidate within the limit)"
                                           if args.verify_episodes else "")
+    if args.verify_episodes:
+        lines += ["", "Verification, per run: of the candidates within the limit on their K episodes (verified), how "
+                  "many stay within it on all K + M (confirmed):", "",
+                  "| method | fall limit | search seed | verified | confirmed |", "|---|---:|---:|---:|---:|"]
+        lines += [f"| {r['method']} | {r['fall_limit']:g} | {r['seed']} | {r['verified']} | {r['confirmed']} |"
+                  for r in sorted(rows, key=lambda r: (r["fall_limit"], r["method"], r["seed"]))]
     lines += ["", f"Training figures are over {scored}; held-out figures come from `alliance validate`."]
     return "\n".join(lines)
 

@@ -38,6 +38,7 @@ def test_a_verified_search_judges_a_candidate_within_the_limit_on_all_its_episod
     out = capsys.readouterr().out
     assert "| random | 1 | 0 |" in out and "/3 | yes |" in out
     assert "is scored on 2 more (seeds 1..2)" in out
+    assert "| random | 1 | 0 | 2 | 2 |" in out  # both within a limit of 1 on their first episode, and on all three
 
 
 @pytest.mark.parametrize("argv,message", [
