@@ -106,7 +106,7 @@ def run_one(
                     raise SystemExit(f"error: --fork-from {fork_from}: expected one run of {method}, seed {seed}, "
                                      f"a budget of at least {budget} in it, found {len(found)}")
                 outcome, _ = fork(source, found[0], problem, options, storage, name, budget)
-        scored = [r.evaluation for r in storage.evaluations(name)[:budget]]
+        scored = [r.evaluation for r in storage.evaluations(name)[:budget]] if verify else []
     verified = [e for e in scored if e.info.get("verified")]
     result = outcome.result
     info = dict(result.info)

@@ -212,15 +212,15 @@ class RobustWalkEvaluator:
         return self.verify_episodes if self._within_limits(pieces) else 0
 
     def _within_limits(self, pieces: Sequence[dict[str, Any]]) -> bool:
-        return all(v <= limit for v, limit in zip(self._resources(pieces), self.resource_limits, strict=True))
+        resources = self._consumption(pieces)[2]
+        return all(v <= limit for v, limit in zip(resources, self.resource_limits, strict=True))
 
-    def _resources(self, pieces: Sequence[dict[str, Any]]) -> list[float]:
-        resources = []
-        if self.energy_limit is not None:
-            resources.append(float(np.mean([p["energy"] for p in pieces])))
-        if self.fall_limit is not None:
-            resources.append(sum(bool(p["fell"]) for p in pieces) / len(pieces))
-        return resources
+    def _consumption(self, pieces: Sequence[dict[str, Any]]) -> tuple[float, float, list[float]]:
+        """The mean energy, the share of falls, and the resources (those of them that have a limit)."""
+        energy = float(np.mean([p["energy"] for p in pieces]))
+        fall_share = sum(bool(p["fell"]) for p in pieces) / len(pieces)
+        limited = ((energy, self.energy_limit), (fall_share, self.fall_limit))
+        return energy, fall_share, [v for v, limit in limited if limit is not None]
 
     def join(self, x: Sequence[float], pieces: Sequence[dict[str, Any]]) -> Evaluation:
         """The evaluation of candidate x from its K (or K + M) episodes' pieces, in episode order."""
@@ -243,9 +243,7 @@ class RobustWalkEvaluator:
         else:
             worst = math.ceil(self.cvar_level * len(pieces) - 1e-9)
             objective = float(np.sort(distances)[-worst:].mean())
-        energy = float(np.mean([p["energy"] for p in pieces]))
-        fall_share = sum(falls) / len(pieces)
-        resources = self._resources(pieces)
+        energy, fall_share, resources = self._consumption(pieces)
         fall_times = [p["fall_time"] for p in pieces if p["fell"]]
         joint_energy = np.mean([p["joint_energy"] for p in pieces], axis=0)
         info = {

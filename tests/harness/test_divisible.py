@@ -47,21 +47,23 @@ class _Stop(Exception):
     pass
 
 
-def test_a_divisible_run_killed_midway_resumes_on_a_pool_to_the_serial_run():
-    problem = divided(pieces=3)
-    whole = run_recorded(problem, "alliance", 40, 1, {}, InMemoryStorage(), "r")
+@pytest.mark.parametrize("kwargs, seed, kept", [({"pieces": 3}, 1, 15), ({"pieces": 2, "more": 2, "more_below": 0.2}, 4, 12)],
+                         ids=["one stage", "two stages"])
+def test_a_divisible_run_killed_midway_resumes_on_a_pool_to_the_serial_run(kwargs, seed, kept):
+    problem = divided(**kwargs)
+    whole = run_recorded(problem, "alliance", 40, seed, {}, InMemoryStorage(), "r")
     storage = InMemoryStorage()
 
-    def stop_after_15(index, point, evaluation):
-        if index == 14:
+    def stop_after_kept(index, point, evaluation):
+        if index == kept - 1:
             raise _Stop
 
     with pytest.raises(_Stop):
-        run_recorded(problem, "alliance", 40, 1, {}, storage, "r", on_result=stop_after_15)
+        run_recorded(problem, "alliance", 40, seed, {}, storage, "r", on_result=stop_after_kept)
     with make_executor(workers=2) as executor:
-        resumed = run_recorded(problem, "alliance", 40, 1, {}, storage, "r", executor=executor)
+        resumed = run_recorded(problem, "alliance", 40, seed, {}, storage, "r", executor=executor)
     assert resumed.result == whole.result
-    assert (resumed.replayed, resumed.simulated) == (15, 25)
+    assert (resumed.replayed, resumed.simulated) == (kept, 40 - kept)
 
 
 def test_a_piece_that_raises_fails_its_point_and_the_run_goes_on():
@@ -95,23 +97,6 @@ def test_a_staged_point_runs_its_second_stage_on_the_workers_and_joins_to_the_ev
     unstaged = divided(pieces=2)
     assert [r.objective != unstaged.evaluate(p).objective for r, p in zip(results, POINTS)] == staged
     assert len(records) == len(POINTS)  # still one record per point
-
-
-def test_a_staged_run_killed_midway_resumes_on_a_pool_to_the_serial_run():
-    problem = divided(pieces=2, more=2, more_below=0.2)
-    whole = run_recorded(problem, "alliance", 40, 4, {}, InMemoryStorage(), "r")
-    storage = InMemoryStorage()
-
-    def stop_after_12(index, point, evaluation):
-        if index == 11:
-            raise _Stop
-
-    with pytest.raises(_Stop):
-        run_recorded(problem, "alliance", 40, 4, {}, storage, "r", on_result=stop_after_12)
-    with make_executor(workers=2) as executor:
-        resumed = run_recorded(problem, "alliance", 40, 4, {}, storage, "r", executor=executor)
-    assert resumed.result == whole.result
-    assert (resumed.replayed, resumed.simulated) == (12, 28)
 
 
 class _BadStage(Divided):
