@@ -228,6 +228,20 @@ PAPER = dict(
 )
 
 
+_LOG_1E3 = math.log(1e3)
+
+
+def _exp(v: np.ndarray) -> np.ndarray:
+    """``exp`` of each element through the C library, as ``math.exp``: the same on every x86-64 CPU, where
+    ``np.exp`` takes its own AVX-512 code on CPUs that have it and so moves a search by a rounding."""
+    return np.array([math.exp(t) for t in v.tolist()])
+
+
+def _log(v: np.ndarray) -> np.ndarray:
+    """``log`` of each element through the C library (see :func:`_exp`)."""
+    return np.array([math.log(t) for t in v.tolist()])
+
+
 def _number(name: str, value: Any, ok: Any, expected: str) -> None:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or not ok(value):
         raise ConfigError(f"{name} must be {expected}, got {value!r}")
@@ -239,8 +253,10 @@ class _RankIteration(Iteration):
     def combine(self, members: list[int]) -> np.ndarray:
         order = sorted(members, key=lambda t: (-self.values[frozenset((t,))].strength, t))
         m = len(order)
-        weights = np.log(m + 0.5) - np.log(np.arange(1, m + 1))
-        return (weights / weights.sum()) @ self.points[order]
+        weights = np.array([math.log(m + 0.5) - math.log(i) for i in range(1, m + 1)])
+        # an elementwise product summed down the columns, not ``weights @ points``: ``@`` goes to the BLAS,
+        # whose kernel (chosen at run time for the CPU) rounds differently from one CPU to the next
+        return ((weights / weights.sum())[:, None] * self.points[order]).sum(axis=0)
 
 
 class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
@@ -377,7 +393,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
             self._scale = min(1.0, self._scale * (cfg.grow if successful else cfg.contract))
             if cfg.shape == "elite":
                 self._learn_shape(full)
-            side = np.minimum(full, self._scale * np.exp(self._log_shape) * full)
+            side = np.minimum(full, self._scale * _exp(self._log_shape) * full)
         self._scored = []
         stalled = cfg.box == "shrink" or self._stalled >= cfg.patience
         if cfg.restart_below is not None and stalled and np.all(side < cfg.restart_below * full):
@@ -398,10 +414,10 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         best = np.array([point for _, point in scored[: max(2, len(scored) // 2)]])
         if len(best) < 2:
             return
-        spread = np.log(np.maximum(best.std(axis=0) / full, 1e-12))
+        spread = _log(np.maximum(best.std(axis=0) / full, 1e-12))
         target = spread - spread.mean()
         rate = self.config.shape_rate
-        self._log_shape = np.clip((1 - rate) * self._log_shape + rate * target, -np.log(1e3), np.log(1e3))
+        self._log_shape = np.clip((1 - rate) * self._log_shape + rate * target, -_LOG_1E3, _LOG_1E3)
         self._log_shape -= self._log_shape.mean()
 
     def _carried(self, best_x: np.ndarray | None, best_eval: Evaluation | None) -> tuple[np.ndarray, list[Evaluation]]:

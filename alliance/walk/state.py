@@ -153,11 +153,19 @@ class BipedState:
 
     def lowest_sole(self) -> float:
         """Height of the lowest corner of either foot's sole, m (reads the kinematics: after
-        ``mj_kinematics`` or ``mj_forward``)."""
+        ``mj_kinematics`` or ``mj_forward``).
+
+        A foot is a box with half-sizes (a, b, c) and rotation R; its lowest corner lies
+        ``|R₂₀|·a + |R₂₁|·b + |R₂₂|·c`` below its centre. That sum is computed in Python floats, left to
+        right, and not by NumPy's ``@``: ``@`` hands it to the BLAS, whose kernel is chosen at run time
+        for the CPU and rounds the sum differently from one CPU to the next (OpenBLAS's AVX-512 kernel
+        against its AVX2 one), and the start height this gives decides how some perturbed episodes end.
+        """
         model, data = self.model, self.data
         heights = []
         for gid in self._feet:
-            half = model.geom_size[gid]
-            rot = data.geom_xmat[gid].reshape(3, 3)
-            heights.append(float(data.geom_xpos[gid][2] - np.abs(rot[2]) @ half))
+            a, b, c = model.geom_size[gid].tolist()
+            _, _, z = data.geom_xpos[gid].tolist()
+            r20, r21, r22 = data.geom_xmat[gid][6:9].tolist()
+            heights.append(z - (abs(r20) * a + abs(r21) * b + abs(r22) * c))
         return min(heights)

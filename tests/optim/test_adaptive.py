@@ -1,5 +1,10 @@
 """The adaptive Alliance Algorithm: the paper's when switched off, and what each component does."""
 
+import os
+import platform
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -206,3 +211,28 @@ def test_bad_options_are_refused(sphere9):
     ]:
         with pytest.raises(ConfigError, match=fragment):
             minimize(sphere9, "alliance-adaptive", 10, 0, **options)
+
+
+_KERNEL_RUN = """
+import json
+import numpy as np
+from alliance import Problem, minimize
+problem = Problem([(-5, 5)] * 9, lambda x: float(((x - 1.3) ** 2).sum() + 0.1 * np.abs(x).sum()))
+runs = [minimize(problem, method, 600, seed=3, **options) for method, options in
+        [("alliance-adaptive", {}), ("alliance-adaptive", {"weights": "rank"}), ("alliance", {}), ("ga", {}),
+         ("random", {})]]
+print(json.dumps([[r.x.tolist(), r.objective] for r in runs]))
+"""
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="OpenBLAS's x86-64 kernels")
+def test_a_run_does_not_depend_on_the_blas_kernel_the_cpu_picks():
+    """The same seed gives the same run whichever kernels OpenBLAS picked for the CPU (here its SSE3 one, which
+    every x86-64 CPU runs, against the one it picked), for the AAs, the GA and random search: the adaptive
+    AA's rank weights once went through ``@``, and differed."""
+
+    def run(**env):
+        return subprocess.run([sys.executable, "-c", _KERNEL_RUN], env={**os.environ, **env}, capture_output=True,
+                              text=True, timeout=120, check=True).stdout
+
+    assert run(OPENBLAS_CORETYPE="Prescott") == run()
