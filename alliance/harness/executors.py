@@ -557,7 +557,7 @@ class DaskLocalExecutor(DaskExecutor):
     process can neither join it nor send its workers code to run. It has no dashboard unless asked for:
     the scheduler's HTTP server is stopped once the cluster runs, and the workers' serve nothing. It is
     configured by :data:`DASK_LOCAL_CONFIG`; the client talks to the workers directly. Its workers ignore
-    Ctrl-C.
+    Ctrl-C, and do not log the heartbeat that their own closing cuts short.
 
     Args:
         n_workers: Number of worker processes, from 1 to :func:`max_workers`.
@@ -617,6 +617,14 @@ class DaskLocalExecutor(DaskExecutor):
         except Exception as exc:  # noqa: BLE001
             cluster.close()
             raise ExecutorError(f"could not connect to the local Dask cluster: {exc}") from exc
+        try:
+            from alliance.harness._dask_plugins import QuietWorkerClose
+
+            client.register_plugin(QuietWorkerClose(), name=QuietWorkerClose.name)
+        except Exception as exc:  # noqa: BLE001
+            client.close()
+            cluster.close()
+            raise ExecutorError(f"could not set up the workers of the local Dask cluster: {exc}") from exc
         plural = "es" if n_workers != 1 else ""
         description = f"Dask local cluster: {n_workers} worker process{plural} (scheduler {cluster.scheduler_address})"
         super().__init__(n_workers, description, client, cluster, eval_timeout)

@@ -174,3 +174,31 @@ def test_a_process_started_while_sigint_is_blocked_starts_with_it_blocked_and_th
         signal.signal(signal.SIGINT, previous)
     blocked = int(child.communicate(timeout=30)[0], 16)
     assert blocked & (1 << (signal.SIGINT - 1))  # the child started with SIGINT blocked, as pool workers do
+
+
+def test_a_local_dask_worker_drops_only_the_heartbeat_its_own_closing_cuts_short():
+    import logging
+    from types import SimpleNamespace
+
+    from distributed.core import Status
+
+    from alliance.harness._dask_plugins import QuietWorkerClose
+
+    logger = logging.getLogger("distributed.worker")
+
+    def kept(message):
+        record = logger.makeRecord(logger.name, logging.ERROR, __file__, 0, message, (), None)
+        return logger.filter(record)
+
+    worker = SimpleNamespace(status=Status.running)
+    plugin = QuietWorkerClose()
+    plugin.setup(worker)
+    try:
+        heartbeat = "Failed to communicate with scheduler during heartbeat."
+        assert kept(heartbeat)  # a running worker's failed heartbeat is still logged
+        worker.status = Status.closing
+        assert not kept(heartbeat)
+        assert kept("Unexpected exception during heartbeat. Closing worker.")
+    finally:
+        plugin.teardown(worker)
+    assert kept(heartbeat)
