@@ -39,8 +39,9 @@ from typing import Any, Callable
 
 import numpy as np
 
+from alliance.errors import AllianceError
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
-from alliance.walk import WalkTask
+from alliance.walk import Perturbation, WalkTask
 
 
 def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
@@ -132,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep", type=int, default=10, help="with stages: candidates that go on after each stage (default 10)")
     parser.add_argument("--max-falls", type=float, default=None, metavar="P",
                         help="pick the fastest candidate whose selection fall share is at most P (default: the fewest falls)")
+    parser.add_argument("--perturb", metavar="P", help="perturbation of the selection episodes, a preset or JSON "
+                        "(default: each run's training perturbation; give the held-out one for runs trained on another)")
     parser.add_argument("--pool", action="store_true", help="race all runs' candidates together for one pick")
     parser.add_argument("--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
@@ -142,11 +145,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--top and --keep must be at least 1, and --seed at least 1 (seed 0 is the training set)")
     if args.max_falls is not None and not 0 <= args.max_falls <= 1:
         parser.error(f"--max-falls is a share of episodes in [0, 1], got {args.max_falls:g}")
+    if args.perturb is not None:
+        try:
+            Perturbation.parse(args.perturb)
+        except AllianceError as exc:
+            parser.error(f"--perturb: {exc}")
     runs: dict[str, Any] = {}
     for path in args.gaits:
         runs.update(json.loads(path.read_text(encoding="utf-8")))
     stages, total = args.episodes, sum(args.episodes)
-    perturbations = {row.get("perturbation", "default") for row in runs.values()}
+    perturbations = ({args.perturb} if args.perturb is not None else
+                     {row.get("perturbation", "default") for row in runs.values()})
     if args.pool and len(perturbations) > 1:
         parser.error(f"--pool races runs of one perturbation; these have {', '.join(sorted(perturbations))}")
     staged = ""
@@ -157,7 +166,8 @@ def main(argv: list[str] | None = None) -> int:
             f"the nearest to B with a selection fall share of at most {args.max_falls:g}, else the fewest falls")
     lines = [
         f"Selection: the {args.top} best distinct candidates of each run (training fall share, then training "
-        f"distance), each on {stages[0]} fresh episodes (robust problem seed {args.seed}); machine "
+        f"distance), each on {stages[0]} fresh episodes (robust problem seed {args.seed}"
+        + ("" if args.perturb is None else f", perturbation `{args.perturb}`") + "); machine "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}.{staged}"
         + (f" Pick: {rule}." if len(stages) > 1 or args.max_falls is not None or args.pool else "")
         + (" All runs' candidates race together." if args.pool else ""),
@@ -174,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
         for name, labels in groups.items():
             rows = [c for label in labels for c in candidates(args.records / f"{label}.sqlite", label, args.top)]
             first = runs[labels[0]]
-            final = race(rows, stages, args.keep, args.seed, first.get("perturbation", "default"), pool,
+            perturbation = args.perturb if args.perturb is not None else first.get("perturbation", "default")
+            final = race(rows, stages, args.keep, args.seed, perturbation, pool,
                          args.max_falls)
             best = final[0]
             row = runs[best["run"]]

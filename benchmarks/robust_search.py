@@ -20,6 +20,10 @@ adaptive AA at that gait (option ``x0``), with ``--start-side S`` their first se
 and the adaptive AA's ``side0``, a fraction of each parameter's range (default 0.2). The paper's AA has no
 warm start and is refused with one.
 
+``--perturb`` sets the training episodes' perturbation, a preset or JSON (training on harder episodes
+than the held-out ones: ``'{"start_position": true, ..., "push": 1.5}'``); ``reselect_gaits.py --perturb``
+then selects on the held-out kind.
+
 ``--option KEY=VALUE`` passes an option to the methods (in the run names). ``--fork-from FILE.sqlite`` runs a
 variant of a recorded run at the cost of what differs: every point the variant asks that the recorded run
 evaluated is served that evaluation (the episodes are deterministic; ``benchmarks/fork_runs.py``), so the
@@ -46,7 +50,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
-from alliance.harness.cli import parse_options  # noqa: E402
+from alliance.harness.cli import parse_options, perturbation_word  # noqa: E402
 
 METHODS = ("cma", "alliance", "alliance-adaptive")
 #: The option of each method that sets the first search scale of a warm start.
@@ -61,7 +65,7 @@ def run_name(
     limit = ("free" if fall_limit is None else f"falls{fall_limit:g}") + (f"-verify{verify}" if verify else "")
     warm = "" if start is None else f"-from{start[0]}-side{start[1]:g}"
     more = "".join(f"-{k}{v}" for k, v in sorted((options or {}).items()))
-    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturb}-{limit}{warm}{more}"
+    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturbation_word(perturb)}-{limit}{warm}{more}"
 
 
 def run_one(
@@ -176,7 +180,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget", type=int, default=2000, help="candidates per run (default 2000)")
     parser.add_argument("--episodes", type=int, default=8, help="K, perturbed episodes per candidate (default 8)")
     parser.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the fall limit on its K episodes on M more, judged on all (default 0)")
-    parser.add_argument("--perturb", default="default", help="perturbation preset name (default: default)")
+    parser.add_argument("--perturb", default="default",
+                        help="perturbation of the training episodes: a preset name or JSON, such as '{\"push\": 1.5, "
+                             "\"friction\": true}' (in the run names as p and a digest; default: default)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
     parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust) or a JSON parameters file (cma and alliance-adaptive)")
@@ -200,6 +206,12 @@ def main(argv: list[str] | None = None) -> int:
                      f"{args.verify_episodes} with --fall-limits {args.fall_limits}")
     if args.first_seed < 0:
         parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
+    from alliance.walk import Perturbation
+
+    try:
+        Perturbation.parse(args.perturb)
+    except AllianceError as exc:
+        parser.error(f"--perturb: {exc}")
     warm = None
     if args.start_from is not None:
         from alliance.walk.cli import gait_from

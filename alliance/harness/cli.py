@@ -119,16 +119,27 @@ def default_name(
     return "-".join(str(p) for p in parts)
 
 
+def perturbation_word(spec: str) -> str:
+    """A ``--perturb`` value as a word of a run's name: a preset's name as it is, JSON as ``p`` and 8
+    hexadecimal digits of its text's digest (so that the name stays a file-name-safe word).
+
+    Example:
+        >>> perturbation_word("default"), perturbation_word('{"push": 1.5}')
+        ('default', 'p5e12d2f2')
+    """
+    if spec.strip().startswith("{"):
+        import hashlib
+
+        return "p" + hashlib.sha256(spec.encode()).hexdigest()[:8]
+    return spec
+
+
 def robust_name(args: argparse.Namespace) -> str:
     """The part of the default run name that says the robust settings; empty for the paper's problem."""
     if (args.episodes == 1 and args.perturb is None and args.objective == "mean" and args.fall_limit is None
             and not args.verify_episodes):
         return ""
-    perturb = "default" if args.perturb is None else args.perturb
-    if perturb.strip().startswith("{"):  # JSON: a short digest, so that the name stays a file-name-safe word
-        import hashlib
-
-        perturb = "p" + hashlib.sha256(perturb.encode()).hexdigest()[:8]
+    perturb = perturbation_word("default" if args.perturb is None else args.perturb)
     parts = [f"k{args.episodes}", perturb, args.objective + (f"{args.cvar_level:g}" if args.objective == "cvar" else "")]
     if args.fall_limit is not None:
         parts.append(f"falls{args.fall_limit:g}")

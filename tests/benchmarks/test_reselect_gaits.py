@@ -75,6 +75,7 @@ def test_a_fall_limit_picks_the_fastest_within_it_not_the_fewest_falls():
     (["--episodes", "32,0"], "expected episodes per stage"),
     (["--max-falls", "2"], "--max-falls is a share of episodes in [0, 1]"),
     (["--keep", "0"], "--top and --keep must be at least 1"),
+    (["--perturb", '{"push": -1}'], "--perturb: push must be a scale >= 0"),
 ])
 def test_bad_selection_settings_are_refused_with_what_was_expected(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit) as stopped:
@@ -112,3 +113,15 @@ def test_a_verified_candidate_shows_its_training_falls_over_all_its_episodes(tmp
     finalists = [line for line in capsys.readouterr().out.splitlines()
                  if line.startswith("| random-b2-s0-k1-start-falls1-verify2 |") and line.count("|") == 6]
     assert len(finalists) == 2 and all("/3, " in line for line in finalists)  # 1 training episode + 2 verifying
+
+
+def test_the_selection_perturbation_can_be_another_than_the_training_one(records, tmp_path, capsys):
+    """Runs trained on one perturbation (here ``start``) are selected on the one given (``none``: every
+    selection episode the unperturbed one, so each candidate's selection speed is its unperturbed speed)."""
+    out = tmp_path / "picked.json"
+    argv = ["--gaits", str(records / "gaits.json"), "--records", str(records), "--top", "2", "--episodes", "2",
+            "--perturb", "none", "--workers", "1", "--write", str(out)]
+    assert reselect_gaits.main(argv) == 0
+    assert "perturbation `none`" in capsys.readouterr().out
+    (pick,) = json.loads(out.read_text()).values()
+    assert pick["sel_speed"] == pytest.approx(WalkTask().run(pick["params"]).speed, abs=1e-12)

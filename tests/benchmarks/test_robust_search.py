@@ -92,3 +92,14 @@ def test_a_fork_with_a_smaller_budget_is_the_shorter_run_served_from_the_longer_
         assert [(list(r.point), r.objective) for r in b.evaluations(name)] == [
             (list(r.point), r.objective) for r in a.evaluations(name)], "the fork is the fresh 3-candidate run"
         assert (b.get_run(name).settings["budget"], b.get_run(name).settings["seed"]) == (3, 1)
+
+
+def test_a_json_perturbation_is_named_by_its_digest_and_a_bad_one_is_refused(capsys):
+    spec = '{"push": 1.5}'
+    name = robust_search.run_name("alliance-adaptive", 400, 0, 16, spec, 0.05)
+    assert name == "alliance-adaptive-b400-s0-k16-p5e12d2f2-falls0.05"
+    assert robust_search.run_name("cma", 10, 1, 8, "default", None) == "cma-b10-s1-k8-default-free"
+    with pytest.raises(SystemExit) as stopped:
+        robust_search.main(["--perturb", '{"push": 1.5, "gravity": 2}', "--budget", "1"])
+    assert stopped.value.code == 2
+    assert "--perturb: " in capsys.readouterr().err
