@@ -232,8 +232,8 @@ _LOG_1E3 = math.log(1e3)
 
 
 def _exp(v: np.ndarray) -> np.ndarray:
-    """``exp`` of each element through the C library, as ``math.exp``: the same on every x86-64 CPU, where
-    ``np.exp`` takes its own AVX-512 code on CPUs that have it and so moves a search by a rounding."""
+    """``exp`` of each element through the C library, as ``math.exp``, whatever vector units the CPU has:
+    ``np.exp`` takes its own AVX-512 code on CPUs that have it, which rounds otherwise and so moves a search."""
     return np.array([math.exp(t) for t in v.tolist()])
 
 
