@@ -39,9 +39,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from alliance.errors import AllianceError
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
-from alliance.walk import Perturbation, WalkTask
+from alliance.harness.cli import perturbation_spec
+from alliance.walk import WalkTask
 
 
 def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep", type=int, default=10, help="with stages: candidates that go on after each stage (default 10)")
     parser.add_argument("--max-falls", type=float, default=None, metavar="P",
                         help="pick the fastest candidate whose selection fall share is at most P (default: the fewest falls)")
-    parser.add_argument("--perturb", metavar="P", help="perturbation of the selection episodes, a preset or JSON "
+    parser.add_argument("--perturb", metavar="P", type=perturbation_spec, help="perturbation of the selection episodes, a preset or JSON "
                         "(default: each run's training perturbation; give the held-out one for runs trained on another)")
     parser.add_argument("--pool", action="store_true", help="race all runs' candidates together for one pick")
     parser.add_argument("--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)")
@@ -145,11 +145,6 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--top and --keep must be at least 1, and --seed at least 1 (seed 0 is the training set)")
     if args.max_falls is not None and not 0 <= args.max_falls <= 1:
         parser.error(f"--max-falls is a share of episodes in [0, 1], got {args.max_falls:g}")
-    if args.perturb is not None:
-        try:
-            Perturbation.parse(args.perturb)
-        except AllianceError as exc:
-            parser.error(f"--perturb: {exc}")
     runs: dict[str, Any] = {}
     for path in args.gaits:
         runs.update(json.loads(path.read_text(encoding="utf-8")))

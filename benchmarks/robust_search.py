@@ -50,7 +50,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
-from alliance.harness.cli import parse_options, perturbation_word  # noqa: E402
+from alliance.harness.cli import parse_options, perturbation_spec, perturbation_word  # noqa: E402
 
 METHODS = ("cma", "alliance", "alliance-adaptive")
 #: The option of each method that sets the first search scale of a warm start.
@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budget", type=int, default=2000, help="candidates per run (default 2000)")
     parser.add_argument("--episodes", type=int, default=8, help="K, perturbed episodes per candidate (default 8)")
     parser.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the fall limit on its K episodes on M more, judged on all (default 0)")
-    parser.add_argument("--perturb", default="default",
+    parser.add_argument("--perturb", default="default", type=perturbation_spec,
                         help="perturbation of the training episodes: a preset name or JSON, such as '{\"push\": 1.5, "
                              "\"friction\": true}' (in the run names as p and a digest; default: default)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
@@ -206,12 +206,6 @@ def main(argv: list[str] | None = None) -> int:
                      f"{args.verify_episodes} with --fall-limits {args.fall_limits}")
     if args.first_seed < 0:
         parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
-    from alliance.walk import Perturbation
-
-    try:
-        Perturbation.parse(args.perturb)
-    except AllianceError as exc:
-        parser.error(f"--perturb: {exc}")
     warm = None
     if args.start_from is not None:
         from alliance.walk.cli import gait_from

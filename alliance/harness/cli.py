@@ -134,6 +134,23 @@ def perturbation_word(spec: str) -> str:
     return spec
 
 
+def perturbation_spec(text: str) -> str:
+    """An argparse ``type`` for a ``--perturb`` value: the text as given, once it parses as a preset name or
+    JSON (:meth:`alliance.walk.Perturbation.parse`), so that a bad one stops the command before anything runs.
+
+    Example:
+        >>> perturbation_spec('{"push": 1.5}')
+        '{"push": 1.5}'
+    """
+    from alliance.walk import Perturbation
+
+    try:
+        Perturbation.parse(text)
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def robust_name(args: argparse.Namespace) -> str:
     """The part of the default run name that says the robust settings; empty for the paper's problem."""
     if (args.episodes == 1 and args.perturb is None and args.objective == "mean" and args.fall_limit is None
