@@ -24,6 +24,10 @@ warm start and is refused with one.
 than the held-out ones: ``'{"start_position": true, ..., "push": 1.5}'``); ``reselect_gaits.py --perturb``
 then selects on the held-out kind.
 
+``--balance K`` turns on the balance reflex of the walking controller (``WalkTask(balance=K)``, rad of torso
+bend per m/s of forward speed, :mod:`alliance.walk.controller`; beyond the paper), in the run names as
+``-balanceK``; the gaits it finds are validated with the same gain (their ``balance`` in ``--gaits``).
+
 ``--option KEY=VALUE`` passes an option to the methods (in the run names). ``--fork-from FILE.sqlite`` runs a
 variant of a recorded run at the cost of what differs: every point the variant asks that the recorded run
 evaluated is served that evaluation (the episodes are deterministic; ``benchmarks/fork_runs.py``), so the
@@ -61,23 +65,26 @@ DURATION = 20.0  # s, one episode
 def run_name(
     method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None,
     start: tuple[str, float] | None = None, options: dict[str, Any] | None = None, verify: int = 0,
+    balance: float = 0.0,
 ) -> str:
     limit = ("free" if fall_limit is None else f"falls{fall_limit:g}") + (f"-verify{verify}" if verify else "")
     warm = "" if start is None else f"-from{start[0]}-side{start[1]:g}"
     more = "".join(f"-{k}{v}" for k, v in sorted((options or {}).items()))
-    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturbation_word(perturb)}-{limit}{warm}{more}"
+    reflex = f"-balance{balance:g}" if balance else ""
+    return f"{method}-b{budget}-s{seed}-k{episodes}-{perturbation_word(perturb)}-{limit}{warm}{more}{reflex}"
 
 
 def run_one(
     method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str,
     warm: tuple[str, float, list[float]] | None = None, extra: dict[str, Any] | None = None,
-    fork_from: str | None = None, verify: int = 0,
+    fork_from: str | None = None, verify: int = 0, balance: float = 0.0,
 ) -> dict[str, Any]:
     """Run (or resume, or read back) one recorded robust search; its best gait and training figures.
 
     ``warm`` is a warm start: the gait's word (for the run's name), the first search scale, the gait;
     ``extra`` more options of the method; ``verify`` the verification episodes of a candidate within the
-    fall limit on its K (:mod:`alliance.walk.robust`). With ``fork_from``, a records file holding a run of the same method,
+    fall limit on its K (:mod:`alliance.walk.robust`); ``balance`` the gain of the walking controller's balance
+    reflex (0: none). With ``fork_from``, a records file holding a run of the same method,
     budget and seed, every point that run evaluated is served its evaluation (``fork_runs.py``).
     """
     from alliance.harness.runner import run_recorded
@@ -85,11 +92,11 @@ def run_one(
     from alliance.walk import WalkTask
 
     name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2], extra,
-                    verify)
+                    verify, balance)
     options: dict[str, Any] = {} if warm is None else {"x0": warm[2], START_SCALE[method]: warm[1]}
     options.update(extra or {})
-    problem = WalkTask().problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit,
-                                 verify_episodes=verify)
+    problem = WalkTask(balance=balance).problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit,
+                                                verify_episodes=verify)
     start = time.perf_counter()
 
     def progress(index: int, point: Any, evaluation: Any) -> None:
@@ -116,7 +123,7 @@ def run_one(
     info = dict(result.info)
     return {
         "label": name, "method": method, "seed": seed, "fall_limit": fall_limit, "episodes": episodes,
-        "perturbation": perturb, "params": [float(v) for v in result.x], "distance": float(result.objective),
+        "perturbation": perturb, "balance": balance, "params": [float(v) for v in result.x], "distance": float(result.objective),
         "feasible": bool(result.feasible), "speed": float(info.get("speed", math.nan)),
         "fall_share": float(info.get("fall_share", math.nan)), "energy": float(info.get("energy", math.nan)),
         "scored_on": len(info.get("episodes", ())) or episodes,
@@ -136,6 +143,8 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
            f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."]
           if args.start_from else []),
         *([f"Options of the methods: {', '.join(args.option)}."] if args.option else []),
+        *([f"Balance reflex: on, gain {args.balance:g} rad of torso bend per m/s of forward speed "
+           "(`WalkTask(balance=...)`, beyond the paper)."] if args.balance else []),
         *([f"Verification: a candidate within the fall limit on its {args.episodes} episodes is scored on "
            f"{args.verify_episodes} more (seeds {args.episodes}..{args.episodes + args.verify_episodes - 1}) and judged "
            "on all of them."] if args.verify_episodes else []),
@@ -183,6 +192,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--perturb", default="default", type=perturbation_spec,
                         help="perturbation of the training episodes: a preset name or JSON, such as '{\"push\": 1.5, "
                              "\"friction\": true}' (in the run names as p and a digest; default: default)")
+    parser.add_argument("--balance", type=float, default=0.0, metavar="K",
+                        help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward "
+                             "speed, in [0, 2] (default 0: none, the paper's open-loop gait)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
     parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust) or a JSON parameters file (cma and alliance-adaptive)")
@@ -206,6 +218,12 @@ def main(argv: list[str] | None = None) -> int:
                      f"{args.verify_episodes} with --fall-limits {args.fall_limits}")
     if args.first_seed < 0:
         parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
+    from alliance.walk import WalkTask
+
+    try:
+        WalkTask(balance=args.balance)
+    except AllianceError as exc:
+        parser.error(f"--balance: {exc}")
     warm = None
     if args.start_from is not None:
         from alliance.walk.cli import gait_from
@@ -233,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
         futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records), warm, extra,
-                               args.fork_from, args.verify_episodes)
+                               args.fork_from, args.verify_episodes, args.balance)
                    for m, s, limit in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()

@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 from alliance.harness import SQLiteStorage, make_executor
-from alliance.walk import REFERENCE_GAIT, ROBUST_GAIT
+from alliance.walk import REFERENCE_GAIT, ROBUST_GAIT, WalkTask
 from alliance.walk.perturb import Perturbation
 from alliance.walk.validate import ValidationReport, validate
 
@@ -85,8 +85,9 @@ def _unperturbed(summary) -> str:
     return f"{u['speed']:.3f}" + (f" (fell {u['fall_time']:g} s)" if u["fell"] else "")
 
 
-def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...]]]:
-    """The gaits of a JSON file of ``benchmarks/robust_search.py --gaits``: (label, parameters), in its order."""
+def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], float]]:
+    """The gaits of a JSON file of ``benchmarks/robust_search.py --gaits``: (label, parameters, balance gain), in
+    its order; a gait found with the balance reflex (its row's ``balance``) is validated with the same gain."""
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
@@ -98,7 +99,10 @@ def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...]]]:
         params = row.get("params") if isinstance(row, dict) else None
         if not isinstance(params, list) or len(params) != 9:
             raise SystemExit(f"--gaits {path}: {label!r} has no list of 9 \"params\"")
-        gaits.append((str(label), tuple(float(v) for v in params)))
+        balance = row.get("balance", 0.0)
+        if isinstance(balance, bool) or not isinstance(balance, int | float):
+            raise SystemExit(f"--gaits {path}: {label!r} has a \"balance\" that is not a number: {balance!r}")
+        gaits.append((str(label), tuple(float(v) for v in params), float(balance)))
     return gaits
 
 
@@ -112,7 +116,9 @@ def _group(label: str) -> str:
     method = {"alliance": "paper's AA", "alliance-adaptive": "adaptive AA", "cma": "CMA-ES"}.get(method, method)
     found = re.search(r"-falls([0-9.]+)", label)
     limit = f"fall limit {float(found.group(1)):g}" if found else "unconstrained"
-    return f"robust {method}, {limit}" + (", reselected" if "reselected" in label else "")
+    reflex = re.search(r"-balance([0-9.]+)", label)
+    return (f"robust {method}, {limit}" + (f", balance reflex {float(reflex.group(1)):g}" if reflex else "")
+            + (", reselected" if "reselected" in label else ""))
 
 
 def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> None:
@@ -215,10 +221,10 @@ def main() -> None:
     parser.add_argument("--json", default=None, metavar="FILE.json", help="write every report here")
     args = parser.parse_args()
 
-    gaits: list[tuple[str, tuple[float, ...]]] = []
+    gaits: list[tuple[str, tuple[float, ...], float]] = []
     missing: list[str] = []
     if not args.no_reference:
-        gaits.append(("reference", tuple(REFERENCE_GAIT)))
+        gaits.append(("reference", tuple(REFERENCE_GAIT), 0.0))
     for path in args.gaits or ():
         gaits.extend(gaits_file(path))
     for seed in _seeds(args.seeds) if not args.gaits else ():
@@ -228,16 +234,17 @@ def main() -> None:
             print(f"missing: {path}", file=sys.stderr)
             continue
         name, x, objective = best_gait(path)
-        gaits.append((f"{name} (best, {objective:.2f} m left)", x))
+        gaits.append((f"{name} (best, {objective:.2f} m left)", x, 0.0))
     perturbation = Perturbation.parse(args.perturb)
     reports: list[tuple[str, dict]] = []
     start = time.perf_counter()
     with make_executor(workers=args.workers) as executor:
         print(f"{len(gaits)} gaits x {args.episodes} held-out episodes x (2 ms + 1 ms), validation seed {args.seed}, "
               f"perturbation {perturbation!r}; {executor.description}", file=sys.stderr)
-        for label, x in gaits:
+        for label, x, balance in gaits:
             t0 = time.perf_counter()
-            report: ValidationReport = validate(x, args.episodes, args.seed, perturbation, executor=executor)
+            report: ValidationReport = validate(x, args.episodes, args.seed, perturbation, executor=executor,
+                                                task=WalkTask(balance=balance))
             data = report.to_dict()
             reports.append((label, data))
             coarse, fine = report.summaries
@@ -246,11 +253,12 @@ def main() -> None:
                   f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
         kinds = tuple(k for k in perturbation.kinds if k != "timesteps")
         per_kind: list[tuple[str, dict[str, dict]]] = []
-        for label, x in gaits if args.each_kind else ():
+        for label, x, balance in gaits if args.each_kind else ():
             by_kind = {}
             for kind in kinds:
                 alone = Perturbation(**{kind: getattr(perturbation, kind)})
-                by_kind[kind] = validate(x, args.episodes, args.seed, alone, executor=executor).to_dict()
+                by_kind[kind] = validate(x, args.episodes, args.seed, alone, executor=executor,
+                                         task=WalkTask(balance=balance)).to_dict()
             per_kind.append((label, by_kind))
             print(f"{label}: each kind alone done", file=sys.stderr, flush=True)
     elapsed = time.perf_counter() - start

@@ -152,6 +152,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     scenario.add_argument("--duration", type=float, default=20.0, metavar="S", help="episode length, s (default: 20)")
     scenario.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, metavar="S",
                           help=f"physics step, s (default: {DEFAULT_TIMESTEP})")
+    scenario.add_argument("--balance", type=float, default=None, metavar="K",
+                          help="gain of the balance reflex, rad of torso bend per m/s of forward speed, in [0, 2] "
+                               "(default: the parameters file's \"balance\", else 0: none, the paper's controller)")
     out = parser.add_argument_group("output")
     out.add_argument("--json", action="store_true", help="print the outcome as JSON (without the trajectory)")
     out.add_argument("--plot", metavar="FILE.png", help="draw the trajectory on the field (the paper's figure 1)")
@@ -162,15 +165,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return one_line_errors(parser)
 
 
-def load_params_file(path: str) -> list[float]:
-    """Read 9 gait parameters from a JSON file.
-
-    Accepts a list of 9 numbers, or an object with a ``"params"`` key holding such a list or a mapping from
-    parameter names to values (what ``alliance optimize`` writes).
-
-    Raises:
-        ConfigError: If the file cannot be read or has another shape.
-    """
+def _read_json(path: str) -> Any:
+    """The content of a JSON parameters file."""
     try:
         if not stat.S_ISREG(os.stat(path).st_mode):  # a FIFO would block the read for ever
             raise ConfigError(f"the parameters file {path} is not a regular file (a FIFO, a device or a folder?)")
@@ -184,6 +180,19 @@ def load_params_file(path: str) -> list[float]:
         raise ConfigError(f"the parameters file {path} is JSON nested too deeply; expected a list of 9 numbers") from None
     except json.JSONDecodeError as exc:
         raise ConfigError(f"the parameters file {path} is not valid JSON: {exc}") from exc
+    return content
+
+
+def load_params_file(path: str) -> list[float]:
+    """Read 9 gait parameters from a JSON file.
+
+    Accepts a list of 9 numbers, or an object with a ``"params"`` key holding such a list or a mapping from
+    parameter names to values (what ``alliance optimize`` writes).
+
+    Raises:
+        ConfigError: If the file cannot be read or has another shape.
+    """
+    content = _read_json(path)
     params = content.get("params") if isinstance(content, dict) else content
     if isinstance(params, dict):
         missing = [n for n in PARAMETER_NAMES if n not in params]
@@ -201,6 +210,28 @@ def load_params_file(path: str) -> list[float]:
     if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in params):
         raise ConfigError(f"{path}: the parameters must be numbers (not booleans or strings), got {params!r}")
     return [float(v) for v in params]
+
+
+def gait_balance(given: float | None, params_file: str | None) -> float:
+    """The balance reflex's gain for a gait: ``--balance`` if given, else the parameters file's ``"balance"``
+    (what ``alliance optimize --balance`` writes, and the gait files of docs/data), else 0 (no reflex).
+
+    Raises:
+        ConfigError: If the file's ``"balance"`` is not a number.
+
+    Example:
+        >>> gait_balance(None, None), gait_balance(0.2, None)
+        (0.0, 0.2)
+    """
+    if given is not None:
+        return float(given)
+    content = _read_json(params_file) if params_file else None
+    if not isinstance(content, dict) or content.get("balance") is None:
+        return 0.0
+    value = content["balance"]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{params_file}: \"balance\" must be a number (rad per m/s), got {value!r}")
+    return float(value)
 
 
 def gait_from(text: str, flag: str = "--start-from") -> tuple[list[float], str]:
@@ -248,6 +279,7 @@ def run(args: argparse.Namespace) -> int:
     task = WalkTask(
         start=tuple(args.start), heading=args.heading, target=tuple(args.target),
         duration=args.duration, timestep=args.timestep,
+        balance=gait_balance(args.balance, None if args.params is not None else args.params_file),
     )
     if args.video:
         from alliance.walk.render import render_video
@@ -267,13 +299,15 @@ def run(args: argparse.Namespace) -> int:
         del data["trajectory"]
         data["params"] = dict(zip(PARAMETER_NAMES, params))
         data["version"] = PROBLEM_VERSION
+        data["balance"] = task.balance
         print(json.dumps(data, indent=2))
     else:
         values = " ".join(f"{n}={v:g}" for n, v in zip(PARAMETER_NAMES, params))
         fell = f"yes, at {outcome.fall_time:g} s" if outcome.fell else "no"
         print(f"gait ({source}): {values}")
         print(f"scenario: start ({task.start[0]:g}, {task.start[1]:g}) heading {task.heading:g} deg, "
-              f"target ({task.target[0]:g}, {task.target[1]:g}), {task.duration:g} s")
+              f"target ({task.target[0]:g}, {task.target[1]:g}), {task.duration:g} s"
+              + (f"; balance reflex {task.balance:g} rad per m/s" if task.balance else ""))
         print(f"distance to target: {outcome.distance:.3f} m (from {outcome.initial_distance:.3f} m)")
         print(f"speed:              {outcome.speed:.3f} m/s")
         print(f"energy:             {outcome.energy:.1f} J")

@@ -17,6 +17,17 @@ angles q read at the start of the control step and the gait's targets q*,
 held for the whole 20 ms step; the motor (:mod:`alliance.walk.robot`) reaches ω_cmd with at most 10 N·m.
 :func:`velocity_commands` computes K·(q* − q); the clip is the motors' ``ctrlrange``.
 
+**Balance reflex** (beyond the paper; off unless the task's ``balance`` gain k > 0, rad per m/s). Every control
+step, with v the torso's horizontal speed along its heading (m/s, :meth:`BipedState.forward_speed
+<alliance.walk.state.BipedState.forward_speed>`, read with the angles), the gait's torso bend gets
+
+    b^fb = −k·v                                          rad, added to both hip pitches (:mod:`alliance.walk.gait`)
+
+so the torso leans back the faster it moves forward: a push forwards is met by a lean backwards at once,
+where the open-loop gait answers only through the walking commands, which follow the position. The steady
+part of −k·v (a constant lean at the gait's own speed) is one the search can offset with ``bend_velocity``.
+:func:`balance_bend` computes it; with k = 0 the episode is the paper's, bit for bit.
+
 Example:
     >>> f, s, r = walking_commands(0.0, 0.0, 0.0, 10.0, 0.0)
     >>> (round(f, 3), round(s, 3), round(r, 3))
@@ -29,7 +40,7 @@ import math
 
 import numpy as np
 
-__all__ = ["TURN_SCALE", "SLOW_RADIUS", "POSITION_GAIN", "walking_commands", "velocity_commands"]
+__all__ = ["TURN_SCALE", "SLOW_RADIUS", "POSITION_GAIN", "walking_commands", "velocity_commands", "balance_bend"]
 
 #: Bearing at which the turning command saturates, rad (30°).
 TURN_SCALE = math.radians(30.0)
@@ -90,3 +101,20 @@ def velocity_commands(targets: np.ndarray, angles: np.ndarray, out: np.ndarray) 
     np.subtract(targets, angles, out=out)
     out *= POSITION_GAIN
     return out
+
+
+def balance_bend(gain: float, forward_speed: float) -> float:
+    """The balance reflex's term of the torso bend, rad: ``−gain·forward_speed``.
+
+    Args:
+        gain: The reflex gain k, rad of bend per m/s (the task's ``balance``), >= 0.
+        forward_speed: The torso's horizontal speed along its heading, m/s.
+
+    Returns:
+        The bend to add, rad (negative: the torso leans back).
+
+    Example:
+        >>> balance_bend(0.2, 0.5)
+        -0.1
+    """
+    return -gain * forward_speed

@@ -36,7 +36,9 @@ left, turn to the left):
    - lean left/right (weight over the stance foot): w = m·A_l·sin ψ_left, the same for both legs:
      hip roll +w, ankle roll −w (the torso moves over the right foot while the left one swings).
 
-4. **Torso bend** (forward, through both hip pitches): b = B_v·f̄_k + B_a·ā_k.
+4. **Torso bend** (forward, through both hip pitches): b = B_v·f̄_k + B_a·ā_k + b_k^fb, where b_k^fb is the
+   ``bend_offset`` the caller passes (0 unless the task's balance reflex is on: b^fb = −k·v, see
+   :mod:`alliance.walk.controller`).
 
 The nominal pose (fixed, part of ``gait_v1``): hip pitch +22°, knee −44°, ankle pitch +22° (knees bent, feet
 flat, the torso upright); arms down (shoulder pitch −90°), everything else 0. Targets are clipped to the
@@ -237,13 +239,15 @@ class Gait:
         """The nominal pose, radians, per joint (a copy)."""
         return self._nominal.copy()
 
-    def step(self, forward: float, sideways: float, turn: float) -> np.ndarray:
+    def step(self, forward: float, sideways: float, turn: float, bend_offset: float = 0.0) -> np.ndarray:
         """Advance one control step and return the 22 joint targets, radians.
 
         Args:
             forward: Forward walking command in [−1, 1].
             sideways: Sideways command in [−1, 1], positive to the left.
             turn: Turning command in [−1, 1], positive to the left.
+            bend_offset: Added to the torso bend, rad (the balance reflex's term; 0 leaves the paper's gait
+                unchanged bit for bit).
 
         Returns:
             The target angles (a view into an internal buffer, valid until the next call).
@@ -269,6 +273,8 @@ class Gait:
         self.phase = phi
         sin_l, cos_l = math.sin(phi), math.cos(phi)  # right leg: ψ + π, so −sin, −cos
         bend = self._bend_v * f + self._bend_a * acc
+        if bend_offset:
+            bend += bend_offset
         self.bend = bend
         lift = activity * self._up
         lift_l = lift * sin_l if sin_l > 0.0 else 0.0

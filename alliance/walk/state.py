@@ -138,6 +138,12 @@ class BipedState:
         x, y, _, qw, qx, qy, qz = self._root.tolist()
         return x, y, heading_of(qw, qx, qy, qz)
 
+    def forward_speed(self, heading: float) -> float:
+        """The torso's horizontal speed along ``heading`` (rad; the torso's own, from :meth:`ground_pose`), m/s:
+        v = ẋ·cos θ + ẏ·sin θ, positive when it moves the way it faces."""
+        vx, vy = self.torso_velocity.item(0), self.torso_velocity.item(1)
+        return vx * math.cos(heading) + vy * math.sin(heading)
+
     def torso_height(self) -> float:
         """Height of the torso's centre above the ground, m (0.372 m at the start, about 0.36 m standing)."""
         return self._root.item(2)

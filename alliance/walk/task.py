@@ -77,6 +77,7 @@ __all__ = [
     "PROBLEM_VERSION",
     "FALL_HEIGHT",
     "FALL_TILT",
+    "MAX_BALANCE",
     "SimulationDiverged",
     "WalkOutcome",
     "WalkTask",
@@ -101,6 +102,8 @@ _COS_FALL_TILT = math.cos(FALL_TILT)
 MAX_COORDINATE = 100.0
 #: The longest episode, s.
 MAX_DURATION = 3600.0
+#: The largest gain of the balance reflex, rad of torso bend per m/s (2: a lean of 1.4 rad at 0.7 m/s).
+MAX_BALANCE = 2.0
 _MAX_POWER_BUFFER = 2**30  # bytes: the per-step motor power an episode keeps (steps × joints × 8)
 
 _SOLE_CLEARANCE = 0.005  # m, soles above the ground at the start
@@ -239,6 +242,9 @@ class WalkTask:
         duration: Simulated time of an episode, s (paper: 20), at most :data:`MAX_DURATION` (an hour).
         timestep: Physics step, s: at most 0.005, dividing the 0.02 s control period (and with the duration,
             at most 2³⁰ bytes of per-step motor power: 6.1 million steps).
+        balance: Gain k of the balance reflex (:mod:`alliance.walk.controller`), rad of torso bend per m/s of
+            the torso's forward speed, in [0, :data:`MAX_BALANCE`]; 0 (the default) is the paper's open-loop
+            gait. Beyond the paper: a gait found with one gain is a different controller under another.
 
     Raises:
         ConfigError: On a malformed setting.
@@ -256,11 +262,12 @@ class WalkTask:
     target: tuple[float, float] = (9.0, 6.0)
     duration: float = 20.0
     timestep: float = DEFAULT_TIMESTEP
+    balance: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", _pair(self.start, "start"))
         object.__setattr__(self, "target", _pair(self.target, "target"))
-        for name in ("heading", "duration", "timestep"):
+        for name in ("heading", "duration", "timestep", "balance"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
                 raise ConfigError(f"{name} must be a number, got {type(value).__name__} {value!r}")
@@ -288,7 +295,13 @@ class WalkTask:
                 f"power needs {needed / 2**20:.0f} MiB; at most {_MAX_POWER_BUFFER / 2**20:.0f} MiB: shorten the "
                 "duration or coarsen the step"
             )
+        balance = float(self.balance)
+        if not (math.isfinite(balance) and 0.0 <= balance <= MAX_BALANCE):
+            raise ConfigError(
+                f"balance must be a gain in [0, {MAX_BALANCE:g}] rad per m/s (0: no balance reflex), got {self.balance!r}"
+            )
         build_model(timestep)
+        object.__setattr__(self, "balance", balance)
         object.__setattr__(self, "heading", heading)
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "timestep", timestep)
@@ -509,10 +522,11 @@ class WalkTask:
         default = WalkTask()
         if self == default:
             return ""
-        return (
+        tag = (
             f"/start={self.start[0]:g},{self.start[1]:g};heading={self.heading:g};"
             f"target={self.target[0]:g},{self.target[1]:g};duration={self.duration:g};dt={self.timestep:g}"
         )
+        return tag + (f";balance={self.balance!r}" if self.balance else "")
 
 
 @dataclass(frozen=True)
@@ -584,6 +598,9 @@ def _simulate(
     multiply = np.multiply
     commands = controller.walking_commands
     position_loop = controller.velocity_commands  # the motors' ctrlrange clips the commanded speed
+    gain = task.balance
+    balance_bend = controller.balance_bend
+    forward_speed = state.forward_speed
     push_on = push_off = -1
     if sample is not None and sample.push is not None:
         push_on = int(round(sample.push.time / CONTROL_PERIOD))
@@ -604,7 +621,11 @@ def _simulate(
         elif tick == push_off:
             pushed[:2] = 0.0
         f, s, r = commands(x, y, heading, tx, ty)
-        position_loop(gait.step(f, s, r), angles, ctrl)
+        if gain:
+            targets = gait.step(f, s, r, balance_bend(gain, forward_speed(heading)))
+        else:
+            targets = gait.step(f, s, r)
+        position_loop(targets, angles, ctrl)
         for row in rows:
             step(model, data)
             multiply(force, omega, out=row)

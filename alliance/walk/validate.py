@@ -358,6 +358,7 @@ class ValidationReport:
                 "heading": self.task.heading,
                 "target": list(self.task.target),
                 "duration": self.task.duration,
+                "balance": self.task.balance,
             },
             "summaries": [s.to_dict() for s in self.summaries],
             "results": [r.to_dict() for r in self.results],

@@ -18,7 +18,7 @@ from typing import Any
 
 from alliance.errors import ConfigError
 from alliance.harness import available_cores
-from alliance.walk.cli import PLOT_TYPES, PRESETS, check_output_file, load_params_file, one_line_errors
+from alliance.walk.cli import PLOT_TYPES, PRESETS, check_output_file, gait_balance, load_params_file, one_line_errors
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.perturb import PRESETS as PERTURBATION_PRESETS
 from alliance.walk.perturb import Perturbation
@@ -72,6 +72,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     episodes.add_argument("--duration", type=float, default=20.0, metavar="S",
                           help="episode length, s (default: 20, the paper's scenario)")
+    episodes.add_argument("--balance", type=float, default=None, metavar="K",
+                          help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward "
+                               "speed, in [0, 2] (default: the parameters file's \"balance\", else 0: none)")
     episodes.add_argument("--workers", type=int, default=None, metavar="N",
                           help="worker processes (default: one per core; 0: in this process)")
     out = parser.add_argument_group("output")
@@ -171,6 +174,8 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
     print(f"gait ({source}): {values}")
     print(f"validation: {report.episodes} held-out perturbed episodes per physics step (seed {report.seed}), "
           f"{task.duration:g} s each; {description}")
+    if task.balance:
+        print(f"controller: balance reflex on, gain {task.balance:g} rad of torso bend per m/s of forward speed")
     print(f"perturbation: {kinds}")
     labels = [
         "unperturbed speed",
@@ -201,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers must be >= 0 (0: in this process), got {args.workers}")
     perturbation = Perturbation.parse(args.perturb)
-    task = WalkTask(duration=args.duration)
+    task = WalkTask(duration=args.duration, balance=gait_balance(args.balance, args.params_file))
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
     workers = available_cores() if args.workers is None else args.workers

@@ -125,3 +125,23 @@ def test_the_selection_perturbation_can_be_another_than_the_training_one(records
     assert "perturbation `none`" in capsys.readouterr().out
     (pick,) = json.loads(out.read_text()).values()
     assert pick["sel_speed"] == pytest.approx(WalkTask().run(pick["params"]).speed, abs=1e-12)
+
+
+def test_a_run_with_the_balance_reflex_is_selected_with_its_gain_and_not_pooled_with_one_without(records, tmp_path, capsys):
+    runs = json.loads((records / "gaits.json").read_text())
+    (tmp_path / "reflex.json").write_text(json.dumps({label: {**row, "balance": 0.2} for label, row in runs.items()}))
+    out = tmp_path / "picked.json"
+    argv = ["--gaits", str(tmp_path / "reflex.json"), "--records", str(records), "--top", "2", "--episodes", "1",
+            "--perturb", "none", "--workers", "1", "--write", str(out)]
+    assert reselect_gaits.main(argv) == 0
+    (pick,) = json.loads(out.read_text()).values()
+    assert pick["balance"] == 0.2
+    assert pick["sel_speed"] == pytest.approx(WalkTask(balance=0.2).run(pick["params"]).speed, abs=1e-12)
+    assert pick["sel_speed"] != pytest.approx(WalkTask().run(pick["params"]).speed, abs=1e-6)
+    capsys.readouterr()
+    (tmp_path / "other.json").write_text(json.dumps({f"{label}-balance0.2": {**row, "balance": 0.2}
+                                                     for label, row in runs.items()}))
+    with pytest.raises(SystemExit) as stopped:
+        reselect_gaits.main(["--gaits", str(records / "gaits.json"), str(tmp_path / "other.json"), "--pool"])
+    assert stopped.value.code == 2
+    assert "--pool races runs of one balance gain; these have 0, 0.2" in capsys.readouterr().err

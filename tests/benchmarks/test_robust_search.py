@@ -103,3 +103,20 @@ def test_a_json_perturbation_is_named_by_its_digest_and_a_bad_one_is_refused(cap
         robust_search.main(["--perturb", '{"push": 1.5, "gravity": 2}', "--budget", "1"])
     assert stopped.value.code == 2
     assert "--perturb: " in capsys.readouterr().err
+
+
+def test_a_search_with_the_balance_reflex_is_named_by_it_and_records_its_gain(tmp_path, capsys):
+    argv = ["--methods", "random", "--fall-limits", "1", "--budget", "1", "--episodes", "1", "--perturb", "start",
+            "--balance", "0.2", "--records", str(tmp_path), "--jobs", "1", "--gaits", str(tmp_path / "g.json")]
+    assert robust_search.main(argv) == 0
+    name = "random-b1-s0-k1-start-falls1-balance0.2"
+    (row,) = json.loads((tmp_path / "g.json").read_text()).values()
+    assert row["label"] == name and row["balance"] == 0.2
+    with SQLiteStorage(tmp_path / f"{name}.sqlite") as storage:
+        assert ";balance=0.2" in storage.get_run(name).settings["problem"]["version"]
+    assert "Balance reflex: on, gain 0.2" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stopped:
+        robust_search.main(["--balance", "-0.1", "--records", str(tmp_path / "r")])
+    assert stopped.value.code == 2
+    assert "--balance: balance must be a gain in [0, 2]" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

@@ -15,3 +15,20 @@ def test_each_fall_limit_is_its_own_legend_group():
     assert validate_gaits._group("cma-b2000-s0-k8-default-free") == "robust CMA-ES, unconstrained"
     assert validate_gaits._group("cma-b1000-s3-free.sqlite") == "deterministic search (CMA-ES, 1 episode)"
     assert validate_gaits._group("reference") == "reference (hand-tuned)"
+
+
+def test_a_search_with_the_balance_reflex_is_its_own_legend_group_and_is_validated_with_its_gain(tmp_path):
+    label = "alliance-adaptive-b400-s0-k16-default-falls0.1-fromp1277b8bb-side0.1-restartlocal-balance0.2"
+    assert validate_gaits._group(label + " (reselected #12)") == (
+        "robust adaptive AA, fall limit 0.1, balance reflex 0.2, reselected")
+    path = tmp_path / "gaits.json"
+    path.write_text('{"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": 0.2},'
+                    ' "b": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09]}}')
+    assert [(label, balance) for label, _, balance in validate_gaits.gaits_file(path)] == [("a", 0.2), ("b", 0.0)]
+    path.write_text('{"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": "high"}}')
+    try:
+        validate_gaits.gaits_file(path)
+    except SystemExit as exc:
+        assert "'a' has a \"balance\" that is not a number" in str(exc)
+    else:
+        raise AssertionError("a balance that is not a number was accepted")

@@ -1,0 +1,129 @@
+"""The balance reflex's gain: falls and speed of gaits under each gain, on development episodes.
+
+Each gait (``--gaits``: presets such as ``reference`` and ``robust``, or JSON parameters files) runs with each
+gain k of ``--gains`` (``WalkTask(balance=k)``, :mod:`alliance.walk.controller`) on the same N perturbed
+episodes: those of the robust problem ``WalkTask(balance=k).problem(episodes=N, perturbation=P, seed=S)``, by
+default seed 100, whose episode seeds 100·2¹⁶ + j lie apart from the training episodes of seed 0, the selection
+episodes of seeds 1-3 and every held-out seed (in [2⁶², 2⁶³), :mod:`alliance.walk.validate`). A gain chosen
+here is chosen on development episodes; the gaits are then judged on held-out ones, by ``alliance validate``.
+
+It prints, per gait and gain: the falls of N with Wilson's 95% interval, the mean speed, the unperturbed speed
+(``!`` where the unperturbed episode falls), and the falls against those at k = 0 by Fisher's exact test
+(two-sided). The episodes of each (gait, gain) run on a process pool, one per core, as a robust problem's
+episodes do in a search.
+
+Run:  python benchmarks/balance_gain.py --gaits reference docs/data/robust-gait-81.json --gains 0,0.1,0.2,0.3,0.4 \\
+          --episodes 100 --write docs/data/balance-gain.md
+      python benchmarks/balance_gain.py --gaits reference --gains 0,0.2 --episodes 100 --perturb push
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+from alliance.errors import AllianceError  # noqa: E402
+from alliance.harness import BatchEvaluator, make_executor  # noqa: E402
+from alliance.harness.cli import perturbation_spec  # noqa: E402
+
+
+def _gains(text: str) -> list[float]:
+    try:
+        gains = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated gains, such as 0,0.1,0.2; got {text!r}") from None
+    if len(set(gains)) != len(gains):
+        raise argparse.ArgumentTypeError(f"the gains must differ from each other, got {text!r}")
+    return gains
+
+
+def score(params: list[float], gain: float, episodes: int, perturbation: str, seed: int, pool) -> dict:
+    """Falls, mean speed and the unperturbed speed of one gait under one gain, on the development episodes."""
+    from alliance.walk import WalkTask
+
+    task = WalkTask(balance=gain)
+    problem = task.problem(episodes=episodes, perturbation=perturbation, seed=seed)
+    (evaluation,) = BatchEvaluator(problem, pool)([np.array(params)])  # its N episodes go to the workers apart
+    if evaluation.failed:
+        raise SystemExit(f"the development episodes failed: {evaluation.message}")
+    falls = round(float(evaluation.info["fall_share"]) * episodes)
+    plain = task.run(params)
+    return {"gain": gain, "falls": falls, "speed": float(evaluation.info["speed"]), "unperturbed": plain.speed,
+            "unperturbed_fell": plain.fell}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--gaits", nargs="+", default=["reference"], metavar="GAIT",
+                        help="presets (reference, robust) or JSON parameters files (default: reference)")
+    parser.add_argument("--gains", type=_gains, default=[0.0, 0.1, 0.2, 0.3], metavar="K[,K2,...]",
+                        help="gains of the balance reflex, rad per m/s (default: 0,0.1,0.2,0.3)")
+    parser.add_argument("--episodes", type=int, default=100, metavar="N", help="development episodes (default: 100)")
+    parser.add_argument("--perturb", default="default", type=perturbation_spec,
+                        help="perturbation of the episodes: a preset or JSON (default: default)")
+    parser.add_argument("--seed", type=int, default=100, metavar="S",
+                        help="seed of the development episodes, >= 4 (default: 100; 0 trains, 1-3 select)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
+    parser.add_argument("--write", type=Path, help="also write the Markdown table to FILE")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be at least 1, got {args.episodes}")
+    if args.seed < 4:
+        parser.error(f"--seed must be at least 4 (0 is the training set, 1-3 the selection sets), got {args.seed}")
+    from scipy.stats import binomtest, fisher_exact
+
+    from alliance.walk import WalkTask
+    from alliance.walk.cli import gait_from
+
+    try:
+        for gain in args.gains:
+            WalkTask(balance=gain)
+        gaits = [(text, gait_from(text, "--gaits")[0]) for text in args.gaits]
+    except AllianceError as exc:
+        parser.error(str(exc))
+    lines = [
+        f"Balance reflex gains on {args.episodes} development episodes (robust problem seed {args.seed}, "
+        f"perturbation `{args.perturb}`), at the task's 2 ms step; machine {platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}.",
+        "",
+        "| gait | gain k, rad per m/s | fell [95%] | mean speed, m/s | unperturbed speed, m/s | falls against k = 0: Fisher p |",
+        "|---|---:|---|---:|---:|---:|",
+    ]
+    start = time.perf_counter()
+    with make_executor(workers=args.workers) as pool:
+        for name, params in gaits:
+            base = None
+            for gain in args.gains:
+                row = score(params, gain, args.episodes, args.perturb, args.seed, pool)
+                n, k = args.episodes, row["falls"]
+                low, high = binomtest(k, n).proportion_ci(method="wilson")
+                if base is None:
+                    base = k
+                p = fisher_exact([[k, n - k], [base, n - base]]).pvalue if gain != args.gains[0] else None
+                lines.append(
+                    f"| {name} | {gain:g} | {k}/{n} [{100 * low:.0f}–{100 * high:.0f}%] | {row['speed']:.3f} | "
+                    f"{row['unperturbed']:.3f}{' !' if row['unperturbed_fell'] else ''} | "
+                    f"{'–' if p is None else f'{p:.2g}'} |")
+                print(f"{name} k={gain:g}: {k}/{n} fell, {row['speed']:.3f} m/s "
+                      f"({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+    lines += ["", f"The first gain of each gait is the baseline of its Fisher tests; `!`: the unperturbed episode "
+              f"falls. Wall time {(time.perf_counter() - start) / 60:.1f} min."]
+    text = "\n".join(lines)
+    print(text)
+    if args.write:
+        args.write.parent.mkdir(parents=True, exist_ok=True)
+        args.write.write_text(text + "\n", encoding="utf-8")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

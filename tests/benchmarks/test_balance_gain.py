@@ -1,0 +1,39 @@
+"""``benchmarks/balance_gain.py``: each gain's row is the robust problem of that gain on the development episodes."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+import balance_gain  # noqa: E402
+
+from alliance.walk import REFERENCE_GAIT, WalkTask  # noqa: E402
+
+
+def test_each_row_is_the_robust_problem_of_its_gain_on_the_development_episodes(capsys):
+    assert balance_gain.main(["--gaits", "reference", "--gains", "0,0.2", "--episodes", "2", "--workers", "1"]) == 0
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| reference |")]
+    assert [row[1] for row in rows] == ["0", "0.2"]
+    for row, gain in zip(rows, (0.0, 0.2)):
+        evaluation = WalkTask(balance=gain).problem(episodes=2, seed=100).evaluate(np.array(REFERENCE_GAIT))
+        assert row[2].startswith(f"{round(evaluation.info['fall_share'] * 2)}/2 ")
+        assert float(row[3]) == pytest.approx(evaluation.info["speed"], abs=5e-4)
+        assert float(row[4]) == pytest.approx(WalkTask(balance=gain).run(REFERENCE_GAIT).speed, abs=5e-4)
+    assert rows[0][5].startswith("–") and rows[1][5].strip(" |") == "1"
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--seed", "1"], "--seed must be at least 4"),
+    (["--gains", "0,0,0.2"], "the gains must differ"),
+    (["--gains", "0,2.5"], "balance must be a gain in [0, 2]"),
+    (["--gaits", "nowhere.json"], "expected a preset"),
+    (["--episodes", "0"], "--episodes must be at least 1"),
+])
+def test_bad_settings_are_refused_before_any_episode(argv, message, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        balance_gain.main(argv)
+    assert stopped.value.code == 2
+    assert message in capsys.readouterr().err
