@@ -64,7 +64,7 @@ def score(params: list[float], gain: float, episodes: int, perturbation: str, se
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gaits", nargs="+", default=["reference"], metavar="GAIT",
-                        help="presets (reference, robust) or JSON parameters files (default: reference)")
+                        help="presets (reference, robust, balanced) or JSON parameters files (default: reference)")
     parser.add_argument("--gains", type=_gains, default=[0.0, 0.1, 0.2, 0.3], metavar="K[,K2,...]",
                         help="gains of the balance reflex, rad per m/s (default: 0,0.1,0.2,0.3)")
     parser.add_argument("--episodes", type=int, default=100, metavar="N", help="development episodes (default: 100)")

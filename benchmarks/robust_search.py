@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
                              "speed, in [0, 2] (default 0: none, the paper's open-loop gait)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
-    parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust) or a JSON parameters file (cma and alliance-adaptive)")
+    parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust, balanced) or a JSON parameters file (cma and alliance-adaptive)")
     parser.add_argument("--start-side", type=float, default=0.2, metavar="S", help="with --start-from: the first search scale, a fraction of each range in (0, 1] (default 0.2)")
     parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                         help="an option of the methods, e.g. --option restart=local (values are JSON); in the run names")

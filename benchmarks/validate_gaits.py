@@ -20,8 +20,11 @@ interval) against the share of its held-out episodes that fell (95% Wilson inter
 FILE.json`` adds the gaits of earlier ``--json`` outputs to the figure (validated with the same episodes, they
 are not run again).
 
+``--write-gaits FILE.json`` writes the gaits it validates (label -> ``params``, ``balance``), so that the best
+gaits of records that stay on one machine can be validated on another with ``--gaits FILE.json``.
+
 Run:  nice -n 10 python benchmarks/validate_gaits.py --records walk-methods --episodes 100 \\
-          --out validate-out/fragility.md --json validate-out/fragility.json
+          --out validate-out/fragility.md --json validate-out/fragility.json --write-gaits docs/data/fragility-gaits.json
       nice -n 10 python benchmarks/validate_gaits.py --gaits docs/data/robust-gaits.json --episodes 100 \\
           --out validate-out/robust.md --json validate-out/robust.json \\
           --figure docs/img/robust_tradeoff.png --with validate-out/fragility.json
@@ -199,7 +202,7 @@ def kind_table(rows: list[tuple[str, dict[str, dict]]], kinds: tuple[str, ...], 
     return "\n".join(lines)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--records", default="walk-methods", metavar="DIR", help="folder of the records files")
     parser.add_argument("--pattern", default="cma-b1000-s{seed}-free.sqlite",
@@ -219,7 +222,10 @@ def main() -> None:
                         help="add the gaits of earlier --json outputs to the figure")
     parser.add_argument("--out", default=None, metavar="FILE.md", help="write the table here too")
     parser.add_argument("--json", default=None, metavar="FILE.json", help="write every report here")
-    args = parser.parse_args()
+    parser.add_argument("--write-gaits", default=None, metavar="FILE.json",
+                        help="write the gaits validated (label -> params, balance) here, an input of --gaits: the "
+                             "records' best gaits validated again anywhere, without the records")
+    args = parser.parse_args(argv)
 
     gaits: list[tuple[str, tuple[float, ...], float]] = []
     missing: list[str] = []
@@ -235,6 +241,10 @@ def main() -> None:
             continue
         name, x, objective = best_gait(path)
         gaits.append((f"{name} (best, {objective:.2f} m left)", x, 0.0))
+    if args.write_gaits:
+        Path(args.write_gaits).parent.mkdir(parents=True, exist_ok=True)
+        rows = {label: {"params": list(x), "balance": balance} for label, x, balance in gaits if label != "reference"}
+        Path(args.write_gaits).write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
     perturbation = Perturbation.parse(args.perturb)
     reports: list[tuple[str, dict]] = []
     start = time.perf_counter()

@@ -21,6 +21,8 @@ Example:
 """
 
 from alliance.walk.gait import (
+    BALANCED_GAIN,
+    BALANCED_GAIT,
     GAIT_PARAMETERS,
     GAIT_VERSION,
     PARAMETER_BOUNDS,
@@ -47,6 +49,8 @@ from alliance.walk.task import (
 )
 
 __all__ = [
+    "BALANCED_GAIN",
+    "BALANCED_GAIT",
     "BipedState",
     "FALL_HEIGHT",
     "FALL_TILT",

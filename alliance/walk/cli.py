@@ -4,6 +4,7 @@ Examples::
 
     alliance walk --preset reference
     alliance walk --preset robust --plot robust.png
+    alliance walk --preset balanced                  # with the balance reflex, at the preset's gain
     alliance walk --params 0.47 14 13.5 9 17 5 17 0 0.09 --plot walk.png
     alliance walk --params-file best.json --target 9 -6 --duration 10 --json
     MUJOCO_GL=egl alliance walk --preset reference --video walk.mp4
@@ -23,15 +24,25 @@ from pathlib import Path
 from typing import Any
 
 from alliance.errors import ConfigError, OutputError
-from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES, REFERENCE_GAIT, ROBUST_GAIT, check_params
+from alliance.walk.gait import (
+    BALANCED_GAIN,
+    BALANCED_GAIT,
+    GAIT_PARAMETERS,
+    PARAMETER_NAMES,
+    REFERENCE_GAIT,
+    ROBUST_GAIT,
+    check_params,
+)
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
 
-__all__ = ["PRESETS", "add_parser", "check_output_file", "gait_from", "load_params_file", "one_line_errors", "run"]
+__all__ = ["PRESETS", "PRESET_BALANCE", "add_parser", "check_output_file", "gait_from", "load_params_file", "one_line_errors", "run"]
 
-#: Named parameter sets for ``--preset``: the hand-tuned reference gait, and the robust search's gait
-#: (docs/robustness.md).
-PRESETS: dict[str, tuple[float, ...]] = {"reference": REFERENCE_GAIT, "robust": ROBUST_GAIT}
+#: Named parameter sets for ``--preset``: the hand-tuned reference gait, the robust search's gait, and the fastest
+#: robust gait, for the controller with the balance reflex (docs/robustness.md).
+PRESETS: dict[str, tuple[float, ...]] = {"reference": REFERENCE_GAIT, "robust": ROBUST_GAIT, "balanced": BALANCED_GAIT}
+#: The balance reflex's gain of the presets that walk with it (the others: 0, none).
+PRESET_BALANCE: dict[str, float] = {"balanced": BALANCED_GAIN}
 
 
 #: What argparse should read as a negative number, not an option: -1, -0.5, -1e3, -inf, -nan.
@@ -135,7 +146,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         epilog=__doc__.split("Examples::", 1)[1],
     )
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--preset", choices=sorted(PRESETS), help="a named parameter set (default: reference)")
+    source.add_argument("--preset", choices=sorted(PRESETS), help="a named parameter set (default: reference; balanced walks with the balance reflex at its gain, 0.2)")
     source.add_argument("--params", nargs=9, type=float, metavar="V", help="the 9 gait parameters, in order")
     source.add_argument(
         "--params-file",
@@ -212,19 +223,22 @@ def load_params_file(path: str) -> list[float]:
     return [float(v) for v in params]
 
 
-def gait_balance(given: float | None, params_file: str | None) -> float:
+def gait_balance(given: float | None, params_file: str | None, preset: str | None = None) -> float:
     """The balance reflex's gain for a gait: ``--balance`` if given, else the parameters file's ``"balance"``
-    (what ``alliance optimize --balance`` writes, and the gait files of docs/data), else 0 (no reflex).
+    (what ``alliance optimize --balance`` writes, and the gait files of docs/data), else the preset's
+    (:data:`PRESET_BALANCE`), else 0 (no reflex).
 
     Raises:
         ConfigError: If the file's ``"balance"`` is not a number.
 
     Example:
-        >>> gait_balance(None, None), gait_balance(0.2, None)
-        (0.0, 0.2)
+        >>> gait_balance(None, None), gait_balance(0.2, None), gait_balance(None, None, "balanced")
+        (0.0, 0.2, 0.2)
     """
     if given is not None:
         return float(given)
+    if preset is not None and not params_file:
+        return PRESET_BALANCE.get(preset, 0.0)
     content = _read_json(params_file) if params_file else None
     if not isinstance(content, dict) or content.get("balance") is None:
         return 0.0
@@ -279,7 +293,7 @@ def run(args: argparse.Namespace) -> int:
     task = WalkTask(
         start=tuple(args.start), heading=args.heading, target=tuple(args.target),
         duration=args.duration, timestep=args.timestep,
-        balance=gait_balance(args.balance, None if args.params is not None else args.params_file),
+        balance=gait_balance(args.balance, None if args.params is not None else args.params_file, args.preset),
     )
     if args.video:
         from alliance.walk.render import render_video

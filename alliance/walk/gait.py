@@ -71,6 +71,8 @@ __all__ = [
     "PARAMETER_BOUNDS",
     "REFERENCE_GAIT",
     "ROBUST_GAIT",
+    "BALANCED_GAIT",
+    "BALANCED_GAIN",
     "NOMINAL_POSE",
     "CONTROL_PERIOD",
     "check_params",
@@ -131,6 +133,25 @@ ROBUST_GAIT: tuple[float, ...] = (
     11.03675522964712,
     0.044290031497994764,
 )
+
+#: The fastest gait that falls in at most 2-3 of 100 held-out episodes (docs/robustness.md, section (i)), for the
+#: walking controller with the balance reflex at :data:`BALANCED_GAIN` (``WalkTask(balance=BALANCED_GAIN)``;
+#: beyond the paper): #81 of the adaptive AA's search from CMA-ES's fast gait (section (e)), which the searches
+#: with the reflex picked again. With the reflex it falls in 2 and 3 of two sets of 100 held-out episodes of the
+#: ``default`` perturbation, at a mean 0.648 and 0.657 m/s (2 and 3 at 1 ms), against 4 and 11 without it.
+BALANCED_GAIT: tuple[float, ...] = (
+    0.3571790889530455,
+    8.264472202744482,
+    3.280030818050506,
+    16.761274690626145,
+    7.98834502625567,
+    0.3494521897128218,
+    26.132665098986266,
+    2.065041752765457,
+    0.08419459691649278,
+)
+#: The balance reflex's gain :data:`BALANCED_GAIT` walks with, rad of torso bend per m/s of forward speed.
+BALANCED_GAIN = 0.2
 
 _DEG = math.pi / 180.0
 _COS45 = math.cos(math.pi / 4)

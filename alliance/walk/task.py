@@ -4,7 +4,8 @@ An episode (:meth:`WalkTask.run`) places the robot at its nominal pose at ``star
 then every control step (0.02 s): reads the torso's position and heading and the joint angles, asks the
 fixed controller (:mod:`alliance.walk.controller`) for walking commands towards ``target``, asks the gait
 (:mod:`alliance.walk.gait`) for joint targets, turns them into motor speed commands (position loop), and
-takes ``0.02 / timestep`` physics steps with them.
+takes ``0.02 / timestep`` physics steps with them. With ``balance`` k > 0 (beyond the paper) the gait's torso
+bend also gets the balance reflex's −k·v, v the torso's forward speed (:mod:`alliance.walk.controller`).
 
 **Energy** is integrated at every physics step, per joint j::
 

@@ -45,7 +45,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     source = parser.add_mutually_exclusive_group()
     # the presets of `alliance walk`: one entry in alliance.walk.cli.PRESETS names a gait for both commands
-    source.add_argument("--preset", choices=sorted(PRESETS), help="a named gait (default: reference)")
+    source.add_argument("--preset", choices=sorted(PRESETS), help="a named gait (default: reference; balanced walks with the balance reflex at its gain, 0.2)")
     source.add_argument(
         "--params", nargs="+", metavar="V",
         help="the 9 gait parameters, in order: 9 numbers, one comma-separated list, or JSON (a list or a "
@@ -206,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers must be >= 0 (0: in this process), got {args.workers}")
     perturbation = Perturbation.parse(args.perturb)
-    task = WalkTask(duration=args.duration, balance=gait_balance(args.balance, args.params_file))
+    task = WalkTask(duration=args.duration, balance=gait_balance(args.balance, args.params_file, args.preset))
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
     workers = available_cores() if args.workers is None else args.workers

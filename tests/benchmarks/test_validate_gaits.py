@@ -1,5 +1,6 @@
 """``benchmarks/validate_gaits.py``: the trade-off figure's legend names each search by its method and fall limit."""
 
+import json
 import sys
 from pathlib import Path
 
@@ -32,3 +33,18 @@ def test_a_search_with_the_balance_reflex_is_its_own_legend_group_and_is_validat
         assert "'a' has a \"balance\" that is not a number" in str(exc)
     else:
         raise AssertionError("a balance that is not a number was accepted")
+
+
+def test_the_gaits_validated_are_written_for_another_machine_and_validated_again_the_same(tmp_path):
+    path = tmp_path / "gaits.json"
+    path.write_text('{"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": 0.2}}')
+    first, again = tmp_path / "first.json", tmp_path / "again.json"
+    validate_gaits.main(["--gaits", str(path), "--no-reference", "--episodes", "1", "--workers", "1",
+                         "--json", str(first), "--write-gaits", str(tmp_path / "written.json")])
+    written = json.loads((tmp_path / "written.json").read_text())
+    assert written == {"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": 0.2}}
+    validate_gaits.main(["--gaits", str(tmp_path / "written.json"), "--no-reference", "--episodes", "1",
+                         "--workers", "1", "--json", str(again)])
+    reports = [json.loads(p.read_text())["gaits"][0] for p in (first, again)]
+    assert reports[0]["summaries"] == reports[1]["summaries"]
+    assert reports[0]["scenario"]["balance"] == 0.2

@@ -10,7 +10,7 @@ import pytest
 
 from alliance.cli import main
 from alliance.errors import ConfigError
-from alliance.walk import JOINT_NAMES, PARAMETER_NAMES, REFERENCE_GAIT, WalkTask
+from alliance.walk import BALANCED_GAIN, BALANCED_GAIT, JOINT_NAMES, PARAMETER_NAMES, REFERENCE_GAIT, WalkTask
 from alliance.walk.controller import balance_bend
 from alliance.walk.gait import Gait
 from alliance.walk.perturb import Perturbation
@@ -103,3 +103,14 @@ def test_a_bad_gain_on_the_command_line_is_a_one_line_error_and_status_2(command
     path.write_text(json.dumps({"params": list(REFERENCE_GAIT), "balance": "strong"}))
     assert main(["walk", "--params-file", str(path)]) == 2
     assert '"balance" must be a number' in capsys.readouterr().err
+
+
+def test_the_balanced_preset_walks_with_its_gain_unless_told_otherwise(capsys):
+    assert main(["walk", "--preset", "balanced", "--duration", "2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["balance"] == BALANCED_GAIN == 0.2
+    assert data["distance"] == WalkTask(duration=2.0, balance=BALANCED_GAIN).run(BALANCED_GAIT).distance
+    assert main(["walk", "--preset", "balanced", "--duration", "2", "--balance", "0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["distance"] == WalkTask(duration=2.0).run(BALANCED_GAIT).distance
+    assert main(["walk", "--preset", "robust", "--duration", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["balance"] == 0.0

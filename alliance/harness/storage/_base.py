@@ -183,7 +183,9 @@ def not_reproducible(run_name: str | None, index: int, stored: Sequence[float], 
     return StorageError(
         f"run {run_name!r} is not reproducible: evaluation {index} was recorded at point {_format_point(stored)} "
         f"but is now asked at {_format_point(asked)}; the optimizer, its settings or the problem changed "
-        "without the stored settings showing it. Start a new run under another --name."
+        "without the stored settings showing it, or the run was recorded on another machine by a method that "
+        "uses NumPy's linear algebra (cma, optuna, nevergrad), whose roundings depend on the BLAS kernel the CPU "
+        "gets: resume it there, or start a new run under another --name."
     )
 
 
