@@ -36,7 +36,17 @@ from alliance.walk.gait import (
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
 
-__all__ = ["PRESETS", "PRESET_BALANCE", "add_parser", "check_output_file", "gait_from", "load_params_file", "one_line_errors", "run"]
+__all__ = [
+    "PRESETS",
+    "PRESET_BALANCE",
+    "add_parser",
+    "check_output_file",
+    "gait_balance",
+    "gait_from",
+    "load_params_file",
+    "one_line_errors",
+    "run",
+]
 
 #: Named parameter sets for ``--preset``: the hand-tuned reference gait, the robust search's gait, and the fastest
 #: robust gait, for the controller with the balance reflex (docs/robustness.md).
@@ -165,7 +175,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                           help=f"physics step, s (default: {DEFAULT_TIMESTEP})")
     scenario.add_argument("--balance", type=float, default=None, metavar="K",
                           help="gain of the balance reflex, rad of torso bend per m/s of forward speed, in [0, 2] "
-                               "(default: the parameters file's \"balance\", else 0: none, the paper's controller)")
+                               "(default: the parameters file's \"balance\" or the preset's, else 0: none, the paper's controller)")
     out = parser.add_argument_group("output")
     out.add_argument("--json", action="store_true", help="print the outcome as JSON (without the trajectory)")
     out.add_argument("--plot", metavar="FILE.png", help="draw the trajectory on the field (the paper's figure 1)")

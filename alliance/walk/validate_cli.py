@@ -74,7 +74,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                           help="episode length, s (default: 20, the paper's scenario)")
     episodes.add_argument("--balance", type=float, default=None, metavar="K",
                           help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward "
-                               "speed, in [0, 2] (default: the parameters file's \"balance\", else 0: none)")
+                               "speed, in [0, 2] (default: the parameters file's \"balance\" or the preset's, else 0: none)")
     episodes.add_argument("--workers", type=int, default=None, metavar="N",
                           help="worker processes (default: one per core; 0: in this process)")
     out = parser.add_argument_group("output")
