@@ -114,7 +114,9 @@ class CMAES(Optimizer):
             except Exception as exc:
                 raise ConfigError(f"pycma rejected the options {self.cma_options}: {exc}") from exc
             if self.problem.n_resources:
-                self._al = cma.ConstrainedFitnessAL(self._objective, self._constraints, dimension=self.problem.dim)
+                # logging=0: pycma would otherwise write outcmaes/._outauglagf*.logdata into the working folder
+                self._al = cma.ConstrainedFitnessAL(self._objective, self._constraints, dimension=self.problem.dim,
+                                                    logging=0)
 
     def _objective(self, z: np.ndarray) -> float:
         return self._stand_in.objective(self._lookup[np.asarray(z, dtype=float).tobytes()])

@@ -123,3 +123,13 @@ def test_the_configuration_names_every_option_given_and_is_the_same_data_every_t
     assert all(configuration[k] == v for k, v in options.items()), "a given option must appear as given"
     text = json.dumps(configuration, sort_keys=True)
     assert text == json.dumps(make_optimizer(sphere9, name, BUDGET, 5, **options).configuration(), sort_keys=True)
+
+
+@pytest.mark.parametrize("method,options", METHODS, ids=IDS)
+def test_a_run_writes_no_file_into_the_working_folder(method, options, tmp_path, monkeypatch):
+    """pycma's constraint handler logs to ``outcmaes/`` in the working folder unless told not to (it still
+    makes the empty folder, which pycma gives no way to avoid); no method may leave files behind."""
+    monkeypatch.chdir(tmp_path)
+    problem = Problem([(-1, 1)] * 3, lambda x: (float(x @ x), (float(x[0]),)), resource_limits=(0.0,))
+    minimize(problem, method, budget=60, seed=0, **options)
+    assert [p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*") if p.is_file()] == []
