@@ -75,6 +75,7 @@ __all__ = [
     "KINDS",
     "DEFAULT_SCALES",
     "PUSH_DURATION",
+    "PUSH_SECTORS",
     "BODY_NAMES",
     "Perturbation",
     "PerturbationSample",
@@ -108,6 +109,9 @@ DEFAULT_SCALES: Mapping[str, Any] = {
     "push": 1.0,
     "timesteps": (0.002, 0.001),
 }
+
+#: The quarters of a push's direction relative to the robot's heading (:meth:`Push.sector`).
+PUSH_SECTORS: tuple[str, ...] = ("front", "left", "back", "right")
 
 #: How long a push lasts, s (5 control steps).
 PUSH_DURATION = 0.1
@@ -195,6 +199,34 @@ class Push:
     def impulse(self) -> float:
         """Its impulse, N·s."""
         return math.hypot(*self.force) * PUSH_DURATION
+
+    def direction(self, heading: float) -> float:
+        """The push's direction relative to a robot facing ``heading`` (rad), degrees in (−180, 180]:
+        0 pushes it forward, 90 to its left, ±180 backward, −90 to its right.
+
+        Example:
+            >>> Push(1.0, (0.0, 10.0)).direction(math.pi / 2), Push(1.0, (0.0, 10.0)).direction(0.0)
+            (0.0, 90.0)
+        """
+        angle = math.degrees(math.atan2(self.force[1], self.force[0]) - heading) % 360.0
+        return angle - 360.0 if angle > 180.0 else angle
+
+    @staticmethod
+    def sector(direction: float) -> str:
+        """The quarter a relative direction (degrees, :meth:`direction`) falls in: one of
+        :data:`PUSH_SECTORS`, each 90° wide and centred on 0 (front), 90 (left), 180 (back), −90 (right);
+        a direction on a border belongs to front or back.
+
+        Example:
+            >>> [Push.sector(a) for a in (0.0, 45.0, 60.0, 180.0, -100.0)]
+            ['front', 'front', 'left', 'back', 'right']
+        """
+        a = abs(direction)
+        if a <= 45.0:
+            return "front"
+        if a >= 135.0:
+            return "back"
+        return "left" if direction > 0 else "right"
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,9 @@ perturbed episodes simulated more finely.
   falls the distribution is skewed, so the t interval is approximate: from N = 100 episodes its coverage
   is close to 95% by the central limit theorem.
 - *time of falls*: the median and the earliest fall time of the episodes that fell (``None`` when none did).
+- *falls by push direction*: with pushes, each episode's push direction relative to the robot's heading when
+  the push began (0° forward, 90° to the left), and per quarter (front |a| ≤ 45°, left, back |a| ≥ 135°,
+  right) the falls among the episodes pushed that way; and how many falls came after the push began.
 
 The episodes run through an executor (:func:`alliance.harness.make_executor`: a process pool of one worker
 per core by default) via :class:`alliance.harness.BatchEvaluator`, so that results come back in the order
@@ -69,8 +72,8 @@ import numpy as np
 
 from alliance.errors import ConfigError
 from alliance.optim.problem import Evaluation, Problem
-from alliance.walk.gait import PARAMETER_NAMES, check_params
-from alliance.walk.perturb import DEFAULT, Perturbation, seed_entropy
+from alliance.walk.gait import CONTROL_PERIOD, PARAMETER_NAMES, check_params
+from alliance.walk.perturb import DEFAULT, PUSH_SECTORS, Perturbation, Push, seed_entropy
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
 
@@ -141,6 +144,10 @@ class EpisodeResult:
         fell: Whether the robot fell.
         fall_time: When it fell, s, or ``None``.
         error: Why the episode failed (a simulator failure, a worker that died twice), or ``None``.
+        push_time: When the episode's push began, s; ``None`` without a push or when the robot fell before it.
+        push_direction: The push's direction relative to the robot's heading when it began, degrees in
+            (−180, 180]: 0 forward, 90 to the left (:meth:`Push.direction <alliance.walk.perturb.Push.direction>`);
+            ``None`` as for ``push_time``.
         trajectory: Torso ``(x, y, heading)`` per control step, shape ``(n + 1, 3)`` (``None`` when failed).
     """
 
@@ -152,6 +159,8 @@ class EpisodeResult:
     fell: bool = False
     fall_time: float | None = None
     error: str | None = None
+    push_time: float | None = None
+    push_direction: float | None = None
     trajectory: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -176,6 +185,8 @@ class EpisodeResult:
             "energy": self.energy,
             "fell": self.fell,
             "fall_time": self.fall_time,
+            "push_time": self.push_time,
+            "push_direction": self.push_direction,
         }
 
 
@@ -242,6 +253,10 @@ class TimestepSummary:
         fall_time_median: Median time of the falls, s (``None`` when none fell).
         fall_time_min: Earliest fall, s (``None`` when none fell).
         unperturbed: The unperturbed episode at this physics step.
+        falls_after_push: Falls that came after the episode's push began.
+        falls_by_push: For each quarter of the push's direction relative to the robot (:data:`PUSH_SECTORS
+            <alliance.walk.perturb.PUSH_SECTORS>`: front, left, back, right), ``(falls, episodes)`` over the
+            episodes whose push came; empty without pushes. It says which way a gait is weak.
     """
 
     timestep: float
@@ -256,6 +271,8 @@ class TimestepSummary:
     fall_time_median: float | None
     fall_time_min: float | None
     unperturbed: EpisodeResult
+    falls_after_push: int = 0
+    falls_by_push: Mapping[str, tuple[int, int]] = field(default_factory=dict)
 
     @classmethod
     def of(cls, timestep: float, results: Sequence[EpisodeResult], unperturbed: EpisodeResult) -> TimestepSummary:
@@ -265,6 +282,12 @@ class TimestepSummary:
         falls = sum(r.fell for r in done)
         failures = n - len(done)
         fall_times = [r.fall_time for r in done if r.fell]
+        pushed = [r for r in done if r.push_direction is not None]
+        by_push: dict[str, tuple[int, int]] = {}
+        if pushed:
+            for sector in PUSH_SECTORS:
+                group = [r for r in pushed if Push.sector(r.push_direction) == sector]
+                by_push[sector] = (sum(r.fell for r in group), len(group))
         return cls(
             timestep=timestep,
             episodes=n,
@@ -278,6 +301,8 @@ class TimestepSummary:
             fall_time_median=float(np.median(fall_times)) if fall_times else None,
             fall_time_min=float(min(fall_times)) if fall_times else None,
             unperturbed=unperturbed,
+            falls_after_push=sum(r.fell for r in pushed),
+            falls_by_push=by_push,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -295,6 +320,8 @@ class TimestepSummary:
             "fall_time_median": self.fall_time_median,
             "fall_time_min": self.fall_time_min,
             "unperturbed": self.unperturbed.to_dict(),
+            "falls_after_push": self.falls_after_push,
+            "falls_by_push": {k: {"falls": f, "episodes": n} for k, (f, n) in self.falls_by_push.items()},
         }
 
 
@@ -384,9 +411,15 @@ class _Episodes:
             outcome = task.run(self.params)
         else:
             outcome = task.episode(self.params, self.perturbation, seed)
+        push = None if outcome.perturbation is None else outcome.perturbation.push
+        push_time = push_direction = None
+        if push is not None:
+            tick = int(round(push.time / CONTROL_PERIOD))
+            if tick < len(outcome.trajectory) - 1:  # it began before the episode ended
+                push_time, push_direction = push.time, push.direction(float(outcome.trajectory[tick, 2]))
         result = EpisodeResult(
             timestep, seed, outcome.distance, outcome.speed, outcome.energy, outcome.fell, outcome.fall_time,
-            trajectory=outcome.trajectory,
+            push_time=push_time, push_direction=push_direction, trajectory=outcome.trajectory,
         )
         return Evaluation(outcome.distance, (), info={"result": result})
 

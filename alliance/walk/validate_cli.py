@@ -163,6 +163,8 @@ def _rows(s: TimestepSummary) -> list[str]:
         estimate(s.distance, ".2f"),
         _fmt(s.energy.mean, ".0f", " J"),
         "-" if s.fall_time_median is None else f"median {s.fall_time_median:g} s, first {s.fall_time_min:g} s",
+        "-" if not s.falls_by_push else f"{s.falls_after_push} of {s.falls}",
+        "-" if not s.falls_by_push else ", ".join(f"{k} {f}/{n}" for k, (f, n) in s.falls_by_push.items()),
         str(s.failures),
     ]
 
@@ -184,6 +186,8 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
         "distance m (mean [95%])",
         "energy (mean)",
         "time of falls",
+        "falls after the push",
+        "by push direction",
         "simulator failures",
     ]
     columns = [_rows(s) for s in report.summaries]

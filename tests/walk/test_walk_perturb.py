@@ -17,7 +17,7 @@ from alliance.walk import (
     WalkTask,
     build_model,
 )
-from alliance.walk.perturb import BODY_NAMES, DEFAULT, DEFAULT_SCALES, KINDS, NONE, PUSH_DURATION, START
+from alliance.walk.perturb import BODY_NAMES, DEFAULT, DEFAULT_SCALES, KINDS, NONE, PUSH_DURATION, PUSH_SECTORS, START, Push
 from alliance.walk.robot import MOTOR_KV
 from alliance.walk.task import _data_for
 
@@ -204,6 +204,30 @@ def test_a_push_changes_the_trajectory_from_the_push_on():
     assert not np.array_equal(outcome.trajectory[start + 2 :], plain.trajectory[start + 2 :])
     # and the next episode starts unpushed
     assert _same(task.run(REFERENCE_GAIT), plain)
+
+
+def test_a_push_direction_is_the_way_the_push_moves_the_robot_relative_to_its_heading():
+    task = WalkTask(duration=2.0)
+    plain = task.run(REFERENCE_GAIT)
+    for seed in range(4):
+        sample = Perturbation(push=2.0).sample(seed, duration=task.duration)
+        outcome = task.episode(REFERENCE_GAIT, sample)
+        start = round(sample.push.time / 0.02)
+        heading = plain.trajectory[start, 2]
+        dx, dy = outcome.trajectory[start + 5, :2] - plain.trajectory[start + 5, :2]  # moved by the push
+        moved = math.degrees(math.atan2(dy, dx) - heading)
+        off = (sample.push.direction(heading) - moved + 180.0) % 360.0 - 180.0
+        assert abs(off) < 20.0, (seed, sample.push.direction(heading), moved)
+
+
+def test_push_directions_and_their_quarters():
+    push = Push(1.0, (-10.0, 0.0))
+    assert push.direction(0.0) == 180.0 and push.direction(math.pi) == 0.0
+    assert Push(1.0, (0.0, -3.0)).direction(0.0) == -90.0  # to the right
+    assert -180.0 < Push(1.0, (-10.0, -1e-9)).direction(0.0) <= 180.0
+    assert [Push.sector(a) for a in (-45.0, -46.0, 134.0, 135.0, -180.0, 90.0)] == [
+        "front", "right", "left", "back", "back", "left"]
+    assert set(PUSH_SECTORS) == {"front", "left", "back", "right"}
 
 
 # ------------------------------------------------------------------ the cached model

@@ -51,6 +51,27 @@ def test_each_episode_is_the_perturbed_episode_of_its_held_out_seed():
     assert any(a.distance != b.distance for a, b in zip(fine, coarse))
 
 
+def test_falls_are_told_apart_by_the_direction_of_the_push():
+    # under the push alone every fall of the reference gait follows the push (it walks unperturbed)
+    report = validate(REFERENCE_GAIT, episodes=8, seed=0, perturbation=Perturbation(push=1.0), timesteps=(0.002,),
+                      workers=0)
+    s = report.summaries[0]
+    assert s.falls >= 1 and s.falls_after_push == s.falls
+    assert list(s.falls_by_push) == ["front", "left", "back", "right"]
+    assert sum(n for _, n in s.falls_by_push.values()) == 8
+    assert sum(f for f, _ in s.falls_by_push.values()) == s.falls
+    task = dataclasses.replace(WalkTask(), timestep=0.002)
+    for r in report.results[:3]:
+        push = report.perturbation.sample(r.seed, duration=task.duration).push
+        assert r.push_time == push.time
+        assert r.push_direction == push.direction(float(r.trajectory[round(push.time / 0.02), 2]))
+    data = s.to_dict()["falls_by_push"]
+    assert {k: (v["falls"], v["episodes"]) for k, v in data.items()} == dict(s.falls_by_push)
+    # without a push there is nothing to tell apart
+    quiet = validate(REFERENCE_GAIT, episodes=2, task=TASK, perturbation="start", timesteps=(0.002,), workers=0)
+    assert quiet.summaries[0].falls_by_push == {} and quiet.results[0].push_direction is None
+
+
 def test_held_out_seeds_lie_apart_from_training_seeds():
     seeds = held_out_seeds(0, 100)
     assert all(HELD_OUT_BASE <= s < 2**63 for s in seeds)
@@ -136,8 +157,11 @@ def test_validate_command_prints_each_physics_step(capsys):
     assert "2 held-out perturbed episodes per physics step (seed 0)" in out
     header = next(line for line in out.splitlines() if "2 ms" in line)
     assert "1 ms" in header
-    for label in ("unperturbed speed", "fell or failed (95%)", "speed m/s", "energy (mean)", "time of falls"):
+    for label in ("unperturbed speed", "fell or failed (95%)", "speed m/s", "energy (mean)", "time of falls",
+                  "falls after the push"):
         assert label in out
+    by_push = next(line for line in out.splitlines() if line.startswith("by push direction"))
+    assert all(word in by_push for word in ("front", "left", "back", "right"))
 
 
 def test_validate_command_json_plot_and_the_gait_sources(tmp_path, capsys):
