@@ -16,7 +16,9 @@ that global state.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import warnings
 from typing import Any
 
@@ -30,6 +32,9 @@ from alliance.optim.base import FailureStandIn, Optimizer, excesses
 from alliance.optim.problem import Evaluation, Problem
 
 __all__ = ["CMAES"]
+
+#: The folder, in the working folder, where pycma's loggers write by default.
+_PYCMA_LOG_FOLDER = "outcmaes"
 
 
 class CMAES(Optimizer):
@@ -114,9 +119,16 @@ class CMAES(Optimizer):
             except Exception as exc:
                 raise ConfigError(f"pycma rejected the options {self.cma_options}: {exc}") from exc
             if self.problem.n_resources:
-                # logging=0: pycma would otherwise write outcmaes/._outauglagf*.logdata into the working folder
+                # logging=0: pycma would otherwise write outcmaes/._outauglagf*.logdata into the working folder;
+                # its AugmentedLagrangian still makes that folder when it is built, so it is built here and the
+                # folder removed again when it made it (empty: nothing is logged)
+                made = not os.path.exists(_PYCMA_LOG_FOLDER)
                 self._al = cma.ConstrainedFitnessAL(self._objective, self._constraints, dimension=self.problem.dim,
                                                     logging=0)
+                self._al.al  # noqa: B018  (builds it)
+                if made:
+                    with contextlib.suppress(OSError):  # not empty, or not there: leave it
+                        os.rmdir(_PYCMA_LOG_FOLDER)
 
     def _objective(self, z: np.ndarray) -> float:
         return self._stand_in.objective(self._lookup[np.asarray(z, dtype=float).tobytes()])

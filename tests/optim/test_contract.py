@@ -127,9 +127,24 @@ def test_the_configuration_names_every_option_given_and_is_the_same_data_every_t
 
 @pytest.mark.parametrize("method,options", METHODS, ids=IDS)
 def test_a_run_writes_no_file_into_the_working_folder(method, options, tmp_path, monkeypatch):
-    """pycma's constraint handler logs to ``outcmaes/`` in the working folder unless told not to (it still
-    makes the empty folder, which pycma gives no way to avoid); no method may leave files behind."""
+    """pycma's constraint handler logs to ``outcmaes/`` in the working folder unless told not to, and makes
+    that folder even then; no method may leave files or folders behind."""
     monkeypatch.chdir(tmp_path)
     problem = Problem([(-1, 1)] * 3, lambda x: (float(x @ x), (float(x[0]),)), resource_limits=(0.0,))
     minimize(problem, method, budget=60, seed=0, **options)
-    assert [p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*") if p.is_file()] == []
+    assert [p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")] == []
+
+
+def test_a_pycma_log_folder_of_the_users_own_is_left_as_it_was(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "outcmaes").mkdir()
+    (tmp_path / "outcmaes" / "mine.dat").write_text("kept")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    problem = Problem([(-1, 1)] * 3, lambda x: (float(x @ x), (float(x[0]),)), resource_limits=(0.0,))
+    minimize(problem, "cma", budget=30, seed=0)
+    assert (tmp_path / "outcmaes" / "mine.dat").read_text() == "kept"
+    monkeypatch.chdir(empty)
+    (empty / "outcmaes").mkdir()
+    minimize(problem, "cma", budget=30, seed=0)
+    assert (empty / "outcmaes").is_dir()  # there before the run: not the run's to remove
