@@ -6,7 +6,7 @@ deterministic searches of 1,000 episodes), and the reference gait, and runs each
 perturbed episodes (:func:`alliance.walk.validate.validate`, the ``default`` perturbation unless told,
 validation seed 0) at 2 ms and at 1 ms. Writes a Markdown table (gait; unperturbed speed at 2 ms and
 1 ms; per step the share of the held-out episodes that fell, with its 95% Wilson interval, and their mean
-speed with its 95% t interval) and a JSON file of every report (every episode, no trajectories). A
+speed with its 95% t interval; then, with pushes, the falls by the push's direction relative to the robot) and a JSON file of every report (every episode, no trajectories). A
 records file that is missing is named in the table and skipped.
 
 With ``--each-kind`` it also runs every gait under each kind of the perturbation alone, on the same held-out
@@ -189,6 +189,26 @@ def table(rows: list[tuple[str, dict]], missing: list[str]) -> str:
     return "\n".join(lines)
 
 
+def push_table(rows: list[tuple[str, dict]]) -> str:
+    """The Markdown table of falls by the push's direction relative to the robot, ``falls/episodes pushed that
+    way`` at 2 ms and 1 ms, and the falls after the push; empty when no report has pushes."""
+    rows = [(label, report) for label, report in rows
+            if all(s.get("falls_by_push") for s in report["summaries"])]
+    if not rows:
+        return ""
+    sectors = list(rows[0][1]["summaries"][0]["falls_by_push"])
+    lines = ["| gait (2 ms / 1 ms) | falls after the push | " + " | ".join(f"pushed {k}: falls/episodes" for k in sectors)
+             + " |", "|---|---|" + "---|" * len(sectors)]
+    for label, report in rows:
+        by_step = {s["timestep"]: s for s in report["summaries"]}
+        steps = [by_step[h] for h in (0.002, 0.001)]
+        after = " / ".join(f"{s['falls_after_push']} of {s['falls']}" for s in steps)
+        cells = [" / ".join(f"{s['falls_by_push'][k]['falls']}/{s['falls_by_push'][k]['episodes']}" for s in steps)
+                 for k in sectors]
+        lines.append(f"| {label} | {after} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def kind_table(rows: list[tuple[str, dict[str, dict]]], kinds: tuple[str, ...], episodes: int) -> str:
     """The Markdown table of falls per kind alone: ``falls at 2 ms / falls at 1 ms`` of ``episodes``."""
     lines = [f"| gait (falls of {episodes}, 2 ms / 1 ms) | " + " | ".join(f"`{k}`" for k in kinds) + " |",
@@ -273,6 +293,10 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{label}: each kind alone done", file=sys.stderr, flush=True)
     elapsed = time.perf_counter() - start
     text = table(reports, missing)
+    pushes = push_table(reports)
+    if pushes:
+        text += "\n\nFalls by the push's direction relative to the robot when the push began (front, left, back, " \
+                "right: 90° each):\n\n" + pushes
     if per_kind:
         text += "\n\n" + kind_table(per_kind, kinds, args.episodes)
     print(text)

@@ -48,3 +48,25 @@ def test_the_gaits_validated_are_written_for_another_machine_and_validated_again
     reports = [json.loads(p.read_text())["gaits"][0] for p in (first, again)]
     assert reports[0]["summaries"] == reports[1]["summaries"]
     assert reports[0]["scenario"]["balance"] == 0.2
+
+
+def test_the_falls_are_tabled_by_the_direction_of_the_push(tmp_path):
+    def report(by_push):
+        return {"summaries": [{"timestep": h, "falls": sum(f for f, _ in by_push.values()),
+                               "falls_after_push": sum(f for f, _ in by_push.values()),
+                               "falls_by_push": {k: {"falls": f, "episodes": n} for k, (f, n) in by_push.items()}}
+                              for h in (0.002, 0.001)]}
+
+    text = validate_gaits.push_table([("g", report({"front": (0, 3), "left": (2, 4), "back": (0, 2), "right": (1, 1)}))])
+    assert "| g | 3 of 3 / 3 of 3 | 0/3 / 0/3 | 2/4 / 2/4 | 0/2 / 0/2 | 1/1 / 1/1 |" in text
+    assert text.splitlines()[0].count("pushed") == 4
+    assert validate_gaits.push_table([("quiet", {"summaries": [{"timestep": 0.002, "falls_by_push": {}}]})]) == ""
+    # and a validation with pushes writes it under the main table
+    path = tmp_path / "gaits.json"
+    path.write_text('{"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09]}}')
+    out = tmp_path / "out.md"
+    validate_gaits.main(["--gaits", str(path), "--no-reference", "--episodes", "2", "--workers", "1",
+                         "--perturb", '{"push": true}', "--out", str(out)])
+    table = out.read_text().split("Falls by the push's direction")[1]
+    row = next(line for line in table.splitlines() if line.startswith("| a |"))
+    assert sum(int(cell.split(" / ")[0].split("/")[1]) for cell in row.split(" | ")[2:6]) == 2  # both episodes pushed
