@@ -132,7 +132,9 @@ def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> 
     import matplotlib.pyplot as plt
 
     styles = {"reference (hand-tuned)": ("k", "*", 14), "deterministic search (CMA-ES, 1 episode)": ("0.55", "o", 7)}
-    palette = iter(["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink"])
+    # a colour per search design, none of them the grey of the deterministic search's gaits
+    palette = iter(["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
+                    "tab:olive", "tab:cyan", "navy", "darkgoldenrod", "teal", "crimson", "darkviolet", "lime"])
     fig, ax = plt.subplots(figsize=(11.0, 5.2))
     ax.axvspan(0.0, 0.02, ymin=0.0, ymax=1.0, color="tab:green", alpha=0.08, lw=0)
     ax.axhline(0.70, color="tab:green", lw=0.8, ls="--")
