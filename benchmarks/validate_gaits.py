@@ -6,8 +6,9 @@ deterministic searches of 1,000 episodes), and the reference gait, and runs each
 perturbed episodes (:func:`alliance.walk.validate.validate`, the ``default`` perturbation unless told,
 validation seed 0) at 2 ms and at 1 ms. Writes a Markdown table (gait; unperturbed speed at 2 ms and
 1 ms; per step the share of the held-out episodes that fell, with its 95% Wilson interval, and their mean
-speed with its 95% t interval; then, with pushes, the falls by the push's direction relative to the robot) and a JSON file of every report (every episode, no trajectories). A
-records file that is missing is named in the table and skipped.
+speed with its 95% t interval; then, with pushes, a table of the falls by the push's direction relative to
+the robot) and a JSON file of every report (every episode, no trajectories). A records file that is missing
+is named in the table and skipped.
 
 With ``--each-kind`` it also runs every gait under each kind of the perturbation alone, on the same held-out
 seeds (a kind's draw depends only on the seed, so each episode gets exactly the start, masses or push it
