@@ -200,6 +200,11 @@ class Push:
         """Its impulse, N·s."""
         return math.hypot(*self.force) * PUSH_DURATION
 
+    @property
+    def control_step(self) -> int:
+        """The control step it starts at (its time is a whole number of control steps)."""
+        return int(round(self.time / CONTROL_PERIOD))
+
     def direction(self, heading: float) -> float:
         """The push's direction relative to a robot facing ``heading`` (rad), degrees in (−180, 180]:
         0 pushes it forward, 90 to its left, ±180 backward, −90 to its right.

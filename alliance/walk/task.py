@@ -604,7 +604,7 @@ def _simulate(
     forward_speed = state.forward_speed
     push_on = push_off = -1
     if sample is not None and sample.push is not None:
-        push_on = int(round(sample.push.time / CONTROL_PERIOD))
+        push_on = sample.push.control_step
         push_off = push_on + _PUSH_TICKS
         push_force = sample.push.force
     pushed = state.torso_force

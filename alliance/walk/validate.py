@@ -72,7 +72,7 @@ import numpy as np
 
 from alliance.errors import ConfigError
 from alliance.optim.problem import Evaluation, Problem
-from alliance.walk.gait import CONTROL_PERIOD, PARAMETER_NAMES, check_params
+from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.perturb import DEFAULT, PUSH_SECTORS, Perturbation, Push, seed_entropy
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, WalkTask
@@ -414,7 +414,7 @@ class _Episodes:
         push = None if outcome.perturbation is None else outcome.perturbation.push
         push_time = push_direction = None
         if push is not None:
-            tick = int(round(push.time / CONTROL_PERIOD))
+            tick = push.control_step
             if tick < len(outcome.trajectory) - 1:  # it began before the episode ended
                 push_time, push_direction = push.time, push.direction(float(outcome.trajectory[tick, 2]))
         result = EpisodeResult(
