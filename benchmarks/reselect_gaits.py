@@ -42,6 +42,7 @@ import numpy as np
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
 from alliance.harness.cli import perturbation_spec
 from alliance.walk import WalkTask
+from alliance.walk.task import REFLEXES
 
 
 def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
@@ -78,11 +79,12 @@ def rank(max_falls: float | None) -> Callable[[dict[str, Any]], tuple]:
 
 
 def race(rows: list[dict[str, Any]], stages: list[int], keep: int, seed: int, perturbation: str, pool: Any,
-         max_falls: float | None, balance: float = 0.0) -> list[dict[str, Any]]:
+         max_falls: float | None, gains: dict[str, float] | None = None) -> list[dict[str, Any]]:
     """Score ``rows`` stage by stage, the best ``keep`` going on; the finalists, best first.
 
     Stage i is the robust problem of ``perturbation`` on ``stages[i]`` episodes with seed ``seed + i``, for the
-    walking controller with the balance reflex's gain ``balance`` (the runs' own; 0: none). Each
+    walking controller with the reflex gains ``gains`` (``{"balance": k, "side_balance": k_s}``: the runs' own;
+    none: no reflex). Each
     candidate gets ``sel_episodes``, ``sel_falls`` and ``sel_stage_falls`` (per stage), and the means over its
     episodes so far ``sel_fall_share``, ``sel_distance`` and ``sel_speed``; a failed evaluation counts every
     episode of its stage as a fall at an infinite distance.
@@ -91,7 +93,7 @@ def race(rows: list[dict[str, Any]], stages: list[int], keep: int, seed: int, pe
     for c in alive:
         c.update(sel_episodes=0, sel_falls=0, sel_stage_falls=[], _distance=0.0, _speed=0.0)
     for i, m in enumerate(stages):
-        problem = WalkTask(balance=balance).problem(episodes=m, perturbation=perturbation, seed=seed + i)
+        problem = WalkTask(**(gains or {})).problem(episodes=m, perturbation=perturbation, seed=seed + i)
         evaluations = BatchEvaluator(problem, pool)([np.array(c["params"]) for c in alive])
         for c, ev in zip(alive, evaluations):
             falls = m if ev.failed else round(float(ev.info["fall_share"]) * m)
@@ -154,9 +156,10 @@ def main(argv: list[str] | None = None) -> int:
                      {row.get("perturbation", "default") for row in runs.values()})
     if args.pool and len(perturbations) > 1:
         parser.error(f"--pool races runs of one perturbation; these have {', '.join(sorted(perturbations))}")
-    gains = {float(row.get("balance", 0.0)) for row in runs.values()}
+    gains = {tuple(float(row.get(k, 0.0)) for k in REFLEXES) for row in runs.values()}
     if args.pool and len(gains) > 1:
-        parser.error(f"--pool races runs of one balance gain; these have {', '.join(f'{g:g}' for g in sorted(gains))}")
+        parser.error(f"--pool races runs of one set of reflex gains ({', '.join(REFLEXES)}); these have "
+                     + ", ".join("/".join(f"{g:g}" for g in pair) for pair in sorted(gains)))
     staged = ""
     if len(stages) > 1:
         staged = (" Stages: " + ", then ".join(f"{m} episodes (seed {args.seed + i})" for i, m in enumerate(stages))
@@ -185,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
             first = runs[labels[0]]
             perturbation = args.perturb if args.perturb is not None else first.get("perturbation", "default")
             final = race(rows, stages, args.keep, args.seed, perturbation, pool,
-                         args.max_falls, float(first.get("balance", 0.0)))
+                         args.max_falls, {k: float(first.get(k, 0.0)) for k in REFLEXES})
             best = final[0]
             row = runs[best["run"]]
             first_falls = sorted(c["sel_stage_falls"][0] for c in rows)
@@ -197,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"{first_falls[-1]} of {m} |")
             selected[f"{best['run']} (reselected #{best['idx']})"] = {
                 **best, "method": row.get("method"), "fall_limit": row.get("fall_limit"),
-                "balance": float(row.get("balance", 0.0))}
+                "balance": float(row.get("balance", 0.0)),
+                **({"side_balance": float(row["side_balance"])} if row.get("side_balance") else {})}
             finalists += final if len(stages) > 1 else []
             print(f"{name}: {best['run']} #{best['idx']} selection falls {best['sel_falls']}/{best['sel_episodes']}, "
                   f"{best['sel_speed']:.3f} m/s ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)

@@ -27,6 +27,8 @@ then selects on the held-out kind.
 ``--balance K`` turns on the balance reflex of the walking controller (``WalkTask(balance=K)``, rad of torso
 bend per m/s of forward speed, :mod:`alliance.walk.controller`; beyond the paper), in the run names as
 ``-balanceK``; the gaits it finds are validated with the same gain (their ``balance`` in ``--gaits``).
+``--side-balance K`` does the same for the sideways reflex (``WalkTask(side_balance=K)``, rad of ankle roll per
+m/s of change in sideways speed), ``-sidebalanceK`` in the run names and ``side_balance`` in ``--gaits``.
 
 ``--option KEY=VALUE`` passes an option to the methods (in the run names). ``--fork-from FILE.sqlite`` runs a
 variant of a recorded run at the cost of what differs: every point the variant asks that the recorded run
@@ -65,26 +67,26 @@ DURATION = 20.0  # s, one episode
 def run_name(
     method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None,
     start: tuple[str, float] | None = None, options: dict[str, Any] | None = None, verify: int = 0,
-    balance: float = 0.0,
+    balance: float = 0.0, side_balance: float = 0.0,
 ) -> str:
     limit = ("free" if fall_limit is None else f"falls{fall_limit:g}") + (f"-verify{verify}" if verify else "")
     warm = "" if start is None else f"-from{start[0]}-side{start[1]:g}"
     more = "".join(f"-{k}{v}" for k, v in sorted((options or {}).items()))
-    reflex = f"-balance{balance:g}" if balance else ""
+    reflex = (f"-balance{balance:g}" if balance else "") + (f"-sidebalance{side_balance:g}" if side_balance else "")
     return f"{method}-b{budget}-s{seed}-k{episodes}-{perturbation_word(perturb)}-{limit}{warm}{more}{reflex}"
 
 
 def run_one(
     method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str,
     warm: tuple[str, float, list[float]] | None = None, extra: dict[str, Any] | None = None,
-    fork_from: str | None = None, verify: int = 0, balance: float = 0.0,
+    fork_from: str | None = None, verify: int = 0, balance: float = 0.0, side_balance: float = 0.0,
 ) -> dict[str, Any]:
     """Run (or resume, or read back) one recorded robust search; its best gait and training figures.
 
     ``warm`` is a warm start: the gait's word (for the run's name), the first search scale, the gait;
     ``extra`` more options of the method; ``verify`` the verification episodes of a candidate within the
     fall limit on its K (:mod:`alliance.walk.robust`); ``balance`` the gain of the walking controller's balance
-    reflex (0: none). With ``fork_from``, a records file holding a run of the same method,
+    reflex (0: none), ``side_balance`` that of its sideways reflex. With ``fork_from``, a records file holding a run of the same method,
     budget and seed, every point that run evaluated is served its evaluation (``fork_runs.py``).
     """
     from alliance.harness.runner import run_recorded
@@ -92,10 +94,10 @@ def run_one(
     from alliance.walk import WalkTask
 
     name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2], extra,
-                    verify, balance)
+                    verify, balance, side_balance)
     options: dict[str, Any] = {} if warm is None else {"x0": warm[2], START_SCALE[method]: warm[1]}
     options.update(extra or {})
-    problem = WalkTask(balance=balance).problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit,
+    problem = WalkTask(balance=balance, side_balance=side_balance).problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit,
                                                 verify_episodes=verify)
     start = time.perf_counter()
 
@@ -123,7 +125,8 @@ def run_one(
     info = dict(result.info)
     return {
         "label": name, "method": method, "seed": seed, "fall_limit": fall_limit, "episodes": episodes,
-        "perturbation": perturb, "balance": balance, "params": [float(v) for v in result.x], "distance": float(result.objective),
+        "perturbation": perturb, "balance": balance,
+        **({"side_balance": side_balance} if side_balance else {}), "params": [float(v) for v in result.x], "distance": float(result.objective),
         "feasible": bool(result.feasible), "speed": float(info.get("speed", math.nan)),
         "fall_share": float(info.get("fall_share", math.nan)), "energy": float(info.get("energy", math.nan)),
         "scored_on": len(info.get("episodes", ())) or episodes,
@@ -145,6 +148,8 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         *([f"Options of the methods: {', '.join(args.option)}."] if args.option else []),
         *([f"Balance reflex: on, gain {args.balance:g} rad of torso bend per m/s of forward speed "
            "(`WalkTask(balance=...)`, beyond the paper)."] if args.balance else []),
+        *([f"Sideways reflex: on, gain {args.side_balance:g} rad of ankle roll per m/s of change in sideways speed "
+           "(`WalkTask(side_balance=...)`, beyond the paper)."] if args.side_balance else []),
         *([f"Verification: a candidate within the fall limit on its {args.episodes} episodes is scored on "
            f"{args.verify_episodes} more (seeds {args.episodes}..{args.episodes + args.verify_episodes - 1}) and judged "
            "on all of them."] if args.verify_episodes else []),
@@ -195,6 +200,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--balance", type=float, default=0.0, metavar="K",
                         help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward "
                              "speed, in [0, 2] (default 0: none, the paper's open-loop gait)")
+    parser.add_argument("--side-balance", type=float, default=0.0, metavar="K",
+                        help="gain of the walking controller's sideways reflex, rad of ankle roll per m/s of change in "
+                             "sideways speed, in [0, 1] (default 0: none)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
     parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust, balanced) or a JSON parameters file (cma and alliance-adaptive)")
@@ -220,10 +228,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
     from alliance.walk import WalkTask
 
-    try:
-        WalkTask(balance=args.balance)
-    except AllianceError as exc:
-        parser.error(f"--balance: {exc}")
+    for flag, key in (("--balance", "balance"), ("--side-balance", "side_balance")):
+        try:
+            WalkTask(**{key: getattr(args, key)})
+        except AllianceError as exc:
+            parser.error(f"{flag}: {exc}")
     warm = None
     if args.start_from is not None:
         from alliance.walk.cli import gait_from
@@ -251,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
         futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records), warm, extra,
-                               args.fork_from, args.verify_episodes, args.balance)
+                               args.fork_from, args.verify_episodes, args.balance, args.side_balance)
                    for m, s, limit in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()

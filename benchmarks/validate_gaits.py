@@ -21,7 +21,7 @@ interval) against the share of its held-out episodes that fell (95% Wilson inter
 FILE.json`` adds the gaits of earlier ``--json`` outputs to the figure (validated with the same episodes, they
 are not run again).
 
-``--write-gaits FILE.json`` writes the gaits it validates (label -> ``params``, ``balance``), so that the best
+``--write-gaits FILE.json`` writes the gaits it validates (label -> ``params``, ``balance``, ``side_balance``), so that the best
 gaits of records that stay on one machine can be validated on another with ``--gaits FILE.json``.
 
 Run:  nice -n 10 python benchmarks/validate_gaits.py --records walk-methods --episodes 100 \\
@@ -43,6 +43,7 @@ from pathlib import Path
 from alliance.harness import SQLiteStorage, make_executor
 from alliance.walk import REFERENCE_GAIT, ROBUST_GAIT, WalkTask
 from alliance.walk.perturb import Perturbation
+from alliance.walk.task import REFLEXES
 from alliance.walk.validate import ValidationReport, validate
 
 
@@ -89,9 +90,10 @@ def _unperturbed(summary) -> str:
     return f"{u['speed']:.3f}" + (f" (fell {u['fall_time']:g} s)" if u["fell"] else "")
 
 
-def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], float]]:
-    """The gaits of a JSON file of ``benchmarks/robust_search.py --gaits``: (label, parameters, balance gain), in
-    its order; a gait found with the balance reflex (its row's ``balance``) is validated with the same gain."""
+def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], dict[str, float]]]:
+    """The gaits of a JSON file of ``benchmarks/robust_search.py --gaits``: (label, parameters, reflex gains), in
+    its order; a gait found with a reflex (its row's ``balance``, ``side_balance``) is validated with the same
+    gain. The gains are ``{"balance": k}``, with ``"side_balance"`` too when the row has a nonzero one."""
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
@@ -103,10 +105,14 @@ def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], float]]:
         params = row.get("params") if isinstance(row, dict) else None
         if not isinstance(params, list) or len(params) != 9:
             raise SystemExit(f"--gaits {path}: {label!r} has no list of 9 \"params\"")
-        balance = row.get("balance", 0.0)
-        if isinstance(balance, bool) or not isinstance(balance, int | float):
-            raise SystemExit(f"--gaits {path}: {label!r} has a \"balance\" that is not a number: {balance!r}")
-        gaits.append((str(label), tuple(float(v) for v in params), float(balance)))
+        gains = {}
+        for key in REFLEXES:
+            gain = row.get(key, 0.0)
+            if isinstance(gain, bool) or not isinstance(gain, int | float):
+                raise SystemExit(f"--gaits {path}: {label!r} has a \"{key}\" that is not a number: {gain!r}")
+            if gain or key == "balance":
+                gains[key] = float(gain)
+        gaits.append((str(label), tuple(float(v) for v in params), gains))
     return gaits
 
 
@@ -121,7 +127,9 @@ def _group(label: str) -> str:
     found = re.search(r"-falls([0-9.]+)", label)
     limit = f"fall limit {float(found.group(1)):g}" if found else "unconstrained"
     reflex = re.search(r"-balance([0-9.]+)", label)
+    side = re.search(r"-sidebalance([0-9.]+)", label)
     return (f"robust {method}, {limit}" + (f", balance reflex {float(reflex.group(1)):g}" if reflex else "")
+            + (f", sideways reflex {float(side.group(1)):g}" if side else "")
             + (", reselected" if "reselected" in label else ""))
 
 
@@ -246,14 +254,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default=None, metavar="FILE.md", help="write the table here too")
     parser.add_argument("--json", default=None, metavar="FILE.json", help="write every report here")
     parser.add_argument("--write-gaits", default=None, metavar="FILE.json",
-                        help="write the gaits validated (label -> params, balance) here, an input of --gaits: the "
+                        help="write the gaits validated (label -> params, balance, side_balance) here, an input of --gaits: the "
                              "records' best gaits validated again anywhere, without the records")
     args = parser.parse_args(argv)
 
-    gaits: list[tuple[str, tuple[float, ...], float]] = []
+    gaits: list[tuple[str, tuple[float, ...], dict[str, float]]] = []
     missing: list[str] = []
     if not args.no_reference:
-        gaits.append(("reference", tuple(REFERENCE_GAIT), 0.0))
+        gaits.append(("reference", tuple(REFERENCE_GAIT), {"balance": 0.0}))
     for path in args.gaits or ():
         gaits.extend(gaits_file(path))
     for seed in _seeds(args.seeds) if not args.gaits else ():
@@ -263,10 +271,10 @@ def main(argv: list[str] | None = None) -> None:
             print(f"missing: {path}", file=sys.stderr)
             continue
         name, x, objective = best_gait(path)
-        gaits.append((f"{name} (best, {objective:.2f} m left)", x, 0.0))
+        gaits.append((f"{name} (best, {objective:.2f} m left)", x, {"balance": 0.0}))
     if args.write_gaits:
         Path(args.write_gaits).parent.mkdir(parents=True, exist_ok=True)
-        rows = {label: {"params": list(x), "balance": balance} for label, x, balance in gaits if label != "reference"}
+        rows = {label: {"params": list(x), **gains} for label, x, gains in gaits if label != "reference"}
         Path(args.write_gaits).write_text(json.dumps(rows, indent=1) + "\n", encoding="utf-8")
     perturbation = Perturbation.parse(args.perturb)
     reports: list[tuple[str, dict]] = []
@@ -274,10 +282,10 @@ def main(argv: list[str] | None = None) -> None:
     with make_executor(workers=args.workers) as executor:
         print(f"{len(gaits)} gaits x {args.episodes} held-out episodes x (2 ms + 1 ms), validation seed {args.seed}, "
               f"perturbation {perturbation!r}; {executor.description}", file=sys.stderr)
-        for label, x, balance in gaits:
+        for label, x, gains in gaits:
             t0 = time.perf_counter()
             report: ValidationReport = validate(x, args.episodes, args.seed, perturbation, executor=executor,
-                                                task=WalkTask(balance=balance))
+                                                task=WalkTask(**gains))
             data = report.to_dict()
             reports.append((label, data))
             coarse, fine = report.summaries
@@ -286,12 +294,12 @@ def main(argv: list[str] | None = None) -> None:
                   f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
         kinds = tuple(k for k in perturbation.kinds if k != "timesteps")
         per_kind: list[tuple[str, dict[str, dict]]] = []
-        for label, x, balance in gaits if args.each_kind else ():
+        for label, x, gains in gaits if args.each_kind else ():
             by_kind = {}
             for kind in kinds:
                 alone = Perturbation(**{kind: getattr(perturbation, kind)})
                 by_kind[kind] = validate(x, args.episodes, args.seed, alone, executor=executor,
-                                         task=WalkTask(balance=balance)).to_dict()
+                                         task=WalkTask(**gains)).to_dict()
             per_kind.append((label, by_kind))
             print(f"{label}: each kind alone done", file=sys.stderr, flush=True)
     elapsed = time.perf_counter() - start

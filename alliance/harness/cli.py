@@ -54,6 +54,7 @@ def add_parser(subparsers: Any) -> None:
     robust.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the limits on its K episodes on M more, and judge it on all K + M (needs --fall-limit or --energy-limit; default: 0)")
     robust.add_argument("--episode-seed", type=int, default=0, metavar="S", help="seed of the K episodes' perturbations (default: 0)")
     opt.add_argument("--balance", type=float, default=0.0, metavar="K", help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward speed, in [0, 2] (beyond the paper; default: 0, none); written to the output file, which alliance walk and alliance validate then use")
+    opt.add_argument("--side-balance", type=float, default=0.0, metavar="K", help="gain of the walking controller's sideways reflex, rad of ankle roll per m/s of change in the torso's sideways speed, in [0, 1] (beyond the paper; default: 0, none); written to the output file like --balance")
     where = opt.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core; 0: in this process)")
     where.add_argument("--dask", metavar="ADDRESS", help="local:N to start a local Dask cluster, or tcp://HOST:PORT (tls://HOST:PORT if secured with TLS) to join a scheduler")
@@ -363,7 +364,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         from alliance.walk.cli import gait_from
 
         options["x0"], start_word = gait_from(args.start_from)
-    problem = WalkTask(balance=args.balance).problem(
+    problem = WalkTask(balance=args.balance, side_balance=args.side_balance).problem(
         energy_limit=args.energy_limit,
         episodes=args.episodes,
         perturbation=args.perturb,
@@ -377,7 +378,8 @@ def run_optimize(args: argparse.Namespace) -> int:
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
     settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "",
-                                      f"balance{args.balance:g}" if args.balance else ""]))
+                                      f"balance{args.balance:g}" if args.balance else "",
+                                      f"sidebalance{args.side_balance:g}" if args.side_balance else ""]))
     name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, named, settings)
     check_new_name(name)
     output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
@@ -397,7 +399,8 @@ def run_optimize(args: argparse.Namespace) -> int:
                 print(f"run {name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
                       f"{'energy limit %g J' % args.energy_limit if args.energy_limit else 'no energy limit'}"
                       f"{'; ' + problem_summary(args) if robust else ''}"
-                      f"{'; balance reflex %g rad per m/s' % args.balance if args.balance else ''}; "
+                      f"{'; balance reflex %g rad per m/s' % args.balance if args.balance else ''}"
+                      f"{'; sideways reflex %g rad per m/s' % args.side_balance if args.side_balance else ''}; "
                       f"{executor.description}", file=sys.stderr)
             progress = Progress(args.budget, problem, served=served, quiet=args.quiet)
             try:
@@ -429,6 +432,8 @@ def run_optimize(args: argparse.Namespace) -> int:
     }
     if args.balance:
         record["balance"] = args.balance
+    if args.side_balance:
+        record["side_balance"] = args.side_balance
     if robust:
         record.update(
             episodes=args.episodes, perturbation=args.perturb or "default", objective=args.objective,

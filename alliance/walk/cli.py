@@ -53,6 +53,9 @@ __all__ = [
 PRESETS: dict[str, tuple[float, ...]] = {"reference": REFERENCE_GAIT, "robust": ROBUST_GAIT, "balanced": BALANCED_GAIT}
 #: The balance reflex's gain of the presets that walk with it (the others: 0, none).
 PRESET_BALANCE: dict[str, float] = {"balanced": BALANCED_GAIN}
+#: The sideways reflex's gain of the presets that walk with it (the others: 0, none).
+PRESET_SIDE_BALANCE: dict[str, float] = {}
+_PRESET_GAINS = {"balance": PRESET_BALANCE, "side_balance": PRESET_SIDE_BALANCE}
 
 
 #: What argparse should read as a negative number, not an option: -1, -0.5, -1e3, -inf, -nan.
@@ -176,6 +179,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     scenario.add_argument("--balance", type=float, default=None, metavar="K",
                           help="gain of the balance reflex, rad of torso bend per m/s of forward speed, in [0, 2] "
                                "(default: the parameters file's \"balance\" or the preset's, else 0: none, the paper's controller)")
+    scenario.add_argument("--side-balance", type=float, default=None, metavar="K",
+                          help="gain of the sideways reflex, rad of ankle roll per m/s of change in sideways speed, in "
+                               "[0, 1] (default: the parameters file's \"side_balance\" or the preset's, else 0: none)")
     out = parser.add_argument_group("output")
     out.add_argument("--json", action="store_true", help="print the outcome as JSON (without the trajectory)")
     out.add_argument("--plot", metavar="FILE.png", help="draw the trajectory on the field (the paper's figure 1)")
@@ -233,13 +239,19 @@ def load_params_file(path: str) -> list[float]:
     return [float(v) for v in params]
 
 
-def gait_balance(given: float | None, params_file: str | None, preset: str | None = None) -> float:
-    """The balance reflex's gain for a gait: ``--balance`` if given, else the parameters file's ``"balance"``
-    (what ``alliance optimize --balance`` writes, and the gait files of docs/data), else the preset's
-    (:data:`PRESET_BALANCE`), else 0 (no reflex).
+def gait_balance(given: float | None, params_file: str | None, preset: str | None = None, key: str = "balance") -> float:
+    """A reflex's gain for a gait: ``--balance`` (or ``--side-balance``) if given, else the parameters file's
+    ``"balance"`` (``"side_balance"``: what ``alliance optimize`` writes, and the gait files of docs/data), else
+    the preset's (:data:`PRESET_BALANCE`, :data:`PRESET_SIDE_BALANCE`), else 0 (no reflex).
+
+    Args:
+        given: The gain given on the command line, or ``None``.
+        params_file: The gait's parameters file, or ``None``.
+        preset: The gait's preset, or ``None``.
+        key: Which reflex: ``"balance"`` (forward) or ``"side_balance"`` (sideways).
 
     Raises:
-        ConfigError: If the file's ``"balance"`` is not a number.
+        ConfigError: If the file's value is not a number.
 
     Example:
         >>> gait_balance(None, None), gait_balance(0.2, None), gait_balance(None, None, "balanced")
@@ -248,13 +260,13 @@ def gait_balance(given: float | None, params_file: str | None, preset: str | Non
     if given is not None:
         return float(given)
     if preset is not None and not params_file:
-        return PRESET_BALANCE.get(preset, 0.0)
+        return _PRESET_GAINS[key].get(preset, 0.0)
     content = _read_json(params_file) if params_file else None
-    if not isinstance(content, dict) or content.get("balance") is None:
+    if not isinstance(content, dict) or content.get(key) is None:
         return 0.0
-    value = content["balance"]
+    value = content[key]
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{params_file}: \"balance\" must be a number (rad per m/s), got {value!r}")
+        raise ConfigError(f"{params_file}: \"{key}\" must be a number (rad per m/s), got {value!r}")
     return float(value)
 
 
@@ -304,6 +316,8 @@ def run(args: argparse.Namespace) -> int:
         start=tuple(args.start), heading=args.heading, target=tuple(args.target),
         duration=args.duration, timestep=args.timestep,
         balance=gait_balance(args.balance, None if args.params is not None else args.params_file, args.preset),
+        side_balance=gait_balance(args.side_balance, None if args.params is not None else args.params_file,
+                                  args.preset, "side_balance"),
     )
     if args.video:
         from alliance.walk.render import render_video
@@ -324,6 +338,7 @@ def run(args: argparse.Namespace) -> int:
         data["params"] = dict(zip(PARAMETER_NAMES, params))
         data["version"] = PROBLEM_VERSION
         data["balance"] = task.balance
+        data["side_balance"] = task.side_balance
         print(json.dumps(data, indent=2))
     else:
         values = " ".join(f"{n}={v:g}" for n, v in zip(PARAMETER_NAMES, params))
@@ -331,7 +346,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"gait ({source}): {values}")
         print(f"scenario: start ({task.start[0]:g}, {task.start[1]:g}) heading {task.heading:g} deg, "
               f"target ({task.target[0]:g}, {task.target[1]:g}), {task.duration:g} s"
-              + (f"; balance reflex {task.balance:g} rad per m/s" if task.balance else ""))
+              + (f"; balance reflex {task.balance:g} rad per m/s" if task.balance else "")
+              + (f"; sideways reflex {task.side_balance:g} rad per m/s" if task.side_balance else ""))
         print(f"distance to target: {outcome.distance:.3f} m (from {outcome.initial_distance:.3f} m)")
         print(f"speed:              {outcome.speed:.3f} m/s")
         print(f"energy:             {outcome.energy:.1f} J")

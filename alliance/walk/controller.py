@@ -28,6 +28,19 @@ where the open-loop gait answers only through the walking commands, which follow
 part of −k·v (a constant lean at the gait's own speed) is one the search can offset with ``bend_velocity``.
 :func:`balance_bend` computes it; with k = 0 the episode is the paper's, bit for bit.
 
+**Sideways reflex** (beyond the paper; off unless the task's ``side_balance`` gain k_s > 0, rad per m/s). Every
+control step, with u the torso's horizontal speed to the left of its heading (m/s, :meth:`BipedState.sideways_speed
+<alliance.walk.state.BipedState.sideways_speed>`) and ū its moving average,
+
+    ū_0 = u_0,   ū_k = ū_{k−1} + a·(u_k − ū_{k−1}),   a = Δ / τ = 0.02 s / :data:`SIDE_TIME_CONSTANT`
+    r^fb_k = −k_s·(u_k − ū_k)                            rad, added to both ankle rolls
+
+so that when the robot moves to its left faster than it has lately, both ankles roll to tilt the legs and torso
+to the right over the feet: the feet press on their left edges, the centre of pressure moves left and the
+ground pushes the body back, as the ankles of a standing person do. Only the change counts: the fast gaits
+sidestep (they walk at about 90° to their heading, docs/robustness.md), so u itself is their walking speed, and
+a reflex on it would roll the ankles for good. :class:`SideReflex` holds ū; with k_s = 0 nothing changes.
+
 Example:
     >>> f, s, r = walking_commands(0.0, 0.0, 0.0, 10.0, 0.0)
     >>> (round(f, 3), round(s, 3), round(r, 3))
@@ -40,7 +53,16 @@ import math
 
 import numpy as np
 
-__all__ = ["TURN_SCALE", "SLOW_RADIUS", "POSITION_GAIN", "walking_commands", "velocity_commands", "balance_bend"]
+__all__ = [
+    "TURN_SCALE",
+    "SLOW_RADIUS",
+    "POSITION_GAIN",
+    "SIDE_TIME_CONSTANT",
+    "walking_commands",
+    "velocity_commands",
+    "balance_bend",
+    "SideReflex",
+]
 
 #: Bearing at which the turning command saturates, rad (30°).
 TURN_SCALE = math.radians(30.0)
@@ -48,6 +70,8 @@ TURN_SCALE = math.radians(30.0)
 SLOW_RADIUS = 0.5
 #: Gain of the position loop, rad/s of commanded speed per rad of angle error.
 POSITION_GAIN = 50.0
+#: Time constant τ of the sideways reflex's moving average of the sideways speed, s (20 control steps).
+SIDE_TIME_CONSTANT = 0.4
 
 
 def walking_commands(x: float, y: float, heading: float, target_x: float, target_y: float) -> tuple[float, float, float]:
@@ -118,3 +142,31 @@ def balance_bend(gain: float, forward_speed: float) -> float:
         -0.1
     """
     return -gain * forward_speed
+
+
+class SideReflex:
+    """The sideways reflex for one episode: the ankle roll ``−k_s·(u − ū)`` (module docstring), ū its state.
+
+    Args:
+        gain: The reflex gain k_s, rad of ankle roll per m/s (the task's ``side_balance``), >= 0.
+        period: The control period Δ, s (the reflex is called once per control step).
+
+    Example:
+        >>> reflex = SideReflex(0.3, 0.02)
+        >>> reflex(0.7)          # the first speed is the average: no roll
+        0.0
+        >>> round(reflex(0.9), 4)  # 0.2 m/s faster to the left: ū = 0.71, the ankles roll right
+        -0.057
+    """
+
+    def __init__(self, gain: float, period: float) -> None:
+        self.gain = float(gain)
+        self._rate = period / SIDE_TIME_CONSTANT
+        self.mean: float | None = None
+
+    def __call__(self, sideways_speed: float) -> float:
+        """Take the sideways speed u of this control step, m/s; return the roll to add to both ankles, rad."""
+        mean = self.mean
+        mean = sideways_speed if mean is None else mean + self._rate * (sideways_speed - mean)
+        self.mean = mean
+        return -self.gain * (sideways_speed - mean)

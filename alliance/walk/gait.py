@@ -39,6 +39,8 @@ left, turn to the left):
 4. **Torso bend** (forward, through both hip pitches): b = B_v·f̄_k + B_a·ā_k + b_k^fb, where b_k^fb is the
    ``bend_offset`` the caller passes (0 unless the task's balance reflex is on: b^fb = −k·v, see
    :mod:`alliance.walk.controller`).
+5. **Ankle roll offset**: the caller's ``roll_offset`` r^fb is added to both ankle rolls (0 unless the task's
+   sideways reflex is on, :mod:`alliance.walk.controller`).
 
 The nominal pose (fixed, part of ``gait_v1``): hip pitch +22°, knee −44°, ankle pitch +22° (knees bent, feet
 flat, the torso upright); arms down (shoulder pitch −90°), everything else 0. Targets are clipped to the
@@ -260,7 +262,9 @@ class Gait:
         """The nominal pose, radians, per joint (a copy)."""
         return self._nominal.copy()
 
-    def step(self, forward: float, sideways: float, turn: float, bend_offset: float = 0.0) -> np.ndarray:
+    def step(
+        self, forward: float, sideways: float, turn: float, bend_offset: float = 0.0, roll_offset: float = 0.0
+    ) -> np.ndarray:
         """Advance one control step and return the 22 joint targets, radians.
 
         Args:
@@ -269,6 +273,7 @@ class Gait:
             turn: Turning command in [−1, 1], positive to the left.
             bend_offset: Added to the torso bend, rad (the balance reflex's term; 0 leaves the paper's gait
                 unchanged bit for bit).
+            roll_offset: Added to both ankle rolls, rad (the sideways reflex's term; 0 changes nothing).
 
         Returns:
             The target angles (a view into an internal buffer, valid until the next call).
@@ -326,6 +331,9 @@ class Gait:
             n[10] + lift_r + swing_l,
             n[11] - roll_r,
         )
+        if roll_offset:
+            self._leg_targets[5] += roll_offset
+            self._leg_targets[11] += roll_offset
         targets = self._targets
         if self._lo is not None:
             np.maximum(targets, self._lo, out=targets)

@@ -144,6 +144,12 @@ class BipedState:
         vx, vy = self.torso_velocity.item(0), self.torso_velocity.item(1)
         return vx * math.cos(heading) + vy * math.sin(heading)
 
+    def sideways_speed(self, heading: float) -> float:
+        """The torso's horizontal speed across ``heading`` (rad), m/s: u = −ẋ·sin θ + ẏ·cos θ, positive when it
+        moves to its left."""
+        vx, vy = self.torso_velocity.item(0), self.torso_velocity.item(1)
+        return vy * math.cos(heading) - vx * math.sin(heading)
+
     def torso_height(self) -> float:
         """Height of the torso's centre above the ground, m (0.372 m at the start, about 0.36 m standing)."""
         return self._root.item(2)

@@ -5,7 +5,9 @@ then every control step (0.02 s): reads the torso's position and heading and the
 fixed controller (:mod:`alliance.walk.controller`) for walking commands towards ``target``, asks the gait
 (:mod:`alliance.walk.gait`) for joint targets, turns them into motor speed commands (position loop), and
 takes ``0.02 / timestep`` physics steps with them. With ``balance`` k > 0 (beyond the paper) the gait's torso
-bend also gets the balance reflex's −k·v, v the torso's forward speed (:mod:`alliance.walk.controller`).
+bend also gets the balance reflex's −k·v, v the torso's forward speed, and with ``side_balance`` k_s > 0 both
+ankle rolls get the sideways reflex's −k_s·(u − ū), u the torso's sideways speed and ū its recent average
+(:mod:`alliance.walk.controller`).
 
 **Energy** is integrated at every physics step, per joint j::
 
@@ -79,6 +81,8 @@ __all__ = [
     "FALL_HEIGHT",
     "FALL_TILT",
     "MAX_BALANCE",
+    "MAX_SIDE_BALANCE",
+    "REFLEXES",
     "SimulationDiverged",
     "WalkOutcome",
     "WalkTask",
@@ -105,6 +109,10 @@ MAX_COORDINATE = 100.0
 MAX_DURATION = 3600.0
 #: The largest gain of the balance reflex, rad of torso bend per m/s (2: a lean of 1.4 rad at 0.7 m/s).
 MAX_BALANCE = 2.0
+#: The largest gain of the sideways reflex, rad of ankle roll per m/s of change in sideways speed.
+MAX_SIDE_BALANCE = 1.0
+#: The settings of :class:`WalkTask` that are reflex gains (beyond the paper; 0: off), as gait files name them.
+REFLEXES: tuple[str, ...] = ("balance", "side_balance")
 _MAX_POWER_BUFFER = 2**30  # bytes: the per-step motor power an episode keeps (steps × joints × 8)
 
 _SOLE_CLEARANCE = 0.005  # m, soles above the ground at the start
@@ -149,6 +157,29 @@ class WalkOutcome:
     def joint_energy_by_name(self) -> dict[str, float]:
         """Energy of each joint keyed by joint name, J."""
         return dict(zip(JOINT_NAMES, self.joint_energy))
+
+    @property
+    def walk_direction(self) -> float | None:
+        """The way the torso moved relative to its heading over the episode, degrees in (−180, 180]: 0 is
+        forwards, 90 sideways to the left, −90 to the right, 180 backwards; ``None`` if it did not move.
+
+        Each control step's move (Δx, Δy) is resolved along the heading θ at its start, and the sums give
+        ``atan2(Σ −sin θ·Δx + cos θ·Δy, Σ cos θ·Δx + sin θ·Δy)``: a gait that sidesteps to its target reads
+        about 90, whatever the way it faces on the field.
+
+        Example:
+            >>> from alliance.walk import REFERENCE_GAIT, WalkTask
+            >>> abs(WalkTask(duration=2.0).run(REFERENCE_GAIT).walk_direction) < 45   # it walks forwards
+            True
+        """
+        xy, heading = self.trajectory[:, :2], self.trajectory[:-1, 2]
+        dx, dy = np.diff(xy, axis=0).T
+        cos, sin = np.cos(heading), np.sin(heading)
+        ahead, left = float(np.sum(cos * dx + sin * dy)), float(np.sum(cos * dy - sin * dx))
+        if ahead == 0.0 and left == 0.0:
+            return None
+        angle = math.degrees(math.atan2(left, ahead))
+        return 180.0 if angle <= -180.0 else angle
 
     def to_dict(self) -> dict[str, Any]:
         """The outcome as JSON-compatible data (the trajectory as a list of ``[x, y, heading]``; the
@@ -246,6 +277,9 @@ class WalkTask:
         balance: Gain k of the balance reflex (:mod:`alliance.walk.controller`), rad of torso bend per m/s of
             the torso's forward speed, in [0, :data:`MAX_BALANCE`]; 0 (the default) is the paper's open-loop
             gait. Beyond the paper: a gait found with one gain is a different controller under another.
+        side_balance: Gain k_s of the sideways reflex (:mod:`alliance.walk.controller`), rad of ankle roll per
+            m/s of change in the torso's sideways speed, in [0, :data:`MAX_SIDE_BALANCE`]; 0 (the default): none.
+            Beyond the paper, like ``balance``.
 
     Raises:
         ConfigError: On a malformed setting.
@@ -264,11 +298,12 @@ class WalkTask:
     duration: float = 20.0
     timestep: float = DEFAULT_TIMESTEP
     balance: float = 0.0
+    side_balance: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", _pair(self.start, "start"))
         object.__setattr__(self, "target", _pair(self.target, "target"))
-        for name in ("heading", "duration", "timestep", "balance"):
+        for name in ("heading", "duration", "timestep", "balance", "side_balance"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
                 raise ConfigError(f"{name} must be a number, got {type(value).__name__} {value!r}")
@@ -301,8 +336,15 @@ class WalkTask:
             raise ConfigError(
                 f"balance must be a gain in [0, {MAX_BALANCE:g}] rad per m/s (0: no balance reflex), got {self.balance!r}"
             )
+        side_balance = float(self.side_balance)
+        if not (math.isfinite(side_balance) and 0.0 <= side_balance <= MAX_SIDE_BALANCE):
+            raise ConfigError(
+                f"side_balance must be a gain in [0, {MAX_SIDE_BALANCE:g}] rad per m/s (0: no sideways reflex), "
+                f"got {self.side_balance!r}"
+            )
         build_model(timestep)
         object.__setattr__(self, "balance", balance)
+        object.__setattr__(self, "side_balance", side_balance)
         object.__setattr__(self, "heading", heading)
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "timestep", timestep)
@@ -527,7 +569,8 @@ class WalkTask:
             f"/start={self.start[0]:g},{self.start[1]:g};heading={self.heading:g};"
             f"target={self.target[0]:g},{self.target[1]:g};duration={self.duration:g};dt={self.timestep:g}"
         )
-        return tag + (f";balance={self.balance!r}" if self.balance else "")
+        tag += f";balance={self.balance!r}" if self.balance else ""
+        return tag + (f";side_balance={self.side_balance!r}" if self.side_balance else "")
 
 
 @dataclass(frozen=True)
@@ -602,6 +645,8 @@ def _simulate(
     gain = task.balance
     balance_bend = controller.balance_bend
     forward_speed = state.forward_speed
+    side = controller.SideReflex(task.side_balance, CONTROL_PERIOD) if task.side_balance else None
+    sideways_speed = state.sideways_speed
     push_on = push_off = -1
     if sample is not None and sample.push is not None:
         push_on = sample.push.control_step
@@ -622,7 +667,10 @@ def _simulate(
         elif tick == push_off:
             pushed[:2] = 0.0
         f, s, r = commands(x, y, heading, tx, ty)
-        if gain:
+        if side is not None:
+            bend = balance_bend(gain, forward_speed(heading)) if gain else 0.0
+            targets = gait.step(f, s, r, bend, side(sideways_speed(heading)))
+        elif gain:
             targets = gait.step(f, s, r, balance_bend(gain, forward_speed(heading)))
         else:
             targets = gait.step(f, s, r)

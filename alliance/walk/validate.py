@@ -148,6 +148,10 @@ class EpisodeResult:
         push_direction: The push's direction relative to the robot's heading when it began, degrees in
             (−180, 180]: 0 forward, 90 to the left (:meth:`Push.direction <alliance.walk.perturb.Push.direction>`);
             ``None`` as for ``push_time``.
+        walk_direction: The way the torso moved relative to its heading over the episode, degrees in
+            (−180, 180]: 0 forwards, 90 sideways to the left (:attr:`WalkOutcome.walk_direction
+            <alliance.walk.WalkOutcome.walk_direction>`); it tells which push directions are along the
+            gait's way. ``None`` when failed or when the torso did not move.
         trajectory: Torso ``(x, y, heading)`` per control step, shape ``(n + 1, 3)`` (``None`` when failed).
     """
 
@@ -161,6 +165,7 @@ class EpisodeResult:
     error: str | None = None
     push_time: float | None = None
     push_direction: float | None = None
+    walk_direction: float | None = None
     trajectory: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -187,6 +192,7 @@ class EpisodeResult:
             "fall_time": self.fall_time,
             "push_time": self.push_time,
             "push_direction": self.push_direction,
+            "walk_direction": self.walk_direction,
         }
 
 
@@ -386,6 +392,7 @@ class ValidationReport:
                 "target": list(self.task.target),
                 "duration": self.task.duration,
                 "balance": self.task.balance,
+                "side_balance": self.task.side_balance,
             },
             "summaries": [s.to_dict() for s in self.summaries],
             "results": [r.to_dict() for r in self.results],
@@ -419,7 +426,8 @@ class _Episodes:
                 push_time, push_direction = push.time, push.direction(float(outcome.trajectory[tick, 2]))
         result = EpisodeResult(
             timestep, seed, outcome.distance, outcome.speed, outcome.energy, outcome.fell, outcome.fall_time,
-            push_time=push_time, push_direction=push_direction, trajectory=outcome.trajectory,
+            push_time=push_time, push_direction=push_direction, walk_direction=outcome.walk_direction,
+            trajectory=outcome.trajectory,
         )
         return Evaluation(outcome.distance, (), info={"result": result})
 

@@ -75,6 +75,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     episodes.add_argument("--balance", type=float, default=None, metavar="K",
                           help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward "
                                "speed, in [0, 2] (default: the parameters file's \"balance\" or the preset's, else 0: none)")
+    episodes.add_argument("--side-balance", type=float, default=None, metavar="K",
+                          help="gain of the walking controller's sideways reflex, rad of ankle roll per m/s of change in "
+                               "sideways speed, in [0, 1] (default: the parameters file's \"side_balance\" or the "
+                               "preset's, else 0: none)")
     episodes.add_argument("--workers", type=int, default=None, metavar="N",
                           help="worker processes (default: one per core; 0: in this process)")
     out = parser.add_argument_group("output")
@@ -145,6 +149,17 @@ def _fmt(value: float | None, spec: str, unit: str = "") -> str:
     return f"{value:{spec}}{unit}"
 
 
+def _way(degrees: float) -> str:
+    """In words, which way a gait walks relative to its heading (0 forwards, 90 to the left)."""
+    a = abs(degrees)
+    if a <= 30.0:
+        return "forwards"
+    if a >= 150.0:
+        return "backwards"
+    side = "left" if degrees > 0 else "right"
+    return f"sideways to its {side}" if 60.0 <= a <= 120.0 else f"diagonally to its {side}"
+
+
 def _rows(s: TimestepSummary) -> list[str]:
     did_not = s.falls + s.failures
     low, high = s.fall_share_interval
@@ -153,11 +168,13 @@ def _rows(s: TimestepSummary) -> list[str]:
         unperturbed = f"failed: {base.error}"
     else:
         unperturbed = f"{base.speed:.3f} m/s" + (f", fell at {base.fall_time:g} s" if base.fell else "")
+    way = base.walk_direction
     def estimate(e: Any, spec: str) -> str:
         return f"{_fmt(e.mean, spec)} [{_fmt(e.low, spec)}, {_fmt(e.high, spec)}], worst {_fmt(e.worst, spec)}"
 
     return [
         unperturbed,
+        "-" if way is None else f"{way:+.0f}° ({_way(way)})",
         f"{did_not}/{s.episodes} = {100 * s.fall_share:.0f}% [{100 * low:.0f}%, {100 * high:.0f}%]",
         estimate(s.speed, ".3f"),
         estimate(s.distance, ".2f"),
@@ -178,9 +195,13 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
           f"{task.duration:g} s each; {description}")
     if task.balance:
         print(f"controller: balance reflex on, gain {task.balance:g} rad of torso bend per m/s of forward speed")
+    if task.side_balance:
+        print(f"controller: sideways reflex on, gain {task.side_balance:g} rad of ankle roll per m/s of change in "
+              "sideways speed")
     print(f"perturbation: {kinds}")
     labels = [
         "unperturbed speed",
+        "walks (vs heading)",
         "fell or failed (95%)",
         "speed m/s (mean [95%])",
         "distance m (mean [95%])",
@@ -210,7 +231,8 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers must be >= 0 (0: in this process), got {args.workers}")
     perturbation = Perturbation.parse(args.perturb)
-    task = WalkTask(duration=args.duration, balance=gait_balance(args.balance, args.params_file, args.preset))
+    task = WalkTask(duration=args.duration, balance=gait_balance(args.balance, args.params_file, args.preset),
+                    side_balance=gait_balance(args.side_balance, args.params_file, args.preset, "side_balance"))
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
     workers = available_cores() if args.workers is None else args.workers

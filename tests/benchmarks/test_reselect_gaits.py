@@ -144,4 +144,4 @@ def test_a_run_with_the_balance_reflex_is_selected_with_its_gain_and_not_pooled_
     with pytest.raises(SystemExit) as stopped:
         reselect_gaits.main(["--gaits", str(records / "gaits.json"), str(tmp_path / "other.json"), "--pool"])
     assert stopped.value.code == 2
-    assert "--pool races runs of one balance gain; these have 0, 0.2" in capsys.readouterr().err
+    assert "--pool races runs of one set of reflex gains (balance, side_balance); these have 0/0, 0.2/0" in capsys.readouterr().err

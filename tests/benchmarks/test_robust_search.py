@@ -120,3 +120,21 @@ def test_a_search_with_the_balance_reflex_is_named_by_it_and_records_its_gain(tm
     assert stopped.value.code == 2
     assert "--balance: balance must be a gain in [0, 2]" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_search_with_the_sideways_reflex_is_named_by_it_and_records_its_gain(tmp_path, capsys):
+    argv = ["--methods", "random", "--fall-limits", "1", "--budget", "1", "--episodes", "1", "--perturb", "start",
+            "--balance", "0.2", "--side-balance", "0.3", "--records", str(tmp_path), "--jobs", "1",
+            "--gaits", str(tmp_path / "g.json")]
+    assert robust_search.main(argv) == 0
+    name = "random-b1-s0-k1-start-falls1-balance0.2-sidebalance0.3"
+    (row,) = json.loads((tmp_path / "g.json").read_text()).values()
+    assert row["label"] == name and (row["balance"], row["side_balance"]) == (0.2, 0.3)
+    with SQLiteStorage(tmp_path / f"{name}.sqlite") as storage:
+        assert ";balance=0.2;side_balance=0.3" in storage.get_run(name).settings["problem"]["version"]
+    assert "Sideways reflex: on, gain 0.3" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stopped:
+        robust_search.main(["--side-balance", "3", "--records", str(tmp_path / "r")])
+    assert stopped.value.code == 2
+    assert "--side-balance: side_balance must be a gain in [0, 1]" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

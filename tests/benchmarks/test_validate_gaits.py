@@ -22,10 +22,13 @@ def test_a_search_with_the_balance_reflex_is_its_own_legend_group_and_is_validat
     label = "alliance-adaptive-b400-s0-k16-default-falls0.1-fromp1277b8bb-side0.1-restartlocal-balance0.2"
     assert validate_gaits._group(label + " (reselected #12)") == (
         "robust adaptive AA, fall limit 0.1, balance reflex 0.2, reselected")
+    assert validate_gaits._group(label + "-sidebalance0.3") == (
+        "robust adaptive AA, fall limit 0.1, balance reflex 0.2, sideways reflex 0.3")
     path = tmp_path / "gaits.json"
     path.write_text('{"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": 0.2},'
                     ' "b": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09]}}')
-    assert [(label, balance) for label, _, balance in validate_gaits.gaits_file(path)] == [("a", 0.2), ("b", 0.0)]
+    assert [(label, gains) for label, _, gains in validate_gaits.gaits_file(path)] == [
+        ("a", {"balance": 0.2}), ("b", {"balance": 0.0})]
     path.write_text('{"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": "high"}}')
     try:
         validate_gaits.gaits_file(path)
@@ -37,17 +40,17 @@ def test_a_search_with_the_balance_reflex_is_its_own_legend_group_and_is_validat
 
 def test_the_gaits_validated_are_written_for_another_machine_and_validated_again_the_same(tmp_path):
     path = tmp_path / "gaits.json"
-    path.write_text('{"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": 0.2}}')
+    path.write_text('{"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": 0.2, "side_balance": 0.3}}')
     first, again = tmp_path / "first.json", tmp_path / "again.json"
     validate_gaits.main(["--gaits", str(path), "--no-reference", "--episodes", "1", "--workers", "1",
                          "--json", str(first), "--write-gaits", str(tmp_path / "written.json")])
     written = json.loads((tmp_path / "written.json").read_text())
-    assert written == {"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": 0.2}}
+    assert written == {"a": {"params": [0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09], "balance": 0.2, "side_balance": 0.3}}
     validate_gaits.main(["--gaits", str(tmp_path / "written.json"), "--no-reference", "--episodes", "1",
                          "--workers", "1", "--json", str(again)])
     reports = [json.loads(p.read_text())["gaits"][0] for p in (first, again)]
     assert reports[0]["summaries"] == reports[1]["summaries"]
-    assert reports[0]["scenario"]["balance"] == 0.2
+    assert (reports[0]["scenario"]["balance"], reports[0]["scenario"]["side_balance"]) == (0.2, 0.3)
 
 
 def test_the_falls_are_tabled_by_the_direction_of_the_push(tmp_path):

@@ -49,6 +49,22 @@ def test_reference_gait_walks_the_papers_scenario(paper_outcome):
     assert o.trajectory[-1, 2] > math.radians(15)
 
 
+def test_walk_direction_is_the_way_moved_relative_to_the_heading(paper_outcome):
+    def outcome(xy, heading):
+        trajectory = np.column_stack([np.asarray(xy, float), np.append(np.asarray(heading, float), 0.0)])
+        return WalkOutcome(1.0, 0.0, 0.0, (), False, None, trajectory)
+
+    north = [math.pi / 2] * 2
+    assert outcome([(0, 0), (0, 1), (0, 2)], north).walk_direction == pytest.approx(0.0)
+    assert outcome([(0, 0), (-1, 0), (-2, 0)], north).walk_direction == pytest.approx(90.0)   # west: its left
+    assert outcome([(0, 0), (1, 0), (2, 0)], north).walk_direction == pytest.approx(-90.0)
+    assert outcome([(0, 0), (0, -1), (0, -2)], north).walk_direction == pytest.approx(180.0)
+    assert outcome([(0, 0), (0, 0), (0, 0)], north).walk_direction is None
+    # the heading of each step counts, not the last one: turning while walking forwards stays forwards
+    assert outcome([(0, 0), (1, 0), (1, 1)], [0.0, math.pi / 2]).walk_direction == pytest.approx(0.0)
+    assert abs(paper_outcome.walk_direction) < 30.0  # the reference gait walks forwards
+
+
 @pytest.mark.parametrize(
     "target", [(-4.0, -6.0), (-9.0, -1.0), (-9.0, -11.0), (-14.0, -6.0)], ids=["ahead", "left", "right", "behind"]
 )

@@ -39,6 +39,7 @@ def test_each_episode_is_the_perturbed_episode_of_its_held_out_seed():
             outcome = task.episode(REFERENCE_GAIT, report.perturbation, r.seed)
             assert (r.distance, r.speed, r.energy, r.fell) == (outcome.distance, outcome.speed, outcome.energy, outcome.fell)
             assert np.array_equal(r.trajectory, outcome.trajectory)
+            assert r.walk_direction == outcome.walk_direction and r.to_dict()["walk_direction"] == r.walk_direction
         unperturbed = task.run(REFERENCE_GAIT)
         assert (summary.unperturbed.distance, summary.unperturbed.speed) == (unperturbed.distance, unperturbed.speed)
         assert summary.episodes == 3 and summary.falls == sum(r.fell for r in results)
@@ -162,6 +163,16 @@ def test_validate_command_prints_each_physics_step(capsys):
         assert label in out
     by_push = next(line for line in out.splitlines() if line.startswith("by push direction"))
     assert all(word in by_push for word in ("front", "left", "back", "right"))
+    way = next(line for line in out.splitlines() if line.startswith("walks (vs heading)"))
+    assert way.count("(forwards)") == 2  # the reference gait walks where it faces, at either step
+
+
+def test_validate_says_that_the_balanced_gait_sidesteps_so_pushes_to_its_left_are_along_its_way(capsys):
+    assert main(["validate", "--preset", "balanced", "--episodes", "1", "--timesteps", "0.002", "--duration", "5",
+                 "--workers", "0"]) == 0
+    way = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("walks (vs heading)"))
+    degrees = float(way.split()[3].rstrip("°"))
+    assert 60.0 <= degrees <= 120.0 and "(sideways to its left)" in way
 
 
 def test_validate_command_json_plot_and_the_gait_sources(tmp_path, capsys):
