@@ -1,4 +1,4 @@
-"""The balance reflex's gain: falls and speed of gaits under each gain, on development episodes.
+"""A reflex's gain: falls and speed of gaits under each gain of the balance or the sideways reflex, on development episodes.
 
 Each gait (``--gaits``: presets such as ``reference`` and ``robust``, or JSON parameters files) runs with each
 gain k of ``--gains`` (``WalkTask(balance=k)``, :mod:`alliance.walk.controller`) on the same N perturbed
@@ -7,6 +7,9 @@ default seed 100, whose episode seeds 100·2¹⁶ + j lie apart from the trainin
 episodes of seeds 1-3 and every held-out seed (in [2⁶², 2⁶³), :mod:`alliance.walk.validate`). A gain chosen
 here is chosen on development episodes; the gaits are then judged on held-out ones, by ``alliance validate``.
 
+``--reflex side_balance`` sweeps the sideways reflex's gain instead (``WalkTask(side_balance=k_s)``), with the
+balance reflex held at ``--balance K`` (default 0).
+
 It prints, per gait and gain: the falls of N with Wilson's 95% interval, the mean speed, the unperturbed speed
 (``!`` where the unperturbed episode falls), and the falls against those at k = 0 by Fisher's exact test
 (two-sided). The episodes of each (gait, gain) run on a process pool, one per core, as a robust problem's
@@ -14,6 +17,7 @@ episodes do in a search.
 
 Run:  python benchmarks/balance_gain.py --gaits reference docs/data/robust-gait-81.json --gains 0,0.1,0.2,0.3,0.4 \\
           --episodes 100 --write docs/data/balance-gain.md
+      python benchmarks/balance_gain.py --gaits balanced --reflex side_balance --balance 0.2 --gains 0,0.15,0.3
       python benchmarks/balance_gain.py --gaits reference --gains 0,0.2 --episodes 100 --perturb push
 """
 
@@ -46,11 +50,13 @@ def _gains(text: str) -> list[float]:
     return gains
 
 
-def score(params: list[float], gain: float, episodes: int, perturbation: str, seed: int, pool) -> dict:
-    """Falls, mean speed and the unperturbed speed of one gait under one gain, on the development episodes."""
+def score(params: list[float], gain: float, episodes: int, perturbation: str, seed: int, pool,
+          reflex: str = "balance", balance: float = 0.0) -> dict:
+    """Falls, mean speed and the unperturbed speed of one gait under one gain of ``reflex``, on the development
+    episodes; with ``reflex="side_balance"`` the balance reflex's gain is ``balance``."""
     from alliance.walk import WalkTask
 
-    task = WalkTask(balance=gain)
+    task = WalkTask(**({"balance": gain} if reflex == "balance" else {"balance": balance, "side_balance": gain}))
     problem = task.problem(episodes=episodes, perturbation=perturbation, seed=seed)
     (evaluation,) = BatchEvaluator(problem, pool)([np.array(params)])  # its N episodes go to the workers apart
     if evaluation.failed:
@@ -66,7 +72,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--gaits", nargs="+", default=["reference"], metavar="GAIT",
                         help="presets (reference, robust, balanced) or JSON parameters files (default: reference)")
     parser.add_argument("--gains", type=_gains, default=[0.0, 0.1, 0.2, 0.3], metavar="K[,K2,...]",
-                        help="gains of the balance reflex, rad per m/s (default: 0,0.1,0.2,0.3)")
+                        help="gains of the reflex, rad per m/s (default: 0,0.1,0.2,0.3)")
+    parser.add_argument("--reflex", choices=("balance", "side_balance"), default="balance",
+                        help="which reflex's gain --gains sets (default: balance, the forward one)")
+    parser.add_argument("--balance", type=float, default=None, metavar="K",
+                        help="with --reflex side_balance: the balance reflex's gain, held fixed (default: 0)")
     parser.add_argument("--episodes", type=int, default=100, metavar="N", help="development episodes (default: 100)")
     parser.add_argument("--perturb", default="default", type=perturbation_spec,
                         help="perturbation of the episodes: a preset or JSON (default: default)")
@@ -77,6 +87,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
+    if args.balance is not None and args.reflex == "balance":
+        parser.error("--balance holds the balance reflex fixed while --reflex side_balance is swept; "
+                     "with --reflex balance, give the gains in --gains")
+    balance = args.balance or 0.0
     if args.seed < 4:
         parser.error(f"--seed must be at least 4 (0 is the training set, 1-3 the selection sets), got {args.seed}")
     from scipy.stats import binomtest, fisher_exact
@@ -85,17 +99,20 @@ def main(argv: list[str] | None = None) -> int:
     from alliance.walk.cli import gait_from
 
     try:
+        WalkTask(balance=balance)
         for gain in args.gains:
-            WalkTask(balance=gain)
+            WalkTask(**{args.reflex: gain})
         gaits = [(text, gait_from(text, "--gaits")[0]) for text in args.gaits]
     except AllianceError as exc:
         parser.error(str(exc))
+    what = ("Balance reflex gains" if args.reflex == "balance" else
+            f"Sideways reflex gains k_s (with the balance reflex at {balance:g})")
     lines = [
-        f"Balance reflex gains on {args.episodes} development episodes (robust problem seed {args.seed}, "
+        f"{what} on {args.episodes} development episodes (robust problem seed {args.seed}, "
         f"perturbation `{args.perturb}`), at the task's 2 ms step; machine {platform.machine()}, "
         f"{os.cpu_count()} cores, Python {platform.python_version()}.",
         "",
-        "| gait | gain k, rad per m/s | fell [95%] | mean speed, m/s | unperturbed speed, m/s | falls against k = 0: Fisher p |",
+        f"| gait | gain {'k' if args.reflex == 'balance' else 'k_s'}, rad per m/s | fell [95%] | mean speed, m/s | unperturbed speed, m/s | falls against k = 0: Fisher p |",
         "|---|---:|---|---:|---:|---:|",
     ]
     start = time.perf_counter()
@@ -103,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, params in gaits:
             base = None
             for gain in args.gains:
-                row = score(params, gain, args.episodes, args.perturb, args.seed, pool)
+                row = score(params, gain, args.episodes, args.perturb, args.seed, pool, args.reflex, balance)
                 n, k = args.episodes, row["falls"]
                 low, high = binomtest(k, n).proportion_ci(method="wilson")
                 if base is None:
@@ -113,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"| {name} | {gain:g} | {k}/{n} [{100 * low:.0f}–{100 * high:.0f}%] | {row['speed']:.3f} | "
                     f"{row['unperturbed']:.3f}{' !' if row['unperturbed_fell'] else ''} | "
                     f"{'–' if p is None else f'{p:.2g}'} |")
-                print(f"{name} k={gain:g}: {k}/{n} fell, {row['speed']:.3f} m/s "
+                print(f"{name} {args.reflex}={gain:g}: {k}/{n} fell, {row['speed']:.3f} m/s "
                       f"({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
     lines += ["", f"The first gain of each gait is the baseline of its Fisher tests; `!`: the unperturbed episode "
               f"falls. Wall time {(time.perf_counter() - start) / 60:.1f} min."]

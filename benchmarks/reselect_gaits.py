@@ -19,6 +19,9 @@ the usual remedy, a selection set apart from training and test:
   ``--max-falls P``, the nearest to B (the fastest) of those whose selection fall share is at most P, and the
   lowest fall share only if none is (the same order decides who goes on after each stage). ``--pool`` races the
   candidates of all runs together for one pick instead of one per run;
+- **controller**: each run's own reflex gains (its row's ``balance``, ``side_balance``); ``--side-balance K``
+  selects every run's candidates with the sideways reflex at gain K instead (a gait trained without it, judged
+  with it), and the selected gaits are written with that gain;
 - **test**: the selected gaits go to ``benchmarks/validate_gaits.py --gaits OUT.json`` for 100 held-out
   episodes, the only figures to quote for them.
 
@@ -39,6 +42,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from alliance.errors import AllianceError
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
 from alliance.harness.cli import perturbation_spec
 from alliance.walk import WalkTask
@@ -140,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
                         "(default: each run's training perturbation; give the held-out one for runs trained on another)")
     parser.add_argument("--pool", action="store_true", help="race all runs' candidates together for one pick")
     parser.add_argument("--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)")
+    parser.add_argument("--side-balance", type=float, default=None, metavar="K",
+                        help="select with the sideways reflex at this gain, whatever the runs trained with "
+                             "(default: each run's own)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--out", type=Path, help="write the Markdown table here too")
     parser.add_argument("--write", type=Path, help="write each run's selected gait to FILE.json (validate_gaits --gaits)")
@@ -148,9 +155,16 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--top and --keep must be at least 1, and --seed at least 1 (seed 0 is the training set)")
     if args.max_falls is not None and not 0 <= args.max_falls <= 1:
         parser.error(f"--max-falls is a share of episodes in [0, 1], got {args.max_falls:g}")
+    if args.side_balance is not None:
+        try:
+            WalkTask(side_balance=args.side_balance)
+        except AllianceError as exc:
+            parser.error(f"--side-balance: {exc}")
     runs: dict[str, Any] = {}
     for path in args.gaits:
         runs.update(json.loads(path.read_text(encoding="utf-8")))
+    if args.side_balance is not None:
+        runs = {label: {**row, "side_balance": args.side_balance} for label, row in runs.items()}
     stages, total = args.episodes, sum(args.episodes)
     perturbations = ({args.perturb} if args.perturb is not None else
                      {row.get("perturbation", "default") for row in runs.values()})

@@ -39,6 +39,7 @@ from alliance.walk.task import PROBLEM_VERSION, WalkTask
 __all__ = [
     "PRESETS",
     "PRESET_BALANCE",
+    "PRESET_SIDE_BALANCE",
     "add_parser",
     "check_output_file",
     "gait_balance",
@@ -46,6 +47,7 @@ __all__ = [
     "load_params_file",
     "one_line_errors",
     "run",
+    "way_in_words",
 ]
 
 #: Named parameter sets for ``--preset``: the hand-tuned reference gait, the robust search's gait, and the fastest
@@ -239,6 +241,22 @@ def load_params_file(path: str) -> list[float]:
     return [float(v) for v in params]
 
 
+def way_in_words(degrees: float) -> str:
+    """Which way a gait walks relative to its heading (degrees: 0 forwards, 90 to its left), in words.
+
+    Example:
+        >>> way_in_words(3.0), way_in_words(87.0), way_in_words(-50.0)
+        ('forwards', 'sideways to its left', 'diagonally to its right')
+    """
+    a = abs(degrees)
+    if a <= 30.0:
+        return "forwards"
+    if a >= 150.0:
+        return "backwards"
+    side = "left" if degrees > 0 else "right"
+    return f"sideways to its {side}" if 60.0 <= a <= 120.0 else f"diagonally to its {side}"
+
+
 def gait_balance(given: float | None, params_file: str | None, preset: str | None = None, key: str = "balance") -> float:
     """A reflex's gain for a gait: ``--balance`` (or ``--side-balance``) if given, else the parameters file's
     ``"balance"`` (``"side_balance"``: what ``alliance optimize`` writes, and the gait files of docs/data), else
@@ -339,6 +357,7 @@ def run(args: argparse.Namespace) -> int:
         data["version"] = PROBLEM_VERSION
         data["balance"] = task.balance
         data["side_balance"] = task.side_balance
+        data["walk_direction"] = outcome.walk_direction
         print(json.dumps(data, indent=2))
     else:
         values = " ".join(f"{n}={v:g}" for n, v in zip(PARAMETER_NAMES, params))
@@ -352,6 +371,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"speed:              {outcome.speed:.3f} m/s")
         print(f"energy:             {outcome.energy:.1f} J")
         print(f"fell:               {fell}")
+        way = outcome.walk_direction
+        if way is not None:
+            print(f"walked:             {way:+.0f}° to its heading ({way_in_words(way)})")
     if args.plot:
         from alliance.walk.render import plot_trajectory
 

@@ -18,7 +18,15 @@ from typing import Any
 
 from alliance.errors import ConfigError
 from alliance.harness import available_cores
-from alliance.walk.cli import PLOT_TYPES, PRESETS, check_output_file, gait_balance, load_params_file, one_line_errors
+from alliance.walk.cli import (
+    PLOT_TYPES,
+    PRESETS,
+    check_output_file,
+    gait_balance,
+    load_params_file,
+    one_line_errors,
+    way_in_words,
+)
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.perturb import PRESETS as PERTURBATION_PRESETS
 from alliance.walk.perturb import Perturbation
@@ -149,17 +157,6 @@ def _fmt(value: float | None, spec: str, unit: str = "") -> str:
     return f"{value:{spec}}{unit}"
 
 
-def _way(degrees: float) -> str:
-    """In words, which way a gait walks relative to its heading (0 forwards, 90 to the left)."""
-    a = abs(degrees)
-    if a <= 30.0:
-        return "forwards"
-    if a >= 150.0:
-        return "backwards"
-    side = "left" if degrees > 0 else "right"
-    return f"sideways to its {side}" if 60.0 <= a <= 120.0 else f"diagonally to its {side}"
-
-
 def _rows(s: TimestepSummary) -> list[str]:
     did_not = s.falls + s.failures
     low, high = s.fall_share_interval
@@ -174,7 +171,7 @@ def _rows(s: TimestepSummary) -> list[str]:
 
     return [
         unperturbed,
-        "-" if way is None else f"{way:+.0f}° ({_way(way)})",
+        "-" if way is None else f"{way:+.0f}° ({way_in_words(way)})",
         f"{did_not}/{s.episodes} = {100 * s.fall_share:.0f}% [{100 * low:.0f}%, {100 * high:.0f}%]",
         estimate(s.speed, ".3f"),
         estimate(s.distance, ".2f"),

@@ -16,6 +16,13 @@ def test_walk_prints_the_outcome(capsys):
         assert word in out
 
 
+def test_walk_says_which_way_the_gait_walks_relative_to_where_it_faces(capsys):
+    assert main(["walk", "--preset", "reference", "--duration", "4"]) == 0
+    assert "(forwards)" in next(line for line in capsys.readouterr().out.splitlines() if line.startswith("walked:"))
+    assert main(["walk", "--preset", "balanced", "--duration", "4", "--json"]) == 0
+    assert 60.0 <= json.loads(capsys.readouterr().out)["walk_direction"] <= 120.0  # the fast family sidesteps
+
+
 def test_walk_json_and_plot(tmp_path, capsys):
     png = tmp_path / "walk.png"
     params = [str(v) for v in REFERENCE_GAIT]
