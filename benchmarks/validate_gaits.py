@@ -5,7 +5,7 @@ Reads the best gait of each records file ``DIR/<pattern>`` (by default the CMA-E
 deterministic searches of 1,000 episodes), and the reference gait, and runs each on the same N held-out
 perturbed episodes (:func:`alliance.walk.validate.validate`, the ``default`` perturbation unless told,
 validation seed 0) at 2 ms and at 1 ms. Writes a Markdown table (gait; unperturbed speed at 2 ms and
-1 ms; per step the share of the held-out episodes that fell, with its 95% Wilson interval, and their mean
+1 ms; the way the unperturbed episode at 2 ms walked relative to its heading, 0° forwards, 90° to its left; per step the share of the held-out episodes that fell, with its 95% Wilson interval, and their mean
 speed with its 95% t interval; then, with pushes, a table of the falls by the push's direction relative to
 the robot) and a JSON file of every report (every episode, no trajectories). A records file that is missing
 is named in the table and skipped.
@@ -186,17 +186,19 @@ def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> 
 def table(rows: list[tuple[str, dict]], missing: list[str]) -> str:
     """The Markdown table of the reports (as ``to_dict()``), one row per gait."""
     lines = [
-        "| gait | unperturbed speed 2 ms / 1 ms, m/s | 2 ms: fell [95%] | 2 ms: mean speed [95%], m/s "
-        "| 1 ms: fell [95%] | 1 ms: mean speed [95%], m/s |",
-        "|---|---|---|---|---|---|",
+        "| gait | unperturbed speed 2 ms / 1 ms, m/s | walks (vs heading) | 2 ms: fell [95%] "
+        "| 2 ms: mean speed [95%], m/s | 1 ms: fell [95%] | 1 ms: mean speed [95%], m/s |",
+        "|---|---|---:|---|---|---|---|",
     ]
     for label, report in rows:
         by_step = {s["timestep"]: s for s in report["summaries"]}
         coarse, fine = by_step[0.002], by_step[0.001]
-        lines.append(f"| {label} | {_unperturbed(coarse)} / {_unperturbed(fine)} | {_share(coarse)} | {_speed(coarse)} "
+        way = coarse["unperturbed"].get("walk_direction")
+        lines.append(f"| {label} | {_unperturbed(coarse)} / {_unperturbed(fine)} | "
+                     f"{'–' if way is None else f'{way:+.0f}°'} | {_share(coarse)} | {_speed(coarse)} "
                      f"| {_share(fine)} | {_speed(fine)} |")
     for name in missing:
-        lines.append(f"| {name} | records file missing | | | | |")
+        lines.append(f"| {name} | records file missing | | | | | |")
     return "\n".join(lines)
 
 

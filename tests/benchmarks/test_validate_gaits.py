@@ -8,6 +8,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 import validate_gaits  # noqa: E402
 
+from alliance.walk import WalkTask  # noqa: E402
+
 
 def test_each_fall_limit_is_its_own_legend_group():
     run = "alliance-adaptive-b700-s0-k16-default-falls{}-fromp1277b8bb-side0.1-restartlocal"
@@ -51,6 +53,10 @@ def test_the_gaits_validated_are_written_for_another_machine_and_validated_again
     reports = [json.loads(p.read_text())["gaits"][0] for p in (first, again)]
     assert reports[0]["summaries"] == reports[1]["summaries"]
     assert (reports[0]["scenario"]["balance"], reports[0]["scenario"]["side_balance"]) == (0.2, 0.3)
+    way = reports[0]["summaries"][0]["unperturbed"]["walk_direction"]
+    assert way == WalkTask(balance=0.2, side_balance=0.3).run([0.47, 14, 13.5, 9, 17, 5, 17, 0, 0.09]).walk_direction
+    row = validate_gaits.table([("a", reports[0])], []).splitlines()[2].split(" | ")
+    assert row[2] == f"{way:+.0f}°" and abs(way) < 30  # the reference gait's parameters walk forwards
 
 
 def test_the_falls_are_tabled_by_the_direction_of_the_push(tmp_path):
