@@ -11,7 +11,7 @@ here is chosen on development episodes; the gaits are then judged on held-out on
 balance reflex held at ``--balance K`` (default 0).
 
 It prints, per gait and gain: the falls of N with Wilson's 95% interval, the mean speed, the unperturbed speed
-(``!`` where the unperturbed episode falls), and the falls against those at k = 0 by Fisher's exact test
+(``!`` where the unperturbed episode falls), and the falls against those at the first gain (0 in the examples) by Fisher's exact test
 (two-sided). The episodes of each (gait, gain) run on a process pool, one per core, as a robust problem's
 episodes do in a search.
 
@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         f"perturbation `{args.perturb}`), at the task's 2 ms step; machine {platform.machine()}, "
         f"{os.cpu_count()} cores, Python {platform.python_version()}.",
         "",
-        f"| gait | gain {'k' if args.reflex == 'balance' else 'k_s'}, rad per m/s | fell [95%] | mean speed, m/s | unperturbed speed, m/s | falls against k = 0: Fisher p |",
+        f"| gait | gain {'k' if args.reflex == 'balance' else 'k_s'}, rad per m/s | fell [95%] | mean speed, m/s | unperturbed speed, m/s | falls against the first gain: Fisher p |",
         "|---|---:|---|---:|---:|---:|",
     ]
     start = time.perf_counter()
