@@ -116,8 +116,9 @@ def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], dict[str, float
     return gaits
 
 
-def _group(label: str) -> str:
-    """The figure's legend group of a gait label."""
+def _group(label: str, scenario: dict | None = None) -> str:
+    """The figure's legend group of a gait label; the reflexes named are those of the validation's ``scenario``
+    (its ``balance``, ``side_balance``) when given, else those of the run's name (``-balanceK``, ``-sidebalanceK``)."""
     if label == "reference":
         return "reference (hand-tuned)"
     if "-k" not in label:
@@ -126,10 +127,13 @@ def _group(label: str) -> str:
     method = {"alliance": "paper's AA", "alliance-adaptive": "adaptive AA", "cma": "CMA-ES"}.get(method, method)
     found = re.search(r"-falls([0-9.]+)", label)
     limit = f"fall limit {float(found.group(1)):g}" if found else "unconstrained"
-    reflex = re.search(r"-balance([0-9.]+)", label)
-    side = re.search(r"-sidebalance([0-9.]+)", label)
-    return (f"robust {method}, {limit}" + (f", balance reflex {float(reflex.group(1)):g}" if reflex else "")
-            + (f", sideways reflex {float(side.group(1)):g}" if side else "")
+    if scenario is None:
+        gains = [re.search(rf"-{word}([0-9.]+)", label) for word in ("balance", "sidebalance")]
+        reflex, side = (0.0 if found is None else float(found.group(1)) for found in gains)
+    else:
+        reflex, side = (float(scenario.get(key) or 0.0) for key in REFLEXES)
+    return (f"robust {method}, {limit}" + (f", balance reflex {reflex:g}" if reflex else "")
+            + (f", sideways reflex {side:g}" if side else "")
             + (", reselected" if "reselected" in label else ""))
 
 
@@ -151,7 +155,7 @@ def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> 
     seen: set[str] = set()
     for label, report in rows:
         summary = next(s for s in report["summaries"] if abs(s["timestep"] - timestep) < 1e-12)
-        group = _group(label)
+        group = _group(label, report.get("scenario"))
         if group not in styles:
             base = group.replace(", reselected", "")
             if base not in styles:

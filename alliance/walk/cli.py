@@ -31,6 +31,9 @@ from alliance.walk.gait import (
     PARAMETER_NAMES,
     REFERENCE_GAIT,
     ROBUST_GAIT,
+    SIDESTEP_BALANCE,
+    SIDESTEP_GAIT,
+    SIDESTEP_SIDE_BALANCE,
     check_params,
 )
 from alliance.walk.robot import DEFAULT_TIMESTEP
@@ -50,13 +53,19 @@ __all__ = [
     "way_in_words",
 ]
 
-#: Named parameter sets for ``--preset``: the hand-tuned reference gait, the robust search's gait, and the fastest
-#: robust gait, for the controller with the balance reflex (docs/robustness.md).
-PRESETS: dict[str, tuple[float, ...]] = {"reference": REFERENCE_GAIT, "robust": ROBUST_GAIT, "balanced": BALANCED_GAIT}
+#: Named parameter sets for ``--preset``: the hand-tuned reference gait, the robust search's gait, the robust gait for
+#: the controller with the balance reflex, and the gait at issue 13's target for the controller with both reflexes
+#: (docs/robustness.md).
+PRESETS: dict[str, tuple[float, ...]] = {
+    "reference": REFERENCE_GAIT,
+    "robust": ROBUST_GAIT,
+    "balanced": BALANCED_GAIT,
+    "sidestep": SIDESTEP_GAIT,
+}
 #: The balance reflex's gain of the presets that walk with it (the others: 0, none).
-PRESET_BALANCE: dict[str, float] = {"balanced": BALANCED_GAIN}
+PRESET_BALANCE: dict[str, float] = {"balanced": BALANCED_GAIN, "sidestep": SIDESTEP_BALANCE}
 #: The sideways reflex's gain of the presets that walk with it (the others: 0, none).
-PRESET_SIDE_BALANCE: dict[str, float] = {}
+PRESET_SIDE_BALANCE: dict[str, float] = {"sidestep": SIDESTEP_SIDE_BALANCE}
 _PRESET_GAINS = {"balance": PRESET_BALANCE, "side_balance": PRESET_SIDE_BALANCE}
 
 
@@ -161,7 +170,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         epilog=__doc__.split("Examples::", 1)[1],
     )
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--preset", choices=sorted(PRESETS), help="a named parameter set (default: reference; balanced walks with the balance reflex at its gain, 0.2)")
+    source.add_argument("--preset", choices=sorted(PRESETS), help="a named parameter set (default: reference; balanced walks with the balance reflex at its gain, 0.2, and sidestep with both reflexes at theirs, 0.2 and 0.2)")
     source.add_argument("--params", nargs=9, type=float, metavar="V", help="the 9 gait parameters, in order")
     source.add_argument(
         "--params-file",

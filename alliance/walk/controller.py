@@ -169,4 +169,4 @@ class SideReflex:
         mean = self.mean
         mean = sideways_speed if mean is None else mean + self._rate * (sideways_speed - mean)
         self.mean = mean
-        return -self.gain * (sideways_speed - mean)
+        return self.gain * (mean - sideways_speed)

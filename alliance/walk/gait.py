@@ -75,6 +75,9 @@ __all__ = [
     "ROBUST_GAIT",
     "BALANCED_GAIT",
     "BALANCED_GAIN",
+    "SIDESTEP_GAIT",
+    "SIDESTEP_BALANCE",
+    "SIDESTEP_SIDE_BALANCE",
     "NOMINAL_POSE",
     "CONTROL_PERIOD",
     "check_params",
@@ -154,6 +157,29 @@ BALANCED_GAIT: tuple[float, ...] = (
 )
 #: The balance reflex's gain :data:`BALANCED_GAIT` walks with, rad of torso bend per m/s of forward speed.
 BALANCED_GAIN = 0.2
+
+#: A gait at issue 13's target (docs/robustness.md, section (k)), for the walking controller with both reflexes:
+#: the balance reflex at :data:`SIDESTEP_BALANCE` and the sideways reflex at :data:`SIDESTEP_SIDE_BALANCE`
+#: (``WalkTask(balance=0.2, side_balance=0.2)``; beyond the paper). Like the other fast gaits it sidesteps, at
+#: about 85° to its heading. #171 of a search with the balance reflex (section (j)), picked with both reflexes
+#: on 96 selection episodes (1 fall, 0.709 m/s). On the two sets of 100 held-out episodes of the ``default``
+#: perturbation it falls in 5 and 2 at 2 ms (mean 0.688 and 0.705 m/s) and in 1 and 2 at 1 ms (0.717 and
+#: 0.710 m/s).
+SIDESTEP_GAIT: tuple[float, ...] = (
+    0.3472664711218264,
+    8.846939608505146,
+    5.193700009188383,
+    17.358476038126387,
+    8.834114635997967,
+    0.49793922383700406,
+    26.317450674316703,
+    0.9719776703716336,
+    0.10405656534505114,
+)
+#: The balance reflex's gain :data:`SIDESTEP_GAIT` walks with, rad of torso bend per m/s of forward speed.
+SIDESTEP_BALANCE = 0.2
+#: The sideways reflex's gain :data:`SIDESTEP_GAIT` walks with, rad of ankle roll per m/s of change in sideways speed.
+SIDESTEP_SIDE_BALANCE = 0.2
 
 _DEG = math.pi / 180.0
 _COS45 = math.cos(math.pi / 4)

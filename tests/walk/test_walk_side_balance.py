@@ -10,11 +10,25 @@ import pytest
 
 from alliance.cli import main
 from alliance.errors import ConfigError
-from alliance.walk import BALANCED_GAIT, JOINT_NAMES, PARAMETER_NAMES, REFERENCE_GAIT, WalkTask
+from alliance.walk import (
+    BALANCED_GAIT,
+    JOINT_NAMES,
+    PARAMETER_NAMES,
+    REFERENCE_GAIT,
+    SIDESTEP_BALANCE,
+    SIDESTEP_GAIT,
+    SIDESTEP_SIDE_BALANCE,
+    WalkTask,
+)
 from alliance.walk.controller import SIDE_TIME_CONSTANT, SideReflex
 from alliance.walk.gait import Gait
+from alliance.walk.perturb import Perturbation
 from alliance.walk.robot import build_model
 from alliance.walk.state import BipedState
+
+PUSH = Perturbation.of("push")
+# development seeds (not held out) whose push alone fells the sidestep gait with the balance reflex only
+FELLED = (7_000_046, 7_000_065, 7_000_078)
 
 
 def test_the_roll_offset_moves_both_ankle_rolls_by_exactly_that_much():
@@ -110,3 +124,28 @@ def test_a_bad_gain_on_the_command_line_is_a_one_line_error_and_status_2(command
     path.write_text(json.dumps({"params": list(REFERENCE_GAIT), "side_balance": [0.3]}))
     assert main(["walk", "--params-file", str(path)]) == 2
     assert '"side_balance" must be a number' in capsys.readouterr().err
+
+
+def test_the_sidestep_preset_walks_with_both_gains_unless_told_otherwise(capsys):
+    assert main(["walk", "--preset", "sidestep", "--duration", "2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["balance"], data["side_balance"]) == (SIDESTEP_BALANCE, SIDESTEP_SIDE_BALANCE) == (0.2, 0.2)
+    both = WalkTask(duration=2.0, balance=0.2, side_balance=0.2)
+    assert data["distance"] == both.run(SIDESTEP_GAIT).distance
+    assert main(["walk", "--preset", "sidestep", "--duration", "2", "--side-balance", "0", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["distance"] == WalkTask(duration=2.0, balance=0.2).run(SIDESTEP_GAIT).distance
+    assert main(["walk", "--preset", "balanced", "--duration", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["side_balance"] == 0.0
+
+
+def test_the_sidestep_gait_walks_the_scenario_at_the_target_speed_and_sidesteps():
+    outcome = WalkTask(balance=SIDESTEP_BALANCE, side_balance=SIDESTEP_SIDE_BALANCE).run(SIDESTEP_GAIT)
+    assert not outcome.fell and outcome.speed > 0.70
+    assert 60.0 <= outcome.walk_direction <= 120.0
+
+
+@pytest.mark.parametrize("seed", FELLED)
+def test_the_sideways_reflex_keeps_walking_where_a_push_fells_the_gait_with_the_balance_reflex_alone(seed):
+    assert WalkTask(balance=0.2).episode(SIDESTEP_GAIT, PUSH, seed=seed).fell
+    kept = WalkTask(balance=0.2, side_balance=0.2).episode(SIDESTEP_GAIT, PUSH, seed=seed)
+    assert not kept.fell and kept.speed > 0.65
