@@ -158,23 +158,23 @@ BALANCED_GAIT: tuple[float, ...] = (
 #: The balance reflex's gain :data:`BALANCED_GAIT` walks with, rad of torso bend per m/s of forward speed.
 BALANCED_GAIN = 0.2
 
-#: A gait at issue 13's target (docs/robustness.md, section (k)), for the walking controller with both reflexes:
-#: the balance reflex at :data:`SIDESTEP_BALANCE` and the sideways reflex at :data:`SIDESTEP_SIDE_BALANCE`
-#: (``WalkTask(balance=0.2, side_balance=0.2)``; beyond the paper). Like the other fast gaits it sidesteps, at
-#: about 85° to its heading. #171 of a search with the balance reflex (section (j)), picked with both reflexes
-#: on 96 selection episodes (1 fall, 0.709 m/s). On the two sets of 100 held-out episodes of the ``default``
-#: perturbation it falls in 5 and 2 at 2 ms (mean 0.688 and 0.705 m/s) and in 1 and 2 at 1 ms (0.717 and
-#: 0.710 m/s).
+#: The fastest gait that falls in about 2-4% of held-out episodes (docs/robustness.md, section (k)), for the walking
+#: controller with both reflexes: the balance reflex at :data:`SIDESTEP_BALANCE` and the sideways reflex at
+#: :data:`SIDESTEP_SIDE_BALANCE` (``WalkTask(balance=0.2, side_balance=0.2)``; beyond the paper). Like the other fast
+#: gaits it sidesteps, at about 85° to its heading. #133 of the adaptive AA's search from #478 with both reflexes,
+#: picked on 96 selection episodes (2 falls, 0.706 m/s). On three sets of 100 held-out episodes of the ``default``
+#: perturbation it falls in 1, 3 and 7 at 2 ms (mean 0.706, 0.704, 0.698 m/s) and in 2, 1 and 4 at 1 ms (0.707,
+#: 0.716, 0.709 m/s); the third set was run only for it, after it was chosen on the first two.
 SIDESTEP_GAIT: tuple[float, ...] = (
-    0.3472664711218264,
-    8.846939608505146,
-    5.193700009188383,
-    17.358476038126387,
-    8.834114635997967,
-    0.49793922383700406,
-    26.317450674316703,
-    0.9719776703716336,
-    0.10405656534505114,
+    0.3424828715566476,
+    8.149381804433382,
+    3.9843614562324783,
+    17.079277590720736,
+    7.822715031508587,
+    0.582957846602543,
+    25.077615538912916,
+    1.091876849783789,
+    0.09424319540596833,
 )
 #: The balance reflex's gain :data:`SIDESTEP_GAIT` walks with, rad of torso bend per m/s of forward speed.
 SIDESTEP_BALANCE = 0.2

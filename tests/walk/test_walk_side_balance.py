@@ -28,7 +28,7 @@ from alliance.walk.state import BipedState
 
 PUSH = Perturbation.of("push")
 # development seeds (not held out) whose push alone fells the sidestep gait with the balance reflex only
-FELLED = (7_000_046, 7_000_065, 7_000_078)
+FELLED = (7_000_014, 7_000_052, 7_000_082)
 
 
 def test_the_roll_offset_moves_both_ankle_rolls_by_exactly_that_much():
