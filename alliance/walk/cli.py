@@ -45,7 +45,7 @@ __all__ = [
     "PRESET_SIDE_BALANCE",
     "add_parser",
     "check_output_file",
-    "gait_balance",
+    "gait_gains",
     "gait_from",
     "load_params_file",
     "one_line_errors",
@@ -266,35 +266,44 @@ def way_in_words(degrees: float) -> str:
     return f"sideways to its {side}" if 60.0 <= a <= 120.0 else f"diagonally to its {side}"
 
 
-def gait_balance(given: float | None, params_file: str | None, preset: str | None = None, key: str = "balance") -> float:
-    """A reflex's gain for a gait: ``--balance`` (or ``--side-balance``) if given, else the parameters file's
-    ``"balance"`` (``"side_balance"``: what ``alliance optimize`` writes, and the gait files of docs/data), else
-    the preset's (:data:`PRESET_BALANCE`, :data:`PRESET_SIDE_BALANCE`), else 0 (no reflex).
+def gait_gains(given: dict[str, float | None], params_file: str | None, preset: str | None = None) -> dict[str, float]:
+    """The reflex gains for a gait, per key of :data:`~alliance.walk.task.REFLEXES` (``balance``, ``side_balance``):
+    the one given on the command line (``--balance``, ``--side-balance``) if not ``None``, else the parameters
+    file's (what ``alliance optimize`` writes, and the gait files of docs/data), else the preset's
+    (:data:`PRESET_BALANCE`, :data:`PRESET_SIDE_BALANCE`), else 0 (no reflex). The file is read once.
 
     Args:
-        given: The gain given on the command line, or ``None``.
+        given: The gains given on the command line, ``None`` where not given (a missing key: not given).
         params_file: The gait's parameters file, or ``None``.
         preset: The gait's preset, or ``None``.
-        key: Which reflex: ``"balance"`` (forward) or ``"side_balance"`` (sideways).
+
+    Returns:
+        ``{"balance": k, "side_balance": k_s}``, the keyword arguments of :class:`~alliance.walk.WalkTask`.
 
     Raises:
-        ConfigError: If the file's value is not a number.
+        ConfigError: If a value in the file is not a number.
 
     Example:
-        >>> gait_balance(None, None), gait_balance(0.2, None), gait_balance(None, None, "balanced")
-        (0.0, 0.2, 0.2)
+        >>> gait_gains({}, None), gait_gains({"balance": 0.3}, None, "sidestep")
+        ({'balance': 0.0, 'side_balance': 0.0}, {'balance': 0.3, 'side_balance': 0.2})
     """
-    if given is not None:
-        return float(given)
-    if preset is not None and not params_file:
-        return _PRESET_GAINS[key].get(preset, 0.0)
-    content = _read_json(params_file) if params_file else None
-    if not isinstance(content, dict) or content.get(key) is None:
-        return 0.0
-    value = content[key]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ConfigError(f"{params_file}: \"{key}\" must be a number (rad per m/s), got {value!r}")
-    return float(value)
+    content = None
+    if params_file and any(given.get(key) is None for key in _PRESET_GAINS):
+        content = _read_json(params_file)
+    gains = {}
+    for key, presets in _PRESET_GAINS.items():
+        value = given.get(key)
+        if value is None:
+            if preset is not None and not params_file:
+                value = presets.get(preset, 0.0)
+            elif isinstance(content, dict) and content.get(key) is not None:
+                value = content[key]
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise ConfigError(f"{params_file}: \"{key}\" must be a number (rad per m/s), got {value!r}")
+            else:
+                value = 0.0
+        gains[key] = float(value)
+    return gains
 
 
 def gait_from(text: str, flag: str = "--start-from") -> tuple[list[float], str]:
@@ -342,9 +351,8 @@ def run(args: argparse.Namespace) -> int:
     task = WalkTask(
         start=tuple(args.start), heading=args.heading, target=tuple(args.target),
         duration=args.duration, timestep=args.timestep,
-        balance=gait_balance(args.balance, None if args.params is not None else args.params_file, args.preset),
-        side_balance=gait_balance(args.side_balance, None if args.params is not None else args.params_file,
-                                  args.preset, "side_balance"),
+        **gait_gains({"balance": args.balance, "side_balance": args.side_balance},
+                     None if args.params is not None else args.params_file, args.preset),
     )
     if args.video:
         from alliance.walk.render import render_video

@@ -22,7 +22,7 @@ from alliance.walk.cli import (
     PLOT_TYPES,
     PRESETS,
     check_output_file,
-    gait_balance,
+    gait_gains,
     load_params_file,
     one_line_errors,
     way_in_words,
@@ -228,8 +228,8 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers must be >= 0 (0: in this process), got {args.workers}")
     perturbation = Perturbation.parse(args.perturb)
-    task = WalkTask(duration=args.duration, balance=gait_balance(args.balance, args.params_file, args.preset),
-                    side_balance=gait_balance(args.side_balance, args.params_file, args.preset, "side_balance"))
+    gains = gait_gains({"balance": args.balance, "side_balance": args.side_balance}, args.params_file, args.preset)
+    task = WalkTask(duration=args.duration, **gains)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
     workers = available_cores() if args.workers is None else args.workers

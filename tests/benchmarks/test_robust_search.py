@@ -105,36 +105,26 @@ def test_a_json_perturbation_is_named_by_its_digest_and_a_bad_one_is_refused(cap
     assert "--perturb: " in capsys.readouterr().err
 
 
-def test_a_search_with_the_balance_reflex_is_named_by_it_and_records_its_gain(tmp_path, capsys):
+@pytest.mark.parametrize("flags,word,gains,version,report,bad,refusal", [
+    (["--balance", "0.2"], "-balance0.2", {"balance": 0.2}, ";balance=0.2", "Balance reflex: on, gain 0.2",
+     ["--balance", "-0.1"], "--balance: balance must be a gain in [0, 2]"),
+    (["--balance", "0.2", "--side-balance", "0.3"], "-balance0.2-sidebalance0.3", {"balance": 0.2, "side_balance": 0.3},
+     ";balance=0.2;side_balance=0.3", "Sideways reflex: on, gain 0.3",
+     ["--side-balance", "3"], "--side-balance: side_balance must be a gain in [0, 1]"),
+], ids=["balance", "sideways"])
+def test_a_search_with_a_reflex_is_named_by_it_and_records_its_gain(tmp_path, capsys, flags, word, gains, version,
+                                                                     report, bad, refusal):
     argv = ["--methods", "random", "--fall-limits", "1", "--budget", "1", "--episodes", "1", "--perturb", "start",
-            "--balance", "0.2", "--records", str(tmp_path), "--jobs", "1", "--gaits", str(tmp_path / "g.json")]
+            *flags, "--records", str(tmp_path), "--jobs", "1", "--gaits", str(tmp_path / "g.json")]
     assert robust_search.main(argv) == 0
-    name = "random-b1-s0-k1-start-falls1-balance0.2"
+    name = "random-b1-s0-k1-start-falls1" + word
     (row,) = json.loads((tmp_path / "g.json").read_text()).values()
-    assert row["label"] == name and row["balance"] == 0.2
+    assert row["label"] == name and {key: row[key] for key in gains} == gains
     with SQLiteStorage(tmp_path / f"{name}.sqlite") as storage:
-        assert ";balance=0.2" in storage.get_run(name).settings["problem"]["version"]
-    assert "Balance reflex: on, gain 0.2" in capsys.readouterr().out
+        assert version in storage.get_run(name).settings["problem"]["version"]
+    assert report in capsys.readouterr().out
     with pytest.raises(SystemExit) as stopped:
-        robust_search.main(["--balance", "-0.1", "--records", str(tmp_path / "r")])
+        robust_search.main([*bad, "--records", str(tmp_path / "r")])
     assert stopped.value.code == 2
-    assert "--balance: balance must be a gain in [0, 2]" in capsys.readouterr().err
-    assert not (tmp_path / "r").exists()
-
-
-def test_a_search_with_the_sideways_reflex_is_named_by_it_and_records_its_gain(tmp_path, capsys):
-    argv = ["--methods", "random", "--fall-limits", "1", "--budget", "1", "--episodes", "1", "--perturb", "start",
-            "--balance", "0.2", "--side-balance", "0.3", "--records", str(tmp_path), "--jobs", "1",
-            "--gaits", str(tmp_path / "g.json")]
-    assert robust_search.main(argv) == 0
-    name = "random-b1-s0-k1-start-falls1-balance0.2-sidebalance0.3"
-    (row,) = json.loads((tmp_path / "g.json").read_text()).values()
-    assert row["label"] == name and (row["balance"], row["side_balance"]) == (0.2, 0.3)
-    with SQLiteStorage(tmp_path / f"{name}.sqlite") as storage:
-        assert ";balance=0.2;side_balance=0.3" in storage.get_run(name).settings["problem"]["version"]
-    assert "Sideways reflex: on, gain 0.3" in capsys.readouterr().out
-    with pytest.raises(SystemExit) as stopped:
-        robust_search.main(["--side-balance", "3", "--records", str(tmp_path / "r")])
-    assert stopped.value.code == 2
-    assert "--side-balance: side_balance must be a gain in [0, 1]" in capsys.readouterr().err
+    assert refusal in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
