@@ -1,4 +1,4 @@
-"""A reflex's gain: falls and speed of gaits under each gain of the balance or the sideways reflex, on development episodes.
+"""A reflex's gain: falls and speed of gaits under each gain of the balance, sideways or stepping reflex, on development episodes.
 
 Each gait (``--gaits``: presets such as ``reference`` and ``robust``, or JSON parameters files) runs with each
 gain k of ``--gains`` (``WalkTask(balance=k)``, :mod:`alliance.walk.controller`) on the same N perturbed
@@ -7,8 +7,9 @@ default seed 100, whose episode seeds 100·2¹⁶ + j lie apart from the trainin
 episodes of seeds 1-3 and every held-out seed (in [2⁶², 2⁶³), :mod:`alliance.walk.validate`). A gain chosen
 here is chosen on development episodes; the gaits are then judged on held-out ones, by ``alliance validate``.
 
-``--reflex side_balance`` sweeps the sideways reflex's gain instead (``WalkTask(side_balance=k_s)``), with the
-balance reflex held at ``--balance K`` (default 0).
+``--reflex side_balance`` sweeps the sideways reflex's gain instead (``WalkTask(side_balance=k_s)``), and
+``--reflex side_step`` the stepping reflex's (``WalkTask(side_step=k_p)``); the other reflexes are held at
+``--balance K``, ``--side-balance K`` and ``--side-step K`` (default 0).
 
 It prints, per gait and gain: the falls of N with Wilson's 95% interval, the mean speed, the unperturbed speed
 (``!`` where the unperturbed episode falls), and the falls against those at the first gain (0 in the examples) by Fisher's exact test
@@ -18,6 +19,8 @@ episodes do in a search.
 Run:  python benchmarks/balance_gain.py --gaits reference docs/data/robust-gait-81.json --gains 0,0.1,0.2,0.3,0.4 \\
           --episodes 100 --write docs/data/balance-gain.md
       python benchmarks/balance_gain.py --gaits balanced --reflex side_balance --balance 0.2 --gains 0,0.15,0.3
+      python benchmarks/balance_gain.py --gaits sidestep --reflex side_step --balance 0.2 --side-balance 0.4 \
+          --gains 0,0.2,0.4
       python benchmarks/balance_gain.py --gaits reference --gains 0,0.2 --episodes 100 --perturb push
 """
 
@@ -38,6 +41,8 @@ import numpy as np  # noqa: E402
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import BatchEvaluator, make_executor  # noqa: E402
 from alliance.harness.cli import perturbation_spec  # noqa: E402
+from alliance.walk.cli import REFLEX_OPTIONS  # noqa: E402
+from alliance.walk.task import REFLEXES  # noqa: E402
 
 
 def _gains(text: str) -> list[float]:
@@ -51,12 +56,12 @@ def _gains(text: str) -> list[float]:
 
 
 def score(params: list[float], gain: float, episodes: int, perturbation: str, seed: int, pool,
-          reflex: str = "balance", balance: float = 0.0) -> dict:
+          reflex: str = "balance", fixed: dict[str, float] | None = None) -> dict:
     """Falls, mean speed and the unperturbed speed of one gait under one gain of ``reflex``, on the development
-    episodes; with ``reflex="side_balance"`` the balance reflex's gain is ``balance``."""
+    episodes; the other reflexes' gains are ``fixed`` (keyword arguments of ``WalkTask``; missing: 0)."""
     from alliance.walk import WalkTask
 
-    task = WalkTask(**({"balance": gain} if reflex == "balance" else {"balance": balance, "side_balance": gain}))
+    task = WalkTask(**{**(fixed or {}), reflex: gain})
     problem = task.problem(episodes=episodes, perturbation=perturbation, seed=seed)
     (evaluation,) = BatchEvaluator(problem, pool)([np.array(params)])  # its N episodes go to the workers apart
     if evaluation.failed:
@@ -73,10 +78,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="presets (reference, robust, balanced) or JSON parameters files (default: reference)")
     parser.add_argument("--gains", type=_gains, default=[0.0, 0.1, 0.2, 0.3], metavar="K[,K2,...]",
                         help="gains of the reflex, rad per m/s (default: 0,0.1,0.2,0.3)")
-    parser.add_argument("--reflex", choices=("balance", "side_balance"), default="balance",
+    parser.add_argument("--reflex", choices=REFLEXES, default="balance",
                         help="which reflex's gain --gains sets (default: balance, the forward one)")
-    parser.add_argument("--balance", type=float, default=None, metavar="K",
-                        help="with --reflex side_balance: the balance reflex's gain, held fixed (default: 0)")
+    for key, (flag, name, unit) in REFLEX_OPTIONS.items():
+        parser.add_argument(flag, type=float, default=None, metavar="K",
+                            help=f"the {name}'s gain, {unit}, held fixed while another reflex is swept (default: 0)")
     parser.add_argument("--episodes", type=int, default=100, metavar="N", help="development episodes (default: 100)")
     parser.add_argument("--perturb", default="default", type=perturbation_spec,
                         help="perturbation of the episodes: a preset or JSON (default: default)")
@@ -87,10 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
-    if args.balance is not None and args.reflex == "balance":
-        parser.error("--balance holds the balance reflex fixed while --reflex side_balance is swept; "
-                     "with --reflex balance, give the gains in --gains")
-    balance = args.balance or 0.0
+    if getattr(args, args.reflex) is not None:
+        flag = REFLEX_OPTIONS[args.reflex][0]
+        parser.error(f"{flag} holds the {REFLEX_OPTIONS[args.reflex][1]} fixed while another reflex is swept; "
+                     f"with --reflex {args.reflex}, give its gains in --gains")
+    fixed = {key: getattr(args, key) for key in REFLEXES if getattr(args, key)}
     if args.seed < 4:
         parser.error(f"--seed must be at least 4 (0 is the training set, 1-3 the selection sets), got {args.seed}")
     from scipy.stats import binomtest, fisher_exact
@@ -99,20 +106,21 @@ def main(argv: list[str] | None = None) -> int:
     from alliance.walk.cli import gait_from
 
     try:
-        WalkTask(balance=balance)
+        WalkTask(**fixed)
         for gain in args.gains:
-            WalkTask(**{args.reflex: gain})
+            WalkTask(**{**fixed, args.reflex: gain})
         gaits = [(text, gait_from(text, "--gaits")[0]) for text in args.gaits]
     except AllianceError as exc:
         parser.error(str(exc))
-    what = ("Balance reflex gains" if args.reflex == "balance" else
-            f"Sideways reflex gains k_s (with the balance reflex at {balance:g})")
+    symbol = {"balance": "k", "side_balance": "k_s", "side_step": "k_p"}[args.reflex]
+    held = [f"the {REFLEX_OPTIONS[key][1]} at {gain:g}" for key, gain in fixed.items()]
+    what = f"{REFLEX_OPTIONS[args.reflex][1].capitalize()} gains {symbol}" + (f" (with {' and '.join(held)})" if held else "")
     lines = [
         f"{what} on {args.episodes} development episodes (robust problem seed {args.seed}, "
         f"perturbation `{args.perturb}`), at the task's 2 ms step; machine {platform.machine()}, "
         f"{os.cpu_count()} cores, Python {platform.python_version()}.",
         "",
-        f"| gait | gain {'k' if args.reflex == 'balance' else 'k_s'}, rad per m/s | fell [95%] | mean speed, m/s | unperturbed speed, m/s | falls against the first gain: Fisher p |",
+        f"| gait | gain {symbol}, rad per m/s | fell [95%] | mean speed, m/s | unperturbed speed, m/s | falls against the first gain: Fisher p |",
         "|---|---:|---|---:|---:|---:|",
     ]
     start = time.perf_counter()
@@ -120,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         for name, params in gaits:
             base = None
             for gain in args.gains:
-                row = score(params, gain, args.episodes, args.perturb, args.seed, pool, args.reflex, balance)
+                row = score(params, gain, args.episodes, args.perturb, args.seed, pool, args.reflex, fixed)
                 n, k = args.episodes, row["falls"]
                 low, high = binomtest(k, n).proportion_ci(method="wilson")
                 if base is None:

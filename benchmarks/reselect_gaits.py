@@ -19,9 +19,10 @@ the usual remedy, a selection set apart from training and test:
   ``--max-falls P``, the nearest to B (the fastest) of those whose selection fall share is at most P, and the
   lowest fall share only if none is (the same order decides who goes on after each stage). ``--pool`` races the
   candidates of all runs together for one pick instead of one per run;
-- **controller**: each run's own reflex gains (its row's ``balance``, ``side_balance``); ``--side-balance K``
-  selects every run's candidates with the sideways reflex at gain K instead (a gait trained without it, judged
-  with it), and the selected gaits are written with that gain;
+- **controller**: each run's own reflex gains (its row's ``balance``, ``side_balance``, ``side_step``);
+  ``--side-balance K`` selects every run's candidates with the sideways reflex at gain K instead (a gait trained
+  without it, judged with it), and the selected gaits are written with that gain; ``--side-step K`` likewise for
+  the stepping reflex;
 - **test**: the selected gaits go to ``benchmarks/validate_gaits.py --gaits OUT.json`` for 100 held-out
   episodes, the only figures to quote for them.
 
@@ -46,7 +47,11 @@ from alliance.errors import AllianceError
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
 from alliance.harness.cli import perturbation_spec
 from alliance.walk import WalkTask
+from alliance.walk.cli import REFLEX_OPTIONS
 from alliance.walk.task import REFLEXES
+
+#: The reflexes whose gain the selection may set for every run (``--side-balance``, ``--side-step``).
+OVERRIDES = ("side_balance", "side_step")
 
 
 def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
@@ -87,7 +92,7 @@ def race(rows: list[dict[str, Any]], stages: list[int], keep: int, seed: int, pe
     """Score ``rows`` stage by stage, the best ``keep`` going on; the finalists, best first.
 
     Stage i is the robust problem of ``perturbation`` on ``stages[i]`` episodes with seed ``seed + i``, for the
-    walking controller with the reflex gains ``gains`` (``{"balance": k, "side_balance": k_s}``: the runs' own;
+    walking controller with the reflex gains ``gains`` (``{"balance": k, "side_balance": k_s, "side_step": k_p}``: the runs' own;
     none: no reflex). Each
     candidate gets ``sel_episodes``, ``sel_falls`` and ``sel_stage_falls`` (per stage), and the means over its
     episodes so far ``sel_fall_share``, ``sel_distance`` and ``sel_speed``; a failed evaluation counts every
@@ -144,9 +149,11 @@ def main(argv: list[str] | None = None) -> int:
                         "(default: each run's training perturbation; give the held-out one for runs trained on another)")
     parser.add_argument("--pool", action="store_true", help="race all runs' candidates together for one pick")
     parser.add_argument("--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)")
-    parser.add_argument("--side-balance", type=float, default=None, metavar="K",
-                        help="select with the sideways reflex at this gain, whatever the runs trained with "
-                             "(default: each run's own)")
+    for key in OVERRIDES:
+        flag, name, unit = REFLEX_OPTIONS[key]
+        parser.add_argument(flag, type=float, default=None, metavar="K",
+                            help=f"select with the {name} at this gain ({unit}), whatever the runs trained with "
+                                 "(default: each run's own)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--out", type=Path, help="write the Markdown table here too")
     parser.add_argument("--write", type=Path, help="write each run's selected gait to FILE.json (validate_gaits --gaits)")
@@ -155,16 +162,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--top and --keep must be at least 1, and --seed at least 1 (seed 0 is the training set)")
     if args.max_falls is not None and not 0 <= args.max_falls <= 1:
         parser.error(f"--max-falls is a share of episodes in [0, 1], got {args.max_falls:g}")
-    if args.side_balance is not None:
+    override = {key: getattr(args, key) for key in OVERRIDES if getattr(args, key) is not None}
+    for key, gain in override.items():
         try:
-            WalkTask(side_balance=args.side_balance)
+            WalkTask(**{key: gain})
         except AllianceError as exc:
-            parser.error(f"--side-balance: {exc}")
+            parser.error(f"{REFLEX_OPTIONS[key][0]}: {exc}")
     runs: dict[str, Any] = {}
     for path in args.gaits:
         runs.update(json.loads(path.read_text(encoding="utf-8")))
-    if args.side_balance is not None:
-        runs = {label: {**row, "side_balance": args.side_balance} for label, row in runs.items()}
+    if override:
+        runs = {label: {**row, **override} for label, row in runs.items()}
     stages, total = args.episodes, sum(args.episodes)
     perturbations = ({args.perturb} if args.perturb is not None else
                      {row.get("perturbation", "default") for row in runs.values()})
@@ -215,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
             selected[f"{best['run']} (reselected #{best['idx']})"] = {
                 **best, "method": row.get("method"), "fall_limit": row.get("fall_limit"),
                 "balance": float(row.get("balance", 0.0)),
-                **({"side_balance": float(row["side_balance"])} if row.get("side_balance") else {})}
+                **{key: float(row[key]) for key in OVERRIDES if row.get(key)}}
             finalists += final if len(stages) > 1 else []
             print(f"{name}: {best['run']} #{best['idx']} selection falls {best['sel_falls']}/{best['sel_episodes']}, "
                   f"{best['sel_speed']:.3f} m/s ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)

@@ -28,7 +28,9 @@ then selects on the held-out kind.
 bend per m/s of forward speed, :mod:`alliance.walk.controller`; beyond the paper), in the run names as
 ``-balanceK``; the gaits it finds are validated with the same gain (their ``balance`` in ``--gaits``).
 ``--side-balance K`` does the same for the sideways reflex (``WalkTask(side_balance=K)``, rad of ankle roll per
-m/s of change in sideways speed), ``-sidebalanceK`` in the run names and ``side_balance`` in ``--gaits``.
+m/s of change in sideways speed), ``-sidebalanceK`` in the run names and ``side_balance`` in ``--gaits``, and
+``--side-step K`` for the stepping reflex (``WalkTask(side_step=K)``, rad of the swing leg's hip roll per m/s of
+change in sideways speed), ``-stepK`` and ``side_step``.
 
 ``--option KEY=VALUE`` passes an option to the methods (in the run names). ``--fork-from FILE.sqlite`` runs a
 variant of a recorded run at the cost of what differs: every point the variant asks that the recorded run
@@ -56,7 +58,8 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
-from alliance.harness.cli import parse_options, perturbation_spec, perturbation_word  # noqa: E402
+from alliance.harness.cli import RUN_NAME_WORDS, parse_options, perturbation_spec, perturbation_word  # noqa: E402
+from alliance.walk.cli import REFLEX_OPTIONS, add_reflex_arguments  # noqa: E402
 
 METHODS = ("cma", "alliance", "alliance-adaptive")
 #: The option of each method that sets the first search scale of a warm start.
@@ -67,26 +70,26 @@ DURATION = 20.0  # s, one episode
 def run_name(
     method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None,
     start: tuple[str, float] | None = None, options: dict[str, Any] | None = None, verify: int = 0,
-    balance: float = 0.0, side_balance: float = 0.0,
+    gains: dict[str, float] | None = None,
 ) -> str:
     limit = ("free" if fall_limit is None else f"falls{fall_limit:g}") + (f"-verify{verify}" if verify else "")
     warm = "" if start is None else f"-from{start[0]}-side{start[1]:g}"
     more = "".join(f"-{k}{v}" for k, v in sorted((options or {}).items()))
-    reflex = (f"-balance{balance:g}" if balance else "") + (f"-sidebalance{side_balance:g}" if side_balance else "")
+    reflex = "".join(f"-{RUN_NAME_WORDS[key]}{gain:g}" for key, gain in (gains or {}).items() if gain)
     return f"{method}-b{budget}-s{seed}-k{episodes}-{perturbation_word(perturb)}-{limit}{warm}{more}{reflex}"
 
 
 def run_one(
     method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str,
     warm: tuple[str, float, list[float]] | None = None, extra: dict[str, Any] | None = None,
-    fork_from: str | None = None, verify: int = 0, balance: float = 0.0, side_balance: float = 0.0,
+    fork_from: str | None = None, verify: int = 0, gains: dict[str, float] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume, or read back) one recorded robust search; its best gait and training figures.
 
     ``warm`` is a warm start: the gait's word (for the run's name), the first search scale, the gait;
     ``extra`` more options of the method; ``verify`` the verification episodes of a candidate within the
-    fall limit on its K (:mod:`alliance.walk.robust`); ``balance`` the gain of the walking controller's balance
-    reflex (0: none), ``side_balance`` that of its sideways reflex. With ``fork_from``, a records file holding a run of the same method,
+    fall limit on its K (:mod:`alliance.walk.robust`); ``gains`` the walking controller's reflex gains (keyword
+    arguments of ``WalkTask``: ``balance``, ``side_balance``, ``side_step``; missing or 0: none). With ``fork_from``, a records file holding a run of the same method,
     budget and seed, every point that run evaluated is served its evaluation (``fork_runs.py``).
     """
     from alliance.harness.runner import run_recorded
@@ -94,11 +97,12 @@ def run_one(
     from alliance.walk import WalkTask
 
     name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2], extra,
-                    verify, balance, side_balance)
+                    verify, gains)
     options: dict[str, Any] = {} if warm is None else {"x0": warm[2], START_SCALE[method]: warm[1]}
     options.update(extra or {})
-    problem = WalkTask(balance=balance, side_balance=side_balance).problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit,
-                                                verify_episodes=verify)
+    gains = {key: float(gain) for key, gain in (gains or {}).items()}
+    problem = WalkTask(**gains).problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit,
+                                        verify_episodes=verify)
     start = time.perf_counter()
 
     def progress(index: int, point: Any, evaluation: Any) -> None:
@@ -125,8 +129,8 @@ def run_one(
     info = dict(result.info)
     return {
         "label": name, "method": method, "seed": seed, "fall_limit": fall_limit, "episodes": episodes,
-        "perturbation": perturb, "balance": balance,
-        **({"side_balance": side_balance} if side_balance else {}), "params": [float(v) for v in result.x], "distance": float(result.objective),
+        "perturbation": perturb, "balance": gains.get("balance", 0.0),
+        **{key: gain for key, gain in gains.items() if gain and key != "balance"}, "params": [float(v) for v in result.x], "distance": float(result.objective),
         "feasible": bool(result.feasible), "speed": float(info.get("speed", math.nan)),
         "fall_share": float(info.get("fall_share", math.nan)), "energy": float(info.get("energy", math.nan)),
         "scored_on": len(info.get("episodes", ())) or episodes,
@@ -146,10 +150,8 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
            f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."]
           if args.start_from else []),
         *([f"Options of the methods: {', '.join(args.option)}."] if args.option else []),
-        *([f"Balance reflex: on, gain {args.balance:g} rad of torso bend per m/s of forward speed "
-           "(`WalkTask(balance=...)`, beyond the paper)."] if args.balance else []),
-        *([f"Sideways reflex: on, gain {args.side_balance:g} rad of ankle roll per m/s of change in sideways speed "
-           "(`WalkTask(side_balance=...)`, beyond the paper)."] if args.side_balance else []),
+        *(f"{name.capitalize()}: on, gain {getattr(args, key):g} {unit.split(', in ')[0]} (`WalkTask({key}=...)`, "
+          "beyond the paper)." for key, (_, name, unit) in REFLEX_OPTIONS.items() if getattr(args, key)),
         *([f"Verification: a candidate within the fall limit on its {args.episodes} episodes is scored on "
            f"{args.verify_episodes} more (seeds {args.episodes}..{args.episodes + args.verify_episodes - 1}) and judged "
            "on all of them."] if args.verify_episodes else []),
@@ -197,12 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--perturb", default="default", type=perturbation_spec,
                         help="perturbation of the training episodes: a preset name or JSON, such as '{\"push\": 1.5, "
                              "\"friction\": true}' (in the run names as p and a digest; default: default)")
-    parser.add_argument("--balance", type=float, default=0.0, metavar="K",
-                        help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward "
-                             "speed, in [0, 2] (default 0: none, the paper's open-loop gait)")
-    parser.add_argument("--side-balance", type=float, default=0.0, metavar="K",
-                        help="gain of the walking controller's sideways reflex, rad of ankle roll per m/s of change in "
-                             "sideways speed, in [0, 1] (default 0: none)")
+    add_reflex_arguments(parser, default=0.0, default_help="default 0: none, the paper's open-loop gait; in the run names")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
     parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust, balanced) or a JSON parameters file (cma and alliance-adaptive)")
@@ -228,11 +225,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
     from alliance.walk import WalkTask
 
-    for flag, key in (("--balance", "balance"), ("--side-balance", "side_balance")):
+    for key, (flag, _, _) in REFLEX_OPTIONS.items():
         try:
             WalkTask(**{key: getattr(args, key)})
         except AllianceError as exc:
             parser.error(f"{flag}: {exc}")
+    gains = {key: getattr(args, key) for key in REFLEX_OPTIONS}
     warm = None
     if args.start_from is not None:
         from alliance.walk.cli import gait_from
@@ -260,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
         futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records), warm, extra,
-                               args.fork_from, args.verify_episodes, args.balance, args.side_balance)
+                               args.fork_from, args.verify_episodes, gains)
                    for m, s, limit in tasks]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()

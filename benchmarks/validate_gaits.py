@@ -21,7 +21,7 @@ interval) against the share of its held-out episodes that fell (95% Wilson inter
 FILE.json`` adds the gaits of earlier ``--json`` outputs to the figure (validated with the same episodes, they
 are not run again).
 
-``--write-gaits FILE.json`` writes the gaits it validates (label -> ``params``, ``balance``, ``side_balance``), so that the best
+``--write-gaits FILE.json`` writes the gaits it validates (label -> ``params`` and the reflex gains: ``balance``, ``side_balance``, ``side_step``), so that the best
 gaits of records that stay on one machine can be validated on another with ``--gaits FILE.json``.
 
 Run:  nice -n 10 python benchmarks/validate_gaits.py --records walk-methods --episodes 100 \\
@@ -41,7 +41,9 @@ import time
 from pathlib import Path
 
 from alliance.harness import SQLiteStorage, make_executor
+from alliance.harness.cli import RUN_NAME_WORDS
 from alliance.walk import REFERENCE_GAIT, ROBUST_GAIT, WalkTask
+from alliance.walk.cli import REFLEX_OPTIONS
 from alliance.walk.perturb import Perturbation
 from alliance.walk.task import REFLEXES
 from alliance.walk.validate import ValidationReport, validate
@@ -92,8 +94,8 @@ def _unperturbed(summary) -> str:
 
 def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], dict[str, float]]]:
     """The gaits of a JSON file of ``benchmarks/robust_search.py --gaits``: (label, parameters, reflex gains), in
-    its order; a gait found with a reflex (its row's ``balance``, ``side_balance``) is validated with the same
-    gain. The gains are ``{"balance": k}``, with ``"side_balance"`` too when the row has a nonzero one."""
+    its order; a gait found with a reflex (its row's ``balance``, ``side_balance``, ``side_step``) is validated with
+    the same gain. The gains are ``{"balance": k}``, with the other reflexes' too where the row's are nonzero."""
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
@@ -118,7 +120,8 @@ def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], dict[str, float
 
 def _group(label: str, scenario: dict | None = None) -> str:
     """The figure's legend group of a gait label; the reflexes named are those of the validation's ``scenario``
-    (its ``balance``, ``side_balance``) when given, else those of the run's name (``-balanceK``, ``-sidebalanceK``)."""
+    (its ``balance``, ``side_balance``, ``side_step``) when given, else those of the run's name (``-balanceK``,
+    ``-sidebalanceK``, ``-stepK``)."""
     if label == "reference":
         return "reference (hand-tuned)"
     if "-k" not in label:
@@ -128,12 +131,12 @@ def _group(label: str, scenario: dict | None = None) -> str:
     found = re.search(r"-falls([0-9.]+)", label)
     limit = f"fall limit {float(found.group(1)):g}" if found else "unconstrained"
     if scenario is None:
-        gains = [re.search(rf"-{word}([0-9.]+)", label) for word in ("balance", "sidebalance")]
-        reflex, side = (0.0 if found is None else float(found.group(1)) for found in gains)
+        named = {key: re.search(rf"-{word}([0-9.]+)", label) for key, word in RUN_NAME_WORDS.items()}
+        gains = {key: 0.0 if found is None else float(found.group(1)) for key, found in named.items()}
     else:
-        reflex, side = (float(scenario.get(key) or 0.0) for key in REFLEXES)
-    return (f"robust {method}, {limit}" + (f", balance reflex {reflex:g}" if reflex else "")
-            + (f", sideways reflex {side:g}" if side else "")
+        gains = {key: float(scenario.get(key) or 0.0) for key in REFLEXES}
+    return (f"robust {method}, {limit}"
+            + "".join(f", {REFLEX_OPTIONS[key][1]} {gain:g}" for key, gain in gains.items() if gain)
             + (", reselected" if "reselected" in label else ""))
 
 
@@ -260,7 +263,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default=None, metavar="FILE.md", help="write the table here too")
     parser.add_argument("--json", default=None, metavar="FILE.json", help="write every report here")
     parser.add_argument("--write-gaits", default=None, metavar="FILE.json",
-                        help="write the gaits validated (label -> params, balance, side_balance) here, an input of --gaits: the "
+                        help="write the gaits validated (label -> params and reflex gains) here, an input of --gaits: the "
                              "records' best gaits validated again anywhere, without the records")
     args = parser.parse_args(argv)
 

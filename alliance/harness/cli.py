@@ -29,9 +29,11 @@ from alliance.harness.storage import RUNNING, SQLiteStorage, check_records_path,
 from alliance.harness.storage._records import check_new_name
 from alliance.optim._checks import check_budget, check_limit
 from alliance.optim.problem import Evaluation
-from alliance.walk.cli import check_output_file, one_line_errors
+from alliance.walk.cli import add_reflex_arguments, check_output_file, given_gains, one_line_errors, reflex_words
 
 DEFAULT_DB = "alliance-runs.sqlite"
+#: The word of each reflex gain in derived run names (``-balance0.2-sidebalance0.2-step0.4``).
+RUN_NAME_WORDS = {"balance": "balance", "side_balance": "sidebalance", "side_step": "step"}
 
 
 def add_parser(subparsers: Any) -> None:
@@ -53,8 +55,8 @@ def add_parser(subparsers: Any) -> None:
     robust.add_argument("--fall-limit", type=float, default=None, metavar="P", help="hard limit on the share of the K episodes that fall, in [0, 1] (default: none)")
     robust.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the limits on its K episodes on M more, and judge it on all K + M (needs --fall-limit or --energy-limit; default: 0)")
     robust.add_argument("--episode-seed", type=int, default=0, metavar="S", help="seed of the K episodes' perturbations (default: 0)")
-    opt.add_argument("--balance", type=float, default=0.0, metavar="K", help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward speed, in [0, 2] (beyond the paper; default: 0, none); written to the output file, which alliance walk and alliance validate then use")
-    opt.add_argument("--side-balance", type=float, default=0.0, metavar="K", help="gain of the walking controller's sideways reflex, rad of ankle roll per m/s of change in the torso's sideways speed, in [0, 1] (beyond the paper; default: 0, none); written to the output file like --balance")
+    add_reflex_arguments(opt, default=0.0, default_help="default: 0, none; written to the output file, which alliance "
+                                                        "walk and alliance validate then use")
     where = opt.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core; 0: in this process)")
     where.add_argument("--dask", metavar="ADDRESS", help="local:N to start a local Dask cluster, or tcp://HOST:PORT (tls://HOST:PORT if secured with TLS) to join a scheduler")
@@ -364,7 +366,8 @@ def run_optimize(args: argparse.Namespace) -> int:
         from alliance.walk.cli import gait_from
 
         options["x0"], start_word = gait_from(args.start_from)
-    problem = WalkTask(balance=args.balance, side_balance=args.side_balance).problem(
+    gains = given_gains(args)
+    problem = WalkTask(**gains).problem(
         energy_limit=args.energy_limit,
         episodes=args.episodes,
         perturbation=args.perturb,
@@ -378,8 +381,7 @@ def run_optimize(args: argparse.Namespace) -> int:
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
     settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "",
-                                      f"balance{args.balance:g}" if args.balance else "",
-                                      f"sidebalance{args.side_balance:g}" if args.side_balance else ""]))
+                                      *(f"{RUN_NAME_WORDS[key]}{gain:g}" for key, gain in gains.items() if gain)]))
     name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, named, settings)
     check_new_name(name)
     output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
@@ -399,8 +401,7 @@ def run_optimize(args: argparse.Namespace) -> int:
                 print(f"run {name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
                       f"{'energy limit %g J' % args.energy_limit if args.energy_limit else 'no energy limit'}"
                       f"{'; ' + problem_summary(args) if robust else ''}"
-                      f"{'; balance reflex %g rad per m/s' % args.balance if args.balance else ''}"
-                      f"{'; sideways reflex %g rad per m/s' % args.side_balance if args.side_balance else ''}; "
+                      f"{''.join('; ' + words for words in reflex_words(gains))}; "
                       f"{executor.description}", file=sys.stderr)
             progress = Progress(args.budget, problem, served=served, quiet=args.quiet)
             try:
@@ -430,10 +431,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         "evaluations": result.evaluations,
         **{k: info[k] for k in ("speed", "energy", "fell", "fall_time") if k in info},
     }
-    if args.balance:
-        record["balance"] = args.balance
-    if args.side_balance:
-        record["side_balance"] = args.side_balance
+    record.update((key, gain) for key, gain in gains.items() if gain)
     if robust:
         record.update(
             episodes=args.episodes, perturbation=args.perturb or "default", objective=args.objective,

@@ -37,13 +37,18 @@ from alliance.walk.gait import (
     check_params,
 )
 from alliance.walk.robot import DEFAULT_TIMESTEP
-from alliance.walk.task import PROBLEM_VERSION, WalkTask
+from alliance.walk.task import MAX_BALANCE, MAX_SIDE_BALANCE, MAX_SIDE_STEP, PROBLEM_VERSION, REFLEXES, WalkTask
 
 __all__ = [
     "PRESETS",
     "PRESET_BALANCE",
     "PRESET_SIDE_BALANCE",
+    "PRESET_SIDE_STEP",
+    "REFLEX_OPTIONS",
     "add_parser",
+    "add_reflex_arguments",
+    "given_gains",
+    "reflex_words",
     "check_output_file",
     "gait_gains",
     "gait_from",
@@ -66,7 +71,21 @@ PRESETS: dict[str, tuple[float, ...]] = {
 PRESET_BALANCE: dict[str, float] = {"balanced": BALANCED_GAIN, "sidestep": SIDESTEP_BALANCE}
 #: The sideways reflex's gain of the presets that walk with it (the others: 0, none).
 PRESET_SIDE_BALANCE: dict[str, float] = {"sidestep": SIDESTEP_SIDE_BALANCE}
-_PRESET_GAINS = {"balance": PRESET_BALANCE, "side_balance": PRESET_SIDE_BALANCE}
+#: The stepping reflex's gain of the presets that walk with it (the others: 0, none).
+PRESET_SIDE_STEP: dict[str, float] = {}
+_PRESET_GAINS = {"balance": PRESET_BALANCE, "side_balance": PRESET_SIDE_BALANCE, "side_step": PRESET_SIDE_STEP}
+assert tuple(_PRESET_GAINS) == REFLEXES
+
+#: Per reflex gain of :class:`~alliance.walk.WalkTask` (:data:`~alliance.walk.task.REFLEXES`): its command-line
+#: flag, its name in messages, and what its gain is.
+REFLEX_OPTIONS: dict[str, tuple[str, str, str]] = {
+    "balance": ("--balance", "balance reflex", f"rad of torso bend per m/s of forward speed, in [0, {MAX_BALANCE:g}]"),
+    "side_balance": ("--side-balance", "sideways reflex",
+                     f"rad of ankle roll per m/s of change in sideways speed, in [0, {MAX_SIDE_BALANCE:g}]"),
+    "side_step": ("--side-step", "stepping reflex",
+                  f"rad of the swing leg's hip roll per m/s of change in sideways speed, in [0, {MAX_SIDE_STEP:g}]"),
+}
+assert tuple(REFLEX_OPTIONS) == REFLEXES
 
 
 #: What argparse should read as a negative number, not an option: -1, -0.5, -1e3, -inf, -nan.
@@ -187,12 +206,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     scenario.add_argument("--duration", type=float, default=20.0, metavar="S", help="episode length, s (default: 20)")
     scenario.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, metavar="S",
                           help=f"physics step, s (default: {DEFAULT_TIMESTEP})")
-    scenario.add_argument("--balance", type=float, default=None, metavar="K",
-                          help="gain of the balance reflex, rad of torso bend per m/s of forward speed, in [0, 2] "
-                               "(default: the parameters file's \"balance\" or the preset's, else 0: none, the paper's controller)")
-    scenario.add_argument("--side-balance", type=float, default=None, metavar="K",
-                          help="gain of the sideways reflex, rad of ankle roll per m/s of change in sideways speed, in "
-                               "[0, 1] (default: the parameters file's \"side_balance\" or the preset's, else 0: none)")
+    add_reflex_arguments(scenario)
     out = parser.add_argument_group("output")
     out.add_argument("--json", action="store_true", help="print the outcome as JSON (without the trajectory)")
     out.add_argument("--plot", metavar="FILE.png", help="draw the trajectory on the field (the paper's figure 1)")
@@ -266,11 +280,48 @@ def way_in_words(degrees: float) -> str:
     return f"sideways to its {side}" if 60.0 <= a <= 120.0 else f"diagonally to its {side}"
 
 
+def add_reflex_arguments(group: Any, default: float | None = None, default_help: str | None = None) -> None:
+    """Add an option per reflex gain of :data:`REFLEX_OPTIONS` (``--balance``, ``--side-balance``, ``--side-step``).
+
+    Args:
+        group: The parser or argument group.
+        default: Each option's default; ``None`` (not given) lets :func:`gait_gains` take the gait's own.
+        default_help: What the help says of the default, with ``{key}`` for the gain's name in gait files;
+            ``None``: the parameters file's or the preset's, else 0.
+    """
+    if default_help is None:
+        default_help = 'default: the parameters file\'s "{key}" or the preset\'s, else 0: none'
+    for key, (flag, name, unit) in REFLEX_OPTIONS.items():
+        group.add_argument(flag, type=float, default=default, metavar="K",
+                           help=f"gain of the walking controller's {name}, {unit} (beyond the paper; "
+                                f"{default_help.format(key=key)})")
+
+
+def given_gains(args: argparse.Namespace) -> dict[str, float | None]:
+    """The reflex gains on the command line (the options of :func:`add_reflex_arguments`), ``None`` where not given."""
+    return {key: getattr(args, key) for key in REFLEX_OPTIONS}
+
+
+def reflex_words(gains: Any) -> list[str]:
+    """A phrase per nonzero reflex gain, for a summary line: ``["balance reflex 0.2 rad per m/s", ...]``.
+
+    Args:
+        gains: A :class:`~alliance.walk.WalkTask`, or a mapping from the keys of :data:`REFLEX_OPTIONS` to gains.
+
+    Example:
+        >>> reflex_words({"balance": 0.2, "side_balance": 0.0, "side_step": 0.4})
+        ['balance reflex 0.2 rad per m/s', 'stepping reflex 0.4 rad per m/s']
+    """
+    get = gains.get if isinstance(gains, dict) else (lambda key, default=0.0: getattr(gains, key))
+    return [f"{name} {get(key, 0.0):g} rad per m/s" for key, (_, name, _) in REFLEX_OPTIONS.items() if get(key, 0.0)]
+
+
 def gait_gains(given: dict[str, float | None], params_file: str | None, preset: str | None = None) -> dict[str, float]:
-    """The reflex gains for a gait, per key of :data:`~alliance.walk.task.REFLEXES` (``balance``, ``side_balance``):
-    the one given on the command line (``--balance``, ``--side-balance``) if not ``None``, else the parameters
-    file's (what ``alliance optimize`` writes, and the gait files of docs/data), else the preset's
-    (:data:`PRESET_BALANCE`, :data:`PRESET_SIDE_BALANCE`), else 0 (no reflex). The file is read once.
+    """The reflex gains for a gait, per key of :data:`~alliance.walk.task.REFLEXES` (``balance``, ``side_balance``,
+    ``side_step``): the one given on the command line (``--balance``, ``--side-balance``, ``--side-step``) if not
+    ``None``, else the parameters file's (what ``alliance optimize`` writes, and the gait files of docs/data), else
+    the preset's (:data:`PRESET_BALANCE`, :data:`PRESET_SIDE_BALANCE`, :data:`PRESET_SIDE_STEP`), else 0 (no
+    reflex). The file is read once.
 
     Args:
         given: The gains given on the command line, ``None`` where not given (a missing key: not given).
@@ -278,14 +329,16 @@ def gait_gains(given: dict[str, float | None], params_file: str | None, preset: 
         preset: The gait's preset, or ``None``.
 
     Returns:
-        ``{"balance": k, "side_balance": k_s}``, the keyword arguments of :class:`~alliance.walk.WalkTask`.
+        ``{"balance": k, "side_balance": k_s, "side_step": k_p}``, keyword arguments of :class:`~alliance.walk.WalkTask`.
 
     Raises:
         ConfigError: If a value in the file is not a number.
 
     Example:
-        >>> gait_gains({}, None), gait_gains({"balance": 0.3}, None, "sidestep")
-        ({'balance': 0.0, 'side_balance': 0.0}, {'balance': 0.3, 'side_balance': 0.2})
+        >>> gait_gains({}, None)
+        {'balance': 0.0, 'side_balance': 0.0, 'side_step': 0.0}
+        >>> gait_gains({"balance": 0.3}, None, "sidestep")
+        {'balance': 0.3, 'side_balance': 0.2, 'side_step': 0.0}
     """
     content = None
     if params_file and any(given.get(key) is None for key in _PRESET_GAINS):
@@ -351,8 +404,7 @@ def run(args: argparse.Namespace) -> int:
     task = WalkTask(
         start=tuple(args.start), heading=args.heading, target=tuple(args.target),
         duration=args.duration, timestep=args.timestep,
-        **gait_gains({"balance": args.balance, "side_balance": args.side_balance},
-                     None if args.params is not None else args.params_file, args.preset),
+        **gait_gains(given_gains(args), None if args.params is not None else args.params_file, args.preset),
     )
     if args.video:
         from alliance.walk.render import render_video
@@ -372,8 +424,7 @@ def run(args: argparse.Namespace) -> int:
         del data["trajectory"]
         data["params"] = dict(zip(PARAMETER_NAMES, params))
         data["version"] = PROBLEM_VERSION
-        data["balance"] = task.balance
-        data["side_balance"] = task.side_balance
+        data.update((key, getattr(task, key)) for key in REFLEXES)
         data["walk_direction"] = outcome.walk_direction
         print(json.dumps(data, indent=2))
     else:
@@ -382,8 +433,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"gait ({source}): {values}")
         print(f"scenario: start ({task.start[0]:g}, {task.start[1]:g}) heading {task.heading:g} deg, "
               f"target ({task.target[0]:g}, {task.target[1]:g}), {task.duration:g} s"
-              + (f"; balance reflex {task.balance:g} rad per m/s" if task.balance else "")
-              + (f"; sideways reflex {task.side_balance:g} rad per m/s" if task.side_balance else ""))
+              + "".join(f"; {words}" for words in reflex_words(task)))
         print(f"distance to target: {outcome.distance:.3f} m (from {outcome.initial_distance:.3f} m)")
         print(f"speed:              {outcome.speed:.3f} m/s")
         print(f"energy:             {outcome.energy:.1f} J")

@@ -41,6 +41,18 @@ ground pushes the body back, as the ankles of a standing person do. Only the cha
 sidestep (they walk at about 90° to their heading, docs/robustness.md), so u itself is their walking speed, and
 a reflex on it would roll the ankles for good. :class:`SideReflex` holds ū; with k_s = 0 nothing changes.
 
+**Stepping reflex** (beyond the paper; off unless the task's ``side_step`` gain k_p > 0, rad per m/s). With the
+same u and ū, and ψ the phase of each leg (:mod:`alliance.walk.gait`: ψ ∈ (0, π) is its swing),
+
+    p^fb_k = k_p·(u_k − ū_k)                             rad, added to the swing leg's hip roll times max(0, sin ψ)
+
+so that when the robot moves to its left faster than it has lately, the foot in the air is put down further to
+the left, under where the body is going: the stepping strategy by which walkers, people and robots, take a
+push that the ankles cannot hold (the lateral foot placement of Raibert's hopping and of capture-point
+control). The fast gaits step sideways, so a push along their way is met by a longer step, and one against it
+by a shorter one. Only the swing leg moves, and most at mid-swing, so that the stance foot keeps its grip.
+With k_p = 0 nothing changes; :class:`SideReflex` computes both terms from one ū.
+
 Example:
     >>> f, s, r = walking_commands(0.0, 0.0, 0.0, 10.0, 0.0)
     >>> (round(f, 3), round(s, 3), round(r, 3))
@@ -145,28 +157,42 @@ def balance_bend(gain: float, forward_speed: float) -> float:
 
 
 class SideReflex:
-    """The sideways reflex for one episode: the ankle roll ``−k_s·(u − ū)`` (module docstring), ū its state.
+    """The sideways and stepping reflexes for one episode (module docstring): ū, and from it the ankle roll
+    ``−k_s·(u − ū)`` and the swing hip roll ``k_p·(u − ū)``.
 
     Args:
-        gain: The reflex gain k_s, rad of ankle roll per m/s (the task's ``side_balance``), >= 0.
+        gain: The sideways reflex's gain k_s, rad of ankle roll per m/s (the task's ``side_balance``), >= 0.
         period: The control period Δ, s (the reflex is called once per control step).
+        step_gain: The stepping reflex's gain k_p, rad of the swing leg's hip roll per m/s (the task's
+            ``side_step``), >= 0.
+
+    Attributes:
+        mean: ū, m/s (``None`` before the first call).
+        step: The stepping reflex's p^fb of the last call, rad (before the swing weighting of
+            :meth:`Gait.step <alliance.walk.gait.Gait.step>`); 0 before the first call.
 
     Example:
-        >>> reflex = SideReflex(0.3, 0.02)
-        >>> reflex(0.7)          # the first speed is the average: no roll
+        >>> reflex = SideReflex(0.3, 0.02, step_gain=0.4)
+        >>> reflex(0.7)          # the first speed is the average: no roll, no step
         0.0
         >>> round(reflex(0.9), 4)  # 0.2 m/s faster to the left: ū = 0.71, the ankles roll right
         -0.057
+        >>> round(reflex.step, 4)  # and the swing foot goes out to the left
+        0.076
     """
 
-    def __init__(self, gain: float, period: float) -> None:
+    def __init__(self, gain: float, period: float, step_gain: float = 0.0) -> None:
         self.gain = float(gain)
+        self.step_gain = float(step_gain)
         self._rate = period / SIDE_TIME_CONSTANT
         self.mean: float | None = None
+        self.step = 0.0
 
     def __call__(self, sideways_speed: float) -> float:
-        """Take the sideways speed u of this control step, m/s; return the roll to add to both ankles, rad."""
+        """Take the sideways speed u of this control step, m/s; return the roll to add to both ankles, rad,
+        and set :attr:`step`."""
         mean = self.mean
         mean = sideways_speed if mean is None else mean + self._rate * (sideways_speed - mean)
         self.mean = mean
+        self.step = self.step_gain * (sideways_speed - mean)
         return self.gain * (mean - sideways_speed)

@@ -41,6 +41,9 @@ left, turn to the left):
    :mod:`alliance.walk.controller`).
 5. **Ankle roll offset**: the caller's ``roll_offset`` r^fb is added to both ankle rolls (0 unless the task's
    sideways reflex is on, :mod:`alliance.walk.controller`).
+6. **Swing hip roll offset**: the caller's ``step_offset`` p^fb is added to the hip roll of the leg in swing,
+   times its sin ψ: left hip roll + p^fb·max(0, sin ψ_left), right hip roll + p^fb·max(0, sin ψ_right) (0 unless
+   the task's stepping reflex is on; a positive p^fb puts the swing foot down further to the left).
 
 The nominal pose (fixed, part of ``gait_v1``): hip pitch +22°, knee −44°, ankle pitch +22° (knees bent, feet
 flat, the torso upright); arms down (shoulder pitch −90°), everything else 0. Targets are clipped to the
@@ -289,7 +292,13 @@ class Gait:
         return self._nominal.copy()
 
     def step(
-        self, forward: float, sideways: float, turn: float, bend_offset: float = 0.0, roll_offset: float = 0.0
+        self,
+        forward: float,
+        sideways: float,
+        turn: float,
+        bend_offset: float = 0.0,
+        roll_offset: float = 0.0,
+        step_offset: float = 0.0,
     ) -> np.ndarray:
         """Advance one control step and return the 22 joint targets, radians.
 
@@ -300,6 +309,8 @@ class Gait:
             bend_offset: Added to the torso bend, rad (the balance reflex's term; 0 leaves the paper's gait
                 unchanged bit for bit).
             roll_offset: Added to both ankle rolls, rad (the sideways reflex's term; 0 changes nothing).
+            step_offset: Added to the swing leg's hip roll times its sin ψ, rad (the stepping reflex's term,
+                positive to the left; 0 changes nothing).
 
         Returns:
             The target angles (a view into an internal buffer, valid until the next call).
@@ -360,6 +371,11 @@ class Gait:
         if roll_offset:
             self._leg_targets[5] += roll_offset
             self._leg_targets[11] += roll_offset
+        if step_offset:
+            if sin_l > 0.0:
+                self._leg_targets[1] += step_offset * sin_l
+            else:
+                self._leg_targets[7] -= step_offset * sin_l
         targets = self._targets
         if self._lo is not None:
             np.maximum(targets, self._lo, out=targets)

@@ -6,8 +6,9 @@ fixed controller (:mod:`alliance.walk.controller`) for walking commands towards 
 (:mod:`alliance.walk.gait`) for joint targets, turns them into motor speed commands (position loop), and
 takes ``0.02 / timestep`` physics steps with them. With ``balance`` k > 0 (beyond the paper) the gait's torso
 bend also gets the balance reflex's −k·v, v the torso's forward speed, and with ``side_balance`` k_s > 0 both
-ankle rolls get the sideways reflex's −k_s·(u − ū), u the torso's sideways speed and ū its recent average
-(:mod:`alliance.walk.controller`).
+ankle rolls get the sideways reflex's −k_s·(u − ū), u the torso's sideways speed and ū its recent average;
+with ``side_step`` k_p > 0 the swing leg's hip roll gets the stepping reflex's k_p·(u − ū)·max(0, sin ψ), which
+places the swing foot towards where the body is being pushed (:mod:`alliance.walk.controller`).
 
 **Energy** is integrated at every physics step, per joint j::
 
@@ -82,6 +83,7 @@ __all__ = [
     "FALL_TILT",
     "MAX_BALANCE",
     "MAX_SIDE_BALANCE",
+    "MAX_SIDE_STEP",
     "REFLEXES",
     "SimulationDiverged",
     "WalkOutcome",
@@ -111,8 +113,16 @@ MAX_DURATION = 3600.0
 MAX_BALANCE = 2.0
 #: The largest gain of the sideways reflex, rad of ankle roll per m/s of change in sideways speed.
 MAX_SIDE_BALANCE = 1.0
+#: The largest gain of the stepping reflex, rad of the swing leg's hip roll per m/s of change in sideways speed.
+MAX_SIDE_STEP = 1.0
 #: The settings of :class:`WalkTask` that are reflex gains (beyond the paper; 0: off), as gait files name them.
-REFLEXES: tuple[str, ...] = ("balance", "side_balance")
+REFLEXES: tuple[str, ...] = ("balance", "side_balance", "side_step")
+#: The largest value of each reflex gain, and what the reflex is, for the messages.
+_REFLEX_LIMITS = {
+    "balance": (MAX_BALANCE, "no balance reflex"),
+    "side_balance": (MAX_SIDE_BALANCE, "no sideways reflex"),
+    "side_step": (MAX_SIDE_STEP, "no stepping reflex"),
+}
 _MAX_POWER_BUFFER = 2**30  # bytes: the per-step motor power an episode keeps (steps × joints × 8)
 
 _SOLE_CLEARANCE = 0.005  # m, soles above the ground at the start
@@ -280,6 +290,9 @@ class WalkTask:
         side_balance: Gain k_s of the sideways reflex (:mod:`alliance.walk.controller`), rad of ankle roll per
             m/s of change in the torso's sideways speed, in [0, :data:`MAX_SIDE_BALANCE`]; 0 (the default): none.
             Beyond the paper, like ``balance``.
+        side_step: Gain k_p of the stepping reflex (:mod:`alliance.walk.controller`), rad of the swing leg's hip
+            roll per m/s of change in the torso's sideways speed, in [0, :data:`MAX_SIDE_STEP`]; 0 (the default):
+            none. Beyond the paper, like ``balance``; it shares the sideways reflex's average ū.
 
     Raises:
         ConfigError: On a malformed setting.
@@ -299,11 +312,12 @@ class WalkTask:
     timestep: float = DEFAULT_TIMESTEP
     balance: float = 0.0
     side_balance: float = 0.0
+    side_step: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", _pair(self.start, "start"))
         object.__setattr__(self, "target", _pair(self.target, "target"))
-        for name in ("heading", "duration", "timestep", "balance", "side_balance"):
+        for name in ("heading", "duration", "timestep", *REFLEXES):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
                 raise ConfigError(f"{name} must be a number, got {type(value).__name__} {value!r}")
@@ -331,20 +345,17 @@ class WalkTask:
                 f"power needs {needed / 2**20:.0f} MiB; at most {_MAX_POWER_BUFFER / 2**20:.0f} MiB: shorten the "
                 "duration or coarsen the step"
             )
-        balance = float(self.balance)
-        if not (math.isfinite(balance) and 0.0 <= balance <= MAX_BALANCE):
-            raise ConfigError(
-                f"balance must be a gain in [0, {MAX_BALANCE:g}] rad per m/s (0: no balance reflex), got {self.balance!r}"
-            )
-        side_balance = float(self.side_balance)
-        if not (math.isfinite(side_balance) and 0.0 <= side_balance <= MAX_SIDE_BALANCE):
-            raise ConfigError(
-                f"side_balance must be a gain in [0, {MAX_SIDE_BALANCE:g}] rad per m/s (0: no sideways reflex), "
-                f"got {self.side_balance!r}"
-            )
+        gains = {}
+        for name, (most, off) in _REFLEX_LIMITS.items():
+            gain = float(getattr(self, name))
+            if not (math.isfinite(gain) and 0.0 <= gain <= most):
+                raise ConfigError(
+                    f"{name} must be a gain in [0, {most:g}] rad per m/s (0: {off}), got {getattr(self, name)!r}"
+                )
+            gains[name] = gain
         build_model(timestep)
-        object.__setattr__(self, "balance", balance)
-        object.__setattr__(self, "side_balance", side_balance)
+        for name, gain in gains.items():
+            object.__setattr__(self, name, gain)
         object.__setattr__(self, "heading", heading)
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "timestep", timestep)
@@ -569,8 +580,7 @@ class WalkTask:
             f"/start={self.start[0]:g},{self.start[1]:g};heading={self.heading:g};"
             f"target={self.target[0]:g},{self.target[1]:g};duration={self.duration:g};dt={self.timestep:g}"
         )
-        tag += f";balance={self.balance!r}" if self.balance else ""
-        return tag + (f";side_balance={self.side_balance!r}" if self.side_balance else "")
+        return tag + "".join(f";{name}={getattr(self, name)!r}" for name in REFLEXES if getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -645,7 +655,8 @@ def _simulate(
     gain = task.balance
     balance_bend = controller.balance_bend
     forward_speed = state.forward_speed
-    side = controller.SideReflex(task.side_balance, CONTROL_PERIOD) if task.side_balance else None
+    side = (controller.SideReflex(task.side_balance, CONTROL_PERIOD, step_gain=task.side_step)
+            if task.side_balance or task.side_step else None)
     sideways_speed = state.sideways_speed
     push_on = push_off = -1
     if sample is not None and sample.push is not None:
@@ -669,7 +680,8 @@ def _simulate(
         f, s, r = commands(x, y, heading, tx, ty)
         if side is not None:
             bend = balance_bend(gain, forward_speed(heading)) if gain else 0.0
-            targets = gait.step(f, s, r, bend, side(sideways_speed(heading)))
+            roll = side(sideways_speed(heading))
+            targets = gait.step(f, s, r, bend, roll, side.step)
         elif gain:
             targets = gait.step(f, s, r, balance_bend(gain, forward_speed(heading)))
         else:

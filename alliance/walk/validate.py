@@ -75,7 +75,7 @@ from alliance.optim.problem import Evaluation, Problem
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.perturb import DEFAULT, PUSH_SECTORS, Perturbation, Push, seed_entropy
 from alliance.walk.robot import DEFAULT_TIMESTEP
-from alliance.walk.task import PROBLEM_VERSION, WalkTask
+from alliance.walk.task import PROBLEM_VERSION, REFLEXES, WalkTask
 
 __all__ = [
     "HELD_OUT_BASE",
@@ -391,8 +391,7 @@ class ValidationReport:
                 "heading": self.task.heading,
                 "target": list(self.task.target),
                 "duration": self.task.duration,
-                "balance": self.task.balance,
-                "side_balance": self.task.side_balance,
+                **{key: getattr(self.task, key) for key in REFLEXES},
             },
             "summaries": [s.to_dict() for s in self.summaries],
             "results": [r.to_dict() for r in self.results],

@@ -21,8 +21,11 @@ from alliance.harness import available_cores
 from alliance.walk.cli import (
     PLOT_TYPES,
     PRESETS,
+    REFLEX_OPTIONS,
+    add_reflex_arguments,
     check_output_file,
     gait_gains,
+    given_gains,
     load_params_file,
     one_line_errors,
     way_in_words,
@@ -80,13 +83,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     episodes.add_argument("--duration", type=float, default=20.0, metavar="S",
                           help="episode length, s (default: 20, the paper's scenario)")
-    episodes.add_argument("--balance", type=float, default=None, metavar="K",
-                          help="gain of the walking controller's balance reflex, rad of torso bend per m/s of forward "
-                               "speed, in [0, 2] (default: the parameters file's \"balance\" or the preset's, else 0: none)")
-    episodes.add_argument("--side-balance", type=float, default=None, metavar="K",
-                          help="gain of the walking controller's sideways reflex, rad of ankle roll per m/s of change in "
-                               "sideways speed, in [0, 1] (default: the parameters file's \"side_balance\" or the "
-                               "preset's, else 0: none)")
+    add_reflex_arguments(episodes)
     episodes.add_argument("--workers", type=int, default=None, metavar="N",
                           help="worker processes (default: one per core; 0: in this process)")
     out = parser.add_argument_group("output")
@@ -190,11 +187,9 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
     print(f"gait ({source}): {values}")
     print(f"validation: {report.episodes} held-out perturbed episodes per physics step (seed {report.seed}), "
           f"{task.duration:g} s each; {description}")
-    if task.balance:
-        print(f"controller: balance reflex on, gain {task.balance:g} rad of torso bend per m/s of forward speed")
-    if task.side_balance:
-        print(f"controller: sideways reflex on, gain {task.side_balance:g} rad of ankle roll per m/s of change in "
-              "sideways speed")
+    for key, (_, name, unit) in REFLEX_OPTIONS.items():
+        if getattr(task, key):
+            print(f"controller: {name} on, gain {getattr(task, key):g} {unit.split(', in ')[0]}")
     print(f"perturbation: {kinds}")
     labels = [
         "unperturbed speed",
@@ -228,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers must be >= 0 (0: in this process), got {args.workers}")
     perturbation = Perturbation.parse(args.perturb)
-    gains = gait_gains({"balance": args.balance, "side_balance": args.side_balance}, args.params_file, args.preset)
+    gains = gait_gains(given_gains(args), args.params_file, args.preset)
     task = WalkTask(duration=args.duration, **gains)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes

@@ -10,7 +10,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 import balance_gain  # noqa: E402
 
-from alliance.walk import BALANCED_GAIT, REFERENCE_GAIT, WalkTask  # noqa: E402
+from alliance.walk import BALANCED_GAIT, REFERENCE_GAIT, SIDESTEP_GAIT, WalkTask  # noqa: E402
 
 
 def test_each_row_is_the_robust_problem_of_its_gain_on_the_development_episodes(capsys):
@@ -39,12 +39,28 @@ def test_the_sideways_reflex_is_swept_with_the_balance_reflex_held(capsys):
     assert rows[0][4] != rows[1][4]
 
 
+def test_the_stepping_reflex_is_swept_with_the_other_two_held(capsys):
+    argv = ["--gaits", "sidestep", "--reflex", "side_step", "--balance", "0.2", "--side-balance", "0.4", "--gains",
+            "0,0.4", "--episodes", "2", "--workers", "1"]
+    assert balance_gain.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "Stepping reflex gains k_p (with the balance reflex at 0.2 and the sideways reflex at 0.4)" in out
+    rows = [line.split(" | ") for line in out.splitlines() if line.startswith("| sidestep |")]
+    assert [row[1] for row in rows] == ["0", "0.4"]
+    for row, gain in zip(rows, (0.0, 0.4)):
+        task = WalkTask(balance=0.2, side_balance=0.4, side_step=gain)
+        assert float(row[4]) == pytest.approx(task.run(SIDESTEP_GAIT).speed, abs=5e-4)
+    assert rows[0][4] != rows[1][4]
+
+
 @pytest.mark.parametrize("argv,message", [
     (["--seed", "1"], "--seed must be at least 4"),
     (["--gains", "0,0,0.2"], "the gains must differ"),
     (["--gains", "0,2.5"], "balance must be a gain in [0, 2]"),
     (["--reflex", "side_balance", "--gains", "0,1.5"], "side_balance must be a gain in [0, 1]"),
     (["--balance", "0.2"], "--balance holds the balance reflex fixed"),
+    (["--reflex", "side_step", "--side-step", "0.2"], "--side-step holds the stepping reflex fixed"),
+    (["--reflex", "side_step", "--gains", "0,-0.2"], "side_step must be a gain in [0, 1]"),
     (["--gaits", "nowhere.json"], "expected a preset"),
     (["--episodes", "0"], "--episodes must be at least 1"),
 ])

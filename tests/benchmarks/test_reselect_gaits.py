@@ -77,6 +77,7 @@ def test_a_fall_limit_picks_the_fastest_within_it_not_the_fewest_falls():
     (["--keep", "0"], "--top and --keep must be at least 1"),
     (["--perturb", '{"push": -1}'], "--perturb: push must be a scale >= 0"),
     (["--side-balance", "-0.1"], "--side-balance: side_balance must be a gain in [0, 1]"),
+    (["--side-step", "2"], "--side-step: side_step must be a gain in [0, 1]"),
 ])
 def test_bad_selection_settings_are_refused_with_what_was_expected(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit) as stopped:
@@ -145,15 +146,16 @@ def test_a_run_with_the_balance_reflex_is_selected_with_its_gain_and_not_pooled_
     with pytest.raises(SystemExit) as stopped:
         reselect_gaits.main(["--gaits", str(records / "gaits.json"), str(tmp_path / "other.json"), "--pool"])
     assert stopped.value.code == 2
-    assert "--pool races runs of one set of reflex gains (balance, side_balance); these have 0/0, 0.2/0" in capsys.readouterr().err
+    assert "--pool races runs of one set of reflex gains (balance, side_balance, side_step); these have 0/0/0, 0.2/0/0" in capsys.readouterr().err
 
 
-def test_runs_trained_without_the_sideways_reflex_can_be_selected_with_it(records, tmp_path):
+@pytest.mark.parametrize("flag,key", [("--side-balance", "side_balance"), ("--side-step", "side_step")])
+def test_runs_trained_without_a_sideways_reflex_can_be_selected_with_it(records, tmp_path, flag, key):
     out = tmp_path / "picked.json"
     argv = ["--gaits", str(records / "gaits.json"), "--records", str(records), "--top", "2", "--episodes", "1",
-            "--perturb", "none", "--side-balance", "0.3", "--workers", "1", "--write", str(out)]
+            "--perturb", "none", flag, "0.3", "--workers", "1", "--write", str(out)]
     assert reselect_gaits.main(argv) == 0
     (pick,) = json.loads(out.read_text()).values()
-    assert (pick["balance"], pick["side_balance"]) == (0.0, 0.3)
-    assert pick["sel_speed"] == pytest.approx(WalkTask(side_balance=0.3).run(pick["params"]).speed, abs=1e-12)
+    assert (pick["balance"], pick[key]) == (0.0, 0.3)
+    assert pick["sel_speed"] == pytest.approx(WalkTask(**{key: 0.3}).run(pick["params"]).speed, abs=1e-12)
     assert pick["sel_speed"] != pytest.approx(WalkTask().run(pick["params"]).speed, abs=1e-6)

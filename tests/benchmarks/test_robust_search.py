@@ -111,7 +111,10 @@ def test_a_json_perturbation_is_named_by_its_digest_and_a_bad_one_is_refused(cap
     (["--balance", "0.2", "--side-balance", "0.3"], "-balance0.2-sidebalance0.3", {"balance": 0.2, "side_balance": 0.3},
      ";balance=0.2;side_balance=0.3", "Sideways reflex: on, gain 0.3",
      ["--side-balance", "3"], "--side-balance: side_balance must be a gain in [0, 1]"),
-], ids=["balance", "sideways"])
+    (["--side-balance", "0.4", "--side-step", "0.4"], "-sidebalance0.4-step0.4", {"side_balance": 0.4, "side_step": 0.4},
+     ";side_balance=0.4;side_step=0.4", "Stepping reflex: on, gain 0.4 rad of the swing leg's hip roll",
+     ["--side-step", "1.5"], "--side-step: side_step must be a gain in [0, 1]"),
+], ids=["balance", "sideways", "stepping"])
 def test_a_search_with_a_reflex_is_named_by_it_and_records_its_gain(tmp_path, capsys, flags, word, gains, version,
                                                                      report, bad, refusal):
     argv = ["--methods", "random", "--fall-limits", "1", "--budget", "1", "--episodes", "1", "--perturb", "start",

@@ -26,6 +26,8 @@ def test_a_search_with_the_balance_reflex_is_its_own_legend_group_and_is_validat
         "robust adaptive AA, fall limit 0.1, balance reflex 0.2, reselected")
     assert validate_gaits._group(label + "-sidebalance0.3") == (
         "robust adaptive AA, fall limit 0.1, balance reflex 0.2, sideways reflex 0.3")
+    assert validate_gaits._group(label + "-sidebalance0.4-step0.4") == (
+        "robust adaptive AA, fall limit 0.1, balance reflex 0.2, sideways reflex 0.4, stepping reflex 0.4")
     # a gait trained without a reflex and validated with both is named by the validation's controller
     trained = "alliance-adaptive-b1000-s0-k16-default-falls0.1-frompeaf15d6b-side0.2-restartlocal (reselected #478)"
     assert validate_gaits._group(trained, {"balance": 0.2, "side_balance": 0.2, "duration": 20.0}) == (
