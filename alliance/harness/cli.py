@@ -63,7 +63,7 @@ def add_parser(subparsers: Any) -> None:
     opt.add_argument("--eval-timeout", type=float, default=None, metavar="S", help="seconds one episode may run; a longer one is recorded as failed and the run goes on (default: no limit)")
     opt.add_argument("--db", default=DEFAULT_DB, help=f"SQLite records file (default: ./{DEFAULT_DB})")
     opt.add_argument("--name", default=None, help="run name (default: derived from the settings, so that the same command resumes)")
-    opt.add_argument("--start-from", default=None, metavar="GAIT", help="start the search at a gait: a preset (reference, robust, balanced: pair it with --balance 0.2, sidestep: with --balance 0.2 --side-balance 0.2) or a JSON parameters file such as this command writes; for cma (pair with --option sigma0=0.1) and alliance-adaptive (pair with --option side0=0.2)")
+    opt.add_argument("--start-from", default=None, metavar="GAIT", help="start the search at a gait: a preset (reference, robust, balanced: pair it with --balance 0.2, sidestep: with --balance 0.2 --side-balance 0.2, stepping: with --balance 0.2 --side-balance 0.4 --side-step 0.4) or a JSON parameters file such as this command writes; for cma (pair with --option sigma0=0.1) and alliance-adaptive (pair with --option side0=0.2)")
     opt.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help="an option of the method, e.g. --option n_tribes=10 --option batch=4 (values are JSON)")
     opt.add_argument("--output", default=None, metavar="FILE.json", help="where to write the best parameters (default: best-<name>.json)")
     opt.add_argument("--quiet", action="store_true", help="no progress display")

@@ -34,6 +34,9 @@ from alliance.walk.gait import (
     SIDESTEP_BALANCE,
     SIDESTEP_GAIT,
     SIDESTEP_SIDE_BALANCE,
+    STEPPING_BALANCE,
+    STEPPING_SIDE_BALANCE,
+    STEPPING_SIDE_STEP,
     check_params,
 )
 from alliance.walk.robot import DEFAULT_TIMESTEP
@@ -59,20 +62,21 @@ __all__ = [
 ]
 
 #: Named parameter sets for ``--preset``: the hand-tuned reference gait, the robust search's gait, the robust gait for
-#: the controller with the balance reflex, and the gait at issue 13's target for the controller with both reflexes
-#: (docs/robustness.md).
+#: the controller with the balance reflex, the gait found for the controller with the balance and sideways reflexes,
+#: and that gait with all three reflexes (docs/robustness.md).
 PRESETS: dict[str, tuple[float, ...]] = {
     "reference": REFERENCE_GAIT,
     "robust": ROBUST_GAIT,
     "balanced": BALANCED_GAIT,
     "sidestep": SIDESTEP_GAIT,
+    "stepping": SIDESTEP_GAIT,
 }
 #: The balance reflex's gain of the presets that walk with it (the others: 0, none).
-PRESET_BALANCE: dict[str, float] = {"balanced": BALANCED_GAIN, "sidestep": SIDESTEP_BALANCE}
+PRESET_BALANCE: dict[str, float] = {"balanced": BALANCED_GAIN, "sidestep": SIDESTEP_BALANCE, "stepping": STEPPING_BALANCE}
 #: The sideways reflex's gain of the presets that walk with it (the others: 0, none).
-PRESET_SIDE_BALANCE: dict[str, float] = {"sidestep": SIDESTEP_SIDE_BALANCE}
+PRESET_SIDE_BALANCE: dict[str, float] = {"sidestep": SIDESTEP_SIDE_BALANCE, "stepping": STEPPING_SIDE_BALANCE}
 #: The stepping reflex's gain of the presets that walk with it (the others: 0, none).
-PRESET_SIDE_STEP: dict[str, float] = {}
+PRESET_SIDE_STEP: dict[str, float] = {"stepping": STEPPING_SIDE_STEP}
 _PRESET_GAINS = {"balance": PRESET_BALANCE, "side_balance": PRESET_SIDE_BALANCE, "side_step": PRESET_SIDE_STEP}
 assert tuple(_PRESET_GAINS) == REFLEXES
 
@@ -189,7 +193,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         epilog=__doc__.split("Examples::", 1)[1],
     )
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--preset", choices=sorted(PRESETS), help="a named parameter set (default: reference; balanced walks with the balance reflex at its gain, 0.2, and sidestep with both reflexes at theirs, 0.2 and 0.2)")
+    source.add_argument("--preset", choices=sorted(PRESETS), help="a named parameter set (default: reference; balanced walks with the balance reflex at its gain, 0.2, sidestep with the balance and sideways reflexes at 0.2 and 0.2, and stepping, the same gait, with all three at 0.2, 0.4 and 0.4)")
     source.add_argument("--params", nargs=9, type=float, metavar="V", help="the 9 gait parameters, in order")
     source.add_argument(
         "--params-file",

@@ -81,6 +81,9 @@ __all__ = [
     "SIDESTEP_GAIT",
     "SIDESTEP_BALANCE",
     "SIDESTEP_SIDE_BALANCE",
+    "STEPPING_BALANCE",
+    "STEPPING_SIDE_BALANCE",
+    "STEPPING_SIDE_STEP",
     "NOMINAL_POSE",
     "CONTROL_PERIOD",
     "check_params",
@@ -183,6 +186,17 @@ SIDESTEP_GAIT: tuple[float, ...] = (
 SIDESTEP_BALANCE = 0.2
 #: The sideways reflex's gain :data:`SIDESTEP_GAIT` walks with, rad of ankle roll per m/s of change in sideways speed.
 SIDESTEP_SIDE_BALANCE = 0.2
+
+#: The reflex gains of the preset ``stepping``: :data:`SIDESTEP_GAIT` walked with all three reflexes (docs/robustness.md,
+#: section (l); beyond the paper), ``WalkTask(balance=STEPPING_BALANCE, side_balance=STEPPING_SIDE_BALANCE,
+#: side_step=STEPPING_SIDE_STEP)``. The gains were chosen on 800 development episodes, where the gait falls in 4
+#: with them against 21 with the preset ``sidestep``'s two reflexes. The balance reflex's, rad per m/s of forward speed:
+STEPPING_BALANCE = 0.2
+#: The sideways reflex's gain of the preset ``stepping``, rad of ankle roll per m/s of change in sideways speed.
+STEPPING_SIDE_BALANCE = 0.4
+#: The stepping reflex's gain of the preset ``stepping``, rad of the swing leg's hip roll per m/s of change in
+#: sideways speed.
+STEPPING_SIDE_STEP = 0.4
 
 _DEG = math.pi / 180.0
 _COS45 = math.cos(math.pi / 4)

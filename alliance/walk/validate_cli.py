@@ -56,7 +56,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     source = parser.add_mutually_exclusive_group()
     # the presets of `alliance walk`: one entry in alliance.walk.cli.PRESETS names a gait for both commands
-    source.add_argument("--preset", choices=sorted(PRESETS), help="a named gait (default: reference; balanced walks with the balance reflex at its gain, 0.2, and sidestep with both reflexes at theirs, 0.2 and 0.2)")
+    source.add_argument("--preset", choices=sorted(PRESETS), help="a named gait (default: reference; balanced walks with the balance reflex at its gain, 0.2, sidestep with the balance and sideways reflexes at 0.2 and 0.2, and stepping, the same gait, with all three at 0.2, 0.4 and 0.4)")
     source.add_argument(
         "--params", nargs="+", metavar="V",
         help="the 9 gait parameters, in order: 9 numbers, one comma-separated list, or JSON (a list or a "

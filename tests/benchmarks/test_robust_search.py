@@ -45,7 +45,7 @@ def test_a_verified_search_judges_a_candidate_within_the_limit_on_all_its_episod
     (["--methods", "cma", "--fall-limits", "none", "--verify-episodes", "4"], "needs a fall limit on every run"),
     (["--methods", "alliance", "--start-from", "robust"], "alliance has no warm start"),
     (["--methods", "cma", "--start-from", "robust", "--start-side", "0"], "--start-side must be a fraction"),
-    (["--methods", "cma", "--start-from", "nowhere.json"], "expected a preset (balanced, reference, robust, sidestep)"),
+    (["--methods", "cma", "--start-from", "nowhere.json"], "expected a preset (balanced, reference, robust, sidestep, stepping)"),
 ])
 def test_a_bad_warm_start_is_refused_before_anything_runs(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit) as stopped:

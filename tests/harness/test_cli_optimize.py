@@ -264,7 +264,7 @@ BAD = [
     (["--dask", "somewhere"], "local:N"),
     (["--dask", "tcp://127.0.0.1:9"], "no Dask scheduler answered at tcp://127.0.0.1:9"),
     (["--method", "ga", "--start-from", "robust"], "--start-from needs a method that takes a starting point (cma"),
-    (["--method", "cma", "--start-from", "fastest"], "--start-from fastest: expected a preset (balanced, reference, robust, sidestep)"),
+    (["--method", "cma", "--start-from", "fastest"], "--start-from fastest: expected a preset (balanced, reference, robust, sidestep, stepping)"),
     (["--method", "cma", "--start-from", "robust", "--option", "x0=[0.5]"], "give the starting point once"),
     (["--method", "cma", "--option", "x0=[0.5]"], "x0 must have one value per variable (9), got 1"),
 ]

@@ -10,12 +10,23 @@ import pytest
 
 from alliance.cli import main
 from alliance.errors import ConfigError
-from alliance.walk import JOINT_NAMES, PARAMETER_NAMES, REFERENCE_GAIT, SIDESTEP_GAIT, WalkTask
+from alliance.walk import (
+    JOINT_NAMES,
+    PARAMETER_NAMES,
+    REFERENCE_GAIT,
+    SIDESTEP_GAIT,
+    STEPPING_BALANCE,
+    STEPPING_SIDE_BALANCE,
+    STEPPING_SIDE_STEP,
+    WalkTask,
+)
 from alliance.walk.controller import SIDE_TIME_CONSTANT, SideReflex
 from alliance.walk.gait import Gait
 from alliance.walk.perturb import Perturbation
 
 PUSH = Perturbation.of("push")
+# development seeds (not held out) whose push alone fells the sidestep gait with the balance and sideways reflexes
+FELLED = (7_100_086, 7_100_180, 7_100_205)
 HIPS = [JOINT_NAMES.index("left_hip_roll"), JOINT_NAMES.index("right_hip_roll")]
 
 
@@ -106,3 +117,25 @@ def test_a_bad_gain_on_the_command_line_is_a_one_line_error_and_status_2(command
     path.write_text(json.dumps({"params": list(REFERENCE_GAIT), "side_step": "0.4"}))
     assert main(["walk", "--params-file", str(path)]) == 2
     assert '"side_step" must be a number' in capsys.readouterr().err
+
+
+def test_the_stepping_preset_is_the_sidestep_gait_with_all_three_gains_unless_told_otherwise(capsys):
+    assert main(["walk", "--preset", "stepping", "--duration", "2", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    gains = (STEPPING_BALANCE, STEPPING_SIDE_BALANCE, STEPPING_SIDE_STEP)
+    assert (data["balance"], data["side_balance"], data["side_step"]) == gains == (0.2, 0.4, 0.4)
+    assert [data["params"][n] for n in PARAMETER_NAMES] == list(SIDESTEP_GAIT)
+    task = WalkTask(duration=2.0, balance=0.2, side_balance=0.4, side_step=0.4)
+    assert data["distance"] == task.run(SIDESTEP_GAIT).distance
+    assert main(["walk", "--preset", "stepping", "--duration", "2", "--side-step", "0", "--json"]) == 0
+    without = WalkTask(duration=2.0, balance=0.2, side_balance=0.4).run(SIDESTEP_GAIT)
+    assert json.loads(capsys.readouterr().out)["distance"] == without.distance
+    assert main(["walk", "--preset", "sidestep", "--duration", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["side_step"] == 0.0
+
+
+@pytest.mark.parametrize("seed", FELLED)
+def test_the_stepping_reflex_keeps_walking_where_a_push_fells_the_gait_with_the_other_two_alone(seed):
+    assert WalkTask(balance=0.2, side_balance=0.4).episode(SIDESTEP_GAIT, PUSH, seed=seed).fell
+    kept = WalkTask(balance=0.2, side_balance=0.4, side_step=0.4).episode(SIDESTEP_GAIT, PUSH, seed=seed)
+    assert not kept.fell and kept.speed > 0.69
