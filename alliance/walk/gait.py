@@ -190,7 +190,10 @@ SIDESTEP_SIDE_BALANCE = 0.2
 #: The reflex gains of the preset ``stepping``: :data:`SIDESTEP_GAIT` walked with all three reflexes (docs/robustness.md,
 #: section (l); beyond the paper), ``WalkTask(balance=STEPPING_BALANCE, side_balance=STEPPING_SIDE_BALANCE,
 #: side_step=STEPPING_SIDE_STEP)``. The gains were chosen on 800 development episodes, where the gait falls in 4
-#: with them against 21 with the preset ``sidestep``'s two reflexes. The balance reflex's, rad per m/s of forward speed:
+#: with them against 21 with the preset ``sidestep``'s two reflexes. On seven sets of 100 held-out episodes of the
+#: ``default`` perturbation it falls in 11 of 700 at 2 ms (1.6%) at a mean 0.706 m/s, and 6 of 700 at 1 ms at
+#: 0.710 m/s; at most 2 of 100 on five of the sets at 2 ms and on all seven at 1 ms. The balance reflex's gain, rad per
+#: m/s of forward speed:
 STEPPING_BALANCE = 0.2
 #: The sideways reflex's gain of the preset ``stepping``, rad of ankle roll per m/s of change in sideways speed.
 STEPPING_SIDE_BALANCE = 0.4
