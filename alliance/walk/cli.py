@@ -56,6 +56,7 @@ __all__ = [
     "gait_gains",
     "gait_from",
     "load_params_file",
+    "read_gait_file",
     "one_line_errors",
     "run",
     "way_in_words",
@@ -248,7 +249,21 @@ def load_params_file(path: str) -> list[float]:
     Raises:
         ConfigError: If the file cannot be read or has another shape.
     """
+    return read_gait_file(path)[0]
+
+
+def read_gait_file(path: str) -> tuple[list[float], Any]:
+    """A JSON parameters file, read once: its 9 gait parameters (as :func:`load_params_file`) and its content,
+    for :func:`gait_gains` to take the reflex gains from.
+
+    Raises:
+        ConfigError: If the file cannot be read or has another shape.
+    """
     content = _read_json(path)
+    return _params_of(content, path), content
+
+
+def _params_of(content: Any, path: str) -> list[float]:
     params = content.get("params") if isinstance(content, dict) else content
     if isinstance(params, dict):
         missing = [n for n in PARAMETER_NAMES if n not in params]
@@ -320,17 +335,20 @@ def reflex_words(gains: Any) -> list[str]:
     return [f"{name} {get(key, 0.0):g} rad per m/s" for key, (_, name, _) in REFLEX_OPTIONS.items() if get(key, 0.0)]
 
 
-def gait_gains(given: dict[str, float | None], params_file: str | None, preset: str | None = None) -> dict[str, float]:
+def gait_gains(
+    given: dict[str, float | None], params_file: str | None, preset: str | None = None, content: Any = None
+) -> dict[str, float]:
     """The reflex gains for a gait, per key of :data:`~alliance.walk.task.REFLEXES` (``balance``, ``side_balance``,
     ``side_step``): the one given on the command line (``--balance``, ``--side-balance``, ``--side-step``) if not
     ``None``, else the parameters file's (what ``alliance optimize`` writes, and the gait files of docs/data), else
     the preset's (:data:`PRESET_BALANCE`, :data:`PRESET_SIDE_BALANCE`, :data:`PRESET_SIDE_STEP`), else 0 (no
-    reflex). The file is read once.
+    reflex). The file is read once, and not at all when its ``content`` is given (:func:`read_gait_file`).
 
     Args:
         given: The gains given on the command line, ``None`` where not given (a missing key: not given).
         params_file: The gait's parameters file, or ``None``.
         preset: The gait's preset, or ``None``.
+        content: The parameters file's content, already read (``None``: read it if a gain is needed from it).
 
     Returns:
         ``{"balance": k, "side_balance": k_s, "side_step": k_p}``, keyword arguments of :class:`~alliance.walk.WalkTask`.
@@ -344,8 +362,7 @@ def gait_gains(given: dict[str, float | None], params_file: str | None, preset: 
         >>> gait_gains({"balance": 0.3}, None, "sidestep")
         {'balance': 0.3, 'side_balance': 0.2, 'side_step': 0.0}
     """
-    content = None
-    if params_file and any(given.get(key) is None for key in _PRESET_GAINS):
+    if content is None and params_file and any(given.get(key) is None for key in _PRESET_GAINS):
         content = _read_json(params_file)
     gains = {}
     for key, presets in _PRESET_GAINS.items():
@@ -393,10 +410,11 @@ def gait_from(text: str, flag: str = "--start-from") -> tuple[list[float], str]:
 
 def run(args: argparse.Namespace) -> int:
     """Carry out ``alliance walk``; returns the exit status."""
+    content = None
     if args.params is not None:
         params, source = list(args.params), "--params"
     elif args.params_file:
-        params, source = load_params_file(args.params_file), args.params_file
+        (params, content), source = read_gait_file(args.params_file), args.params_file
     else:
         name = args.preset or "reference"
         params, source = list(PRESETS[name]), f"preset {name}"
@@ -408,7 +426,7 @@ def run(args: argparse.Namespace) -> int:
     task = WalkTask(
         start=tuple(args.start), heading=args.heading, target=tuple(args.target),
         duration=args.duration, timestep=args.timestep,
-        **gait_gains(given_gains(args), None if args.params is not None else args.params_file, args.preset),
+        **gait_gains(given_gains(args), None if args.params is not None else args.params_file, args.preset, content),
     )
     if args.video:
         from alliance.walk.render import render_video

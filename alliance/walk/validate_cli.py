@@ -26,7 +26,7 @@ from alliance.walk.cli import (
     check_output_file,
     gait_gains,
     given_gains,
-    load_params_file,
+    read_gait_file,
     one_line_errors,
     way_in_words,
 )
@@ -130,13 +130,15 @@ def parse_params(tokens: list[str]) -> list[float]:
         raise ConfigError(f"--params: the parameters must be numbers, got {text!r}") from None
 
 
-def _gait(args: argparse.Namespace) -> tuple[list[float], str]:
+def _gait(args: argparse.Namespace) -> tuple[list[float], str, Any]:
+    """The gait's parameters, where they came from, and the parameters file's content (``None`` without one)."""
     if args.params is not None:
-        return parse_params(args.params), "--params"
+        return parse_params(args.params), "--params", None
     if args.params_file:
-        return load_params_file(args.params_file), args.params_file
+        params, content = read_gait_file(args.params_file)
+        return params, args.params_file, content
     name = args.preset or "reference"
-    return list(PRESETS[name]), f"preset {name}"
+    return list(PRESETS[name]), f"preset {name}", None
 
 
 def _progress(total: int) -> Any:
@@ -214,7 +216,7 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
 
 def run(args: argparse.Namespace) -> int:
     """Carry out ``alliance validate``; returns the exit status."""
-    params, source = _gait(args)
+    params, source, content = _gait(args)
     params = check_params(params).tolist()
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be at least 1, got {args.episodes}")
@@ -223,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers must be >= 0 (0: in this process), got {args.workers}")
     perturbation = Perturbation.parse(args.perturb)
-    gains = gait_gains(given_gains(args), args.params_file, args.preset)
+    gains = gait_gains(given_gains(args), args.params_file, args.preset, content)
     task = WalkTask(duration=args.duration, **gains)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes

@@ -58,3 +58,19 @@ def test_bad_input_is_a_one_line_error(tmp_path, capsys):
     assert main(["walk", "--params-file", str(tmp_path / "nope.json")]) == 2
     assert main(["walk", "--timestep", "0.003", "--duration", "1"]) == 2
     assert "whole multiple" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [["walk"], ["validate", "--episodes", "1", "--timesteps", "0.002", "--workers", "0"]])
+def test_a_parameters_file_is_read_once_for_its_gait_and_its_gains(command, tmp_path, monkeypatch, capsys):
+    import alliance.walk.cli as walk_cli
+
+    path = tmp_path / "gait.json"
+    path.write_text(json.dumps({"params": list(REFERENCE_GAIT), "balance": 0.2, "side_step": 0.3}))
+    reads = []
+    read = walk_cli._read_json
+    monkeypatch.setattr(walk_cli, "_read_json", lambda p: reads.append(p) or read(p))
+    assert main([*command, "--params-file", str(path), "--duration", "1", "--json"]) == 0
+    assert reads == [str(path)]
+    out = json.loads(capsys.readouterr().out)
+    gains = out["scenario"] if command[0] == "validate" else out
+    assert (gains["balance"], gains["side_balance"], gains["side_step"]) == (0.2, 0.0, 0.3)
