@@ -19,7 +19,7 @@ episodes do in a search.
 Run:  python benchmarks/balance_gain.py --gaits reference docs/data/robust-gait-81.json --gains 0,0.1,0.2,0.3,0.4 \\
           --episodes 100 --write docs/data/balance-gain.md
       python benchmarks/balance_gain.py --gaits balanced --reflex side_balance --balance 0.2 --gains 0,0.15,0.3
-      python benchmarks/balance_gain.py --gaits sidestep --reflex side_step --balance 0.2 --side-balance 0.4 \
+      python benchmarks/balance_gain.py --gaits sidestep --reflex side_step --balance 0.2 --side-balance 0.4 \\
           --gains 0,0.2,0.4
       python benchmarks/balance_gain.py --gaits reference --gains 0,0.2 --episodes 100 --perturb push
 """
@@ -75,7 +75,7 @@ def score(params: list[float], gain: float, episodes: int, perturbation: str, se
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--gaits", nargs="+", default=["reference"], metavar="GAIT",
-                        help="presets (reference, robust, balanced) or JSON parameters files (default: reference)")
+                        help="presets (reference, robust, balanced, sidestep, stepping) or JSON parameters files (default: reference)")
     parser.add_argument("--gains", type=_gains, default=[0.0, 0.1, 0.2, 0.3], metavar="K[,K2,...]",
                         help="gains of the reflex, rad per m/s (default: 0,0.1,0.2,0.3)")
     parser.add_argument("--reflex", choices=REFLEXES, default="balance",
