@@ -41,8 +41,8 @@ import numpy as np  # noqa: E402
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import BatchEvaluator, make_executor  # noqa: E402
 from alliance.harness.cli import perturbation_spec  # noqa: E402
-from alliance.walk.cli import REFLEX_OPTIONS  # noqa: E402
-from alliance.walk.task import REFLEXES  # noqa: E402
+from alliance.walk.cli import reflex_flag  # noqa: E402
+from alliance.walk.task import REFLEX_GAINS, REFLEXES  # noqa: E402
 
 
 def _gains(text: str) -> list[float]:
@@ -80,9 +80,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="gains of the reflex, rad per m/s (default: 0,0.1,0.2,0.3)")
     parser.add_argument("--reflex", choices=REFLEXES, default="balance",
                         help="which reflex's gain --gains sets (default: balance, the forward one)")
-    for key, (flag, name, unit) in REFLEX_OPTIONS.items():
-        parser.add_argument(flag, type=float, default=None, metavar="K",
-                            help=f"the {name}'s gain, {unit}, held fixed while another reflex is swept (default: 0)")
+    for key, reflex in REFLEX_GAINS.items():
+        parser.add_argument(reflex_flag(key), type=float, default=None, metavar="K",
+                            help=f"the {reflex.name}'s gain, {reflex.unit}, in [0, {reflex.most:g}], held fixed while "
+                                 "another reflex is swept (default: 0)")
     parser.add_argument("--episodes", type=int, default=100, metavar="N", help="development episodes (default: 100)")
     parser.add_argument("--perturb", default="default", type=perturbation_spec,
                         help="perturbation of the episodes: a preset or JSON (default: default)")
@@ -94,8 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
     if getattr(args, args.reflex) is not None:
-        flag = REFLEX_OPTIONS[args.reflex][0]
-        parser.error(f"{flag} holds the {REFLEX_OPTIONS[args.reflex][1]} fixed while another reflex is swept; "
+        parser.error(f"{reflex_flag(args.reflex)} holds the {REFLEX_GAINS[args.reflex].name} fixed while another "
+                     "reflex is swept; "
                      f"with --reflex {args.reflex}, give its gains in --gains")
     fixed = {key: getattr(args, key) for key in REFLEXES if getattr(args, key)}
     if args.seed < 4:
@@ -112,9 +113,10 @@ def main(argv: list[str] | None = None) -> int:
         gaits = [(text, gait_from(text, "--gaits")[0]) for text in args.gaits]
     except AllianceError as exc:
         parser.error(str(exc))
-    symbol = {"balance": "k", "side_balance": "k_s", "side_step": "k_p"}[args.reflex]
-    held = [f"the {REFLEX_OPTIONS[key][1]} at {gain:g}" for key, gain in fixed.items()]
-    what = f"{REFLEX_OPTIONS[args.reflex][1].capitalize()} gains {symbol}" + (f" (with {' and '.join(held)})" if held else "")
+    swept = REFLEX_GAINS[args.reflex]
+    symbol = swept.symbol
+    held = [f"the {REFLEX_GAINS[key].name} at {gain:g}" for key, gain in fixed.items()]
+    what = f"{swept.name.capitalize()} gains {symbol}" + (f" (with {' and '.join(held)})" if held else "")
     lines = [
         f"{what} on {args.episodes} development episodes (robust problem seed {args.seed}, "
         f"perturbation `{args.perturb}`), at the task's 2 ms step; machine {platform.machine()}, "

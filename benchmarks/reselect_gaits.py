@@ -47,8 +47,8 @@ from alliance.errors import AllianceError
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
 from alliance.harness.cli import perturbation_spec
 from alliance.walk import WalkTask
-from alliance.walk.cli import REFLEX_OPTIONS
-from alliance.walk.task import REFLEXES
+from alliance.walk.cli import reflex_flag
+from alliance.walk.task import REFLEX_GAINS, REFLEXES
 
 #: The reflexes whose gain the selection may set for every run (``--side-balance``, ``--side-step``).
 OVERRIDES = ("side_balance", "side_step")
@@ -150,10 +150,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pool", action="store_true", help="race all runs' candidates together for one pick")
     parser.add_argument("--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)")
     for key in OVERRIDES:
-        flag, name, unit = REFLEX_OPTIONS[key]
-        parser.add_argument(flag, type=float, default=None, metavar="K",
-                            help=f"select with the {name} at this gain ({unit}), whatever the runs trained with "
-                                 "(default: each run's own)")
+        reflex = REFLEX_GAINS[key]
+        parser.add_argument(reflex_flag(key), type=float, default=None, metavar="K",
+                            help=f"select with the {reflex.name} at this gain ({reflex.unit}, in [0, "
+                                 f"{reflex.most:g}]), whatever the runs trained with (default: each run's own)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--out", type=Path, help="write the Markdown table here too")
     parser.add_argument("--write", type=Path, help="write each run's selected gait to FILE.json (validate_gaits --gaits)")
@@ -167,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             WalkTask(**{key: gain})
         except AllianceError as exc:
-            parser.error(f"{REFLEX_OPTIONS[key][0]}: {exc}")
+            parser.error(f"{reflex_flag(key)}: {exc}")
     runs: dict[str, Any] = {}
     for path in args.gaits:
         runs.update(json.loads(path.read_text(encoding="utf-8")))

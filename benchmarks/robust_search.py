@@ -59,7 +59,8 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
 from alliance.harness.cli import RUN_NAME_WORDS, parse_options, perturbation_spec, perturbation_word  # noqa: E402
-from alliance.walk.cli import REFLEX_OPTIONS, add_reflex_arguments  # noqa: E402
+from alliance.walk.cli import add_reflex_arguments, reflex_flag  # noqa: E402
+from alliance.walk.task import REFLEX_GAINS, REFLEXES  # noqa: E402
 
 METHODS = ("cma", "alliance", "alliance-adaptive")
 #: The option of each method that sets the first search scale of a warm start.
@@ -150,8 +151,8 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
            f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."]
           if args.start_from else []),
         *([f"Options of the methods: {', '.join(args.option)}."] if args.option else []),
-        *(f"{name.capitalize()}: on, gain {getattr(args, key):g} {unit.split(', in ')[0]} (`WalkTask({key}=...)`, "
-          "beyond the paper)." for key, (_, name, unit) in REFLEX_OPTIONS.items() if getattr(args, key)),
+        *(f"{reflex.name.capitalize()}: on, gain {getattr(args, key):g} {reflex.unit} (`WalkTask({key}=...)`, "
+          "beyond the paper)." for key, reflex in REFLEX_GAINS.items() if getattr(args, key)),
         *([f"Verification: a candidate within the fall limit on its {args.episodes} episodes is scored on "
            f"{args.verify_episodes} more (seeds {args.episodes}..{args.episodes + args.verify_episodes - 1}) and judged "
            "on all of them."] if args.verify_episodes else []),
@@ -225,12 +226,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
     from alliance.walk import WalkTask
 
-    for key, (flag, _, _) in REFLEX_OPTIONS.items():
+    for key in REFLEXES:
         try:
             WalkTask(**{key: getattr(args, key)})
         except AllianceError as exc:
-            parser.error(f"{flag}: {exc}")
-    gains = {key: getattr(args, key) for key in REFLEX_OPTIONS}
+            parser.error(f"{reflex_flag(key)}: {exc}")
+    gains = {key: getattr(args, key) for key in REFLEXES}
     warm = None
     if args.start_from is not None:
         from alliance.walk.cli import gait_from

@@ -43,9 +43,8 @@ from pathlib import Path
 from alliance.harness import SQLiteStorage, make_executor
 from alliance.harness.cli import RUN_NAME_WORDS
 from alliance.walk import REFERENCE_GAIT, ROBUST_GAIT, WalkTask
-from alliance.walk.cli import REFLEX_OPTIONS
 from alliance.walk.perturb import Perturbation
-from alliance.walk.task import REFLEXES
+from alliance.walk.task import REFLEX_GAINS, REFLEXES
 from alliance.walk.validate import ValidationReport, validate
 
 
@@ -136,7 +135,7 @@ def _group(label: str, scenario: dict | None = None) -> str:
     else:
         gains = {key: float(scenario.get(key) or 0.0) for key in REFLEXES}
     return (f"robust {method}, {limit}"
-            + "".join(f", {REFLEX_OPTIONS[key][1]} {gain:g}" for key, gain in gains.items() if gain)
+            + "".join(f", {REFLEX_GAINS[key].name} {gain:g}" for key, gain in gains.items() if gain)
             + (", reselected" if "reselected" in label else ""))
 
 

@@ -40,17 +40,17 @@ from alliance.walk.gait import (
     check_params,
 )
 from alliance.walk.robot import DEFAULT_TIMESTEP
-from alliance.walk.task import MAX_BALANCE, MAX_SIDE_BALANCE, MAX_SIDE_STEP, PROBLEM_VERSION, REFLEXES, WalkTask
+from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, REFLEXES, WalkTask
 
 __all__ = [
     "PRESETS",
     "PRESET_BALANCE",
     "PRESET_SIDE_BALANCE",
     "PRESET_SIDE_STEP",
-    "REFLEX_OPTIONS",
     "add_parser",
     "add_reflex_arguments",
     "given_gains",
+    "reflex_flag",
     "reflex_words",
     "check_output_file",
     "gait_gains",
@@ -80,17 +80,6 @@ PRESET_SIDE_BALANCE: dict[str, float] = {"sidestep": SIDESTEP_SIDE_BALANCE, "ste
 PRESET_SIDE_STEP: dict[str, float] = {"stepping": STEPPING_SIDE_STEP}
 _PRESET_GAINS = {"balance": PRESET_BALANCE, "side_balance": PRESET_SIDE_BALANCE, "side_step": PRESET_SIDE_STEP}
 assert tuple(_PRESET_GAINS) == REFLEXES
-
-#: Per reflex gain of :class:`~alliance.walk.WalkTask` (:data:`~alliance.walk.task.REFLEXES`): its command-line
-#: flag, its name in messages, and what its gain is.
-REFLEX_OPTIONS: dict[str, tuple[str, str, str]] = {
-    "balance": ("--balance", "balance reflex", f"rad of torso bend per m/s of forward speed, in [0, {MAX_BALANCE:g}]"),
-    "side_balance": ("--side-balance", "sideways reflex",
-                     f"rad of ankle roll per m/s of change in sideways speed, in [0, {MAX_SIDE_BALANCE:g}]"),
-    "side_step": ("--side-step", "stepping reflex",
-                  f"rad of the swing leg's hip roll per m/s of change in sideways speed, in [0, {MAX_SIDE_STEP:g}]"),
-}
-assert tuple(REFLEX_OPTIONS) == REFLEXES
 
 
 #: What argparse should read as a negative number, not an option: -1, -0.5, -1e3, -inf, -nan.
@@ -299,8 +288,19 @@ def way_in_words(degrees: float) -> str:
     return f"sideways to its {side}" if 60.0 <= a <= 120.0 else f"diagonally to its {side}"
 
 
+def reflex_flag(key: str) -> str:
+    """The command-line flag of a reflex gain of :data:`~alliance.walk.task.REFLEX_GAINS`.
+
+    Example:
+        >>> reflex_flag("side_step")
+        '--side-step'
+    """
+    return "--" + key.replace("_", "-")
+
+
 def add_reflex_arguments(group: Any, default: float | None = None, default_help: str | None = None) -> None:
-    """Add an option per reflex gain of :data:`REFLEX_OPTIONS` (``--balance``, ``--side-balance``, ``--side-step``).
+    """Add an option per reflex gain of :data:`~alliance.walk.task.REFLEX_GAINS` (``--balance``, ``--side-balance``,
+    ``--side-step``).
 
     Args:
         group: The parser or argument group.
@@ -310,29 +310,30 @@ def add_reflex_arguments(group: Any, default: float | None = None, default_help:
     """
     if default_help is None:
         default_help = 'default: the parameters file\'s "{key}" or the preset\'s, else 0: none'
-    for key, (flag, name, unit) in REFLEX_OPTIONS.items():
-        group.add_argument(flag, type=float, default=default, metavar="K",
-                           help=f"gain of the walking controller's {name}, {unit} (beyond the paper; "
-                                f"{default_help.format(key=key)})")
+    for key, reflex in REFLEX_GAINS.items():
+        group.add_argument(reflex_flag(key), type=float, default=default, metavar="K",
+                           help=f"gain of the walking controller's {reflex.name}, {reflex.unit}, in [0, "
+                                f"{reflex.most:g}] (beyond the paper; {default_help.format(key=key)})")
 
 
 def given_gains(args: argparse.Namespace) -> dict[str, float | None]:
     """The reflex gains on the command line (the options of :func:`add_reflex_arguments`), ``None`` where not given."""
-    return {key: getattr(args, key) for key in REFLEX_OPTIONS}
+    return {key: getattr(args, key) for key in REFLEXES}
 
 
 def reflex_words(gains: Any) -> list[str]:
     """A phrase per nonzero reflex gain, for a summary line: ``["balance reflex 0.2 rad per m/s", ...]``.
 
     Args:
-        gains: A :class:`~alliance.walk.WalkTask`, or a mapping from the keys of :data:`REFLEX_OPTIONS` to gains.
+        gains: A :class:`~alliance.walk.WalkTask`, or a mapping from the keys of :data:`~alliance.walk.task.REFLEX_GAINS` to
+            gains.
 
     Example:
         >>> reflex_words({"balance": 0.2, "side_balance": 0.0, "side_step": 0.4})
         ['balance reflex 0.2 rad per m/s', 'stepping reflex 0.4 rad per m/s']
     """
     get = gains.get if isinstance(gains, dict) else (lambda key, default=0.0: getattr(gains, key))
-    return [f"{name} {get(key, 0.0):g} rad per m/s" for key, (_, name, _) in REFLEX_OPTIONS.items() if get(key, 0.0)]
+    return [f"{reflex.name} {get(key, 0.0):g} rad per m/s" for key, reflex in REFLEX_GAINS.items() if get(key, 0.0)]
 
 
 def gait_gains(

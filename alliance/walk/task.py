@@ -48,7 +48,7 @@ import math
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
@@ -85,6 +85,8 @@ __all__ = [
     "MAX_SIDE_BALANCE",
     "MAX_SIDE_STEP",
     "REFLEXES",
+    "REFLEX_GAINS",
+    "ReflexGain",
     "SimulationDiverged",
     "WalkOutcome",
     "WalkTask",
@@ -115,14 +117,27 @@ MAX_BALANCE = 2.0
 MAX_SIDE_BALANCE = 1.0
 #: The largest gain of the stepping reflex, rad of the swing leg's hip roll per m/s of change in sideways speed.
 MAX_SIDE_STEP = 1.0
+
+
+class ReflexGain(NamedTuple):
+    """A reflex of the walking controller (beyond the paper), as a gain of :class:`WalkTask`."""
+
+    name: str  #: what the reflex is called in messages
+    unit: str  #: what one unit of its gain is
+    most: float  #: its largest gain (its smallest: 0, the reflex off)
+    symbol: str  #: the gain's symbol in the docs
+
+
 #: The settings of :class:`WalkTask` that are reflex gains (beyond the paper; 0: off), as gait files name them.
-REFLEXES: tuple[str, ...] = ("balance", "side_balance", "side_step")
-#: The largest value of each reflex gain, and what the reflex is, for the messages.
-_REFLEX_LIMITS = {
-    "balance": (MAX_BALANCE, "no balance reflex"),
-    "side_balance": (MAX_SIDE_BALANCE, "no sideways reflex"),
-    "side_step": (MAX_SIDE_STEP, "no stepping reflex"),
+REFLEX_GAINS: dict[str, ReflexGain] = {
+    "balance": ReflexGain("balance reflex", "rad of torso bend per m/s of forward speed", MAX_BALANCE, "k"),
+    "side_balance": ReflexGain("sideways reflex", "rad of ankle roll per m/s of change in sideways speed",
+                               MAX_SIDE_BALANCE, "k_s"),
+    "side_step": ReflexGain("stepping reflex", "rad of the swing leg's hip roll per m/s of change in sideways speed",
+                            MAX_SIDE_STEP, "k_p"),
 }
+#: Their names, in order.
+REFLEXES: tuple[str, ...] = tuple(REFLEX_GAINS)
 _MAX_POWER_BUFFER = 2**30  # bytes: the per-step motor power an episode keeps (steps × joints × 8)
 
 _SOLE_CLEARANCE = 0.005  # m, soles above the ground at the start
@@ -346,11 +361,12 @@ class WalkTask:
                 "duration or coarsen the step"
             )
         gains = {}
-        for name, (most, off) in _REFLEX_LIMITS.items():
+        for name, reflex in REFLEX_GAINS.items():
             gain = float(getattr(self, name))
-            if not (math.isfinite(gain) and 0.0 <= gain <= most):
+            if not (math.isfinite(gain) and 0.0 <= gain <= reflex.most):
                 raise ConfigError(
-                    f"{name} must be a gain in [0, {most:g}] rad per m/s (0: {off}), got {getattr(self, name)!r}"
+                    f"{name} must be a gain in [0, {reflex.most:g}] rad per m/s (0: no {reflex.name}), "
+                    f"got {getattr(self, name)!r}"
                 )
             gains[name] = gain
         build_model(timestep)

@@ -21,7 +21,6 @@ from alliance.harness import available_cores
 from alliance.walk.cli import (
     PLOT_TYPES,
     PRESETS,
-    REFLEX_OPTIONS,
     add_reflex_arguments,
     check_output_file,
     gait_gains,
@@ -33,7 +32,7 @@ from alliance.walk.cli import (
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.perturb import PRESETS as PERTURBATION_PRESETS
 from alliance.walk.perturb import Perturbation
-from alliance.walk.task import PROBLEM_VERSION, WalkTask
+from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkTask
 from alliance.walk.validate import DEFAULT_TIMESTEPS, TimestepSummary, ValidationReport, plot_validation, validate
 
 __all__ = ["add_parser", "run", "parse_params"]
@@ -189,9 +188,9 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
     print(f"gait ({source}): {values}")
     print(f"validation: {report.episodes} held-out perturbed episodes per physics step (seed {report.seed}), "
           f"{task.duration:g} s each; {description}")
-    for key, (_, name, unit) in REFLEX_OPTIONS.items():
+    for key, reflex in REFLEX_GAINS.items():
         if getattr(task, key):
-            print(f"controller: {name} on, gain {getattr(task, key):g} {unit.split(', in ')[0]}")
+            print(f"controller: {reflex.name} on, gain {getattr(task, key):g} {reflex.unit}")
     print(f"perturbation: {kinds}")
     labels = [
         "unperturbed speed",

@@ -25,31 +25,24 @@ def test_each_row_is_the_robust_problem_of_its_gain_on_the_development_episodes(
     assert rows[0][5].startswith("–") and rows[1][5].strip(" |") == "1"
 
 
-def test_the_sideways_reflex_is_swept_with_the_balance_reflex_held(capsys):
-    argv = ["--gaits", "balanced", "--reflex", "side_balance", "--balance", "0.2", "--gains", "0,0.3", "--episodes",
-            "2", "--workers", "1"]
+@pytest.mark.parametrize("gait,params,flags,reflex,gains,title", [
+    ("balanced", BALANCED_GAIT, ["--balance", "0.2"], "side_balance", (0.0, 0.3),
+     "Sideways reflex gains k_s (with the balance reflex at 0.2)"),
+    ("sidestep", SIDESTEP_GAIT, ["--balance", "0.2", "--side-balance", "0.4"], "side_step", (0.0, 0.4),
+     "Stepping reflex gains k_p (with the balance reflex at 0.2 and the sideways reflex at 0.4)"),
+], ids=["sideways", "stepping"])
+def test_a_reflex_is_swept_with_the_others_held(capsys, gait, params, flags, reflex, gains, title):
+    argv = ["--gaits", gait, "--reflex", reflex, *flags, "--gains", ",".join(f"{g:g}" for g in gains),
+            "--episodes", "2", "--workers", "1"]
     assert balance_gain.main(argv) == 0
     out = capsys.readouterr().out
-    assert "Sideways reflex gains k_s (with the balance reflex at 0.2)" in out
-    rows = [line.split(" | ") for line in out.splitlines() if line.startswith("| balanced |")]
-    assert [row[1] for row in rows] == ["0", "0.3"]
-    for row, gain in zip(rows, (0.0, 0.3)):
-        task = WalkTask(balance=0.2, side_balance=gain)
-        assert float(row[4]) == pytest.approx(task.run(BALANCED_GAIT).speed, abs=5e-4)
-    assert rows[0][4] != rows[1][4]
-
-
-def test_the_stepping_reflex_is_swept_with_the_other_two_held(capsys):
-    argv = ["--gaits", "sidestep", "--reflex", "side_step", "--balance", "0.2", "--side-balance", "0.4", "--gains",
-            "0,0.4", "--episodes", "2", "--workers", "1"]
-    assert balance_gain.main(argv) == 0
-    out = capsys.readouterr().out
-    assert "Stepping reflex gains k_p (with the balance reflex at 0.2 and the sideways reflex at 0.4)" in out
-    rows = [line.split(" | ") for line in out.splitlines() if line.startswith("| sidestep |")]
-    assert [row[1] for row in rows] == ["0", "0.4"]
-    for row, gain in zip(rows, (0.0, 0.4)):
-        task = WalkTask(balance=0.2, side_balance=0.4, side_step=gain)
-        assert float(row[4]) == pytest.approx(task.run(SIDESTEP_GAIT).speed, abs=5e-4)
+    assert title in out
+    rows = [line.split(" | ") for line in out.splitlines() if line.startswith(f"| {gait} |")]
+    assert [row[1] for row in rows] == [f"{g:g}" for g in gains]
+    held = {flags[i].lstrip("-").replace("-", "_"): float(flags[i + 1]) for i in range(0, len(flags), 2)}
+    for row, gain in zip(rows, gains):
+        task = WalkTask(**held, **{reflex: gain})
+        assert float(row[4]) == pytest.approx(task.run(params).speed, abs=5e-4)
     assert rows[0][4] != rows[1][4]
 
 
