@@ -1,4 +1,4 @@
-"""Standard test problems with known optima, for ``benchmarks/optimizers.py``.
+"""Standard test problems with known optima, for ``benchmarks/optimizers.py`` and ``research/aa_ablation.py``.
 
 Each problem is a :class:`BenchmarkProblem`: the box, an evaluate function ``x -> (f, g)`` on one point,
 the known optimum ``f*`` and a point ``x*`` that attains it. Constraints are inequalities ``g_i(x) <= 0``;

@@ -2,7 +2,7 @@
 
 Each run is the paper's scenario (turn and walk from A to B in 20 s) at a budget of episodes, for one method
 and one seed, with or without an energy limit. Every run is recorded through the harness's recorded runner,
-one SQLite records file per run in ``--records`` (default ``walk-methods/``), so an interrupted benchmark
+one SQLite records file per run in ``--records`` (default ``walk-methods/``), so an interrupted comparison
 resumes where it stopped, run by run and episode by episode, and a finished run is read back, not simulated
 again. Runs go ``--jobs`` at a time (default: one per core), each evaluating its episodes in its own process:
 the sequential AA evaluates one episode at a time, so runs side by side are what keeps the cores busy.
@@ -12,9 +12,13 @@ run's best gait (median, interquartile range, each seed), the share of runs whos
 energy limit, and the wall time; per run, the first episode whose gait did not fall and how many did not; then each pair of methods compared by a two-sided Mann–Whitney U test of the
 final distances, with the Vargha–Delaney A (the probability that a run of the first method ends nearer).
 
-Run: ``python benchmarks/walk_methods.py --methods alliance,alliance-adaptive,cma --seeds 10 --budget 3000``
+Run: ``python research/walk_methods.py --methods alliance,alliance-adaptive,cma --seeds 10 --budget 3000``
 (add ``--energy-limit 900`` for the constrained task; ``--fall-limit 0`` makes a gait that falls infeasible, the
 fall a second hard limit); ``--write FILE`` also writes the Markdown.
+
+Output: one records file per run in --records (default walk-methods/, a working folder the repository
+ignores), from which a run resumes or is read back; the report on stdout and, with --write FILE, as Markdown.
+The research record quotes it for the optimizers on the walking task (docs/research/).
 """
 
 from __future__ import annotations
@@ -146,7 +150,7 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--methods", default="alliance,alliance-adaptive,cma",
                         help=f"comma-separated, of {', '.join(METHODS)} (default: alliance,alliance-adaptive,cma)")
     parser.add_argument("--arm", action="append", default=[], metavar="LABEL=METHOD[,key=value...]",

@@ -14,9 +14,12 @@ It then compares, over the seeds, the fork's final distances with the source arm
 of the experiment: medians, the Vargha–Delaney A (the probability that a fork's run ends nearer B than the
 other arm's) and the two-sided Mann–Whitney U p-value.
 
-Run: ``python benchmarks/fork_runs.py --db alliance-experiments.sqlite --experiment paper-unconstrained
+Run: ``python research/fork_runs.py --db alliance-experiments.sqlite --experiment paper-unconstrained
 --arm alliance-adaptive --option restart=local --as adaptive-local --out forks.sqlite``
 (``--seeds 0-4`` for some of them).
+
+Output: the forks' records in --out, a records file of their own (never the experiment's), from which a fork
+resumes; the comparison on stdout, which the research record quotes (docs/research/).
 """
 
 from __future__ import annotations
@@ -103,7 +106,7 @@ def final_distance(storage: Storage, name: str, limits: Any, initial: float) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--db", required=True, help="the experiment's records file")
     parser.add_argument("--experiment", required=True, help="the experiment's name (e.g. paper-unconstrained)")
     parser.add_argument("--arm", required=True, help="the arm whose runs are forked")

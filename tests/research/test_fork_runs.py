@@ -1,4 +1,4 @@
-"""``benchmarks/fork_runs.py`` runs a variant of a recorded run: the same records as a fresh run, fewer simulations."""
+"""``research/fork_runs.py`` runs a variant of a recorded run: the same records as a fresh run, fewer simulations."""
 
 import sys
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import fork_runs  # noqa: E402
 

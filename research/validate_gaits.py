@@ -1,7 +1,7 @@
 """How fragile the deterministic search's gaits are: each seed's best gait through ``alliance validate``.
 
 Reads the best gait of each records file ``DIR/<pattern>`` (by default the CMA-ES walking runs of
-``benchmarks/walk_methods.py``, ``cma-b1000-s{seed}-free.sqlite`` for seeds 0-9: the best gait of 10
+``research/walk_methods.py``, ``cma-b1000-s{seed}-free.sqlite`` for seeds 0-9: the best gait of 10
 deterministic searches of 1,000 episodes), and the reference gait, and runs each on the same N held-out
 perturbed episodes (:func:`alliance.walk.validate.validate`, the ``default`` perturbation unless told,
 validation seed 0) at 2 ms and at 1 ms. Writes a Markdown table (gait; unperturbed speed at 2 ms and
@@ -15,7 +15,7 @@ seeds (a kind's draw depends only on the seed, so each episode gets exactly the 
 had under the whole perturbation), and adds a table of the falls per kind.
 
 With ``--gaits FILE.json`` it validates the gaits of that file instead of the records' (the ``--gaits`` output
-of ``benchmarks/robust_search.py``: label -> an object with the 9 ``params``; several files may be named). With
+of ``research/robust_search.py``: label -> an object with the 9 ``params``; several files may be named). With
 ``--figure FILE.png`` it draws the speed-robustness trade-off: each gait a point, its held-out mean speed (95% t
 interval) against the share of its held-out episodes that fell (95% Wilson interval), at 2 ms; ``--with
 FILE.json`` adds the gaits of earlier ``--json`` outputs to the figure (validated with the same episodes, they
@@ -24,11 +24,17 @@ are not run again).
 ``--write-gaits FILE.json`` writes the gaits it validates (label -> ``params`` and the reflex gains: ``balance``, ``side_balance``, ``side_step``), so that the best
 gaits of records that stay on one machine can be validated on another with ``--gaits FILE.json``.
 
-Run:  nice -n 10 python benchmarks/validate_gaits.py --records walk-methods --episodes 100 \\
-          --out validate-out/fragility.md --json validate-out/fragility.json --write-gaits docs/data/fragility-gaits.json
-      nice -n 10 python benchmarks/validate_gaits.py --gaits docs/data/robust-gaits.json --episodes 100 \\
+Run:  nice -n 10 python research/validate_gaits.py --records walk-methods --episodes 100 \\
+          --out validate-out/fragility.md --json validate-out/fragility.json \\
+          --write-gaits docs/research/data/fragility-gaits.json
+      nice -n 10 python research/validate_gaits.py --gaits docs/research/data/robust-gaits.json --episodes 100 \\
           --out validate-out/robust.md --json validate-out/robust.json \\
           --figure docs/img/robust_tradeoff.png --with validate-out/fragility.json
+
+Output: the tables on stdout and, with --out FILE.md, as Markdown; every report with --json FILE.json (a working
+file, validate-out/ in the examples, which --with reads back); the gaits with --write-gaits FILE.json; the
+figure with --figure FILE.png. The research record keeps the tables and gaits in docs/research/data/
+(*-validation*.md, fragility-gaits.json), read in docs/research/robustness.md, and the figure in docs/img/.
 """
 
 from __future__ import annotations
@@ -92,7 +98,7 @@ def _unperturbed(summary) -> str:
 
 
 def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], dict[str, float]]]:
-    """The gaits of a JSON file of ``benchmarks/robust_search.py --gaits``: (label, parameters, reflex gains), in
+    """The gaits of a JSON file of ``research/robust_search.py --gaits``: (label, parameters, reflex gains), in
     its order; a gait found with a reflex (its row's ``balance``, ``side_balance``, ``side_step``) is validated with
     the same gain. The gains are ``{"balance": k}``, with the other reflexes' too where the row's are nonzero."""
     try:
@@ -242,7 +248,7 @@ def kind_table(rows: list[tuple[str, dict[str, dict]]], kinds: tuple[str, ...], 
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--records", default="walk-methods", metavar="DIR", help="folder of the records files")
     parser.add_argument("--pattern", default="cma-b1000-s{seed}-free.sqlite",
                         help="records file name, {seed} replaced (default: cma-b1000-s{seed}-free.sqlite)")

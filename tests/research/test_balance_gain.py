@@ -1,4 +1,4 @@
-"""``benchmarks/balance_gain.py``: each gain's row is the robust problem of that gain on the development episodes."""
+"""``research/balance_gain.py``: each gain's row is the robust problem of that gain on the development episodes."""
 
 import sys
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import balance_gain  # noqa: E402
 

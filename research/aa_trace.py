@@ -1,6 +1,6 @@
 """What an Alliance Algorithm run did, iteration by iteration, read back from its records.
 
-A recorded AA run (``alliance optimize``, ``alliance experiment``, ``benchmarks/walk_methods.py``) stores
+A recorded AA run (``alliance optimize``, ``alliance experiment``, ``research/walk_methods.py``) stores
 every point and its evaluation, not the algorithm's state. This replays the run: it builds the optimizer
 from the run's stored settings (method, options, seed, budget, bounds and limits), asks it for points and
 answers with the recorded evaluations, in order, so nothing is simulated and the replay is exact (each
@@ -9,10 +9,13 @@ box's largest side as a fraction of the range, whether it began with a restart (
 objective so far, and, where the records' ``info`` says so (the walking task), the share of its episodes
 that fell.
 
-Run: ``python benchmarks/aa_trace.py --db alliance-experiments.sqlite --run paper-unconstrained/alliance-adaptive/s1``
+Run: ``python research/aa_trace.py --db alliance-experiments.sqlite --run paper-unconstrained/alliance-adaptive/s1``
 (``--every N`` prints every N-th iteration; the summary line always comes). ``--summary`` prints one line
 per run instead: its iterations, restarts, median evaluations per iteration, the box side at evaluations
 500, 1,000 and 2,000, its best, the evaluations of the iteration that found it, and the share that fell.
+
+Output: the table (with --summary, one line per run) on stdout; nothing is written. The traces the research
+record quotes (docs/research/) are of the runs in the records file of alliance experiment.
 """
 
 from __future__ import annotations
@@ -113,7 +116,7 @@ def _summary(storage: SQLiteStorage, names: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--db", required=True, help="a records file")
     parser.add_argument("--run", required=True, action="append", help="a run's name; repeatable")
     parser.add_argument("--every", type=int, default=1, help="print every N-th iteration (default 1)")

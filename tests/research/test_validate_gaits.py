@@ -1,10 +1,10 @@
-"""``benchmarks/validate_gaits.py``: the trade-off figure's legend names each search by its method and fall limit."""
+"""``research/validate_gaits.py``: the trade-off figure's legend names each search by its method and fall limit."""
 
 import json
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import validate_gaits  # noqa: E402
 

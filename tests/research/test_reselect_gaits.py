@@ -1,4 +1,4 @@
-"""``benchmarks/reselect_gaits.py``: a selection in stages scores its finalists on every stage's fresh episodes."""
+"""``research/reselect_gaits.py``: a selection in stages scores its finalists on every stage's fresh episodes."""
 
 import json
 import sys
@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import reselect_gaits  # noqa: E402
 import robust_search  # noqa: E402

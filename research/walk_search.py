@@ -5,7 +5,11 @@ scaled to [0, 1], evaluating each generation in a process pool. Then rechecks th
 physics step (1 ms) and prints the best speed, whether it fell, its energy, its parameters and the
 energies of the 10 best gaits. Every evaluation is written to ``--out`` (JSON).
 
-Run:  python benchmarks/walk_search.py --budget 3000 --workers 2 --seed 1 --out walk_search.json
+Run:  python research/walk_search.py --budget 3000 --workers 2 --seed 1 --out walk_search.json
+
+Output: every evaluation, the 10 best and their recheck at 1 ms to --out (JSON, default walk_search.json in the
+current folder), the input of research/walk_timestep.py; the table on stdout, which the research record quotes
+(docs/research/).
 """
 
 from __future__ import annotations
@@ -34,8 +38,8 @@ def _run(args) -> dict:
             "fell": o.fell, "fall_time": o.fall_time}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--budget", type=int, default=3000, help="episodes")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=1)
@@ -43,7 +47,7 @@ def main() -> None:
     parser.add_argument("--sigma", type=float, default=0.2, help="initial step size, in units of each range")
     parser.add_argument("--start", choices=("reference", "random"), default="reference")
     parser.add_argument("--out", default="walk_search.json")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
     task = WalkTask()
     rng = np.random.default_rng(args.seed)

@@ -2,7 +2,7 @@
 
 A robust search scores every candidate on the same K training episodes (common random numbers), so with a
 small K it ends on gaits that survive *those* episodes: with K = 8, a gait that falls in 40% of all episodes
-survives 8 given ones with probability 0.6⁸ ≈ 1.7%, and among 2,000 candidates some do. This benchmark is
+survives 8 given ones with probability 0.6⁸ ≈ 1.7%, and among 2,000 candidates some do. This tool is
 the usual remedy, a selection set apart from training and test:
 
 - **candidates**: the ``--top`` N distinct candidates of each run's records (``DIR/LABEL.sqlite``), ordered by
@@ -23,11 +23,16 @@ the usual remedy, a selection set apart from training and test:
   ``--side-balance K`` selects every run's candidates with the sideways reflex at gain K instead (a gait trained
   without it, judged with it), and the selected gaits are written with that gain; ``--side-step K`` likewise for
   the stepping reflex;
-- **test**: the selected gaits go to ``benchmarks/validate_gaits.py --gaits OUT.json`` for 100 held-out
+- **test**: the selected gaits go to ``research/validate_gaits.py --gaits OUT.json`` for 100 held-out
   episodes, the only figures to quote for them.
 
-Run:  python benchmarks/reselect_gaits.py --gaits docs/data/robust-gaits.json --records robust-search \\
-          --top 30 --episodes 16 --out docs/data/robust-reselection.md --write docs/data/robust-reselected.json
+Run:  python research/reselect_gaits.py --gaits docs/research/data/robust-gaits.json --records robust-search \\
+          --top 30 --episodes 16 --out docs/research/data/robust-reselection.md \\
+          --write docs/research/data/robust-reselected.json
+
+Output: the table on stdout and, with --out FILE.md, as Markdown; each pick's gait with --write FILE.json. The
+research record keeps both in docs/research/data/ (*-reselection.md, *-reselected.json), read in
+docs/research/robustness.md.
 """
 
 from __future__ import annotations
@@ -135,7 +140,7 @@ def stage_sizes(text: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--gaits", type=Path, nargs="+", required=True, metavar="FILE.json",
                         help="robust_search.py --gaits outputs: the runs (label -> row with perturbation)")
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")

@@ -1,10 +1,10 @@
-"""``benchmarks/walk_methods.py`` on a tiny budget: its tables agree with the records it wrote, and a second
+"""``research/walk_methods.py`` on a tiny budget: its tables agree with the records it wrote, and a second
 invocation reads the runs back instead of simulating them again."""
 
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import walk_methods  # noqa: E402
 

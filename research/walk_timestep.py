@@ -4,11 +4,14 @@ For each step (1, 2, 4, 5 ms: at most 5 ms, dividing the 20 ms control period) p
 
 - standing still 20 s at the nominal pose (gait with ema = 0: the commands stay 0): drift of the torso on
   the ground, final height, motor energy (a force-limited motor that chatters shows up here), fell;
-- the reference gait and the best gaits of a search file (``benchmarks/walk_search.py --out``): speed,
+- the reference gait and the best gaits of a search file (``research/walk_search.py --out``): speed,
   energy and fall on the paper's scenario;
 - the wall time of one episode.
 
-Run:  python benchmarks/walk_timestep.py [walk_search.json] [--top 5]
+Run:  python research/walk_timestep.py [walk_search.json] [--top 5]
+
+Output: the tables on stdout, which the research record quotes for the choice of the physics step
+(docs/research/); nothing is written.
 """
 
 from __future__ import annotations
@@ -25,11 +28,11 @@ STEPS = (0.001, 0.002, 0.004, 0.005)
 STAND = (0.47, 14.0, 13.5, 9.0, 17.0, 5.0, 17.0, 0.0, 0.0)  # the reference gait with ema 0: stands
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("search", nargs="?", help="JSON written by benchmarks/walk_search.py")
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
+    parser.add_argument("search", nargs="?", help="JSON written by research/walk_search.py")
     parser.add_argument("--top", type=int, default=5)
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     gaits = [("reference", REFERENCE_GAIT)]
     if args.search:
         with open(args.search, encoding="utf-8") as handle:

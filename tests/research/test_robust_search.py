@@ -1,4 +1,4 @@
-"""``benchmarks/robust_search.py``: a warm-started robust search starts at its gait, under its own name."""
+"""``research/robust_search.py``: a warm-started robust search starts at its gait, under its own name."""
 
 import json
 import sys
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import robust_search  # noqa: E402
 

@@ -4,16 +4,16 @@ Each run searches the paper's scenario as a robust problem (:mod:`alliance.walk.
 scored on the same K perturbed episodes (default 8, the ``default`` perturbation: start, heading, joints,
 friction, masses, motor gains, a push, and a 2 ms or 1 ms step), by the mean final distance; with a fall limit
 the share of the K episodes that fall is a hard limit. Every run is recorded, one SQLite file per run in
-``--records`` (default ``robust-search/``), so an interrupted benchmark resumes episode by episode and a
+``--records`` (default ``robust-search/``), so an interrupted search resumes episode by episode and a
 finished run is read back, not simulated again; runs go ``--jobs`` at a time.
 
 It prints, per run, the best gait's training figures (mean distance, mean speed and fall share over the K
 training episodes, whether it meets the limit) and writes every run's best gait to ``--gaits`` (JSON: label ->
 the 9 parameters and the run's figures), the input of the held-out validation
-(``python benchmarks/validate_gaits.py`` or ``alliance validate --params-file``).
+(``python research/validate_gaits.py`` or ``alliance validate --params-file``).
 
-Run: ``python benchmarks/robust_search.py --methods cma,alliance,alliance-adaptive --fall-limits none,0.1
---budget 2000 --episodes 8 --write docs/data/robust-search.md --gaits docs/data/robust-gaits.json``
+Run: ``python research/robust_search.py --methods cma,alliance,alliance-adaptive --fall-limits none,0.1
+--budget 2000 --episodes 8 --write docs/research/data/robust-search.md --gaits docs/research/data/robust-gaits.json``
 
 A warm start, ``--start-from GAIT`` (a preset such as ``robust``, or a parameters file), starts CMA-ES and the
 adaptive AA at that gait (option ``x0``), with ``--start-side S`` their first search scale: CMA-ES's ``sigma0``
@@ -34,10 +34,15 @@ change in sideways speed), ``-stepK`` and ``side_step``.
 
 ``--option KEY=VALUE`` passes an option to the methods (in the run names). ``--fork-from FILE.sqlite`` runs a
 variant of a recorded run at the cost of what differs: every point the variant asks that the recorded run
-evaluated is served that evaluation (the episodes are deterministic; ``benchmarks/fork_runs.py``), so the
+evaluated is served that evaluation (the episodes are deterministic; ``research/fork_runs.py``), so the
 records are those of a fresh run. The recorded run may have a larger budget, finished or not: with the same
 options and a smaller ``--budget``, the fork is the shorter run, served from the longer one's records (entirely
 for the AAs, whose points do not depend on the budget).
+
+Output: one records file per run in --records (default robust-search/, a working folder the repository
+ignores), from which a run resumes or is read back; the report on stdout and, with --write FILE.md, as Markdown;
+each run's best gait with --gaits FILE.json. The research record keeps the reports and gaits in
+docs/research/data/ (*-search.md, *-gaits.json), read in docs/research/robustness.md.
 """
 
 from __future__ import annotations
@@ -189,7 +194,7 @@ def _limits(text: str) -> list[float | None]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated methods (default: {','.join(METHODS)})")
     parser.add_argument("--fall-limits", default="none,0.1", help="comma-separated fall limits, none for unconstrained (default: none,0.1)")
     parser.add_argument("--seeds", type=int, default=1, help="how many search seeds, from --first-seed on (default 1)")

@@ -14,9 +14,12 @@ Mann–Whitney U p-value.
 ``--tried`` runs instead what was tried and left off: rank weights, sooner restarts, ``memory="keep"``, other
 success thresholds and factors, a faster shape, each switched on in turn on top of the defaults.
 
-Run: ``python benchmarks/aa_ablation.py`` (about 10 minutes on 2 cores); ``--raw FILE`` saves every run,
+Run: ``python research/aa_ablation.py`` (about 10 minutes on 2 cores); ``--raw FILE`` saves every run,
 ``--render FILE`` prints the table from saved runs; ``--seeds``, ``--budget``, ``--problems`` as in
 ``benchmarks/optimizers.py``.
+
+Output: the Markdown table on stdout, the one the research record quotes for the ablation of the adaptive AA
+(docs/research/); --raw FILE keeps every run as JSON, which --render FILE reads back.
 """
 
 from __future__ import annotations
@@ -31,9 +34,11 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+# The ablation runs the optimizer benchmark's runs on its problems: benchmarks/ is not a package, so its folder
+# goes on the path (and optimizers sets the BLAS thread limits first).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-import optimizers  # noqa: E402  (benchmarks/ is not a package; sets the BLAS thread limits first)
+import optimizers  # noqa: E402
 import problems as bench_problems  # noqa: E402
 
 from alliance.optim.adaptive import PAPER, AdaptiveConfig  # noqa: E402
@@ -131,7 +136,7 @@ def table(runs: list[optimizers.Run], problem_names: list[str], variants: dict[s
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--problems", help=f"comma-separated (default: all of {', '.join(bench_problems.PROBLEMS)})")
     parser.add_argument("--budget", type=int, default=2000)
     parser.add_argument("--seeds", type=int, default=10)

@@ -16,12 +16,16 @@ It prints, per gait and gain: the falls of N with Wilson's 95% interval, the mea
 (two-sided). The episodes of each (gait, gain) run on a process pool, one per core, as a robust problem's
 episodes do in a search.
 
-Run:  python benchmarks/balance_gain.py --gaits reference docs/data/robust-gait-81.json --gains 0,0.1,0.2,0.3,0.4 \\
-          --episodes 100 --write docs/data/balance-gain.md
-      python benchmarks/balance_gain.py --gaits balanced --reflex side_balance --balance 0.2 --gains 0,0.15,0.3
-      python benchmarks/balance_gain.py --gaits sidestep --reflex side_step --balance 0.2 --side-balance 0.4 \\
+Run:  python research/balance_gain.py --gaits reference docs/research/data/robust-gait-81.json \\
+          --gains 0,0.1,0.2,0.3,0.4 --episodes 100 --write docs/research/data/balance-gain.md
+      python research/balance_gain.py --gaits balanced --reflex side_balance --balance 0.2 --gains 0,0.15,0.3
+      python research/balance_gain.py --gaits sidestep --reflex side_step --balance 0.2 --side-balance 0.4 \\
           --gains 0,0.2,0.4
-      python benchmarks/balance_gain.py --gaits reference --gains 0,0.2 --episodes 100 --perturb push
+      python research/balance_gain.py --gaits reference --gains 0,0.2 --episodes 100 --perturb push
+
+Output: the table on stdout and, with --write FILE, as Markdown. The research record keeps its tables in
+docs/research/data/ (balance-gain*.md, side-balance-gain.md, side-step-gain.md), read in
+docs/research/robustness.md.
 """
 
 from __future__ import annotations
@@ -73,7 +77,7 @@ def score(params: list[float], gain: float, episodes: int, perturbation: str, se
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--gaits", nargs="+", default=["reference"], metavar="GAIT",
                         help="presets (reference, robust, balanced, sidestep, stepping) or JSON parameters files (default: reference)")
     parser.add_argument("--gains", type=_gains, default=[0.0, 0.1, 0.2, 0.3], metavar="K[,K2,...]",

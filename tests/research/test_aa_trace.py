@@ -1,4 +1,4 @@
-"""``benchmarks/aa_trace.py`` replays a recorded AA run exactly: its iterations, restarts and best are the run's."""
+"""``research/aa_trace.py`` replays a recorded AA run exactly: its iterations, restarts and best are the run's."""
 
 import sys
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import aa_trace  # noqa: E402
 
