@@ -6,6 +6,7 @@ got to the target and how much energy its motors spent.
 
 - :mod:`alliance.walk.robot`: the robot model ``nao_v1``, built from the facts in ``data/nao_facts.json``;
 - :mod:`alliance.walk.gait`: the gait generator ``gait_v1`` and its 9 parameters;
+- :mod:`alliance.walk.presets`: the named gaits (parameters and reflex gains, with their provenance);
 - :mod:`alliance.walk.controller`: the fixed higher-level controller and the position loop;
 - :mod:`alliance.walk.state`: named views of the biped's state (ground pose, torso height, uprightness, joints);
 - :mod:`alliance.walk.task`: the episode, its outcome and the task as an :class:`alliance.Problem`;
@@ -41,6 +42,13 @@ from alliance.walk.gait import (
 )
 from alliance.walk.perturb import PRESETS as PERTURBATIONS
 from alliance.walk.perturb import Perturbation, PerturbationSample, Push
+from alliance.walk.presets import (
+    GAITS,
+    NamedGait,
+    named_gait,
+    register_gait,
+    unregister_gait,
+)
 from alliance.walk.robot import JOINT_NAMES, MODEL_VERSION, build_model
 from alliance.walk.state import BipedState
 from alliance.walk.task import (
@@ -57,9 +65,9 @@ from alliance.walk.task import (
 __all__ = [
     "BALANCED_GAIN",
     "BALANCED_GAIT",
-    "BipedState",
     "FALL_HEIGHT",
     "FALL_TILT",
+    "GAITS",
     "GAIT_PARAMETERS",
     "GAIT_VERSION",
     "JOINT_NAMES",
@@ -77,8 +85,10 @@ __all__ = [
     "STEPPING_SIDE_BALANCE",
     "STEPPING_SIDE_STEP",
     "TASK_VERSION",
+    "BipedState",
     "Gait",
     "GaitParameter",
+    "NamedGait",
     "Perturbation",
     "PerturbationSample",
     "Push",
@@ -88,4 +98,7 @@ __all__ = [
     "WalkTask",
     "build_model",
     "check_params",
+    "named_gait",
+    "register_gait",
+    "unregister_gait",
 ]
