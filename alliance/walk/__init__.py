@@ -7,9 +7,14 @@ got to the target and how much energy its motors spent.
 - :mod:`alliance.walk.robot`: the robot model ``nao_v1``, built from the facts in ``data/nao_facts.json``;
 - :mod:`alliance.walk.gait`: the gait generator ``gait_v1`` and its 9 parameters;
 - :mod:`alliance.walk.presets`: the named gaits (parameters and reflex gains, with their provenance);
-- :mod:`alliance.walk.controller`: the fixed higher-level controller and the position loop;
+- :mod:`alliance.walk.reflexes`: the reflexes of the controller (beyond the paper), one module each, and their
+  registry;
+- :mod:`alliance.walk.controller`: the fixed higher-level controller, the position loop, the controller of an
+  episode;
 - :mod:`alliance.walk.state`: named views of the biped's state (ground pose, torso height, uprightness, joints);
-- :mod:`alliance.walk.task`: the episode, its outcome and the task as an :class:`alliance.Problem`;
+- :mod:`alliance.walk.task`: the episode and the task as an :class:`alliance.Problem`;
+- :mod:`alliance.walk.outcome`: what an episode gives;
+- :mod:`alliance.walk.robust`: robust problems, each candidate scored over perturbed episodes;
 - :mod:`alliance.walk.perturb`: seeded perturbations of an episode (start, joints, ground, masses, motors,
   pushes, physics step) and their presets;
 - :mod:`alliance.walk.render`: the trajectory plot (the paper's figure 1), video, interactive viewer.
@@ -48,6 +53,12 @@ from alliance.walk.presets import (
     named_gait,
     register_gait,
     unregister_gait,
+)
+from alliance.walk.reflexes import (
+    Reflex,
+    ReflexGains,
+    register_reflex,
+    unregister_reflex,
 )
 from alliance.walk.robot import JOINT_NAMES, MODEL_VERSION, build_model
 from alliance.walk.state import BipedState
@@ -92,6 +103,8 @@ __all__ = [
     "Perturbation",
     "PerturbationSample",
     "Push",
+    "Reflex",
+    "ReflexGains",
     "SimulationDiverged",
     "WalkEvaluator",
     "WalkOutcome",
@@ -100,5 +113,7 @@ __all__ = [
     "check_params",
     "named_gait",
     "register_gait",
+    "register_reflex",
     "unregister_gait",
+    "unregister_reflex",
 ]

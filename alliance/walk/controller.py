@@ -17,41 +17,16 @@ angles q read at the start of the control step and the gait's targets q*,
 held for the whole 20 ms step; the motor (:mod:`alliance.walk.robot`) reaches ω_cmd with at most 10 N·m.
 :func:`velocity_commands` computes K·(q* − q); the clip is the motors' ``ctrlrange``.
 
-**Balance reflex** (beyond the paper; off unless the task's ``balance`` gain k > 0, rad per m/s). Every control
-step, with v the torso's horizontal speed along its heading (m/s, :meth:`BipedState.forward_speed
-<alliance.walk.state.BipedState.forward_speed>`, read with the angles), the gait's torso bend gets
+**Reflexes** (beyond the paper; off unless the task turns them on): each control step, before the gait's
+targets are computed, every reflex the task's gains turn on reads the state and adds its term to one of the
+gait's inputs: the balance reflex −k·v to the torso bend, the sideways reflex −k_s·(u − ū) to both ankle rolls,
+the stepping reflex k_p·(u − ū) to the swing leg's hip roll (their formulas are in their modules,
+:mod:`alliance.walk.reflexes`). Terms on the same input add up. With no reflex on, the episode is the paper's, bit
+for bit.
 
-    b^fb = −k·v                                          rad, added to both hip pitches (:mod:`alliance.walk.gait`)
-
-so the torso leans back the faster it moves forward: a push forwards is met by a lean backwards at once,
-where the open-loop gait answers only through the walking commands, which follow the position. The steady
-part of −k·v (a constant lean at the gait's own speed) is one the search can offset with ``bend_velocity``.
-:func:`balance_bend` computes it; with k = 0 the episode is the paper's, bit for bit.
-
-**Sideways reflex** (beyond the paper; off unless the task's ``side_balance`` gain k_s > 0, rad per m/s). Every
-control step, with u the torso's horizontal speed to the left of its heading (m/s, :meth:`BipedState.sideways_speed
-<alliance.walk.state.BipedState.sideways_speed>`) and ū its moving average,
-
-    ū_0 = u_0,   ū_k = ū_{k−1} + a·(u_k − ū_{k−1}),   a = Δ / τ = 0.02 s / :data:`SIDE_TIME_CONSTANT`
-    r^fb_k = −k_s·(u_k − ū_k)                            rad, added to both ankle rolls
-
-so that when the robot moves to its left faster than it has lately, both ankles roll to tilt the legs and torso
-to the right over the feet: the feet press on their left edges, the centre of pressure moves left and the
-ground pushes the body back, as the ankles of a standing person do. Only the change counts: the fast gaits
-sidestep (they walk at about 90° to their heading, docs/robustness.md), so u itself is their walking speed, and
-a reflex on it would roll the ankles for good. :class:`SideReflex` holds ū; with k_s = 0 nothing changes.
-
-**Stepping reflex** (beyond the paper; off unless the task's ``side_step`` gain k_p > 0, rad per m/s). With the
-same u and ū, and ψ the phase of each leg (:mod:`alliance.walk.gait`: ψ ∈ (0, π) is its swing),
-
-    p^fb_k = k_p·(u_k − ū_k)                             rad, added to the swing leg's hip roll times max(0, sin ψ)
-
-so that when the robot moves to its left faster than it has lately, the foot in the air is put down further to
-the left, under where the body is going: the stepping strategy by which walkers, people and robots, take a
-push that the ankles cannot hold (the lateral foot placement of Raibert's hopping and of capture-point
-control). The fast gaits step sideways, so a push along their way is met by a longer step, and one against it
-by a shorter one. Only the swing leg moves, and most at mid-swing, so that the stance foot keeps its grip.
-With k_p = 0 nothing changes; :class:`SideReflex` computes both terms from one ū.
+**The controller of an episode** (:class:`WalkController`) composes these, once per control step: the walking
+commands towards the target, the reflexes' terms, the gait's joint targets and the position loop's motor
+commands.
 
 Example:
     >>> f, s, r = walking_commands(0.0, 0.0, 0.0, 10.0, 0.0)
@@ -65,6 +40,17 @@ import math
 
 import numpy as np
 
+from alliance.walk.gait import CONTROL_PERIOD, Gait
+from alliance.walk.reflexes import (
+    OFFSETS,
+    SIDE_TIME_CONSTANT,
+    ReflexGains,
+    SidewaysAverage,
+    balance_bend,
+    get_reflex,
+)
+from alliance.walk.state import BipedState
+
 __all__ = [
     "TURN_SCALE",
     "SLOW_RADIUS",
@@ -74,6 +60,7 @@ __all__ = [
     "velocity_commands",
     "balance_bend",
     "SideReflex",
+    "WalkController",
 ]
 
 #: Bearing at which the turning command saturates, rad (30°).
@@ -82,8 +69,6 @@ TURN_SCALE = math.radians(30.0)
 SLOW_RADIUS = 0.5
 #: Gain of the position loop, rad/s of commanded speed per rad of angle error.
 POSITION_GAIN = 50.0
-#: Time constant τ of the sideways reflex's moving average of the sideways speed, s (20 control steps).
-SIDE_TIME_CONSTANT = 0.4
 
 
 def walking_commands(x: float, y: float, heading: float, target_x: float, target_y: float) -> tuple[float, float, float]:
@@ -139,26 +124,13 @@ def velocity_commands(targets: np.ndarray, angles: np.ndarray, out: np.ndarray) 
     return out
 
 
-def balance_bend(gain: float, forward_speed: float) -> float:
-    """The balance reflex's term of the torso bend, rad: ``−gain·forward_speed``.
-
-    Args:
-        gain: The reflex gain k, rad of bend per m/s (the task's ``balance``), >= 0.
-        forward_speed: The torso's horizontal speed along its heading, m/s.
-
-    Returns:
-        The bend to add, rad (negative: the torso leans back).
-
-    Example:
-        >>> balance_bend(0.2, 0.5)
-        -0.1
-    """
-    return -gain * forward_speed
-
-
 class SideReflex:
-    """The sideways and stepping reflexes for one episode (module docstring): ū, and from it the ankle roll
-    ``−k_s·(u − ū)`` and the swing hip roll ``k_p·(u − ū)``.
+    """The sideways and stepping reflexes' terms from one ū (:mod:`alliance.walk.reflexes.sideways`,
+    :mod:`alliance.walk.reflexes.stepping`): the ankle roll ``−k_s·(u − ū)`` and the swing hip roll
+    ``k_p·(u − ū)``.
+
+    An episode runs the two as two laws, each with its own ū; both see the same speeds, so their ū are one, bit
+    for bit. This holds them together, for a caller that wants both terms of one speed at once.
 
     Args:
         gain: The sideways reflex's gain k_s, rad of ankle roll per m/s (the task's ``side_balance``), >= 0.
@@ -184,15 +156,77 @@ class SideReflex:
     def __init__(self, gain: float, period: float, step_gain: float = 0.0) -> None:
         self.gain = float(gain)
         self.step_gain = float(step_gain)
-        self._rate = period / SIDE_TIME_CONSTANT
-        self.mean: float | None = None
+        self._average = SidewaysAverage(period)
         self.step = 0.0
+
+    @property
+    def mean(self) -> float | None:
+        """ū, m/s (``None`` before the first call)."""
+        return self._average.mean
 
     def __call__(self, sideways_speed: float) -> float:
         """Take the sideways speed u of this control step, m/s; return the roll to add to both ankles, rad,
         and set :attr:`step`."""
-        mean = self.mean
-        mean = sideways_speed if mean is None else mean + self._rate * (sideways_speed - mean)
-        self.mean = mean
+        mean = self._average(sideways_speed)
         self.step = self.step_gain * (sideways_speed - mean)
         return self.gain * (mean - sideways_speed)
+
+
+class WalkController:
+    """The walking controller of one episode (module docstring): called once per control step, it turns the
+    torso's pose into the motors' speed commands.
+
+    Each call computes the walking commands towards the target (:func:`walking_commands`), the terms of the
+    reflexes that are on (:mod:`alliance.walk.reflexes`, summed per gait input), the gait's joint targets
+    (:meth:`Gait.step <alliance.walk.gait.Gait.step>`) and the position loop's commands (:func:`velocity_commands`),
+    which it writes into the state's ``motor_commands``.
+
+    Args:
+        gait: The episode's gait generator (its phase and filters advance with every call).
+        target: The target ``(x, y)``, m.
+        state: The named views of the biped's state: read by the reflexes and the position loop, and written.
+        reflexes: The reflex gains; their laws are built here, fresh for the episode.
+
+    Raises:
+        ConfigError: If a reflex of ``reflexes`` is no longer registered.
+
+    Example:
+        >>> from alliance.walk.gait import REFERENCE_GAIT
+        >>> from alliance.walk.task import WalkTask, _data_for
+        >>> model, data = _data_for(0.002)
+        >>> WalkTask().initial_state(model, data)
+        >>> state = BipedState(model, data)
+        >>> control = WalkController(Gait(REFERENCE_GAIT), (9.0, 6.0), state, ReflexGains({"balance": 0.2}))
+        >>> control(*state.ground_pose()) is state.motor_commands
+        True
+    """
+
+    def __init__(
+        self, gait: Gait, target: tuple[float, float], state: BipedState, reflexes: ReflexGains | None = None
+    ) -> None:
+        self._gait = gait
+        self._target_x, self._target_y = target
+        self._state = state
+        self._angles = state.joint_angles
+        self._ctrl = state.motor_commands
+        laws = []
+        for key, gain in (reflexes or {}).items():
+            reflex = get_reflex(key)
+            laws.append((OFFSETS.index(reflex.acts_on), reflex.law(gain, CONTROL_PERIOD)))
+        self._laws = tuple(laws)
+
+    def __call__(self, x: float, y: float, heading: float) -> np.ndarray:
+        """One control step from the torso's ground pose (m, m, rad) read at its start.
+
+        Returns:
+            The motor speed commands, rad/s (the state's ``motor_commands``, written).
+        """
+        f, s, r = walking_commands(x, y, heading, self._target_x, self._target_y)
+        if self._laws:
+            offsets = [0.0, 0.0, 0.0]  # in OFFSETS order: torso bend, ankle roll, swing hip roll
+            for i, law in self._laws:
+                offsets[i] += law(self._state, heading)
+            targets = self._gait.step(f, s, r, *offsets)
+        else:
+            targets = self._gait.step(f, s, r)
+        return velocity_commands(targets, self._angles, self._ctrl)

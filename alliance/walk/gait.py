@@ -37,13 +37,13 @@ left, turn to the left):
      hip roll +w, ankle roll −w (the torso moves over the right foot while the left one swings).
 
 4. **Torso bend** (forward, through both hip pitches): b = B_v·f̄_k + B_a·ā_k + b_k^fb, where b_k^fb is the
-   ``bend_offset`` the caller passes (0 unless the task's balance reflex is on: b^fb = −k·v, see
-   :mod:`alliance.walk.controller`).
-5. **Ankle roll offset**: the caller's ``roll_offset`` r^fb is added to both ankle rolls (0 unless the task's
-   sideways reflex is on, :mod:`alliance.walk.controller`).
+   ``bend_offset`` the caller passes (0 unless a reflex acts on it: the balance reflex's b^fb = −k·v, see
+   :mod:`alliance.walk.reflexes`).
+5. **Ankle roll offset**: the caller's ``roll_offset`` r^fb is added to both ankle rolls (0 unless a reflex
+   acts on it: the sideways reflex, :mod:`alliance.walk.reflexes`).
 6. **Swing hip roll offset**: the caller's ``step_offset`` p^fb is added to the hip roll of the leg in swing,
    times its sin ψ: left hip roll + p^fb·max(0, sin ψ_left), right hip roll + p^fb·max(0, sin ψ_right) (0 unless
-   the task's stepping reflex is on; a positive p^fb puts the swing foot down further to the left).
+   a reflex acts on it: the stepping reflex; a positive p^fb puts the swing foot down further to the left).
 
 The nominal pose (fixed, part of ``gait_v1``): hip pitch +22°, knee −44°, ankle pitch +22° (knees bent, feet
 flat, the torso upright); arms down (shoulder pitch −90°), everything else 0. Targets are clipped to the

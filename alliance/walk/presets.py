@@ -26,12 +26,9 @@ Example:
 
 from __future__ import annotations
 
-import math
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass
-
-import numpy as np
 
 from alliance.errors import ConfigError, ProblemError
 from alliance.walk.gait import (
@@ -47,7 +44,7 @@ from alliance.walk.gait import (
     STEPPING_SIDE_STEP,
     check_params,
 )
-from alliance.walk.task import REFLEX_GAINS
+from alliance.walk.reflexes import ReflexGains
 
 __all__ = ["GAITS", "NamedGait", "named_gait", "register_gait", "unregister_gait"]
 
@@ -60,7 +57,7 @@ class NamedGait:
         name: The name it is picked by (``"reference"``, ``"stepping"``, ...), non-empty, without spaces.
         params: The 9 gait parameters, in :data:`~alliance.walk.gait.PARAMETER_NAMES` order (checked with
             :func:`~alliance.walk.gait.check_params`); kept as a tuple of floats.
-        gains: Reflex key (:data:`~alliance.walk.task.REFLEX_GAINS`) -> gain, for the reflexes it walks with; a
+        gains: Reflex key (:data:`~alliance.walk.reflexes.REGISTRY`) -> gain, for the reflexes it walks with; a
             gain of 0 (off) is dropped. Kept as a read-only mapping in the reflexes' order.
         provenance: One line: where the gait came from.
 
@@ -86,32 +83,17 @@ class NamedGait:
             params = tuple(float(v) for v in check_params(self.params))
         except ProblemError as exc:
             raise ConfigError(f"named gait {self.name}: {exc}") from exc
-        if not isinstance(self.gains, Mapping):
-            raise ConfigError(f"named gait {self.name}: gains must be a mapping reflex -> gain, got {self.gains!r}")
-        unknown = [key for key in self.gains if key not in REFLEX_GAINS]
-        if unknown:
-            raise ConfigError(
-                f"named gait {self.name}: unknown reflex {unknown[0]!r}; the reflexes are {', '.join(REFLEX_GAINS)}"
-            )
-        gains = {}
-        for key, reflex in REFLEX_GAINS.items():
-            value = self.gains.get(key, 0.0)
-            if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-                raise ConfigError(f"named gait {self.name}: the {reflex.name}'s gain must be a number, got {value!r}")
-            if not (math.isfinite(value) and 0.0 <= value <= reflex.most):
-                raise ConfigError(
-                    f"named gait {self.name}: the {reflex.name}'s gain must be in [0, {reflex.most:g}] "
-                    f"{reflex.unit}, got {value!r}"
-                )
-            if value:
-                gains[key] = float(value)
+        try:
+            gains = ReflexGains(self.gains)
+        except ConfigError as exc:
+            raise ConfigError(f"named gait {self.name}: {exc}") from exc
         if not isinstance(self.provenance, str) or not self.provenance.strip() or "\n" in self.provenance:
             raise ConfigError(f"named gait {self.name}: provenance must be one line of text, got {self.provenance!r}")
         object.__setattr__(self, "params", params)
-        object.__setattr__(self, "gains", types.MappingProxyType(gains))
+        object.__setattr__(self, "gains", types.MappingProxyType(dict(gains)))
 
     def gain(self, reflex: str) -> float:
-        """The gain it walks with for ``reflex`` (a key of :data:`~alliance.walk.task.REFLEX_GAINS`); 0.0 where
+        """The gain it walks with for ``reflex`` (a key of :data:`~alliance.walk.reflexes.REGISTRY`); 0.0 where
         it does not walk with that reflex."""
         return self.gains.get(reflex, 0.0)
 

@@ -67,6 +67,7 @@ import numpy as np
 from alliance.errors import ConfigError
 from alliance.optim._checks import check_limit
 from alliance.optim.problem import Evaluation
+from alliance.walk.outcome import SimulationDiverged
 from alliance.walk.perturb import DEFAULT, Perturbation
 from alliance.walk.robot import JOINT_NAMES
 
@@ -188,8 +189,6 @@ class RobustWalkEvaluator:
 
     def piece(self, x: Sequence[float], j: int) -> dict[str, Any]:
         """Simulate episode j of candidate x (on any worker): its results as a small dict."""
-        from alliance.walk.task import SimulationDiverged
-
         seed = self.seeds[j]
         try:
             outcome = self.task.episode(x, self.perturbation, seed)

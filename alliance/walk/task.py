@@ -4,11 +4,10 @@ An episode (:meth:`WalkTask.run`) places the robot at its nominal pose at ``star
 then every control step (0.02 s): reads the torso's position and heading and the joint angles, asks the
 fixed controller (:mod:`alliance.walk.controller`) for walking commands towards ``target``, asks the gait
 (:mod:`alliance.walk.gait`) for joint targets, turns them into motor speed commands (position loop), and
-takes ``0.02 / timestep`` physics steps with them. With ``balance`` k > 0 (beyond the paper) the gait's torso
-bend also gets the balance reflex's −k·v, v the torso's forward speed, and with ``side_balance`` k_s > 0 both
-ankle rolls get the sideways reflex's −k_s·(u − ū), u the torso's sideways speed and ū its recent average;
-with ``side_step`` k_p > 0 the swing leg's hip roll gets the stepping reflex's k_p·(u − ū)·max(0, sin ψ), which
-places the swing foot towards where the body is being pushed (:mod:`alliance.walk.controller`).
+takes ``0.02 / timestep`` physics steps with them. The reflexes the task's gains turn on (beyond the paper,
+:mod:`alliance.walk.reflexes`; ``balance``, ``side_balance``, ``side_step``) add their terms to the gait's inputs
+on the way: :class:`~alliance.walk.controller.WalkController` composes the controller of one episode, which
+the episode loop calls once per control step.
 
 **Energy** is integrated at every physics step, per joint j::
 
@@ -46,17 +45,17 @@ from __future__ import annotations
 import copy
 import math
 import threading
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from alliance.errors import AllianceError, ConfigError
+from alliance.errors import ConfigError
 from alliance.optim._checks import check_limit
 from alliance.optim.problem import Evaluation, Problem
-from alliance.walk import controller
+from alliance.walk.controller import WalkController
 from alliance.walk.gait import (
     CONTROL_PERIOD,
     GAIT_VERSION,
@@ -66,7 +65,18 @@ from alliance.walk.gait import (
     Gait,
     check_params,
 )
+from alliance.walk.outcome import SimulationDiverged, WalkOutcome
 from alliance.walk.perturb import _PUSH_TICKS, Perturbation, PerturbationSample
+from alliance.walk.reflexes import (
+    MAX_BALANCE,
+    MAX_SIDE_BALANCE,
+    MAX_SIDE_STEP,
+    REGISTRY,
+    Reflex,
+    ReflexGains,
+    check_gain_type,
+    get_reflex,
+)
 from alliance.walk.robot import (
     DEFAULT_TIMESTEP,
     JOINT_NAMES,
@@ -74,6 +84,7 @@ from alliance.walk.robot import (
     _check_timestep,
     build_model,
 )
+from alliance.walk.robust import RobustWalkEvaluator
 from alliance.walk.state import BipedState
 
 __all__ = [
@@ -86,7 +97,6 @@ __all__ = [
     "MAX_SIDE_STEP",
     "REFLEXES",
     "REFLEX_GAINS",
-    "ReflexGain",
     "SimulationDiverged",
     "WalkOutcome",
     "WalkTask",
@@ -111,119 +121,19 @@ _COS_FALL_TILT = math.cos(FALL_TILT)
 MAX_COORDINATE = 100.0
 #: The longest episode, s.
 MAX_DURATION = 3600.0
-#: The largest gain of the balance reflex, rad of torso bend per m/s (2: a lean of 1.4 rad at 0.7 m/s).
-MAX_BALANCE = 2.0
-#: The largest gain of the sideways reflex, rad of ankle roll per m/s of change in sideways speed.
-MAX_SIDE_BALANCE = 1.0
-#: The largest gain of the stepping reflex, rad of the swing leg's hip roll per m/s of change in sideways speed.
-MAX_SIDE_STEP = 1.0
 
-
-class ReflexGain(NamedTuple):
-    """A reflex of the walking controller (beyond the paper), as a gain of :class:`WalkTask`."""
-
-    name: str  #: what the reflex is called in messages
-    unit: str  #: what one unit of its gain is
-    most: float  #: its largest gain (its smallest: 0, the reflex off)
-    symbol: str  #: the gain's symbol in the docs
-
-
-#: The settings of :class:`WalkTask` that are reflex gains (beyond the paper; 0: off), as gait files name them.
-REFLEX_GAINS: dict[str, ReflexGain] = {
-    "balance": ReflexGain("balance reflex", "rad of torso bend per m/s of forward speed", MAX_BALANCE, "k"),
-    "side_balance": ReflexGain("sideways reflex", "rad of ankle roll per m/s of change in sideways speed",
-                               MAX_SIDE_BALANCE, "k_s"),
-    "side_step": ReflexGain("stepping reflex", "rad of the swing leg's hip roll per m/s of change in sideways speed",
-                            MAX_SIDE_STEP, "k_p"),
-}
-#: Their names, in order.
+#: The reflexes of the walking controller (beyond the paper; 0: off), by the key that :class:`WalkTask`'s
+#: ``reflexes``, gait files and problem versions name their gains with: the live, read-only view of the reflex
+#: registry (:data:`alliance.walk.reflexes.REGISTRY`), each a :class:`~alliance.walk.reflexes.Reflex` with its
+#: ``name``, ``unit``, largest gain ``most`` and ``symbol``.
+REFLEX_GAINS: Mapping[str, Reflex] = REGISTRY
+#: The keys of the built-in reflexes, in order (the balance, sideways and stepping reflexes, also settings of their
+#: own: ``WalkTask(balance=...)``, ``task.balance``); a reflex registered later is in :data:`REFLEX_GAINS` only.
 REFLEXES: tuple[str, ...] = tuple(REFLEX_GAINS)
 _MAX_POWER_BUFFER = 2**30  # bytes: the per-step motor power an episode keeps (steps × joints × 8)
 
 _SOLE_CLEARANCE = 0.005  # m, soles above the ground at the start
 _WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS)
-
-
-class SimulationDiverged(AllianceError, RuntimeError):
-    """The physics simulation became unstable (NaN state or a MuJoCo instability warning)."""
-
-
-@dataclass(frozen=True)
-class WalkOutcome:
-    """The outcome of one episode.
-
-    Attributes:
-        distance: Final distance from the torso (projected on the ground) to the target, m.
-        speed: ``(initial distance − distance) / duration``, m/s (the task's duration, fallen or not).
-        energy: Motor energy Σ|τ·ω|·h over every physics step and joint, J.
-        joint_energy: Energy of each joint, J, in :data:`alliance.walk.robot.JOINT_NAMES` order; they add up
-            to ``energy`` (see :attr:`joint_energy_by_name`).
-        fell: Whether the robot fell (the episode then ended early).
-        fall_time: Simulated time of the fall, s; ``None`` when it did not fall.
-        trajectory: Torso ``(x, y, heading)`` at the start of every control step and at the end, shape
-            ``(n + 1, 3)``, m and rad (read-only).
-        sim_time: Simulated time, s (the duration, or the fall time).
-        initial_distance: Distance to the target at the start, m.
-        perturbation: The perturbation of the episode (:meth:`WalkTask.episode`), ``None`` for :meth:`WalkTask.run`.
-    """
-
-    distance: float
-    speed: float
-    energy: float
-    joint_energy: tuple[float, ...]
-    fell: bool
-    fall_time: float | None
-    trajectory: np.ndarray = field(repr=False, compare=False)
-    sim_time: float = 0.0
-    initial_distance: float = 0.0
-    perturbation: PerturbationSample | None = field(default=None, repr=False, compare=False)
-
-    @property
-    def joint_energy_by_name(self) -> dict[str, float]:
-        """Energy of each joint keyed by joint name, J."""
-        return dict(zip(JOINT_NAMES, self.joint_energy))
-
-    @property
-    def walk_direction(self) -> float | None:
-        """The way the torso moved relative to its heading over the episode, degrees in (−180, 180]: 0 is
-        forwards, 90 sideways to the left, −90 to the right, 180 backwards; ``None`` if it did not move.
-
-        Each control step's move (Δx, Δy) is resolved along the heading θ at its start, and the sums give
-        ``atan2(Σ −sin θ·Δx + cos θ·Δy, Σ cos θ·Δx + sin θ·Δy)``: a gait that sidesteps to its target reads
-        about 90, whatever the way it faces on the field.
-
-        Example:
-            >>> from alliance.walk import REFERENCE_GAIT, WalkTask
-            >>> abs(WalkTask(duration=2.0).run(REFERENCE_GAIT).walk_direction) < 45   # it walks forwards
-            True
-        """
-        xy, heading = self.trajectory[:, :2], self.trajectory[:-1, 2]
-        dx, dy = np.diff(xy, axis=0).T
-        cos, sin = np.cos(heading), np.sin(heading)
-        ahead, left = float(np.sum(cos * dx + sin * dy)), float(np.sum(cos * dy - sin * dx))
-        if ahead == 0.0 and left == 0.0:
-            return None
-        angle = math.degrees(math.atan2(left, ahead))
-        return 180.0 if angle <= -180.0 else angle
-
-    def to_dict(self) -> dict[str, Any]:
-        """The outcome as JSON-compatible data (the trajectory as a list of ``[x, y, heading]``; the
-        perturbation, when there was one, as :meth:`PerturbationSample.to_dict
-        <alliance.walk.PerturbationSample.to_dict>`)."""
-        out = {
-            "distance": self.distance,
-            "speed": self.speed,
-            "energy": self.energy,
-            "joint_energy": self.joint_energy_by_name,
-            "fell": self.fell,
-            "fall_time": self.fall_time,
-            "sim_time": self.sim_time,
-            "initial_distance": self.initial_distance,
-            "trajectory": self.trajectory.tolist(),
-        }
-        if self.perturbation is not None:
-            out["perturbation"] = self.perturbation.to_dict()
-        return out
 
 
 def _pair(value: Any, name: str) -> tuple[float, float]:
@@ -288,9 +198,10 @@ def _episode_data(sample: PerturbationSample, timestep: float) -> tuple[mujoco.M
     return model, data
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class WalkTask:
-    """The paper's scenario with settings: start, heading, target, duration (and the physics step).
+    """The paper's scenario with settings: start, heading, target, duration (and the physics step), and the
+    controller's reflex gains.
 
     Args:
         start: Torso start position on the ground ``(x, y)``, m (paper: corner A = (−9, −6)).
@@ -299,18 +210,22 @@ class WalkTask:
         duration: Simulated time of an episode, s (paper: 20), at most :data:`MAX_DURATION` (an hour).
         timestep: Physics step, s: at most 0.005, dividing the 0.02 s control period (and with the duration,
             at most 2³⁰ bytes of per-step motor power: 6.1 million steps).
-        balance: Gain k of the balance reflex (:mod:`alliance.walk.controller`), rad of torso bend per m/s of
-            the torso's forward speed, in [0, :data:`MAX_BALANCE`]; 0 (the default) is the paper's open-loop
+        balance: Gain k of the balance reflex (:mod:`alliance.walk.reflexes.balance`), rad of torso bend per m/s
+            of the torso's forward speed, in [0, :data:`MAX_BALANCE`]; 0 (the default) is the paper's open-loop
             gait. Beyond the paper: a gait found with one gain is a different controller under another.
-        side_balance: Gain k_s of the sideways reflex (:mod:`alliance.walk.controller`), rad of ankle roll per
-            m/s of change in the torso's sideways speed, in [0, :data:`MAX_SIDE_BALANCE`]; 0 (the default): none.
-            Beyond the paper, like ``balance``.
-        side_step: Gain k_p of the stepping reflex (:mod:`alliance.walk.controller`), rad of the swing leg's hip
-            roll per m/s of change in the torso's sideways speed, in [0, :data:`MAX_SIDE_STEP`]; 0 (the default):
-            none. Beyond the paper, like ``balance``; it shares the sideways reflex's average ū.
+            Given, it sets ``reflexes["balance"]``.
+        side_balance: Gain k_s of the sideways reflex (:mod:`alliance.walk.reflexes.sideways`), rad of ankle roll
+            per m/s of change in the torso's sideways speed, in [0, :data:`MAX_SIDE_BALANCE`]; 0 (the default):
+            none. Beyond the paper, like ``balance``; given, it sets ``reflexes["side_balance"]``.
+        side_step: Gain k_p of the stepping reflex (:mod:`alliance.walk.reflexes.stepping`), rad of the swing leg's
+            hip roll per m/s of change in the torso's sideways speed, in [0, :data:`MAX_SIDE_STEP`]; 0 (the
+            default): none. Beyond the paper, like ``balance``; its average ū is the sideways reflex's. Given, it
+            sets ``reflexes["side_step"]``.
+        reflexes: The gains of any registered reflexes (:data:`REFLEX_GAINS`), reflex key -> gain (0: off); kept
+            as a :class:`~alliance.walk.reflexes.ReflexGains` of those that are on, with the three above.
 
     Raises:
-        ConfigError: On a malformed setting.
+        ConfigError: On a malformed setting, or an unknown reflex.
 
     Example:
         >>> task = WalkTask(target=(-4.0, -6.0), duration=5.0)   # a straight walk, 5 m ahead
@@ -318,34 +233,52 @@ class WalkTask:
         5.0
         >>> task.run(REFERENCE_GAIT).distance < 5.0
         True
+        >>> WalkTask(reflexes={"balance": 0.2}) == WalkTask(balance=0.2), WalkTask(balance=0.2).side_step
+        (True, 0.0)
     """
 
-    start: tuple[float, float] = (-9.0, -6.0)
-    heading: float = 0.0
-    target: tuple[float, float] = (9.0, 6.0)
-    duration: float = 20.0
-    timestep: float = DEFAULT_TIMESTEP
-    balance: float = 0.0
-    side_balance: float = 0.0
-    side_step: float = 0.0
+    start: tuple[float, float]
+    heading: float
+    target: tuple[float, float]
+    duration: float
+    timestep: float
+    reflexes: ReflexGains
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "start", _pair(self.start, "start"))
-        object.__setattr__(self, "target", _pair(self.target, "target"))
-        for name in ("heading", "duration", "timestep", *REFLEXES):
-            value = getattr(self, name)
+    def __init__(
+        self,
+        start: Sequence[float] = (-9.0, -6.0),
+        heading: float = 0.0,
+        target: Sequence[float] = (9.0, 6.0),
+        duration: float = 20.0,
+        timestep: float = DEFAULT_TIMESTEP,
+        balance: float | None = None,
+        side_balance: float | None = None,
+        side_step: float | None = None,
+        reflexes: Mapping[str, float] | None = None,
+    ) -> None:
+        if reflexes is not None and not isinstance(reflexes, Mapping):
+            raise ConfigError(f"reflexes must be a mapping reflex -> gain, got {type(reflexes).__name__} {reflexes!r}")
+        given = dict(reflexes or {})
+        # the three keywords name one gain each, over reflexes' (dataclasses.replace passes both)
+        for key, value in (("balance", balance), ("side_balance", side_balance), ("side_step", side_step)):
+            if value is not None:
+                given[key] = value
+        for key in given:
+            get_reflex(key)
+        object.__setattr__(self, "start", _pair(start, "start"))
+        object.__setattr__(self, "target", _pair(target, "target"))
+        settings = {"heading": heading, "duration": duration, "timestep": timestep}
+        for name, value in settings.items():
             if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
                 raise ConfigError(f"{name} must be a number, got {type(value).__name__} {value!r}")
-        try:
-            heading = float(self.heading)
-            duration = float(self.duration)
-            timestep = float(self.timestep)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"heading, duration and timestep must be numbers: {exc}") from exc
+        for key in REFLEX_GAINS:
+            if key in given:
+                check_gain_type(key, given[key])
+        heading, duration, timestep = float(heading), float(duration), float(timestep)
         if not math.isfinite(heading):
-            raise ConfigError(f"heading must be a finite number of degrees, got {self.heading!r}")
+            raise ConfigError(f"heading must be a finite number of degrees, got {settings['heading']!r}")
         if not (math.isfinite(duration) and duration > 0):
-            raise ConfigError(f"duration must be a positive number of seconds, got {self.duration!r}")
+            raise ConfigError(f"duration must be a positive number of seconds, got {settings['duration']!r}")
         ticks = duration / CONTROL_PERIOD
         if abs(ticks - round(ticks)) > 1e-6:
             raise ConfigError(f"duration must be a whole number of 0.02 s control steps, got {duration} s")
@@ -360,21 +293,28 @@ class WalkTask:
                 f"power needs {needed / 2**20:.0f} MiB; at most {_MAX_POWER_BUFFER / 2**20:.0f} MiB: shorten the "
                 "duration or coarsen the step"
             )
-        gains = {}
-        for name, reflex in REFLEX_GAINS.items():
-            gain = float(getattr(self, name))
-            if not (math.isfinite(gain) and 0.0 <= gain <= reflex.most):
-                raise ConfigError(
-                    f"{name} must be a gain in [0, {reflex.most:g}] rad per m/s (0: no {reflex.name}), "
-                    f"got {getattr(self, name)!r}"
-                )
-            gains[name] = gain
+        gains = ReflexGains(given)
         build_model(timestep)
-        for name, gain in gains.items():
-            object.__setattr__(self, name, gain)
         object.__setattr__(self, "heading", heading)
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "timestep", timestep)
+        object.__setattr__(self, "reflexes", gains)
+
+    @property
+    def balance(self) -> float:
+        """Gain k of the balance reflex, rad of torso bend per m/s of forward speed (0: off)."""
+        return self.reflexes.gain("balance")
+
+    @property
+    def side_balance(self) -> float:
+        """Gain k_s of the sideways reflex, rad of ankle roll per m/s of change in sideways speed (0: off)."""
+        return self.reflexes.gain("side_balance")
+
+    @property
+    def side_step(self) -> float:
+        """Gain k_p of the stepping reflex, rad of the swing leg's hip roll per m/s of change in sideways speed
+        (0: off)."""
+        return self.reflexes.gain("side_step")
 
     @property
     def model(self) -> mujoco.MjModel:
@@ -551,8 +491,6 @@ class WalkTask:
             >>> WalkTask(duration=1.0).problem(episodes=16, fall_limit=0.02, verify_episodes=48).function.seeds[-1]
             63
         """
-        from alliance.walk.robust import RobustWalkEvaluator
-
         limits: tuple[float, ...] = ()
         if energy_limit is not None:
             limits = (check_limit(energy_limit, "energy_limit", "joules"),)
@@ -596,7 +534,7 @@ class WalkTask:
             f"/start={self.start[0]:g},{self.start[1]:g};heading={self.heading:g};"
             f"target={self.target[0]:g},{self.target[1]:g};duration={self.duration:g};dt={self.timestep:g}"
         )
-        return tag + "".join(f";{name}={getattr(self, name)!r}" for name in REFLEXES if getattr(self, name))
+        return tag + "".join(f";{key}={gain!r}" for key, gain in self.reflexes.items())
 
 
 @dataclass(frozen=True)
@@ -647,62 +585,38 @@ def _simulate(
     on_step: Callable[[mujoco.MjModel, mujoco.MjData], None] | None,
     sample: PerturbationSample | None = None,
 ) -> WalkOutcome:
+    """The episode loop of :meth:`WalkTask.run` and :meth:`WalkTask.episode`: every control step, the controller
+    writes the motor commands, the physics steps (their motor power kept), and the torso is checked for a fall."""
     task.initial_state(model, data, sample)
     state = _state(model, data)
-    gait = Gait(params, state.joint_ranges)
+    control = WalkController(Gait(params, state.joint_ranges), task.target, state, task.reflexes)
     n_ticks = task.n_control_steps
     h = float(model.opt.timestep)
     substeps = int(round(CONTROL_PERIOD / h))
-    tx, ty = task.target
 
     # preallocated views into MjData and a power buffer: the loop allocates nothing per physics step
     power, tick_rows = _power_buffer(n_ticks, substeps, model.nu)
     force = state.motor_torques
     omega = state.joint_speeds
-    angles = state.joint_angles
-    ctrl = state.motor_commands
     ground_pose = state.ground_pose
     torso_height = state.torso_height
     uprightness = state.uprightness
     step = mujoco.mj_step
     multiply = np.multiply
-    commands = controller.walking_commands
-    position_loop = controller.velocity_commands  # the motors' ctrlrange clips the commanded speed
-    gain = task.balance
-    balance_bend = controller.balance_bend
-    forward_speed = state.forward_speed
-    side = (controller.SideReflex(task.side_balance, CONTROL_PERIOD, step_gain=task.side_step)
-            if task.side_balance or task.side_step else None)
-    sideways_speed = state.sideways_speed
-    push_on = push_off = -1
-    if sample is not None and sample.push is not None:
-        push_on = sample.push.control_step
-        push_off = push_on + _PUSH_TICKS
-        push_force = sample.push.force
+    push_on, push_off, push_force = _push_ticks(sample)
     pushed = state.torso_force
 
     trajectory = []
     fell = False
-    fall_time = None
     ticks_done = n_ticks
-    x, y, heading = ground_pose()
-    start_x, start_y = x, y
+    x, y, heading = start = ground_pose()
     for tick, rows in enumerate(tick_rows):
         trajectory.append((x, y, heading))
         if tick == push_on:
             pushed[:2] = push_force
         elif tick == push_off:
             pushed[:2] = 0.0
-        f, s, r = commands(x, y, heading, tx, ty)
-        if side is not None:
-            bend = balance_bend(gain, forward_speed(heading)) if gain else 0.0
-            roll = side(sideways_speed(heading))
-            targets = gait.step(f, s, r, bend, roll, side.step)
-        elif gain:
-            targets = gait.step(f, s, r, balance_bend(gain, forward_speed(heading)))
-        else:
-            targets = gait.step(f, s, r)
-        position_loop(targets, angles, ctrl)
+        control(x, y, heading)
         for row in rows:
             step(model, data)
             multiply(force, omega, out=row)
@@ -716,37 +630,68 @@ def _simulate(
         if z < FALL_HEIGHT or up < _COS_FALL_TILT:
             fell = True
             ticks_done = tick + 1
-            fall_time = round(ticks_done * CONTROL_PERIOD, 10)
             break
     if push_on >= 0:
         pushed[:] = 0.0
     trajectory.append((x, y, heading))
-    trajectory = np.array(trajectory)
-    trajectory.setflags(write=False)
+    _check_warnings(data)
+    fall_time = round(ticks_done * CONTROL_PERIOD, 10) if fell else None
+    return _outcome(task, trajectory, _joint_energy(power[: ticks_done * substeps], h), fall_time, start, sample)
+
+
+def _push_ticks(sample: PerturbationSample | None) -> tuple[int, int, tuple[float, float]]:
+    """The control steps at which the sample's push starts and stops (−1, −1 without one) and its force, N."""
+    if sample is None or sample.push is None:
+        return -1, -1, (0.0, 0.0)
+    return sample.push.control_step, sample.push.control_step + _PUSH_TICKS, sample.push.force
+
+
+def _check_warnings(data: mujoco.MjData) -> None:
+    """Raise :class:`SimulationDiverged` if MuJoCo warned of an instability during the episode."""
     for warning in _WARNINGS:
         if data.warning[warning].number > 0:
             raise SimulationDiverged(
                 f"MuJoCo warning {mujoco.mjtWarning(warning).name} at t = {data.time:.3f} s "
                 f"(step {data.warning[warning].lastinfo})"
             )
-    used = power[: ticks_done * substeps]
-    joint_energy = np.abs(used).sum(axis=0) * h
+
+
+def _joint_energy(power: np.ndarray, h: float) -> np.ndarray:
+    """E_j = Σ_k |τ_{j,k}·ω_{j,k+1}|·h (module docstring) from the motor power of the steps simulated, J."""
+    joint_energy = np.abs(power).sum(axis=0) * h
     if not np.all(np.isfinite(joint_energy)):
         raise SimulationDiverged("non-finite motor power")
+    return joint_energy
+
+
+def _outcome(
+    task: WalkTask,
+    trajectory: list[tuple[float, float, float]],
+    joint_energy: np.ndarray,
+    fall_time: float | None,
+    start: tuple[float, float, float],
+    sample: PerturbationSample | None,
+) -> WalkOutcome:
+    """The outcome of an episode from its trajectory, its energy per joint, its fall time (``None``: it did not
+    fall) and the ground pose it started from."""
+    path = np.array(trajectory)
+    path.setflags(write=False)
+    tx, ty = task.target
+    x, y = trajectory[-1][:2]
     distance = math.hypot(tx - x, ty - y)
     if sample is None or sample.start_offset is None:
         initial = task.initial_distance
     else:
-        initial = math.hypot(tx - start_x, ty - start_y)
+        initial = math.hypot(tx - start[0], ty - start[1])
     return WalkOutcome(
         distance=distance,
         speed=(initial - distance) / task.duration,
         energy=float(joint_energy.sum()),
         joint_energy=tuple(joint_energy.tolist()),
-        fell=fell,
+        fell=fall_time is not None,
         fall_time=fall_time,
-        trajectory=trajectory,
-        sim_time=fall_time if fell else round(n_ticks * CONTROL_PERIOD, 10),
+        trajectory=path,
+        sim_time=fall_time if fall_time is not None else round(task.n_control_steps * CONTROL_PERIOD, 10),
         initial_distance=initial,
         perturbation=sample,
     )

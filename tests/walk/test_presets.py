@@ -43,12 +43,13 @@ def test_a_preset_holds_its_parameters_and_only_the_gains_it_walks_with(name: st
     gait = named_gait(name)
     assert gait is GAITS[name] and gait.name == name
     assert gait.params == params and all(type(v) is float for v in gait.params)
-    assert (gait.gain("balance"), gait.gain("side_balance"), gait.gain("side_step")) == (balance, side_balance, side_step)
-    expected = {k: v for k, v in (("balance", balance), ("side_balance", side_balance), ("side_step", side_step)) if v}
+    gains = {"balance": balance, "side_balance": side_balance, "side_step": side_step}
+    assert {key: gait.gain(key) for key in gains} == gains
+    expected = {key: gain for key, gain in gains.items() if gain}
     assert dict(gait.gains) == expected
     assert isinstance(gait.gains, types.MappingProxyType)
     assert gait.provenance.strip() and "\n" not in gait.provenance
-    task = WalkTask(balance=gait.gain("balance"), side_balance=gait.gain("side_balance"), side_step=gait.gain("side_step"))
+    task = WalkTask(reflexes=gait.gains)  # a task walks with a preset's gains as they are
     assert (task.balance, task.side_balance, task.side_step) == (balance, side_balance, side_step)
 
 
@@ -90,8 +91,8 @@ def test_a_gait_registered_in_a_test_is_usable_and_gone_after_unregister() -> No
         ({"params": (0.5,) * 8}, "expected 9 gait parameters"),
         ({"params": (2.0,) + REFERENCE_GAIT[1:]}, "period must be in"),
         ({"gains": {"wobble": 0.1}}, "unknown reflex 'wobble'"),
-        ({"gains": {"balance": 3.0}}, "balance reflex's gain must be in \\[0, 2\\]"),
-        ({"gains": {"side_step": -0.1}}, "stepping reflex's gain must be in"),
+        ({"gains": {"balance": 3.0}}, r"bad: balance must be a gain in \[0, 2\] rad per m/s \(0: no balance reflex\)"),
+        ({"gains": {"side_step": -0.1}}, "side_step must be a gain in"),
         ({"gains": {"balance": True}}, "must be a number"),
         ({"gains": [("balance", 0.1)]}, "must be a mapping"),
         ({"provenance": "two\nlines"}, "one line"),
