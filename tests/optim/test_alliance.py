@@ -166,12 +166,29 @@ def _points(problem, budget, seed, **options):
     return out, aa.result
 
 
-def test_batch_of_one_is_the_sequential_algorithm(sphere9):
-    default, r1 = _points(sphere9, 800, 3)
-    explicit, r2 = _points(sphere9, 800, 3, batch=1)
-    assert len(default) == len(explicit) == 800
-    assert all(np.array_equal(a, b) for a, b in zip(default, explicit))
-    assert r1 == r2
+@pytest.mark.parametrize("speculate", ["eager", "lazy"])
+def test_batch_of_one_is_the_sequential_algorithm(sphere9, easy_constrained4, speculate):
+    """``batch=1`` asks the readable sequential algorithm's points in its order, and speculates on none: only
+    an iteration's tribes are asked together, every step's point alone."""
+    for problem in (sphere9, easy_constrained4):
+        reference = reference_alliance(problem, budget=800, seed=3)
+        aa = AllianceAlgorithm(problem, budget=800, seed=3, batch=1, speculate=speculate)
+        asked, iteration = [], -1
+        while not aa.stop():
+            points = aa.ask()
+            if aa.state.iteration != iteration:  # a new iteration: its tribes (after the first, the elite is kept)
+                iteration = aa.state.iteration
+                assert len(points) == (aa.config.n_tribes if iteration == 0 else aa.config.n_tribes - 1)
+            else:
+                assert len(points) == 1, f"a step of iteration {iteration} asked {len(points)} points at once"
+            asked += points
+            aa.tell(points, [problem.evaluate(p) for p in points])
+        assert len(asked) == len(reference) == 800
+        for i, (ref, point) in enumerate(zip(reference, asked)):
+            assert np.array_equal(ref, point), f"evaluation {i} differs from the sequential algorithm's"
+        evaluations = [problem.evaluate(p) for p in reference]
+        best = min(e.objective for e in evaluations if problem.feasible(e))
+        assert aa.result.feasible and aa.result.objective == best
 
 
 @pytest.mark.parametrize("batch", [2, 4, 8])

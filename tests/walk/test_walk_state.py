@@ -9,7 +9,6 @@ import pytest
 
 from alliance.errors import ConfigError
 from alliance.walk import JOINT_NAMES, REFERENCE_GAIT, BipedState, WalkTask, build_model
-from alliance.walk.state import heading_of, upright_quaternion, uprightness_of
 from alliance.walk.task import _data_for
 
 
@@ -72,15 +71,22 @@ def test_heading_and_uprightness_are_the_torso_frame(walking):
 
 
 @pytest.mark.parametrize("degrees", [0.0, 30.0, -90.0, 179.0, -179.0])
-def test_place_and_read_back(degrees):
+def test_a_placed_torso_is_where_mujoco_puts_it(degrees):
+    """``place`` writes qpos; MuJoCo's own kinematics of that qpos put the torso there, upright, facing
+    ``degrees``, and the accessors read the same pose back."""
     model = build_model()
-    state = BipedState(model, mujoco.MjData(model))
+    data = mujoco.MjData(model)
+    state = BipedState(model, data)
     state.place(1.5, -2.0, 0.3, math.radians(degrees))
+    mujoco.mj_kinematics(model, data)
+    np.testing.assert_allclose(data.xpos[state.torso_id], (1.5, -2.0, 0.3), atol=1e-12)
+    xmat = data.xmat[state.torso_id].reshape(3, 3)
+    theta = math.radians(degrees)
+    np.testing.assert_allclose(xmat[:, 0], (math.cos(theta), math.sin(theta), 0.0), atol=1e-12)  # forward axis
+    np.testing.assert_allclose(xmat[:, 2], (0.0, 0.0, 1.0), atol=1e-12)  # up axis
     assert state.ground_position() == (1.5, -2.0) and state.torso_height() == 0.3
     assert math.degrees(state.heading()) == pytest.approx(degrees, abs=1e-9)
     assert state.uprightness() == 1.0
-    qw, qx, qy, qz = upright_quaternion(math.radians(degrees))
-    assert heading_of(qw, qx, qy, qz) == state.heading() and uprightness_of(qx, qy) == 1.0
 
 
 def test_the_episode_reads_what_the_slices_read():
