@@ -4,6 +4,8 @@ that cannot fit the budget or the memory are each a ConfigError that names the l
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from alliance import ConfigError, Problem, minimize
@@ -20,8 +22,21 @@ SMALL = Problem([(-1.0, 1.0)] * 9, _square)
 WIDE = Problem([(-1.0, 1.0)] * 2_000_000, _square)  # 16 MB a point
 
 
-def test_the_worker_limit_is_a_multiple_of_the_cores_and_capped():
-    assert max_workers() == min(MAX_WORKERS, MAX_WORKERS_PER_CORE * available_cores())
+@pytest.mark.parametrize("cores, limit", [(1, 8), (4, 32), (32, 256), (40, 256)])
+def test_the_worker_limit_is_a_multiple_of_the_cores_and_capped(monkeypatch, cores, limit):
+    """The limit follows the cores this process may run on (its affinity), 8 a core up to 256 in all, and the
+    refusal says so; as many workers as the limit are accepted."""
+    assert (MAX_WORKERS_PER_CORE, MAX_WORKERS) == (8, 256)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set(range(cores)), raising=False)
+    assert available_cores() == cores and max_workers() == limit
+    message = (
+        rf"{limit + 1} worker processes is beyond the limit of {limit} on this machine "
+        rf"\(8 per core for its {cores} core\(s\), at most 256\)"
+    )
+    with pytest.raises(ConfigError, match=message):
+        ProcessPool(limit + 1)
+    with ProcessPool(limit) as pool:  # its workers start on the first submit, so none start here
+        assert pool.workers == limit
 
 
 @pytest.mark.parametrize("build", [
