@@ -3,13 +3,12 @@
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
-optuna = pytest.importorskip("optuna")
-ng = pytest.importorskip("nevergrad")
+optuna = pytest.importorskip("optuna", reason="needs the optuna extra: pip install -e '.[optuna]'")
+ng = pytest.importorskip("nevergrad", reason="needs the nevergrad extra: pip install -e '.[nevergrad]'")
 
-from alliance.errors import ConfigError  # noqa: E402
+from alliance.errors import AllianceError, ConfigError  # noqa: E402
 from alliance.integrations.nevergrad import AllianceAlgorithm, ParametrizedAlliance  # noqa: E402
 from alliance.integrations.optuna import AllianceSampler  # noqa: E402
 
@@ -101,7 +100,13 @@ def test_nevergrad_options(kwargs, match):
         ParametrizedAlliance(**kwargs)
 
 
-def test_errors_are_value_errors_too():
-    with pytest.raises(ValueError):
-        AllianceAlgorithm(ng.p.Array(shape=(2,)), budget=10)
-    assert np.isfinite(1.0)  # (ConfigError is both AllianceError and ValueError)
+@pytest.mark.parametrize("build", [
+    lambda: AllianceAlgorithm(ng.p.Array(shape=(2,)), budget=10),
+    lambda: AllianceSampler(seed=0, search_space={}),
+])
+def test_errors_are_value_errors_too(build):
+    """A caller who knows only the builtins catches the integrations' bad input as a ValueError, and one who
+    knows the package catches it as its AllianceError."""
+    with pytest.raises(ValueError) as info:
+        build()
+    assert type(info.value) is ConfigError and isinstance(info.value, AllianceError)

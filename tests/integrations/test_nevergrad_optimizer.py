@@ -5,7 +5,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-ng = pytest.importorskip("nevergrad")
+ng = pytest.importorskip("nevergrad", reason="needs the nevergrad extra: pip install -e '.[nevergrad]'")
 
 from integration_problem import BOUNDS, DIM, LIMIT, evaluate, objective, resource, recorded_minimize  # noqa: E402
 

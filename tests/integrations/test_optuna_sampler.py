@@ -4,7 +4,7 @@
 import numpy as np
 import pytest
 
-optuna = pytest.importorskip("optuna")
+optuna = pytest.importorskip("optuna", reason="needs the optuna extra: pip install -e '.[optuna]'")
 
 from integration_problem import BOUNDS, DIM, LIMIT, evaluate, recorded_minimize  # noqa: E402
 

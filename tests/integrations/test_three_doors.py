@@ -11,14 +11,15 @@ agree, and why:
   ``|L_i|``. Feasibility, and so every AA decision about feasible points, agrees; the least infeasible point
   (the restart centre before any point is feasible, and the result of a run that finds none) can differ.
   Tested below: with two resources of different limits the Optuna and Nevergrad doors agree with each other
-  and with ``minimize`` on the problem whose one resource is that sum, limit 0.
+  and with ``minimize`` on the problem whose one resource is that sum, limit 0; ``minimize`` on the two
+  resources as given evaluates other points only on a problem where no point is feasible.
 """
 
 import numpy as np
 import pytest
 
-optuna = pytest.importorskip("optuna")
-ng = pytest.importorskip("nevergrad")
+optuna = pytest.importorskip("optuna", reason="needs the optuna extra: pip install -e '.[optuna]'")
+ng = pytest.importorskip("nevergrad", reason="needs the nevergrad extra: pip install -e '.[nevergrad]'")
 
 from integration_problem import BOUNDS, DIM, LIMIT, Recorder  # noqa: E402
 
@@ -86,12 +87,15 @@ def test_one_resource_three_doors_same_points():
     np.testing.assert_array_equal(ng_best, result.x)
 
 
-def test_several_resources_where_the_doors_differ():
+@pytest.mark.parametrize("limits", [(-1.0, 30.0), (-4.0, 2.0)])
+def test_several_resources_where_the_doors_differ(limits):
     """Two resources with limits of different size: Optuna and Nevergrad agree with each other and with
-    minimize on the summed excess; minimize on the two resources as given ranks infeasible points by the
-    normalized excess instead, which only matters for the least infeasible point."""
+    minimize on the summed excess. minimize on the two resources as given ranks infeasible points by the
+    normalized excess instead, which only matters for the least infeasible point: where a feasible point is
+    found (x0 + x1 <= -1 and |x|^2 <= 30) it evaluates the same points; where none can be (x0 + x1 <= -4
+    needs |x|^2 >= 8 > 2) the restart centres differ, then the points, and each result is the least
+    infeasible point by its own measure."""
     seed = aa_seed(np.random.RandomState(RANDOM_STATE))
-    limits = (-1.0, 30.0)  # x0 + x1 <= -1 and |x|^2 <= 30
 
     def excess(x):
         return [float(x[0] + x[1]) - limits[0], float(x @ x) - limits[1]]
@@ -101,6 +105,14 @@ def test_several_resources_where_the_doors_differ():
 
         return objective(x), [sum(max(0.0, c) for c in excess(x))]
 
+    given_points = []
+
+    def as_given(x):
+        from integration_problem import objective
+
+        given_points.append(np.array(x))
+        return objective(x), [float(x[0] + x[1]), float(x @ x)]
+
     rec = Recorder()
     rec_evaluate = lambda x: (rec.points.append(np.array(x)), summed(x))[1]  # noqa: E731
     result = minimize(Problem(BOUNDS, rec_evaluate, resource_limits=[0.0]), budget=BUDGET, seed=seed, **OPTIONS)
@@ -109,4 +121,20 @@ def test_several_resources_where_the_doors_differ():
     np.testing.assert_array_equal(optuna_points, np.array(rec.points))
     np.testing.assert_array_equal(ng_points, np.array(rec.points))
     assert optuna_result.x.tolist() == ng_result.x.tolist() == result.x.tolist()
-    assert result.feasible
+
+    normalized = minimize(Problem(BOUNDS, as_given, resource_limits=limits), budget=BUDGET, seed=seed, **OPTIONS)
+    assert normalized.feasible == result.feasible == (limits == (-1.0, 30.0))
+    if result.feasible:
+        np.testing.assert_array_equal(np.array(given_points), np.array(rec.points))
+        assert normalized.x.tolist() == result.x.tolist()
+        return
+    first = next(i for i, (a, b) in enumerate(zip(given_points, rec.points)) if not np.array_equal(a, b))
+    assert first >= OPTIONS["n_tribes"], "the first iteration's tribes are drawn before any ranking"
+    assert normalized.x.tolist() != result.x.tolist()
+
+    def normalized_excess(x):
+        return sum(max(0.0, c) / abs(limit) for c, limit in zip(excess(x), limits))
+
+    assert min(summed(x)[1][0] for x in rec.points) == summed(result.x)[1][0]
+    assert min(normalized_excess(x) for x in given_points) == normalized_excess(normalized.x)
+    assert summed(normalized.x)[1][0] > summed(result.x)[1][0]  # the doors' measure prefers their own point
