@@ -45,4 +45,7 @@ def test_with_the_fall_as_a_hard_limit_a_run_is_feasible_exactly_when_one_of_its
         assert all(r.evaluation.resources == ((1.0,) if r.evaluation.info["fell"] else (0.0,)) for r in records)
         upright.append(any(not r.evaluation.info["fell"] for r in records))
     row = next(line for line in out.splitlines() if line.startswith("| cma | ") and "/3 |" in line)
-    assert f"| {sum(upright)}/3 |" in row and 0 < sum(upright)
+    assert f"| {sum(upright)}/3 |" in row and 0 < sum(upright) < 3, "the seeds should show both cases"
+    for seed in range(3):  # each run read back from its records: its result is feasible iff a gait stayed up
+        run = walk_methods.run_one("cma", *walk_methods.METHODS["cma"], seed, 6, None, str(tmp_path), 0.0)
+        assert run["simulated"] == 0 and run["feasible"] == upright[seed], f"seed {seed}"
