@@ -116,6 +116,14 @@ def test_one_run_and_its_report():
 
 
 def test_the_dask_overhead_stand_in_burns_the_cpu_time_it_is_given():
+    """The stand-in spends its durations on the CPU, as the kernel counts this process's time (through psutil,
+    as the benchmark counts its workers'), not waiting, and says how much it spent."""
+    pytest.importorskip("psutil", reason="dask_overhead counts CPU time with psutil, in the bench extra: "
+                        "pip install -e '.[bench]'")
     import dask_overhead
 
-    assert dask_overhead.spin([2.0, 3.0]) >= 0.005
+    before = dask_overhead._cpu_of_tree()
+    burnt = dask_overhead.spin([40.0, 60.0])
+    counted = dask_overhead._cpu_of_tree() - before
+    assert burnt >= 0.100
+    assert counted >= 0.100 - 0.02, f"the kernel counted {counted:.3f} s of CPU for 0.100 s spun"  # 10 ms ticks
