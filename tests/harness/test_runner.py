@@ -291,10 +291,16 @@ def test_a_run_recorded_before_configurations_were_stored_resumes_exactly(tmp_pa
     path = tmp_path / "runs.sqlite"
     with SQLiteStorage(path) as storage:
         first = run_recorded(problem, "alliance", 40, 7, {}, storage, "r")
+        expected = history(storage, "r")
     _as_if_recorded_by_an_older_version(path, lambda s: s.pop("configuration"), keep=25)
     with SQLiteStorage(path) as storage:
+        kept = storage.evaluations("r")
         again = run_recorded(problem, "alliance", 40, 7, {}, storage, "r")
         assert again.result == first.result and (again.replayed, again.simulated) == (25, 15)
+        assert history(storage, "r") == expected, "the resumed run's records are the uninterrupted run's"
+        final = storage.completed("r")
+        assert len(kept) == 25 and all(final[r.index] == r for r in kept), "the kept records are served as they were"
+        assert storage.get_run("r").status == FINISHED
         assert "configuration" not in storage.get_run("r").settings
 
 
@@ -343,9 +349,15 @@ def test_a_run_recorded_before_engines_were_stored_resumes_exactly(tmp_path):
     path = tmp_path / "runs.sqlite"
     with SQLiteStorage(path) as storage:
         first = run_recorded(_engined("physics 1.0"), "alliance", 40, 7, {}, storage, "r")
+        expected = history(storage, "r")
     _as_if_recorded_by_an_older_version(path, lambda s: s["problem"].pop("engine"), keep=25)
     with SQLiteStorage(path) as storage:
+        kept = storage.evaluations("r")
         again = run_recorded(_engined("physics 1.0"), "alliance", 40, 7, {}, storage, "r")
         assert again.result == first.result and (again.replayed, again.simulated) == (25, 15)
+        assert history(storage, "r") == expected, "the resumed run's records are the uninterrupted run's"
+        final = storage.completed("r")
+        assert len(kept) == 25 and all(final[r.index] == r for r in kept), "the kept records are served as they were"
+        assert storage.get_run("r").status == FINISHED
         assert "engine" not in storage.get_run("r").settings["problem"], "the run stays as it was recorded"
 

@@ -143,9 +143,18 @@ class _Stop(Exception):
     pass
 
 
+def _history(storage):
+    """What run 'r' depends on, record by record, the episodes of each included (not timings or worker ids)."""
+    return [(r.index, r.point, r.objective, r.resources, r.status, r.message, dict(r.info))
+            for r in storage.evaluations("r")]
+
+
 def test_a_robust_search_resumes_exactly():
+    """Stopped after 11 evaluations and run again, a robust search serves the 11 as recorded, simulates the
+    rest, and leaves the records (each candidate's episodes included) and the result of the uninterrupted run."""
     problem = WalkTask(duration=1.0).problem(episodes=2, perturbation=START, fall_limit=0.5)
-    whole = run_recorded(problem, "alliance", 30, 3, {}, InMemoryStorage(), "r")
+    whole_storage = InMemoryStorage()
+    whole = run_recorded(problem, "alliance", 30, 3, {}, whole_storage, "r")
     storage, seen = InMemoryStorage(), []
 
     def stop_after_11(index, point, evaluation):
@@ -155,9 +164,14 @@ def test_a_robust_search_resumes_exactly():
 
     with pytest.raises(_Stop):
         run_recorded(problem, "alliance", 30, 3, {}, storage, "r", on_result=stop_after_11)
+    kept = storage.evaluations("r")
     resumed = run_recorded(problem, "alliance", 30, 3, {}, storage, "r")
     assert resumed.result == whole.result
     assert (resumed.simulated, resumed.replayed) == (30 - 11, 11)
+    assert _history(storage) == _history(whole_storage)
+    assert all(len(r.info["episodes"]) == 2 for r in storage.evaluations("r") if not r.evaluation.failed)
+    final = storage.completed("r")
+    assert len(kept) == 11 and all(final[r.index] == r for r in kept), "the kept records are served as they were"
     assert whole.result == minimize(problem, "alliance", budget=30, seed=3)
     assert len(whole.result.info["episodes"]) == 2
 
