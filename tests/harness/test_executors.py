@@ -176,29 +176,36 @@ def test_a_process_started_while_sigint_is_blocked_starts_with_it_blocked_and_th
     assert blocked & (1 << (signal.SIGINT - 1))  # the child started with SIGINT blocked, as pool workers do
 
 
-def test_a_local_dask_worker_drops_only_the_heartbeat_its_own_closing_cuts_short():
-    import logging
-    from types import SimpleNamespace
+def test_a_local_dask_worker_drops_only_the_heartbeat_its_own_closing_cuts_short(dask_local):
+    """On each worker of a real local cluster (the executor registers the plugin): a running worker's failed
+    heartbeat is still logged; once it is closing, that one error is dropped and no other."""
 
-    from distributed.core import Status
+    def check(dask_worker):
+        import logging
 
-    from alliance.harness._dask_plugins import QuietWorkerClose
+        from distributed.core import Status
 
-    logger = logging.getLogger("distributed.worker")
+        from alliance.harness._dask_plugins import QuietWorkerClose
 
-    def kept(message):
-        record = logger.makeRecord(logger.name, logging.ERROR, __file__, 0, message, (), None)
-        return logger.filter(record)
+        logger = logging.getLogger("distributed.worker")
 
-    worker = SimpleNamespace(status=Status.running)
-    plugin = QuietWorkerClose()
-    plugin.setup(worker)
-    try:
+        def kept(message):
+            return bool(logger.filter(logger.makeRecord(logger.name, logging.ERROR, __file__, 0, message, (), None)))
+
         heartbeat = "Failed to communicate with scheduler during heartbeat."
-        assert kept(heartbeat)  # a running worker's failed heartbeat is still logged
-        worker.status = Status.closing
-        assert not kept(heartbeat)
-        assert kept("Unexpected exception during heartbeat. Closing worker.")
-    finally:
-        plugin.teardown(worker)
-    assert kept(heartbeat)
+        seen = {"registered": QuietWorkerClose.name in dask_worker.plugins, "running": kept(heartbeat)}
+        # The status is set under the property, which would tell the scheduler; nothing else on this worker
+        # runs meanwhile, since this function holds its event loop.
+        running, dask_worker._status = dask_worker._status, Status.closing
+        try:
+            seen["closing"] = kept(heartbeat)
+            seen["other"] = kept("Unexpected exception during heartbeat. Closing worker.")
+        finally:
+            dask_worker._status = running
+        seen["again"] = kept(heartbeat)
+        return seen
+
+    answers = dask_local.client.run(check)
+    assert len(answers) == 2
+    for address, seen in answers.items():
+        assert seen == {"registered": True, "running": True, "closing": False, "other": True, "again": True}, address
