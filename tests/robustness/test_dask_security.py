@@ -31,19 +31,26 @@ def test_every_address_of_the_cluster_is_tls_on_loopback(cluster):
 
 
 def test_another_process_cannot_join_it(cluster):
+    import ssl
+
     from distributed import Client
+    from distributed.comm.core import FatalCommClosedError
     from distributed.security import Security
 
     address = cluster.client.scheduler.address
-    # with credentials of its own (another certificate authority): the TLS handshake fails
-    with pytest.raises(ExecutorError):
+    clients = set(cluster.cluster.scheduler.clients)
+    # with credentials of its own (another certificate authority): the TLS handshake fails on our certificate
+    with pytest.raises(ExecutorError, match=r"the TLS handshake with the Dask scheduler at tls://.* failed: .*"
+                       r"certificate verify failed"):
         DaskRemoteExecutor(address, connect_timeout=2.0, security=Security.temporary())
     # without TLS at all
     with pytest.raises(ExecutorError, match="does not speak Dask|no Dask scheduler answered|without a Dask handshake"):
         make_executor(dask=address.replace("tls://", "tcp://"), connect_timeout=2.0)
-    # nor with Dask's own client, around our checks
-    with pytest.raises(Exception):
+    # nor with Dask's own client, around our checks: refused for the certificate, not for a timeout
+    with pytest.raises(FatalCommClosedError, match="TLS certificate does not match") as refused:
         Client(address, timeout=2, security=Security.temporary()).close()
+    assert isinstance(refused.value.__cause__, ssl.SSLCertVerificationError)
+    assert set(cluster.cluster.scheduler.clients) == clients, "no other client was admitted"
     assert cluster.submit(sum, [1, 2]).result(timeout=30) == 3, "the cluster still serves its own client"
 
 
