@@ -47,13 +47,28 @@ def count(db) -> int:
 
 CREATE = textwrap.dedent(
     """
-    import sys, time
+    import os, sys, time
     from alliance import Evaluation
     from alliance.harness import SQLiteStorage
-    folder, name, start, n = sys.argv[1], sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
+    folder, name, other, n = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+    inspect = SQLiteStorage._inspect
+
+    def inspect_then_wait(self):
+        # Both processes must have looked at the file and found it new before either creates it: the race
+        # itself, however late one of them starts. Each says what it found, then waits for the other.
+        version = inspect(self)
+        with open(f"{folder}/{name}-{self.path.name}.tmp", "w") as mark:
+            mark.write(repr(version))
+        os.replace(f"{folder}/{name}-{self.path.name}.tmp", f"{folder}/{name}-{self.path.name}.found")
+        deadline = time.monotonic() + 120
+        while not os.path.exists(f"{folder}/{other}-{self.path.name}.found"):
+            if time.monotonic() > deadline:
+                sys.exit(f"{other} never looked at {self.path.name}")
+            time.sleep(0.005)
+        return version
+
+    SQLiteStorage._inspect = inspect_then_wait
     for i in range(n):
-        while time.time() < start + 0.25 * i:   # both processes create file i at the same moment
-            pass
         with SQLiteStorage(f"{folder}/runs{i}.sqlite") as storage:
             storage.open_run(name, {"seed": i})
             storage.record(name, 0, [float(i)], Evaluation(float(i), ()))
@@ -64,16 +79,18 @@ CREATE = textwrap.dedent(
 
 def test_two_processes_creating_one_records_file_at_once_both_succeed(tmp_path):
     n = 8
-    start = time.time() + 2.0  # both interpreters are up by then
+    names = ("left", "right")
     procs = [
-        subprocess.Popen([sys.executable, "-c", CREATE, str(tmp_path), name, str(start), str(n)],
+        subprocess.Popen([sys.executable, "-c", CREATE, str(tmp_path), name, other, str(n)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        for name in ("left", "right")
+        for name, other in (names, names[::-1])
     ]
     for proc in procs:
-        out, err = proc.communicate(timeout=120)
+        out, err = proc.communicate(timeout=180)
         assert proc.returncode == 0, err
     for i in range(n):
+        found = {name: (tmp_path / f"{name}-runs{i}.sqlite.found").read_text() for name in names}
+        assert found == {"left": "None", "right": "None"}, f"both found runs{i}.sqlite new before it was created"
         with SQLiteStorage(tmp_path / f"runs{i}.sqlite") as storage:
             assert sorted(r.name for r in storage.runs()) == ["left", "right"]
             assert all(r.n_evaluations == 1 and r.status == "finished" for r in storage.runs())
