@@ -1,11 +1,12 @@
 """Fixtures shared by the harness's tests: every storage backend, a cheap picklable problem, call logs,
-and one local Dask cluster for the session.
+one local Dask cluster for the session, and command lines held still part-way for a signal.
 
 The problems' functions live in :mod:`alliance.harness._testing` (worker processes import them by name).
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -163,3 +164,65 @@ def healed():
     """``healed(*dask_executors)``: wait until their cluster has both workers again, and each executor an
     evaluation actor on each of them (no more, no fewer); False if not within a minute."""
     return _healed
+
+
+# --------------------------------------------------------------------------------------------- held commands
+
+#: ``python -c _HOLD MARK N ARGS...`` runs ``alliance ARGS...``; the call that records its N-th evaluation
+#: (in any of its threads) creates the file MARK, and it and every later one wait until MARK.go exists.
+_HOLD = """
+import itertools, sys, time
+from pathlib import Path
+from alliance.cli import main
+from alliance.harness import SQLiteStorage
+
+mark, at, calls = Path(sys.argv[1]), int(sys.argv[2]), itertools.count(1)
+go = mark.with_name(mark.name + ".go")
+record = SQLiteStorage.record
+
+def record_then_hold(self, *args, **kwargs):
+    written = record(self, *args, **kwargs)
+    if next(calls) >= at:
+        mark.touch()
+        while not go.exists():
+            time.sleep(0.005)
+    return written
+
+SQLiteStorage.record = record_then_hold
+sys.exit(main(sys.argv[3:]))
+"""
+
+
+class Hold:
+    """A command line that stops still once it has recorded ``at`` evaluations, until :meth:`release`: a
+    signal sent after :meth:`wait` always finds its run part-way, however fast or loaded the machine."""
+
+    def __init__(self, folder: Path, at: int) -> None:
+        self.mark = folder / f"held-at-{at}"
+        self.at = at
+
+    def command(self, *args: object) -> list[str]:
+        """The command line running ``alliance *args`` held at the ``at``-th record."""
+        return [sys.executable, "-c", _HOLD, str(self.mark), str(self.at), *map(str, args)]
+
+    def wait(self, process, timeout: float = 300.0) -> None:
+        """Wait until the run holds; fail (killing it) if it ends first or does not hold within ``timeout``."""
+        deadline = time.monotonic() + timeout
+        while not self.mark.exists():
+            if process.poll() is not None:
+                out, err = process.communicate()
+                pytest.fail(f"the run ended (rc {process.returncode}) before its record {self.at}:\n{out}\n{err}")
+            if time.monotonic() > deadline:
+                process.kill()
+                pytest.fail(f"the run did not reach its record {self.at} within {timeout:.0f} s")
+            time.sleep(0.01)
+
+    def release(self) -> None:
+        """Let the held run (and any later record) go on."""
+        self.mark.with_name(self.mark.name + ".go").touch()
+
+
+@pytest.fixture
+def hold(tmp_path):
+    """``hold(at)``: a :class:`Hold` whose files are in the test's folder."""
+    return lambda at: Hold(tmp_path, at)

@@ -53,11 +53,12 @@ def _as_a_terminal_job():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def start(*args, cwd):
-    """Start the command line in its own process group (as a shell job is), output to pipes."""
+def start(*args, cwd, hold=None):
+    """Start the command line in its own process group (as a shell job is), output to pipes; with ``hold``
+    (the ``hold`` fixture's), held still part-way until the test signals it."""
     return subprocess.Popen(
-        [*PYTHON, *map(str, args)], cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True, preexec_fn=_as_a_terminal_job,
+        hold.command(*args) if hold is not None else [*PYTHON, *map(str, args)], cwd=cwd, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_a_terminal_job,
     )
 
 
@@ -74,20 +75,6 @@ def recorded(db: Path) -> int:
             con.close()
     except sqlite3.Error:
         return 0
-
-
-def wait_for_records(process, db: Path, at_least: int, timeout: float = 60.0) -> int:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        n = recorded(db)
-        if n >= at_least:
-            return n
-        if process.poll() is not None:
-            out, err = process.communicate()
-            pytest.fail(f"the run ended (rc {process.returncode}) before {at_least} records:\n{out}\n{err}")
-        time.sleep(0.02)
-    process.kill()
-    pytest.fail(f"fewer than {at_least} records after {timeout} s")
 
 
 def history(db: Path, name: str):
@@ -162,19 +149,21 @@ def test_optimize_end_to_end_then_walk_and_runs(tmp_path):
 # --------------------------------------------------------------------------------------------- resume
 
 
-def test_sigkill_part_way_then_resume_gives_the_uninterrupted_history(tmp_path):
+def test_sigkill_part_way_then_resume_gives_the_uninterrupted_history(tmp_path, hold):
     """Issue 4, item 2: a real subprocess killed with SIGKILL, resumed by the same command."""
     cut, whole = tmp_path / "cut.sqlite", tmp_path / "whole.sqlite"
-    process = start(*LONG, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path)
+    held = hold(40)
+    process = start(*LONG, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path, hold=held)
     try:
-        wait_for_records(process, cut, 40)
+        held.wait(process)
+        assert recorded(cut) == 40, "the records file holds what the run recorded before it held"
     finally:
         os.killpg(process.pid, signal.SIGKILL)  # the driver and its workers, with no warning
-        process.communicate(timeout=30)
+        process.communicate(timeout=60)
     assert process.returncode == -signal.SIGKILL
     killed_at = time.time()
     before = records(cut, LONG_NAME)
-    assert 40 <= len(before) < 200
+    assert len(before) == 40  # held at its 40th record: killed part-way, however fast the run
     assert run_info(cut, LONG_NAME).status == INTERRUPTED  # its process is dead: nobody holds the run
 
     resumed = cli(*LONG, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path)
@@ -196,13 +185,17 @@ def test_sigkill_part_way_then_resume_gives_the_uninterrupted_history(tmp_path):
     assert run_info(cut, LONG_NAME).result == run_info(whole, LONG_NAME).result
 
 
-def stop_part_way(where, db, cwd, send):
-    """Start the serial AA run, ``send(process)`` once 20 evaluations are recorded; the process and its stderr."""
-    process = start(*SERIAL_AA, *where, "--db", db, cwd=cwd)
+def stop_part_way(where, db, cwd, send, hold):
+    """Start the serial AA run, ``send(process)`` once it holds at its 20th record (then let it go on, for
+    whatever the signal has not stopped yet); the process and its stderr."""
+    held = hold(20)
+    process = start(*SERIAL_AA, *where, "--db", db, cwd=cwd, hold=held)
     try:
-        wait_for_records(process, db, 20)
+        held.wait(process)
+        assert recorded(db) == 20, "the records file holds what the run recorded before it held"
         send(process)
-        _, err = process.communicate(timeout=60)
+        held.release()
+        _, err = process.communicate(timeout=300)
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
@@ -210,12 +203,13 @@ def stop_part_way(where, db, cwd, send):
 
 
 @pytest.mark.parametrize("where", [["--workers", "2"], ["--dask", "local:2"]], ids=["pool", "dask"])
-def test_ctrl_c_stops_cleanly_and_the_same_command_resumes(tmp_path, where):
+def test_ctrl_c_stops_cleanly_and_the_same_command_resumes(tmp_path, where, hold):
     db = tmp_path / "runs.sqlite"
     # what Ctrl-C in a terminal does: SIGINT to the whole process group
-    process, err = stop_part_way(where, db, tmp_path, lambda p: os.killpg(p.pid, signal.SIGINT))
+    process, err = stop_part_way(where, db, tmp_path, lambda p: os.killpg(p.pid, signal.SIGINT), hold)
     assert process.returncode == 130, err
     kept = records(db, SERIAL_AA_NAME)
+    assert 20 <= len(kept) < 200
     assert f"interrupted: {len(kept)} evaluations are recorded in {db}" in err
     assert "run the same command again to resume" in err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err  # neither the driver nor its workers
@@ -538,12 +532,13 @@ def test_verification_episodes_score_a_candidate_within_the_limits_on_more_and_n
     assert all(len(r.evaluation.info["episodes"]) == 5 and r.evaluation.info["verified"] for r in records(db, name))
 
 
-def test_sigterm_stops_like_ctrl_c_marks_the_run_interrupted_and_the_same_command_resumes(tmp_path):
+def test_sigterm_stops_like_ctrl_c_marks_the_run_interrupted_and_the_same_command_resumes(tmp_path, hold):
     db = tmp_path / "runs.sqlite"
     # `kill PID`, or a batch scheduler ending the job: SIGTERM to the driver only
-    process, err = stop_part_way(["--workers", "2"], db, tmp_path, lambda p: p.send_signal(signal.SIGTERM))
+    process, err = stop_part_way(["--workers", "2"], db, tmp_path, lambda p: p.send_signal(signal.SIGTERM), hold)
     assert process.returncode == 143, err
     kept = records(db, SERIAL_AA_NAME)
+    assert 20 <= len(kept) < 200
     assert f"interrupted: {len(kept)} evaluations are recorded in {db}" in err and "Traceback" not in err
     assert run_info(db, SERIAL_AA_NAME).status == INTERRUPTED
     again = cli(*SERIAL_AA, "--workers", "2", "--db", db, cwd=tmp_path)

@@ -8,7 +8,6 @@ import signal
 import sqlite3
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -194,8 +193,9 @@ def _as_a_terminal_job():
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT])
-def test_killed_experiment_resumes_to_the_uninterrupted_records(tmp_path, sig):
-    # A real subprocess, killed while its runs are under way; the same command then finishes it.
+def test_killed_experiment_resumes_to_the_uninterrupted_records(tmp_path, sig, hold):
+    # A real subprocess, killed while its runs are under way (held still at its 25th record until the signal
+    # is sent, then let go on for whatever the signal has not stopped); the same command then finishes it.
     args = ["experiment", "paper-unconstrained", "--budget", "30", "--seeds", "2", "--arms", "alliance,ga",
             "--duration", "0.4", "--workers", "1", "--concurrent", "2", "--quiet"]
     reference = tmp_path / "reference.sqlite"
@@ -203,17 +203,21 @@ def test_killed_experiment_resumes_to_the_uninterrupted_records(tmp_path, sig):
     db = tmp_path / "killed.sqlite"
     cmd = [sys.executable, "-m", "alliance.cli", *args, "--db", str(db)]
     log = tmp_path / "stderr.txt"
+    held = hold(25)
     with open(log, "w") as err:
         # Its own process group, like a shell job: the signal goes to the driver and its workers, as a
         # terminal's Ctrl-C does (SIGKILL of the whole group: the machine going down).
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True,
-                                preexec_fn=_as_a_terminal_job)
-        deadline = time.monotonic() + 120
-        while _count(db) < 25 and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert proc.poll() is None, "the experiment ended before it could be killed: " + log.read_text()
+        proc = subprocess.Popen(held.command(*args, "--db", db), stdout=subprocess.DEVNULL, stderr=err,
+                                start_new_session=True, preexec_fn=_as_a_terminal_job)
+        try:
+            held.wait(proc)
+            assert 25 <= _count(db) <= 26, "each of the two runs holds at its first record from the 25th"
+        except BaseException:
+            os.killpg(proc.pid, signal.SIGKILL)
+            raise
         os.killpg(proc.pid, sig)
-        proc.wait(timeout=60)
+        held.release()
+        proc.wait(timeout=300)
     if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL
     else:
