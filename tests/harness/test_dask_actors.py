@@ -55,24 +55,48 @@ def test_what_cannot_be_pickled_fails_its_own_future_at_once(dispatcher):
     assert dispatcher.submit(pow, 2, 10).result(timeout=30) == 1024
 
 
-def test_a_worker_holds_one_evaluation_waiting_and_the_rest_go_where_there_is_room(dispatcher):
-    # Both workers busy with a long call; the next two wait one on each worker; six more wait here, and
-    # run as soon as a worker has room (on the worker that finished, not behind the other long call).
-    finished: dict[int, float] = {}
+def _gated():
+    """A call for the workers, ``gated(folder, key, go)``: it creates ``folder/key.started``, then waits until
+    ``folder/go`` exists (at most two minutes) and returns its process id, so that a test, not a clock, says
+    when each call ends. (Made here, not at module level, so that it travels by value to the workers.)"""
 
-    def timed(future, key):
-        future.add_done_callback(lambda _: finished.setdefault(key, time.monotonic()))
-        return future
+    def gated(folder, key, go):
+        import os
+        import time
+        from pathlib import Path
 
-    long_call = timed(dispatcher.submit(pid_after, 1.5), -1)
-    timed(dispatcher.submit(pid_after, 0.3), -2)
-    time.sleep(0.1)
-    short = [timed(dispatcher.submit(pid_after, 0.05), i) for i in range(8)]
-    for future in short:
-        future.result(timeout=30)
-    long_call.result(timeout=30)
-    behind = [i for i in range(8) if finished[i] > finished[-1]]
-    assert len(behind) <= 1  # only the one waiting on the worker of the 1.5 s call
+        Path(folder, f"{key}.started").touch()
+        deadline = time.monotonic() + 120
+        while not Path(folder, go).exists():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{key} was never let go")
+            time.sleep(0.005)
+        return os.getpid()
+
+    return gated
+
+
+def test_a_worker_holds_one_evaluation_waiting_and_the_rest_go_where_there_is_room(dispatcher, tmp_path, wait_for):
+    # Both workers busy with a held call; of eight short calls, one waits on each worker and the rest here.
+    # Once the second held call ends, the short ones run on its worker as it has room; only the one waiting
+    # on the worker of the first held call stays behind it, and runs there when that call ends.
+    gated, folder = _gated(), str(tmp_path)
+    try:
+        first = dispatcher.submit(gated, folder, "first", "first.go")
+        second = dispatcher.submit(gated, folder, "second", "second.go")
+        assert wait_for(lambda: (tmp_path / "first.started").exists() and (tmp_path / "second.started").exists())
+        short = [dispatcher.submit(pid_after, 0.0) for _ in range(8)]
+        (tmp_path / "second.go").touch()
+        second_pid = second.result(timeout=60)
+        assert wait_for(lambda: sum(f.done() for f in short) == 7), "seven short calls go where there is room"
+        behind = [f for f in short if not f.done()]
+        assert len(behind) == 1 and not first.done(), "one waits on the busy worker, behind its call"
+        assert {f.result(timeout=0) for f in short if f.done()} == {second_pid}
+    finally:
+        (tmp_path / "first.go").touch()
+        (tmp_path / "second.go").touch()
+    first_pid = first.result(timeout=60)
+    assert first_pid != second_pid and behind[0].result(timeout=60) == first_pid
 
 
 def test_cancelled_calls_that_were_still_queued_never_run(dispatcher, tmp_path):
@@ -103,16 +127,21 @@ def test_a_killed_worker_fails_its_calls_with_worker_lost_and_its_successor_is_u
     assert len(after) == 2 and after != before
 
 
-def test_a_closed_dispatcher_refuses_work(cluster):
+def test_a_closed_dispatcher_refuses_work(cluster, tmp_path, wait_for):
     dispatcher = ActorDispatcher(cluster.client)
-    queued = [dispatcher.submit(pid_after, 0.5) for _ in range(8)]
-    time.sleep(0.1)
-    dispatcher.close()
-    # nothing is left hanging: queued calls are cancelled, those on the workers fail
+    gated, folder = _gated(), str(tmp_path)
+    try:
+        queued = [dispatcher.submit(gated, folder, f"call{i}", "go") for i in range(8)]
+        # two run, one on each worker, and two wait on them (one each): sent, so running for their futures
+        assert wait_for(lambda: len(list(tmp_path.glob("*.started"))) == 2 and sum(f.running() for f in queued) == 4)
+        dispatcher.close()
+    finally:
+        (tmp_path / "go").touch()
+    # nothing is left hanging: the four still queued here are cancelled, the four sent to the workers fail
     assert all(f.done() for f in queued)
-    assert sum(f.cancelled() for f in queued) >= 3
+    assert sum(f.cancelled() for f in queued) == 4
     running = [f for f in queued if not f.cancelled()]
-    assert running and all(isinstance(f.exception(), ExecutorError) for f in running)
+    assert len(running) == 4 and all(isinstance(f.exception(), ExecutorError) for f in running)
     with pytest.raises(ExecutorError, match="closed"):
         dispatcher.submit(pow, 2, 2)
     with pytest.raises(ConfigError, match="refresh"):
