@@ -31,8 +31,8 @@ from alliance.cli import main
 from alliance.harness import FINISHED, INTERRUPTED, RUNNING, SQLiteStorage
 
 PYTHON = [sys.executable, "-m", "alliance.cli"]
-#: The run the kill and Ctrl-C tests interrupt: long enough (a few seconds on two cores) to be caught
-#: part-way, short enough to finish twice within the test time.
+#: The run the kill test interrupts (held still part-way by the ``hold`` fixture until the signal is sent),
+#: short enough to finish twice within the test time.
 LONG = ["optimize", "--budget", "200", "--seed", "3", "--option", "batch=2", "--workers", "2"]
 LONG_NAME = "alliance-b200-s3-free-batch2"
 #: For Ctrl-C: AA one point at a time on two workers, so that one worker is idle, waiting for work, when
