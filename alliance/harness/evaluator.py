@@ -66,6 +66,7 @@ from __future__ import annotations
 import concurrent.futures
 import pickle
 import time
+import sys
 from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -129,10 +130,7 @@ def _wait_any(futures: list[Any]) -> list[Any]:
     if all(isinstance(f, concurrent.futures.Future) for f in futures):
         done, _ = concurrent.futures.wait(futures, return_when=concurrent.futures.FIRST_COMPLETED)
         return list(done)
-    try:
-        import distributed
-    except ImportError:  # pragma: no cover
-        distributed = None
+    distributed = sys.modules.get("distributed")  # Dask futures exist only where Distributed (an extra) was imported
     if distributed is not None and all(isinstance(f, distributed.Future) for f in futures):
         distributed.wait(futures, return_when="FIRST_COMPLETED")
         return [f for f in futures if f.done()]
