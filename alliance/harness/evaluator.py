@@ -65,8 +65,8 @@ from __future__ import annotations
 
 import concurrent.futures
 import pickle
-import time
 import sys
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
