@@ -6,7 +6,7 @@
   (``ng.optimizers.registry["AllianceAlgorithm"]``, registered when the module is imported).
 
 The names below are imported on first use, so that ``import alliance`` imports neither Optuna nor
-Nevergrad.
+Nevergrad, which are optional extras (``pip install "alliance[optuna]"``, ``"alliance[nevergrad]"``).
 """
 
 from __future__ import annotations
@@ -26,5 +26,16 @@ _LAZY = {
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
+        try:
+            module = importlib.import_module(_LAZY[name])
+        except ModuleNotFoundError as exc:
+            package = (exc.name or "").partition(".")[0]
+            if package not in ("optuna", "nevergrad"):
+                raise
+            raise ModuleNotFoundError(
+                f"{name} needs {package}, an optional extra that is not installed; install it: "
+                f'pip install "alliance[{package}]"',
+                name=exc.name,
+            ) from exc
+        return getattr(module, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -27,19 +27,35 @@ METHODS: dict[str, str] = {
 }
 NEVERGRAD = "alliance.optim.ng:NevergradOptimizer"
 
+#: The optional packages behind some methods, each with the extra of ``alliance`` that installs it.
+EXTRAS: dict[str, str] = {"optuna": "optuna", "nevergrad": "nevergrad"}
+
 
 def optimizer_class(method: str) -> Callable[..., Optimizer]:
-    """The optimizer class behind a method name (``"nevergrad:<Name>"`` gives the Nevergrad adapter)."""
+    """The optimizer class behind a method name (``"nevergrad:<Name>"`` gives the Nevergrad adapter).
+
+    Raises:
+        ConfigError: If the method's library is an optional extra that is not installed.
+    """
     target = NEVERGRAD if method.startswith("nevergrad:") else METHODS[method]
     module, name = target.split(":")
-    return getattr(importlib.import_module(module), name)
+    try:
+        return getattr(importlib.import_module(module), name)
+    except ModuleNotFoundError as exc:
+        package = (exc.name or "").partition(".")[0]
+        if package not in EXTRAS:
+            raise
+        raise ConfigError(
+            f"method {method!r} needs {package}, an optional extra that is not installed ({exc}); "
+            f'install it: pip install "alliance[{EXTRAS[package]}]"'
+        ) from exc
 
 
 def make_optimizer(problem: Problem, method: str = "alliance", budget: int = 2000, seed: Seed = 0, **options: Any) -> Optimizer:
     """Create the optimizer ``method`` for ``problem`` (see :func:`minimize`).
 
     Raises:
-        ConfigError: On an unknown method or option.
+        ConfigError: On an unknown method or option, or a method whose optional library is not installed.
     """
     if not isinstance(method, str):
         raise ConfigError(f"method must be a string, got {method!r}")
@@ -84,7 +100,9 @@ def minimize(
         The frozen :class:`Result`.
 
     Raises:
-        ConfigError: On an unknown method, an unknown option or a bad budget.
+        ConfigError: On an unknown method, an unknown option or a bad budget, or a method whose optional
+            library is not installed (``"optuna"``, ``"nevergrad:<Name>"``: ``pip install "alliance[optuna]"``,
+            ``"alliance[nevergrad]"``).
 
     Example:
         >>> import numpy as np
