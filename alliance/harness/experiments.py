@@ -583,27 +583,7 @@ def run_experiment(
     """
     start = time.perf_counter()
     record_name = experiment_record_name(experiment.name)
-    stored = storage.get_run(record_name)
-    choice: dict[str, Any] | None = None
-    if not experiment.constrained:
-        if energy_limit is not None:
-            raise ConfigError(f"experiment {experiment.name!r} is unconstrained: it takes no energy limit")
-        limit = None
-    else:
-        if energy_limit is None and stored is not None:  # the same command again: the stored limit
-            energy_limit = stored.settings.get("energy_limit")
-            choice = (stored.result or {}).get("energy_limit_choice")
-        elif energy_limit is None:
-            energy_limit = "auto"
-        if energy_limit == "auto":
-            limit, choice = choose_energy_limit(storage, experiment, where)
-        else:
-            try:
-                limit = float(energy_limit)  # type: ignore[arg-type]
-            except (TypeError, ValueError):
-                raise ConfigError(f"--energy-limit expects auto or a number of joules, got {energy_limit!r}") from None
-            if not (limit > 0 and math.isfinite(limit)):
-                raise ConfigError(f"--energy-limit must be a positive number of joules, got {energy_limit!r}")
+    limit, choice = _energy_limit(experiment, storage, storage.get_run(record_name), energy_limit, where)
     experiment.check(limit)
     settings = experiment.settings(limit)
     storage.open_run(record_name, settings)  # refuses other settings under this name before writing anything
@@ -614,26 +594,142 @@ def run_experiment(
     if problem is None:
         problem = experiment.problem(limit)
     in_process = executor is None or getattr(executor, "in_process", False)
-    workers = max(1, int(getattr(executor, "workers", 1) or 1))
-    if concurrent is None:
-        concurrent = 1 if in_process else 2 * workers
-    if isinstance(concurrent, bool) or not isinstance(concurrent, int) or concurrent < 1:
-        raise ConfigError(f"concurrent runs must be an integer >= 1, got {concurrent!r}")
-
+    concurrent = _concurrent_runs(executor, in_process, concurrent)
     todo: list[tuple[Arm, int]] = []
     for arm, seed in experiment.jobs():
         info = storage.get_run(experiment.run_name(arm, seed))
         if info is None or info.status != FINISHED:
             todo.append((arm, seed))
-    guarded = _GuardedStorage(storage)
-    counts = {"simulated": 0, "replayed": 0, "copied": 0}
-    lock = threading.Lock()
-    errors: list[BaseException] = []
+    runs = _ExperimentRuns(experiment, storage, problem, executor, in_process, progress)
     if progress is not None:
         progress.start(experiment, storage, limit)
+    try:
+        runs.run_all(todo, concurrent)
+    except BaseException:
+        storage.set_status(record_name, INTERRUPTED)
+        raise
+    finally:
+        if progress is not None:
+            progress.close()
+    storage.set_status(record_name, FINISHED)
+    counts = runs.counts
+    return ExperimentOutcome(
+        experiment.name, len(experiment.jobs()), counts["simulated"], counts["replayed"], limit, choice,
+        time.perf_counter() - start, counts["copied"],
+    )
 
-    def one(arm: Arm, seed: int) -> None:
-        name = experiment.run_name(arm, seed)
+
+def _energy_limit(
+    experiment: Experiment, storage: Storage, stored: RunInfo | None, energy_limit: float | str | None, where: str
+) -> tuple[float | None, dict[str, Any] | None]:
+    """The energy limit of a :func:`run_experiment` call, and what ``auto`` chose it from (None if it did not).
+
+    ``energy_limit`` as :func:`run_experiment` takes it; ``stored`` is the experiment's record, if any.
+
+    Raises:
+        ConfigError: On a limit for an unconstrained experiment, a limit that is not a positive number, or
+            ``auto`` without the finished unconstrained records.
+    """
+    choice: dict[str, Any] | None = None
+    if not experiment.constrained:
+        if energy_limit is not None:
+            raise ConfigError(f"experiment {experiment.name!r} is unconstrained: it takes no energy limit")
+        return None, choice
+    if energy_limit is None and stored is not None:  # the same command again: the stored limit
+        energy_limit = stored.settings.get("energy_limit")
+        choice = (stored.result or {}).get("energy_limit_choice")
+    elif energy_limit is None:
+        energy_limit = "auto"
+    if energy_limit == "auto":
+        return choose_energy_limit(storage, experiment, where)
+    try:
+        limit = float(energy_limit)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ConfigError(f"--energy-limit expects auto or a number of joules, got {energy_limit!r}") from None
+    if not (limit > 0 and math.isfinite(limit)):
+        raise ConfigError(f"--energy-limit must be a positive number of joules, got {energy_limit!r}")
+    return limit, choice
+
+
+def _concurrent_runs(executor: Any, in_process: bool, concurrent: int | None) -> int:
+    """How many runs :func:`run_experiment` keeps going at once: ``concurrent``, by default twice the
+    executor's workers (one run when evaluations run in this process).
+
+    Raises:
+        ConfigError: If ``concurrent`` is not an integer >= 1.
+    """
+    workers = max(1, int(getattr(executor, "workers", 1) or 1))
+    if concurrent is None:
+        concurrent = 1 if in_process else 2 * workers
+    if isinstance(concurrent, bool) or not isinstance(concurrent, int) or concurrent < 1:
+        raise ConfigError(f"concurrent runs must be an integer >= 1, got {concurrent!r}")
+    return concurrent
+
+
+class _ExperimentRuns:
+    """The runs of one :func:`run_experiment` call: one after another in this process, or several at once, one
+    thread each, over the shared executor.
+
+    The first error of a run stops them all: from then on the storage records nothing (:class:`_GuardedStorage`),
+    the executor is shut down so that the runs' threads wake up, and the error is raised in the calling thread.
+
+    Attributes:
+        counts: Episodes ``"simulated"``, ``"replayed"`` and ``"copied"`` by the runs so far.
+    """
+
+    def __init__(
+        self, experiment: Experiment, storage: Storage, problem: Any, executor: Any, in_process: bool, progress: Any
+    ) -> None:
+        self.experiment = experiment
+        self.storage = storage
+        self.problem = problem
+        self.executor = executor
+        self.in_process = in_process
+        self.progress = progress
+        self.guarded = _GuardedStorage(storage)
+        self.counts = {"simulated": 0, "replayed": 0, "copied": 0}
+        self._lock = threading.Lock()
+        self._errors: list[BaseException] = []
+
+    def run_all(self, todo: list[tuple[Arm, int]], concurrent: int) -> None:
+        """Run every ``(arm, seed)`` of ``todo``, ``concurrent`` at once.
+
+        Raises:
+            BaseException: The first error of a run (Ctrl-C in this thread included), once the others stopped.
+        """
+        pending = list(todo)
+        running: dict[threading.Thread, tuple[Arm, int]] = {}
+        try:
+            if self.in_process or concurrent == 1:
+                for arm, seed in pending:
+                    self.run_one(arm, seed)
+                pending = []
+            while pending or running:
+                while pending and len(running) < concurrent and not self._errors:
+                    arm, seed = pending.pop(0)
+                    thread = threading.Thread(target=self._in_thread, args=(arm, seed), daemon=True,
+                                              name=f"run {self.experiment.run_name(arm, seed)}")
+                    running[thread] = (arm, seed)
+                    thread.start()
+                for thread in list(running):
+                    thread.join(timeout=0.2)  # short waits: Ctrl-C reaches this (the main) thread
+                    if not thread.is_alive():
+                        del running[thread]
+                if self._errors:
+                    raise self._errors[0]
+        except BaseException:
+            self.guarded.stop()  # from now on a run records nothing, even when its evaluation is cancelled
+            shutdown = getattr(self.executor, "shutdown", None)
+            if running and callable(shutdown):
+                shutdown(wait=True, cancel_futures=True)  # the runs' threads wake up and end
+                for thread in running:
+                    thread.join(timeout=10.0)
+            raise
+
+    def run_one(self, arm: Arm, seed: int) -> None:
+        """Run (or resume) the run of ``arm`` and ``seed``, and count its episodes."""
+        name = self.experiment.run_name(arm, seed)
+        storage, problem, progress = self.storage, self.problem, self.progress
         served = frozenset(storage.completed(name)) if storage.get_run(name) is not None else frozenset()
 
         def on_result(index: int, point: Any, evaluation: Evaluation) -> None:
@@ -641,60 +737,21 @@ def run_experiment(
                 progress.hook(name, arm, index, evaluation, problem.feasible(evaluation), index in served)
 
         outcome = run_recorded(
-            problem, arm.method, experiment.budget, seed, arm.options, guarded, name,
-            executor=None if in_process else executor, on_result=on_result,
+            problem, arm.method, self.experiment.budget, seed, arm.options, self.guarded, name,
+            executor=None if self.in_process else self.executor, on_result=on_result,
         )
-        with lock:
-            counts["simulated"] += outcome.simulated
-            counts["replayed"] += outcome.replayed
-            counts["copied"] += outcome.copied
+        with self._lock:
+            self.counts["simulated"] += outcome.simulated
+            self.counts["replayed"] += outcome.replayed
+            self.counts["copied"] += outcome.copied
         if progress is not None:
             progress.run_done(name, arm, outcome)
 
-    pending = list(todo)
-    running: dict[threading.Thread, tuple[Arm, int]] = {}
-
-    def worker_thread(arm: Arm, seed: int) -> None:
+    def _in_thread(self, arm: Arm, seed: int) -> None:
         try:
-            one(arm, seed)
+            self.run_one(arm, seed)
         except _Stopped:
             pass
         except BaseException as exc:  # noqa: BLE001 - handed to the main thread, which stops the rest
-            with lock:
-                errors.append(exc)
-
-    try:
-        if in_process or concurrent == 1:
-            for arm, seed in pending:
-                one(arm, seed)
-            pending = []
-        while pending or running:
-            while pending and len(running) < concurrent and not errors:
-                arm, seed = pending.pop(0)
-                thread = threading.Thread(target=worker_thread, args=(arm, seed), daemon=True,
-                                          name=f"run {experiment.run_name(arm, seed)}")
-                running[thread] = (arm, seed)
-                thread.start()
-            for thread in list(running):
-                thread.join(timeout=0.2)  # short waits: Ctrl-C reaches this (the main) thread
-                if not thread.is_alive():
-                    del running[thread]
-            if errors:
-                raise errors[0]
-    except BaseException:
-        guarded.stop()  # from now on a run records nothing, even when its evaluation is cancelled
-        shutdown = getattr(executor, "shutdown", None)
-        if running and callable(shutdown):
-            shutdown(wait=True, cancel_futures=True)  # the runs' threads wake up and end
-            for thread in running:
-                thread.join(timeout=10.0)
-        storage.set_status(record_name, INTERRUPTED)
-        raise
-    finally:
-        if progress is not None:
-            progress.close()
-    storage.set_status(record_name, FINISHED)
-    return ExperimentOutcome(
-        experiment.name, len(experiment.jobs()), counts["simulated"], counts["replayed"], limit, choice,
-        time.perf_counter() - start, counts["copied"],
-    )
+            with self._lock:
+                self._errors.append(exc)

@@ -278,13 +278,12 @@ def _close_at(run: RunData, target: float) -> int | None:
 
 def claims(free: ExperimentData | None, bound: ExperimentData | None, aa: str = "alliance", ga: str = "ga") -> list[Claim]:
     """The verdicts on the paper's claims (a)-(d) (rules in the module docstring)."""
-    out: list[Claim] = []
-    # The three tests of the family, Holm-adjusted together.
-    raw: dict[str, float] = {}
     a_free = free.arm(aa) if free else None
     g_free = free.arm(ga) if free else None
     a_bound = bound.arm(aa) if bound else None
     g_bound = bound.arm(ga) if bound else None
+    # The three tests of the family, Holm-adjusted together.
+    raw: dict[str, float] = {}
     if a_free and g_free:
         raw["b"] = mann_whitney(a_free.finals(), g_free.finals())
     if a_bound and g_bound:
@@ -293,97 +292,122 @@ def claims(free: ExperimentData | None, bound: ExperimentData | None, aa: str = 
     periods_bound = [r.period for r in bound.all_runs() if r.best is not None] if bound else []
     if free and bound:
         raw["d"] = mann_whitney(periods_bound, periods_free)
-    keys = list(raw)
-    adjusted = dict(zip(keys, holm([raw[k] for k in keys])))
+    tests = _Tests(raw)
+    return [
+        _claim_a(free, a_free),
+        _claim_b(free, a_free, g_free, tests),
+        _claim_c(a_free, g_free, a_bound, g_bound, tests),
+        _claim_d(periods_free, periods_bound, tests),
+    ]
 
-    def fmt_p(key: str) -> str:
-        return f"p = {_num(raw.get(key, math.nan), 3)} (Holm-adjusted {_num(adjusted.get(key, math.nan), 3)})"
 
-    # (a)
-    text_a = "every AA run reaches a good gait, and half of them get close within 500 episodes"
-    rule_a = (f"holds if every AA run ends within {GOOD_MARGIN:g} m of d* and at least half get within "
-              f"{CLOSE_MARGIN:g} m of d* by episode {EARLY}; inconclusive with fewer than 3 AA runs")
-    if not a_free or not a_free.runs:
-        out.append(Claim("a", text_a, "inconclusive", rule_a, "no AA runs in the unconstrained experiment"))
+class _Tests:
+    """The p-values of the family of tests (claims b, c, d): raw, and Holm-adjusted together."""
+
+    def __init__(self, raw: dict[str, float]) -> None:
+        self.raw = raw
+        keys = list(raw)
+        self.adjusted = dict(zip(keys, holm([raw[k] for k in keys])))
+
+    def fmt_p(self, key: str) -> str:
+        """The p-value of the test of claim ``key``, raw and adjusted, for the claim's numbers."""
+        raw, adjusted = self.raw.get(key, math.nan), self.adjusted.get(key, math.nan)
+        return f"p = {_num(raw, 3)} (Holm-adjusted {_num(adjusted, 3)})"
+
+
+def _claim_a(free: ExperimentData | None, a_free: ArmRuns | None) -> Claim:
+    """Claim (a): every AA run reaches a good gait, and half of them get close early."""
+    text = "every AA run reaches a good gait, and half of them get close within 500 episodes"
+    rule = (f"holds if every AA run ends within {GOOD_MARGIN:g} m of d* and at least half get within "
+            f"{CLOSE_MARGIN:g} m of d* by episode {EARLY}; inconclusive with fewer than 3 AA runs")
+    if free is None or not a_free or not a_free.runs:
+        return Claim("a", text, "inconclusive", rule, "no AA runs in the unconstrained experiment")
+    best = free.best_final()
+    finals = a_free.finals()
+    good = int(np.sum(finals <= best + GOOD_MARGIN + 1e-12))
+    early = sum(1 for r in a_free.runs if (c := _close_at(r, best)) is not None and c <= EARLY)
+    n = len(a_free.runs)
+    if n < MIN_RUNS:
+        verdict = "inconclusive"
     else:
-        best = free.best_final()
-        finals = a_free.finals()
-        good = int(np.sum(finals <= best + GOOD_MARGIN + 1e-12))
-        early = sum(1 for r in a_free.runs if (c := _close_at(r, best)) is not None and c <= EARLY)
-        n = len(a_free.runs)
-        if n < MIN_RUNS:
-            verdict = "inconclusive"
-        else:
-            verdict = "holds" if good == n and 2 * early >= n else "does not hold"
-        out.append(Claim("a", text_a, verdict, rule_a,
-                         f"d* = {_num(best)} m; {good} of {n} AA runs good; {early} of {n} close by episode {EARLY}"))
-    # (b)
-    text_b = "the GA is less reliable than the AA"
-    rule_b = ("two-sided Mann–Whitney U of the runs' final distances, AA against GA; holds if p < 0.05 and "
-              "A(AA nearer) > 0.5; does not hold if p < 0.05 and A < 0.5, or if the GA has as many good runs as "
-              "the AA and A <= 0.5; inconclusive otherwise")
-    if not (a_free and g_free and a_free.runs and g_free.runs):
-        out.append(Claim("b", text_b, "inconclusive", rule_b, "the unconstrained experiment lacks the AA or the GA"))
-    else:
-        best = free.best_final()
-        fa, fg = a_free.finals(), g_free.finals()
-        A = vargha_delaney(fa, fg)
-        share_a = float(np.mean(fa <= best + GOOD_MARGIN + 1e-12))
-        share_g = float(np.mean(fg <= best + GOOD_MARGIN + 1e-12))
-        p = adjusted.get("b", math.nan)
-        if min(len(fa), len(fg)) < MIN_RUNS:
-            verdict = "inconclusive"
-        elif p < ALPHA and A > 0.5:
-            verdict = "holds"
-        elif (p < ALPHA and A < 0.5) or (share_g >= share_a and A <= 0.5):
-            verdict = "does not hold"
-        else:
-            verdict = "inconclusive"
-        out.append(Claim("b", text_b, verdict, rule_b,
-                         f"median final distance AA {_num(np.median(fa))} m, GA {_num(np.median(fg))} m; "
-                         f"A = {_num(A)}; {fmt_p('b')}; good runs AA {share_a:.0%}, GA {share_g:.0%}"))
-    # (c)
-    text_c = "with the energy budget the gap between the AA and the GA widens"
-    rule_c = ("gap = median final distance of the GA − that of the AA, in each experiment; holds if the 95% "
-              "bootstrap interval of gap(constrained) − gap(unconstrained) lies above 0, does not hold if it lies "
-              "below 0, inconclusive otherwise")
-    if not (a_free and g_free and a_bound and g_bound and a_free.runs and g_free.runs and a_bound.runs and g_bound.runs):
-        out.append(Claim("c", text_c, "inconclusive", rule_c, "both experiments with the AA and the GA are needed"))
-    else:
-        samples = [a_free.finals(), g_free.finals(), a_bound.finals(), g_bound.finals()]
+        verdict = "holds" if good == n and 2 * early >= n else "does not hold"
+    return Claim("a", text, verdict, rule,
+                 f"d* = {_num(best)} m; {good} of {n} AA runs good; {early} of {n} close by episode {EARLY}")
 
-        def widening(au: Any, gu: Any, ac: Any, gc: Any) -> float:
-            return float((np.median(gc) - np.median(ac)) - (np.median(gu) - np.median(au)))
 
-        delta = widening(*samples)
-        low, high = _bootstrap(samples, widening)
-        verdict = "holds" if low > 0 else "does not hold" if high < 0 else "inconclusive"
-        if min(len(x) for x in samples) < MIN_RUNS:
-            verdict = "inconclusive"
-        gap_u = float(np.median(samples[1]) - np.median(samples[0]))
-        gap_c = float(np.median(samples[3]) - np.median(samples[2]))
-        out.append(Claim("c", text_c, verdict, rule_c,
-                         f"gap unconstrained {_num(gap_u)} m, constrained {_num(gap_c)} m; difference {_num(delta)} m, "
-                         f"95% CI [{_num(low)}, {_num(high)}]; constrained AA against GA: "
-                         f"A = {_num(vargha_delaney(samples[2], samples[3]))}, {fmt_p('c')}"))
-    # (d)
-    text_d = "constrained gaits prefer lower frequencies (longer periods)"
-    rule_d = ("two-sided Mann–Whitney U of the period of every run's best gait, constrained against unconstrained; "
-              "holds if p < 0.05 and A(constrained longer) > 0.5, does not hold if p < 0.05 and A < 0.5, "
-              "inconclusive otherwise")
+def _claim_b(free: ExperimentData | None, a_free: ArmRuns | None, g_free: ArmRuns | None, tests: _Tests) -> Claim:
+    """Claim (b): the GA is less reliable than the AA (the unconstrained experiment's final distances)."""
+    text = "the GA is less reliable than the AA"
+    rule = ("two-sided Mann–Whitney U of the runs' final distances, AA against GA; holds if p < 0.05 and "
+            "A(AA nearer) > 0.5; does not hold if p < 0.05 and A < 0.5, or if the GA has as many good runs as "
+            "the AA and A <= 0.5; inconclusive otherwise")
+    if free is None or not (a_free and g_free and a_free.runs and g_free.runs):
+        return Claim("b", text, "inconclusive", rule, "the unconstrained experiment lacks the AA or the GA")
+    best = free.best_final()
+    fa, fg = a_free.finals(), g_free.finals()
+    A = vargha_delaney(fa, fg)
+    share_a = float(np.mean(fa <= best + GOOD_MARGIN + 1e-12))
+    share_g = float(np.mean(fg <= best + GOOD_MARGIN + 1e-12))
+    p = tests.adjusted.get("b", math.nan)
+    if min(len(fa), len(fg)) < MIN_RUNS:
+        verdict = "inconclusive"
+    elif p < ALPHA and A > 0.5:
+        verdict = "holds"
+    elif (p < ALPHA and A < 0.5) or (share_g >= share_a and A <= 0.5):
+        verdict = "does not hold"
+    else:
+        verdict = "inconclusive"
+    return Claim("b", text, verdict, rule,
+                 f"median final distance AA {_num(np.median(fa))} m, GA {_num(np.median(fg))} m; "
+                 f"A = {_num(A)}; {tests.fmt_p('b')}; good runs AA {share_a:.0%}, GA {share_g:.0%}")
+
+
+def _claim_c(
+    a_free: ArmRuns | None, g_free: ArmRuns | None, a_bound: ArmRuns | None, g_bound: ArmRuns | None, tests: _Tests
+) -> Claim:
+    """Claim (c): the gap between the AA and the GA widens with the energy budget."""
+    text = "with the energy budget the gap between the AA and the GA widens"
+    rule = ("gap = median final distance of the GA − that of the AA, in each experiment; holds if the 95% "
+            "bootstrap interval of gap(constrained) − gap(unconstrained) lies above 0, does not hold if it lies "
+            "below 0, inconclusive otherwise")
+    arms = (a_free, g_free, a_bound, g_bound)
+    if not all(arm and arm.runs for arm in arms):
+        return Claim("c", text, "inconclusive", rule, "both experiments with the AA and the GA are needed")
+    samples = [arm.finals() for arm in arms if arm is not None]
+
+    def widening(au: Any, gu: Any, ac: Any, gc: Any) -> float:
+        return float((np.median(gc) - np.median(ac)) - (np.median(gu) - np.median(au)))
+
+    delta = widening(*samples)
+    low, high = _bootstrap(samples, widening)
+    verdict = "holds" if low > 0 else "does not hold" if high < 0 else "inconclusive"
+    if min(len(x) for x in samples) < MIN_RUNS:
+        verdict = "inconclusive"
+    gap_u = float(np.median(samples[1]) - np.median(samples[0]))
+    gap_c = float(np.median(samples[3]) - np.median(samples[2]))
+    return Claim("c", text, verdict, rule,
+                 f"gap unconstrained {_num(gap_u)} m, constrained {_num(gap_c)} m; difference {_num(delta)} m, "
+                 f"95% CI [{_num(low)}, {_num(high)}]; constrained AA against GA: "
+                 f"A = {_num(vargha_delaney(samples[2], samples[3]))}, {tests.fmt_p('c')}")
+
+
+def _claim_d(periods_free: list[float], periods_bound: list[float], tests: _Tests) -> Claim:
+    """Claim (d): constrained gaits prefer lower frequencies (the periods of every run's best gait)."""
+    text = "constrained gaits prefer lower frequencies (longer periods)"
+    rule = ("two-sided Mann–Whitney U of the period of every run's best gait, constrained against unconstrained; "
+            "holds if p < 0.05 and A(constrained longer) > 0.5, does not hold if p < 0.05 and A < 0.5, "
+            "inconclusive otherwise")
     if not (periods_free and periods_bound):
-        out.append(Claim("d", text_d, "inconclusive", rule_d, "both experiments are needed"))
-    else:
-        A = 1.0 - vargha_delaney(periods_bound, periods_free)  # the probability that a constrained period is longer
-        p = adjusted.get("d", math.nan)
-        verdict = "holds" if p < ALPHA and A > 0.5 else "does not hold" if p < ALPHA and A < 0.5 else "inconclusive"
-        if min(len(periods_free), len(periods_bound)) < MIN_RUNS:
-            verdict = "inconclusive"
-        out.append(Claim("d", text_d, verdict, rule_d,
-                         f"median period unconstrained {_num(np.median(periods_free), 3)} s "
-                         f"({len(periods_free)} runs), constrained {_num(np.median(periods_bound), 3)} s "
-                         f"({len(periods_bound)} runs); A = {_num(A)}; {fmt_p('d')}"))
-    return out
+        return Claim("d", text, "inconclusive", rule, "both experiments are needed")
+    A = 1.0 - vargha_delaney(periods_bound, periods_free)  # the probability that a constrained period is longer
+    p = tests.adjusted.get("d", math.nan)
+    verdict = "holds" if p < ALPHA and A > 0.5 else "does not hold" if p < ALPHA and A < 0.5 else "inconclusive"
+    if min(len(periods_free), len(periods_bound)) < MIN_RUNS:
+        verdict = "inconclusive"
+    return Claim("d", text, verdict, rule,
+                 f"median period unconstrained {_num(np.median(periods_free), 3)} s "
+                 f"({len(periods_free)} runs), constrained {_num(np.median(periods_bound), 3)} s "
+                 f"({len(periods_bound)} runs); A = {_num(A)}; {tests.fmt_p('d')}")
 
 
 # -- formatting --------------------------------------------------------------------------------------
@@ -750,8 +774,31 @@ def write_report(
             f"{', '.join(known) or 'none'}); run `alliance experiment {unconstrained}` first, or name them with "
             "--unconstrained/--constrained"
         )
+    missing = _missing_parts(((unconstrained, free), (constrained, bound)), source, warn)
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    present = [d for d in (free, bound) if d is not None]
+    if recheck:
+        for data in present:
+            _recheck(data)
+    written = _draw_figures(free, bound, present, out)
+    verdicts = claims(free, bound)
+    when = date if date is not None else datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    md = _report_opening(source, when, present, missing) + _claims_section(verdicts)
+    for data in present:
+        md += _experiment_section(data, data is free, written, recheck)
+    md += _closing_sections(free, bound)
+    path = out / "report.md"
+    path.write_text("\n".join(md))
+    return ReportFiles(path, tuple(written), tuple(missing))
+
+
+def _missing_parts(
+    experiments: Sequence[tuple[str, ExperimentData | None]], source: str, warn: Callable[[str], None]
+) -> list[str]:
+    """What the records lack of each ``(name, data)``, one phrase each for the report; ``warn`` is told each too."""
     missing: list[str] = []
-    for name, data in ((unconstrained, free), (constrained, bound)):
+    for name, data in experiments:
         if data is None:
             missing.append(f"{name}: not in the records")
             warn(f"{name!r} is not in {source}: its parts of the report are left out")
@@ -759,27 +806,27 @@ def write_report(
             missing.append(f"{name}: {len(data.missing)} runs unfinished")
             warn(f"{name!r} is unfinished in {source}: {len(data.missing)} runs missing or unfinished "
                  f"(first: {data.missing[0]}); the report draws what exists")
-    out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
-    present = [d for d in (free, bound) if d is not None]
-    if recheck:
-        for data in present:
-            _recheck(data)
+    return missing
+
+
+def _draw_figures(
+    free: ExperimentData | None, bound: ExperimentData | None, present: list[ExperimentData], out: Path
+) -> list[str]:
+    """Draw every figure of the report into ``out``; return the names of the files written, in order."""
     written: list[str] = []
-    figures: dict[str, list[str]] = {}
     with _deterministic_figures():
         for data in present:
             tag = "unconstrained" if data is free else "constrained"
             number = 3 if data is free else 4
-            before = len(written)
             _figure1(data, out, f"figure1-{tag}", written)
             _curves(data, out, f"figure{number}-{tag}", written)
             _energy_speed(data, out, f"energy-speed-{tag}", written)
-            figures[tag] = written[before:]
         _periods(free, bound, out, "gait-periods", written)
+    return written
 
-    verdicts = claims(free, bound)
-    when = date if date is not None else datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+
+def _report_opening(source: str, when: str, present: list[ExperimentData], missing: list[str]) -> list[str]:
+    """The report's lines up to its claims: title, date, the experiments' settings, what is missing, definitions."""
     md: list[str] = [
         "# The paper's experiments, reproduced: report",
         "",
@@ -808,32 +855,43 @@ def write_report(
         "probability that a run of the first arm ends nearer; 0.5 is no difference), with Holm's correction over "
         "each family of tests; the intervals are 95% percentile bootstrap intervals (2,000 resamples, seed 0).",
         "",
-        "## The paper's claims",
-        "",
     ]
+    return md
+
+
+def _claims_section(verdicts: list[Claim]) -> list[str]:
+    """The report's lines on the paper's claims, one verdict each."""
+    md = ["## The paper's claims", ""]
     for c in verdicts:
         md += [f"**({c.key}) {c.text}: {c.verdict.upper()}.**", "", f"- rule: {c.rule};", f"- numbers: {c.numbers}.", ""]
-    for data in present:
-        tag = "unconstrained" if data is free else "constrained"
-        number = 3 if data is free else 4
-        md += [f"## `{data.name}`", ""]
-        if f"figure1-{tag}.png" in written:
-            md += ["Figure 1: each arm's best gait on the field, A → B.", "", f"![figure 1, {tag}](figure1-{tag}.png)", ""]
-        md += [f"Figure {number}: best {'feasible ' if data.limit else ''}distance so far against cumulative episodes.", "",
-               f"![figure {number}](figure{number}-{tag}.png)", "",
-               "Energy against speed of every gait that did not fall.", "", f"![energy against speed](energy-speed-{tag}.png)", "",
-               "Summary per arm:", ""]
-        md += _summary(data) + [""]
-        if not recheck:
-            md += ["(the 1 ms re-simulation was skipped: `--no-recheck`)", ""]
-        md += ["Comparisons with the paper's AA (final distances):", ""] + _comparisons(data) + [""]
-        md += ["Every run:", ""] + _runs_table(data) + [""]
-    md += ["## Gait periods", "", "![gait periods](gait-periods.png)", "",
-           "## Table 2: speeds next to the paper's", ""]
+    return md
+
+
+def _experiment_section(data: ExperimentData, unconstrained: bool, written: list[str], recheck: bool) -> list[str]:
+    """The report's lines on one experiment: its figures, summary, comparisons and runs."""
+    tag = "unconstrained" if unconstrained else "constrained"
+    number = 3 if unconstrained else 4
+    md = [f"## `{data.name}`", ""]
+    if f"figure1-{tag}.png" in written:
+        md += ["Figure 1: each arm's best gait on the field, A → B.", "", f"![figure 1, {tag}](figure1-{tag}.png)", ""]
+    md += [f"Figure {number}: best {'feasible ' if data.limit else ''}distance so far against cumulative episodes.", "",
+           f"![figure {number}](figure{number}-{tag}.png)", "",
+           "Energy against speed of every gait that did not fall.", "", f"![energy against speed](energy-speed-{tag}.png)", "",
+           "Summary per arm:", ""]
+    md += _summary(data) + [""]
+    if not recheck:
+        md += ["(the 1 ms re-simulation was skipped: `--no-recheck`)", ""]
+    md += ["Comparisons with the paper's AA (final distances):", ""] + _comparisons(data) + [""]
+    md += ["Every run:", ""] + _runs_table(data) + [""]
+    return md
+
+
+def _closing_sections(free: ExperimentData | None, bound: ExperimentData | None) -> list[str]:
+    """The report's last lines: the gait periods, and Table 2 next to the paper's speeds."""
+    md = ["## Gait periods", "", "![gait periods](gait-periods.png)", "",
+          "## Table 2: speeds next to the paper's", ""]
     md += _table2(free, bound) + [""]
     md += ["The paper's speeds were measured in the RoboCup 3D simulator (SimSpark), the teams' mostly on straight "
            "walks; ours are in MuJoCo with our NAO-scale model and motor model, on the paper's scenario (turn, then "
            "walk from A to B in 20 s): speed = (21.63 m − final distance) / 20 s.", ""]
-    path = out / "report.md"
-    path.write_text("\n".join(md))
-    return ReportFiles(path, tuple(written), tuple(missing))
+    return md

@@ -16,6 +16,9 @@ from alliance.optim.problem import Problem, rank_key
 __all__ = ["reference_alliance"]
 
 
+# One function on purpose (about 100 lines): it is the specification the fast implementation is checked against,
+# read top to bottom as the algorithm is written, with every random draw in its place; helpers would hide that
+# order, which the point-for-point check depends on.
 def reference_alliance(
     problem: Problem,
     budget: int,
