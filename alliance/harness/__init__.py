@@ -2,9 +2,10 @@
 
 - :mod:`alliance.harness.storage` (a package): :class:`Storage` (the contract), :class:`InMemoryStorage`,
   :class:`SQLiteStorage`, and the frozen :class:`Record` and :class:`RunInfo`;
-- :mod:`alliance.harness.executors`: the :class:`Executor` and :class:`RecoverableExecutor` protocols,
+- :mod:`alliance.harness.executors` (a package): the :class:`Executor` and :class:`RecoverableExecutor` protocols,
   :func:`make_executor` and its kinds (:class:`SerialExecutor`, :class:`ProcessPool`,
-  :class:`DaskLocalExecutor`, :class:`DaskRemoteExecutor`), :func:`recoverable`, which adapts any
+  :class:`DaskLocalExecutor`, :class:`DaskRemoteExecutor`: these two need the optional dask extra,
+  ``pip install "alliance[dask]"``), :func:`recoverable`, which adapts any
   other executor, and :class:`EvaluationTimeout`, what an evaluation past ``eval_timeout`` raises;
 - :mod:`alliance.harness.evaluator`: :class:`BatchEvaluator`, which feeds batches of points to an executor,
   records each result as it completes and serves recorded ones when a run resumes.
