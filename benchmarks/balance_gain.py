@@ -40,8 +40,8 @@ import numpy as np  # noqa: E402
 
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import BatchEvaluator, make_executor  # noqa: E402
-from alliance.harness.cli import perturbation_spec  # noqa: E402
-from alliance.walk.cli import reflex_flag  # noqa: E402
+from alliance.cli.options import perturbation_spec  # noqa: E402
+from alliance.cli.reflexes import reflex_flag  # noqa: E402
 from alliance.walk.task import REFLEX_GAINS, REFLEXES  # noqa: E402
 
 
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     from scipy.stats import binomtest, fisher_exact
 
     from alliance.walk import WalkTask
-    from alliance.walk.cli import gait_from
+    from alliance.cli.gaits import gait_from
 
     try:
         WalkTask(**fixed)

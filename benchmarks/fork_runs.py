@@ -36,7 +36,7 @@ from alliance.harness.experiments import best_record, parse_seeds
 from alliance.harness.report import load_experiment_data, mann_whitney, vargha_delaney
 from alliance.harness.runner import RunOutcome, run_recorded
 from alliance.harness.storage import FINISHED, SQLiteStorage, Storage
-from alliance.harness.cli import parse_options
+from alliance.cli.optimize import parse_options
 
 
 class Reuse:

@@ -45,9 +45,9 @@ import numpy as np
 
 from alliance.errors import AllianceError
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
-from alliance.harness.cli import perturbation_spec
+from alliance.cli.options import perturbation_spec
 from alliance.walk import WalkTask
-from alliance.walk.cli import reflex_flag
+from alliance.cli.reflexes import reflex_flag
 from alliance.walk.task import REFLEX_GAINS, REFLEXES
 
 #: The reflexes whose gain the selection may set for every run (``--side-balance``, ``--side-step``).

@@ -58,8 +58,9 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
-from alliance.harness.cli import RUN_NAME_WORDS, parse_options, perturbation_spec, perturbation_word  # noqa: E402
-from alliance.walk.cli import add_reflex_arguments, reflex_flag  # noqa: E402
+from alliance.cli.optimize import RUN_NAME_WORDS, parse_options, perturbation_word  # noqa: E402
+from alliance.cli.options import perturbation_spec  # noqa: E402
+from alliance.cli.reflexes import add_reflex_arguments, reflex_flag  # noqa: E402
 from alliance.walk.task import REFLEX_GAINS, REFLEXES  # noqa: E402
 
 METHODS = ("cma", "alliance", "alliance-adaptive")
@@ -234,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     gains = {key: getattr(args, key) for key in REFLEXES}
     warm = None
     if args.start_from is not None:
-        from alliance.walk.cli import gait_from
+        from alliance.cli.gaits import gait_from
 
         cold = [m for m in methods if m not in START_SCALE]
         if cold:

@@ -41,7 +41,8 @@ import time
 from pathlib import Path
 
 from alliance.harness import SQLiteStorage, make_executor
-from alliance.harness.cli import RUN_NAME_WORDS
+from alliance.cli.executor import episode_map
+from alliance.cli.optimize import RUN_NAME_WORDS
 from alliance.walk import REFERENCE_GAIT, ROBUST_GAIT, WalkTask
 from alliance.walk.perturb import Perturbation
 from alliance.walk.task import REFLEX_GAINS, REFLEXES
@@ -292,7 +293,7 @@ def main(argv: list[str] | None = None) -> None:
               f"perturbation {perturbation!r}; {executor.description}", file=sys.stderr)
         for label, x, gains in gaits:
             t0 = time.perf_counter()
-            report: ValidationReport = validate(x, args.episodes, args.seed, perturbation, executor=executor,
+            report: ValidationReport = validate(x, args.episodes, args.seed, perturbation, map_episodes=episode_map(executor),
                                                 task=WalkTask(**gains))
             data = report.to_dict()
             reports.append((label, data))
@@ -306,7 +307,7 @@ def main(argv: list[str] | None = None) -> None:
             by_kind = {}
             for kind in kinds:
                 alone = Perturbation(**{kind: getattr(perturbation, kind)})
-                by_kind[kind] = validate(x, args.episodes, args.seed, alone, executor=executor,
+                by_kind[kind] = validate(x, args.episodes, args.seed, alone, map_episodes=episode_map(executor),
                                          task=WalkTask(**gains)).to_dict()
             per_kind.append((label, by_kind))
             print(f"{label}: each kind alone done", file=sys.stderr, flush=True)

@@ -44,15 +44,21 @@ perturbed episodes simulated more finely.
   the push began (0° forward, 90° to the left), and per quarter (front |a| ≤ 45°, left, back |a| ≥ 135°,
   right) the falls among the episodes pushed that way; and how many falls came after the push began.
 
-The episodes run through an executor (:func:`alliance.harness.make_executor`: a process pool of one worker
-per core by default) via :class:`alliance.harness.BatchEvaluator`, so that results come back in the order
-of the episodes whatever the completion order, and a worker that dies runs its episode once more, alone,
-before the episode is counted as failed. Each episode is deterministic, so the report does not depend on
-the number of workers.
+**Energy budget.** Given an energy limit J (joules per episode, the limit a gait was optimized within), each
+summary also counts the episodes that spent more than J, gives the median energy, and counts as *outside the
+budget* every episode that fell, failed or spent more than J, with its share and 95% Wilson interval: what
+"does my gait keep walking within my budget?" asks of each episode.
+
+**Where the episodes run.** Episode i is the point [i] of a one-variable :class:`~alliance.optim.Problem`;
+by default the points are evaluated one after another in this process. ``map_episodes(problem, points,
+on_result)`` runs them elsewhere: it returns the evaluations in the order of the points and calls
+``on_result(index, point, evaluation)`` as each completes (the command line passes one that runs them on the
+harness's executors, :func:`alliance.cli.executor.episode_map`). Each episode is deterministic, so the
+report does not depend on where, or on how many workers, they ran.
 
 Example:
     >>> from alliance.walk import REFERENCE_GAIT, WalkTask
-    >>> report = validate(REFERENCE_GAIT, episodes=2, task=WalkTask(duration=1.0), workers=0)
+    >>> report = validate(REFERENCE_GAIT, episodes=2, task=WalkTask(duration=1.0))
     >>> [(s.timestep, s.episodes, s.falls) for s in report.summaries]
     [(0.002, 2, 0), (0.001, 2, 0)]
     >>> report.summary(0.002).unperturbed.speed == WalkTask(duration=1.0).run(REFERENCE_GAIT).speed
@@ -71,6 +77,7 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.optim._checks import check_limit
 from alliance.optim.problem import Evaluation, Problem
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.perturb import DEFAULT, PUSH_SECTORS, Perturbation, Push, seed_entropy
@@ -85,7 +92,9 @@ __all__ = [
     "Estimate",
     "TimestepSummary",
     "ValidationReport",
+    "MapEpisodes",
     "held_out_seeds",
+    "serial_map",
     "validate",
     "plot_validation",
 ]
@@ -263,6 +272,13 @@ class TimestepSummary:
         falls_by_push: For each quarter of the push's direction relative to the robot (:data:`PUSH_SECTORS
             <alliance.walk.perturb.PUSH_SECTORS>`: front, left, back, right), ``(falls, episodes)`` over the
             episodes whose push came; empty without pushes. It says which way a gait is weak.
+        energy_median: Median energy, J, over the episodes that did not fail (NaN when all failed).
+        energy_limit: The energy limit, J per episode, or ``None`` (no limit).
+        over_energy_limit: Episodes (not failed) that spent more than the energy limit (0 without one).
+        outside_budget: Episodes that fell, failed or spent more than the energy limit (without a limit: the
+            falls and failures).
+        outside_budget_share: ``outside_budget / N``.
+        outside_budget_interval: Its 95% Wilson interval ``(low, high)``.
     """
 
     timestep: float
@@ -279,10 +295,19 @@ class TimestepSummary:
     unperturbed: EpisodeResult
     falls_after_push: int = 0
     falls_by_push: Mapping[str, tuple[int, int]] = field(default_factory=dict)
+    energy_median: float = math.nan
+    energy_limit: float | None = None
+    over_energy_limit: int = 0
+    outside_budget: int = 0
+    outside_budget_share: float = 0.0
+    outside_budget_interval: tuple[float, float] = (0.0, 1.0)
 
     @classmethod
-    def of(cls, timestep: float, results: Sequence[EpisodeResult], unperturbed: EpisodeResult) -> TimestepSummary:
-        """Summarize the perturbed ``results`` of one physics step."""
+    def of(
+        cls, timestep: float, results: Sequence[EpisodeResult], unperturbed: EpisodeResult,
+        energy_limit: float | None = None,
+    ) -> TimestepSummary:
+        """Summarize the perturbed ``results`` of one physics step (``energy_limit``: J per episode, or ``None``)."""
         n = len(results)
         done = [r for r in results if not r.failed]
         falls = sum(r.fell for r in done)
@@ -294,6 +319,8 @@ class TimestepSummary:
             for sector in PUSH_SECTORS:
                 group = [r for r in pushed if Push.sector(r.push_direction) == sector]
                 by_push[sector] = (sum(r.fell for r in group), len(group))
+        over = [r for r in done if energy_limit is not None and r.energy > energy_limit]
+        outside = falls + failures + sum(not r.fell for r in over)
         return cls(
             timestep=timestep,
             episodes=n,
@@ -309,11 +336,17 @@ class TimestepSummary:
             unperturbed=unperturbed,
             falls_after_push=sum(r.fell for r in pushed),
             falls_by_push=by_push,
+            energy_median=float(np.median([r.energy for r in done])) if done else math.nan,
+            energy_limit=energy_limit,
+            over_energy_limit=len(over),
+            outside_budget=outside,
+            outside_budget_share=outside / n,
+            outside_budget_interval=_wilson(outside, n),
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """As JSON-compatible data."""
-        return {
+        """As JSON-compatible data (the energy budget's counts only with an energy limit)."""
+        data = {
             "timestep": self.timestep,
             "episodes": self.episodes,
             "falls": self.falls,
@@ -329,6 +362,16 @@ class TimestepSummary:
             "falls_after_push": self.falls_after_push,
             "falls_by_push": {k: {"falls": f, "episodes": n} for k, (f, n) in self.falls_by_push.items()},
         }
+        if self.energy_limit is not None:
+            data.update(
+                energy_limit=self.energy_limit,
+                energy_median=None if math.isnan(self.energy_median) else self.energy_median,
+                over_energy_limit=self.over_energy_limit,
+                outside_budget=self.outside_budget,
+                outside_budget_share=self.outside_budget_share,
+                outside_budget_interval=list(self.outside_budget_interval),
+            )
+        return data
 
 
 @dataclass(frozen=True)
@@ -345,6 +388,7 @@ class ValidationReport:
         results: Every perturbed episode, those of the first physics step first, each step in the order of
             :attr:`seeds`.
         seeds: The held-out perturbation seeds (:func:`held_out_seeds`).
+        energy_limit: The energy limit, J per episode, the summaries count episodes over; ``None``: none.
     """
 
     params: tuple[float, ...]
@@ -355,6 +399,7 @@ class ValidationReport:
     summaries: tuple[TimestepSummary, ...]
     results: tuple[EpisodeResult, ...] = field(repr=False)
     seeds: tuple[int, ...] = field(repr=False)
+    energy_limit: float | None = None
 
     @property
     def episodes(self) -> int:
@@ -378,13 +423,16 @@ class ValidationReport:
         return tuple(r for r in self.results if r.timestep == step)
 
     def to_dict(self) -> dict[str, Any]:
-        """The report as JSON-compatible data: settings, summaries, every episode (without trajectories)."""
+        """The report as JSON-compatible data: settings, summaries, every episode (without trajectories); the
+        energy limit only when there is one."""
+        limit = {} if self.energy_limit is None else {"energy_limit": self.energy_limit}
         return {
             "version": PROBLEM_VERSION,
             "params": dict(zip(PARAMETER_NAMES, self.params)),
             "perturbation": self.perturbation.to_dict(),
             "seed": self.seed,
             "episodes": self.episodes,
+            **limit,
             "timesteps": list(self.timesteps),
             "scenario": {
                 "start": list(self.task.start),
@@ -453,6 +501,23 @@ def _check_timesteps(timesteps: Any, task: WalkTask) -> tuple[float, ...]:
     return steps
 
 
+#: How :func:`validate` runs its episodes: ``map_episodes(problem, points, on_result) -> evaluations``, the
+#: evaluations in the order of ``points``, ``on_result(index, point, evaluation)`` called as each completes.
+MapEpisodes = Callable[[Problem, Sequence[np.ndarray], Callable[[int, np.ndarray, Evaluation], None]], list[Evaluation]]
+
+
+def serial_map(
+    problem: Problem, points: Sequence[np.ndarray], on_result: Callable[[int, np.ndarray, Evaluation], None]
+) -> list[Evaluation]:
+    """The default ``map_episodes`` of :func:`validate`: each point evaluated in turn, in this process."""
+    evaluations = []
+    for index, point in enumerate(points):
+        evaluation = problem.evaluate(point)
+        on_result(index, point, evaluation)
+        evaluations.append(evaluation)
+    return evaluations
+
+
 def validate(
     params: Any,
     episodes: int = 100,
@@ -461,8 +526,8 @@ def validate(
     *,
     timesteps: Sequence[float] = DEFAULT_TIMESTEPS,
     task: WalkTask | None = None,
-    workers: int | None = None,
-    executor: Any = None,
+    energy_limit: float | None = None,
+    map_episodes: MapEpisodes | None = None,
     on_episode: Callable[[EpisodeResult], None] | None = None,
 ) -> ValidationReport:
     """Run a gait on held-out perturbed episodes at each physics step and summarize them.
@@ -478,30 +543,28 @@ def validate(
             turned off (the physics steps are ``timesteps``).
         timesteps: The physics steps, s, each episode runs at (default 2 ms and 1 ms).
         task: The scenario (default: the paper's, ``WalkTask()``); its own physics step is replaced.
-        workers: Worker processes (None: one per core; 0: serially in this process); not with ``executor``.
-        executor: Any executor with ``submit()`` (for example a Dask client) to use instead; it is not
-            shut down.
+        energy_limit: Joules one episode may spend (the module docstring's energy budget), or ``None``.
+        map_episodes: How the episodes run (:data:`MapEpisodes`; default :func:`serial_map`, in this
+            process); for example :func:`alliance.cli.executor.episode_map` of a process pool.
         on_episode: Called with each :class:`EpisodeResult` as it completes (completion order), for
             progress displays; the unperturbed episodes included.
 
     Returns:
-        The :class:`ValidationReport`; the same arguments give the same report, whatever the workers.
+        The :class:`ValidationReport`; the same arguments give the same report, wherever the episodes ran.
 
     Raises:
         ProblemError: On bad gait parameters.
-        ConfigError: On a bad number of episodes, seed, perturbation, physics step, task or worker count.
+        ConfigError: On a bad number of episodes, seed, perturbation, physics step, task, energy limit or
+            ``map_episodes``.
 
     Example:
         >>> from alliance.walk import REFERENCE_GAIT, WalkTask
         >>> report = validate(REFERENCE_GAIT, episodes=2, seed=1, task=WalkTask(duration=1.0),
-        ...                   timesteps=(0.002,), workers=0)
+        ...                   timesteps=(0.002,), energy_limit=1.0)
         >>> s = report.summary(0.002)
-        >>> s.falls, s.fall_share, s.speed.n
-        (0, 0.0, 2)
+        >>> s.falls, s.fall_share, s.speed.n, s.over_energy_limit, s.outside_budget
+        (0, 0.0, 2, 2, 2)
     """
-    # imported here so that `import alliance.walk` does not import the harness, which may import alliance.walk
-    from alliance.harness import BatchEvaluator, make_executor
-
     x = tuple(check_params(params).tolist())
     n = _check_episodes(episodes)
     used_seed = seed_entropy(seed)
@@ -511,13 +574,15 @@ def validate(
     if not isinstance(task, WalkTask):
         raise ConfigError(f"task must be an alliance.walk.WalkTask, got {type(task).__name__}")
     steps = _check_timesteps(timesteps, task)
-    if executor is not None and workers is not None:
-        raise ConfigError("give either workers or an executor, not both")
+    if energy_limit is not None:
+        energy_limit = check_limit(energy_limit, "energy_limit", "joules")
+    if map_episodes is None:
+        map_episodes = serial_map
+    if not callable(map_episodes):
+        raise ConfigError(f"map_episodes must be a function (problem, points, on_result) -> evaluations, "
+                          f"got {map_episodes!r}")
     seeds = held_out_seeds(used_seed, n)
     jobs = tuple((h, None) for h in steps) + tuple((h, s) for h in steps for s in seeds)
-    # Episode i is the point [i] of a one-variable problem, so that the harness's BatchEvaluator runs the
-    # episodes: results in episode order whatever the completion order, a simulator error a failed
-    # evaluation, and a dead worker's episode retried once, alone, before it counts as failed.
     problem = Problem([(0.0, float(len(jobs)))], _Episodes(task, x, perturbation, jobs), name="validate",
                       version=PROBLEM_VERSION)
 
@@ -525,18 +590,13 @@ def validate(
         if on_episode is not None:
             on_episode(_result(jobs[index], evaluation))
 
-    points = [np.array([float(i)]) for i in range(len(jobs))]
-    if executor is not None:
-        evaluations = BatchEvaluator(problem, executor, on_result=report)(points)
-    else:
-        with make_executor(workers=workers) as pool:
-            evaluations = BatchEvaluator(problem, pool, on_result=report)(points)
+    evaluations = map_episodes(problem, [np.array([float(i)]) for i in range(len(jobs))], report)
     results = [_result(job, e) for job, e in zip(jobs, evaluations)]
     unperturbed, perturbed = results[: len(steps)], results[len(steps) :]
     summaries = tuple(
-        TimestepSummary.of(h, perturbed[i * n : (i + 1) * n], unperturbed[i]) for i, h in enumerate(steps)
+        TimestepSummary.of(h, perturbed[i * n : (i + 1) * n], unperturbed[i], energy_limit) for i, h in enumerate(steps)
     )
-    return ValidationReport(x, perturbation, used_seed, steps, task, summaries, tuple(perturbed), seeds)
+    return ValidationReport(x, perturbation, used_seed, steps, task, summaries, tuple(perturbed), seeds, energy_limit)
 
 
 def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title: str | None = None) -> str:

@@ -386,7 +386,7 @@ def _walk_problem():
 
 def test_a_resumed_run_starts_its_bar_at_the_records_served():
     from alliance import Evaluation
-    from alliance.harness.cli import Progress
+    from alliance.cli.optimize import Progress
 
     terminal = _Terminal()
     progress = Progress(10, _walk_problem(), served=range(4), stream=terminal)
@@ -401,7 +401,7 @@ def test_a_resumed_run_starts_its_bar_at_the_records_served():
 
 def test_progress_off_a_terminal_is_plain_lines():
     from alliance import Evaluation
-    from alliance.harness.cli import Progress
+    from alliance.cli.optimize import Progress
 
     log = io.StringIO()
     progress = Progress(6, _walk_problem(), served=range(2), stream=log)
@@ -416,7 +416,7 @@ def test_progress_off_a_terminal_is_plain_lines():
 
 
 def test_optimize_builds_its_optimizer_once_and_opens_the_records_once(tmp_path, monkeypatch, capsys):
-    import alliance.harness.cli as cli_module
+    import alliance.cli.records as cli_module
     import alliance.harness.runner as runner
 
     built, opened = [], []

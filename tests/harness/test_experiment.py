@@ -244,7 +244,7 @@ class _Terminal:
 
 
 def test_progress_is_a_tqdm_bar_on_a_terminal():
-    from alliance.harness.experiment_cli import ExperimentProgress
+    from alliance.cli.experiment import ExperimentProgress
 
     terminal = _Terminal()
     progress = ExperimentProgress(stream=terminal)

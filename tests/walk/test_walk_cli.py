@@ -6,7 +6,7 @@ import pytest
 
 from alliance.cli import main
 from alliance.walk import PARAMETER_NAMES, REFERENCE_GAIT
-from alliance.walk.cli import load_params_file
+from alliance.cli.gaits import load_params_file
 
 
 def test_walk_prints_the_outcome(capsys):
@@ -62,7 +62,7 @@ def test_bad_input_is_a_one_line_error(tmp_path, capsys):
 
 @pytest.mark.parametrize("command", [["walk"], ["validate", "--episodes", "1", "--timesteps", "0.002", "--workers", "0"]])
 def test_a_parameters_file_is_read_once_for_its_gait_and_its_gains(command, tmp_path, monkeypatch, capsys):
-    import alliance.walk.cli as walk_cli
+    import alliance.cli.gaits as walk_cli
 
     path = tmp_path / "gait.json"
     path.write_text(json.dumps({"params": list(REFERENCE_GAIT), "balance": 0.2, "side_step": 0.3}))

@@ -15,7 +15,7 @@ from alliance.errors import ConfigError
 from alliance.harness import InMemoryStorage
 from alliance.harness.runner import run_recorded
 from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, ROBUST_GAIT, Perturbation, WalkTask
-from alliance.walk.cli import PRESETS, load_params_file
+from alliance.cli.gaits import PRESETS, load_params_file
 from alliance.walk.perturb import DEFAULT, START
 from alliance.walk.robust import RobustWalkEvaluator, episode_seeds
 from alliance.walk.validate import held_out_seeds

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from alliance.cli import main
+from alliance.cli.executor import episode_map
 from alliance.errors import ConfigError
+from alliance.harness import make_executor
 from alliance.walk import PARAMETER_NAMES, REFERENCE_GAIT, Perturbation, SimulationDiverged, WalkTask
-from alliance.walk import cli as walk_cli
+from alliance.cli import gaits as walk_cli
 from alliance.walk import robust
 from alliance.walk.perturb import DEFAULT
 from alliance.walk.validate import (
@@ -27,7 +29,7 @@ SHORT = ["--duration", "1", "--workers", "0"]
 
 
 def test_each_episode_is_the_perturbed_episode_of_its_held_out_seed():
-    report = validate(REFERENCE_GAIT, episodes=3, seed=5, task=TASK, workers=0)
+    report = validate(REFERENCE_GAIT, episodes=3, seed=5, task=TASK)
     assert report.timesteps == (0.002, 0.001)
     assert report.seeds == held_out_seeds(5, 3)
     assert report.perturbation == dataclasses.replace(DEFAULT, timesteps=None)
@@ -54,8 +56,7 @@ def test_each_episode_is_the_perturbed_episode_of_its_held_out_seed():
 
 def test_falls_are_told_apart_by_the_direction_of_the_push():
     # under the push alone every fall of the reference gait follows the push (it walks unperturbed)
-    report = validate(REFERENCE_GAIT, episodes=8, seed=0, perturbation=Perturbation(push=1.0), timesteps=(0.002,),
-                      workers=0)
+    report = validate(REFERENCE_GAIT, episodes=8, seed=0, perturbation=Perturbation(push=1.0), timesteps=(0.002,))
     s = report.summaries[0]
     assert s.falls >= 1 and s.falls_after_push == s.falls
     assert list(s.falls_by_push) == ["front", "left", "back", "right"]
@@ -69,7 +70,7 @@ def test_falls_are_told_apart_by_the_direction_of_the_push():
     data = s.to_dict()["falls_by_push"]
     assert {k: (v["falls"], v["episodes"]) for k, v in data.items()} == dict(s.falls_by_push)
     # without a push there is nothing to tell apart
-    quiet = validate(REFERENCE_GAIT, episodes=2, task=TASK, perturbation="start", timesteps=(0.002,), workers=0)
+    quiet = validate(REFERENCE_GAIT, episodes=2, task=TASK, perturbation="start", timesteps=(0.002,))
     assert quiet.summaries[0].falls_by_push == {} and quiet.results[0].push_direction is None
 
 
@@ -87,8 +88,9 @@ def test_held_out_seeds_lie_apart_from_training_seeds():
 
 
 def test_the_report_does_not_depend_on_the_number_of_workers():
-    serial = validate(REFERENCE_GAIT, episodes=3, seed=2, task=TASK, workers=0)
-    pooled = validate(REFERENCE_GAIT, episodes=3, seed=2, task=TASK, workers=2)
+    serial = validate(REFERENCE_GAIT, episodes=3, seed=2, task=TASK)
+    with make_executor(workers=2) as pool:
+        pooled = validate(REFERENCE_GAIT, episodes=3, seed=2, task=TASK, map_episodes=episode_map(pool))
     assert serial.to_dict() == pooled.to_dict()
     assert all(np.array_equal(a.trajectory, b.trajectory) for a, b in zip(serial.results, pooled.results))
 
@@ -103,7 +105,7 @@ def test_a_simulator_failure_is_a_failed_episode_not_a_crash(monkeypatch):
         return episode(self, params, perturbation, seed, **kwargs)
 
     monkeypatch.setattr(WalkTask, "episode", diverging)
-    report = validate(REFERENCE_GAIT, episodes=3, seed=0, task=TASK, workers=0)
+    report = validate(REFERENCE_GAIT, episodes=3, seed=0, task=TASK)
     for summary in report.summaries:
         failed = [r for r in report.results_at(summary.timestep) if r.failed]
         assert [r.seed for r in failed] == [doomed]
@@ -148,12 +150,14 @@ def test_bad_arguments_are_refused_before_any_episode():
         validate(REFERENCE_GAIT, episodes=1, perturbation="wobbly", task=TASK)
     with pytest.raises(ConfigError, match="at least one physics step"):
         validate(REFERENCE_GAIT, episodes=1, timesteps=(), task=TASK)
-    with pytest.raises(ConfigError, match="workers must be an integer >= 0"):
-        validate(REFERENCE_GAIT, episodes=1, task=TASK, workers=-1)
+    with pytest.raises(ConfigError, match="map_episodes must be a function"):
+        validate(REFERENCE_GAIT, episodes=1, task=TASK, map_episodes=2)
+    with pytest.raises(ConfigError, match="energy_limit must be a positive"):
+        validate(REFERENCE_GAIT, episodes=1, task=TASK, energy_limit=-1.0)
 
 
 def test_validate_command_prints_each_physics_step(capsys):
-    assert main(["validate", "--preset", "reference", "--episodes", "2", *SHORT]) == 0
+    assert main(["validate", "--preset", "reference", "--held-out", "2", *SHORT]) == 0
     out = capsys.readouterr().out
     assert "2 held-out perturbed episodes per physics step (seed 0)" in out
     header = next(line for line in out.splitlines() if "2 ms" in line)
@@ -168,7 +172,7 @@ def test_validate_command_prints_each_physics_step(capsys):
 
 
 def test_validate_says_that_the_balanced_gait_sidesteps_so_pushes_to_its_left_are_along_its_way(capsys):
-    assert main(["validate", "--preset", "balanced", "--episodes", "1", "--timesteps", "0.002", "--duration", "5",
+    assert main(["validate", "--preset", "balanced", "--held-out", "1", "--timesteps", "0.002", "--duration", "5",
                  "--workers", "0"]) == 0
     way = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("walks (vs heading)"))
     degrees = float(way.split()[3].rstrip("°"))
@@ -180,7 +184,7 @@ def test_validate_command_json_plot_and_the_gait_sources(tmp_path, capsys):
     path = tmp_path / "best.json"
     path.write_text(json.dumps(record))
     png = tmp_path / "validate.png"
-    argv = ["validate", "--params-file", str(path), "--episodes", "2", "--seed", "3", "--perturb", "start",
+    argv = ["validate", "--params-file", str(path), "--held-out", "2", "--seed", "3", "--perturb", "start",
             "--timesteps", "0.002", "--json", "--plot", str(png), *SHORT]
     assert main(argv) == 0
     data = json.loads(capsys.readouterr().out)
@@ -189,14 +193,14 @@ def test_validate_command_json_plot_and_the_gait_sources(tmp_path, capsys):
     assert [s["timestep"] for s in data["summaries"]] == [0.002] and len(data["results"]) == 2
     assert png.stat().st_size > 1000
     comma = ",".join(str(v) for v in REFERENCE_GAIT)
-    assert main(["validate", "--params", comma, "--episodes", "2", "--seed", "3", "--perturb", "start",
+    assert main(["validate", "--params", comma, "--held-out", "2", "--seed", "3", "--perturb", "start",
                  "--timesteps", "0.002", "--json", *SHORT]) == 0
     assert json.loads(capsys.readouterr().out)["summaries"] == data["summaries"]
 
 
 def test_a_gait_preset_added_for_walk_is_one_for_validate(monkeypatch, capsys):
     monkeypatch.setitem(walk_cli.PRESETS, "slow", (0.5, 10.0, 10.0, 5.0, 10.0, 5.0, 10.0, 0.0, 0.1))
-    assert main(["validate", "--preset", "slow", "--episodes", "1", "--timesteps", "0.002", *SHORT]) == 0
+    assert main(["validate", "--preset", "slow", "--held-out", "1", "--timesteps", "0.002", *SHORT]) == 0
     assert "gait (preset slow): period=0.5 amp_up=10" in capsys.readouterr().out
 
 
@@ -205,20 +209,21 @@ def test_a_gait_preset_added_for_walk_is_one_for_validate(monkeypatch, capsys):
     [
         (["--episodes", "-5"], "--episodes must be at least 1, got -5"),
         (["--episodes", "0"], "--episodes must be at least 1"),
+        (["--held-out", "0"], "--held-out must be at least 1, got 0"),
         (["--seed", "-1"], "--seed must be an integer >= 0"),
         (["--perturb", "wobbly"], "unknown perturbation 'wobbly'"),
         (["--perturb", '{"mass": -1}'], "mass must be a scale >= 0"),
         (["--params-file", "/nonexistent/best.json"], "cannot read the parameters file"),
         (["--params", "1,2,3"], "expected 9 values"),
-        (["--workers", "-2"], "--workers must be >= 0"),
+        (["--workers", "-2"], "--workers must be an integer >= 0"),
         (["--timesteps", "0.003"], "whole multiple"),
         (["--params", "[true, 1, 1, 1, 1, 1, 1, 1, 1]"], "must be numbers"),
         (["--plot", "/nonexistent/v.png"], "folder /nonexistent does not exist"),
         (["--plot", "v.txt"], "cannot write .txt"),
         (["--episodes", "many"], "invalid int value: 'many'"),
     ],
-    ids=["negative-episodes", "no-episodes", "negative-seed", "unknown-perturbation", "bad-scale", "unreadable-file",
-         "short-params", "bad-workers", "bad-timestep", "boolean-params", "plot-folder", "plot-type",
+    ids=["negative-episodes", "no-episodes", "no-held-out", "negative-seed", "unknown-perturbation", "bad-scale",
+         "unreadable-file", "short-params", "bad-workers", "bad-timestep", "boolean-params", "plot-folder", "plot-type",
          "episodes-not-a-number"],
 )
 def test_bad_input_is_a_one_line_error_and_status_2(argv, message, capsys):

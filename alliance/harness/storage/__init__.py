@@ -22,7 +22,15 @@ Example:
 from alliance.harness.storage._base import Storage, not_reproducible
 from alliance.harness.storage._codec import dumps, loads
 from alliance.harness.storage._memory import InMemoryStorage
-from alliance.harness.storage._records import FINISHED, INTERRUPTED, RUN_STATUSES, RUNNING, Record, RunInfo
+from alliance.harness.storage._records import (
+    FINISHED,
+    INTERRUPTED,
+    RUN_STATUSES,
+    RUNNING,
+    Record,
+    RunInfo,
+    check_new_name,
+)
 from alliance.harness.storage._sqlite import APPLICATION_ID, SCHEMA_VERSION, SQLiteStorage, check_records_path
 
 __all__ = [
@@ -37,6 +45,7 @@ __all__ = [
     "RunInfo",
     "SQLiteStorage",
     "Storage",
+    "check_new_name",
     "check_records_path",
     "dumps",
     "loads",

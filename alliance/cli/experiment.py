@@ -1,82 +1,87 @@
-"""``alliance experiment`` and ``alliance report``: the paper's experiments from the shell, and their report.
+"""``alliance experiment``: run one of the paper's experiments (every arm and seed), recorded and resumable.
 
 ``alliance experiment NAME`` runs every run of an experiment (one per arm and seed) into one SQLite records
-file, several runs at once over one process pool (or ``--dask``); the same command resumes it. ``alliance
-report`` turns a records file into a Markdown report with its figures and a verdict on each of the paper's
-claims.
+file, several runs at once over one process pool (or ``--dask``); the same command resumes it.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
-from alliance.errors import AllianceError, ConfigError, OutputError
+from alliance.errors import ConfigError
 from alliance.harness.experiments import (
     EXPERIMENTS,
     Arm,
     Experiment,
+    ExperimentOutcome,
+    choose_energy_limit,
     experiment_record_name,
     get_experiment,
     parse_arm,
     parse_seeds,
     run_experiment,
 )
-from alliance.harness.storage import FINISHED, SQLiteStorage, check_records_path
-from alliance.harness.storage._records import check_new_name
+from alliance.harness.storage import FINISHED, SQLiteStorage
 from alliance.optim.problem import Evaluation
-from alliance.walk.cli import one_line_errors
+
+from alliance.cli.executor import add_executor_arguments, check_executor_arguments, command_executor
+from alliance.cli.interrupts import report_interrupted
+from alliance.cli.options import (
+    add_budget_argument,
+    add_duration_argument,
+    add_energy_limit_argument,
+    add_quiet_argument,
+    check_budget_argument,
+    energy_limit_or_auto,
+)
+from alliance.cli.outputs import ignore_file_size_signal
+from alliance.cli.parsing import add_command
+from alliance.cli.records import Records, add_db_argument, check_new_name
 
 DEFAULT_DB = "alliance-experiments.sqlite"
-DEFAULT_REPORT = "alliance-report"
 
-__all__ = ["ExperimentProgress", "add_parser", "build_experiment", "run_experiment_command", "run_report_command"]
+__all__ = ["DEFAULT_DB", "ExperimentProgress", "add_parser", "build_experiment", "run_experiment_command"]
+
+DESCRIPTION = (
+    "Run every run of one of the paper's experiments (one per arm and seed) into one SQLite records file, several "
+    "runs at once over one process pool (or --dask); the same command resumes it. alliance report then writes its "
+    "report."
+)
+EXAMPLES = (
+    "alliance experiment --list",
+    "alliance experiment paper-unconstrained",
+    "alliance experiment paper-constrained                  # its energy limit chosen from the unconstrained runs",
+    "alliance experiment paper-unconstrained --seeds 3 --budget 300 --arms alliance,ga --name quick",
+)
 
 
 def add_parser(subparsers: Any) -> None:
-    """Declare the ``experiment`` and ``report`` subcommands."""
-    exp = subparsers.add_parser(
-        "experiment",
-        help="run one of the paper's experiments (every arm and seed), recorded and resumable",
-        description=__doc__.split("\n\n")[1],
-    )
+    """Declare the ``experiment`` subcommand."""
+    exp = add_command(subparsers, "experiment", run_experiment_command,
+                      help="run one of the paper's experiments (every arm and seed), recorded and resumable",
+                      description=DESCRIPTION, examples=EXAMPLES)
     exp.add_argument("experiment", nargs="?", help=f"the experiment: {', '.join(EXPERIMENTS)}")
     exp.add_argument("--list", action="store_true", help="list the experiments and their arms")
-    exp.add_argument("--db", default=DEFAULT_DB, help=f"SQLite records file (default: ./{DEFAULT_DB})")
-    exp.add_argument("--budget", type=int, default=None, help="episodes per run (default: the experiment's, 3000)")
+    add_db_argument(exp, DEFAULT_DB)
+    add_budget_argument(exp, None, "episodes per run (default: the experiment's, 3000)")
     exp.add_argument("--seeds", default=None, help="a count (4: seeds 0-3), a range (3-6) or a list (0,2,5) (default: 0-9)")
     exp.add_argument("--arm", action="append", default=[], metavar="NAME=METHOD[,key=value...]",
                      help="add an arm, or replace the arm of that name, e.g. --arm ga60=ga,reevaluate=false")
     exp.add_argument("--arms", default=None, metavar="A,B,...", help="run only these arms (after --arm)")
-    exp.add_argument("--energy-limit", default=None, metavar="auto|J",
-                     help="constrained experiments: auto (chosen from the unconstrained records; the default) or joules")
+    add_energy_limit_argument(exp, "constrained experiments: auto (chosen from the unconstrained records; the default) "
+                                   "or joules", auto=True)
     exp.add_argument("--energy-from", default=None, metavar="NAME",
                      help="the unconstrained experiment --energy-limit auto reads (default: paper-unconstrained)")
     exp.add_argument("--name", dest="store_name", default=None, help="store under this name instead of the experiment's (for a variant)")
-    exp.add_argument("--duration", type=float, default=None, help="simulated seconds per episode (default: 20, the paper's)")
-    where = exp.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core; 0: in this process)")
-    where.add_argument("--dask", metavar="ADDRESS", help="local:N to start a local Dask cluster, or tcp://HOST:PORT (tls://HOST:PORT if secured with TLS) to join a scheduler")
-    exp.add_argument("--eval-timeout", type=float, default=None, metavar="S", help="seconds one episode may run; a longer one is recorded as failed and the run goes on (default: no limit)")
+    add_duration_argument(exp, None, "default: 20, the paper's")
+    add_executor_arguments(exp, "episode")
     exp.add_argument("--concurrent", type=int, default=None, help="runs at once (default: twice the workers)")
-    exp.add_argument("--quiet", action="store_true", help="no progress display")
-    exp.set_defaults(handler=run_experiment_command)
-    one_line_errors(exp)
-
-    rep = subparsers.add_parser("report", help="write the report of the experiments in a records file (Markdown, PNG, SVG)")
-    rep.add_argument("--db", default=DEFAULT_DB, help=f"SQLite records file (default: ./{DEFAULT_DB})")
-    rep.add_argument("--out", default=DEFAULT_REPORT, help=f"folder to write the report into (default: ./{DEFAULT_REPORT})")
-    rep.add_argument("--unconstrained", default="paper-unconstrained", help="the unconstrained experiment (default: paper-unconstrained)")
-    rep.add_argument("--constrained", default="paper-constrained", help="the constrained experiment (default: paper-constrained)")
-    rep.add_argument("--no-recheck", action="store_true", help="skip re-simulating every best gait at a 1 ms step")
-    rep.set_defaults(handler=run_report_command)
-    one_line_errors(rep)
+    add_quiet_argument(exp)
 
 
 def build_experiment(args: argparse.Namespace) -> Experiment:
@@ -84,8 +89,7 @@ def build_experiment(args: argparse.Namespace) -> Experiment:
     if args.experiment is None:
         raise ConfigError(f"name an experiment: {', '.join(EXPERIMENTS)} (or --list)")
     base = get_experiment(args.experiment)
-    if args.budget is not None and args.budget < 1:
-        raise ConfigError(f"--budget must be a positive number of episodes, got {args.budget}")
+    check_budget_argument(args.budget)
     arms: list[Arm] = [parse_arm(text) for text in args.arm]
     only = [a.strip() for a in args.arms.split(",")] if args.arms else None
     if args.energy_from is not None and not base.constrained:
@@ -94,18 +98,6 @@ def build_experiment(args: argparse.Namespace) -> Experiment:
         name=args.store_name, budget=args.budget, seeds=parse_seeds(args.seeds) if args.seeds else None,
         arms=arms, only=only, duration=args.duration, energy_from=args.energy_from,
     )
-
-
-def _energy_limit(text: str | None) -> float | str | None:
-    if text is None or text == "auto":
-        return text
-    try:
-        value = float(text)
-    except ValueError:
-        raise ConfigError(f"--energy-limit expects auto or a positive number of joules, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise ConfigError(f"--energy-limit expects auto or a positive number of joules, got {text!r}")
-    return value
 
 
 def _list() -> int:
@@ -120,60 +112,65 @@ def _list() -> int:
 
 
 def run_experiment_command(args: argparse.Namespace) -> int:
-    """Carry out ``alliance experiment``."""
-    from alliance.harness.executors import make_executor
-
-    from alliance.harness.cli import ignore_file_size_signal
-
+    """Carry out ``alliance experiment``: check everything, run the experiment, say what it did."""
     if args.list:
         return _list()
     ignore_file_size_signal()
     if args.store_name is not None:
         check_new_name(args.store_name)
     experiment = build_experiment(args)
-    limit = _energy_limit(args.energy_limit)
+    limit = energy_limit_or_auto(args.energy_limit)
     if limit is not None and not experiment.constrained:
         raise ConfigError(f"experiment {experiment.name!r} is unconstrained: it takes no --energy-limit")
     if args.concurrent is not None and args.concurrent < 1:
         raise ConfigError(f"--concurrent must be at least 1, got {args.concurrent}")
-    fresh = check_records_path(args.db)  # a folder that is not there or a file that is not ours: fail now
-    experiment.check(None if not experiment.constrained else 1.0)  # bad arms fail before any file or worker
-    storage: SQLiteStorage | None = None
-    if not fresh:
-        storage = SQLiteStorage(args.db)
-        stored = storage.get_run(experiment_record_name(experiment.name))
-        if experiment.constrained and stored is None and limit in (None, "auto"):
-            from alliance.harness.experiments import choose_energy_limit
+    check_executor_arguments(args)
+    with Records(args.db) as records:  # a folder that is not there or a file that is not ours: fail now
+        experiment.check(None if not experiment.constrained else 1.0)  # bad arms fail before any file or worker
+        _check_energy_source(experiment, limit, records, args.db)
+        outcome = _run(args, experiment, limit, records)
+    if outcome is None:
+        return 130
+    _print_outcome(experiment, outcome, args.db)
+    return 0
 
-            choose_energy_limit(storage, experiment, args.db)  # fails now, before any worker starts
-    elif experiment.constrained and (limit in (None, "auto")):
+
+def _check_energy_source(experiment: Experiment, limit: float | str | None, records: Records, db: str) -> None:
+    """Fail now, before any worker starts, if ``--energy-limit auto`` has no unconstrained records to read."""
+    if not experiment.constrained or limit not in (None, "auto"):
+        return
+    storage = records.existing()
+    if storage is None:
         raise ConfigError(
             f"--energy-limit auto reads the records of {experiment.energy_from!r}, and there is no records file "
-            f"at {args.db}: run `alliance experiment {experiment.energy_from} --db {args.db}` first, or give --energy-limit J"
+            f"at {db}: run `alliance experiment {experiment.energy_from} --db {db}` first, or give --energy-limit J"
         )
-    try:
-        with make_executor(workers=args.workers, dask=args.dask, eval_timeout=args.eval_timeout) as executor:
-            if storage is None:
-                storage = SQLiteStorage(args.db)
-            progress = ExperimentProgress(quiet=args.quiet)
-            if not args.quiet:
-                print(f"experiment {experiment.name!r} in {args.db}: {len(experiment.arms)} arms x "
-                      f"{len(experiment.seeds)} seeds, {experiment.budget} episodes per run; {executor.description}",
-                      file=sys.stderr)
-            try:
-                outcome = run_experiment(
-                    experiment, storage, executor, energy_limit=limit, concurrent=args.concurrent,
-                    progress=progress, where=args.db,
-                )
-            except KeyboardInterrupt:
-                done = sum(storage.get_run(experiment.run_name(a, s)).n_evaluations
-                           for a, s in experiment.jobs() if storage.get_run(experiment.run_name(a, s)) is not None)
-                print(f"\ninterrupted: {done} episodes are recorded in {args.db}; run the same command again to resume",
-                      file=sys.stderr)
-                return 130
-    finally:
-        if storage is not None:
-            storage.close()
+    if storage.get_run(experiment_record_name(experiment.name)) is None:
+        choose_energy_limit(storage, experiment, db)
+
+
+def _run(
+    args: argparse.Namespace, experiment: Experiment, limit: float | str | None, records: Records
+) -> ExperimentOutcome | None:
+    """Run the experiment on its records and executor; ``None`` when Ctrl-C stopped it (it says so)."""
+    records.existing()
+    with command_executor(args) as executor:
+        storage = records.open()
+        progress = ExperimentProgress(quiet=args.quiet)
+        if not args.quiet:
+            print(f"experiment {experiment.name!r} in {args.db}: {len(experiment.arms)} arms x "
+                  f"{len(experiment.seeds)} seeds, {experiment.budget} episodes per run; {executor.description}",
+                  file=sys.stderr)
+        try:
+            return run_experiment(experiment, storage, executor, energy_limit=limit, concurrent=args.concurrent,
+                                  progress=progress, where=args.db)
+        except KeyboardInterrupt:
+            runs = [storage.get_run(experiment.run_name(arm, seed)) for arm, seed in experiment.jobs()]
+            report_interrupted(sum(info.n_evaluations for info in runs if info is not None), "episodes", args.db)
+            return None
+
+
+def _print_outcome(experiment: Experiment, outcome: ExperimentOutcome, db: str) -> None:
     if outcome.energy_choice is not None:
         c = outcome.energy_choice
         print(f"energy limit {outcome.energy_limit:g} J, chosen by the rule: {c['rule']}; median best energy "
@@ -181,49 +178,11 @@ def run_experiment_command(args: argparse.Namespace) -> int:
               f"{c['reference_energy']:.1f} J; it binds for {c['binds_for']}")
     elif outcome.energy_limit is not None:
         print(f"energy limit {outcome.energy_limit:g} J (given)")
-    print(f"experiment {experiment.name!r}: {outcome.runs} runs finished in {args.db} "
+    print(f"experiment {experiment.name!r}: {outcome.runs} runs finished in {db} "
           f"({outcome.simulated} episodes simulated now, {outcome.replayed} from the records"
           + (f", {outcome.copied} copies of points asked again" if outcome.copied else "")
           + f", {outcome.seconds:.1f} s); "
-          f"`alliance report --db {args.db}` writes the report")
-    return 0
-
-
-def run_report_command(args: argparse.Namespace) -> int:
-    """Carry out ``alliance report``."""
-    from alliance.harness.report import write_report
-
-    if not Path(args.db).exists():
-        raise ConfigError(f"no records file at {args.db} (run `alliance experiment paper-unconstrained` first, or give --db)")
-    check_records_path(args.db)
-    _writable_folder(args.out)
-    with SQLiteStorage(args.db) as storage:
-        try:
-            written = write_report(storage, args.out, unconstrained=args.unconstrained, constrained=args.constrained,
-                                   recheck=not args.no_recheck, source=args.db,
-                                   warn=lambda m: print(f"alliance report: warning: {m}", file=sys.stderr))
-        except AllianceError:
-            raise
-        except OSError as exc:  # the folder filled up or went away while the figures were written
-            raise OutputError(f"cannot write the report into --out {args.out}: {exc.strerror or exc}") from exc
-    print(f"wrote {written.markdown} and {len(written.figures)} figures")
-    return 0  # what is missing was warned about; what exists is drawn
-
-
-def _writable_folder(folder: str) -> None:
-    """Raise :class:`OutputError` unless ``folder`` is, or can be made as, a folder this process may write.
-
-    Nothing is created here: the report makes the folder once the records are known to hold something.
-    """
-    path = Path(folder)
-    existing = path
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        what = "it is a file" if existing == path else f"{existing} is a file"
-        raise OutputError(f"cannot write the report into --out {folder}: {what}, not a folder; give a folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise OutputError(f"cannot write the report into --out {folder}: {existing} is not writable; give a folder you can write")
+          f"`alliance report --db {db}` writes the report")
 
 
 class ExperimentProgress:

@@ -1,0 +1,73 @@
+"""The ``alliance`` command line: one module per subcommand, and the helpers they share.
+
+Subcommands: :mod:`~alliance.cli.walk`, :mod:`~alliance.cli.validate`, :mod:`~alliance.cli.optimize`,
+:mod:`~alliance.cli.runs`, :mod:`~alliance.cli.experiment`, :mod:`~alliance.cli.report`; each module's
+``add_parser(subparsers)`` declares its subcommand and its ``handler``, a function ``(args) -> exit status``.
+Shared by them: :mod:`~alliance.cli.parsing` (plain help, one-line errors), :mod:`~alliance.cli.options` (the
+options several take, the budget and energy-limit checks), :mod:`~alliance.cli.gaits` (presets, ``--params``,
+parameters files), :mod:`~alliance.cli.reflexes`, :mod:`~alliance.cli.executor` (``--workers``, ``--dask``,
+``--eval-timeout``), :mod:`~alliance.cli.records` (``--db``), :mod:`~alliance.cli.outputs` (output-path
+safety) and :mod:`~alliance.cli.interrupts` (Ctrl-C and SIGTERM).
+
+The command line is the top layer: it imports the harness, the walking task and the optimizers, and none of
+them imports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from alliance.errors import AllianceError
+
+from alliance.cli import experiment, optimize, report, runs, validate, walk
+from alliance.cli.interrupts import TerminateAsInterrupt
+from alliance.cli.parsing import one_line_errors, plain
+
+__all__ = ["build_parser", "main"]
+
+#: The subcommands, in the order ``alliance --help`` lists them.
+_COMMANDS = (walk, validate, optimize, runs, experiment, report)
+
+_DESCRIPTION = """Optimize, replay and validate the gaits of a simulated biped with the Alliance Algorithm and
+other optimizers; run the paper's experiments and write their report.
+
+Errors are one line on stderr with exit status 2; nothing already recorded is lost. SIGTERM (kill, a batch
+scheduler's end of a job) stops a command as Ctrl-C does, marking its run interrupted, with exit status 143;
+a second SIGTERM ends it at once."""
+
+_EXAMPLES = """examples:
+  alliance walk --preset reference --plot walk.png
+  alliance optimize --budget 2000 --energy-limit 700 --output best-700.json
+  alliance validate --params-file best-700.json --energy-limit 700
+  alliance COMMAND --help"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
+    parser = argparse.ArgumentParser(prog="alliance", description=plain(_DESCRIPTION), epilog=_EXAMPLES,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in _COMMANDS:
+        module.add_parser(sub)
+    return one_line_errors(parser)  # an unknown or missing subcommand is one line too
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    with TerminateAsInterrupt() as signals:
+        try:
+            status = int(args.handler(args) or 0)
+            return 143 if signals.terminated and status == 130 else status
+        except AllianceError as exc:
+            print(f"alliance {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print(f"alliance {args.command}: {'terminated' if signals.terminated else 'interrupted'}", file=sys.stderr)
+            return 143 if signals.terminated else 130
+        except BrokenPipeError:  # the reader went away (`alliance runs | head`): nothing left to say
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit-time flush is silent
+            return 0

@@ -1,0 +1,58 @@
+"""Ctrl-C and SIGTERM: a command stops, says what is recorded, and the same command resumes.
+
+SIGTERM (``kill``, a batch scheduler's end of a job) is taken as Ctrl-C is (:class:`TerminateAsInterrupt`),
+so that a run is marked interrupted, not left running; a second SIGTERM ends the process at once.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from typing import Any
+
+__all__ = ["TerminateAsInterrupt", "report_interrupted"]
+
+
+def report_interrupted(done: int, what: str, db: str) -> int:
+    """Say, after Ctrl-C, how much is recorded and how to resume; returns the exit status, 130.
+
+    Args:
+        done: How many are recorded.
+        what: Of what (``"evaluations"``, ``"episodes"``).
+        db: The records file.
+    """
+    print(f"\ninterrupted: {done} {what} are recorded in {db}; run the same command again to resume", file=sys.stderr)
+    return 130
+
+
+class TerminateAsInterrupt:
+    """While active, SIGTERM raises ``KeyboardInterrupt`` in the main thread (and is then restored to kill).
+
+    Use it as a context manager around a command; :attr:`terminated` says afterwards whether SIGTERM came.
+    Outside the main thread, where no signal handler can be set, it does nothing.
+    """
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+        self._previous: Any = None
+
+    @property
+    def terminated(self) -> bool:
+        """Whether SIGTERM came while it was active."""
+        return self._event.is_set()
+
+    def _on_sigterm(self, signum: int, frame: object) -> None:
+        self._event.set()
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM kills at once
+        raise KeyboardInterrupt
+
+    def __enter__(self) -> TerminateAsInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._on_sigterm)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+            self._previous = None

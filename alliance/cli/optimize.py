@@ -1,0 +1,483 @@
+"""``alliance optimize``: a recorded, resumable gait optimization on the walking task.
+
+It runs any method of :func:`alliance.minimize` on the walking task, evaluating on a process pool (default:
+one worker per core) or a Dask cluster, recording every evaluation in an SQLite file; the same command
+resumes an interrupted run. It ends by writing the best parameters to a JSON file that ``alliance walk`` and
+``alliance validate`` read, and printing that file's path and the commands that replay and validate it.
+
+The command is three parts: :func:`build_optimize` checks every setting and builds the run before any file
+or worker is touched, :func:`execute` runs it on the records and the executor, and :func:`best_record` and
+:func:`print_outcome` say what it found.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from alliance.errors import ConfigError
+from alliance.harness.runner import RunOutcome, RunPlan
+from alliance.harness.storage import dumps
+from alliance.optim.problem import Evaluation, Problem
+from alliance.walk.gait import PARAMETER_NAMES
+from alliance.walk.task import WalkTask
+
+from alliance.cli.executor import add_executor_arguments, check_executor_arguments, command_executor
+from alliance.cli.gaits import gait_from, preset_help
+from alliance.cli.interrupts import report_interrupted
+from alliance.cli.options import (
+    add_budget_argument,
+    add_energy_limit_argument,
+    add_perturb_argument,
+    add_quiet_argument,
+    add_seed_argument,
+    check_budget_argument,
+    check_energy_limit,
+)
+from alliance.cli.outputs import check_output_file, ignore_file_size_signal, write_output
+from alliance.cli.parsing import add_command
+from alliance.cli.records import Records, add_db_argument, check_new_name, check_not_running
+from alliance.cli.reflexes import add_reflex_arguments, given_gains, reflex_words
+
+__all__ = [
+    "DEFAULT_DB",
+    "MAIN_ARGUMENTS",
+    "RUN_NAME_WORDS",
+    "WARM_START_METHODS",
+    "Progress",
+    "add_parser",
+    "default_name",
+    "parse_options",
+    "perturbation_word",
+    "robust_name",
+    "run_optimize",
+]
+
+DEFAULT_DB = "alliance-runs.sqlite"
+#: The word of each reflex gain in derived run names (``-balance0.2-sidebalance0.2-step0.4``).
+RUN_NAME_WORDS = {"balance": "balance", "side_balance": "sidebalance", "side_step": "step"}
+#: Arguments of ``alliance optimize`` itself: an ``--option`` of one of these names is a mistake.
+MAIN_ARGUMENTS = ("method", "budget", "seed", "energy_limit", "workers", "dask", "db", "name", "option", "output",
+                  "quiet", "problem", "episodes", "perturb", "objective", "cvar_level", "fall_limit", "episode_seed",
+                  "verify_episodes", "eval_timeout", "start_from")
+#: Methods that take a starting point (the option ``x0``), for ``--start-from``.
+WARM_START_METHODS = ("cma", "alliance-adaptive")
+
+DESCRIPTION = (
+    "Optimize the gait of the walking task with any method of alliance.minimize, evaluating on a process pool "
+    "(default: one worker per core) or a Dask cluster and recording every evaluation in an SQLite file; the same "
+    "command resumes an interrupted run. It ends by writing the best parameters to a JSON file that alliance walk "
+    "and alliance validate read, and prints the commands that replay and validate it."
+)
+EXAMPLES = (
+    "alliance optimize --budget 2000 --seed 0",
+    "alliance optimize --budget 2000 --energy-limit 700 --output best-700.json",
+    "alliance optimize --method cma --budget 1000 --start-from reference --option sigma0=0.1",
+    "alliance optimize --episodes 16 --perturb default --objective cvar --fall-limit 0.1 --balance 0.2",
+    "alliance optimize --dask local:4 --budget 3000",
+)
+
+
+def add_parser(subparsers: Any) -> None:
+    """Declare the ``optimize`` subcommand."""
+    opt = add_command(subparsers, "optimize", run_optimize, help="optimize the gait on the walking task, recorded "
+                      "and resumable", description=DESCRIPTION, examples=EXAMPLES)
+    opt.add_argument("--method", default="alliance", help="alliance (the paper's AA), alliance-adaptive, ga, cma, optuna, random or nevergrad:<Name> (default: alliance)")
+    add_budget_argument(opt, 2000, "number of candidate gaits to evaluate, each on --episodes episodes (default: 2000)")
+    add_seed_argument(opt, "the optimizer")
+    add_energy_limit_argument(opt, "energy budget per episode in joules (with --episodes: of the mean episode; "
+                                   "default: none, unconstrained)")
+    robust = opt.add_argument_group("robust gaits", "score each candidate over K perturbed episodes (the same K for every candidate)")
+    robust.add_argument("--episodes", type=int, default=1, metavar="K", help="perturbed episodes per candidate (default: 1, the paper's single unperturbed episode)")
+    add_perturb_argument(robust, None, "default: default when robust")
+    robust.add_argument("--objective", default="mean", choices=("mean", "cvar", "worst"), help="of the K final distances (default: mean)")
+    robust.add_argument("--cvar-level", type=float, default=0.25, metavar="A", help="share of the worst episodes --objective cvar averages (default: 0.25)")
+    robust.add_argument("--fall-limit", type=float, default=None, metavar="P", help="hard limit on the share of the K episodes that fall, in [0, 1] (default: none)")
+    robust.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the limits on its K episodes on M more, and judge it on all K + M (needs --fall-limit or --energy-limit; default: 0)")
+    robust.add_argument("--episode-seed", type=int, default=0, metavar="S", help="seed of the K episodes' perturbations (default: 0)")
+    add_reflex_arguments(opt, default=0.0, default_help="default: 0, none; written to the output file, which alliance "
+                                                        "walk and alliance validate then use")
+    add_executor_arguments(opt, "episode")
+    add_db_argument(opt, DEFAULT_DB)
+    opt.add_argument("--name", default=None, help="run name (default: derived from the settings, so that the same command resumes)")
+    opt.add_argument("--start-from", default=None, metavar="GAIT",
+                     help=f"start the search at a gait: a preset ({preset_help()}: pair it with the reflex gains "
+                          "named) or a JSON parameters file such as this command writes; for cma (pair with --option "
+                          "sigma0=0.1) and alliance-adaptive (pair with --option side0=0.2)")
+    opt.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help="an option of the method, e.g. --option n_tribes=10 --option batch=4 (values are JSON)")
+    opt.add_argument("--output", default=None, metavar="FILE.json", help="where to write the best parameters (default: best-<name>.json)")
+    add_quiet_argument(opt)
+
+
+def parse_options(items: list[str]) -> dict[str, Any]:
+    """Parse ``KEY=VALUE`` items; values are read as JSON when they parse, else kept as strings.
+
+    Raises:
+        ConfigError: On an item without ``=``, or a key that names an argument of ``alliance optimize``
+            itself (``--option seed=5`` is ``--seed 5``).
+    """
+    options: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"--option expects KEY=VALUE, got {item!r}")
+        if key.replace("-", "_") in MAIN_ARGUMENTS:
+            flag = "--" + key.replace("_", "-")
+            raise ConfigError(f"--option {item}: {key} is an argument of alliance optimize itself, not an option of "
+                              f"the method; give {flag} {text}".rstrip())
+        try:
+            value = json.loads(text)
+        except (json.JSONDecodeError, RecursionError):
+            value = text
+        options[key] = value
+    return options
+
+
+def default_name(
+    method: str, budget: int, seed: int, energy_limit: float | None, options: dict[str, Any], robust: str = ""
+) -> str:
+    """A run name derived from the settings, so that re-running a command resumes its run (``robust``: the
+    robust problem's settings, as :func:`robust_name` writes them)."""
+    parts = [method.replace(":", "-"), f"b{budget}", f"s{seed}", f"e{energy_limit:g}" if energy_limit is not None else "free"]
+    if robust:
+        parts.append(robust)
+    parts += [f"{k}{v}" for k, v in sorted(options.items())]
+    return "-".join(str(p) for p in parts)
+
+
+def perturbation_word(spec: str) -> str:
+    """A ``--perturb`` value as a word of a run's name: a preset's name as it is, JSON as ``p`` and 8
+    hexadecimal digits of its text's digest (so that the name stays a file-name-safe word).
+
+    Example:
+        >>> perturbation_word("default"), perturbation_word('{"push": 1.5}')
+        ('default', 'p5e12d2f2')
+    """
+    if spec.strip().startswith("{"):
+        return "p" + hashlib.sha256(spec.encode()).hexdigest()[:8]
+    return spec
+
+
+def robust_name(args: argparse.Namespace) -> str:
+    """The part of the default run name that says the robust settings; empty for the paper's problem."""
+    if (args.episodes == 1 and args.perturb is None and args.objective == "mean" and args.fall_limit is None
+            and not args.verify_episodes):
+        return ""
+    perturb = perturbation_word("default" if args.perturb is None else args.perturb)
+    parts = [f"k{args.episodes}", perturb, args.objective + (f"{args.cvar_level:g}" if args.objective == "cvar" else "")]
+    if args.fall_limit is not None:
+        parts.append(f"falls{args.fall_limit:g}")
+    if args.verify_episodes:
+        parts.append(f"verify{args.verify_episodes}")
+    if args.episode_seed:
+        parts.append(f"es{args.episode_seed}")
+    return "-".join(parts)
+
+
+@dataclass(frozen=True)
+class OptimizeRun:
+    """What :func:`build_optimize` made of the command line, every setting checked, nothing touched yet.
+
+    Attributes:
+        name: The run's name (given, or derived from the settings).
+        problem: The walking problem.
+        plan: The run, its optimizer built.
+        gains: The reflex gains of the controller.
+        robust: The robust settings in the run name's words (empty for the paper's problem).
+        output: Where the best parameters go.
+    """
+
+    name: str
+    problem: Problem
+    plan: RunPlan
+    gains: dict[str, float]
+    robust: str
+    output: Path
+
+
+def build_optimize(args: argparse.Namespace) -> OptimizeRun:
+    """Check the command line and build the run, before any file is written or any worker started.
+
+    Raises:
+        ConfigError: On any bad setting (method, option, budget, limit, name, output, starting gait).
+    """
+    check_budget_argument(args.budget)
+    check_energy_limit(args.energy_limit)
+    if args.name is not None:
+        check_new_name(args.name)
+    options = parse_options(args.option)
+    named = dict(options)  # what the default run name lists: the options given, a start by its word
+    start_word = ""
+    if args.start_from is not None:
+        if args.method not in WARM_START_METHODS:
+            raise ConfigError(f"--start-from needs a method that takes a starting point "
+                              f"({', '.join(WARM_START_METHODS)}); got --method {args.method}")
+        if "x0" in options:
+            raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
+        options["x0"], start_word = gait_from(args.start_from)
+    gains = given_gains(args)
+    problem = WalkTask(**gains).problem(
+        energy_limit=args.energy_limit, episodes=args.episodes, perturbation=args.perturb, seed=args.episode_seed,
+        objective=args.objective, cvar_level=args.cvar_level, fall_limit=args.fall_limit,
+        verify_episodes=args.verify_episodes,
+    )
+    check_executor_arguments(args)
+    plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
+    robust = robust_name(args)
+    settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "",
+                                      *(f"{RUN_NAME_WORDS[key]}{gain:g}" for key, gain in gains.items() if gain)]))
+    name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, named, settings)
+    check_new_name(name)
+    output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
+    return OptimizeRun(name, problem, plan, gains, robust, output)
+
+
+def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
+    """Run (or resume) the run on its records and executor; ``None`` when Ctrl-C stopped it (it says so)."""
+    with Records(args.db) as records:
+        existing = records.existing()
+        if existing is not None:
+            check_not_running(existing, run.name)
+            if existing.get_run(run.name) is not None:
+                existing.evaluations(run.name)  # a damaged run is refused now, before any worker starts
+        with command_executor(args) as executor:
+            storage = records.open()
+            served = storage.completed(run.name).keys() if storage.get_run(run.name) is not None else ()
+            if not args.quiet:
+                print(f"run {run.name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
+                      f"{'energy limit %g J' % args.energy_limit if args.energy_limit else 'no energy limit'}"
+                      f"{'; ' + problem_summary(args) if run.robust else ''}"
+                      f"{''.join('; ' + words for words in reflex_words(run.gains))}; "
+                      f"{executor.description}", file=sys.stderr)
+            progress = Progress(args.budget, run.problem, served=served, quiet=args.quiet)
+            try:
+                return run.plan.run(storage, run.name, executor=executor, on_result=progress)
+            except KeyboardInterrupt:
+                progress.close()  # before the message, so that the bar does not write over it
+                report_interrupted(len(storage.completed(run.name)), "evaluations", args.db)
+                return None
+            finally:
+                progress.close()
+
+
+def run_optimize(args: argparse.Namespace) -> int:
+    """Carry out ``alliance optimize``: build, run, write the best parameters and say what was found."""
+    ignore_file_size_signal()
+    run = build_optimize(args)
+    outcome = execute(args, run)
+    if outcome is None:
+        return 130
+    record = best_record(args, run, outcome)
+    write_output(run.output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
+    print_outcome(args, run, outcome, record)
+    return 0
+
+
+def best_record(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome) -> dict[str, Any]:
+    """The content of the output file: the run's settings, the best parameters and what they did."""
+    result = outcome.result
+    info = result.info
+    record = {
+        "run": run.name,
+        "method": args.method,
+        "seed": args.seed,
+        "budget": args.budget,
+        "energy_limit": args.energy_limit,
+        "params": dict(zip(PARAMETER_NAMES, (float(v) for v in result.x))),
+        "distance": float(result.objective),
+        "energy": float(result.resources[0]) if result.resources else None,
+        "feasible": result.feasible,
+        "evaluations": result.evaluations,
+        **{k: info[k] for k in ("speed", "energy", "fell", "fall_time") if k in info},
+    }
+    record.update((key, gain) for key, gain in run.gains.items() if gain)
+    if run.robust:
+        record.update(
+            episodes=args.episodes, perturbation=args.perturb or "default", objective=args.objective,
+            fall_limit=args.fall_limit, episode_seed=args.episode_seed, fall_share=info.get("fall_share"),
+            verify_episodes=args.verify_episodes, scored_on=len(info.get("episodes", ())) or None,
+        )
+    return record
+
+
+def print_outcome(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome, record: dict[str, Any]) -> None:
+    """Say what the run did and found, where the best parameters are, and how to replay and validate them."""
+    robust = bool(run.robust)
+    print(f"{'resumed' if outcome.resumed else 'finished'} run {run.name!r}: {outcome.result.evaluations} evaluations "
+          f"({outcome.simulated} simulated now, {outcome.replayed} from the records"
+          + (f", {outcome.copied} copies of points asked again" if outcome.copied else "") + ")")
+    distance = record["distance"]
+    print((f"best distance {distance:.3f} m" if math.isfinite(distance) else "no evaluation succeeded")
+          + ("" if record["feasible"] or not math.isfinite(distance)
+             else f" (infeasible: over {over_what(run.problem, outcome.result)})")
+          + (f", {'mean ' if robust else ''}speed {record['speed']:.3f} m/s" if "speed" in record else "")
+          + (f", {'mean ' if robust else ''}energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
+          + (f", fell in {round(record['fall_share'] * record['scored_on'])} of {record['scored_on']} episodes"
+             if robust and record.get("fall_share") is not None
+             else f", fell at {record['fall_time']:.1f} s" if record.get("fell")
+             else ", did not fall" if math.isfinite(distance) else ""))
+    print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in record["params"].items()))
+    path = shlex.quote(str(run.output))
+    limit = "" if args.energy_limit is None else f" --energy-limit {args.energy_limit:g}"
+    print(f"wrote the best parameters to {run.output}")
+    print(f"replay them:   alliance walk --params-file {path} --plot walk.png")
+    print(f"validate them: alliance validate --params-file {path}{limit}")
+
+
+def problem_summary(args: argparse.Namespace) -> str:
+    """The robust settings, for the first line of ``alliance optimize``."""
+    objective = f"cvar at {args.cvar_level:g}" if args.objective == "cvar" else args.objective
+    falls = f", fall limit {args.fall_limit:g}" if args.fall_limit is not None else ""
+    if args.verify_episodes:
+        falls += f", {args.verify_episodes} more within the limits"
+    return f"{args.episodes} episodes per candidate ({args.perturb or 'default'} perturbation, {objective}{falls})"
+
+
+def over_what(problem: Any, result: Any) -> str:
+    """Which limits an infeasible result is over, in words (a robust problem's fall limit is its last resource)."""
+    names = ["the energy limit"] * problem.n_resources
+    if getattr(problem.function, "fall_limit", None) is not None:
+        names[-1] = "the fall limit"
+    over = [n for n, used, limit in zip(names, result.resources, problem.resource_limits) if used > limit]
+    return " and ".join(over) or "a limit"
+
+
+class Progress:
+    """The progress display of ``alliance optimize``, an ``on_result`` callback of :func:`run_recorded`.
+
+    On a terminal, a live tqdm bar; otherwise (a log file, a pipe) one plain line every 10 s and at the
+    end. Both say: evaluations done of the budget, the best distance and its speed, how many evaluations
+    were feasible, the rate of the evaluations simulated now and the time left. A resumed run starts at
+    the records already served, and the rate counts only what is simulated.
+
+    Args:
+        budget: The run's budget.
+        problem: The problem (to tell feasible evaluations).
+        served: Indices already recorded: served on resume, not simulated now.
+        stream: Where to write (default: standard error, looked up at creation).
+        quiet: Show nothing.
+    """
+
+    #: Seconds between two plain lines when the stream is not a terminal.
+    PLAIN_INTERVAL = 10.0
+
+    def __init__(self, budget: int, problem: Any, served: Any = (), stream: Any = None, quiet: bool = False) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.budget, self.problem = budget, problem
+        self.served = frozenset(served)
+        self.done = len(self.served)
+        self.feasible = 0
+        self.best: Evaluation | None = None
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last = -math.inf
+        self._bar = tqdm(
+            total=budget,
+            initial=self.done,
+            file=self.stream,
+            unit="eval",
+            desc=self._summary(),
+            dynamic_ncols=True,
+            mininterval=0.5,
+            smoothing=0.1,
+            disable=quiet or not self.tty,
+            bar_format="{n_fmt}/{total_fmt} evaluations |{bar}| {desc} [{elapsed}<{remaining}, {rate_fmt}]",
+        )
+        self._quiet = quiet
+        self._start = time.monotonic()
+
+    def __call__(self, index: int, point: np.ndarray, evaluation: Evaluation) -> None:
+        if self.problem.feasible(evaluation):
+            self.feasible += 1
+            if self.best is None or evaluation.objective < self.best.objective:
+                self.best = evaluation
+        if index in self.served:  # counted from the start
+            return
+        self.done += 1
+        self._bar.set_description_str(self._summary(), refresh=False)
+        self._bar.update(1)
+        if not self.tty and not self._quiet:
+            now = time.monotonic()
+            if now - self._last >= self.PLAIN_INTERVAL or self.done == self.budget:
+                self._last = now
+                self.stream.write(self._plain_line() + "\n")
+                self.stream.flush()
+
+    def _summary(self) -> str:
+        if self.best is None:
+            return f"no feasible gait yet | {self.feasible} feasible"
+        speed = self.best.info.get("speed")
+        best = f"best {self.best.objective:.2f} m" + (f" ({speed:.3f} m/s)" if speed is not None else "")
+        return f"{best} | {self.feasible} feasible"
+
+    def _plain_line(self) -> str:
+        return tqdm.format_meter(
+            n=self.done,
+            total=self.budget,
+            elapsed=time.monotonic() - self._start,
+            initial=len(self.served),
+            unit="eval",
+            bar_format="{n_fmt}/{total_fmt} evaluations | " + self._summary() + " | {rate_fmt} | {remaining} left",
+        )
+
+    def close(self) -> None:
+        """End the display (the bar's last state stays on the terminal)."""
+        self._bar.close()
+
+
+def is_our_output(path: Path) -> bool:
+    """Whether an existing file is a parameters file written by ``alliance optimize`` (so may be replaced)."""
+    try:
+        if path.stat().st_size > 1 << 20:
+            return False
+        content = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(content, dict) and {"run", "method", "params", "distance"} <= content.keys()
+
+
+def check_output(output: str, db: str, name: str, derived: bool) -> Path:
+    """Check, before the run, that the best parameters can be written to ``output`` without destroying anything.
+
+    Args:
+        output: The file.
+        db: The records file, which it must not be.
+        name: The run's name.
+        derived: Whether ``output`` was derived from the name (no ``--output``).
+
+    Returns:
+        The path.
+
+    Raises:
+        ConfigError: If it is the records file (or one of SQLite's files beside it), an existing file that
+            is not a previous output of ``alliance optimize``, or a path that cannot be written.
+    """
+    if derived and ("/" in name or os.sep in name or ".." in name or "\x00" in name):
+        raise ConfigError(
+            f"--name {name!r}: the default output file best-<name>.json cannot be made of a name with '/' or '..'; "
+            "give another --name or an --output file"
+        )
+    path = check_output_file(output, "--output" if not derived else "the output file (best-<name>.json)")
+    records = Path(db).resolve()
+    target = path.resolve()
+    if target in {records, *(records.with_name(records.name + s) for s in ("-wal", "-shm", "-journal"))}:
+        raise ConfigError(f"--output {output} is the records file {db}: writing it would destroy the records; "
+                          "give another --output")
+    if path.exists() and not is_our_output(path):
+        raise ConfigError(
+            f"--output {output} exists and is not a parameters file written by alliance optimize; it was left "
+            "untouched. Remove it yourself or give another --output"
+        )
+    return path

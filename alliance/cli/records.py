@@ -1,0 +1,100 @@
+"""The records file of a command (``--db``): checked before any worker starts, opened once, always closed.
+
+``alliance optimize`` and ``alliance experiment`` write a records file (:class:`Records`): a file that exists
+is checked (read-only) before any worker starts, and a new one is created only once the executor is up, so
+that a Dask address that does not answer leaves no file behind. ``alliance runs`` and ``alliance report`` read
+one that must exist (:func:`existing_records`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Callable
+
+from alliance.errors import ConfigError, StorageError
+from alliance.harness.storage import RUNNING, SQLiteStorage, check_new_name, check_records_path
+
+__all__ = ["Records", "add_db_argument", "check_new_name", "check_not_running", "existing_records"]
+
+
+def add_db_argument(parser: argparse.ArgumentParser, default: str) -> None:
+    """Add ``--db``, the SQLite records file (``default``: the command's)."""
+    parser.add_argument("--db", default=default, help=f"SQLite records file (default: ./{default})")
+
+
+class Records:
+    """The records file a command writes: checked now, opened when first needed, closed at the end.
+
+    Use it as a context manager; :meth:`existing` opens the file if it exists already (to check it before
+    any worker starts), :meth:`open` opens or creates it.
+
+    Args:
+        path: The records file.
+
+    Raises:
+        StorageError: If ``path`` is not a place for a records file (a FIFO, a folder, a file that is not
+            SQLite, a path SQLite would read as a URI; :func:`alliance.harness.storage.check_records_path`).
+    """
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.fresh = check_records_path(path)
+        self.storage: SQLiteStorage | None = None
+
+    def existing(self) -> SQLiteStorage | None:
+        """The records if the file existed when the command began (opened once), else ``None``."""
+        if self.storage is None and not self.fresh:
+            self.storage = SQLiteStorage(self.path)
+        return self.storage
+
+    def open(self) -> SQLiteStorage:
+        """The records, the file created if it is new."""
+        if self.storage is None:
+            self.storage = SQLiteStorage(self.path)
+        return self.storage
+
+    def close(self) -> None:
+        """Close the file if it was opened."""
+        if self.storage is not None:
+            self.storage.close()
+
+    def __enter__(self) -> Records:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def existing_records(db: str, first: str, example: str, before_opening: Callable[[], None] | None = None) -> SQLiteStorage:
+    """Open a records file that must exist (for ``alliance runs`` and ``alliance report``).
+
+    Args:
+        db: The file.
+        first: The command that writes one, for the message (``"alliance optimize"``).
+        example: A records file to name in the message for an empty ``db`` (the command's default).
+        before_opening: Called once the file is known to be there, before it is opened (the command's other
+            checks, so that a command refused leaves the file untouched).
+
+    Raises:
+        ConfigError: If ``db`` is empty or there is no file there.
+        StorageError: If it is not a records file (a FIFO, a device, a path SQLite would read as a URI).
+    """
+    if not str(db).strip():
+        raise ConfigError(f"--db is empty; give the records file, e.g. --db {example}")
+    if not os.path.lexists(db):
+        raise ConfigError(f"no records file at {db} (run `{first}` first, or give --db)")
+    check_records_path(db)  # refused, untouched
+    if before_opening is not None:
+        before_opening()
+    return SQLiteStorage(db)
+
+
+def check_not_running(storage: SQLiteStorage, name: str) -> None:
+    """Refuse, before any worker starts, a run that another live process is running."""
+    info = storage.get_run(name)
+    if info is not None and info.status == RUNNING and info.holder:
+        raise StorageError(
+            f"run {name!r} in {storage.path} is being run by another process ({info.holder}); nothing was changed. "
+            "Wait for it to end or stop it, or start a new run under another --name"
+        )

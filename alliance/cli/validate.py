@@ -1,0 +1,202 @@
+"""``alliance validate``: run a gait on held-out perturbed episodes at 2 ms and 1 ms, and say how it holds up."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+from alliance.errors import ConfigError
+from alliance.walk.gait import PARAMETER_NAMES
+from alliance.walk.perturb import Perturbation
+from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkTask
+from alliance.walk.validate import DEFAULT_TIMESTEPS, TimestepSummary, ValidationReport, plot_validation, validate
+
+from alliance.cli.executor import add_executor_arguments, command_executor, episode_map
+from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
+from alliance.cli.options import (
+    add_duration_argument,
+    add_energy_limit_argument,
+    add_json_argument,
+    add_perturb_argument,
+    add_plot_argument,
+    add_seed_argument,
+    check_energy_limit,
+    deprecated_alias,
+    option_name,
+    warn_deprecated,
+)
+from alliance.cli.outputs import PLOT_TYPES, check_output_file
+from alliance.cli.parsing import add_command
+from alliance.cli.reflexes import add_reflex_arguments
+
+__all__ = ["add_parser", "run"]
+
+DESCRIPTION = (
+    f"Run a gait ({PROBLEM_VERSION}) on N held-out perturbed episodes, each at every physics step, plus the "
+    "unperturbed episode; report per step the share that fall (95% Wilson interval), distance, speed and energy "
+    "(mean, 95% t interval, worst) and when the falls happen. The episodes' seeds are derived from --seed in "
+    "[2**62, 2**63), where no training seed lies. A simulator failure counts as an episode that did not walk."
+    "\n\n"
+    "With --energy-limit J (the limit the gait was optimized within), it also reports per step how many episodes "
+    "spent more than J joules and the median energy, and counts an episode that fell, failed or spent more than J "
+    "as outside the budget."
+)
+EXAMPLES = (
+    "alliance validate --preset reference",
+    "alliance validate --params-file best.json --held-out 100 --seed 0 --plot validate.png",
+    "alliance validate --params-file best.json --energy-limit 700",
+    "alliance validate --params 0.47,14,13.5,9,17,5,17,0,0.09 --perturb start --json",
+    "alliance validate --preset reference --perturb '{\"push\": 2.0, \"friction\": true}' --timesteps 0.002",
+)
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Declare the ``validate`` subcommand and its options."""
+    parser = add_command(
+        subparsers, "validate", run,
+        help="run a gait on held-out perturbed episodes at 2 ms and 1 ms: fall share, speed, energy",
+        description=DESCRIPTION, examples=EXAMPLES,
+    )
+    add_gait_arguments(parser)
+    episodes = parser.add_argument_group("episodes")
+    episodes.add_argument("--held-out", type=int, default=100, metavar="N",
+                          help="held-out perturbed episodes, each run at every physics step (default: 100)")
+    episodes.add_argument("--episodes", type=int, dest="held_out", metavar="N", action=deprecated_alias("--held-out"),
+                          help="deprecated: the old name of --held-out")
+    add_seed_argument(episodes, "the held-out episodes (the validation seed)")
+    add_perturb_argument(episodes, "default", "default: default, every kind; its timesteps kind is replaced by "
+                                              "--timesteps")
+    episodes.add_argument("--timesteps", nargs="+", type=float, default=list(DEFAULT_TIMESTEPS), metavar="S",
+                          help="physics steps, s, each episode runs at (default: 0.002 0.001)")
+    add_duration_argument(episodes, 20.0, "default: 20, the paper's scenario")
+    add_reflex_arguments(episodes)
+    add_energy_limit_argument(episodes, "energy budget per episode in joules: count per physics step the episodes "
+                                        "over it, and those that fell, failed or went over it (default: none)")
+    add_executor_arguments(parser, "episode")
+    out = parser.add_argument_group("output")
+    add_json_argument(out, "report (every episode, no trajectories)")
+    add_plot_argument(out, "overlay every trajectory on the field, one panel per step")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Carry out ``alliance validate``; returns the exit status."""
+    gait = chosen_gait(args)
+    if args.held_out < 1:
+        raise ConfigError(f"{option_name(args, 'held_out', '--held-out')} must be at least 1, got {args.held_out}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
+    energy_limit = check_energy_limit(args.energy_limit)
+    perturbation = Perturbation.parse(args.perturb)
+    task = WalkTask(duration=args.duration, **gait.gains)
+    if args.plot:
+        check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
+    with command_executor(args) as executor:
+        warn_deprecated(args, "validate")
+        bar = _progress(len(args.timesteps) * (args.held_out + 1))
+        try:
+            report = validate(gait.params, args.held_out, args.seed, perturbation, timesteps=args.timesteps, task=task,
+                              energy_limit=energy_limit, map_episodes=episode_map(executor),
+                              on_episode=None if bar is None else (lambda _: bar.update()))
+        finally:
+            if bar is not None:
+                bar.close()
+        description = executor.description
+    if args.json:
+        data = report.to_dict()
+        data["source"] = gait.source
+        print(json.dumps(data, indent=2))
+    else:
+        _print_report(report, gait.source, description)
+    if args.plot:
+        path = plot_validation(report, args.plot,
+                               title=f"{gait.source}: {report.episodes} held-out episodes, seed {report.seed}")
+        print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def _progress(total: int) -> Any:
+    """A tqdm bar on stderr when it is a terminal, else nothing (scripts read stdout)."""
+    if not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="episode", file=sys.stderr, leave=False)
+
+
+def _fmt(value: float | None, spec: str, unit: str = "") -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    return f"{value:{spec}}{unit}"
+
+
+def _share(count: int, n: int, share: float, interval: tuple[float, float]) -> str:
+    low, high = interval
+    return f"{count}/{n} = {100 * share:.0f}% [{100 * low:.0f}%, {100 * high:.0f}%]"
+
+
+def _estimate(e: Any, spec: str) -> str:
+    return f"{_fmt(e.mean, spec)} [{_fmt(e.low, spec)}, {_fmt(e.high, spec)}], worst {_fmt(e.worst, spec)}"
+
+
+#: The rows of the table, and with an energy limit (``{limit}`` its joules) the rows of the budget.
+_LABELS = ("unperturbed speed", "walks (vs heading)", "fell or failed (95%)", "speed m/s (mean [95%])",
+           "distance m (mean [95%])", "energy (mean)", "time of falls", "falls after the push", "by push direction",
+           "simulator failures")
+_BUDGET_LABELS = ("energy (median)", "over {limit:g} J", "fell, failed or over (95%)")
+
+
+def _rows(s: TimestepSummary) -> list[str]:
+    base = s.unperturbed
+    if base.failed:
+        unperturbed = f"failed: {base.error}"
+    else:
+        unperturbed = f"{base.speed:.3f} m/s" + (f", fell at {base.fall_time:g} s" if base.fell else "")
+    way = base.walk_direction
+    rows = [
+        unperturbed,
+        "-" if way is None else f"{way:+.0f}° ({way_in_words(way)})",
+        _share(s.falls + s.failures, s.episodes, s.fall_share, s.fall_share_interval),
+        _estimate(s.speed, ".3f"),
+        _estimate(s.distance, ".2f"),
+        _fmt(s.energy.mean, ".0f", " J"),
+        "-" if s.fall_time_median is None else f"median {s.fall_time_median:g} s, first {s.fall_time_min:g} s",
+        "-" if not s.falls_by_push else f"{s.falls_after_push} of {s.falls}",
+        "-" if not s.falls_by_push else ", ".join(f"{k} {f}/{n}" for k, (f, n) in s.falls_by_push.items()),
+        str(s.failures),
+    ]
+    if s.energy_limit is not None:
+        rows += [
+            _fmt(s.energy_median, ".0f", " J"),
+            f"{s.over_energy_limit}/{s.episodes - s.failures}",
+            _share(s.outside_budget, s.episodes, s.outside_budget_share, s.outside_budget_interval),
+        ]
+    return rows
+
+
+def _print_report(report: ValidationReport, source: str, description: str) -> None:
+    values = " ".join(f"{n}={v:g}" for n, v in zip(PARAMETER_NAMES, report.params))
+    kinds = ", ".join(f"{k}={v:g}" for k, v in report.perturbation.to_dict().items()) or "none"
+    task = report.task
+    print(f"gait ({source}): {values}")
+    print(f"validation: {report.episodes} held-out perturbed episodes per physics step (seed {report.seed}), "
+          f"{task.duration:g} s each; {description}")
+    for key, reflex in REFLEX_GAINS.items():
+        if getattr(task, key):
+            print(f"controller: {reflex.name} on, gain {getattr(task, key):g} {reflex.unit}")
+    print(f"perturbation: {kinds}")
+    labels = list(_LABELS)
+    if report.energy_limit is not None:
+        print(f"energy limit: {report.energy_limit:g} J per episode")
+        labels += [label.format(limit=report.energy_limit) for label in _BUDGET_LABELS]
+    columns = [_rows(s) for s in report.summaries]
+    steps = [f"{s.timestep * 1000:g} ms" for s in report.summaries]
+    widths = [max(len(step), *(len(c) for c in col)) for step, col in zip(steps, columns)]
+    label_width = max(len(label) for label in labels)
+    header = "  ".join(f"{step:<{w}}" for step, w in zip(steps, widths))
+    print((" " * label_width + "  " + header).rstrip())
+    for i, label in enumerate(labels):
+        print(f"{label:<{label_width}}  " + "  ".join(f"{col[i]:<{w}}" for col, w in zip(columns, widths)).rstrip())

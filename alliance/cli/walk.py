@@ -1,0 +1,124 @@
+"""``alliance walk``: evaluate one gait parameter set on the walking task, and see it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import Any
+
+from alliance.errors import OutputError
+from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
+from alliance.walk.robot import DEFAULT_TIMESTEP
+from alliance.walk.task import PROBLEM_VERSION, REFLEXES, WalkOutcome, WalkTask
+
+from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
+from alliance.cli.options import add_duration_argument, add_json_argument, add_plot_argument
+from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, check_output_file
+from alliance.cli.parsing import add_command
+from alliance.cli.reflexes import add_reflex_arguments, reflex_words
+
+__all__ = ["add_parser", "run"]
+
+EXAMPLES = (
+    "alliance walk --preset reference",
+    "alliance walk --preset robust --plot robust.png",
+    "alliance walk --preset balanced                  # with the balance reflex, at the preset's gain",
+    "alliance walk --params 0.47 14 13.5 9 17 5 17 0 0.09 --plot walk.png",
+    "alliance walk --params-file best.json --target 9 -6 --duration 10 --json",
+    "MUJOCO_GL=egl alliance walk --preset reference --video walk.mp4",
+)
+
+
+def add_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Declare the ``walk`` subcommand and its options."""
+    table = ", ".join(f"{p.name} [{p.low:g}, {p.high:g}]{(' ' + p.unit) if p.unit else ''}" for p in GAIT_PARAMETERS)
+    parser = add_command(
+        subparsers, "walk", run,
+        help="evaluate a gait parameter set on the walking task (distance, speed, energy, fall)",
+        description=f"Simulate one episode of the walking task ({PROBLEM_VERSION}). Parameters, in order: {table}.",
+        examples=EXAMPLES,
+    )
+    add_gait_arguments(parser)
+    scenario = parser.add_argument_group("scenario (defaults: the paper's)")
+    scenario.add_argument("--start", nargs=2, type=float, metavar=("X", "Y"), default=(-9.0, -6.0),
+                          help="start position, m (default: A = -9 -6)")
+    scenario.add_argument("--heading", type=float, default=0.0, metavar="DEG",
+                          help="initial heading, degrees, 0 along +x (default: 0, facing C)")
+    scenario.add_argument("--target", nargs=2, type=float, metavar=("X", "Y"), default=(9.0, 6.0),
+                          help="target position, m (default: B = 9 6)")
+    add_duration_argument(scenario, 20.0, "default: 20")
+    scenario.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, metavar="S",
+                          help=f"physics step, s (default: {DEFAULT_TIMESTEP})")
+    add_reflex_arguments(scenario)
+    out = parser.add_argument_group("output")
+    add_json_argument(out, "outcome (without the trajectory)")
+    add_plot_argument(out, "draw the trajectory on the field (the paper's figure 1)")
+    out.add_argument("--video", metavar="FILE.mp4",
+                     help="render the episode offscreen to .mp4 (needs ffmpeg) or .gif (needs MUJOCO_GL=egl/osmesa)")
+    out.add_argument("--view", action="store_true", help="watch the episode in MuJoCo's interactive viewer")
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Carry out ``alliance walk``; returns the exit status."""
+    gait = chosen_gait(args)
+    if args.plot:
+        check_output_file(args.plot, "--plot", PLOT_TYPES)
+    if args.video:
+        check_output_file(args.video, "--video", VIDEO_TYPES)
+    task = WalkTask(start=tuple(args.start), heading=args.heading, target=tuple(args.target),
+                    duration=args.duration, timestep=args.timestep, **gait.gains)
+    outcome = _episode(task, gait.params, args)
+    if args.json:
+        data = outcome.to_dict()
+        del data["trajectory"]
+        data["params"] = dict(zip(PARAMETER_NAMES, gait.params))
+        data["version"] = PROBLEM_VERSION
+        data.update((key, getattr(task, key)) for key in REFLEXES)
+        data["walk_direction"] = outcome.walk_direction
+        print(json.dumps(data, indent=2))
+    else:
+        _print_outcome(task, gait.params, gait.source, outcome)
+    if args.plot:
+        from alliance.walk.render import plot_trajectory
+
+        try:
+            print(f"wrote {plot_trajectory(task, outcome, args.plot)}")
+        except OSError as exc:
+            raise OutputError(f"cannot write --plot {args.plot}: {exc.strerror or exc}") from exc
+    if args.video:
+        print(f"wrote {args.video}")
+    return 0 if math.isfinite(outcome.distance) else 1
+
+
+def _episode(task: WalkTask, params: list[float], args: argparse.Namespace) -> WalkOutcome:
+    """The episode, simulated, rendered to ``--video`` or shown in the viewer (``--view``)."""
+    if args.video:
+        from alliance.walk.render import render_video
+
+        try:
+            return render_video(task, params, args.video)
+        except OSError as exc:
+            raise OutputError(f"cannot write --video {args.video}: {exc.strerror or exc}") from exc
+    if args.view:
+        from alliance.walk.render import view
+
+        return view(task, params)
+    return task.run(params)
+
+
+def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: WalkOutcome) -> None:
+    values = " ".join(f"{n}={v:g}" for n, v in zip(PARAMETER_NAMES, params))
+    fell = f"yes, at {outcome.fall_time:g} s" if outcome.fell else "no"
+    print(f"gait ({source}): {values}")
+    print(f"scenario: start ({task.start[0]:g}, {task.start[1]:g}) heading {task.heading:g} deg, "
+          f"target ({task.target[0]:g}, {task.target[1]:g}), {task.duration:g} s"
+          + "".join(f"; {words}" for words in reflex_words(task)))
+    print(f"distance to target: {outcome.distance:.3f} m (from {outcome.initial_distance:.3f} m)")
+    print(f"speed:              {outcome.speed:.3f} m/s")
+    print(f"energy:             {outcome.energy:.1f} J")
+    print(f"fell:               {fell}")
+    way = outcome.walk_direction
+    if way is not None:
+        print(f"walked:             {way:+.0f}° to its heading ({way_in_words(way)})")
