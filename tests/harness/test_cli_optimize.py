@@ -15,6 +15,7 @@ import os
 import pty
 import re
 import select
+import shlex
 import signal
 import sqlite3
 import struct
@@ -436,6 +437,26 @@ def test_optimize_builds_its_optimizer_once_and_opens_the_records_once(tmp_path,
     best = json.loads(out.read_text())
     assert {"speed", "energy", "fell", "fall_time"} <= set(best)
     assert f"speed {best['speed']:.3f} m/s" in capsys.readouterr().out
+
+
+def test_optimize_ends_with_the_file_it_wrote_and_the_commands_that_replay_and_validate_it(tmp_path, monkeypatch,
+                                                                                          capsys):
+    monkeypatch.chdir(tmp_path)
+    db, out = tmp_path / "runs.sqlite", tmp_path / "my best.json"
+    argv = ["optimize", "--budget", "2", "--workers", "0", "--db", str(db), "--quiet", "--method", "random"]
+    assert main([*argv, "--output", str(out), "--energy-limit", "700"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    quoted = shlex.quote(str(out))
+    assert lines[-3:] == [f"wrote the best parameters to {out}",
+                          f"replay them:   alliance walk --params-file {quoted} --plot walk.png",
+                          f"validate them: alliance validate --params-file {quoted} --energy-limit 700"]
+    assert json.loads(out.read_text())["energy_limit"] == 700
+    validate = shlex.split(lines[-1].split(": ", 1)[1])[1:]  # the printed command runs as it is
+    assert main([*validate, "--held-out", "1", "--timesteps", "0.002", "--duration", "1", "--workers", "0"]) == 0
+    assert "energy limit: 700 J per episode" in capsys.readouterr().out
+    assert main([*argv, "--seed", "1"]) == 0  # no energy limit, the output name derived from the run's
+    end = capsys.readouterr().out.splitlines()[-1]
+    assert end == "validate them: alliance validate --params-file best-random-b2-s1-free.json"
 
 
 # --------------------------------------------------------------------------------------------- alliance runs

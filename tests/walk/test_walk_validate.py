@@ -235,3 +235,51 @@ def test_bad_input_is_a_one_line_error_and_status_2(argv, message, capsys):
     err = capsys.readouterr().err
     assert message in err
     assert err.startswith("alliance validate: error:") and err.count("\n") == 1
+
+
+def test_an_energy_limit_counts_the_episodes_over_it_and_those_outside_the_budget():
+    free = validate(REFERENCE_GAIT, episodes=4, seed=0, task=TASK, timesteps=(0.002,))
+    energies = [r.energy for r in free.results]
+    limit = float(np.median(energies))
+    report = validate(REFERENCE_GAIT, episodes=4, seed=0, task=TASK, timesteps=(0.002,), energy_limit=limit)
+    s = report.summaries[0]
+    over = [r for r in report.results if r.energy > limit]
+    assert s.energy_limit == report.energy_limit == limit and s.over_energy_limit == len(over) == 2
+    assert s.energy_median == float(np.median(energies))
+    assert s.outside_budget == s.falls + s.failures + sum(not r.fell for r in over)
+    assert s.outside_budget_share == s.outside_budget / 4 and s.outside_budget_interval[0] <= s.outside_budget_share
+    # the limit changes nothing else, and without one the report's data are as before
+    assert [r.to_dict() for r in report.results] == [r.to_dict() for r in free.results]
+    assert (s.falls, s.fall_share, s.energy) == (free.summaries[0].falls, free.summaries[0].fall_share,
+                                                 free.summaries[0].energy)
+    data = report.to_dict()
+    assert data["energy_limit"] == limit and "energy_limit" not in free.to_dict()
+    summary = data["summaries"][0]
+    assert (summary["over_energy_limit"], summary["outside_budget"]) == (2, s.outside_budget)
+    assert "over_energy_limit" not in free.to_dict()["summaries"][0]
+    json.dumps(data)
+
+
+def test_validate_command_reports_the_energy_budget(capsys):
+    argv = ["validate", "--preset", "reference", "--held-out", "2", "--timesteps", "0.002", *SHORT]
+    assert main([*argv, "--energy-limit", "1"]) == 0  # every episode spends more than 1 J
+    out = capsys.readouterr().out
+    assert "energy limit: 1 J per episode" in out
+    assert next(line for line in out.splitlines() if line.startswith("over 1 J")).split()[-1] == "2/2"
+    assert "2/2 = 100%" in next(line for line in out.splitlines() if line.startswith("fell, failed or over (95%)"))
+    assert main([*argv, "--energy-limit", "1e6", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["energy_limit"] == 1e6 and data["summaries"][0]["over_energy_limit"] == 0
+    assert main([*argv, "--energy-limit", "-inf"]) == 2
+    assert "--energy-limit must be a positive number of joules" in capsys.readouterr().err
+
+
+def test_episodes_is_a_deprecated_name_of_held_out(capsys):
+    argv = ["validate", "--preset", "reference", "--timesteps", "0.002", "--json", *SHORT]
+    assert main([*argv, "--episodes", "2"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["episodes"] == 2
+    assert err == "alliance validate: --episodes is deprecated; use --held-out\n"
+    assert main([*argv, "--held-out", "2"]) == 0
+    out, err = capsys.readouterr()
+    assert json.loads(out)["episodes"] == 2 and err == ""
