@@ -13,8 +13,6 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1] / "alliance"
 
 #: Each subpackage's layer: a module may import only its own subpackage and those of lower layers.

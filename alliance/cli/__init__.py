@@ -19,11 +19,10 @@ import argparse
 import os
 import sys
 
-from alliance.errors import AllianceError
-
 from alliance.cli import experiment, optimize, report, runs, validate, walk
 from alliance.cli.interrupts import TerminateAsInterrupt
 from alliance.cli.parsing import one_line_errors, plain
+from alliance.errors import AllianceError
 
 __all__ = ["build_parser", "main"]
 

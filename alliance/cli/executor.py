@@ -15,7 +15,12 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError
-from alliance.harness import BatchEvaluator, ManagedExecutor, check_eval_timeout, make_executor
+from alliance.harness import (
+    BatchEvaluator,
+    ManagedExecutor,
+    check_eval_timeout,
+    make_executor,
+)
 from alliance.optim.problem import Evaluation, Problem
 
 __all__ = ["add_executor_arguments", "check_executor_arguments", "command_executor", "episode_map"]

@@ -13,6 +13,23 @@ import threading
 import time
 from typing import Any
 
+from alliance.cli.executor import (
+    add_executor_arguments,
+    check_executor_arguments,
+    command_executor,
+)
+from alliance.cli.interrupts import report_interrupted
+from alliance.cli.options import (
+    add_budget_argument,
+    add_duration_argument,
+    add_energy_limit_argument,
+    add_quiet_argument,
+    check_budget_argument,
+    energy_limit_or_auto,
+)
+from alliance.cli.outputs import ignore_file_size_signal
+from alliance.cli.parsing import add_command
+from alliance.cli.records import Records, add_db_argument, check_new_name
 from alliance.errors import ConfigError
 from alliance.harness.experiments import (
     EXPERIMENTS,
@@ -26,22 +43,8 @@ from alliance.harness.experiments import (
     parse_seeds,
     run_experiment,
 )
-from alliance.harness.storage import FINISHED, SQLiteStorage
+from alliance.harness.storage import FINISHED
 from alliance.optim.problem import Evaluation
-
-from alliance.cli.executor import add_executor_arguments, check_executor_arguments, command_executor
-from alliance.cli.interrupts import report_interrupted
-from alliance.cli.options import (
-    add_budget_argument,
-    add_duration_argument,
-    add_energy_limit_argument,
-    add_quiet_argument,
-    check_budget_argument,
-    energy_limit_or_auto,
-)
-from alliance.cli.outputs import ignore_file_size_signal
-from alliance.cli.parsing import add_command
-from alliance.cli.records import Records, add_db_argument, check_new_name
 
 DEFAULT_DB = "alliance-experiments.sqlite"
 

@@ -17,6 +17,7 @@ import stat
 from dataclasses import dataclass
 from typing import Any
 
+from alliance.cli.reflexes import given_gains, reflex_flag
 from alliance.errors import ConfigError
 from alliance.walk.gait import (
     BALANCED_GAIN,
@@ -33,8 +34,6 @@ from alliance.walk.gait import (
     check_params,
 )
 from alliance.walk.task import REFLEXES
-
-from alliance.cli.reflexes import given_gains, reflex_flag
 
 __all__ = [
     "PRESETS",

@@ -27,14 +27,11 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from alliance.errors import ConfigError
-from alliance.harness.runner import RunOutcome, RunPlan
-from alliance.harness.storage import dumps
-from alliance.optim.problem import Evaluation, Problem
-from alliance.walk.gait import PARAMETER_NAMES
-from alliance.walk.task import WalkTask
-
-from alliance.cli.executor import add_executor_arguments, check_executor_arguments, command_executor
+from alliance.cli.executor import (
+    add_executor_arguments,
+    check_executor_arguments,
+    command_executor,
+)
 from alliance.cli.gaits import gait_from, preset_help
 from alliance.cli.interrupts import report_interrupted
 from alliance.cli.options import (
@@ -46,10 +43,25 @@ from alliance.cli.options import (
     check_budget_argument,
     check_energy_limit,
 )
-from alliance.cli.outputs import check_output_file, ignore_file_size_signal, write_output
+from alliance.cli.outputs import (
+    check_output_file,
+    ignore_file_size_signal,
+    write_output,
+)
 from alliance.cli.parsing import add_command
-from alliance.cli.records import Records, add_db_argument, check_new_name, check_not_running
+from alliance.cli.records import (
+    Records,
+    add_db_argument,
+    check_new_name,
+    check_not_running,
+)
 from alliance.cli.reflexes import add_reflex_arguments, given_gains, reflex_words
+from alliance.errors import ConfigError
+from alliance.harness.runner import RunOutcome, RunPlan
+from alliance.harness.storage import dumps
+from alliance.optim.problem import Evaluation, Problem
+from alliance.walk.gait import PARAMETER_NAMES
+from alliance.walk.task import WalkTask
 
 __all__ = [
     "DEFAULT_DB",
@@ -203,7 +215,7 @@ class OptimizeRun:
     name: str
     problem: Problem
     plan: RunPlan
-    gains: dict[str, float]
+    gains: dict[str, float | None]
     robust: str
     output: Path
 
@@ -258,7 +270,7 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
             served = storage.completed(run.name).keys() if storage.get_run(run.name) is not None else ()
             if not args.quiet:
                 print(f"run {run.name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
-                      f"{'energy limit %g J' % args.energy_limit if args.energy_limit else 'no energy limit'}"
+                      f"{f'energy limit {args.energy_limit:g} J' if args.energy_limit else 'no energy limit'}"
                       f"{'; ' + problem_summary(args) if run.robust else ''}"
                       f"{''.join('; ' + words for words in reflex_words(run.gains))}; "
                       f"{executor.description}", file=sys.stderr)

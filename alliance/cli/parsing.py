@@ -40,7 +40,7 @@ def one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     def error(message: str) -> None:
         parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
 
-    parser.error = error  # type: ignore[method-assign]
+    parser.error = error  # type: ignore[method-assign, assignment]
     known = parser.parse_known_args
 
     def parse_known_args(args: Any = None, namespace: Any = None) -> Any:

@@ -13,7 +13,12 @@ import os
 from collections.abc import Callable
 
 from alliance.errors import ConfigError, StorageError
-from alliance.harness.storage import RUNNING, SQLiteStorage, check_new_name, check_records_path
+from alliance.harness.storage import (
+    RUNNING,
+    SQLiteStorage,
+    check_new_name,
+    check_records_path,
+)
 
 __all__ = ["Records", "add_db_argument", "check_new_name", "check_not_running", "existing_records"]
 

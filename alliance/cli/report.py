@@ -6,12 +6,11 @@ import argparse
 import sys
 from typing import Any
 
-from alliance.errors import AllianceError, OutputError
-
 from alliance.cli.experiment import DEFAULT_DB
 from alliance.cli.outputs import check_writable_folder
 from alliance.cli.parsing import add_command
 from alliance.cli.records import add_db_argument, existing_records
+from alliance.errors import AllianceError, OutputError
 
 __all__ = ["DEFAULT_REPORT", "add_parser", "run_report_command"]
 

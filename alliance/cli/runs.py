@@ -6,12 +6,11 @@ import argparse
 import json
 from typing import Any
 
-from alliance.errors import ConfigError
-from alliance.harness.storage import RunInfo, SQLiteStorage
-
 from alliance.cli.optimize import DEFAULT_DB
 from alliance.cli.parsing import add_command
 from alliance.cli.records import add_db_argument, existing_records
+from alliance.errors import ConfigError
+from alliance.harness.storage import RunInfo, SQLiteStorage
 
 __all__ = ["add_parser", "clean", "run_runs"]
 
@@ -43,7 +42,8 @@ def run_runs(args: argparse.Namespace) -> int:
     Experiment records (``experiment:NAME``, which hold an experiment's settings, not evaluations) are listed
     apart, under the runs.
     """
-    with existing_records(args.db, "alliance optimize", DEFAULT_DB) as storage:
+    storage = existing_records(args.db, "alliance optimize", DEFAULT_DB)
+    with storage:
         if args.name is None:
             _list_runs(storage, args.db)
         else:

@@ -8,12 +8,6 @@ import math
 import sys
 from typing import Any
 
-from alliance.errors import ConfigError
-from alliance.walk.gait import PARAMETER_NAMES
-from alliance.walk.perturb import Perturbation
-from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkTask
-from alliance.walk.validate import DEFAULT_TIMESTEPS, TimestepSummary, ValidationReport, plot_validation, validate
-
 from alliance.cli.executor import add_executor_arguments, command_executor, episode_map
 from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
 from alliance.cli.options import (
@@ -31,6 +25,17 @@ from alliance.cli.options import (
 from alliance.cli.outputs import PLOT_TYPES, check_output_file
 from alliance.cli.parsing import add_command
 from alliance.cli.reflexes import add_reflex_arguments
+from alliance.errors import ConfigError
+from alliance.walk.gait import PARAMETER_NAMES
+from alliance.walk.perturb import Perturbation
+from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkTask
+from alliance.walk.validate import (
+    DEFAULT_TIMESTEPS,
+    TimestepSummary,
+    ValidationReport,
+    plot_validation,
+    validate,
+)
 
 __all__ = ["add_parser", "run"]
 

@@ -7,16 +7,19 @@ import json
 import math
 from typing import Any
 
+from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
+from alliance.cli.options import (
+    add_duration_argument,
+    add_json_argument,
+    add_plot_argument,
+)
+from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, check_output_file
+from alliance.cli.parsing import add_command
+from alliance.cli.reflexes import add_reflex_arguments, reflex_words
 from alliance.errors import OutputError
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, REFLEXES, WalkOutcome, WalkTask
-
-from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
-from alliance.cli.options import add_duration_argument, add_json_argument, add_plot_argument
-from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, check_output_file
-from alliance.cli.parsing import add_command
-from alliance.cli.reflexes import add_reflex_arguments, reflex_words
 
 __all__ = ["add_parser", "run"]
 

@@ -80,7 +80,13 @@ from alliance.errors import ConfigError
 from alliance.optim._checks import check_limit
 from alliance.optim.problem import Evaluation, Problem
 from alliance.walk.gait import PARAMETER_NAMES, check_params
-from alliance.walk.perturb import DEFAULT, PUSH_SECTORS, Perturbation, Push, seed_entropy
+from alliance.walk.perturb import (
+    DEFAULT,
+    PUSH_SECTORS,
+    Perturbation,
+    Push,
+    seed_entropy,
+)
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, REFLEXES, WalkTask
 
@@ -233,7 +239,9 @@ class Estimate:
         mean = float(x.mean())
         low = high = math.nan
         if n >= 2:
-            from scipy import stats  # imported here: `import alliance.walk` stays free of scipy
+            from scipy import (
+                stats,  # imported here: `import alliance.walk` stays free of scipy
+            )
 
             half = float(stats.t.ppf(0.975, n - 1)) * float(x.std(ddof=1)) / math.sqrt(n)
             low, high = mean - half, mean + half

@@ -7,13 +7,19 @@ import math
 import numpy as np
 import pytest
 
+from alliance.cli import gaits as walk_cli
 from alliance.cli import main
 from alliance.cli.executor import episode_map
 from alliance.errors import ConfigError
 from alliance.harness import make_executor
-from alliance.walk import PARAMETER_NAMES, REFERENCE_GAIT, Perturbation, SimulationDiverged, WalkTask
-from alliance.cli import gaits as walk_cli
-from alliance.walk import robust
+from alliance.walk import (
+    PARAMETER_NAMES,
+    REFERENCE_GAIT,
+    Perturbation,
+    SimulationDiverged,
+    WalkTask,
+    robust,
+)
 from alliance.walk.perturb import DEFAULT
 from alliance.walk.validate import (
     HELD_OUT_BASE,
