@@ -6,9 +6,15 @@ got to the target and how much energy its motors spent.
 
 - :mod:`alliance.walk.robot`: the robot model ``nao_v1``, built from the facts in ``data/nao_facts.json``;
 - :mod:`alliance.walk.gait`: the gait generator ``gait_v1`` and its 9 parameters;
-- :mod:`alliance.walk.controller`: the fixed higher-level controller and the position loop;
+- :mod:`alliance.walk.presets`: the named gaits (parameters and reflex gains, with their provenance);
+- :mod:`alliance.walk.reflexes`: the reflexes of the controller (beyond the paper), one module each, and their
+  registry;
+- :mod:`alliance.walk.controller`: the fixed higher-level controller, the position loop, the controller of an
+  episode;
 - :mod:`alliance.walk.state`: named views of the biped's state (ground pose, torso height, uprightness, joints);
-- :mod:`alliance.walk.task`: the episode, its outcome and the task as an :class:`alliance.Problem`;
+- :mod:`alliance.walk.task`: the episode and the task as an :class:`alliance.Problem`;
+- :mod:`alliance.walk.outcome`: what an episode gives;
+- :mod:`alliance.walk.robust`: robust problems, each candidate scored over perturbed episodes;
 - :mod:`alliance.walk.perturb`: seeded perturbations of an episode (start, joints, ground, masses, motors,
   pushes, physics step) and their presets;
 - :mod:`alliance.walk.render`: the trajectory plot (the paper's figure 1), video, interactive viewer.
@@ -41,6 +47,19 @@ from alliance.walk.gait import (
 )
 from alliance.walk.perturb import PRESETS as PERTURBATIONS
 from alliance.walk.perturb import Perturbation, PerturbationSample, Push
+from alliance.walk.presets import (
+    GAITS,
+    NamedGait,
+    named_gait,
+    register_gait,
+    unregister_gait,
+)
+from alliance.walk.reflexes import (
+    Reflex,
+    ReflexGains,
+    register_reflex,
+    unregister_reflex,
+)
 from alliance.walk.robot import JOINT_NAMES, MODEL_VERSION, build_model
 from alliance.walk.state import BipedState
 from alliance.walk.task import (
@@ -57,9 +76,9 @@ from alliance.walk.task import (
 __all__ = [
     "BALANCED_GAIN",
     "BALANCED_GAIT",
-    "BipedState",
     "FALL_HEIGHT",
     "FALL_TILT",
+    "GAITS",
     "GAIT_PARAMETERS",
     "GAIT_VERSION",
     "JOINT_NAMES",
@@ -77,15 +96,24 @@ __all__ = [
     "STEPPING_SIDE_BALANCE",
     "STEPPING_SIDE_STEP",
     "TASK_VERSION",
+    "BipedState",
     "Gait",
     "GaitParameter",
+    "NamedGait",
     "Perturbation",
     "PerturbationSample",
     "Push",
+    "Reflex",
+    "ReflexGains",
     "SimulationDiverged",
     "WalkEvaluator",
     "WalkOutcome",
     "WalkTask",
     "build_model",
     "check_params",
+    "named_gait",
+    "register_gait",
+    "register_reflex",
+    "unregister_gait",
+    "unregister_reflex",
 ]
