@@ -20,13 +20,6 @@ LAYERS = {"alliance.optim": 0, "alliance.integrations": 1, "alliance.walk": 1, "
 #: Importable from every layer (the top level imports only the optimizers and the errors).
 SHARED = {"alliance", "alliance.errors"}
 
-#: Cycles known, and being removed by another change; each names its modules. Remove an entry once its cycle
-#: is gone, so that it cannot come back.
-KNOWN_CYCLES: list[set[str]] = [
-    # task.py <-> robust.py, inside functions: WalkTask.problem() builds a robust problem, which runs the task
-    {"alliance.walk.task", "alliance.walk.robust"},
-]
-
 
 def module_name(path: Path) -> str:
     parts = path.relative_to(ROOT.parent).with_suffix("").parts
@@ -141,5 +134,5 @@ def test_cycles_finds_a_cycle_and_only_that():
 
 
 def test_no_import_cycle_between_modules():
-    others = [sorted(c) for c in cycles(GRAPH) if c not in KNOWN_CYCLES]
-    assert not others, f"import cycles (each a set of modules that import each other, directly or not): {others}"
+    found = [sorted(c) for c in cycles(GRAPH)]
+    assert not found, f"import cycles (each a set of modules that import each other, directly or not): {found}"

@@ -19,27 +19,11 @@ from typing import Any
 
 from alliance.cli.reflexes import given_gains, reflex_flag
 from alliance.errors import ConfigError
-from alliance.walk.gait import (
-    BALANCED_GAIN,
-    BALANCED_GAIT,
-    PARAMETER_NAMES,
-    REFERENCE_GAIT,
-    ROBUST_GAIT,
-    SIDESTEP_BALANCE,
-    SIDESTEP_GAIT,
-    SIDESTEP_SIDE_BALANCE,
-    STEPPING_BALANCE,
-    STEPPING_SIDE_BALANCE,
-    STEPPING_SIDE_STEP,
-    check_params,
-)
-from alliance.walk.task import REFLEXES
+from alliance.walk.gait import PARAMETER_NAMES, check_params
+from alliance.walk.presets import GAITS, named_gait
+from alliance.walk.task import REFLEX_GAINS
 
 __all__ = [
-    "PRESETS",
-    "PRESET_BALANCE",
-    "PRESET_SIDE_BALANCE",
-    "PRESET_SIDE_STEP",
     "ChosenGait",
     "add_gait_arguments",
     "chosen_gait",
@@ -52,36 +36,17 @@ __all__ = [
     "way_in_words",
 ]
 
-#: Named parameter sets for ``--preset``: the hand-tuned reference gait, the robust search's gait, the robust gait for
-#: the controller with the balance reflex, the gait found for the controller with the balance and sideways reflexes,
-#: and that gait with all three reflexes (docs/robustness.md).
-PRESETS: dict[str, tuple[float, ...]] = {
-    "reference": REFERENCE_GAIT,
-    "robust": ROBUST_GAIT,
-    "balanced": BALANCED_GAIT,
-    "sidestep": SIDESTEP_GAIT,
-    "stepping": SIDESTEP_GAIT,
-}
-#: The balance reflex's gain of the presets that walk with it (the others: 0, none).
-PRESET_BALANCE: dict[str, float] = {"balanced": BALANCED_GAIN, "sidestep": SIDESTEP_BALANCE, "stepping": STEPPING_BALANCE}
-#: The sideways reflex's gain of the presets that walk with it (the others: 0, none).
-PRESET_SIDE_BALANCE: dict[str, float] = {"sidestep": SIDESTEP_SIDE_BALANCE, "stepping": STEPPING_SIDE_BALANCE}
-#: The stepping reflex's gain of the presets that walk with it (the others: 0, none).
-PRESET_SIDE_STEP: dict[str, float] = {"stepping": STEPPING_SIDE_STEP}
-_PRESET_GAINS = {"balance": PRESET_BALANCE, "side_balance": PRESET_SIDE_BALANCE, "side_step": PRESET_SIDE_STEP}
-assert tuple(_PRESET_GAINS) == REFLEXES
-
-
 def preset_help() -> str:
-    """The presets in words, each with the reflex gains it walks with, for ``--help`` (read from :data:`PRESETS`).
+    """The named gaits of :data:`alliance.walk.presets.GAITS` in words, each with the reflex gains it walks with,
+    for ``--help``.
 
     Example:
         >>> preset_help().split("; ")[:3]
         ['reference', 'robust', 'balanced (--balance 0.2)']
     """
     words = []
-    for name in PRESETS:
-        flags = " ".join(f"{reflex_flag(key)} {gains[name]:g}" for key, gains in _PRESET_GAINS.items() if name in gains)
+    for name, gait in GAITS.items():
+        flags = " ".join(f"{reflex_flag(key)} {gain:g}" for key, gain in gait.gains.items())
         words.append(f"{name} ({flags})" if flags else name)
     return "; ".join(words)
 
@@ -89,7 +54,7 @@ def preset_help() -> str:
 def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--preset``, ``--params`` and ``--params-file``, of which a command takes one (default: the reference)."""
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--preset", choices=sorted(PRESETS),
+    source.add_argument("--preset", choices=sorted(GAITS),
                         help=f"a named gait, with the reflex gains it walks with: {preset_help()} (default: reference)")
     source.add_argument("--params", nargs="+", metavar="V",
                         help="the 9 gait parameters, in order: 9 numbers, one comma-separated list, or JSON (a list "
@@ -201,20 +166,20 @@ def parse_params(tokens: list[str]) -> list[float]:
 def gait_gains(
     given: dict[str, float | None], params_file: str | None, preset: str | None = None, content: Any = None
 ) -> dict[str, float]:
-    """The reflex gains for a gait, per key of :data:`~alliance.walk.task.REFLEXES` (``balance``, ``side_balance``,
-    ``side_step``): the one given on the command line (``--balance``, ``--side-balance``, ``--side-step``) if not
-    ``None``, else the parameters file's (what ``alliance optimize`` writes, and the gait files of docs/data), else
-    the preset's (:data:`PRESET_BALANCE`, :data:`PRESET_SIDE_BALANCE`, :data:`PRESET_SIDE_STEP`), else 0 (no
-    reflex). The file is read once, and not at all when its ``content`` is given (:func:`read_gait_file`).
+    """The reflex gains for a gait, per reflex of :data:`~alliance.walk.task.REFLEX_GAINS` (``balance``,
+    ``side_balance``, ``side_step``, ...): the one given on the command line (``--balance``, ...) if not ``None``,
+    else the parameters file's (what ``alliance optimize`` writes, and the gait files of docs/data), else the named
+    gait's (:data:`alliance.walk.presets.GAITS`), else 0 (no reflex). The file is read once, and not at all when its
+    ``content`` is given (:func:`read_gait_file`).
 
     Args:
         given: The gains given on the command line, ``None`` where not given (a missing key: not given).
         params_file: The gait's parameters file, or ``None``.
-        preset: The gait's preset, or ``None``.
+        preset: The gait's name in :data:`~alliance.walk.presets.GAITS`, or ``None``.
         content: The parameters file's content, already read (``None``: read it if a gain is needed from it).
 
     Returns:
-        ``{"balance": k, "side_balance": k_s, "side_step": k_p}``, keyword arguments of :class:`~alliance.walk.WalkTask`.
+        Reflex key -> gain, the ``reflexes`` of :class:`~alliance.walk.WalkTask`.
 
     Raises:
         ConfigError: If a value in the file is not a number.
@@ -225,14 +190,14 @@ def gait_gains(
         >>> gait_gains({"balance": 0.3}, None, "sidestep")
         {'balance': 0.3, 'side_balance': 0.2, 'side_step': 0.0}
     """
-    if content is None and params_file and any(given.get(key) is None for key in _PRESET_GAINS):
+    if content is None and params_file and any(given.get(key) is None for key in REFLEX_GAINS):
         content = _read_json(params_file)
     gains = {}
-    for key, presets in _PRESET_GAINS.items():
+    for key in REFLEX_GAINS:
         value = given.get(key)
         if value is None:
             if preset is not None and not params_file:
-                value = presets.get(preset, 0.0)
+                value = named_gait(preset).gain(key)
             elif isinstance(content, dict) and content.get(key) is not None:
                 value = content[key]
                 if isinstance(value, bool) or not isinstance(value, int | float):
@@ -250,7 +215,7 @@ class ChosenGait:
     Attributes:
         params: The 9 parameters, checked against their ranges.
         source: Where they came from, in words (``preset reference``, ``--params``, the file's path).
-        gains: The reflex gains it walks with (:func:`gait_gains`), keyword arguments of ``WalkTask``.
+        gains: The reflex gains it walks with (:func:`gait_gains`), the ``reflexes`` of ``WalkTask``.
     """
 
     params: list[float]
@@ -272,16 +237,17 @@ def chosen_gait(args: argparse.Namespace) -> ChosenGait:
         (params, content), source = read_gait_file(args.params_file), args.params_file
     else:
         name = args.preset or "reference"
-        params, source = list(PRESETS[name]), f"preset {name}"
+        params, source = list(named_gait(name).params), f"preset {name}"
     params = check_params(params).tolist()
     return ChosenGait(params, source, gait_gains(given_gains(args), args.params_file, args.preset, content))
 
 
 def gait_from(text: str, flag: str = "--start-from") -> tuple[list[float], str]:
-    """A gait named on the command line: a preset's name (:data:`PRESETS`) or a JSON parameters file.
+    """A gait named on the command line: a named gait (:data:`alliance.walk.presets.GAITS`) or a JSON parameters
+    file.
 
     Args:
-        text: The preset's name, or the path of a file that :func:`load_params_file` reads.
+        text: The gait's name, or the path of a file that :func:`load_params_file` reads.
         flag: How the caller names the argument in the message.
 
     Returns:
@@ -293,11 +259,11 @@ def gait_from(text: str, flag: str = "--start-from") -> tuple[list[float], str]:
         ConfigError: If ``text`` is neither a preset nor a readable parameters file, or a parameter is
             out of range.
     """
-    if text in PRESETS:
-        return list(PRESETS[text]), text
+    if text in GAITS:
+        return list(GAITS[text].params), text
     if not os.path.exists(text):
         raise ConfigError(
-            f"{flag} {text}: expected a preset ({', '.join(sorted(PRESETS))}) or a JSON parameters file; "
+            f"{flag} {text}: expected a preset ({', '.join(sorted(GAITS))}) or a JSON parameters file; "
             "no such preset or file"
         )
     params = check_params(load_params_file(text)).tolist()

@@ -78,7 +78,8 @@ __all__ = [
 ]
 
 DEFAULT_DB = "alliance-runs.sqlite"
-#: The word of each reflex gain in derived run names (``-balance0.2-sidebalance0.2-step0.4``).
+#: The word of each built-in reflex gain in derived run names (``-balance0.2-sidebalance0.2-step0.4``); another
+#: reflex's word is its key without underscores.
 RUN_NAME_WORDS = {"balance": "balance", "side_balance": "sidebalance", "side_step": "step"}
 #: Arguments of ``alliance optimize`` itself: an ``--option`` of one of these names is a mistake.
 MAIN_ARGUMENTS = ("method", "budget", "seed", "energy_limit", "workers", "dask", "db", "name", "option", "output",
@@ -241,7 +242,7 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
             raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
         options["x0"], start_word = gait_from(args.start_from)
     gains = given_gains(args)
-    problem = WalkTask(**gains).problem(
+    problem = WalkTask(reflexes=gains).problem(
         energy_limit=args.energy_limit, episodes=args.episodes, perturbation=args.perturb, seed=args.episode_seed,
         objective=args.objective, cvar_level=args.cvar_level, fall_limit=args.fall_limit,
         verify_episodes=args.verify_episodes,
@@ -249,8 +250,8 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     check_executor_arguments(args)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
-    settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "",
-                                      *(f"{RUN_NAME_WORDS[key]}{gain:g}" for key, gain in gains.items() if gain)]))
+    reflexes = [f"{RUN_NAME_WORDS.get(key, key.replace('_', ''))}{gain:g}" for key, gain in gains.items() if gain]
+    settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "", *reflexes]))
     name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, named, settings)
     check_new_name(name)
     output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)

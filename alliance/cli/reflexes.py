@@ -7,9 +7,10 @@ there is an option of ``alliance walk``, ``validate`` and ``optimize`` with noth
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping
 from typing import Any
 
-from alliance.walk.task import REFLEX_GAINS, REFLEXES
+from alliance.walk.task import REFLEX_GAINS
 
 __all__ = ["add_reflex_arguments", "given_gains", "reflex_flag", "reflex_words"]
 
@@ -45,7 +46,7 @@ def add_reflex_arguments(group: Any, default: float | None = None, default_help:
 
 def given_gains(args: argparse.Namespace) -> dict[str, float | None]:
     """The reflex gains on the command line (the options of :func:`add_reflex_arguments`), ``None`` where not given."""
-    return {key: getattr(args, key) for key in REFLEXES}
+    return {key: getattr(args, key) for key in REFLEX_GAINS}
 
 
 def reflex_words(gains: Any) -> list[str]:
@@ -59,5 +60,5 @@ def reflex_words(gains: Any) -> list[str]:
         >>> reflex_words({"balance": 0.2, "side_balance": 0.0, "side_step": 0.4})
         ['balance reflex 0.2 rad per m/s', 'stepping reflex 0.4 rad per m/s']
     """
-    get = gains.get if isinstance(gains, dict) else (lambda key, default=0.0: getattr(gains, key))
+    get = gains.get if isinstance(gains, Mapping) else gains.reflexes.get
     return [f"{reflex.name} {get(key, 0.0):g} rad per m/s" for key, reflex in REFLEX_GAINS.items() if get(key, 0.0)]

@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
     energy_limit = check_energy_limit(args.energy_limit)
     perturbation = Perturbation.parse(args.perturb)
-    task = WalkTask(duration=args.duration, **gait.gains)
+    task = WalkTask(duration=args.duration, reflexes=gait.gains)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
     with command_executor(args) as executor:
@@ -190,8 +190,8 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
     print(f"validation: {report.episodes} held-out perturbed episodes per physics step (seed {report.seed}), "
           f"{task.duration:g} s each; {description}")
     for key, reflex in REFLEX_GAINS.items():
-        if getattr(task, key):
-            print(f"controller: {reflex.name} on, gain {getattr(task, key):g} {reflex.unit}")
+        if task.reflexes.get(key):
+            print(f"controller: {reflex.name} on, gain {task.reflexes[key]:g} {reflex.unit}")
     print(f"perturbation: {kinds}")
     labels = list(_LABELS)
     if report.energy_limit is not None:

@@ -19,7 +19,7 @@ from alliance.cli.reflexes import add_reflex_arguments, reflex_words
 from alliance.errors import OutputError
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
 from alliance.walk.robot import DEFAULT_TIMESTEP
-from alliance.walk.task import PROBLEM_VERSION, REFLEXES, WalkOutcome, WalkTask
+from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkOutcome, WalkTask
 
 __all__ = ["add_parser", "run"]
 
@@ -71,14 +71,14 @@ def run(args: argparse.Namespace) -> int:
     if args.video:
         check_output_file(args.video, "--video", VIDEO_TYPES)
     task = WalkTask(start=tuple(args.start), heading=args.heading, target=tuple(args.target),
-                    duration=args.duration, timestep=args.timestep, **gait.gains)
+                    duration=args.duration, timestep=args.timestep, reflexes=gait.gains)
     outcome = _episode(task, gait.params, args)
     if args.json:
         data = outcome.to_dict()
         del data["trajectory"]
         data["params"] = dict(zip(PARAMETER_NAMES, gait.params))
         data["version"] = PROBLEM_VERSION
-        data.update((key, getattr(task, key)) for key in REFLEXES)
+        data.update((key, task.reflexes.get(key, 0.0)) for key in REFLEX_GAINS)
         data["walk_direction"] = outcome.walk_direction
         print(json.dumps(data, indent=2))
     else:

@@ -15,8 +15,9 @@ from alliance.errors import ConfigError
 from alliance.harness import InMemoryStorage
 from alliance.harness.runner import run_recorded
 from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, ROBUST_GAIT, Perturbation, WalkTask
-from alliance.cli.gaits import PRESETS, load_params_file
+from alliance.cli.gaits import load_params_file
 from alliance.walk.perturb import DEFAULT, START
+from alliance.walk.presets import GAITS
 from alliance.walk.robust import RobustWalkEvaluator, episode_seeds
 from alliance.walk.validate import held_out_seeds
 
@@ -207,7 +208,7 @@ def test_the_robust_gait_keeps_walking_in_held_out_episodes_that_fell_the_refere
 
 
 def test_the_robust_gait_is_a_preset_of_walk_and_validate(capsys):
-    assert PRESETS["robust"] == ROBUST_GAIT
+    assert GAITS["robust"].params == ROBUST_GAIT
     assert main(["walk", "--preset", "robust", "--duration", "1"]) == 0
     assert "gait (preset robust): period=0.22692" in capsys.readouterr().out
     short = ["--episodes", "1", "--timesteps", "0.002", "--duration", "1", "--workers", "0"]

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from alliance.cli import gaits as walk_cli
 from alliance.cli import main
 from alliance.cli.executor import episode_map
 from alliance.errors import ConfigError
@@ -21,6 +20,7 @@ from alliance.walk import (
     robust,
 )
 from alliance.walk.perturb import DEFAULT
+from alliance.walk.presets import NamedGait, register_gait, unregister_gait
 from alliance.walk.validate import (
     HELD_OUT_BASE,
     EpisodeResult,
@@ -204,10 +204,17 @@ def test_validate_command_json_plot_and_the_gait_sources(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["summaries"] == data["summaries"]
 
 
-def test_a_gait_preset_added_for_walk_is_one_for_validate(monkeypatch, capsys):
-    monkeypatch.setitem(walk_cli.PRESETS, "slow", (0.5, 10.0, 10.0, 5.0, 10.0, 5.0, 10.0, 0.0, 0.1))
-    assert main(["validate", "--preset", "slow", "--held-out", "1", "--timesteps", "0.002", *SHORT]) == 0
-    assert "gait (preset slow): period=0.5 amp_up=10" in capsys.readouterr().out
+def test_a_gait_registered_is_a_preset_of_walk_and_validate_with_its_gains(capsys):
+    register_gait(NamedGait("slow", (0.5, 10.0, 10.0, 5.0, 10.0, 5.0, 10.0, 0.0, 0.1), {"balance": 0.1}, "a test's"))
+    try:
+        assert main(["validate", "--preset", "slow", "--held-out", "1", "--timesteps", "0.002", *SHORT]) == 0
+        out = capsys.readouterr().out
+        assert "gait (preset slow): period=0.5 amp_up=10" in out
+        assert "controller: balance reflex on, gain 0.1" in out  # its gains come with it
+        assert main(["walk", "--preset", "slow", "--duration", "1"]) == 0
+        assert "gait (preset slow): period=0.5 amp_up=10" in capsys.readouterr().out
+    finally:
+        unregister_gait("slow")
 
 
 @pytest.mark.parametrize(
