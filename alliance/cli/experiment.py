@@ -29,7 +29,12 @@ from alliance.cli.options import (
 )
 from alliance.cli.outputs import ignore_file_size_signal
 from alliance.cli.parsing import add_command
-from alliance.cli.records import Records, add_db_argument, check_new_name
+from alliance.cli.records import (
+    Records,
+    add_db_argument,
+    add_name_argument,
+    check_new_name,
+)
 from alliance.errors import ConfigError
 from alliance.harness.experiments import (
     EXPERIMENTS,
@@ -80,7 +85,7 @@ def add_parser(subparsers: Any) -> None:
                                    "or joules", auto=True)
     exp.add_argument("--energy-from", default=None, metavar="NAME",
                      help="the unconstrained experiment --energy-limit auto reads (default: paper-unconstrained)")
-    exp.add_argument("--name", dest="store_name", default=None, help="store under this name instead of the experiment's (for a variant)")
+    add_name_argument(exp, "store under this name instead of the experiment's (for a variant)", dest="store_name")
     add_duration_argument(exp, None, "default: 20, the paper's")
     add_executor_arguments(exp, "episode")
     exp.add_argument("--concurrent", type=int, default=None, help="runs at once (default: twice the workers)")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-from typing import Any
+from typing import Any, Self
 
 __all__ = ["TerminateAsInterrupt", "report_interrupted"]
 
@@ -47,7 +47,7 @@ class TerminateAsInterrupt:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)  # a second SIGTERM kills at once
         raise KeyboardInterrupt
 
-    def __enter__(self) -> TerminateAsInterrupt:
+    def __enter__(self) -> Self:
         if threading.current_thread() is threading.main_thread():
             self._previous = signal.signal(signal.SIGTERM, self._on_sigterm)
         return self

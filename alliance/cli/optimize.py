@@ -52,6 +52,7 @@ from alliance.cli.parsing import add_command
 from alliance.cli.records import (
     Records,
     add_db_argument,
+    add_name_argument,
     check_new_name,
     check_not_running,
 )
@@ -124,7 +125,7 @@ def add_parser(subparsers: Any) -> None:
                                                         "walk and alliance validate then use")
     add_executor_arguments(opt, "episode")
     add_db_argument(opt, DEFAULT_DB)
-    opt.add_argument("--name", default=None, help="run name (default: derived from the settings, so that the same command resumes)")
+    add_name_argument(opt, "run name (default: derived from the settings, so that the same command resumes)")
     opt.add_argument("--start-from", default=None, metavar="GAIT",
                      help=f"start the search at a gait: a preset ({preset_help()}: pair it with the reflex gains "
                           "named) or a JSON parameters file such as this command writes; for cma (pair with --option "
@@ -216,7 +217,7 @@ class OptimizeRun:
     name: str
     problem: Problem
     plan: RunPlan
-    gains: dict[str, float | None]
+    gains: dict[str, float]
     robust: str
     output: Path
 
@@ -241,7 +242,7 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
         if "x0" in options:
             raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
         options["x0"], start_word = gait_from(args.start_from)
-    gains = given_gains(args)
+    gains = {key: float(gain or 0.0) for key, gain in given_gains(args).items()}  # the options default to 0
     problem = WalkTask(reflexes=gains).problem(
         energy_limit=args.energy_limit, episodes=args.episodes, perturbation=args.perturb, seed=args.episode_seed,
         objective=args.objective, cvar_level=args.cvar_level, fall_limit=args.fall_limit,

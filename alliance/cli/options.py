@@ -32,10 +32,10 @@ __all__ = [
     "check_budget_argument",
     "check_energy_limit",
     "deprecated_alias",
-    "option_name",
-    "warn_deprecated",
     "energy_limit_or_auto",
+    "option_name",
     "perturbation_spec",
+    "warn_deprecated",
 ]
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 from collections.abc import Callable
+from typing import Self
 
 from alliance.errors import ConfigError, StorageError
 from alliance.harness.storage import (
@@ -20,12 +21,17 @@ from alliance.harness.storage import (
     check_records_path,
 )
 
-__all__ = ["Records", "add_db_argument", "check_new_name", "check_not_running", "existing_records"]
+__all__ = ["Records", "add_db_argument", "add_name_argument", "check_new_name", "check_not_running", "existing_records"]
 
 
 def add_db_argument(parser: argparse.ArgumentParser, default: str) -> None:
     """Add ``--db``, the SQLite records file (``default``: the command's)."""
     parser.add_argument("--db", default=default, help=f"SQLite records file (default: ./{default})")
+
+
+def add_name_argument(parser: argparse.ArgumentParser, help: str, dest: str = "name") -> None:
+    """Add ``--name``, the name the command's records go under (``help``: what it names, and the default)."""
+    parser.add_argument("--name", dest=dest, default=None, help=help)
 
 
 class Records:
@@ -64,7 +70,7 @@ class Records:
         if self.storage is not None:
             self.storage.close()
 
-    def __enter__(self) -> Records:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:
