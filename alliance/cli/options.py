@@ -11,7 +11,6 @@ validate`` are ``--held-out``.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from typing import Any
 
@@ -90,9 +89,7 @@ def energy_limit_or_auto(text: str | None) -> float | str | None:
         value = float(text)
     except ValueError:
         raise ConfigError(f"--energy-limit expects auto or a positive number of joules, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise ConfigError(f"--energy-limit expects auto or a positive number of joules, got {text!r}")
-    return value
+    return check_energy_limit(value)
 
 
 def add_seed_argument(parser: Any, what: str) -> None:
