@@ -221,7 +221,7 @@ DOCUMENTED_GAITS = {"robust-gait-727.json": (0.498, 0.524), "robust-gait-81.json
 
 @pytest.mark.parametrize("name", sorted(DOCUMENTED_GAITS))
 def test_a_gait_the_docs_publish_walks_as_they_say_at_both_physics_steps(name):
-    params = load_params_file(str(Path(__file__).resolve().parents[2] / "docs" / "data" / name))
+    params = load_params_file(str(Path(__file__).resolve().parents[2] / "docs" / "research" / "data" / name))
     for timestep, documented in zip((0.002, 0.001), DOCUMENTED_GAITS[name]):
         episode = WalkTask(timestep=timestep).run(params)
         assert not episode.fell
