@@ -3,7 +3,7 @@
 The paper says an iteration with N = 10 tribes "fluctuates around 60" evaluations. This prints, for a
 smooth 9-D problem (``f = sum (x_i - 1.3)^2 + 0.1 sum sin x_i`` on ``[-5, 5]^9``), seeds 0..4 and 3,000
 evaluations each, the mean, the 10th-90th percentile and the range of the evaluations per iteration (the
-last, cut by the budget, left out), as the Markdown table of docs/alliance-algorithm.md.
+last, cut by the budget, left out), as the Markdown table of docs/research/alliance-algorithm.md.
 
 Run: ``python benchmarks/aa_iterations.py`` (about 20 s).
 """

@@ -33,7 +33,7 @@ of the budget), with COCO's 51 targets ``10^k`` for
 infeasible point counts with its summed violations added).
 
 Run: ``nice -n 19 python benchmarks/coco.py`` (the full benchmark: every function, instances 1-15,
-dimensions 2, 3, 5, 10; see docs/coco.md for its wall time), then
+dimensions 2, 3, 5, 10; see docs/research/coco.md for its wall time), then
 ``python benchmarks/coco.py --postprocess`` (``--table-only``: the table without the figures, in seconds).
 ``--instances 1-3`` or ``--dimensions 2,3`` run a part;
 ``--methods alliance,cma`` some methods; ``--status`` says what is done.

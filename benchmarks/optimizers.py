@@ -27,7 +27,7 @@ fixed set-up cost weighs as little as the issue intends) exits with status 1 if 
 run crashed.
 
 Run: ``python benchmarks/optimizers.py`` (the full benchmark, about 25 minutes on 2 cores, most of it
-Optuna's TPE); ``--quick`` for a smoke run (budget 200, 2 seeds); ``--write docs/benchmarks.md`` to write
+Optuna's TPE); ``--quick`` for a smoke run (budget 200, 2 seeds); ``--write docs/research/benchmarks.md`` to write
 the Markdown report (text after the commentary marker of an existing file is kept); ``--raw FILE`` to save
 every run as JSON and ``--render FILE...`` to print or write the report from saved runs without running.
 """

@@ -168,7 +168,7 @@ def gait_gains(
 ) -> dict[str, float]:
     """The reflex gains for a gait, per reflex of :data:`~alliance.walk.task.REFLEX_GAINS` (``balance``,
     ``side_balance``, ``side_step``, ...): the one given on the command line (``--balance``, ...) if not ``None``,
-    else the parameters file's (what ``alliance optimize`` writes, and the gait files of docs/data), else the named
+    else the parameters file's (what ``alliance optimize`` writes, and the gait files of docs/research/data), else the named
     gait's (:data:`alliance.walk.presets.GAITS`), else 0 (no reflex). The file is read once, and not at all when its
     ``content`` is given (:func:`read_gait_file`).
 

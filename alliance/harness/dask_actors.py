@@ -2,7 +2,7 @@
 
 A Dask *task* costs several milliseconds of CPU, spread over the client, the scheduler and the worker
 (``benchmarks/dask_overhead.py`` measures it against a process pool and against this module; figures
-in docs/parallel.md), which is as long as a short walking episode. So :class:`ActorDispatcher` does not
+in docs/research/parallel.md), which is as long as a short walking episode. So :class:`ActorDispatcher` does not
 submit evaluations as tasks. Each worker holds one *actor* (a ``distributed`` actor: an object living on
 a worker, whose methods the client calls without a task: straight to the worker when the client has
 ``direct_to_workers=True``, as a local cluster's has, else relayed by the scheduler), and the client

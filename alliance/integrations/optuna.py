@@ -7,7 +7,7 @@ is sampled by an independent sampler (default ``RandomSampler``), with a warning
 **What the AA sees.** Each trial that takes a point of the AA is one evaluation of an AA run on the box of
 the float parameters (a ``log=True`` parameter is searched on the log of its range). A complete trial's
 value is the objective (negated for ``direction="maximize"``); a failed or pruned trial is a failed
-evaluation (infeasible and worst, SPEC §1). With ``constraints_func`` (Optuna's convention: a trial is
+evaluation (infeasible and worst, docs/specification.md §1). With ``constraints_func`` (Optuna's convention: a trial is
 feasible when every value is ``<= 0``) the AA has one resource, ``v = sum_i max(0, c_i)``, with the hard
 limit 0: feasible exactly when every ``c_i <= 0``, and ranked among infeasible trials by that total, as the
 package ranks several resources with limits 0 (:func:`alliance.optim.problem.rank_key`). The constraint

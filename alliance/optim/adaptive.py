@@ -79,7 +79,7 @@ first scale :math:`s_0`, not to the whole range: a global one starts a new searc
 does with ``x0``), a local one goes on around the run's best point. Without ``x0``, :math:`s_0 = 1` and the
 first box is the whole range, as in the paper.
 
-The defaults are the best combination measured (docs/alliance-algorithm.md, "The adaptive Alliance
+The defaults are the best combination measured (docs/research/alliance-algorithm.md, "The adaptive Alliance
 Algorithm", with the ablation table): ``box="success"``, ``carry=True``, ``shape="elite"``,
 ``weights="mean"``, ``replace="none"``, ``n_tribes=7``, ``infeasible="violation"``, restarts when the box
 is below 2% of the range and 8 iterations in a row improved nothing, with 1.5 times the tribes

@@ -1,4 +1,4 @@
-r"""The Alliance Algorithm (Lattarulo & van Dijk, RoboCup 2011, section 3), made exact as in SPEC §2.
+r"""The Alliance Algorithm (Lattarulo & van Dijk, RoboCup 2011, section 3), made exact as in docs/specification.md §2.
 
 Strength is :math:`s = -f(\theta)` (higher is stronger); demand is the vector of resource consumptions
 :math:`r(\theta)`; a point is feasible when :math:`r_i(\theta) \le L_i` for all resources.
@@ -22,7 +22,7 @@ One **iteration**:
    tries every such :math:`y`, weakest first; ``"none"`` never replaces), accepted on the same test; then
    :math:`y` becomes a singleton. After a move, :math:`b \setminus \{x\}` lives on (evaluated if it still
    has 2+ members). A refused request marks :math:`x` as asked by :math:`a`. With ``memory="reset"``
-   (default, SPEC §2) every alliance whose membership changed forgets which tribes it has asked; with
+   (default, docs/specification.md §2) every alliance whose membership changed forgets which tribes it has asked; with
    ``memory="keep"`` the memory travels with the alliance (:math:`J` or :math:`K` keeps :math:`a`'s,
    :math:`b \setminus \{x\}` keeps :math:`b`'s, the evicted :math:`y` starts afresh), so an alliance
    never asks the same tribe twice within an iteration.
@@ -44,7 +44,7 @@ re-checking each against the state the earlier ones left; a proposal whose holde
 whose tribe has joined it, is dropped. With :math:`k = 1` no speculation happens and the algorithm is
 exactly the sequential one (same random draws, same evaluated points).
 
-**Pipeline schedule** (``schedule="pipeline"``, beyond SPEC §2): the same steps, but the :math:`k` tokens
+**Pipeline schedule** (``schedule="pipeline"``, beyond docs/specification.md §2): the same steps, but the :math:`k` tokens
 are never collected into a batch that waits for its slowest member. At most :math:`k` requests are
 outstanding; each is drawn (token policy over the eligible alliances, then the tribe policy among the
 holder's tribes neither asked nor already requested) against the state when a token comes free, so that
@@ -139,7 +139,7 @@ class AllianceConfig:
         tribe_policy: ``(rng, tribes, algorithm) -> index`` choosing the tribe the holder asks.
         replace: ``"weakest"``, ``"all"`` or ``"none"`` (see the module docstring).
         elitist: Carry the best point so far into each new iteration as tribe 0.
-        memory: ``"reset"``: an alliance forgets the tribes it asked when its membership changes (SPEC §2);
+        memory: ``"reset"``: an alliance forgets the tribes it asked when its membership changes (docs/specification.md §2);
             ``"keep"``: its memory travels with it, so it never asks a tribe twice within an iteration.
         step_cap: Safety cap on steps per iteration; ``None`` means ``50 * n_tribes**2``.
         batch: Tokens handed out at once (k); 1 is the sequential algorithm.
@@ -257,7 +257,7 @@ def restart_box(
 
 
 class Iteration:
-    """The state of one iteration and the decision rule, as plain methods (SPEC §2; the module docstring).
+    """The state of one iteration and the decision rule, as plain methods (docs/specification.md §2; the module docstring).
 
     Every method reads or changes only this state; none evaluates anything. :meth:`decide` carries out a
     request as far as the values it knows allow and otherwise names the member set it needs, so a
@@ -431,7 +431,7 @@ class Iteration:
 
 
 class BatchSchedule:
-    """SPEC §2's schedule: tokens to up to ``batch`` holders at once, their candidates evaluated together.
+    """docs/specification.md §2's schedule: tokens to up to ``batch`` holders at once, their candidates evaluated together.
 
     Each call of :meth:`advance` goes on from where the last stopped, until it has started evaluations
     (all of which are told before the next call) or the run is over.
@@ -666,7 +666,7 @@ class AllianceAlgorithm(Optimizer):
         """Called after the evaluation of ``members`` (at ``point``) is stored in the current iteration."""
 
     def _new_iteration(self) -> Iteration:
-        """Start the next iteration: the restart box, the tribes, the carried elite (SPEC §2's restart)."""
+        """Start the next iteration: the restart box, the tribes, the carried elite (docs/specification.md §2's restart)."""
         cfg, problem = self.config, self.problem
         n, d = cfg.n_tribes, problem.dim
         self.iteration += 1

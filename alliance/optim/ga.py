@@ -1,4 +1,4 @@
-r"""The paper's genetic algorithm baseline (SPEC §3), built on DEAP's operators.
+r"""The paper's genetic algorithm baseline (docs/specification.md §3), built on DEAP's operators.
 
 Real-valued genes within the bounds. Generation 0: ``population`` points uniform in the bounds. Each next
 generation: tournament selection (``tools.selTournament``, size 5) of a full population; consecutive

@@ -5,7 +5,7 @@ summed on top of a fixed nominal pose, weighted by the walking commands of the h
 (:mod:`alliance.walk.controller`); the torso is bent forward by a linear function of the filtered walking
 speed and acceleration; the commands pass through an exponential moving average first.
 
-Parameters (:data:`GAIT_PARAMETERS`, the SPEC's table, in this order; angles in degrees):
+Parameters (:data:`GAIT_PARAMETERS`, the table of docs/specification.md §4, in this order; angles in degrees):
 ``period`` T (s), ``amp_up`` A_u, ``amp_forward`` A_f, ``amp_side`` A_s, ``amp_turn`` A_t, ``amp_lean`` A_l,
 ``bend_velocity`` B_v, ``bend_acceleration`` B_a, ``ema`` α.
 
@@ -108,7 +108,7 @@ class GaitParameter:
     meaning: str
 
 
-#: The 9 parameters of the paper's table 1 (SPEC §4), in order.
+#: The 9 parameters of the paper's table 1 (docs/specification.md §4), in order.
 GAIT_PARAMETERS: tuple[GaitParameter, ...] = (
     GaitParameter("period", "s", 0.0, 1.0, "duration of one full gait cycle (two steps)"),
     GaitParameter("amp_up", "deg", 0.0, 40.0, "max up/down amplitude (leg lift in swing)"),
@@ -127,7 +127,7 @@ PARAMETER_BOUNDS: tuple[tuple[float, float], ...] = tuple((p.low, p.high) for p 
 #: A hand-tuned gait that walks the paper's scenario without falling (see docs/walking.md).
 REFERENCE_GAIT: tuple[float, ...] = (0.47, 14.0, 13.5, 9.0, 17.0, 5.0, 17.0, 0.0, 0.09)
 
-#: The most robust gait found so far (docs/robustness.md, issue 13): a candidate of the adaptive Alliance
+#: The most robust gait found so far (docs/research/robustness.md, issue 13): a candidate of the adaptive Alliance
 #: Algorithm's robust search with the fall share as a hard limit (8 perturbed episodes per candidate, at most 0.1
 #: of them may fall, 2,000 candidates), picked on 16 fresh episodes. Unperturbed it walks 0.513 m/s at 2 ms and
 #: 0.517 m/s at 1 ms; on 100 held-out episodes of the ``default`` perturbation it falls in 5 at either step, at a
@@ -145,7 +145,7 @@ ROBUST_GAIT: tuple[float, ...] = (
     0.044290031497994764,
 )
 
-#: The fastest gait that falls in at most 2-3 of 100 held-out episodes (docs/robustness.md, section (i)), for the
+#: The fastest gait that falls in at most 2-3 of 100 held-out episodes (docs/research/robustness.md, section (i)), for the
 #: walking controller with the balance reflex at :data:`BALANCED_GAIN` (``WalkTask(balance=BALANCED_GAIN)``;
 #: beyond the paper): #81 of the adaptive AA's search from CMA-ES's fast gait (section (e)), which the searches
 #: with the reflex picked again. With the reflex it falls in 2 and 3 of two sets of 100 held-out episodes of the
@@ -164,7 +164,7 @@ BALANCED_GAIT: tuple[float, ...] = (
 #: The balance reflex's gain :data:`BALANCED_GAIT` walks with, rad of torso bend per m/s of forward speed.
 BALANCED_GAIN = 0.2
 
-#: The fastest gait that falls in about 2-4% of held-out episodes (docs/robustness.md, section (k)), for the walking
+#: The fastest gait that falls in about 2-4% of held-out episodes (docs/research/robustness.md, section (k)), for the walking
 #: controller with both reflexes: the balance reflex at :data:`SIDESTEP_BALANCE` and the sideways reflex at
 #: :data:`SIDESTEP_SIDE_BALANCE` (``WalkTask(balance=0.2, side_balance=0.2)``; beyond the paper). Like the other fast
 #: gaits it sidesteps, at about 85° to its heading. #133 of the adaptive AA's search from #478 with both reflexes,
@@ -187,7 +187,7 @@ SIDESTEP_BALANCE = 0.2
 #: The sideways reflex's gain :data:`SIDESTEP_GAIT` walks with, rad of ankle roll per m/s of change in sideways speed.
 SIDESTEP_SIDE_BALANCE = 0.2
 
-#: The reflex gains of the preset ``stepping``: :data:`SIDESTEP_GAIT` walked with all three reflexes (docs/robustness.md,
+#: The reflex gains of the preset ``stepping``: :data:`SIDESTEP_GAIT` walked with all three reflexes (docs/research/robustness.md,
 #: section (l); beyond the paper), ``WalkTask(balance=STEPPING_BALANCE, side_balance=STEPPING_SIDE_BALANCE,
 #: side_step=STEPPING_SIDE_STEP)``. The gains were chosen on 800 development episodes, where the gait falls in 4
 #: with them against 21 with the preset ``sidestep``'s two reflexes. On seven sets of 100 held-out episodes of the

@@ -38,7 +38,7 @@ process are used as they are when a sample leaves the model alone (start, headin
 that change the model (friction, mass, motor gain) run on a working copy made once per process and physics
 step, into which each episode writes every perturbable field from the pristine model (times its factors)
 before it runs: nothing depends on the episode before. That costs 0.23 ms per episode against 0.31 ms for
-modifying the cached model and restoring it afterwards (and 1.8 ms once for the copy; see docs/walking.md).
+modifying the cached model and restoring it afterwards (and 1.8 ms once for the copy; see docs/research/walking.md).
 
 Presets (module constants): :data:`NONE` (no perturbation: the unperturbed episode, bit for bit),
 :data:`START` (start position and heading), :data:`DEFAULT` (every kind at its default scale);

@@ -68,7 +68,7 @@ __all__ = [
 #: Version of the robot model; part of every result's problem version.
 MODEL_VERSION = "nao_v1"
 
-#: Physics step, s: 10 per 20 ms control step (see docs/walking.md for the measurement behind the choice).
+#: Physics step, s: 10 per 20 ms control step (see docs/research/walking.md for the measurement behind the choice).
 DEFAULT_TIMESTEP = 0.002
 
 _FACTS = load_facts()

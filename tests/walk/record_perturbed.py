@@ -19,7 +19,7 @@ from alliance.walk.perturb import DEFAULT, START, Perturbation
 
 from record_unperturbed import outcome_record
 
-#: docs/data/robust-gait-81.json
+#: docs/research/data/robust-gait-81.json
 GAIT_81 = (
     0.3571790889530455, 8.264472202744482, 3.280030818050506, 16.761274690626145, 7.98834502625567,
     0.3494521897128218, 26.132665098986266, 2.065041752765457, 0.08419459691649278,

@@ -18,7 +18,7 @@ import numpy as np
 
 from alliance.walk import GAIT_PARAMETERS, PROBLEM_VERSION, REFERENCE_GAIT, WalkTask
 
-# gait #3 of the CMA-ES search in docs/walking.md (as in test_walk_fast.py)
+# gait #3 of the CMA-ES search in docs/research/walking.md (as in test_walk_fast.py)
 FAST_GAIT = (
     0.35520943602036703, 21.534040721587164, 19.856730493951314, 8.553797605274985, 13.094157404278853,
     3.0611059480961025, 6.046764188546442, 2.744912015911778, 0.036991063110254595,

@@ -214,7 +214,7 @@ def test_the_robust_gait_walks_the_scenario_at_both_physics_steps_faster_than_th
 
 
 def test_the_robust_gait_keeps_walking_in_held_out_episodes_that_fell_the_reference():
-    # held-out episodes 6, 13 and 14 of validation seed 0 (docs/robustness.md): the reference gait falls in each
+    # held-out episodes 6, 13 and 14 of validation seed 0 (docs/research/robustness.md): the reference gait falls in each
     seeds = [held_out_seeds(0, 15)[i] for i in (6, 13, 14)]
     task, at_2ms = WalkTask(), dataclasses.replace(DEFAULT, timesteps=None)  # validation's 2 ms episodes
     assert all(task.episode(REFERENCE_GAIT, at_2ms, seed).fell for seed in seeds)
@@ -230,7 +230,7 @@ def test_the_robust_gait_is_a_preset_of_walk_and_validate(capsys):
     assert "gait (preset robust): period=0.22692" in capsys.readouterr().out
 
 
-# the gaits that docs/robustness.md publishes as files, with their unperturbed speeds at 2 ms and 1 ms there
+# the gaits that docs/research/robustness.md publishes as files, with their unperturbed speeds at 2 ms and 1 ms there
 DOCUMENTED_GAITS = {"robust-gait-727.json": (0.498, 0.524), "robust-gait-81.json": (0.666, 0.679)}
 
 

@@ -10,7 +10,7 @@ torso's horizontal speed to the left of its heading (m/s, :meth:`BipedState.side
 so that when the robot moves to its left faster than it has lately, both ankles roll to tilt the legs and torso
 to the right over the feet: the feet press on their left edges, the centre of pressure moves left and the
 ground pushes the body back, as the ankles of a standing person do. Only the change counts: the fast gaits
-sidestep (they walk at about 90° to their heading, docs/robustness.md), so u itself is their walking speed, and
+sidestep (they walk at about 90° to their heading, docs/research/robustness.md), so u itself is their walking speed, and
 a reflex on it would roll the ankles for good. :class:`SidewaysAverage` holds ū; with k_s = 0 nothing changes.
 
 Example:
