@@ -308,6 +308,8 @@ class Gait:
         """The nominal pose, radians, per joint (a copy)."""
         return self._nominal.copy()
 
+    # Long for a reason: the gait's equations (the module docstring's) in their order, one control step read
+    # top to bottom; split into helpers, the per-step cost and the reading order would both suffer.
     def step(
         self,
         forward: float,

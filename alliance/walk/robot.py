@@ -121,6 +121,7 @@ def _body_facts() -> dict[str, dict]:
     return bodies
 
 
+# Long for a reason: the model's MJCF text, written out body by body in the order MuJoCo reads it.
 def build_xml(timestep: float = DEFAULT_TIMESTEP) -> str:
     """The MJCF text of model ``nao_v1`` with the given physics step.
 
