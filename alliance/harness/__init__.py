@@ -8,7 +8,10 @@
   ``pip install "alliance[dask]"``), :func:`recoverable`, which adapts any
   other executor, and :class:`EvaluationTimeout`, what an evaluation past ``eval_timeout`` raises;
 - :mod:`alliance.harness.evaluator`: :class:`BatchEvaluator`, which feeds batches of points to an executor,
-  records each result as it completes and serves recorded ones when a run resumes.
+  records each result as it completes and serves recorded ones when a run resumes;
+- :mod:`alliance.harness.trace`: :func:`trace_run`, what a recorded Alliance Algorithm run did iteration by
+  iteration (:class:`RunTrace` of :class:`IterationTrace`), replayed exactly from its records, and
+  :func:`summarize` (a :class:`RunSummary`).
 """
 
 from alliance.harness.evaluator import BatchEvaluator, evaluate_with_worker
@@ -42,6 +45,7 @@ from alliance.harness.storage import (
     SQLiteStorage,
     Storage,
 )
+from alliance.harness.trace import TRACEABLE_METHODS, IterationTrace, RunSummary, RunTrace, summarize, trace_run
 
 __all__ = [
     "APPLICATION_ID",
@@ -50,17 +54,21 @@ __all__ = [
     "RUNNING",
     "RUN_STATUSES",
     "SCHEMA_VERSION",
+    "TRACEABLE_METHODS",
     "BatchEvaluator",
     "DaskLocalExecutor",
     "DaskRemoteExecutor",
     "EvaluationTimeout",
     "Executor",
     "InMemoryStorage",
+    "IterationTrace",
     "ManagedExecutor",
     "ProcessPool",
     "Record",
     "RecoverableExecutor",
     "RunInfo",
+    "RunSummary",
+    "RunTrace",
     "SQLiteStorage",
     "SerialExecutor",
     "Storage",
@@ -71,5 +79,7 @@ __all__ = [
     "max_workers",
     "parse_dask_address",
     "recoverable",
+    "summarize",
+    "trace_run",
     "watch_driver",
 ]
