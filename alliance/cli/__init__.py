@@ -1,8 +1,9 @@
 """The ``alliance`` command line: one module per subcommand, and the helpers they share.
 
 Subcommands: :mod:`~alliance.cli.walk`, :mod:`~alliance.cli.validate`, :mod:`~alliance.cli.optimize`,
-:mod:`~alliance.cli.runs`, :mod:`~alliance.cli.experiment`, :mod:`~alliance.cli.report`; each module's
-``add_parser(subparsers)`` declares its subcommand and its ``handler``, a function ``(args) -> exit status``.
+:mod:`~alliance.cli.runs`, :mod:`~alliance.cli.trace`, :mod:`~alliance.cli.experiment`,
+:mod:`~alliance.cli.report`; each module's ``add_parser(subparsers)`` declares its subcommand and its
+``handler``, a function ``(args) -> exit status``.
 Shared by them: :mod:`~alliance.cli.parsing` (plain help, one-line errors), :mod:`~alliance.cli.options` (the
 options several take, the budget and energy-limit checks), :mod:`~alliance.cli.gaits` (presets, ``--params``,
 parameters files), :mod:`~alliance.cli.reflexes`, :mod:`~alliance.cli.executor` (``--workers``, ``--dask``,
@@ -19,7 +20,7 @@ import argparse
 import os
 import sys
 
-from alliance.cli import experiment, optimize, report, runs, validate, walk
+from alliance.cli import experiment, optimize, report, runs, trace, validate, walk
 from alliance.cli.interrupts import TerminateAsInterrupt
 from alliance.cli.parsing import one_line_errors, plain
 from alliance.errors import AllianceError
@@ -27,7 +28,7 @@ from alliance.errors import AllianceError
 __all__ = ["build_parser", "main"]
 
 #: The subcommands, in the order ``alliance --help`` lists them.
-_COMMANDS = (walk, validate, optimize, runs, experiment, report)
+_COMMANDS = (walk, validate, optimize, runs, trace, experiment, report)
 
 _DESCRIPTION = """Optimize, replay and validate the gaits of a simulated biped with the Alliance Algorithm and
 other optimizers; run the paper's experiments and write their report.
