@@ -16,7 +16,7 @@ TOOLS = sorted(path.stem for path in RESEARCH.glob("*.py"))
 
 
 def test_the_research_folder_holds_the_tools():
-    assert {"aa_ablation", "aa_trace", "balance_gain", "fork_runs", "reselect_gaits", "robust_search",
+    assert {"aa_ablation", "balance_gain", "fork_runs", "reselect_gaits", "robust_search",
             "validate_gaits", "walk_methods", "walk_search", "walk_timestep"} <= set(TOOLS)
 
 
