@@ -48,9 +48,16 @@ class RecoverableExecutor(Executor, Protocol):
             workers that are gone.
     """
 
-    needs_pickling: bool
-    max_in_flight: int | None
-    generation: int
+    # Read-only here: an executor may hold them as class constants (a kind's ``needs_pickling``) or as
+    # attributes set per instance, and the evaluation code only reads them.
+    @property
+    def needs_pickling(self) -> bool: ...  # pragma: no cover - protocol
+
+    @property
+    def max_in_flight(self) -> int | None: ...  # pragma: no cover - protocol
+
+    @property
+    def generation(self) -> int: ...  # pragma: no cover - protocol
 
     def attempts_lost(self, exc: BaseException) -> int:  # pragma: no cover - protocol
         """How many evaluation attempts the error ``exc`` from a future stands for: 0 if it is the
