@@ -212,7 +212,7 @@ def _add_geom(parent: ET.Element, name: str, facts: dict, offset, material: str 
         attrs.update(type="capsule", size=f"{facts['radius']:.6g} {facts['length'] / 2:.6g}")
     elif facts["shape"] == "sphere":
         attrs.update(type="sphere", size=f"{facts['radius']:.6g}")
-    ET.SubElement(parent, "geom", **attrs)
+    ET.SubElement(parent, "geom", attrs)
 
 
 def _check_timestep(timestep: float) -> None:
