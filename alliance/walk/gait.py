@@ -296,12 +296,13 @@ class Gait:
         self._nominal_leg = tuple(nominal[_LEG_SLICE].tolist())
         self._targets = nominal.copy()
         self._leg_targets = self._targets[_LEG_SLICE]
-        if joint_ranges is None:
-            self._lo = self._hi = None
-        else:
-            self._lo = np.ascontiguousarray(joint_ranges[:, 0])
-            self._hi = np.ascontiguousarray(joint_ranges[:, 1])
-            np.minimum(np.maximum(self._targets, self._lo, out=self._targets), self._hi, out=self._targets)
+        # the joint limits (lower, upper), radians, that the targets are clipped to; None for no clipping
+        self._limits: tuple[np.ndarray, np.ndarray] | None = None
+        if joint_ranges is not None:
+            lo = np.ascontiguousarray(joint_ranges[:, 0])
+            hi = np.ascontiguousarray(joint_ranges[:, 1])
+            self._limits = (lo, hi)
+            np.minimum(np.maximum(self._targets, lo, out=self._targets), hi, out=self._targets)
 
     @property
     def nominal(self) -> np.ndarray:
@@ -394,7 +395,8 @@ class Gait:
             else:
                 self._leg_targets[7] -= step_offset * sin_l
         targets = self._targets
-        if self._lo is not None:
-            np.maximum(targets, self._lo, out=targets)
-            np.minimum(targets, self._hi, out=targets)
+        if self._limits is not None:
+            lo, hi = self._limits
+            np.maximum(targets, lo, out=targets)
+            np.minimum(targets, hi, out=targets)
         return targets
