@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from alliance.optim.problem import Problem, rank_key
+from alliance.optim.problem import Evaluation, Problem, rank_key
 
 __all__ = ["reference_alliance"]
 
@@ -42,30 +42,37 @@ def reference_alliance(
     rng = np.random.default_rng(seed)
     lower, upper = problem.lower, problem.upper
     evaluated: list[np.ndarray] = []
-    best = {"key": (3,), "x": None, "ev": None}
+    # the best evaluation so far: its rank key ((3,) ranks below every evaluation), point and result
+    best_key: tuple[float, ...] = (3,)
+    best_x: np.ndarray | None = None
+    best_ev: Evaluation | None = None
 
     def evaluate(x):
+        nonlocal best_key, best_x, best_ev
         ev = problem.evaluate(x)
         evaluated.append(np.array(x, dtype=float))
         key = rank_key(ev, problem.resource_limits)
-        if key < best["key"]:
-            best.update(key=key, x=np.array(x, dtype=float), ev=ev)
+        if key < best_key:
+            best_key, best_x, best_ev = key, np.array(x, dtype=float), ev
         return ev
 
     side = upper - lower
     low, high = lower.copy(), upper.copy()
     iteration = 0
     while len(evaluated) < budget:
+        points: list[np.ndarray] = []
+        values: dict[frozenset[int], tuple[float, bool]] = {}  # tribe ids -> (strength, feasible)
         if iteration > 0:
+            if best_x is None or best_ev is None:  # cannot be: the first iteration evaluated its tribes
+                raise RuntimeError("no best point after an iteration of the reference Alliance Algorithm")
             side = side * (1 - shrink)
-            low = np.clip(best["x"] - side / 2, lower, upper - side)
+            low = np.clip(best_x - side / 2, lower, upper - side)
             high = low + side
-        tribes, values = [], {}  # values: frozenset of tribe ids -> (strength, feasible)
-        if elitist and iteration > 0:
-            tribes.append(best["x"].copy())
-            values[frozenset([0])] = (-best["ev"].objective, problem.feasible(best["ev"]))
-        tribes.extend(rng.uniform(low, high, size=(n_tribes - len(tribes), problem.dim)))
-        tribes = np.array(tribes)
+            if elitist:
+                points.append(best_x.copy())
+                values[frozenset([0])] = (-best_ev.objective, problem.feasible(best_ev))
+        points.extend(rng.uniform(low, high, size=(n_tribes - len(points), problem.dim)))
+        tribes = np.array(points)
 
         def value(members):
             """Strength and feasibility of a member set, evaluated at most once."""
@@ -77,7 +84,7 @@ def reference_alliance(
             return values[members]
 
         alliance_of = [frozenset([t]) for t in range(n_tribes)]
-        asked = {a: set() for a in alliance_of}
+        asked: dict[frozenset[int], set[int]] = {a: set() for a in alliance_of}
         try:
             for t in range(n_tribes):
                 value(frozenset([t]))
