@@ -14,7 +14,7 @@ import numpy as np
 
 from alliance.errors import ConfigError
 
-__all__ = ["as_generator", "seed_int", "IsolatedGlobalRNG"]
+__all__ = ["as_generator", "fresh_seed", "seed_int", "IsolatedGlobalRNG"]
 
 Seed = int | np.random.Generator | None
 
@@ -28,6 +28,16 @@ def as_generator(seed: Seed) -> np.random.Generator:
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, a numpy Generator or None, got {seed!r}")
     return np.random.default_rng(int(seed))
+
+
+def fresh_seed() -> int:
+    """A seed drawn from the operating system's entropy (that of a fresh ``SeedSequence``), for a run asked
+    for fresh entropy that records which seed it got, so that it can be repeated."""
+    entropy = np.random.SeedSequence().entropy
+    # NumPy types the entropy as that of any SeedSequence; one made without entropy draws a single int
+    if not isinstance(entropy, int):
+        raise TypeError(f"expected a fresh SeedSequence to draw an int entropy, got {type(entropy).__name__}")
+    return entropy
 
 
 def seed_int(rng: np.random.Generator) -> int:

@@ -36,7 +36,7 @@ import numpy as np
 
 from alliance.errors import ConfigError
 from alliance.optim._checks import check_budget
-from alliance.optim._rng import Seed, as_generator
+from alliance.optim._rng import Seed, as_generator, fresh_seed
 from alliance.optim.problem import Evaluation, Problem, excess, rank_key
 from alliance.optim.result import Result
 
@@ -89,7 +89,7 @@ class Optimizer:
         self.problem = problem
         self.budget = check_budget(budget)
         if seed is None:  # fresh entropy, kept so that the result says which seed reproduces it
-            seed = int(np.random.SeedSequence().entropy)
+            seed = fresh_seed()
         self.seed = seed
         self.rng = as_generator(seed)
         self._asked = 0

@@ -67,6 +67,7 @@ import mujoco
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.optim._rng import fresh_seed
 from alliance.walk.gait import CONTROL_PERIOD
 from alliance.walk.facts import joint_facts
 from alliance.walk.robot import JOINT_NAMES, _check_timestep
@@ -175,7 +176,7 @@ def seed_entropy(seed: Any) -> int:
         ConfigError: If it is not an int >= 0, a ``numpy.random.Generator`` or None.
     """
     if seed is None:
-        return int(np.random.SeedSequence().entropy)
+        return fresh_seed()
     if isinstance(seed, np.random.Generator):
         return int(seed.integers(0, 2**63))
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
