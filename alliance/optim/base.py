@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol, TypeGuard
 
 import numpy as np
 
@@ -59,6 +59,24 @@ MAX_POINTS_AT_ONCE = 100_000
 MAX_BYTES_AT_ONCE = 1 << 30  # 1 GiB
 
 Evaluator = Callable[[list[np.ndarray]], list[Evaluation]]
+
+
+class _StreamingEvaluator(Protocol):
+    """An evaluator that can also stream (see :func:`drive`), as the harness's BatchEvaluator does."""
+
+    def __call__(self, points: list[np.ndarray]) -> list[Evaluation]: ...  # pragma: no cover - protocol
+
+    def start(self, points: list[np.ndarray]) -> None:  # pragma: no cover - protocol
+        """Start evaluating ``points``; return at once."""
+        ...
+
+    def collect(self) -> tuple[list[np.ndarray], list[Evaluation]]:  # pragma: no cover - protocol
+        """Wait for the oldest outstanding points; return them and their evaluations, in the order started."""
+        ...
+
+
+def _streams(evaluator: Evaluator) -> TypeGuard[_StreamingEvaluator]:
+    return callable(getattr(evaluator, "start", None)) and callable(getattr(evaluator, "collect", None))
 
 
 class Optimizer:
@@ -307,7 +325,7 @@ def drive(optimizer: Optimizer, evaluator: Evaluator) -> Result:
     soon as the optimizer proposes them, and ``collect`` hands back the oldest outstanding ones as soon
     as they are done. Any other evaluator, or an optimizer that does not stream, goes batch by batch.
     """
-    if optimizer.streaming and callable(getattr(evaluator, "start", None)) and callable(getattr(evaluator, "collect", None)):
+    if optimizer.streaming and _streams(evaluator):
         while not optimizer.stop():
             points = optimizer.ask()
             if points:
