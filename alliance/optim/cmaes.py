@@ -100,7 +100,8 @@ class CMAES(Optimizer):
         self._al: cma.ConstrainedFitnessAL | None = None
         self._asked_z: list[np.ndarray] = []
 
-    def _new_run(self) -> None:
+    def _new_run(self) -> cma.CMAEvolutionStrategy:
+        """Start a new (restarted) run of pycma; return its strategy, also kept as ``self._es``."""
         self.restarts += 1
         seed = seed_int(self.rng)
         options = {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9, "verb_log": 0, "verb_disp": 0}
@@ -129,6 +130,7 @@ class CMAES(Optimizer):
                 if made:
                     with contextlib.suppress(OSError):  # not empty, or not there: leave it
                         os.rmdir(_PYCMA_LOG_FOLDER)
+        return self._es
 
     def _objective(self, z: np.ndarray) -> float:
         return self._stand_in.objective(self._lookup[np.asarray(z, dtype=float).tobytes()])
@@ -137,25 +139,29 @@ class CMAES(Optimizer):
         return excesses(self._lookup[np.asarray(z, dtype=float).tobytes()], self.problem.resource_limits)
 
     def _ask(self, limit: int) -> list[np.ndarray]:
-        if self._es is None or self._es.stop():
-            self._new_run()
+        es = self._es
+        if es is None or es.stop():
+            es = self._new_run()
         with self._random, warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            self._asked_z = [np.asarray(z, dtype=float) for z in self._es.ask()]
+            self._asked_z = [np.asarray(z, dtype=float) for z in es.ask()]
         return [self.problem.lower + z * self._span for z in self._asked_z[:limit]]
 
     def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
         if len(evaluations) < len(self._asked_z):
             return  # the budget cut this generation short
+        es = self._es
+        if es is None:  # the base class tells only what was asked, and asking starts a run
+            raise RuntimeError("CMA-ES was told evaluations before it asked for points")
         self._lookup = {z.tobytes(): e for z, e in zip(self._asked_z, evaluations)}
         with self._random, warnings.catch_warnings():
             warnings.simplefilter("ignore")
             if self._al is not None:
                 values = [self._al(z) for z in self._asked_z]
-                self._es.tell(self._asked_z, values)
-                self._al.update(self._es)
+                es.tell(self._asked_z, values)
+                self._al.update(es)
             else:
-                self._es.tell(self._asked_z, [self._stand_in.objective(e) for e in evaluations])
+                es.tell(self._asked_z, [self._stand_in.objective(e) for e in evaluations])
 
     def configuration(self) -> dict[str, Any]:
         return {
