@@ -453,7 +453,7 @@ class BatchSchedule:
                 it = aa._new_iteration()
                 self._launch(it.alliance_of)
                 continue
-            it = aa._it
+            it = aa._current
             if self.lazy_follow_ups:
                 self.lazy_follow_ups = False
                 self._launch(it.follow_ups(self.queue))
@@ -507,9 +507,8 @@ class PipelineSchedule:
         """Decide, draw and start whatever the stored values allow (through the algorithm's ``_launch``)."""
         aa, cfg = self.aa, self.aa.config
         while not self.finished:
-            it = aa._it
-            if self.waiting:
-                if any(s not in it.values for s in self.waiting):
+            if self.waiting:  # only ever sets of an iteration already started
+                if any(s not in aa._current.values for s in self.waiting):
                     return
                 self.waiting = ()
             if self.phase == "new":
@@ -517,7 +516,7 @@ class PipelineSchedule:
                 self.phase = "steps"
                 self._launch(it.alliance_of, wait=True)
             elif self.phase == "steps":
-                self._step(it, cfg)
+                self._step(aa._current, cfg)
             elif aa._inflight:  # drain: what is still running belongs to this iteration's member sets
                 return
             elif self.exhausted:
@@ -628,20 +627,21 @@ class AllianceAlgorithm(Optimizer):
             self._stop_reasons.setdefault("budget", self.budget)
         launched, self._launched = self._launched, []
         self._issued.extend(launched)
-        return [self._it.point_of(s) for s in launched]
+        return [self._current.point_of(s) for s in launched]
 
     def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
         for point, evaluation in zip(points, evaluations):
             members = self._issued.popleft()
             self._inflight.discard(members)
-            self._it.store(members, self._value_of(evaluation))
+            self._current.store(members, self._value_of(evaluation))
             self._evals_per_iteration[-1] += 1
             self._stored(members, point, evaluation)
 
     def _launch(self, sets: Sequence[Members]) -> bool:
         """Start evaluating the sets among ``sets`` neither evaluated nor running, in order, as far as the
         budget allows; False when it could not start them all (the run is then at its end)."""
-        todo = [s for s in dict.fromkeys(sets) if s not in self._it.values and s not in self._inflight]
+        values = self._current.values
+        todo = [s for s in dict.fromkeys(sets) if s not in values and s not in self._inflight]
         fits = todo[: self._room]
         self._room -= len(fits)
         self._launched.extend(fits)
@@ -658,6 +658,17 @@ class AllianceAlgorithm(Optimizer):
             "extra": {"config": {k: _describe(v) for k, v in vars(self.config).items()}},
         }
 
+    @property
+    def _current(self) -> Iteration:
+        """The iteration under way, from the first ``ask()`` on.
+
+        Raises:
+            RuntimeError: Before the first iteration has started.
+        """
+        if self._it is None:
+            raise RuntimeError(f"the {self.label} has no iteration yet: ask() starts the first")
+        return self._it
+
     # -- for variants (alliance.optim.adaptive) ---------------------------------------------------------
     def _value_of(self, evaluation: Evaluation) -> Value:
         return Value(-evaluation.objective, evaluation.resources, self.problem.feasible(evaluation))
@@ -671,20 +682,24 @@ class AllianceAlgorithm(Optimizer):
         n, d = cfg.n_tribes, problem.dim
         self.iteration += 1
         self._evals_per_iteration.append(0)
-        best_x, best_eval = self.best
+        elite: tuple[np.ndarray, Evaluation] | None = None  # the best so far, kept as tribe 0 (elitism)
         if self.iteration > 0:
+            best_x, best_eval = self.best
+            if best_x is None or best_eval is None:  # cannot be: the first iteration evaluated its tribes
+                raise RuntimeError(f"the {self.label} has no best point to restart around")
             self._side = self._side * (1.0 - cfg.shrink)
             self._box = restart_box(best_x, self._side, problem.lower, problem.upper)
-        elite = cfg.elitist and self.iteration > 0 and best_x is not None
-        first = 1 if elite else 0
+            if cfg.elitist:
+                elite = (best_x, best_eval)
+        first = 1 if elite is not None else 0
         points = np.empty((n, d))
         points[first:] = self.rng.uniform(self._box[0], self._box[1], size=(n - first, d))
-        if elite:
-            points[0] = best_x
-        self._it = Iteration(cfg, problem, self.iteration, self._box, points)
-        if elite:
-            self._it.values[frozenset((0,))] = self._value_of(best_eval)
-        return self._it
+        if elite is not None:
+            points[0] = elite[0]
+        it = self._it = Iteration(cfg, problem, self.iteration, self._box, points)
+        if elite is not None:
+            it.values[frozenset((0,))] = self._value_of(elite[1])
+        return it
 
     # -- inspection -----------------------------------------------------------------------------------
     @property
@@ -694,7 +709,7 @@ class AllianceAlgorithm(Optimizer):
 
     def strength(self, members: Sequence[int] | Members) -> float:
         """Strength of an evaluated member set of the current iteration (``-objective``)."""
-        return self._it.values[frozenset(members)].strength
+        return self._current.values[frozenset(members)].strength
 
     @property
     def state(self) -> AllianceState:
