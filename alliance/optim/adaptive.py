@@ -281,6 +281,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
     method = "alliance-adaptive"
     label = "adaptive Alliance Algorithm"
     config_class = AdaptiveConfig
+    config: AdaptiveConfig  # the base class builds it from config_class
     added_settings = {"boundary": "shift", "restart": "global", "x0": None, "side0": 1.0}
 
     def __init__(
@@ -337,7 +338,8 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         if key < self._search_key:
             self._search_key, self._search_x, self._search_eval = key, point.copy(), evaluation
             order = sorted(members)
-            self._best_members = (self._it.points[order].copy(), [self._member_evals[frozenset((t,))] for t in order])
+            member_points = self._current.points[order].copy()
+            self._best_members = (member_points, [self._member_evals[frozenset((t,))] for t in order])
 
     def _new_iteration(self) -> Iteration:
         cfg, problem = self.config, self.problem
@@ -346,9 +348,11 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         self._evals_per_iteration.append(0)
         if self.iteration > 0:
             self._side = self._next_side(full)  # after a global restart, a new search: no best point to follow
-        best_x, best_eval = self._search_x, self._search_eval
+        best = None  # the best point since the last restart and its evaluation, if there is one
+        if self._search_x is not None and self._search_eval is not None:
+            best = (self._search_x, self._search_eval)
         if self.iteration > 0:
-            center = best_x if best_x is not None else self._x0  # a new search starts where the run did
+            center = best[0] if best is not None else self._x0  # a new search starts where the run did
             if center is None:
                 self._box = (problem.lower.copy(), problem.upper.copy())
             elif cfg.boundary == "clip":
@@ -359,7 +363,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         self._start_key = self._search_key  # what this iteration's evaluations must beat to count as successes
         self._improved = self._evaluated = 0
         self._phase_one = cfg.infeasible == "violation" and self._start_key[0] == 1
-        carried_points, carried_evals = self._carried(best_x, best_eval)
+        carried_points, carried_evals = self._carried(best)
         n, m = self._n, len(carried_points)
         points = np.empty((n, d))
         points[m:] = self.rng.uniform(self._box[0], self._box[1], size=(n - m, d))
@@ -374,9 +378,9 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         for t, evaluation in enumerate(carried_evals):
             it.values[frozenset((t,))] = self._value_of(evaluation)
             self._member_evals[frozenset((t,))] = evaluation
-        if m >= 2:  # the best alliance, already formed, with its known value
+        if best is not None and m >= 2:  # the best alliance, already formed, with its known value
             allied = frozenset(range(m))
-            it.values[allied] = self._value_of(best_eval)
+            it.values[allied] = self._value_of(best[1])
             for t in range(m):
                 it.alliance_of[t] = allied
                 del it.asked_by[frozenset((t,))]
@@ -420,14 +424,15 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         self._log_shape = np.clip((1 - rate) * self._log_shape + rate * target, -_LOG_1E3, _LOG_1E3)
         self._log_shape -= self._log_shape.mean()
 
-    def _carried(self, best_x: np.ndarray | None, best_eval: Evaluation | None) -> tuple[np.ndarray, list[Evaluation]]:
+    def _carried(self, best: tuple[np.ndarray, Evaluation] | None) -> tuple[np.ndarray, list[Evaluation]]:
         """The tribes the next iteration starts with: the best alliance's members, or the best point alone."""
-        if self.iteration == 0 or best_x is None:
+        if self.iteration == 0 or best is None:
             return np.empty((0, self.problem.dim)), []
         members = self._best_members
         if self.config.carry and members is not None and 2 <= len(members[1]) <= self._n - 2:
             return members[0], members[1]
         if self.config.elitist:
+            best_x, best_eval = best
             return best_x[None, :], [best_eval]
         return np.empty((0, self.problem.dim)), []
 
