@@ -120,7 +120,7 @@ def box_of(parametrization: ng.p.Parameter) -> tuple[np.ndarray, list[_Leaf]]:
         )
     if not leaves:
         raise ConfigError("the parametrization has no float variable for the Alliance Algorithm to search")
-    rows = []
+    rows: list[tuple[float, float]] = []  # each coordinate's (lower, upper), in log units for a Log leaf
     for leaf in leaves:
         lo, hi = leaf.lower.ravel(), leaf.upper.ravel()
         if leaf.log:

@@ -57,7 +57,7 @@ import threading
 import warnings
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 import optuna
@@ -92,7 +92,7 @@ def _describe(value: Any) -> str:
     return repr(value)
 
 
-def _is_aa_float(distribution: BaseDistribution) -> bool:
+def _is_aa_float(distribution: BaseDistribution) -> TypeGuard[FloatDistribution]:
     return isinstance(distribution, FloatDistribution) and distribution.step is None and not distribution.single()
 
 
@@ -180,7 +180,8 @@ class AllianceSampler(BaseSampler):
     def _checked_space(space: Mapping[str, BaseDistribution]) -> dict[str, FloatDistribution]:
         if not isinstance(space, Mapping):
             raise ConfigError(f"search_space must be a dict of name -> FloatDistribution, got {type(space).__name__}")
-        bad = {name: d for name, d in space.items() if not _is_aa_float(d)}
+        floats = {name: d for name, d in space.items() if _is_aa_float(d)}
+        bad = {name: d for name, d in space.items() if name not in floats}
         if bad:
             raise ConfigError(
                 "search_space must hold float distributions without step (the AA searches boxes); "
@@ -188,13 +189,13 @@ class AllianceSampler(BaseSampler):
             )
         if not space:
             raise ConfigError("search_space is empty: the AA needs at least one float parameter")
-        return dict(space)
+        return floats
 
     def infer_relative_search_space(self, study: optuna.Study, trial: FrozenTrial) -> dict[str, BaseDistribution]:
         if self._space is not None:
             return dict(self._space)
         everything = self._intersection.calculate(study)
-        inferred = {n: d for n, d in everything.items() if _is_aa_float(d)}
+        inferred: dict[str, BaseDistribution] = {n: d for n, d in everything.items() if _is_aa_float(d)}
         if everything and not inferred and not any(d.single() for d in everything.values()):
             raise ConfigError(
                 "AllianceSampler searches float parameters, and this study's search space has none: "
