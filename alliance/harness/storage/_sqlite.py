@@ -524,8 +524,10 @@ class SQLiteStorage(Storage):
 
     def _check_free(self, con: sqlite3.Connection, run_id: int, name: str) -> None:
         row = con.execute("SELECT owner, host, pid, heartbeat FROM leases WHERE run_id = ?", (run_id,)).fetchone()
-        if row is not None and row[0] != self._token and self._holds(*row, time.time()):
-            owner, host, pid, beat = row
+        if row is None or row[0] == self._token:
+            return
+        owner, host, pid, beat = row
+        if self._holds(owner, host, pid, beat, time.time()):
             raise StorageError(
                 f"run {name!r} in {self.path} is being run by another process (pid {pid} on {host}, last "
                 f"heartbeat {max(0.0, time.time() - beat):.0f} s ago); nothing was changed. Wait for it to end or "
@@ -581,6 +583,8 @@ class SQLiteStorage(Storage):
                         "INSERT INTO runs (name, settings, status, result, created, updated) VALUES (?, ?, ?, NULL, ?, ?)",
                         (name, canonical, RUNNING, now, now),
                     ).lastrowid
+                    if run_id is None:  # sqlite3 sets it after every INSERT of a row
+                        raise StorageError(f"SQLite gave the new run {name!r} in {self.path} no row id")
                     self._claim(con, run_id)  # a new run is running, held by its creator
                 elif row[1] != canonical:
                     try:
