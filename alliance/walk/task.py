@@ -505,7 +505,7 @@ class WalkTask:
             function = RobustWalkEvaluator(
                 self,
                 episodes=episodes,
-                perturbation="default" if perturbation is None else perturbation,
+                perturbation=Perturbation.parse("default" if perturbation is None else perturbation),
                 seed=seed,
                 objective=objective,
                 cvar_level=cvar_level,
