@@ -85,7 +85,7 @@ def plot_trajectory(
     fig, ax = plt.subplots(figsize=(7.2, 5.2))
     draw_field(ax, task)
     for k, (other_label, other) in enumerate(others):
-        style = {"color": other_colors[k]} if other_colors is not None else {}
+        style: dict[str, Any] = {"color": other_colors[k]} if other_colors is not None else {}
         ax.plot(other.trajectory[:, 0], other.trajectory[:, 1], lw=1.2, alpha=0.8, label=other_label, **style)
     traj = outcome.trajectory
     ax.plot(traj[:, 0], traj[:, 1], color=color, lw=2.0, label=label)
@@ -154,17 +154,20 @@ def render_video(
          "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", "-vcodec", "libx264", os.fspath(path)],
         stdin=subprocess.PIPE,
     )
+    frames = proc.stdin
+    if frames is None:  # cannot be: the pipe was asked for
+        raise RenderError("ffmpeg was started without a pipe to take the frames")
 
     def frame(model, data):
         if tick[0] % every == 0:
             renderer.update_scene(data, camera="track")
-            proc.stdin.write(np.ascontiguousarray(renderer.render()).tobytes())
+            frames.write(np.ascontiguousarray(renderer.render()).tobytes())
         tick[0] += 1
 
     try:
         outcome = task.run(params, on_step=frame)
     finally:
-        proc.stdin.close()
+        frames.close()
         code = proc.wait()
         renderer.close()
     if code != 0:
@@ -236,19 +239,20 @@ def view(task: WalkTask, params: Any = REFERENCE_GAIT) -> WalkOutcome:
         raise RenderError(f"MuJoCo's viewer could not open a window: {exc}") from exc
     start = time.perf_counter()
 
-    def sync(model, data):
+    def show(model, data):
+        _copy_state(model, data, handle)
         handle.sync()
         wait = data.time - (time.perf_counter() - start)
         if wait > 0:
             time.sleep(wait)
 
     try:
-        return task.run(params, on_step=lambda m, d: (_copy_state(m, d, handle), sync(m, d)))
+        return task.run(params, on_step=show)
     finally:
         handle.close()
 
 
-_VIEW = {}
+_VIEW: dict[str, Any] = {}  # "data": the viewer's MjData, which each step's state is copied into
 
 
 def _viewer_data(task: WalkTask):
