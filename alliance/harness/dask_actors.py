@@ -266,10 +266,10 @@ class ActorDispatcher:
 
     def _enqueue(self, call: _Call) -> None:
         with self._lock:
-            if not self._closed:
+            queued = not self._closed
+            if queued:
                 self._queue.append(call)
-                call = None
-        if call is not None:  # submitted just before close()
+        if not queued:  # submitted just before close()
             call.future.cancel()
             return
         self._dispatch()
