@@ -69,7 +69,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol, TypeGuard
 
 import numpy as np
 
@@ -96,15 +96,40 @@ class _PieceFailed:
         self.message = message
 
 
+class _Divisible(Protocol):
+    """The methods of a divisible evaluation function (the module docstring) besides its ``n_pieces``."""
+
+    def piece(self, x: np.ndarray, j: int) -> Any:  # pragma: no cover - protocol
+        """The result of piece ``j`` of the evaluation of ``x``."""
+        ...
+
+    def join(self, x: np.ndarray, pieces: list[Any]) -> Any:  # pragma: no cover - protocol
+        """The function's value at ``x`` from its pieces' results, in piece order."""
+        ...
+
+
+def _divisible(function: Any) -> TypeGuard[_Divisible]:
+    return callable(getattr(function, "piece", None)) and callable(getattr(function, "join", None))
+
+
+def _pieces_of(problem: Problem) -> _Divisible:
+    """The problem's function as the divisible function :func:`n_pieces` found it to be."""
+    function = problem.function
+    if not _divisible(function):  # cannot be: pieces are made only of a divisible function's evaluations
+        raise TypeError(f"{type(function).__name__} is not divisible: it has no piece(x, j) and join(x, pieces)")
+    return function
+
+
 def evaluate_piece(problem: Problem, point: np.ndarray, j: int) -> tuple[Any, str, float]:
     """Compute piece ``j`` of ``point`` on a divisible problem: ``(result, "host:pid", seconds)``. Runs on a worker.
 
     An error of the piece comes back as data (a :class:`_PieceFailed`), as ``problem.evaluate`` makes an error
     of the function a failed evaluation.
     """
+    function = _pieces_of(problem)
     start = time.perf_counter()
     try:
-        result: Any = problem.function.piece(point.copy(), j)
+        result: Any = function.piece(point.copy(), j)
     except Exception as exc:  # the function's failure is data, not a crash
         result = _PieceFailed(f"piece {j}: {type(exc).__name__}: {exc}")
     return result, worker_id(), time.perf_counter() - start
@@ -116,7 +141,7 @@ def n_pieces(problem: Problem) -> int | None:
     count = getattr(function, "n_pieces", None)
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
         return None
-    if not (callable(getattr(function, "piece", None)) and callable(getattr(function, "join", None))):
+    if not _divisible(function):
         return None
     return count
 
@@ -128,8 +153,8 @@ def _wait_any(futures: list[Any]) -> list[Any]:
     own ``distributed.wait``; anything else with ``done()`` is polled.
     """
     if all(isinstance(f, concurrent.futures.Future) for f in futures):
-        done, _ = concurrent.futures.wait(futures, return_when=concurrent.futures.FIRST_COMPLETED)
-        return list(done)
+        finished, _ = concurrent.futures.wait(futures, return_when=concurrent.futures.FIRST_COMPLETED)
+        return list(finished)
     distributed = sys.modules.get("distributed")  # Dask futures exist only where Distributed (an extra) was imported
     if distributed is not None and all(isinstance(f, distributed.Future) for f in futures):
         distributed.wait(futures, return_when="FIRST_COMPLETED")
@@ -209,7 +234,9 @@ class BatchEvaluator:
         self._in_flight: dict[int, tuple[Any, tuple[int, int | None], int]] = {}  # id(future) -> (future, unit, generation)
         self.simulated = 0
         self.lost_attempts = 0
-        self._stored: dict[int, Record] = storage.completed(run_name) if storage is not None else {}
+        self._stored: dict[int, Record] = (
+            storage.completed(run_name) if storage is not None and run_name is not None else {}
+        )
         self.copied = 0
         # a deterministic problem's successful evaluations by point, each the first of its point
         self._known: dict[bytes, tuple[int, Evaluation]] | None = {} if problem.deterministic else None
@@ -345,10 +372,7 @@ class BatchEvaluator:
 
     def _finish(self, index: int, point: np.ndarray, evaluation: Evaluation, worker: str) -> Evaluation:
         self.simulated += 1
-        if self.storage is not None:
-            record = self.storage.record(self.run_name, index, point, evaluation, worker)
-            self._stored[index] = record
-            evaluation = record.evaluation  # exactly what a resumed run will be served
+        evaluation = self._record(index, point, evaluation, worker)
         if self._known is not None:
             self._learn(index, point, evaluation)
         if self.on_result is not None:
@@ -358,18 +382,23 @@ class BatchEvaluator:
     def _learn(self, index: int, point: np.ndarray, evaluation: Evaluation) -> None:
         """Remember a deterministic problem's successful evaluation of ``point`` (a failure may be the
         worker's or a time limit's, not the point's, so it is never copied)."""
-        if not evaluation.failed:
-            self._known.setdefault(np.asarray(point, dtype=float).tobytes(), (index, evaluation))  # type: ignore[union-attr]
+        if self._known is not None and not evaluation.failed:
+            self._known.setdefault(np.asarray(point, dtype=float).tobytes(), (index, evaluation))
+
+    def _record(self, index: int, point: np.ndarray, evaluation: Evaluation, worker: str) -> Evaluation:
+        """Record ``evaluation`` at ``index`` when recording; return it as a resumed run will be served it."""
+        if self.storage is None or self.run_name is None:  # given both or neither
+            return evaluation
+        record = self.storage.record(self.run_name, index, point, evaluation, worker)
+        self._stored[index] = record
+        return record.evaluation
 
     def _copy(self, index: int, point: np.ndarray, source: int, evaluation: Evaluation) -> Evaluation:
         """Record, at ``index``, the evaluation of the same point at ``source``: a deterministic problem's."""
         self.copied += 1
         copy = Evaluation(evaluation.objective, evaluation.resources, evaluation.status, evaluation.message,
                           dict(evaluation.info), 0.0)
-        if self.storage is not None:
-            record = self.storage.record(self.run_name, index, point, copy, f"{COPY_PREFIX}{source}")
-            self._stored[index] = record
-            copy = record.evaluation
+        copy = self._record(index, point, copy, f"{COPY_PREFIX}{source}")
         if self.on_result is not None:
             self.on_result(index, point, copy)
         return copy
@@ -462,7 +491,7 @@ class BatchEvaluator:
         if failed:
             return Evaluation.failure("; ".join(failed), n, seconds), workers
         try:
-            raw = self.problem.function.join(self._points[index].copy(), results)
+            raw = _pieces_of(self.problem).join(self._points[index].copy(), results)
         except Exception as exc:  # as problem.evaluate: the function's failure is data
             return Evaluation.failure(f"{type(exc).__name__}: {exc}", n, seconds), workers
         return self.problem.coerce(raw, seconds), workers
