@@ -47,7 +47,7 @@ def run_settings(
     The problem's ``engine`` (the walking task's: the MuJoCo version) is stored under ``"problem"``, so that a
     run recorded under another engine is refused too; a run recorded before engines were stored is resumed.
     """
-    settings = {
+    settings: dict[str, Any] = {
         "method": method,
         "options": dict(options),
         "seed": int(seed),
