@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from alliance.errors import ConfigError
 from alliance.harness.evaluator import COPY_PREFIX
@@ -195,29 +196,29 @@ def load_experiment_data(storage: Storage, name: str) -> ExperimentData | None:
 # -- statistics --------------------------------------------------------------------------------------
 
 
-def vargha_delaney(x: Sequence[float], y: Sequence[float]) -> float:
+def vargha_delaney(x: ArrayLike, y: ArrayLike) -> float:
     """``A = P(X < Y) + P(X = Y) / 2``: the probability that a value of ``x`` is smaller (nearer).
 
     Example:
         >>> vargha_delaney([1, 2], [3, 4]), vargha_delaney([1, 2], [1, 2])
         (1.0, 0.5)
     """
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if not len(x) or not len(y):
+    xs, ys = np.asarray(x, float), np.asarray(y, float)
+    if not len(xs) or not len(ys):
         return math.nan
-    less = (x[:, None] < y[None, :]).sum()
-    ties = (x[:, None] == y[None, :]).sum()
-    return float((less + 0.5 * ties) / (len(x) * len(y)))
+    less = (xs[:, None] < ys[None, :]).sum()
+    ties = (xs[:, None] == ys[None, :]).sum()
+    return float((less + 0.5 * ties) / (len(xs) * len(ys)))
 
 
-def mann_whitney(x: Sequence[float], y: Sequence[float]) -> float:
+def mann_whitney(x: ArrayLike, y: ArrayLike) -> float:
     """Two-sided Mann–Whitney U test's p-value (NaN with fewer than 2 values on a side or all equal)."""
     from scipy.stats import mannwhitneyu
 
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    if len(x) < 2 or len(y) < 2 or np.all(np.concatenate([x, y]) == x[0]):
+    xs, ys = np.asarray(x, float), np.asarray(y, float)
+    if len(xs) < 2 or len(ys) < 2 or np.all(np.concatenate([xs, ys]) == xs[0]):
         return math.nan
-    return float(mannwhitneyu(x, y, alternative="two-sided").pvalue)
+    return float(mannwhitneyu(xs, ys, alternative="two-sided").pvalue)
 
 
 def holm(pvalues: Sequence[float]) -> list[float]:
@@ -238,7 +239,7 @@ def holm(pvalues: Sequence[float]) -> list[float]:
     return out.tolist()
 
 
-def _bootstrap(data: Sequence[Sequence[float]], statistic: Callable[..., float]) -> tuple[float, float]:
+def _bootstrap(data: Sequence[ArrayLike], statistic: Callable[..., float]) -> tuple[float, float]:
     """95% percentile bootstrap interval, seed 0 (NaN when a sample has fewer than 2 values)."""
     from scipy.stats import bootstrap
 
@@ -256,7 +257,7 @@ def _bootstrap(data: Sequence[Sequence[float]], statistic: Callable[..., float])
     return float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def median_ci(values: Sequence[float]) -> tuple[float, float]:
+def median_ci(values: ArrayLike) -> tuple[float, float]:
     return _bootstrap([values], lambda s: float(np.median(s)))
 
 
@@ -478,11 +479,11 @@ def _figure1(data: ExperimentData, folder: Path, stem: str, written: list[str]) 
     colors = _colors([a.name for a in data.arms])
     outcomes = []
     for arm in data.arms:
-        runs = [r for r in arm.runs if r.best is not None]
+        runs = [(r, r.best) for r in arm.runs if r.best is not None]
         if not runs:
             continue
-        best = min(runs, key=lambda r: (r.final, r.seed))
-        outcomes.append((f"{arm.name} (seed {best.seed})", task.run(best.best.point_array), colors[arm.name]))
+        run, best = min(runs, key=lambda pair: (pair[0].final, pair[0].seed))
+        outcomes.append((f"{arm.name} (seed {run.seed})", task.run(best.point_array), colors[arm.name]))
     if not outcomes:
         return {}
     main_label, main, main_color = min(outcomes, key=lambda o: o[1].distance)
@@ -568,8 +569,8 @@ def _periods(free: ExperimentData | None, bound: ExperimentData | None, folder: 
             continue
         xs, ys = [], []
         for i, name in enumerate(names):
-            arm = data.arm(name)
-            for j, r in enumerate(arm.runs if arm else ()):
+            named = data.arm(name)
+            for j, r in enumerate(named.runs if named else ()):
                 if r.best is not None:
                     xs.append(i + offset + 0.02 * ((j % 5) - 2))
                     ys.append(r.period)
