@@ -231,7 +231,7 @@ class AllianceSampler(BaseSampler):
                     "the search space has no float parameter for the AA to search (integers, categoricals and "
                     "floats with a step are sampled independently); give float parameters or use another sampler"
                 )
-            self._space = dict(space)  # type: ignore[arg-type]
+            self._space = self._checked_space(space)  # Optuna hands back what infer_relative_search_space gave: floats
         limits = (0.0,) if self._constraints_func is not None else ()
         problem = Problem(self._bounds(), _never_called, limits, names=list(self._space), name="optuna-study")
         self._aa = make_optimizer(problem, self._method, self._budget, self._seed, **self._options)
