@@ -642,8 +642,10 @@ def _energy_limit(
         energy_limit = "auto"
     if energy_limit == "auto":
         return choose_energy_limit(storage, experiment, where)
+    if energy_limit is None:  # a stored record that holds none
+        raise ConfigError("--energy-limit expects auto or a number of joules, got None")
     try:
-        limit = float(energy_limit)  # type: ignore[arg-type]
+        limit = float(energy_limit)
     except (TypeError, ValueError):
         raise ConfigError(f"--energy-limit expects auto or a number of joules, got {energy_limit!r}") from None
     if not (limit > 0 and math.isfinite(limit)):
