@@ -616,7 +616,7 @@ class AllianceAlgorithm(Optimizer):
 
     # -- protocol glue --------------------------------------------------------------------------------
     @property
-    def streaming(self) -> bool:  # type: ignore[override]
+    def streaming(self) -> bool:
         """True with ``schedule="pipeline"``: points may be asked while earlier ones are outstanding."""
         return self.config.schedule == "pipeline"
 

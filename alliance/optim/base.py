@@ -152,8 +152,10 @@ class Optimizer:
             )
 
     # -- protocol -------------------------------------------------------------------------------------
-    streaming = False
-    """Whether ``ask`` may be called with points outstanding and ``tell`` given the oldest of them."""
+    @property
+    def streaming(self) -> bool:
+        """Whether ``ask`` may be called with points outstanding and ``tell`` given the oldest of them."""
+        return False
 
     @property
     def outstanding(self) -> int:
