@@ -52,7 +52,7 @@ def _tolerant(learn: Any) -> Any:
         except TypeError as exc:  # float() of a 1-element array, an error since NumPy 2.4
             raise _metamodel.MetaModelFailure(f"meta-model failed: {exc}") from exc
 
-    learn_on_k_best.alliance_tolerant = True  # type: ignore[attr-defined]
+    learn_on_k_best.alliance_tolerant = True  # type: ignore[attr-defined]  # mypy has no attributes set on a function
     return learn_on_k_best
 
 
