@@ -68,7 +68,7 @@ class Result:
             and self.evaluations_per_iteration == other.evaluations_per_iteration
         )
 
-    __hash__ = None  # type: ignore[assignment]
+    __hash__ = None  # type: ignore[assignment]  # typeshed has object.__hash__ a method; None marks it unhashable
 
     @property
     def best_history(self) -> np.ndarray:

@@ -126,7 +126,7 @@ class Record:
             return NotImplemented
         return self._key() == other._key()
 
-    __hash__ = None  # type: ignore[assignment]
+    __hash__ = None  # type: ignore[assignment]  # typeshed has object.__hash__ a method; None marks it unhashable
 
     @property
     def objective(self) -> float:
