@@ -30,13 +30,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Protocol, TypeGuard
 
 import numpy as np
 
 from alliance.errors import ConfigError
 from alliance.optim._checks import check_budget
-from alliance.optim._rng import Seed, as_generator
+from alliance.optim._rng import Seed, as_generator, fresh_seed
 from alliance.optim.problem import Evaluation, Problem, excess, rank_key
 from alliance.optim.result import Result
 
@@ -59,6 +59,24 @@ MAX_POINTS_AT_ONCE = 100_000
 MAX_BYTES_AT_ONCE = 1 << 30  # 1 GiB
 
 Evaluator = Callable[[list[np.ndarray]], list[Evaluation]]
+
+
+class _StreamingEvaluator(Protocol):
+    """An evaluator that can also stream (see :func:`drive`), as the harness's BatchEvaluator does."""
+
+    def __call__(self, points: list[np.ndarray]) -> list[Evaluation]: ...  # pragma: no cover - protocol
+
+    def start(self, points: list[np.ndarray]) -> None:  # pragma: no cover - protocol
+        """Start evaluating ``points``; return at once."""
+        ...
+
+    def collect(self) -> tuple[list[np.ndarray], list[Evaluation]]:  # pragma: no cover - protocol
+        """Wait for the oldest outstanding points; return them and their evaluations, in the order started."""
+        ...
+
+
+def _streams(evaluator: Evaluator) -> TypeGuard[_StreamingEvaluator]:
+    return callable(getattr(evaluator, "start", None)) and callable(getattr(evaluator, "collect", None))
 
 
 class Optimizer:
@@ -89,7 +107,7 @@ class Optimizer:
         self.problem = problem
         self.budget = check_budget(budget)
         if seed is None:  # fresh entropy, kept so that the result says which seed reproduces it
-            seed = int(np.random.SeedSequence().entropy)
+            seed = fresh_seed()
         self.seed = seed
         self.rng = as_generator(seed)
         self._asked = 0
@@ -134,8 +152,10 @@ class Optimizer:
             )
 
     # -- protocol -------------------------------------------------------------------------------------
-    streaming = False
-    """Whether ``ask`` may be called with points outstanding and ``tell`` given the oldest of them."""
+    @property
+    def streaming(self) -> bool:
+        """Whether ``ask`` may be called with points outstanding and ``tell`` given the oldest of them."""
+        return False
 
     @property
     def outstanding(self) -> int:
@@ -307,7 +327,7 @@ def drive(optimizer: Optimizer, evaluator: Evaluator) -> Result:
     soon as the optimizer proposes them, and ``collect`` hands back the oldest outstanding ones as soon
     as they are done. Any other evaluator, or an optimizer that does not stream, goes batch by batch.
     """
-    if optimizer.streaming and callable(getattr(evaluator, "start", None)) and callable(getattr(evaluator, "collect", None)):
+    if optimizer.streaming and _streams(evaluator):
         while not optimizer.stop():
             points = optimizer.ask()
             if points:
