@@ -42,6 +42,7 @@ import numpy as np
 
 from alliance.errors import ConfigError, StorageError
 from alliance.harness.storage import Record, Storage
+from alliance.optim.alliance import AllianceAlgorithm
 from alliance.optim.minimize import make_optimizer
 from alliance.optim.problem import Evaluation, Problem
 
@@ -189,7 +190,9 @@ def trace_run(storage: Storage, name: str) -> RunTrace:
         raise StorageError(f"run {name!r} has no {', '.join(missing)} in its stored settings, which the replay "
                            "needs to rebuild its optimizer")
     problem = _problem(name, settings["problem"])
-    optimizer: Any = make_optimizer(problem, method, settings["budget"], settings["seed"], **settings["options"])
+    optimizer = make_optimizer(problem, method, settings["budget"], settings["seed"], **settings["options"])
+    if not isinstance(optimizer, AllianceAlgorithm):  # cannot be: the method was checked above
+        raise StorageError(f"run {name!r}: method {method!r} did not build an Alliance Algorithm")
     records = storage.completed(name)
     return RunTrace(name, method, tuple(_replay(optimizer, problem, records, name)), len(records))
 
@@ -248,7 +251,7 @@ def _problem(name: str, stored: Any) -> Problem:
                    name=stored["name"], version=stored["version"])
 
 
-def _replay(optimizer: Any, problem: Problem, records: dict[int, Record], name: str) -> list[IterationTrace]:
+def _replay(optimizer: AllianceAlgorithm, problem: Problem, records: dict[int, Record], name: str) -> list[IterationTrace]:
     """Ask ``optimizer`` for points and tell it the recorded evaluations until they or its budget end."""
     full = problem.upper - problem.lower
     done: list[IterationTrace] = []
@@ -261,11 +264,9 @@ def _replay(optimizer: Any, problem: Problem, records: dict[int, Record], name: 
         if current is None or optimizer.iteration != current["iteration"]:
             if current is not None:
                 done.append(IterationTrace(**current))
-            # The optimizers keep their box side and restart count private (no public accessor; the result's
-            # "box_side" is the adaptive AA's only, and only at the end), so they are read where they are.
-            now = getattr(optimizer, "_restarts", 0)
+            now = optimizer.restarts
             current = {"iteration": optimizer.iteration, "first": index, "evaluations": 0, "best": best,
-                       "side": float(np.max(optimizer._side / full)), "restart": now > restarts,
+                       "side": float(np.max(optimizer.box_side / full)), "restart": now > restarts,
                        "fell": 0, "known_falls": 0}
             restarts = now
         evaluations = _recorded(records, points, index, name)

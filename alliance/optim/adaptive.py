@@ -387,6 +387,11 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
             it.asked_by[allied] = set()
         return it
 
+    @property
+    def restarts(self) -> int:
+        """How many global restarts the run has made (a new search when it stalls)."""
+        return self._restarts
+
     def _next_side(self, full: np.ndarray) -> np.ndarray:
         cfg = self.config
         if cfg.box == "shrink":

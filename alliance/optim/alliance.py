@@ -707,6 +707,16 @@ class AllianceAlgorithm(Optimizer):
         """The current alliances, sorted by ID."""
         return self._it.alliances if self._it is not None else []
 
+    @property
+    def box_side(self) -> np.ndarray:
+        """The side of the current restart box per dimension, in the problem's units (a copy)."""
+        return np.array(self._side, dtype=float)
+
+    @property
+    def restarts(self) -> int:
+        """How many global restarts the run has made (the paper's AA makes none: 0)."""
+        return 0
+
     def strength(self, members: Sequence[int] | Members) -> float:
         """Strength of an evaluated member set of the current iteration (``-objective``)."""
         return self._current.values[frozenset(members)].strength

@@ -320,12 +320,12 @@ class TimestepSummary:
         done = [r for r in results if not r.failed]
         falls = sum(r.fell for r in done)
         failures = n - len(done)
-        fall_times = [r.fall_time for r in done if r.fell]
-        pushed = [r for r in done if r.push_direction is not None]
+        fall_times = [r.fall_time for r in done if r.fell and r.fall_time is not None]
+        pushed = [(r, r.push_direction) for r in done if r.push_direction is not None]
         by_push: dict[str, tuple[int, int]] = {}
         if pushed:
             for sector in PUSH_SECTORS:
-                group = [r for r in pushed if Push.sector(r.push_direction) == sector]
+                group = [r for r, direction in pushed if Push.sector(direction) == sector]
                 by_push[sector] = (sum(r.fell for r in group), len(group))
         over = [r for r in done if energy_limit is not None and r.energy > energy_limit]
         outside = falls + failures + sum(not r.fell for r in over)
@@ -342,7 +342,7 @@ class TimestepSummary:
             fall_time_median=float(np.median(fall_times)) if fall_times else None,
             fall_time_min=float(min(fall_times)) if fall_times else None,
             unperturbed=unperturbed,
-            falls_after_push=sum(r.fell for r in pushed),
+            falls_after_push=sum(r.fell for r, _ in pushed),
             falls_by_push=by_push,
             energy_median=float(np.median([r.energy for r in done])) if done else math.nan,
             energy_limit=energy_limit,
