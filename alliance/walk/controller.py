@@ -43,10 +43,7 @@ import numpy as np
 from alliance.walk.gait import CONTROL_PERIOD, Gait
 from alliance.walk.reflexes import (
     OFFSETS,
-    SIDE_TIME_CONSTANT,
     ReflexGains,
-    SidewaysAverage,
-    balance_bend,
     get_reflex,
 )
 from alliance.walk.state import BipedState
@@ -55,11 +52,8 @@ __all__ = [
     "TURN_SCALE",
     "SLOW_RADIUS",
     "POSITION_GAIN",
-    "SIDE_TIME_CONSTANT",
     "walking_commands",
     "velocity_commands",
-    "balance_bend",
-    "SideReflex",
     "WalkController",
 ]
 
@@ -122,54 +116,6 @@ def velocity_commands(targets: np.ndarray, angles: np.ndarray, out: np.ndarray) 
     np.subtract(targets, angles, out=out)
     out *= POSITION_GAIN
     return out
-
-
-class SideReflex:
-    """The sideways and stepping reflexes' terms from one ū (:mod:`alliance.walk.reflexes.sideways`,
-    :mod:`alliance.walk.reflexes.stepping`): the ankle roll ``−k_s·(u − ū)`` and the swing hip roll
-    ``k_p·(u − ū)``.
-
-    An episode runs the two as two laws, each with its own ū; both see the same speeds, so their ū are one, bit
-    for bit. This holds them together, for a caller that wants both terms of one speed at once.
-
-    Args:
-        gain: The sideways reflex's gain k_s, rad of ankle roll per m/s (the task's ``side_balance``), >= 0.
-        period: The control period Δ, s (the reflex is called once per control step).
-        step_gain: The stepping reflex's gain k_p, rad of the swing leg's hip roll per m/s (the task's
-            ``side_step``), >= 0.
-
-    Attributes:
-        mean: ū, m/s (``None`` before the first call).
-        step: The stepping reflex's p^fb of the last call, rad (before the swing weighting of
-            :meth:`Gait.step <alliance.walk.gait.Gait.step>`); 0 before the first call.
-
-    Example:
-        >>> reflex = SideReflex(0.3, 0.02, step_gain=0.4)
-        >>> reflex(0.7)          # the first speed is the average: no roll, no step
-        0.0
-        >>> round(reflex(0.9), 4)  # 0.2 m/s faster to the left: ū = 0.71, the ankles roll right
-        -0.057
-        >>> round(reflex.step, 4)  # and the swing foot goes out to the left
-        0.076
-    """
-
-    def __init__(self, gain: float, period: float, step_gain: float = 0.0) -> None:
-        self.gain = float(gain)
-        self.step_gain = float(step_gain)
-        self._average = SidewaysAverage(period)
-        self.step = 0.0
-
-    @property
-    def mean(self) -> float | None:
-        """ū, m/s (``None`` before the first call)."""
-        return self._average.mean
-
-    def __call__(self, sideways_speed: float) -> float:
-        """Take the sideways speed u of this control step, m/s; return the roll to add to both ankles, rad,
-        and set :attr:`step`."""
-        mean = self._average(sideways_speed)
-        self.step = self.step_gain * (sideways_speed - mean)
-        return self.gain * (mean - sideways_speed)
 
 
 class WalkController:

@@ -31,6 +31,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from alliance.errors import ConfigError, ProblemError
+from alliance.walk._registry import Registry
 from alliance.walk.gait import (
     BALANCED_GAIN,
     BALANCED_GAIT,
@@ -98,9 +99,10 @@ class NamedGait:
         return self.gains.get(reflex, 0.0)
 
 
-_GAITS: dict[str, NamedGait] = {}
+_GAITS: Registry[NamedGait] = Registry(
+    NamedGait, lambda gait: gait.name, "a gait named {key} is registered already", "unknown gait {key}: expected one of {known}")
 #: The named gaits by name, in registration order (a read-only view: change it with :func:`register_gait`).
-GAITS: Mapping[str, NamedGait] = types.MappingProxyType(_GAITS)
+GAITS: Mapping[str, NamedGait] = _GAITS.view
 
 
 def named_gait(name: str) -> NamedGait:
@@ -113,10 +115,7 @@ def named_gait(name: str) -> NamedGait:
         >>> named_gait("balanced").gains["balance"]
         0.2
     """
-    try:
-        return _GAITS[name]
-    except (KeyError, TypeError):
-        raise ConfigError(f"unknown gait {name!r}: expected one of {', '.join(_GAITS)}") from None
+    return _GAITS.get(name)
 
 
 def register_gait(gait: NamedGait) -> NamedGait:
@@ -128,12 +127,7 @@ def register_gait(gait: NamedGait) -> NamedGait:
     Raises:
         ConfigError: If it is not a :class:`NamedGait` or its name is taken.
     """
-    if not isinstance(gait, NamedGait):
-        raise ConfigError(f"expected a NamedGait, got {type(gait).__name__} {gait!r}")
-    if gait.name in _GAITS:
-        raise ConfigError(f"a gait named {gait.name!r} is registered already")
-    _GAITS[gait.name] = gait
-    return gait
+    return _GAITS.add(gait)
 
 
 def unregister_gait(name: str) -> None:
@@ -142,8 +136,7 @@ def unregister_gait(name: str) -> None:
     Raises:
         ConfigError: If no gait has that name.
     """
-    named_gait(name)
-    del _GAITS[name]
+    _GAITS.remove(name)
 
 
 register_gait(NamedGait(

@@ -20,7 +20,7 @@ from alliance.walk import (
     SIDESTEP_SIDE_BALANCE,
     WalkTask,
 )
-from alliance.walk.controller import SIDE_TIME_CONSTANT, SideReflex
+from alliance.walk.reflexes.sideways import SIDE_TIME_CONSTANT, SidewaysLaw
 from alliance.walk.gait import Gait
 from alliance.walk.perturb import Perturbation
 from alliance.walk.robot import build_model
@@ -43,18 +43,28 @@ def test_the_roll_offset_moves_both_ankle_rolls_by_exactly_that_much():
     assert np.array_equal(a[others], b[others])
 
 
+class _Sideways:
+    """A biped state reduced to the one reading the sideways law takes: u, m/s, whatever the heading."""
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+
+    def sideways_speed(self, heading: float) -> float:
+        return self.speed
+
+
 def test_the_reflex_answers_a_change_in_sideways_speed_not_the_speed_itself():
-    reflex = SideReflex(0.5, 0.02)
-    assert reflex(0.7) == 0.0  # the first speed is the average
-    rolls = [reflex(0.7) for _ in range(500)]
+    law = SidewaysLaw(0.5, 0.02)
+    assert law(_Sideways(0.7), 0.0) == 0.0  # the first speed is the average
+    rolls = [law(_Sideways(0.7), 0.0) for _ in range(500)]
     assert max(abs(r) for r in rolls) == 0.0  # a steady sidestep, however fast, rolls nothing
-    first = reflex(0.9)  # 0.2 m/s faster to the left: the ankles roll to the right (negative)
+    first = law(_Sideways(0.9), 0.0)  # 0.2 m/s faster to the left: the ankles roll to the right (negative)
     rate = 0.02 / SIDE_TIME_CONSTANT
     assert first == pytest.approx(-0.5 * (1 - rate) * 0.2)
-    later = [reflex(0.9) for _ in range(200)]
+    later = [law(_Sideways(0.9), 0.0) for _ in range(200)]
     assert all(a < b < 0 for a, b in zip([first, *later], later))  # and less as the average catches up
     assert later[-1] == pytest.approx(0.0, abs=1e-4)
-    assert SideReflex(0.5, 0.02)(0.3) == 0.0 and SideReflex(0.0, 0.02)(0.3) == 0.0
+    assert SidewaysLaw(0.5, 0.02)(_Sideways(0.3), 0.0) == 0.0 and SidewaysLaw(0.0, 0.02)(_Sideways(0.3), 0.0) == 0.0
 
 
 def test_sideways_speed_is_the_torso_velocity_to_the_left_of_its_heading():

@@ -20,7 +20,8 @@ from alliance.walk import (
     STEPPING_SIDE_STEP,
     WalkTask,
 )
-from alliance.walk.controller import SIDE_TIME_CONSTANT, SideReflex
+from alliance.walk.reflexes.sideways import SIDE_TIME_CONSTANT, SidewaysLaw
+from alliance.walk.reflexes.stepping import SteppingLaw
 from alliance.walk.gait import Gait
 from alliance.walk.perturb import Perturbation
 
@@ -45,20 +46,28 @@ def test_the_step_offset_moves_only_the_swing_legs_hip_roll_by_its_sine():
     assert swung == {0, 1}
 
 
+class _Sideways:
+    """A biped state reduced to the one reading the sideways laws take: u, m/s, whatever the heading."""
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+
+    def sideways_speed(self, heading: float) -> float:
+        return self.speed
+
+
 def test_the_reflex_steps_towards_a_change_in_sideways_speed_not_with_the_speed_itself():
-    reflex = SideReflex(0.0, 0.02, step_gain=0.4)
-    assert reflex(0.7) == 0.0 and reflex.step == 0.0
+    law = SteppingLaw(0.4, 0.02)
+    assert law(_Sideways(0.7), 0.0) == 0.0
     for _ in range(500):
-        reflex(0.7)
-        assert reflex.step == 0.0  # a steady sidestep, however fast, moves no foot
-    reflex(0.9)  # 0.2 m/s faster to the left: the swing foot goes out to the left (positive)
-    assert reflex.step == pytest.approx(0.4 * (1 - 0.02 / SIDE_TIME_CONSTANT) * 0.2)
-    reflex(0.5)  # slower than lately: the foot goes to the right
-    assert reflex.step < 0.0
-    both = SideReflex(0.3, 0.02, step_gain=0.4)
-    both(0.7)
-    roll = both(0.9)
-    assert roll == pytest.approx(-0.3 / 0.4 * both.step)  # one average ū, two gains
+        assert law(_Sideways(0.7), 0.0) == 0.0  # a steady sidestep, however fast, moves no foot
+    step = law(_Sideways(0.9), 0.0)  # 0.2 m/s faster to the left: the swing foot goes out to the left (positive)
+    assert step == pytest.approx(0.4 * (1 - 0.02 / SIDE_TIME_CONSTANT) * 0.2)
+    assert law(_Sideways(0.5), 0.0) < 0.0  # slower than lately: the foot goes to the right
+    stepping, sideways = SteppingLaw(0.4, 0.02), SidewaysLaw(0.3, 0.02)
+    for speed in (0.7, 0.9):
+        step, roll = stepping(_Sideways(speed), 0.0), sideways(_Sideways(speed), 0.0)
+    assert roll == pytest.approx(-0.3 / 0.4 * step)  # one average ū of the same speeds, two gains
 
 
 def test_off_it_changes_nothing_and_on_it_is_another_problem():

@@ -11,6 +11,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.walk._registry import Registry
 from alliance.walk.state import BipedState
 
 __all__ = [
@@ -91,10 +92,12 @@ class Reflex:
         object.__setattr__(self, "most", float(self.most))
 
 
-_REGISTRY: dict[str, Reflex] = {}
+_REFLEXES: Registry[Reflex] = Registry(
+    Reflex, lambda reflex: reflex.key, "a reflex with the key {key} is registered already",
+    "unknown reflex {key}: the reflexes are {known}")
 #: The registered reflexes by key, in registration order (a read-only view: change it with
 #: :func:`register_reflex`).
-REGISTRY: Mapping[str, Reflex] = types.MappingProxyType(_REGISTRY)
+REGISTRY: Mapping[str, Reflex] = _REFLEXES.view
 
 
 def register_reflex(reflex: Reflex) -> Reflex:
@@ -109,12 +112,7 @@ def register_reflex(reflex: Reflex) -> Reflex:
     Raises:
         ConfigError: If it is not a :class:`Reflex` or its key is taken.
     """
-    if not isinstance(reflex, Reflex):
-        raise ConfigError(f"expected a Reflex, got {type(reflex).__name__} {reflex!r}")
-    if reflex.key in _REGISTRY:
-        raise ConfigError(f"a reflex with the key {reflex.key!r} is registered already")
-    _REGISTRY[reflex.key] = reflex
-    return reflex
+    return _REFLEXES.add(reflex)
 
 
 def unregister_reflex(key: str) -> None:
@@ -123,8 +121,7 @@ def unregister_reflex(key: str) -> None:
     Raises:
         ConfigError: If no reflex has that key.
     """
-    get_reflex(key)
-    del _REGISTRY[key]
+    _REFLEXES.remove(key)
 
 
 def get_reflex(key: str) -> Reflex:
@@ -133,10 +130,7 @@ def get_reflex(key: str) -> Reflex:
     Raises:
         ConfigError: If no reflex has that key (the message names the registered ones).
     """
-    try:
-        return _REGISTRY[key]
-    except (KeyError, TypeError):
-        raise ConfigError(f"unknown reflex {key!r}: the reflexes are {', '.join(_REGISTRY)}") from None
+    return _REFLEXES.get(key)
 
 
 def check_gain_type(key: str, value: Any) -> None:
@@ -188,7 +182,7 @@ class ReflexGains(Mapping[str, float]):
             raise ConfigError(f"reflex gains must be a mapping reflex -> gain, got {gains!r}")
         for key in gains:
             get_reflex(key)
-        checked = {key: check_gain(reflex, gains[key]) for key, reflex in _REGISTRY.items() if key in gains}
+        checked = {key: check_gain(reflex, gains[key]) for key, reflex in REGISTRY.items() if key in gains}
         self._gains: Mapping[str, float] = types.MappingProxyType({k: g for k, g in checked.items() if g})
 
     def gain(self, key: str) -> float:

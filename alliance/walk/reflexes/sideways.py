@@ -24,7 +24,7 @@ from __future__ import annotations
 from alliance.walk.reflexes._registry import Reflex, register_reflex
 from alliance.walk.state import BipedState
 
-__all__ = ["MAX_SIDE_BALANCE", "SIDE_BALANCE", "SIDE_TIME_CONSTANT", "SidewaysAverage", "SidewaysLaw"]
+__all__ = ["MAX_SIDE_BALANCE", "SIDE_BALANCE", "SIDE_TIME_CONSTANT", "SidewaysAverage", "SidewaysChange", "SidewaysLaw"]
 
 #: The largest gain of the sideways reflex, rad of ankle roll per m/s of change in sideways speed.
 MAX_SIDE_BALANCE = 1.0
@@ -59,11 +59,11 @@ class SidewaysAverage:
         return mean
 
 
-class SidewaysLaw:
-    """The sideways reflex's law for one episode: r^fb = −k_s·(u − ū).
+class SidewaysChange:
+    """The part the sideways-speed reflexes share: a gain, and u with its moving average ū, each control step.
 
     Args:
-        gain: k_s, rad of ankle roll per m/s of change in sideways speed.
+        gain: The reflex's gain, rad per m/s of change in sideways speed.
         period: The control period Δ, s.
     """
 
@@ -71,10 +71,24 @@ class SidewaysLaw:
         self.gain = float(gain)
         self.average = SidewaysAverage(period)
 
+    def speeds(self, state: BipedState, heading: float) -> tuple[float, float]:
+        """u of this control step and ū after it, m/s (call once per step: it advances the average)."""
+        speed = state.sideways_speed(heading)
+        return speed, self.average(speed)
+
+
+class SidewaysLaw(SidewaysChange):
+    """The sideways reflex's law for one episode: r^fb = −k_s·(u − ū).
+
+    Args:
+        gain: k_s, rad of ankle roll per m/s of change in sideways speed.
+        period: The control period Δ, s.
+    """
+
     def __call__(self, state: BipedState, heading: float) -> float:
         """The roll to add to both ankles this control step, rad."""
-        speed = state.sideways_speed(heading)
-        return self.gain * (self.average(speed) - speed)
+        speed, mean = self.speeds(state, heading)
+        return self.gain * (mean - speed)
 
 
 #: The sideways reflex's declaration (registered).

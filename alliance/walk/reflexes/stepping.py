@@ -23,7 +23,7 @@ Example:
 from __future__ import annotations
 
 from alliance.walk.reflexes._registry import Reflex, register_reflex
-from alliance.walk.reflexes.sideways import SidewaysAverage
+from alliance.walk.reflexes.sideways import SidewaysChange
 from alliance.walk.state import BipedState
 
 __all__ = ["MAX_SIDE_STEP", "SIDE_STEP", "SteppingLaw"]
@@ -32,7 +32,7 @@ __all__ = ["MAX_SIDE_STEP", "SIDE_STEP", "SteppingLaw"]
 MAX_SIDE_STEP = 1.0
 
 
-class SteppingLaw:
+class SteppingLaw(SidewaysChange):
     """The stepping reflex's law for one episode: p^fb = k_p·(u − ū) (before the gait's swing weighting).
 
     Args:
@@ -40,14 +40,10 @@ class SteppingLaw:
         period: The control period Δ, s.
     """
 
-    def __init__(self, gain: float, period: float) -> None:
-        self.gain = float(gain)
-        self.average = SidewaysAverage(period)
-
     def __call__(self, state: BipedState, heading: float) -> float:
         """The swing hip roll to add this control step (times the gait's max(0, sin ψ)), rad."""
-        speed = state.sideways_speed(heading)
-        return self.gain * (speed - self.average(speed))
+        speed, mean = self.speeds(state, heading)
+        return self.gain * (speed - mean)
 
 
 #: The stepping reflex's declaration (registered).
