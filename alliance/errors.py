@@ -10,13 +10,13 @@ from __future__ import annotations
 __all__ = [
     "AllianceError",
     "ConfigError",
-    "ProblemError",
     "EvaluationShapeError",
-    "StorageError",
     "ExecutorError",
-    "WorkerLost",
-    "RenderError",
     "OutputError",
+    "ProblemError",
+    "RenderError",
+    "StorageError",
+    "WorkerLost",
 ]
 
 

@@ -187,7 +187,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(args.workers, initializer=_worker_init, maxtasksperchild=200) as pool:
-        for record in tqdm(pool.imap_unordered(run_one, todo), total=len(todo), unit="run", smoothing=0.05):
+        for _record in tqdm(pool.imap_unordered(run_one, todo), total=len(todo), unit="run", smoothing=0.05):
             pass
     print(f"wall time {time.perf_counter() - start:.0f} s", file=sys.stderr)
     return 0

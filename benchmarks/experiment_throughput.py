@@ -69,12 +69,15 @@ def main(argv: list[str] | None = None) -> int:
     for workers in (int(w) for w in args.workers.split(",")):
         own0 = resource.getrusage(resource.RUSAGE_SELF)
         kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-        with tempfile.TemporaryDirectory() as folder:
-            with SQLiteStorage(Path(folder) / "runs.sqlite") as storage, make_executor(workers=workers) as executor:
-                start = time.perf_counter()
-                run_experiment(experiment, storage, executor, problem=problem)
-                wall = time.perf_counter() - start
-                snapshots.append({r.name: [(e.index, e.objective) for e in storage.evaluations(r.name)] for r in storage.runs()})
+        with (
+            tempfile.TemporaryDirectory() as folder,
+            SQLiteStorage(Path(folder) / "runs.sqlite") as storage,
+            make_executor(workers=workers) as executor,
+        ):
+            start = time.perf_counter()
+            run_experiment(experiment, storage, executor, problem=problem)
+            wall = time.perf_counter() - start
+            snapshots.append({r.name: [(e.index, e.objective) for e in storage.evaluations(r.name)] for r in storage.runs()})
         own1 = resource.getrusage(resource.RUSAGE_SELF)
         kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers, reaped when the pool shut down
         driver = (own1.ru_utime + own1.ru_stime) - (own0.ru_utime + own0.ru_stime)

@@ -136,10 +136,10 @@ def _warm_up() -> None:
     import nevergrad  # noqa: F401
     import optuna  # noqa: F401
 
-    import alliance  # noqa: F401
-    import alliance.optim.cmaes  # noqa: F401  (the peers' modules are imported lazily by minimize)
-    import alliance.optim.ga  # noqa: F401
-    import alliance.optim.ng  # noqa: F401
+    import alliance
+    import alliance.optim.cmaes
+    import alliance.optim.ga
+    import alliance.optim.ng
     import alliance.optim.tpe  # noqa: F401
 
 
@@ -153,13 +153,13 @@ def run_one(label: str, problem_name: str, seed: int, budget: int, variant: tupl
     spec = bench_problems.get(problem_name)
     timed = TimedFunction(spec.function)
     problem = spec.problem(timed)
-    method, options = variant or (METHODS[label] if label in METHODS else (label, {}))
+    method, options = variant or METHODS.get(label, (label, {}))
     run = Run(label, problem_name, seed, budget)
     try:
         wall, cpu = time.perf_counter(), time.process_time()
         result = alliance.minimize(problem, method, budget, seed, **options)
         run.cpu_s, run.wall_s = time.process_time() - cpu, time.perf_counter() - wall
-    except Exception:  # noqa: BLE001 - a crash is a finding of the benchmark, reported in the table
+    except Exception:
         run.error = traceback.format_exc(limit=6)
         return run
     run.objective_s, run.objective_cpu_s = timed.wall, timed.cpu
@@ -424,7 +424,7 @@ def report(runs: list[Run], meta: dict[str, Any]) -> tuple[str, bool]:
         "",
     ]
     for name in problem_names:
-        lines += table(runs, name, methods) + [""]
+        lines += [*table(runs, name, methods), ""]
     passed, check = overhead_check(runs, problem_names)
     lines += ["## The Alliance Algorithm's overhead", "", *check, ""]
     comparison = adaptive_check(runs, problem_names)

@@ -52,7 +52,6 @@ from alliance.harness.runner import run_settings
 from alliance.optim.base import drive
 from alliance.optim.minimize import make_optimizer
 
-
 CONFIGS: list[tuple[str, str, dict[str, Any]]] = [
     ("AA k=1", "alliance", {"batch": 1}),
     ("AA k=2 batch", "alliance", {"batch": 2}),

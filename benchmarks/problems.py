@@ -46,7 +46,7 @@ import numpy as np
 
 import alliance
 
-__all__ = ["BenchmarkProblem", "PROBLEMS", "SHIFT", "get"]
+__all__ = ["PROBLEMS", "SHIFT", "BenchmarkProblem", "get"]
 
 SHIFT = 1.2345  # location of the sphere's and Rastrigin's optimum in every coordinate
 DIM = 9  # dimension of the sphere and Rastrigin problems (the paper's gait has 9 parameters)

@@ -94,20 +94,20 @@ def walking_problem():
     """The walking task's problem, if :mod:`alliance.walk` offers one (else None)."""
     try:
         import alliance.walk as walk
-    except Exception:  # noqa: BLE001 - not built yet, or MuJoCo missing
+    except Exception:
         return None
     task = getattr(walk, "WalkTask", None)
     if task is not None:
         try:
             return task().problem()
-        except Exception:  # noqa: BLE001 - the task's API moved: fall through
+        except Exception:
             pass
     for name in ("walking_problem", "make_problem", "problem"):
         factory = getattr(walk, name, None)
         if callable(factory):
             try:
                 return factory()
-            except Exception:  # noqa: BLE001
+            except Exception:
                 return None
     return None
 

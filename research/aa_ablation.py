@@ -38,10 +38,10 @@ from typing import Any
 # goes on the path (and optimizers sets the BLAS thread limits first).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-import optimizers  # noqa: E402
-import problems as bench_problems  # noqa: E402
+import optimizers
+import problems as bench_problems
 
-from alliance.optim.adaptive import PAPER, AdaptiveConfig  # noqa: E402
+from alliance.optim.adaptive import PAPER, AdaptiveConfig
 
 #: Label -> options of "alliance-adaptive" (defaults, one component off at a time, then all off).
 VARIANTS: dict[str, dict[str, Any]] = {

@@ -42,10 +42,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from alliance.errors import AllianceError  # noqa: E402
-from alliance.harness import BatchEvaluator, make_executor  # noqa: E402
 from alliance.cli.options import perturbation_spec  # noqa: E402
 from alliance.cli.reflexes import reflex_flag  # noqa: E402
+from alliance.errors import AllianceError  # noqa: E402
+from alliance.harness import BatchEvaluator, make_executor  # noqa: E402
 from alliance.walk.task import REFLEX_GAINS, REFLEXES  # noqa: E402
 
 
@@ -107,8 +107,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--seed must be at least 4 (0 is the training set, 1-3 the selection sets), got {args.seed}")
     from scipy.stats import binomtest, fisher_exact
 
-    from alliance.walk import WalkTask
     from alliance.cli.gaits import gait_from
+    from alliance.walk import WalkTask
 
     try:
         WalkTask(**fixed)

@@ -28,18 +28,19 @@ import argparse
 import math
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from alliance import Problem
+from alliance.cli.optimize import parse_options
 from alliance.errors import AllianceError
 from alliance.harness.experiments import best_record, parse_seeds
 from alliance.harness.report import load_experiment_data, mann_whitney, vargha_delaney
 from alliance.harness.runner import RunOutcome, run_recorded
 from alliance.harness.storage import FINISHED, SQLiteStorage, Storage
-from alliance.cli.optimize import parse_options
 
 
 class Reuse:

@@ -43,16 +43,17 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
+from alliance.cli.options import perturbation_spec
+from alliance.cli.reflexes import reflex_flag
 from alliance.errors import AllianceError
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
-from alliance.cli.options import perturbation_spec
 from alliance.walk import WalkTask
-from alliance.cli.reflexes import reflex_flag
 from alliance.walk.task import REFLEX_GAINS, REFLEXES
 
 #: The reflexes whose gain the selection may set for every run (``--side-balance``, ``--side-step``).

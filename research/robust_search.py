@@ -61,11 +61,11 @@ from typing import Any
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
-from alliance.errors import AllianceError  # noqa: E402
-from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
 from alliance.cli.optimize import RUN_NAME_WORDS, parse_options, perturbation_word  # noqa: E402
 from alliance.cli.options import perturbation_spec  # noqa: E402
 from alliance.cli.reflexes import add_reflex_arguments, reflex_flag  # noqa: E402
+from alliance.errors import AllianceError  # noqa: E402
+from alliance.harness import watch_driver  # noqa: E402  (after the BLAS thread limits)
 from alliance.walk.task import REFLEX_GAINS, REFLEXES  # noqa: E402
 
 METHODS = ("cma", "alliance", "alliance-adaptive")

@@ -46,9 +46,9 @@ import sys
 import time
 from pathlib import Path
 
-from alliance.harness import SQLiteStorage, make_executor
 from alliance.cli.executor import episode_map
 from alliance.cli.optimize import RUN_NAME_WORDS
+from alliance.harness import SQLiteStorage, make_executor
 from alliance.walk import REFERENCE_GAIT, ROBUST_GAIT, WalkTask
 from alliance.walk.perturb import Perturbation
 from alliance.walk.task import REFLEX_GAINS, REFLEXES

@@ -77,8 +77,8 @@ def main(argv: list[str] | None = None) -> None:
     print("rank  speed  m/s   energy J   fell | at 1 ms: speed   energy  fell | params "
           + " ".join(PARAMETER_NAMES))
     for i, (r, f) in enumerate(zip(top, finer)):
-        print(f"{i + 1:4d}  {r['speed']:9.3f}  {r['energy']:9.1f}  {str(r['fell']):5s} | "
-              f"{f['speed']:14.3f}  {f['energy']:7.1f}  {str(f['fell']):5s} | "
+        print(f"{i + 1:4d}  {r['speed']:9.3f}  {r['energy']:9.1f}  {r['fell']!s:5s} | "
+              f"{f['speed']:14.3f}  {f['energy']:7.1f}  {f['fell']!s:5s} | "
               + " ".join(f"{v:.3g}" for v in r["params"]))
     with open(args.out, "w", encoding="utf-8") as handle:
         json.dump({"version": PROBLEM_VERSION, "args": vars(args), "wall_s": wall, "evaluations": records,

@@ -38,8 +38,7 @@ RESEARCH = DOCS / "research"
 #: The guide's pages, in the order a reader meets them (the README first), then any other page of docs/.
 GUIDE_ORDER = ("README.md", "getting-started.md", "energy-budget.md", "optimizers.md", "walking.md", "parallel.md",
                "reproduction.md", "specification.md", "index.md")
-PAGES = [ROOT / "README.md"] + sorted(DOCS.glob("*.md"), key=lambda p: (
-    GUIDE_ORDER.index(p.name) if p.name in GUIDE_ORDER else len(GUIDE_ORDER), p.name))
+PAGES = [ROOT / "README.md", *sorted(DOCS.glob("*.md"), key=lambda p: (GUIDE_ORDER.index(p.name) if p.name in GUIDE_ORDER else len(GUIDE_ORDER), p.name))]
 MARKER = "not run by the tests"
 
 #: Per subcommand: option -> the small value it takes in a test, and whether the test adds it when the command
@@ -237,7 +236,7 @@ def _run(step: Step, namespace: dict) -> str | None:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
             if step.kind == "python":
                 # the guide's own examples, which are what this test is for
-                exec(compile(small_python(step.text), f"{step.page}:{step.line}", "exec"), namespace)  # noqa: S102
+                exec(compile(small_python(step.text), f"{step.page}:{step.line}", "exec"), namespace)
                 return None
             argv = small_argv(list(step.argv))
             saved = {key: os.environ.get(key) for key, _ in step.env}
@@ -252,7 +251,7 @@ def _run(step: Step, namespace: dict) -> str | None:
                         os.environ.pop(key, None)
                     else:
                         os.environ[key] = value
-    except Exception:  # noqa: BLE001 - whatever an example raises is its failure, reported with the others
+    except Exception:
         return f"{traceback.format_exc()}\n{out.getvalue()[-2000:]}"
     if status != 0:
         return f"exit status {status} for alliance {shlex.join(argv)}\n{out.getvalue()[-2000:]}"

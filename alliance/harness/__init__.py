@@ -28,9 +28,9 @@ from alliance.harness.executors import (
     check_eval_timeout,
     make_executor,
     max_workers,
-    watch_driver,
     parse_dask_address,
     recoverable,
+    watch_driver,
 )
 from alliance.harness.storage import (
     APPLICATION_ID,

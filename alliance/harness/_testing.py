@@ -67,9 +67,9 @@ class Scripted:
                 os.close(fd)
         if self.sleep:
             time.sleep(self.sleep)
-        if self.kill_above is not None and x[0] > self.kill_above:
-            if self.kill_once_marker is None or _create(self.kill_once_marker):
-                os.kill(os.getpid(), signal.SIGKILL)
+        if (self.kill_above is not None and x[0] > self.kill_above
+                and (self.kill_once_marker is None or _create(self.kill_once_marker))):
+            os.kill(os.getpid(), signal.SIGKILL)
         if self.raise_above is not None and x[0] > self.raise_above:
             raise ValueError(f"x[0] = {x[0]} > {self.raise_above}")
         return shifted_sphere(x)

@@ -51,8 +51,9 @@ import threading
 import traceback
 import uuid
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from alliance.errors import ConfigError, ExecutorError, WorkerLost
 
@@ -83,7 +84,7 @@ class _Evaluations:
             try:
                 fn, args = pickle.loads(payload)
                 return True, fn(*args)
-            except Exception as exc:  # noqa: BLE001 - the caller's future carries it
+            except Exception as exc:
                 # The traceback does not travel with a pickled exception; its text does, as a note.
                 exc.add_note(f"raised on Dask worker {worker.address}:\n{traceback.format_exc().rstrip()}")
                 return False, exc
@@ -91,7 +92,7 @@ class _Evaluations:
         outcome = await asyncio.get_running_loop().run_in_executor(worker.executors["default"], run)
         try:
             return _dumps(outcome)
-        except Exception as exc:  # noqa: BLE001 - a result that cannot be sent back
+        except Exception as exc:
             return _dumps((False, TypeError(f"the result of an evaluation cannot be pickled: {exc}")))
 
     def address(self) -> str:
@@ -180,7 +181,7 @@ class ActorDispatcher:
         future: concurrent.futures.Future = concurrent.futures.Future()
         try:
             payload = _dumps((fn, args))
-        except Exception as exc:  # noqa: BLE001 - reported on the future, as a pool does
+        except Exception as exc:
             future.set_exception(exc)
             return future
         self.client.loop.add_callback(self._enqueue, _Call(payload, future))
@@ -216,7 +217,7 @@ class ActorDispatcher:
                 return
             try:
                 self._discover()
-            except Exception as exc:  # noqa: BLE001 - a scheduler that hiccups; look again later
+            except Exception as exc:
                 _log.debug("looking for Dask workers failed: %s", exc)
 
     def _discover(self) -> None:
@@ -250,7 +251,7 @@ class ActorDispatcher:
             try:
                 actor = creation.result(timeout=self.start_timeout)
                 where = actor.address().result(timeout=self.start_timeout)
-            except Exception as exc:  # noqa: BLE001 - the worker left meanwhile; the next look sees
+            except Exception as exc:
                 _log.debug("no evaluation actor on %s: %s", address, exc)
                 _release(creation)
                 continue
@@ -307,12 +308,12 @@ class ActorDispatcher:
                 self._lose(slot)
                 _settle(call.future, WorkerLost(f"Dask worker {slot.address} was lost: {type(exc).__name__}: {exc}"))
                 return
-            except Exception as exc:  # noqa: BLE001 - the future carries it
+            except Exception as exc:
                 _settle(call.future, exc)
                 return
             try:
                 ok, value = pickle.loads(reply)
-            except Exception as exc:  # noqa: BLE001 - a reply this process cannot read
+            except Exception as exc:
                 _settle(call.future, exc)
             else:
                 _settle(call.future, value, ok)
@@ -353,5 +354,5 @@ def _settle(future: concurrent.futures.Future, value: Any, ok: bool = False) -> 
 def _release(creation: Any) -> None:
     try:
         creation.release()
-    except Exception:  # noqa: BLE001 - a client already closing
+    except Exception:
         pass

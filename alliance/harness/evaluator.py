@@ -78,7 +78,7 @@ from alliance.harness.executors import EvaluationTimeout, RecoverableExecutor, r
 from alliance.harness.storage import Record, Storage, not_reproducible
 from alliance.optim.problem import Evaluation, Problem
 
-__all__ = ["BatchEvaluator", "COPY_PREFIX", "evaluate_with_worker"]
+__all__ = ["COPY_PREFIX", "BatchEvaluator", "evaluate_with_worker"]
 
 #: The worker column of a copied evaluation: this, then the index of the evaluation it copies.
 COPY_PREFIX = "copy of "
@@ -245,7 +245,7 @@ class BatchEvaluator:
         if self.executor.needs_pickling:
             try:
                 pickle.dumps(problem)
-            except Exception as exc:  # noqa: BLE001 - PicklingError, AttributeError, TypeError, ...
+            except Exception as exc:
                 raise ConfigError(
                     f"the problem cannot be sent to worker processes ({type(exc).__name__}: {exc}); its evaluate "
                     "function must be picklable: a function defined at module level or an instance of a "
@@ -468,7 +468,7 @@ class BatchEvaluator:
             return False
         try:
             more = self._more(self._points[index].copy(), results)
-        except Exception as exc:  # noqa: BLE001 - the function's failure is data
+        except Exception as exc:
             parts[len(parts)] = (_PieceFailed(f"more_pieces: {type(exc).__name__}: {exc}"), "", 0.0)
             return False
         if isinstance(more, bool) or not isinstance(more, int | np.integer) or more < 0:

@@ -247,7 +247,7 @@ class Experiment:
         only: Sequence[str] | None = None,
         duration: float | None = None,
         energy_from: str | None = None,
-    ) -> "Experiment":
+    ) -> Experiment:
         """A copy with other settings: ``arms`` are added (an arm of an existing name replaces it), ``only``
         keeps those arms (after adding), in their order.
 
@@ -754,6 +754,6 @@ class _ExperimentRuns:
             self.run_one(arm, seed)
         except _Stopped:
             pass
-        except BaseException as exc:  # noqa: BLE001 - handed to the main thread, which stops the rest
+        except BaseException as exc:
             with self._lock:
                 self._errors.append(exc)

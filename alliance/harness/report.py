@@ -53,7 +53,13 @@ from numpy.typing import ArrayLike
 
 from alliance.errors import ConfigError
 from alliance.harness.evaluator import COPY_PREFIX
-from alliance.harness.experiments import Experiment, best_record, experiment_record_name, load_experiment, stored_experiments
+from alliance.harness.experiments import (
+    Experiment,
+    best_record,
+    experiment_record_name,
+    load_experiment,
+    stored_experiments,
+)
 from alliance.harness.storage import FINISHED, Record, Storage
 
 __all__ = [
@@ -784,7 +790,7 @@ def write_report(
             _recheck(data)
     written = _draw_figures(free, bound, present, out)
     verdicts = claims(free, bound)
-    when = date if date is not None else datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    when = date if date is not None else datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     md = _report_opening(source, when, present, missing) + _claims_section(verdicts)
     for data in present:
         md += _experiment_section(data, data is free, written, recheck)
@@ -840,7 +846,7 @@ def _report_opening(source: str, when: str, present: list[ExperimentData], missi
         "",
     ]
     for data in present:
-        md += _settings(data) + [""]
+        md += [*_settings(data), ""]
     if missing:
         md += ["**Missing from the records:** " + "; ".join(missing) + ".", ""]
     md += [
@@ -879,11 +885,11 @@ def _experiment_section(data: ExperimentData, unconstrained: bool, written: list
            f"![figure {number}](figure{number}-{tag}.png)", "",
            "Energy against speed of every gait that did not fall.", "", f"![energy against speed](energy-speed-{tag}.png)", "",
            "Summary per arm:", ""]
-    md += _summary(data) + [""]
+    md += [*_summary(data), ""]
     if not recheck:
         md += ["(the 1 ms re-simulation was skipped: `--no-recheck`)", ""]
-    md += ["Comparisons with the paper's AA (final distances):", ""] + _comparisons(data) + [""]
-    md += ["Every run:", ""] + _runs_table(data) + [""]
+    md += ["Comparisons with the paper's AA (final distances):", "", *_comparisons(data), ""]
+    md += ["Every run:", "", *_runs_table(data), ""]
     return md
 
 
@@ -891,7 +897,7 @@ def _closing_sections(free: ExperimentData | None, bound: ExperimentData | None)
     """The report's last lines: the gait periods, and Table 2 next to the paper's speeds."""
     md = ["## Gait periods", "", "![gait periods](gait-periods.png)", "",
           "## Table 2: speeds next to the paper's", ""]
-    md += _table2(free, bound) + [""]
+    md += [*_table2(free, bound), ""]
     md += ["The paper's speeds were measured in the RoboCup 3D simulator (SimSpark), the teams' mostly on straight "
            "walks; ours are in MuJoCo with our NAO-scale model and motor model, on the paper's scenario (turn, then "
            "walk from A to B in 20 s): speed = (21.63 m − final distance) / 20 s.", ""]

@@ -32,7 +32,7 @@ from alliance.optim.minimize import make_optimizer
 from alliance.optim.problem import Evaluation, Problem
 from alliance.optim.result import Result
 
-__all__ = ["RunOutcome", "RunPlan", "run_settings", "run_recorded", "result_summary"]
+__all__ = ["RunOutcome", "RunPlan", "result_summary", "run_recorded", "run_settings"]
 
 
 def run_settings(

@@ -14,7 +14,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = ["AllianceSampler", "AllianceAlgorithm", "AdaptiveAllianceAlgorithm", "ParametrizedAlliance"]
+__all__ = ["AdaptiveAllianceAlgorithm", "AllianceAlgorithm", "AllianceSampler", "ParametrizedAlliance"]
 
 _LAZY = {
     "AllianceSampler": "alliance.integrations.optuna",

@@ -58,7 +58,7 @@ from alliance.optim.base import Optimizer as AAOptimizer
 from alliance.optim.minimize import METHODS, make_optimizer
 from alliance.optim.problem import Evaluation, Problem
 
-__all__ = ["ParametrizedAlliance", "AllianceAlgorithm", "AdaptiveAllianceAlgorithm", "aa_seed", "box_of"]
+__all__ = ["AdaptiveAllianceAlgorithm", "AllianceAlgorithm", "ParametrizedAlliance", "aa_seed", "box_of"]
 
 UNBOUNDED = 2**62  # the AA's budget when Nevergrad's is None
 
@@ -139,7 +139,7 @@ class _AllianceOptimizer(base.Optimizer):
         parametrization: tp.Any,
         budget: int | None = None,
         num_workers: int = 1,
-        config: "ParametrizedAlliance | None" = None,
+        config: ParametrizedAlliance | None = None,
     ) -> None:
         super().__init__(parametrization, budget=budget, num_workers=num_workers)
         self._config = config if config is not None else ParametrizedAlliance()

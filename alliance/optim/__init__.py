@@ -14,16 +14,16 @@ from alliance.optim.reference_aa import reference_alliance
 from alliance.optim.result import Result
 
 __all__ = [
+    "CMAES",
+    "METHODS",
     "AdaptiveAllianceAlgorithm",
     "AdaptiveConfig",
     "AllianceAlgorithm",
     "AllianceConfig",
     "AllianceState",
-    "CMAES",
     "Evaluation",
     "GAConfig",
     "GeneticAlgorithm",
-    "METHODS",
     "NevergradOptimizer",
     "Optimizer",
     "OptunaTPE",

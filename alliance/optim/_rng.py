@@ -10,11 +10,12 @@ two optimizers in one process do not disturb each other.
 from __future__ import annotations
 
 import random
+
 import numpy as np
 
 from alliance.errors import ConfigError
 
-__all__ = ["as_generator", "fresh_seed", "seed_int", "IsolatedGlobalRNG"]
+__all__ = ["IsolatedGlobalRNG", "as_generator", "fresh_seed", "seed_int"]
 
 Seed = int | np.random.Generator | None
 
@@ -70,7 +71,7 @@ class IsolatedGlobalRNG:
         np.random.set_state(outer_np)
         self._outer: tuple | None = None
 
-    def __enter__(self) -> "IsolatedGlobalRNG":
+    def __enter__(self) -> IsolatedGlobalRNG:
         self._outer = (random.getstate(), np.random.get_state())
         random.setstate(self._py)
         np.random.set_state(self._np)

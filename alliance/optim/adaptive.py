@@ -91,25 +91,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.optim._checks import check_integer, check_start
+from alliance.optim._rng import Seed
 from alliance.optim.alliance import (
-    AllianceAlgorithm,
     MAX_TRIBES,
+    AllianceAlgorithm,
     AllianceConfig,
     Iteration,
     Members,
     Value,
     restart_box,
 )
-from alliance.optim._checks import check_integer, check_start
-from alliance.optim._rng import Seed
 from alliance.optim.problem import Evaluation, Problem, rank_key
 
-__all__ = ["AdaptiveAllianceAlgorithm", "AdaptiveConfig", "PAPER"]
+__all__ = ["PAPER", "AdaptiveAllianceAlgorithm", "AdaptiveConfig"]
 
 BOX_MODES = ("success", "shrink")
 WEIGHT_MODES = ("mean", "rank")
@@ -282,7 +282,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
     label = "adaptive Alliance Algorithm"
     config_class = AdaptiveConfig
     config: AdaptiveConfig  # the base class builds it from config_class
-    added_settings = {"boundary": "shift", "restart": "global", "x0": None, "side0": 1.0}
+    added_settings: ClassVar[dict[str, Any]] = {"boundary": "shift", "restart": "global", "x0": None, "side0": 1.0}
 
     def __init__(
         self, problem: Problem, budget: int, seed: Seed = 0, config: AdaptiveConfig | None = None, **options: Any

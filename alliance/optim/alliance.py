@@ -94,9 +94,9 @@ __all__ = [
     "Iteration",
     "PipelineSchedule",
     "mean_combination",
+    "restart_box",
     "uniform_token",
     "uniform_tribe",
-    "restart_box",
 ]
 
 REPLACE_MODES = ("weakest", "all", "none")

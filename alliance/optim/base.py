@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol, TypeGuard
+from typing import Any, ClassVar, Protocol, TypeGuard
 
 import numpy as np
 
@@ -43,13 +43,13 @@ from alliance.optim.result import Result
 __all__ = [
     "MAX_BYTES_AT_ONCE",
     "MAX_POINTS_AT_ONCE",
-    "Optimizer",
     "Evaluator",
-    "serial_evaluator",
-    "executor_evaluator",
-    "drive",
     "FailureStandIn",
+    "Optimizer",
+    "drive",
     "excesses",
+    "executor_evaluator",
+    "serial_evaluator",
 ]
 
 #: The most points an optimizer may hold at once in one generation, iteration or batch (a GA population,
@@ -99,7 +99,7 @@ class Optimizer:
     #: value that does what the method did before the setting existed. A recorded run whose stored
     #: configuration lacks such a setting resumes when the setting has that value (nothing changed), and is
     #: refused otherwise.
-    added_settings: dict[str, Any] = {}
+    added_settings: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, problem: Problem, budget: int, seed: Seed = 0) -> None:
         if not isinstance(problem, Problem):

@@ -20,7 +20,7 @@ import contextlib
 import math
 import os
 import warnings
-from typing import Any
+from typing import Any, ClassVar
 
 import cma
 import numpy as np
@@ -63,7 +63,7 @@ class CMAES(Optimizer):
     """
 
     method = "cma"
-    added_settings = {"x0": None}
+    added_settings: ClassVar[dict[str, Any]] = {"x0": None}
 
     def __init__(
         self,

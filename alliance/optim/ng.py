@@ -37,8 +37,8 @@ from nevergrad.optimization import metamodel as _metamodel
 from nevergrad.optimization import optimizerlib as _optimizerlib
 
 from alliance.errors import ConfigError
-from alliance.optim._rng import IsolatedGlobalRNG, Seed, seed_int
 from alliance.optim._checks import check_batch
+from alliance.optim._rng import IsolatedGlobalRNG, Seed, seed_int
 from alliance.optim.base import FailureStandIn, Optimizer, excesses
 from alliance.optim.problem import Evaluation, Problem
 

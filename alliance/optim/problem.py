@@ -56,7 +56,7 @@ class Evaluation:
         return self.status != OK
 
     @classmethod
-    def failure(cls, message: str, n_resources: int, seconds: float = 0.0) -> "Evaluation":
+    def failure(cls, message: str, n_resources: int, seconds: float = 0.0) -> Evaluation:
         """A failed evaluation: infinite objective and resources, with the reason."""
         return cls(
             objective=math.inf,

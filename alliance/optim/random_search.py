@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from alliance.optim._rng import Seed
 from alliance.optim._checks import check_batch
+from alliance.optim._rng import Seed
 from alliance.optim.base import Optimizer
 from alliance.optim.problem import Evaluation, Problem
 

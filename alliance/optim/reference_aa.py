@@ -74,7 +74,7 @@ def reference_alliance(
         points.extend(rng.uniform(low, high, size=(n_tribes - len(points), problem.dim)))
         tribes = np.array(points)
 
-        def value(members):
+        def value(members, values=values, tribes=tribes):  # bound now: the closure lives one iteration
             """Strength and feasibility of a member set, evaluated at most once."""
             if members not in values:
                 if len(evaluated) >= budget:
@@ -98,7 +98,7 @@ def reference_alliance(
                 x = options[rng.integers(len(options))]
                 b = alliance_of[x]
 
-                def convenient(candidate):
+                def convenient(candidate, a=a, b=b):
                     s, ok = value(candidate)
                     return ok and s > value(a)[0] and s > value(b)[0]
 

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import optuna
 
-from alliance.optim._rng import Seed, seed_int
 from alliance.optim._checks import check_batch
+from alliance.optim._rng import Seed, seed_int
 from alliance.optim.base import Optimizer, excesses
 from alliance.optim.problem import Evaluation, Problem
 

@@ -49,12 +49,12 @@ from alliance.walk.reflexes import (
 from alliance.walk.state import BipedState
 
 __all__ = [
-    "TURN_SCALE",
-    "SLOW_RADIUS",
     "POSITION_GAIN",
-    "walking_commands",
-    "velocity_commands",
+    "SLOW_RADIUS",
+    "TURN_SCALE",
     "WalkController",
+    "velocity_commands",
+    "walking_commands",
 ]
 
 #: Bearing at which the turning command saturates, rad (30°).

@@ -23,7 +23,7 @@ import json
 from importlib import resources
 from typing import Any
 
-__all__ = ["SIDES", "load_facts", "to_mujoco", "joint_facts"]
+__all__ = ["SIDES", "joint_facts", "load_facts", "to_mujoco"]
 
 #: The two sides, in the order the joints of a side are listed: left first, like NAO's own naming.
 SIDES = ("left", "right")

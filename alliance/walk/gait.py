@@ -69,25 +69,25 @@ from alliance.errors import ProblemError
 from alliance.walk.robot import JOINT_NAMES
 
 __all__ = [
-    "GAIT_VERSION",
-    "GaitParameter",
+    "BALANCED_GAIN",
+    "BALANCED_GAIT",
+    "CONTROL_PERIOD",
     "GAIT_PARAMETERS",
-    "PARAMETER_NAMES",
+    "GAIT_VERSION",
+    "NOMINAL_POSE",
     "PARAMETER_BOUNDS",
+    "PARAMETER_NAMES",
     "REFERENCE_GAIT",
     "ROBUST_GAIT",
-    "BALANCED_GAIT",
-    "BALANCED_GAIN",
-    "SIDESTEP_GAIT",
     "SIDESTEP_BALANCE",
+    "SIDESTEP_GAIT",
     "SIDESTEP_SIDE_BALANCE",
     "STEPPING_BALANCE",
     "STEPPING_SIDE_BALANCE",
     "STEPPING_SIDE_STEP",
-    "NOMINAL_POSE",
-    "CONTROL_PERIOD",
-    "check_params",
     "Gait",
+    "GaitParameter",
+    "check_params",
 ]
 
 #: Version of the gait generator; part of every result's problem version.
@@ -258,7 +258,7 @@ def _index(name: str) -> int:
 _LEG_JOINTS = ("hip_yawpitch", "hip_roll", "hip_pitch", "knee_pitch", "ankle_pitch", "ankle_roll")
 _LEG_INDEX = [_index(f"{side}_{j}") for side in ("left", "right") for j in _LEG_JOINTS]
 # the leg joints are the model's last 12, left then right, in _LEG_JOINTS order
-assert _LEG_INDEX == list(range(len(JOINT_NAMES) - 12, len(JOINT_NAMES)))
+assert list(range(len(JOINT_NAMES) - 12, len(JOINT_NAMES))) == _LEG_INDEX
 _LEG_SLICE = slice(_LEG_INDEX[0], _LEG_INDEX[-1] + 1)
 _TWO_PI = 2.0 * math.pi
 

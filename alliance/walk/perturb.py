@@ -68,23 +68,23 @@ import numpy as np
 
 from alliance.errors import ConfigError
 from alliance.optim._rng import fresh_seed
-from alliance.walk.gait import CONTROL_PERIOD
 from alliance.walk.facts import joint_facts
+from alliance.walk.gait import CONTROL_PERIOD
 from alliance.walk.robot import JOINT_NAMES, _check_timestep
 
 __all__ = [
-    "KINDS",
+    "BODY_NAMES",
+    "DEFAULT",
     "DEFAULT_SCALES",
+    "KINDS",
+    "NONE",
+    "PRESETS",
     "PUSH_DURATION",
     "PUSH_SECTORS",
-    "BODY_NAMES",
+    "START",
     "Perturbation",
     "PerturbationSample",
     "Push",
-    "NONE",
-    "START",
-    "DEFAULT",
-    "PRESETS",
 ]
 
 #: The kinds of perturbation, in the order of their random streams (see the module docstring).

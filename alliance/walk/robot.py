@@ -53,16 +53,16 @@ from alliance.errors import ConfigError
 from alliance.walk.facts import SIDES, joint_facts, load_facts, to_mujoco
 
 __all__ = [
-    "MODEL_VERSION",
-    "JOINT_NAMES",
-    "DEFAULT_TIMESTEP",
-    "MOTOR_MAX_TORQUE",
-    "MOTOR_MAX_SPEED",
     "ARMATURE",
-    "MOTOR_KV",
+    "DEFAULT_TIMESTEP",
     "FRICTION",
-    "build_xml",
+    "JOINT_NAMES",
+    "MODEL_VERSION",
+    "MOTOR_KV",
+    "MOTOR_MAX_SPEED",
+    "MOTOR_MAX_TORQUE",
     "build_model",
+    "build_xml",
 ]
 
 #: Version of the robot model; part of every result's problem version.

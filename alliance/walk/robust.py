@@ -71,7 +71,7 @@ from alliance.walk.outcome import SimulationDiverged
 from alliance.walk.perturb import DEFAULT, Perturbation
 from alliance.walk.robot import JOINT_NAMES
 
-__all__ = ["OBJECTIVES", "MAX_EPISODES", "SEED_STRIDE", "RobustWalkEvaluator", "episode_seeds"]
+__all__ = ["MAX_EPISODES", "OBJECTIVES", "SEED_STRIDE", "RobustWalkEvaluator", "episode_seeds"]
 
 #: The robust objectives over the K episodes' final distances.
 OBJECTIVES = ("mean", "cvar", "worst")

@@ -40,7 +40,7 @@ import numpy as np
 from alliance.errors import ConfigError
 from alliance.walk.robot import JOINT_NAMES
 
-__all__ = ["BipedState", "heading_of", "uprightness_of", "upright_quaternion"]
+__all__ = ["BipedState", "heading_of", "upright_quaternion", "uprightness_of"]
 
 _atan2 = math.atan2
 

@@ -88,20 +88,20 @@ from alliance.walk.robust import RobustWalkEvaluator
 from alliance.walk.state import BipedState
 
 __all__ = [
-    "TASK_VERSION",
-    "PROBLEM_VERSION",
     "FALL_HEIGHT",
     "FALL_TILT",
     "MAX_BALANCE",
     "MAX_SIDE_BALANCE",
     "MAX_SIDE_STEP",
+    "PROBLEM_VERSION",
+    "REFERENCE_GAIT",
     "REFLEXES",
     "REFLEX_GAINS",
+    "TASK_VERSION",
     "SimulationDiverged",
+    "WalkEvaluator",
     "WalkOutcome",
     "WalkTask",
-    "WalkEvaluator",
-    "REFERENCE_GAIT",
 ]
 
 #: Version of the task (scenario rules, controller, falls, energy); part of every result's problem version.

@@ -91,18 +91,18 @@ from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, REFLEXES, WalkTask
 
 __all__ = [
+    "DEFAULT_TIMESTEPS",
     "HELD_OUT_BASE",
     "VALIDATION_TAG",
-    "DEFAULT_TIMESTEPS",
     "EpisodeResult",
     "Estimate",
+    "MapEpisodes",
     "TimestepSummary",
     "ValidationReport",
-    "MapEpisodes",
     "held_out_seeds",
+    "plot_validation",
     "serial_map",
     "validate",
-    "plot_validation",
 ]
 
 #: The first seed of the held-out space [2**62, 2**63): training problems keep their seeds below it.

@@ -10,8 +10,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
-import optimizers  # noqa: E402
-import problems  # noqa: E402
+import optimizers
+import problems
 
 NAMES = list(problems.PROBLEMS)
 PYMOO_NAMES = {"g01": "g1", "g04": "g4", "g06": "g6", "g07": "g7", "g08": "g8", "g10": "g10"}

@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 
 from alliance.cli import main
-from alliance.harness import FINISHED, INTERRUPTED, RUNNING, SQLiteStorage
+from alliance.harness import FINISHED, INTERRUPTED, SQLiteStorage
 
 PYTHON = [sys.executable, "-m", "alliance.cli"]
 #: The run the kill test interrupts (held still part-way by the ``hold`` fixture until the signal is sent),
@@ -269,7 +269,7 @@ BAD = [
 def test_bad_input_is_one_line_exit_2_and_nothing_recorded(tmp_path, capsys, args, message):
     db = tmp_path / "new.sqlite"
     assert main(["optimize", "--budget", "5", *args, "--db", str(db), "--quiet"]) == 2
-    out, err = capsys.readouterr()
+    _out, err = capsys.readouterr()
     assert err.count("\n") == 1 and err.startswith("alliance optimize: error: "), err
     assert message in err
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no records file, no JSON file

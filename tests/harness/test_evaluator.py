@@ -6,9 +6,9 @@ kind in ``test_executor_contract.py``; the fixtures come from ``conftest.py``.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
-import multiprocessing
 
 import numpy as np
 import pytest
@@ -16,6 +16,7 @@ import pytest
 from alliance import ConfigError, Evaluation, ExecutorError, StorageError
 from alliance.harness import BatchEvaluator, InMemoryStorage, SQLiteStorage, make_executor
 from alliance.harness._testing import Scripted
+
 
 def test_every_evaluation_is_recorded_with_its_index_point_and_worker(pool, tmp_path, sphere, batches, run_all):
     point_batches = batches()

@@ -22,7 +22,14 @@ import numpy as np
 import pytest
 
 from alliance import minimize
-from alliance.harness import BatchEvaluator, DaskRemoteExecutor, InMemoryStorage, RecoverableExecutor, make_executor, recoverable
+from alliance.harness import (
+    BatchEvaluator,
+    DaskRemoteExecutor,
+    InMemoryStorage,
+    RecoverableExecutor,
+    make_executor,
+    recoverable,
+)
 from alliance.harness._testing import Scripted
 
 ALL_KINDS = ["serial", "process", "dask-local", "dask-remote", "threads-plain", "processes-plain", "dask-client-plain"]

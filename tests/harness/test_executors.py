@@ -27,7 +27,6 @@ from alliance.harness import (
 )
 from alliance.harness._testing import Scripted, shifted_sphere
 
-
 # --------------------------------------------------------------------------------------------- building
 
 

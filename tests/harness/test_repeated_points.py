@@ -4,7 +4,6 @@ is not declared deterministic, and a failed evaluation, are always computed agai
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from alliance import Problem, ProblemError, minimize

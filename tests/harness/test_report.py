@@ -10,7 +10,7 @@ import pytest
 from alliance.cli import main
 from alliance.harness import FINISHED, InMemoryStorage, SQLiteStorage
 from alliance.harness.experiments import PAPER_CONSTRAINED, PAPER_UNCONSTRAINED, experiment_record_name
-from alliance.harness.report import claims, holm, load_experiment_data, running_time, vargha_delaney, write_report
+from alliance.harness.report import claims, holm, load_experiment_data, running_time, vargha_delaney
 from alliance.optim.problem import Evaluation
 
 TINY = ["--budget", "8", "--seeds", "2", "--arms", "alliance,ga", "--duration", "0.2", "--workers", "0", "--quiet"]
@@ -197,7 +197,7 @@ def test_the_rate_column_counts_the_simulated_episodes_only(tmp_path):
         point = [0.5] * 9
         info = {"speed": 0.1, "energy": 50.0, "fell": False}
         storage.record(name, 0, point, Evaluation(20.0, (), info=info, seconds=2.0), "vm:1")
-        storage.record(name, 1, [0.4] + point[1:], Evaluation(19.0, (), info=info, seconds=2.0), "vm:1")
+        storage.record(name, 1, [0.4, *point[1:]], Evaluation(19.0, (), info=info, seconds=2.0), "vm:1")
         storage.record(name, 2, point, Evaluation(20.0, (), info=info, seconds=0.0), "copy of 0")
         storage.set_status(name, FINISHED)
     out = tmp_path / "out"

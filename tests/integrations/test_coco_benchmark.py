@@ -10,7 +10,7 @@ pytest.importorskip("cocoex")  # the bench extra: pip install -e ".[bench]"
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
-import coco  # noqa: E402
+import coco
 
 
 def test_runs_write_coco_data_and_resume(tmp_path, capsys):

@@ -7,7 +7,7 @@ import pytest
 
 ng = pytest.importorskip("nevergrad", reason="needs the nevergrad extra: pip install -e '.[nevergrad]'")
 
-from integration_problem import BOUNDS, DIM, LIMIT, evaluate, objective, resource, recorded_minimize  # noqa: E402
+from integration_problem import BOUNDS, DIM, LIMIT, evaluate, objective, recorded_minimize, resource  # noqa: E402
 
 from alliance.integrations import nevergrad as ang  # noqa: E402
 from alliance.optim.minimize import METHODS  # noqa: E402

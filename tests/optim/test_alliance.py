@@ -94,7 +94,7 @@ def test_invariants_hold_after_every_step_on_random_problems(data):
     }
     budget = data.draw(st.integers(1, 250), label="budget")
     grouping = np.random.default_rng(data.draw(st.integers(0, 2**16), label="grouping"))
-    aa, evaluated = _run_checked(problem, budget, data.draw(st.integers(0, 2**16)), grouping=grouping, **options)
+    aa, _evaluated = _run_checked(problem, budget, data.draw(st.integers(0, 2**16)), grouping=grouping, **options)
     assert aa.outstanding == 0
 
 
@@ -135,7 +135,7 @@ def test_same_evaluated_points_as_the_reference(replace, elitist, constrained):
     problem = _reference_problem(constrained)
     for seed in (0, 7):
         reference = reference_alliance(problem, budget=600, seed=seed, replace=replace, elitist=elitist)
-        aa, evaluated = _run_checked(problem, 600, seed, replace=replace, elitist=elitist)
+        _aa, evaluated = _run_checked(problem, 600, seed, replace=replace, elitist=elitist)
         assert len(reference) == len(evaluated) == 600
         for i, (ref, (point, _)) in enumerate(zip(reference, evaluated)):
             assert np.array_equal(ref, point), f"evaluation {i} differs from the reference"
@@ -227,7 +227,7 @@ def _streamed(problem, budget, seed, grouping_seed=None, **options):
 def test_pipeline_of_one_is_the_sequential_algorithm(sphere9, easy_constrained4):
     for problem in (sphere9, easy_constrained4):
         sequential, r1 = _points(problem, 600, 4)
-        piped, r2, most = _streamed(problem, 600, 4, batch=1)
+        piped, r2, _most = _streamed(problem, 600, 4, batch=1)
         assert len(piped) == len(sequential) == 600
         assert all(np.array_equal(a, b) for a, b in zip(sequential, piped))
         assert r1 == r2

@@ -1,5 +1,6 @@
 """The contract every method keeps, run over every method with no per-method skips."""
 
+import itertools
 import random
 
 import numpy as np
@@ -48,7 +49,7 @@ def test_budget_is_never_exceeded_and_history_is_monotone(method, sphere9):
         assert counter.calls == result.evaluations <= budget
         assert [n for n, _ in result.history] == list(range(1, result.evaluations + 1))
         best = [b for _, b in result.history]
-        assert all(a >= b for a, b in zip(best, best[1:])), "best-so-far must never get worse"
+        assert all(a >= b for a, b in itertools.pairwise(best)), "best-so-far must never get worse"
     assert result.evaluations == BUDGET
     assert result.history[-1][1] == result.objective
 

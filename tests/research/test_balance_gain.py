@@ -8,9 +8,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
-import balance_gain  # noqa: E402
+import balance_gain
 
-from alliance.walk import BALANCED_GAIT, REFERENCE_GAIT, SIDESTEP_GAIT, WalkTask  # noqa: E402
+from alliance.walk import BALANCED_GAIT, REFERENCE_GAIT, SIDESTEP_GAIT, WalkTask
 
 
 def test_each_row_is_the_robust_problem_of_its_gain_on_the_development_episodes(capsys):

@@ -8,11 +8,11 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
-import fork_runs  # noqa: E402
+import fork_runs
 
-from alliance import Problem  # noqa: E402
-from alliance.harness.runner import run_recorded  # noqa: E402
-from alliance.harness.storage import SQLiteStorage  # noqa: E402
+from alliance import Problem
+from alliance.harness.runner import run_recorded
+from alliance.harness.storage import SQLiteStorage
 
 
 def plateau(x: np.ndarray) -> float:
@@ -34,9 +34,9 @@ def test_a_fork_is_the_fresh_run_of_the_variant_and_simulates_only_what_differs(
         assert got == [(list(r.point), r.objective) for r in fresh.evaluations("fresh")]
         assert reuse.reused > 100 and reuse.simulated > 100, "the variant shares its start with the source run"
         assert reuse.reused + reuse.simulated == 1500
-        again, reuse_again = fork_runs.fork(source, "src", PROBLEM, {"restart": "local"}, target, "fork")
+        again, _reuse_again = fork_runs.fork(source, "src", PROBLEM, {"restart": "local"}, target, "fork")
         assert again.result == outcome.result and again.simulated == 0, "a finished fork is served from its records"
-        same, reuse_same = fork_runs.fork(source, "src", PROBLEM, {}, target, "same")
+        _same, reuse_same = fork_runs.fork(source, "src", PROBLEM, {}, target, "same")
         assert reuse_same.simulated == 0, "without a change nothing is simulated"
 
 

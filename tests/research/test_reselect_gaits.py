@@ -9,10 +9,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
-import reselect_gaits  # noqa: E402
-import robust_search  # noqa: E402
+import reselect_gaits
+import robust_search
 
-from alliance.walk import WalkTask  # noqa: E402
+from alliance.walk import WalkTask
 
 RUN = "alliance-adaptive-b4-s0-k1-start-falls0.5-fromrobust-side0.1"
 

@@ -8,10 +8,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
-import robust_search  # noqa: E402
+import robust_search
 
-from alliance.harness.storage import SQLiteStorage  # noqa: E402
-from alliance.walk import ROBUST_GAIT  # noqa: E402
+from alliance.harness.storage import SQLiteStorage
+from alliance.walk import ROBUST_GAIT
 
 
 def test_a_warm_started_search_evaluates_its_gait_first_and_names_the_start(tmp_path, capsys):

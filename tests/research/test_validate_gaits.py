@@ -6,9 +6,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
-import validate_gaits  # noqa: E402
+import validate_gaits
 
-from alliance.walk import WalkTask  # noqa: E402
+from alliance.walk import WalkTask
 
 
 def test_each_fall_limit_is_its_own_legend_group():

@@ -6,9 +6,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
-import walk_methods  # noqa: E402
+import walk_methods
 
-from alliance.harness import SQLiteStorage  # noqa: E402
+from alliance.harness import SQLiteStorage
 
 
 def test_the_upright_table_counts_the_recorded_episodes_that_did_not_fall(tmp_path, capsys):

@@ -86,7 +86,7 @@ def test_two_processes_creating_one_records_file_at_once_both_succeed(tmp_path):
         for name, other in (names, names[::-1])
     ]
     for proc in procs:
-        out, err = proc.communicate(timeout=180)
+        _out, err = proc.communicate(timeout=180)
         assert proc.returncode == 0, err
     for i in range(n):
         found = {name: (tmp_path / f"{name}-runs{i}.sqlite.found").read_text() for name in names}
@@ -105,7 +105,7 @@ def test_two_optimize_commands_creating_one_records_file_both_succeed(tmp_path):
         for name in ("one", "two")
     ]
     for proc in procs:
-        out, err = proc.communicate(timeout=120)
+        _out, err = proc.communicate(timeout=120)
         assert proc.returncode == 0, err
     with SQLiteStorage(db) as storage:
         assert {(r.name, r.n_evaluations, r.status) for r in storage.runs()} == {("one", 3, "finished"), ("two", 3, "finished")}

@@ -69,7 +69,7 @@ def _attempt(address: str) -> BaseException | None:
         try:
             make_executor(dask=address, connect_timeout=1.0).shutdown()
             outcome.append(None)
-        except BaseException as exc:  # noqa: BLE001 - handed to the test
+        except BaseException as exc:
             outcome.append(exc)
 
     thread = threading.Thread(target=connect, daemon=True)

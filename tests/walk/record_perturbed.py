@@ -14,10 +14,10 @@ import json
 import sys
 from pathlib import Path
 
+from record_unperturbed import outcome_record
+
 from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, WalkTask
 from alliance.walk.perturb import DEFAULT, START, Perturbation
-
-from record_unperturbed import outcome_record
 
 #: docs/research/data/robust-gait-81.json
 GAIT_81 = (

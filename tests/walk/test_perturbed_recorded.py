@@ -13,11 +13,10 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from alliance.walk import PROBLEM_VERSION
-
 from record_perturbed import OUT, run_case
 from record_unperturbed import outcome_record
+
+from alliance.walk import PROBLEM_VERSION
 
 RECORDED = json.loads(OUT.read_text())
 CASES = {case["name"]: case for case in RECORDED["cases"]}

@@ -89,7 +89,7 @@ def test_a_gait_registered_in_a_test_is_usable_and_gone_after_unregister() -> No
     ("kwargs", "match"),
     [
         ({"params": (0.5,) * 8}, "expected 9 gait parameters"),
-        ({"params": (2.0,) + REFERENCE_GAIT[1:]}, "period must be in"),
+        ({"params": (2.0, *REFERENCE_GAIT[1:])}, "period must be in"),
         ({"gains": {"wobble": 0.1}}, "unknown reflex 'wobble'"),
         ({"gains": {"balance": 3.0}}, r"bad: balance must be a gain in \[0, 2\] rad per m/s \(0: no balance reflex\)"),
         ({"gains": {"side_step": -0.1}}, "side_step must be a gain in"),

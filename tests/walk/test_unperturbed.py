@@ -9,11 +9,10 @@ import json
 from pathlib import Path
 
 import pytest
+from record_unperturbed import outcome_record
 
 from alliance.walk import PROBLEM_VERSION, WalkTask
 from alliance.walk.perturb import NONE
-
-from record_unperturbed import outcome_record
 
 RECORDED = json.loads((Path(__file__).with_name("data") / "unperturbed_episodes.json").read_text())
 CASES = {case["name"]: case for case in RECORDED["cases"]}

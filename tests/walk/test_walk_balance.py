@@ -11,9 +11,9 @@ import pytest
 from alliance.cli import main
 from alliance.errors import ConfigError
 from alliance.walk import BALANCED_GAIN, BALANCED_GAIT, JOINT_NAMES, PARAMETER_NAMES, REFERENCE_GAIT, WalkTask
-from alliance.walk.reflexes import balance_bend
 from alliance.walk.gait import Gait
 from alliance.walk.perturb import Perturbation
+from alliance.walk.reflexes import balance_bend
 from alliance.walk.robot import build_model
 from alliance.walk.state import BipedState
 

@@ -5,8 +5,8 @@ import json
 import pytest
 
 from alliance.cli import main
-from alliance.walk import PARAMETER_NAMES, REFERENCE_GAIT
 from alliance.cli.gaits import load_params_file
+from alliance.walk import PARAMETER_NAMES, REFERENCE_GAIT
 
 
 def test_walk_prints_the_outcome(capsys):

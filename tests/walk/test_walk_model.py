@@ -50,7 +50,7 @@ def test_22_hinges_with_the_facts_ranges_and_axes(model):
 
 def test_motor_limits(model):
     assert MOTOR_MAX_TORQUE == FACTS["motor"]["max_torque"] == 10.0
-    assert MOTOR_MAX_SPEED == pytest.approx(6.1395)
+    assert pytest.approx(6.1395) == MOTOR_MAX_SPEED
     for a in range(model.nu):
         np.testing.assert_allclose(model.actuator_forcerange[a], (-10.0, 10.0))
         np.testing.assert_allclose(model.actuator_ctrlrange[a], (-MOTOR_MAX_SPEED, MOTOR_MAX_SPEED))

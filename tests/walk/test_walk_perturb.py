@@ -17,7 +17,17 @@ from alliance.walk import (
     WalkTask,
     build_model,
 )
-from alliance.walk.perturb import BODY_NAMES, DEFAULT, DEFAULT_SCALES, KINDS, NONE, PUSH_DURATION, PUSH_SECTORS, START, Push
+from alliance.walk.perturb import (
+    BODY_NAMES,
+    DEFAULT,
+    DEFAULT_SCALES,
+    KINDS,
+    NONE,
+    PUSH_DURATION,
+    PUSH_SECTORS,
+    START,
+    Push,
+)
 from alliance.walk.robot import MOTOR_KV
 from alliance.walk.task import _data_for
 
@@ -36,7 +46,7 @@ def _model_arrays(model) -> dict:
             continue
         try:
             value = getattr(model, name)
-        except Exception:  # noqa: BLE001 - some attributes of the bindings are not readable
+        except Exception:
             continue
         if isinstance(value, np.ndarray):
             out[name] = value.copy()
@@ -109,9 +119,9 @@ def test_the_draws_stay_within_their_scales():
     friction = [s.friction for s in samples]
     assert 0.7 <= min(friction) < 0.75 and 1.25 < max(friction) <= 1.3
     mass = np.array([s.mass for s in samples])
-    assert mass.shape == (200, len(BODY_NAMES)) and 0.95 <= mass.min() and mass.max() <= 1.05
+    assert mass.shape == (200, len(BODY_NAMES)) and mass.min() >= 0.95 and mass.max() <= 1.05
     gain = np.array([s.motor_gain for s in samples])
-    assert gain.shape == (200, 22) and 0.9 <= gain.min() and gain.max() <= 1.1
+    assert gain.shape == (200, 22) and gain.min() >= 0.9 and gain.max() <= 1.1
     for s in samples:
         assert s.push.impulse == pytest.approx(1.0, rel=1e-12)
         ticks = s.push.time / 0.02

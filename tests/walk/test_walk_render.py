@@ -4,8 +4,7 @@ import mujoco
 import pytest
 
 from alliance.errors import RenderError
-from alliance.walk import REFERENCE_GAIT, WalkTask
-from alliance.walk import render
+from alliance.walk import REFERENCE_GAIT, WalkTask, render
 
 
 def test_plot_marks_the_field(tmp_path):

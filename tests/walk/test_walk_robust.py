@@ -11,11 +11,11 @@ import pytest
 
 from alliance import minimize
 from alliance.cli import main
+from alliance.cli.gaits import load_params_file
 from alliance.errors import ConfigError
 from alliance.harness import InMemoryStorage
 from alliance.harness.runner import run_recorded
 from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, ROBUST_GAIT, Perturbation, WalkTask
-from alliance.cli.gaits import load_params_file
 from alliance.walk.perturb import DEFAULT, START
 from alliance.walk.presets import GAITS
 from alliance.walk.robust import RobustWalkEvaluator, episode_seeds

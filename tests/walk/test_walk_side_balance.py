@@ -20,9 +20,9 @@ from alliance.walk import (
     SIDESTEP_SIDE_BALANCE,
     WalkTask,
 )
-from alliance.walk.reflexes.sideways import SIDE_TIME_CONSTANT, SidewaysLaw
 from alliance.walk.gait import Gait
 from alliance.walk.perturb import Perturbation
+from alliance.walk.reflexes.sideways import SIDE_TIME_CONSTANT, SidewaysLaw
 from alliance.walk.robot import build_model
 from alliance.walk.state import BipedState
 

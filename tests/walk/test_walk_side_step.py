@@ -20,10 +20,10 @@ from alliance.walk import (
     STEPPING_SIDE_STEP,
     WalkTask,
 )
-from alliance.walk.reflexes.sideways import SIDE_TIME_CONSTANT, SidewaysLaw
-from alliance.walk.reflexes.stepping import SteppingLaw
 from alliance.walk.gait import Gait
 from alliance.walk.perturb import Perturbation
+from alliance.walk.reflexes.sideways import SIDE_TIME_CONSTANT, SidewaysLaw
+from alliance.walk.reflexes.stepping import SteppingLaw
 
 PUSH = Perturbation.of("push")
 # development seeds (not held out) whose push alone fells the sidestep gait with the balance and sideways reflexes

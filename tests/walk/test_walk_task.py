@@ -97,7 +97,7 @@ def test_energy_matches_an_independent_integration():
     sampled = np.zeros(model.nu)
     for ctrl in controls:
         data.ctrl[:] = ctrl
-        for k in range(task.substeps):
+        for _ in range(task.substeps):
             before = data.qpos[7:].copy()
             mujoco.mj_step(model, data)
             per_joint += np.abs(data.actuator_force * (data.qpos[7:] - before))

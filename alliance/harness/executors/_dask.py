@@ -127,7 +127,7 @@ class DaskExecutor(ManagedExecutor):
         self.cluster = cluster
         try:
             self._dispatcher = ActorDispatcher(client)
-        except Exception as exc:  # noqa: BLE001 - any failure to set up is reported the same way
+        except Exception as exc:
             with _quiet_loggers("tornado.application", "distributed"):
                 client.close()
                 if cluster is not None:
@@ -234,7 +234,7 @@ def _start_local_cluster(n_workers: int, security: Any, dashboard_address: str |
                 security=security,
                 **options,
             )
-    except Exception as exc:  # noqa: BLE001 - any failure to start is reported the same way
+    except Exception as exc:
         raise ExecutorError(f"could not start a local Dask cluster of {n_workers} workers: {exc}") from exc
     if dashboard_address is None:
         cluster.scheduler.http_server.stop()
@@ -252,14 +252,14 @@ def _connect_local_client(cluster: Any, security: Any) -> Any:
     try:
         # Direct: the actors' calls go from this process to the workers, not relayed by the scheduler.
         client = Client(cluster, direct_to_workers=True, security=security)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         cluster.close()
         raise ExecutorError(f"could not connect to the local Dask cluster: {exc}") from exc
     try:
         from alliance.harness._dask_plugins import QuietWorkerClose
 
         client.register_plugin(QuietWorkerClose(), name=QuietWorkerClose.name)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:
         client.close()
         cluster.close()
         raise ExecutorError(f"could not set up the workers of the local Dask cluster: {exc}") from exc
@@ -315,11 +315,11 @@ class DaskRemoteExecutor(DaskExecutor):
         _probe_scheduler(address, connect_timeout, context)
         try:
             client = Client(address, timeout=connect_timeout, security=security)
-        except Exception as exc:  # noqa: BLE001 - OSError, TimeoutError, ... all mean "did not answer"
+        except Exception as exc:
             raise ExecutorError(f"no Dask scheduler answered at {address}: {exc}") from exc
         try:
             n_workers = len(client.sync(client.scheduler.ncores, callback_timeout=connect_timeout))
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             with _quiet_loggers("tornado.application", "distributed"):
                 client.close()
             raise ExecutorError(f"the Dask scheduler at {address} did not say its workers within {connect_timeout:g} s: {exc}") from exc

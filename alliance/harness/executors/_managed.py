@@ -76,7 +76,7 @@ class ManagedExecutor(abc.ABC):
         """
         return 1 if is_worker_loss(exc) else 0
 
-    def restart(self) -> None:
+    def restart(self) -> None:  # noqa: B027 - a no-op by default, overridden by the kinds that need it
         """Make the executor usable after a worker died; a no-op for the kinds that heal alone."""
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = True) -> None:
@@ -86,7 +86,7 @@ class ManagedExecutor(abc.ABC):
         self._closed = True
         self._close(wait)
 
-    def __enter__(self) -> "ManagedExecutor":
+    def __enter__(self) -> ManagedExecutor:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -57,7 +57,7 @@ def _probe_scheduler(address: str, timeout: float, context: ssl.SSLContext | Non
     try:
         frames, missing = unpack_frames(payload, partial=True)
         handshake = loads(frames, deserialize=False) if not missing else None
-    except Exception:  # noqa: BLE001 - whatever the bytes break in the decoder: not Dask's
+    except Exception:
         handshake = None
     if not (isinstance(handshake, dict) and "pickle-protocol" in handshake):
         raise ExecutorError(not_dask)

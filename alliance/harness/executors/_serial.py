@@ -33,7 +33,7 @@ class SerialExecutor(ManagedExecutor):
         future: Future = Future()
         try:
             result = fn(*args, **kwargs)
-        except BaseException as exc:  # noqa: BLE001 - the future carries it, as in a pool
+        except BaseException as exc:
             if not isinstance(exc, Exception):  # Ctrl-C, SystemExit: not the call's to keep
                 raise
             future.set_exception(exc)

@@ -154,10 +154,10 @@ class Storage(abc.ABC):
     def runs(self) -> list[RunInfo]:
         """Every run, in the order they were created."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - a no-op by default: the in-memory storage holds nothing
         """Release the storage's resources; it must not be used afterwards."""
 
-    def __enter__(self) -> "Storage":
+    def __enter__(self) -> Storage:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -33,15 +33,23 @@ from typing import Any
 
 from alliance.errors import StorageError
 from alliance.harness.storage._base import Storage, already_recorded, missing_run, settings_conflict
+from alliance.harness.storage._codec import EVALUATION_COLUMNS as _EVAL_COLUMNS
 from alliance.harness.storage._codec import (
-    EVALUATION_COLUMNS as _EVAL_COLUMNS,
     canonical_settings,
     dumps,
     loads,
     make_row,
     row_to_record,
 )
-from alliance.harness.storage._records import INTERRUPTED, RUNNING, Record, RunInfo, check_name, check_new_name, check_status
+from alliance.harness.storage._records import (
+    INTERRUPTED,
+    RUNNING,
+    Record,
+    RunInfo,
+    check_name,
+    check_new_name,
+    check_status,
+)
 from alliance.harness.storage._validate import Damaged, check_run_row, run_limits
 from alliance.optim.problem import Evaluation
 

@@ -225,7 +225,7 @@ def test_calls_from_several_threads_are_serialized(storage):
             for index in range(n_indices):
                 returned[index].append(storage.record("a", index, [float(index)], ok(float(thread))))
                 assert storage.open_run("a", {}).n_evaluations >= index + 1
-        except BaseException as exc:  # noqa: BLE001 - reported below, from the main thread
+        except BaseException as exc:
             errors.append(exc)
 
     interval = sys.getswitchinterval()
