@@ -15,4 +15,6 @@ _NEEDS = {
     "distributed": ["alliance/harness/_dask_plugins.py", "alliance/harness/dask_actors.py"],
 }
 
-collect_ignore = [path for package, paths in _NEEDS.items() if importlib.util.find_spec(package) is None for path in paths]
+collect_ignore = [
+    path for package, paths in _NEEDS.items() if importlib.util.find_spec(package) is None for path in paths
+]

@@ -26,7 +26,9 @@ def main() -> None:
                 result = minimize(problem, "alliance", 3000, seed, replace=replace, memory=memory)
                 counts += list(result.evaluations_per_iteration[:-1])
             low, high = np.percentile(counts, [10, 90])
-            print(f"| `{replace}` | `{memory}` | {np.mean(counts):.1f} | {low:.0f}–{high:.0f} | {min(counts)}–{max(counts)} |")
+            print(
+                f"| `{replace}` | `{memory}` | {np.mean(counts):.1f} | {low:.0f}–{high:.0f} | {min(counts)}–{max(counts)} |"
+            )
 
 
 if __name__ == "__main__":

@@ -64,7 +64,10 @@ GROUPS = {
     "multimodal (separable and rotated Rastrigin; f43-f54)": range(43, 55),
 }
 TARGETS = 10.0 ** np.linspace(2, -8, 51)
-COARSE, FINE = "coarse targets (10^2 to 10^0, 11 of 51), all functions", "fine targets (10^-0.2 to 10^-8, 40 of 51), all functions"
+COARSE, FINE = (
+    "coarse targets (10^2 to 10^0, 11 of 51), all functions",
+    "fine targets (10^-0.2 to 10^-8, 40 of 51), all functions",
+)
 
 
 def available_methods() -> tuple[str, ...]:
@@ -181,7 +184,10 @@ def run(args: argparse.Namespace) -> int:
 
     todo = [t for t in tasks(args) if not done_path(args.out, t[1], problem_id(*t[2:5])).exists()]
     total = len(tasks(args))
-    print(f"{total - len(todo)} of {total} runs already done; {len(todo)} to run on {args.workers} worker(s)", file=sys.stderr)
+    print(
+        f"{total - len(todo)} of {total} runs already done; {len(todo)} to run on {args.workers} worker(s)",
+        file=sys.stderr,
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     # longest runs first within an instance keeps the pool busy to the end
     start = time.perf_counter()
@@ -195,7 +201,11 @@ def run(args: argparse.Namespace) -> int:
 
 def status(args: argparse.Namespace) -> int:
     """Print, per method, the runs done and the median wall seconds of one run in each dimension."""
-    print("| method | runs done | run time, s (sum) | " + " | ".join(f"median s/run, {d}-D" for d in args.dimensions) + " |")
+    print(
+        "| method | runs done | run time, s (sum) | "
+        + " | ".join(f"median s/run, {d}-D" for d in args.dimensions)
+        + " |"
+    )
     print("|---|---:|---:|" + "---:|" * len(args.dimensions))
     for m in args.methods:
         records = [json.loads(p.read_text()) for p in sorted((args.out / "done" / m).glob("*.json"))]
@@ -247,15 +257,19 @@ def mixed_configurations(args: argparse.Namespace, instances: dict[int, list[int
                         configuration = {**added, **configuration}
                         seen.setdefault(json.dumps(configuration, sort_keys=True), []).append(pid)
         if unknown:
-            print(f"{m}: {unknown} runs were recorded before their configuration was kept; they are not checked",
-                  file=sys.stderr)
+            print(
+                f"{m}: {unknown} runs were recorded before their configuration was kept; they are not checked",
+                file=sys.stderr,
+            )
         if len(seen) > 1:
             variants = [json.loads(k) for k in seen]
             keys = sorted({k for v in variants for k in v if len({json.dumps(w.get(k)) for w in variants}) > 1})
             counts = ", ".join(f"{len(p)} runs (e.g. {p[0]})" for p in seen.values())
-            problems.append(f"{m}: its runs were made with {len(seen)} configurations ({counts}), differing in "
-                            f"{', '.join(keys)}: its defaults changed between runs; remove the runs of the old "
-                            f"configuration from {args.out / 'done' / m} and {args.out / 'exdata' / m} and run again")
+            problems.append(
+                f"{m}: its runs were made with {len(seen)} configurations ({counts}), differing in "
+                f"{', '.join(keys)}: its defaults changed between runs; remove the runs of the old "
+                f"configuration from {args.out / 'done' / m} and {args.out / 'exdata' / m} and run again"
+            )
     return "; ".join(problems)
 
 
@@ -317,7 +331,11 @@ def table(shares: dict, instances: dict[int, list[int]], groups: bool = True) ->
             for m in methods:
                 share = shares[m].get((d, name))
                 row.append("–" if share is None else f"{share[0]:.1%}")
-            span = f"{insts[0]}-{insts[-1]}" if insts == list(range(insts[0], insts[-1] + 1)) else ",".join(map(str, insts))
+            span = (
+                f"{insts[0]}-{insts[-1]}"
+                if insts == list(range(insts[0], insts[-1] + 1))
+                else ",".join(map(str, insts))
+            )
             lines.append(f"| {d} | {span} | " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -367,17 +385,25 @@ def _print_tables(args: argparse.Namespace, folders: list[Path], instances: dict
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--methods", default=None, help="comma-separated; default: " + ",".join(BASE_METHODS) + " (those that exist)")
+    parser.add_argument(
+        "--methods", default=None, help="comma-separated; default: " + ",".join(BASE_METHODS) + " (those that exist)"
+    )
     parser.add_argument("--dimensions", default="2,3,5,10")
     parser.add_argument("--functions", default="1-54")
     parser.add_argument("--instances", default="1-15")
-    parser.add_argument("--budget-multiplier", type=int, default=1000, help="budget = this times the dimension (default 1000)")
+    parser.add_argument(
+        "--budget-multiplier", type=int, default=1000, help="budget = this times the dimension (default 1000)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: every core)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})")
+    parser.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})"
+    )
     parser.add_argument("--status", action="store_true", help="say what is done and stop")
     parser.add_argument("--postprocess", action="store_true", help="run cocopp and print the table; no runs")
-    parser.add_argument("--table-only", action="store_true", help="with --postprocess: the table only, without cocopp's figures")
+    parser.add_argument(
+        "--table-only", action="store_true", help="with --postprocess: the table only, without cocopp's figures"
+    )
     args = parser.parse_args(argv)
     args.methods = args.methods.split(",") if args.methods else list(available_methods())
     args.dimensions = parse_range(args.dimensions)

@@ -79,14 +79,18 @@ def main() -> None:
     parser.add_argument("--tasks", type=int, default=400, help="durations in the stream (default: 400)")
     parser.add_argument("--median-ms", type=float, default=6.0, help="median duration, ms (default: 6)")
     parser.add_argument("--in-flight", type=int, default=4, help="submissions in flight (default: 4)")
-    parser.add_argument("--per-task", default="1,4,16", help="durations per submission to try on Dask (default: 1,4,16)")
+    parser.add_argument(
+        "--per-task", default="1,4,16", help="durations per submission to try on Dask (default: 1,4,16)"
+    )
     args = parser.parse_args()
 
     rng = np.random.default_rng(0)
     durations = [float(d) for d in args.median_ms * rng.lognormal(0.0, 0.8, size=args.tasks)]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}")
-    print(f"{args.tasks} durations, median {args.median_ms:g} ms, mean {np.mean(durations):.1f} ms, "
-          f"sum {sum(durations) / 1000:.2f} s; {args.in_flight} submissions in flight\n")
+    print(
+        f"{args.tasks} durations, median {args.median_ms:g} ms, mean {np.mean(durations):.1f} ms, "
+        f"sum {sum(durations) / 1000:.2f} s; {args.in_flight} submissions in flight\n"
+    )
     baseline = None
     per_task = [int(n) for n in args.per_task.split(",")]
     for label, where in (("process pool, 2 workers", {"workers": 2}), ("Dask local:2", {"dask": "local:2"})):
@@ -99,9 +103,12 @@ def main() -> None:
                 for n in per_task if executor.kind == "dask" else [1]:
                     out = stream(submitter, durations, args.in_flight, n)
                     baseline = baseline or out["wall"]
-                    print(f"  {name:24} {n:2} per submission: {out['wall']:6.2f} s, throughput "
-                          f"{baseline / out['wall']:.2f} of the pool's, {out['overhead_ms']:.2f} ms of CPU per "
-                          "duration besides the duration itself", flush=True)
+                    print(
+                        f"  {name:24} {n:2} per submission: {out['wall']:6.2f} s, throughput "
+                        f"{baseline / out['wall']:.2f} of the pool's, {out['overhead_ms']:.2f} ms of CPU per "
+                        "duration besides the duration itself",
+                        flush=True,
+                    )
 
 
 class _Tasks:

@@ -55,15 +55,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--arms", default="alliance,ga,cma,random")
     args = parser.parse_args(argv)
-    experiment = PAPER_UNCONSTRAINED.changed(budget=args.budget, seeds=range(args.seeds), only=args.arms.split(","),
-                                             duration=args.duration)
+    experiment = PAPER_UNCONSTRAINED.changed(
+        budget=args.budget, seeds=range(args.seeds), only=args.arms.split(","), duration=args.duration
+    )
     problem = None
     if args.task == "sleep":
         problem = Problem(PARAMETER_BOUNDS, Sleepy(args.sleep), name="sleep")
     episodes = args.budget * len(experiment.jobs())
-    print(f"{args.task}: {len(experiment.arms)} arms x {args.seeds} seeds x {args.budget} episodes = {episodes} "
-          + (f"episodes of {args.duration:g} s" if args.task == "walk" else f"waits of {args.sleep:g} s")
-          + f"; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+    print(
+        f"{args.task}: {len(experiment.arms)} arms x {args.seeds} seeds x {args.budget} episodes = {episodes} "
+        + (f"episodes of {args.duration:g} s" if args.task == "walk" else f"waits of {args.sleep:g} s")
+        + f"; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}"
+    )
     first = None
     snapshots = []
     for workers in (int(w) for w in args.workers.split(",")):
@@ -77,22 +80,30 @@ def main(argv: list[str] | None = None) -> int:
             start = time.perf_counter()
             run_experiment(experiment, storage, executor, problem=problem)
             wall = time.perf_counter() - start
-            snapshots.append({r.name: [(e.index, e.objective) for e in storage.evaluations(r.name)] for r in storage.runs()})
+            snapshots.append(
+                {r.name: [(e.index, e.objective) for e in storage.evaluations(r.name)] for r in storage.runs()}
+            )
         own1 = resource.getrusage(resource.RUSAGE_SELF)
         kids1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers, reaped when the pool shut down
         driver = (own1.ru_utime + own1.ru_stime) - (own0.ru_utime + own0.ru_stime)
         pool = (kids1.ru_utime + kids1.ru_stime) - (kids0.ru_utime + kids0.ru_stime)
         first = first or wall
-        print(f"{workers} workers: {wall:.1f} s, {episodes / wall:.2f} episodes/s, speed-up {first / wall:.2f}x; "
-              f"CPU per episode: driver {1000 * driver / episodes:.1f} ms, workers {1000 * pool / episodes:.1f} ms "
-              f"(load average {os.getloadavg()[0]:.1f})", flush=True)
+        print(
+            f"{workers} workers: {wall:.1f} s, {episodes / wall:.2f} episodes/s, speed-up {first / wall:.2f}x; "
+            f"CPU per episode: driver {1000 * driver / episodes:.1f} ms, workers {1000 * pool / episodes:.1f} ms "
+            f"(load average {os.getloadavg()[0]:.1f})",
+            flush=True,
+        )
     if args.task == "walk":
         from robust_throughput import machine_ceiling  # benchmarks/ is on the path (above)
 
         most = max(int(w) for w in args.workers.split(","))
         if most > 1:
-            print(f"the machine's ceiling: {most} processes run {8 * most} bare reference episodes of {args.duration:g} s "
-                  f"{machine_ceiling(most, 8 * most, args.duration):.2f}x as fast as one process does", flush=True)
+            print(
+                f"the machine's ceiling: {most} processes run {8 * most} bare reference episodes of {args.duration:g} s "
+                f"{machine_ceiling(most, 8 * most, args.duration):.2f}x as fast as one process does",
+                flush=True,
+            )
     same = all(s == snapshots[0] for s in snapshots)
     print("records identical across worker counts" if same else "RECORDS DIFFER across worker counts")
     return 0 if same else 1

@@ -327,7 +327,8 @@ def adaptive_check(runs: list[Run], problem_names: list[str]) -> list[str]:
             constrained += 1
             all_feasible += feasible == len(mine)
         lines.append(
-            f"| {name} | {_gap(gap)} | " + " | ".join(cells)
+            f"| {name} | {_gap(gap)} | "
+            + " | ".join(cells)
             + f" | {_gap(cma_gap)} | {'yes' if ok else 'no'} | {feasible}/{len(mine)} |"
         )
     total = len([n for n in problem_names if any(r.method == label and r.problem == n for r in runs)])
@@ -374,8 +375,12 @@ def machine() -> list[str]:
     versions = ", ".join(
         f"{name} {mod.__version__}"
         for name, mod in (
-            ("alliance", alliance), ("numpy", np), ("cma", cma), ("nevergrad", nevergrad),
-            ("optuna", optuna), ("deap", deap),
+            ("alliance", alliance),
+            ("numpy", np),
+            ("cma", cma),
+            ("nevergrad", nevergrad),
+            ("optuna", optuna),
+            ("deap", deap),
         )
     )
     return [
@@ -391,9 +396,7 @@ def report(runs: list[Run], meta: dict[str, Any]) -> tuple[str, bool]:
     known = [m for m in METHODS if any(r.method == m for r in runs)]
     methods = known + sorted({r.method for r in runs} - set(known))
     seeds = sorted({r.seed for r in runs})
-    per_method_seeds = {
-        m: sorted({r.seed for r in runs if r.method == m}) for m in methods
-    }
+    per_method_seeds = {m: sorted({r.seed for r in runs if r.method == m}) for m in methods}
     budgets = sorted({r.budget for r in runs})
     lines = [
         "# Benchmarks: every optimizer on standard problems",
@@ -405,9 +408,7 @@ def report(runs: list[Run], meta: dict[str, Any]) -> tuple[str, bool]:
         f"with {meta['workers']} worker processes.",
         *meta["machine"],
         f"- Budget: {', '.join(map(str, budgets))} evaluations; seeds: {_seed_text(seeds)}"
-        + "".join(
-            f"; `{m}` seeds {_seed_text(s)}" for m, s in per_method_seeds.items() if s != seeds
-        )
+        + "".join(f"; `{m}` seeds {_seed_text(s)}" for m, s in per_method_seeds.items() if s != seeds)
         + ".",
         "",
         "Columns: *median f* and *best f* are the run's final best **feasible** objective (inf when a run found "
@@ -452,7 +453,7 @@ def write_report(path: Path, text: str) -> None:
     if path.exists():
         old = path.read_text()
         if COMMENTARY_MARKER in old:
-            kept = old[old.index(COMMENTARY_MARKER):]
+            kept = old[old.index(COMMENTARY_MARKER) :]
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text.rstrip() + "\n\n" + kept)
 
@@ -460,19 +461,32 @@ def write_report(path: Path, text: str) -> None:
 # -- command line ---------------------------------------------------------------------------------------
 def parse(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--methods", help=f"comma-separated labels (default: all of {', '.join(METHODS)}); "
-                        "any method of alliance.minimize, e.g. nevergrad:DE, works too")
+    parser.add_argument(
+        "--methods",
+        help=f"comma-separated labels (default: all of {', '.join(METHODS)}); "
+        "any method of alliance.minimize, e.g. nevergrad:DE, works too",
+    )
     parser.add_argument("--problems", help=f"comma-separated (default: all of {', '.join(bench_problems.PROBLEMS)})")
     parser.add_argument("--budget", type=int, help="evaluations per run (default 2000)")
     parser.add_argument("--seeds", type=int, help="seeds 0..N-1 (default 10)")
-    parser.add_argument("--seeds-for", action="append", default=[], metavar="METHOD=N",
-                        help="fewer (or more) seeds for one method, e.g. optuna=5; repeatable")
+    parser.add_argument(
+        "--seeds-for",
+        action="append",
+        default=[],
+        metavar="METHOD=N",
+        help="fewer (or more) seeds for one method, e.g. optuna=5; repeatable",
+    )
     parser.add_argument("--quick", action="store_true", help="smoke run: budget 200, 2 seeds")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--write", type=Path, metavar="FILE", help="write the Markdown report to FILE")
     parser.add_argument("--raw", type=Path, metavar="FILE", help="save every run as JSON to FILE")
-    parser.add_argument("--render", type=Path, nargs="+", metavar="FILE",
-                        help="report saved runs (from --raw) instead of running; several files are merged")
+    parser.add_argument(
+        "--render",
+        type=Path,
+        nargs="+",
+        metavar="FILE",
+        help="report saved runs (from --raw) instead of running; several files are merged",
+    )
     args = parser.parse_args(argv)
     args.budget = args.budget or (200 if args.quick else 2000)
     args.seeds = args.seeds or (2 if args.quick else 10)
@@ -507,8 +521,12 @@ def run_all(args: argparse.Namespace, meta: dict[str, Any]) -> list[Run]:
             run = future.result()
             runs.append(run)
             status = "CRASHED" if run.error else f"f={run.final:.6g} overhead {run.overhead_ms:.3f} ms/eval"
-            print(f"[{done}/{len(tasks)} {time.perf_counter() - start:7.0f} s] {run.method} {run.problem} "
-                  f"seed {run.seed}: {status}", file=sys.stderr, flush=True)
+            print(
+                f"[{done}/{len(tasks)} {time.perf_counter() - start:7.0f} s] {run.method} {run.problem} "
+                f"seed {run.seed}: {status}",
+                file=sys.stderr,
+                flush=True,
+            )
             if args.raw:
                 save_raw(args.raw, meta, runs, time.perf_counter() - start)
     return runs
@@ -535,9 +553,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         start = time.perf_counter()
         meta = {
-            "command": "python benchmarks/optimizers.py" + "".join(
-                f" {shlex.quote(a)}" for a in (sys.argv[1:] if argv is None else argv)
-            ),
+            "command": "python benchmarks/optimizers.py"
+            + "".join(f" {shlex.quote(a)}" for a in (sys.argv[1:] if argv is None else argv)),
             "date": datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z"),
             "elapsed_s": 0.0,
             "workers": args.workers,
@@ -554,8 +571,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nwrote {args.write}", file=sys.stderr)
     crashed = any(r.error for r in runs)
     if not passed and min(r.budget for r in runs) < 2000:
-        print(f"note: the AA's overhead is above {OVERHEAD_LIMIT_MS} ms/eval at this small budget, where the "
-              "fixed set-up cost of a run weighs more; the limit applies at the full budget", file=sys.stderr)
+        print(
+            f"note: the AA's overhead is above {OVERHEAD_LIMIT_MS} ms/eval at this small budget, where the "
+            "fixed set-up cost of a run weighs more; the limit applies at the full budget",
+            file=sys.stderr,
+        )
     elif not passed:
         print(f"FAIL: the Alliance Algorithm's overhead is not below {OVERHEAD_LIMIT_MS} ms/eval", file=sys.stderr)
         return 1

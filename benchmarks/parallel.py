@@ -204,7 +204,9 @@ def machine_speedup(problem: Any, points: list, chunk: int = 25) -> dict:
     return {"points": len(points), "one_s": one, "two_s": two, "speedup": one / two, "walls": walls}
 
 
-def timed_run(problem: Any, method: str, options: dict, budget: int, seed: int, where: dict, folder: Path, label: str) -> dict:
+def timed_run(
+    problem: Any, method: str, options: dict, budget: int, seed: int, where: dict, folder: Path, label: str
+) -> dict:
     """One timed, recorded run; returns its measurements."""
     db = folder / f"{label.replace(' ', '_').replace('=', '')}-{'_'.join(f'{k}{v}' for k, v in where.items())}.sqlite"
     for suffix in ("", "-wal", "-shm"):
@@ -265,7 +267,9 @@ def throughput(problem: Any, budget: int, seed: int, folder: Path, only: str | N
         runs: dict[int, list[dict]] = {1: [], 2: []}
         for _ in range(repeats):
             for workers in (1, 2):
-                runs[workers].append(timed_run(problem, method, options, budget, seed, {"workers": workers}, folder, label))
+                runs[workers].append(
+                    timed_run(problem, method, options, budget, seed, {"workers": workers}, folder, label)
+                )
         one = min(runs[1], key=lambda r: r["wall_s"])
         two = min(runs[2], key=lambda r: r["wall_s"])
         assert all(r["x"] == one["x"] and r["best"] == one["best"] for r in runs[1] + runs[2]), f"{label}: runs differ"
@@ -279,8 +283,12 @@ def throughput(problem: Any, budget: int, seed: int, folder: Path, only: str | N
             "walls": {w: [r["wall_s"] for r in rs] for w, rs in runs.items()},
         }
         rows.append(row)
-        spread = "" if repeats == 1 else (
-            f" | runs 1w {'/'.join(f'{w:.1f}' for w in row['walls'][1])} s, 2w {'/'.join(f'{w:.1f}' for w in row['walls'][2])} s"
+        spread = (
+            ""
+            if repeats == 1
+            else (
+                f" | runs 1w {'/'.join(f'{w:.1f}' for w in row['walls'][1])} s, 2w {'/'.join(f'{w:.1f}' for w in row['walls'][2])} s"
+            )
         )
         print(
             f"  {label:15} 1 worker {one['wall_s']:6.1f} s ({one['eval_per_s']:5.2f} eval/s) | 2 workers "
@@ -306,8 +314,15 @@ def dask_vs_pool(problem: Any, budget: int, seed: int, folder: Path, only: str |
         dask = min(runs["dask"], key=lambda r: r["wall_s"])
         assert all(r["x"] == pool["x"] for r in runs["dask"]), f"{label}: Dask and the pool differ"
         ratio = dask["eval_per_s"] / pool["eval_per_s"]
-        rows.append({"label": label, "dask": dask, "pool": pool, "ratio": ratio,
-                     "walls": {k: [r["wall_s"] for r in v] for k, v in runs.items()}})
+        rows.append(
+            {
+                "label": label,
+                "dask": dask,
+                "pool": pool,
+                "ratio": ratio,
+                "walls": {k: [r["wall_s"] for r in v] for k, v in runs.items()},
+            }
+        )
         print(
             f"  {label:15} pool {pool['wall_s']:6.1f} s ({pool['eval_per_s']:5.2f} eval/s) | Dask local:2 "
             f"{dask['wall_s']:6.1f} s ({dask['eval_per_s']:5.2f} eval/s) | Dask/pool throughput {ratio:.3f} | "
@@ -349,12 +364,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--budget", type=int, default=400, help="evaluations of each timed run (default: 400)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the timed runs (default: 0)")
-    parser.add_argument("--quality-budget", type=int, default=300, help="evaluations of each quality run (default: 300)")
+    parser.add_argument(
+        "--quality-budget", type=int, default=300, help="evaluations of each quality run (default: 300)"
+    )
     parser.add_argument("--seeds", type=int, default=10, help="seeds of the quality part (default: 10)")
     parser.add_argument("--duration", type=float, default=20.0, help="episode length, s (default: the paper's 20)")
     parser.add_argument("--parts", default="throughput,dask,quality", help="comma-separated parts to run")
-    parser.add_argument("--repeats", type=int, default=1, help="alternate 1- and 2-worker runs this many times, keep the fastest (default: 1)")
-    parser.add_argument("--only", default=None, help=f"comma-separated configurations (default: all of {[c[0] for c in CONFIGS]})")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="alternate 1- and 2-worker runs this many times, keep the fastest (default: 1)",
+    )
+    parser.add_argument(
+        "--only", default=None, help=f"comma-separated configurations (default: all of {[c[0] for c in CONFIGS]})"
+    )
     parser.add_argument("--dir", default=None, help="folder of the records files (default: a temporary one here)")
     parser.add_argument("--json", default=None, help="write every measurement to this file")
     args = parser.parse_args()
@@ -363,11 +387,15 @@ def main() -> None:
 
     problem = WalkTask(duration=args.duration).problem()
     parts = {p.strip() for p in args.parts.split(",") if p.strip()}
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
-          f"{platform.python_version()}, {platform.platform()}")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.python_implementation()} "
+        f"{platform.python_version()}, {platform.platform()}"
+    )
     print(f"walking task: {args.duration:g} s episodes, no energy limit")
-    out: dict[str, Any] = {"args": vars(args), "machine": {"arch": platform.machine(), "cores": os.cpu_count(),
-                                                          "platform": platform.platform()}}
+    out: dict[str, Any] = {
+        "args": vars(args),
+        "machine": {"arch": platform.machine(), "cores": os.cpu_count(), "platform": platform.platform()},
+    }
     with tempfile.TemporaryDirectory(dir=args.dir or ".", prefix="parallel-bench-") as tmp:
         folder = Path(tmp)
         if "throughput" in parts:
@@ -376,15 +404,21 @@ def main() -> None:
             records = [run for row in out["throughput"] for run in (row["one"], row["two"])]
             share = sum(r["record_seconds"] for r in records) / sum(r["eval_seconds_sum"] for r in records)
             ms = 1000 * sum(r["record_seconds"] for r in records) / sum(r["evaluations"] for r in records)
-            print(f"  recording: {ms:.2f} ms per evaluation on average, {100 * share:.2f}% of evaluation time "
-                  f"(worst run {100 * max(r['record_share_of_eval'] for r in records):.2f}%)")
+            print(
+                f"  recording: {ms:.2f} ms per evaluation on average, {100 * share:.2f}% of evaluation time "
+                f"(worst run {100 * max(r['record_share_of_eval'] for r in records):.2f}%)"
+            )
             out["recording"] = {"ms_per_record": ms, "share_of_eval": share}
             for row in out["throughput"]:
                 if row["label"] == "AA k=4 pipeline":
-                    print("\nthe machine's own 2-vs-1 speedup for the episodes of AA k=4 pipeline, evaluated in chunks:")
+                    print(
+                        "\nthe machine's own 2-vs-1 speedup for the episodes of AA k=4 pipeline, evaluated in chunks:"
+                    )
                     base = machine_speedup(problem, row["one"]["points"])
                     out["machine"] = base
-                    print(f"  1 worker {base['one_s']:.1f} s, 2 workers {base['two_s']:.1f} s: speedup {base['speedup']:.2f}")
+                    print(
+                        f"  1 worker {base['one_s']:.1f} s, 2 workers {base['two_s']:.1f} s: speedup {base['speedup']:.2f}"
+                    )
         if "dask" in parts:
             print(f"\nDask local:2 against the 2-worker process pool ({args.budget} evaluations, seed {args.seed})")
             out["dask"] = dask_vs_pool(problem, args.budget, args.seed, folder, args.only, args.repeats)

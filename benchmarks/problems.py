@@ -79,7 +79,9 @@ class BenchmarkProblem:
         """Number of variables."""
         return len(self.bounds)
 
-    def problem(self, function: Callable[[np.ndarray], tuple[float, tuple[float, ...]]] | None = None) -> alliance.Problem:
+    def problem(
+        self, function: Callable[[np.ndarray], tuple[float, tuple[float, ...]]] | None = None
+    ) -> alliance.Problem:
         """The :class:`alliance.Problem`: the objective, and the constraint values as resources limited to 0.
 
         Args:
@@ -141,12 +143,15 @@ def sphere_tight(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
 
 TIGHT = 20.0  # sphere9_tight: sum x_i <= -TIGHT
 
+
 # -- CEC 2006 ---------------------------------------------------------------------------------------------
 def g01(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
     """CEC 2006 G01 (13 variables, 9 linear inequality constraints)."""
     x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, x12, x13 = x.tolist()
-    f = 5.0 * (x1 + x2 + x3 + x4) - 5.0 * (x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4) - (
-        x5 + x6 + x7 + x8 + x9 + x10 + x11 + x12 + x13
+    f = (
+        5.0 * (x1 + x2 + x3 + x4)
+        - 5.0 * (x1 * x1 + x2 * x2 + x3 * x3 + x4 * x4)
+        - (x5 + x6 + x7 + x8 + x9 + x10 + x11 + x12 + x13)
     )
     g = (
         2 * x1 + 2 * x2 + x10 + x11 - 10,
@@ -183,8 +188,20 @@ def g07(x: np.ndarray) -> tuple[float, tuple[float, ...]]:
     """CEC 2006 G07 (10 variables, 3 linear and 5 nonlinear inequality constraints)."""
     x1, x2, x3, x4, x5, x6, x7, x8, x9, x10 = x.tolist()
     f = (
-        x1 * x1 + x2 * x2 + x1 * x2 - 14 * x1 - 16 * x2 + (x3 - 10) ** 2 + 4 * (x4 - 5) ** 2 + (x5 - 3) ** 2
-        + 2 * (x6 - 1) ** 2 + 5 * x7 * x7 + 7 * (x8 - 11) ** 2 + 2 * (x9 - 10) ** 2 + (x10 - 7) ** 2 + 45
+        x1 * x1
+        + x2 * x2
+        + x1 * x2
+        - 14 * x1
+        - 16 * x2
+        + (x3 - 10) ** 2
+        + 4 * (x4 - 5) ** 2
+        + (x5 - 3) ** 2
+        + 2 * (x6 - 1) ** 2
+        + 5 * x7 * x7
+        + 7 * (x8 - 11) ** 2
+        + 2 * (x9 - 10) ** 2
+        + (x10 - 7) ** 2
+        + 45
     )
     g = (
         4 * x1 + 5 * x2 - 3 * x7 + 9 * x8 - 105,
@@ -225,56 +242,122 @@ PROBLEMS: dict[str, BenchmarkProblem] = {
     p.name: p
     for p in (
         BenchmarkProblem(
-            "sphere9", ((-5.12, 5.12),) * DIM, sphere, 0, 0.0, (SHIFT,) * DIM,
+            "sphere9",
+            ((-5.12, 5.12),) * DIM,
+            sphere,
+            0,
+            0.0,
+            (SHIFT,) * DIM,
             f"sphere, 9-D, optimum at x_i = {SHIFT}",
         ),
         BenchmarkProblem(
-            "rastrigin9", ((-5.12, 5.12),) * DIM, rastrigin, 0, 0.0, (SHIFT,) * DIM,
+            "rastrigin9",
+            ((-5.12, 5.12),) * DIM,
+            rastrigin,
+            0,
+            0.0,
+            (SHIFT,) * DIM,
             f"Rastrigin, 9-D, optimum at x_i = {SHIFT}",
         ),
         BenchmarkProblem(
-            "ellipsoid9", ((-5.12, 5.12),) * DIM, ellipsoid, 0, 0.0, (SHIFT,) * DIM,
+            "ellipsoid9",
+            ((-5.12, 5.12),) * DIM,
+            ellipsoid,
+            0,
+            0.0,
+            (SHIFT,) * DIM,
             f"ellipsoid of condition 1e4, 9-D, optimum at x_i = {SHIFT}",
         ),
         BenchmarkProblem(
-            "sphere9_limit", ((-5.12, 5.12),) * DIM, sphere_limit, 1, DIM * SHIFT**2, (0.0,) * DIM,
+            "sphere9_limit",
+            ((-5.12, 5.12),) * DIM,
+            sphere_limit,
+            1,
+            DIM * SHIFT**2,
+            (0.0,) * DIM,
             "sphere, 9-D, with the linear limit sum x_i <= 0 (binding; half the box feasible)",
         ),
         BenchmarkProblem(
-            "sphere9_tight", ((-5.12, 5.12),) * DIM, sphere_tight, 1, DIM * (SHIFT + TIGHT / DIM) ** 2,
+            "sphere9_tight",
+            ((-5.12, 5.12),) * DIM,
+            sphere_tight,
+            1,
+            DIM * (SHIFT + TIGHT / DIM) ** 2,
             (-TIGHT / DIM,) * DIM,
             "sphere, 9-D, with the linear limit sum x_i <= -20 (binding; 1.2% of the box feasible)",
         ),
         BenchmarkProblem(
-            "g01", ((0.0, 1.0),) * 9 + ((0.0, 100.0),) * 3 + ((0.0, 1.0),), g01, 9, -15.0,
+            "g01",
+            ((0.0, 1.0),) * 9 + ((0.0, 100.0),) * 3 + ((0.0, 1.0),),
+            g01,
+            9,
+            -15.0,
             (1.0,) * 9 + (3.0,) * 3 + (1.0,),
             "CEC 2006 G01, 13-D, 9 linear constraints",
         ),
         BenchmarkProblem(
-            "g04", ((78.0, 102.0), (33.0, 45.0), (27.0, 45.0), (27.0, 45.0), (27.0, 45.0)), g04, 6,
-            -30665.538671783, (78.0, 33.0, 29.9952560256815985, 45.0, 36.7758129057882073),
+            "g04",
+            ((78.0, 102.0), (33.0, 45.0), (27.0, 45.0), (27.0, 45.0), (27.0, 45.0)),
+            g04,
+            6,
+            -30665.538671783,
+            (78.0, 33.0, 29.9952560256815985, 45.0, 36.7758129057882073),
             "CEC 2006 G04, 5-D, 6 nonlinear constraints",
         ),
         BenchmarkProblem(
-            "g06", ((13.0, 100.0), (0.0, 100.0)), g06, 2, -6961.813875580, (14.095, _G06_X2),
+            "g06",
+            ((13.0, 100.0), (0.0, 100.0)),
+            g06,
+            2,
+            -6961.813875580,
+            (14.095, _G06_X2),
             "CEC 2006 G06, 2-D, 2 nonlinear constraints",
         ),
         BenchmarkProblem(
-            "g07", ((-10.0, 10.0),) * 10, g07, 8, 24.306209068,
-            (2.171997834812, 2.363679362798, 8.773925117415, 5.095984215855, 0.990655966387,
-             1.430578427576, 1.321647038816, 9.828728107011, 8.280094195305, 8.375923511901),
+            "g07",
+            ((-10.0, 10.0),) * 10,
+            g07,
+            8,
+            24.306209068,
+            (
+                2.171997834812,
+                2.363679362798,
+                8.773925117415,
+                5.095984215855,
+                0.990655966387,
+                1.430578427576,
+                1.321647038816,
+                9.828728107011,
+                8.280094195305,
+                8.375923511901,
+            ),
             "CEC 2006 G07, 10-D, 3 linear + 5 nonlinear constraints",
         ),
         BenchmarkProblem(
-            "g08", ((1e-5, 10.0), (1e-5, 10.0)), g08, 2, -0.0958250414180359,
+            "g08",
+            ((1e-5, 10.0), (1e-5, 10.0)),
+            g08,
+            2,
+            -0.0958250414180359,
             (1.22797135260752599, 4.24537336612274885),
             "CEC 2006 G08, 2-D, 2 nonlinear constraints",
         ),
         BenchmarkProblem(
-            "g10", ((100.0, 10000.0),) + ((1000.0, 10000.0),) * 2 + ((10.0, 1000.0),) * 5, g10, 6,
+            "g10",
+            ((100.0, 10000.0),) + ((1000.0, 10000.0),) * 2 + ((10.0, 1000.0),) * 5,
+            g10,
+            6,
             7049.24802052867,
-            (579.306685017979589, 1359.97067807935605, 5109.97065743133317, 182.01769963061534,
-             295.601173702746792, 217.982300369384632, 286.41652592786852, 395.601173702746735),
+            (
+                579.306685017979589,
+                1359.97067807935605,
+                5109.97065743133317,
+                182.01769963061534,
+                295.601173702746792,
+                217.982300369384632,
+                286.41652592786852,
+                395.601173702746735,
+            ),
             "CEC 2006 G10, 8-D, 3 linear + 3 nonlinear constraints",
         ),
     )

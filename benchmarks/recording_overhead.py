@@ -37,7 +37,11 @@ def _evaluations(n: int, seed: int = 0) -> list[tuple[np.ndarray, Evaluation]]:
     out = []
     for _ in range(n):
         point = rng.uniform(-1, 1, DIM)
-        info = {"distance": float(rng.uniform(0, 3)), "energy": [float(v) for v in rng.uniform(0, 5, 12)], "fell": False}
+        info = {
+            "distance": float(rng.uniform(0, 3)),
+            "energy": [float(v) for v in rng.uniform(0, 5, 12)],
+            "fell": False,
+        }
         out.append((point, Evaluation(float(rng.normal()), (float(rng.uniform(0, 60)),), info=info, seconds=0.1)))
     return out
 
@@ -137,12 +141,16 @@ def main() -> None:
             full = _summary("SQLite, WAL, synchronous=FULL", time_records(storage, args.records))
     _summary("in memory", time_records(InMemoryStorage(), args.records))
     fast, general = row_building(args.records)
-    print(f"  encoding a record's point and resources: {fast:.3f} ms with the codec's fast path, "
-          f"{general:.3f} ms with the general JSON encoder")
+    print(
+        f"  encoding a record's point and resources: {fast:.3f} ms with the codec's fast path, "
+        f"{general:.3f} ms with the general JSON encoder"
+    )
 
     print("\nRecording as a share of evaluation time (default storage, synchronous=NORMAL):")
     for seconds in (0.1, 0.2):
-        print(f"  {seconds:.1f} s evaluation: {normal / (10 * seconds):.3f}% (FULL: {full / (10 * seconds):.3f}%); target < 2%")
+        print(
+            f"  {seconds:.1f} s evaluation: {normal / (10 * seconds):.3f}% (FULL: {full / (10 * seconds):.3f}%); target < 2%"
+        )
     print(
         "  (with N workers the main process records N evaluations per evaluation time: busy "
         f"{normal / 100:.2%} x N of a 0.1 s evaluation, in parallel with the workers)"

@@ -84,10 +84,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=20.0, help="seconds of one episode (default 20)")
     parser.add_argument("--method", default="alliance", help="the optimizer (default: the paper's AA)")
     parser.add_argument("--perturb", default="default", help="perturbation preset (default: default)")
-    parser.add_argument("--around-reference", type=float, default=0.1, metavar="SHARE",
-                        help="search a box of +/- SHARE of each range around the reference gait, so that the "
-                             "candidates walk as in a search under way (default 0.1; 0: the whole box, whose "
-                             "first candidates fall at once)")
+    parser.add_argument(
+        "--around-reference",
+        type=float,
+        default=0.1,
+        metavar="SHARE",
+        help="search a box of +/- SHARE of each range around the reference gait, so that the "
+        "candidates walk as in a search under way (default 0.1; 0: the whole box, whose "
+        "first candidates fall at once)",
+    )
     args = parser.parse_args(argv)
 
     from alliance.harness import SQLiteStorage, make_executor
@@ -108,14 +113,23 @@ def main(argv: list[str] | None = None) -> int:
         half = args.around_reference * span
         centre = np.array(REFERENCE_GAIT)
         bounds = np.column_stack([np.maximum(problem.lower, centre - half), np.minimum(problem.upper, centre + half)])
-        problem = Problem(bounds, problem.function, problem.resource_limits, problem.names, name=problem.name,
-                          version=problem.version + f"/around-reference={args.around_reference:g}", engine=problem.engine)
+        problem = Problem(
+            bounds,
+            problem.function,
+            problem.resource_limits,
+            problem.names,
+            name=problem.name,
+            version=problem.version + f"/around-reference={args.around_reference:g}",
+            engine=problem.engine,
+        )
     counts = [int(c) for c in args.workers.split(",")]
-    print(f"{args.method} on the robust walking problem: K = {args.episodes} episodes of {args.duration:g} s per "
-          f"candidate, perturbation {args.perturb}, {args.budget} candidates"
-          f"{f' around the reference gait (+/- {args.around_reference:g} of each range)' if args.around_reference else ''}"
-          f"; machine {platform.machine()}, "
-          f"{os.cpu_count()} cores, Python {platform.python_version()}")
+    print(
+        f"{args.method} on the robust walking problem: K = {args.episodes} episodes of {args.duration:g} s per "
+        f"candidate, perturbation {args.perturb}, {args.budget} candidates"
+        f"{f' around the reference gait (+/- {args.around_reference:g} of each range)' if args.around_reference else ''}"
+        f"; machine {platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}"
+    )
     print(f"{'workers':>8} {'wall s':>8} {'episodes/s':>11} {'speed-up':>9} {'recording':>10}")
     first = None
     results = []
@@ -131,11 +145,16 @@ def main(argv: list[str] | None = None) -> int:
             results.append(outcome.result)
             first = first or wall
             share = storage.record_seconds / max(storage.evaluation_seconds, 1e-12)
-            print(f"{workers:>8} {wall:>8.1f} {args.budget * args.episodes / wall:>11.2f} {first / wall:>8.2f}x "
-                  f"{100 * share:>9.2f}%", flush=True)
+            print(
+                f"{workers:>8} {wall:>8.1f} {args.budget * args.episodes / wall:>11.2f} {first / wall:>8.2f}x "
+                f"{100 * share:>9.2f}%",
+                flush=True,
+            )
     for workers in counts[1:]:
-        print(f"the machine's ceiling: {workers} processes run {8 * workers} bare reference episodes "
-              f"{machine_ceiling(workers, 8 * workers, args.duration):.2f}x as fast as one process does")
+        print(
+            f"the machine's ceiling: {workers} processes run {8 * workers} bare reference episodes "
+            f"{machine_ceiling(workers, 8 * workers, args.duration):.2f}x as fast as one process does"
+        )
     same = all(r == results[0] for r in results)
     print(f"same result with every worker count: {same}")
     print("recording: the driver's time in storage.record against the episodes' own time (summed over pieces)")

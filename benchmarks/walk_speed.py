@@ -57,10 +57,14 @@ def main() -> None:
     n_steps = task.n_control_steps * task.substeps
     controls = []
     outcome = task.run(REFERENCE_GAIT, on_step=lambda m, d: controls.append(d.ctrl.copy()))
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}")
-    print(f"model {model.nq} qpos, {model.nv} dof, {model.nu} motors; step {task.timestep * 1e3:g} ms, "
-          f"{task.substeps} per 20 ms control step, {n_steps} physics steps per 20 s episode")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+        f"Python {platform.python_version()}, MuJoCo {mujoco.__version__}"
+    )
+    print(
+        f"model {model.nq} qpos, {model.nv} dof, {model.nu} motors; step {task.timestep * 1e3:g} ms, "
+        f"{task.substeps} per 20 ms control step, {n_steps} physics steps per 20 s episode"
+    )
     print(f"reference gait: {outcome.speed:.3f} m/s, {outcome.energy:.1f} J, fell: {outcome.fell}")
 
     episode, nstep, replay = [], [], []
@@ -83,8 +87,10 @@ def main() -> None:
         replay.append(time.perf_counter() - start)
 
     t_ep, t_nstep, t_replay = (statistics.median(v) for v in (episode, nstep, replay))
-    print(f"episode:            {t_ep * 1e3:8.1f} ms  (min {min(episode) * 1e3:.1f}), "
-          f"real-time factor {task.duration / t_ep:.0f}x, {t_ep / n_steps * 1e6:.1f} us per physics step")
+    print(
+        f"episode:            {t_ep * 1e3:8.1f} ms  (min {min(episode) * 1e3:.1f}), "
+        f"real-time factor {task.duration / t_ep:.0f}x, {t_ep / n_steps * 1e6:.1f} us per physics step"
+    )
     print(f"mj_step nstep=n:    {t_nstep * 1e3:8.1f} ms  ratio episode/nstep  = {t_ep / t_nstep:.3f}")
     print(f"mj_step replay:     {t_replay * 1e3:8.1f} ms  ratio episode/replay = {t_ep / t_replay:.3f}")
 
@@ -96,8 +102,10 @@ def main() -> None:
     for workers in (1, 2):
         ref_rate = _throughput(task.timestep, reference, workers)
         rnd_rate = _throughput(task.timestep, random, workers)
-        print(f"{workers} process(es): {ref_rate:6.2f} episodes/s (reference gait, 20 s each), "
-              f"{rnd_rate:6.1f} episodes/s (uniform random parameters, most fall early)")
+        print(
+            f"{workers} process(es): {ref_rate:6.2f} episodes/s (reference gait, 20 s each), "
+            f"{rnd_rate:6.1f} episodes/s (uniform random parameters, most fall early)"
+        )
 
 
 if __name__ == "__main__":

@@ -76,7 +76,18 @@ TRIED: dict[str, dict[str, Any]] = {
 def defaults_text() -> str:
     """The adaptive AA's defaults that differ from the paper's AA, as ``key=value`` text."""
     base = AdaptiveConfig()
-    keys = ("n_tribes", "replace", "box", "carry", "shape", "weights", "restart_below", "patience", "tribe_growth", "infeasible")
+    keys = (
+        "n_tribes",
+        "replace",
+        "box",
+        "carry",
+        "shape",
+        "weights",
+        "restart_below",
+        "patience",
+        "tribe_growth",
+        "infeasible",
+    )
     return ", ".join(f"{k}={getattr(base, k)!r}" for k in keys)
 
 
@@ -121,7 +132,9 @@ def table(runs: list[optimizers.Run], problem_names: list[str], variants: dict[s
             if label != "defaults":
                 _, p = mannwhitneyu(base, mine, alternative="two-sided")
                 a = optimizers._vargha_delaney(base, mine)
-                cell += f"<br>A={a:.2f}, p={p:.2g}" + (" **↑**" if p < 0.05 and a > 0.5 else " **↓**" if p < 0.05 else "")
+                cell += f"<br>A={a:.2f}, p={p:.2g}" + (
+                    " **↑**" if p < 0.05 and a > 0.5 else " **↓**" if p < 0.05 else ""
+                )
             cells.append(cell)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     what = "switching that component off" if variants is VARIANTS else "switching that option on"
@@ -143,10 +156,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--raw", type=Path, help="save every run as JSON to FILE")
     parser.add_argument("--render", type=Path, help="print the table from saved runs instead of running")
-    parser.add_argument("--tried", action="store_true",
-                        help="run what was tried and left off (each option switched on in turn) instead of the ablation")
-    parser.add_argument("--only", action="append", metavar="NAME",
-                        help="run only this variant (its name as in the table's header); repeatable")
+    parser.add_argument(
+        "--tried",
+        action="store_true",
+        help="run what was tried and left off (each option switched on in turn) instead of the ablation",
+    )
+    parser.add_argument(
+        "--only",
+        action="append",
+        metavar="NAME",
+        help="run only this variant (its name as in the table's header); repeatable",
+    )
     args = parser.parse_args(argv)
     args.variants = TRIED if args.tried else VARIANTS
     if args.only:
@@ -167,8 +187,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.raw:
             args.raw.write_text(json.dumps({"meta": meta, "runs": [asdict(r) for r in runs]}, indent=1))
     names = [n for n in bench_problems.PROBLEMS if any(r.problem == n for r in runs)]
-    print(f"Adaptive AA defaults: {defaults_text()}. Budget {meta['budget']}, seeds 0..{meta['seeds'] - 1}; "
-          f"{meta['elapsed_s'] / 60:.1f} min.\n")
+    print(
+        f"Adaptive AA defaults: {defaults_text()}. Budget {meta['budget']}, seeds 0..{meta['seeds'] - 1}; "
+        f"{meta['elapsed_s'] / 60:.1f} min.\n"
+    )
     print("\n".join(table(runs, names, args.variants)))
     crashed = [r for r in runs if r.error]
     for r in crashed:

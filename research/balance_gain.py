@@ -59,8 +59,16 @@ def _gains(text: str) -> list[float]:
     return gains
 
 
-def score(params: list[float], gain: float, episodes: int, perturbation: str, seed: int, pool,
-          reflex: str = "balance", fixed: dict[str, float] | None = None) -> dict:
+def score(
+    params: list[float],
+    gain: float,
+    episodes: int,
+    perturbation: str,
+    seed: int,
+    pool,
+    reflex: str = "balance",
+    fixed: dict[str, float] | None = None,
+) -> dict:
     """Falls, mean speed and the unperturbed speed of one gait under one gain of ``reflex``, on the development
     episodes; the other reflexes' gains are ``fixed`` (keyword arguments of ``WalkTask``; missing: 0)."""
     from alliance.walk import WalkTask
@@ -72,36 +80,71 @@ def score(params: list[float], gain: float, episodes: int, perturbation: str, se
         raise SystemExit(f"the development episodes failed: {evaluation.message}")
     falls = round(float(evaluation.info["fall_share"]) * episodes)
     plain = task.run(params)
-    return {"gain": gain, "falls": falls, "speed": float(evaluation.info["speed"]), "unperturbed": plain.speed,
-            "unperturbed_fell": plain.fell}
+    return {
+        "gain": gain,
+        "falls": falls,
+        "speed": float(evaluation.info["speed"]),
+        "unperturbed": plain.speed,
+        "unperturbed_fell": plain.fell,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
-    parser.add_argument("--gaits", nargs="+", default=["reference"], metavar="GAIT",
-                        help="presets (reference, robust, balanced, sidestep, stepping) or JSON parameters files (default: reference)")
-    parser.add_argument("--gains", type=_gains, default=[0.0, 0.1, 0.2, 0.3], metavar="K[,K2,...]",
-                        help="gains of the reflex, rad per m/s (default: 0,0.1,0.2,0.3)")
-    parser.add_argument("--reflex", choices=REFLEXES, default="balance",
-                        help="which reflex's gain --gains sets (default: balance, the forward one)")
+    parser.add_argument(
+        "--gaits",
+        nargs="+",
+        default=["reference"],
+        metavar="GAIT",
+        help="presets (reference, robust, balanced, sidestep, stepping) or JSON parameters files (default: reference)",
+    )
+    parser.add_argument(
+        "--gains",
+        type=_gains,
+        default=[0.0, 0.1, 0.2, 0.3],
+        metavar="K[,K2,...]",
+        help="gains of the reflex, rad per m/s (default: 0,0.1,0.2,0.3)",
+    )
+    parser.add_argument(
+        "--reflex",
+        choices=REFLEXES,
+        default="balance",
+        help="which reflex's gain --gains sets (default: balance, the forward one)",
+    )
     for key, reflex in REFLEX_GAINS.items():
-        parser.add_argument(reflex_flag(key), type=float, default=None, metavar="K",
-                            help=f"the {reflex.name}'s gain, {reflex.unit}, in [0, {reflex.most:g}], held fixed while "
-                                 "another reflex is swept (default: 0)")
+        parser.add_argument(
+            reflex_flag(key),
+            type=float,
+            default=None,
+            metavar="K",
+            help=f"the {reflex.name}'s gain, {reflex.unit}, in [0, {reflex.most:g}], held fixed while "
+            "another reflex is swept (default: 0)",
+        )
     parser.add_argument("--episodes", type=int, default=100, metavar="N", help="development episodes (default: 100)")
-    parser.add_argument("--perturb", default="default", type=perturbation_spec,
-                        help="perturbation of the episodes: a preset or JSON (default: default)")
-    parser.add_argument("--seed", type=int, default=100, metavar="S",
-                        help="seed of the development episodes, >= 4 (default: 100; 0 trains, 1-3 select)")
+    parser.add_argument(
+        "--perturb",
+        default="default",
+        type=perturbation_spec,
+        help="perturbation of the episodes: a preset or JSON (default: default)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=100,
+        metavar="S",
+        help="seed of the development episodes, >= 4 (default: 100; 0 trains, 1-3 select)",
+    )
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--write", type=Path, help="also write the Markdown table to FILE")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be at least 1, got {args.episodes}")
     if getattr(args, args.reflex) is not None:
-        parser.error(f"{reflex_flag(args.reflex)} holds the {REFLEX_GAINS[args.reflex].name} fixed while another "
-                     "reflex is swept; "
-                     f"with --reflex {args.reflex}, give its gains in --gains")
+        parser.error(
+            f"{reflex_flag(args.reflex)} holds the {REFLEX_GAINS[args.reflex].name} fixed while another "
+            "reflex is swept; "
+            f"with --reflex {args.reflex}, give its gains in --gains"
+        )
     fixed = {key: getattr(args, key) for key in REFLEXES if getattr(args, key)}
     if args.seed < 4:
         parser.error(f"--seed must be at least 4 (0 is the training set, 1-3 the selection sets), got {args.seed}")
@@ -143,11 +186,19 @@ def main(argv: list[str] | None = None) -> int:
                 lines.append(
                     f"| {name} | {gain:g} | {k}/{n} [{100 * low:.0f}–{100 * high:.0f}%] | {row['speed']:.3f} | "
                     f"{row['unperturbed']:.3f}{' !' if row['unperturbed_fell'] else ''} | "
-                    f"{'–' if p is None else f'{p:.2g}'} |")
-                print(f"{name} {args.reflex}={gain:g}: {k}/{n} fell, {row['speed']:.3f} m/s "
-                      f"({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
-    lines += ["", f"The first gain of each gait is the baseline of its Fisher tests; `!`: the unperturbed episode "
-              f"falls. Wall time {(time.perf_counter() - start) / 60:.1f} min."]
+                    f"{'–' if p is None else f'{p:.2g}'} |"
+                )
+                print(
+                    f"{name} {args.reflex}={gain:g}: {k}/{n} fell, {row['speed']:.3f} m/s "
+                    f"({time.perf_counter() - start:.0f} s)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    lines += [
+        "",
+        f"The first gain of each gait is the baseline of its Fisher tests; `!`: the unperturbed episode "
+        f"falls. Wall time {(time.perf_counter() - start) / 60:.1f} min.",
+    ]
     text = "\n".join(lines)
     print(text)
     if args.write:

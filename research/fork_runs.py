@@ -60,8 +60,15 @@ class Reuse:
         return self.problem.evaluate(x)
 
 
-def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any], target: Storage, name: str,
-         budget: int | None = None) -> tuple[RunOutcome, Reuse]:
+def fork(
+    source: Storage,
+    run: str,
+    problem: Problem,
+    options: Mapping[str, Any],
+    target: Storage,
+    name: str,
+    budget: int | None = None,
+) -> tuple[RunOutcome, Reuse]:
     """Run the recorded run ``run`` of ``source`` again with ``options`` added, as run ``name`` of ``target``.
 
     Args:
@@ -92,10 +99,24 @@ def fork(source: Storage, run: str, problem: Problem, options: Mapping[str, Any]
             f"not on {problem.name!r} version {problem.version!r}"
         )
     reuse = Reuse(problem, source.evaluations(run))
-    served = Problem(problem.bounds, reuse, problem.resource_limits, problem.names, name=problem.name,
-                     version=problem.version, engine=problem.engine)
-    outcome = run_recorded(served, s["method"], s["budget"] if budget is None else budget, s["seed"],
-                           {**s["options"], **options}, target, name)
+    served = Problem(
+        problem.bounds,
+        reuse,
+        problem.resource_limits,
+        problem.names,
+        name=problem.name,
+        version=problem.version,
+        engine=problem.engine,
+    )
+    outcome = run_recorded(
+        served,
+        s["method"],
+        s["budget"] if budget is None else budget,
+        s["seed"],
+        {**s["options"], **options},
+        target,
+        name,
+    )
     return outcome, reuse
 
 
@@ -111,7 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--db", required=True, help="the experiment's records file")
     parser.add_argument("--experiment", required=True, help="the experiment's name (e.g. paper-unconstrained)")
     parser.add_argument("--arm", required=True, help="the arm whose runs are forked")
-    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help="an option of the arm's method; repeatable")
+    parser.add_argument(
+        "--option", action="append", default=[], metavar="KEY=VALUE", help="an option of the arm's method; repeatable"
+    )
     parser.add_argument("--as", dest="label", required=True, help="the fork's arm name in the output records")
     parser.add_argument("--out", required=True, help="records file for the forks (not the experiment's)")
     parser.add_argument("--seeds", default=None, help="seeds to fork (default: the experiment's), e.g. 0-4 or 0,3")
@@ -120,7 +143,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no records file at {args.db}", file=sys.stderr)
         return 2
     if Path(args.out).resolve() == Path(args.db).resolve():
-        print("error: --out must be another file than --db: the experiment's records stay as the experiment made them", file=sys.stderr)
+        print(
+            "error: --out must be another file than --db: the experiment's records stay as the experiment made them",
+            file=sys.stderr,
+        )
         return 2
     try:
         options = parse_options(args.option)
@@ -131,8 +157,11 @@ def main(argv: list[str] | None = None) -> int:
                 return 2
             experiment = data.experiment
             if data.arm(args.arm) is None:
-                print(f"error: experiment {args.experiment!r} has no arm {args.arm!r}; arms: "
-                      f"{', '.join(a.name for a in data.arms)}", file=sys.stderr)
+                print(
+                    f"error: experiment {args.experiment!r} has no arm {args.arm!r}; arms: "
+                    f"{', '.join(a.name for a in data.arms)}",
+                    file=sys.stderr,
+                )
                 return 2
             seeds = parse_seeds(args.seeds) if args.seeds else experiment.seeds
             problem = experiment.problem(data.limit)
@@ -146,23 +175,30 @@ def main(argv: list[str] | None = None) -> int:
                 outcome, reuse = fork(source, experiment.run_name(args.arm, seed), problem, options, target, name)
                 final = final_distance(target, name, problem.resource_limits, data.initial_distance)
                 finals[args.label].append(final)
-                print(f"{name}: {final:.3f} m left ({args.arm}: {source_final.get(seed, math.nan):.3f}), "
-                      f"{reuse.reused} evaluations reused, {reuse.simulated} simulated, {outcome.replayed} served "
-                      f"from the fork's own records, "
-                      f"{time.perf_counter() - start:.0f} s", flush=True)
+                print(
+                    f"{name}: {final:.3f} m left ({args.arm}: {source_final.get(seed, math.nan):.3f}), "
+                    f"{reuse.reused} evaluations reused, {reuse.simulated} simulated, {outcome.replayed} served "
+                    f"from the fork's own records, "
+                    f"{time.perf_counter() - start:.0f} s",
+                    flush=True,
+                )
     except (AllianceError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     mine = finals[args.label]
-    print(f"\n{args.label} = {args.arm} with {options}, seeds {', '.join(map(str, seeds))}; final distance to B of "
-          f"each run's best feasible gait, m (the initial distance, {data.initial_distance:.2f} m, if none)\n")
+    print(
+        f"\n{args.label} = {args.arm} with {options}, seeds {', '.join(map(str, seeds))}; final distance to B of "
+        f"each run's best feasible gait, m (the initial distance, {data.initial_distance:.2f} m, if none)\n"
+    )
     print("| arm | runs | median | IQR | A (the fork nearer) | p (Mann–Whitney U, two-sided) |")
     print("|---|---:|---:|---|---:|---:|")
     for arm, values in finals.items():
         if not values:
             continue
         q1, q3 = np.percentile(values, [25, 75])
-        compare = "" if arm == args.label else f" {vargha_delaney(mine, values):.2f} | {mann_whitney(mine, values):.3g} |"
+        compare = (
+            "" if arm == args.label else f" {vargha_delaney(mine, values):.2f} | {mann_whitney(mine, values):.3g} |"
+        )
         print(f"| {arm} | {len(values)} | {np.median(values):.2f} | {q1:.2f}–{q3:.2f} |" + (compare or " – | – |"))
     return 0
 

@@ -73,9 +73,17 @@ def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
             continue
         seen.add(r.point)
         info = r.evaluation.info
-        out.append({"run": run, "idx": r.index, "params": list(r.point), "train_distance": float(r.evaluation.objective),
-                    "train_fall_share": float(info["fall_share"]), "train_speed": float(info["speed"]),
-                    "train_episodes": len(info["episodes"])})  # K, or K + M for a verified candidate
+        out.append(
+            {
+                "run": run,
+                "idx": r.index,
+                "params": list(r.point),
+                "train_distance": float(r.evaluation.objective),
+                "train_fall_share": float(info["fall_share"]),
+                "train_speed": float(info["speed"]),
+                "train_episodes": len(info["episodes"]),
+            }
+        )  # K, or K + M for a verified candidate
         if len(out) == top:
             break
     return out
@@ -83,6 +91,7 @@ def candidates(path: Path, run: str, top: int) -> list[dict[str, Any]]:
 
 def rank(max_falls: float | None) -> Callable[[dict[str, Any]], tuple]:
     """The order of a race: what goes on after a stage, and the pick (the first) after the last."""
+
     def key(c: dict[str, Any]) -> tuple:
         share, distance = c["sel_fall_share"], c["sel_distance"]
         if max_falls is None:
@@ -90,11 +99,20 @@ def rank(max_falls: float | None) -> Callable[[dict[str, Any]], tuple]:
         if share <= max_falls:
             return (0, distance, 0.0, c["run"], c["idx"])
         return (1, share, distance, c["run"], c["idx"])
+
     return key
 
 
-def race(rows: list[dict[str, Any]], stages: list[int], keep: int, seed: int, perturbation: str, pool: Any,
-         max_falls: float | None, gains: dict[str, float] | None = None) -> list[dict[str, Any]]:
+def race(
+    rows: list[dict[str, Any]],
+    stages: list[int],
+    keep: int,
+    seed: int,
+    perturbation: str,
+    pool: Any,
+    max_falls: float | None,
+    gains: dict[str, float] | None = None,
+) -> list[dict[str, Any]]:
     """Score ``rows`` stage by stage, the best ``keep`` going on; the finalists, best first.
 
     Stage i is the robust problem of ``perturbation`` on ``stages[i]`` episodes with seed ``seed + i``, for the
@@ -135,34 +153,68 @@ def stage_sizes(text: str) -> list[int]:
     except ValueError:
         sizes = []
     if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"expected episodes per stage, whole numbers of at least 1 separated by "
-                                         f"commas (e.g. 32 or 32,64), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected episodes per stage, whole numbers of at least 1 separated by "
+            f"commas (e.g. 32 or 32,64), got {text!r}"
+        )
     return sizes
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
-    parser.add_argument("--gaits", type=Path, nargs="+", required=True, metavar="FILE.json",
-                        help="robust_search.py --gaits outputs: the runs (label -> row with perturbation)")
+    parser.add_argument(
+        "--gaits",
+        type=Path,
+        nargs="+",
+        required=True,
+        metavar="FILE.json",
+        help="robust_search.py --gaits outputs: the runs (label -> row with perturbation)",
+    )
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--top", type=int, default=30, help="candidates per run (default 30)")
-    parser.add_argument("--episodes", type=stage_sizes, default=[16], metavar="M[,M2,...]",
-                        help="selection episodes per candidate (default 16); several, comma-separated, for stages")
-    parser.add_argument("--keep", type=int, default=10, help="with stages: candidates that go on after each stage (default 10)")
-    parser.add_argument("--max-falls", type=float, default=None, metavar="P",
-                        help="pick the fastest candidate whose selection fall share is at most P (default: the fewest falls)")
-    parser.add_argument("--perturb", metavar="P", type=perturbation_spec, help="perturbation of the selection episodes, a preset or JSON "
-                        "(default: each run's training perturbation; give the held-out one for runs trained on another)")
+    parser.add_argument(
+        "--episodes",
+        type=stage_sizes,
+        default=[16],
+        metavar="M[,M2,...]",
+        help="selection episodes per candidate (default 16); several, comma-separated, for stages",
+    )
+    parser.add_argument(
+        "--keep", type=int, default=10, help="with stages: candidates that go on after each stage (default 10)"
+    )
+    parser.add_argument(
+        "--max-falls",
+        type=float,
+        default=None,
+        metavar="P",
+        help="pick the fastest candidate whose selection fall share is at most P (default: the fewest falls)",
+    )
+    parser.add_argument(
+        "--perturb",
+        metavar="P",
+        type=perturbation_spec,
+        help="perturbation of the selection episodes, a preset or JSON "
+        "(default: each run's training perturbation; give the held-out one for runs trained on another)",
+    )
     parser.add_argument("--pool", action="store_true", help="race all runs' candidates together for one pick")
-    parser.add_argument("--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)")
+    parser.add_argument(
+        "--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)"
+    )
     for key in OVERRIDES:
         reflex = REFLEX_GAINS[key]
-        parser.add_argument(reflex_flag(key), type=float, default=None, metavar="K",
-                            help=f"select with the {reflex.name} at this gain ({reflex.unit}, in [0, "
-                                 f"{reflex.most:g}]), whatever the runs trained with (default: each run's own)")
+        parser.add_argument(
+            reflex_flag(key),
+            type=float,
+            default=None,
+            metavar="K",
+            help=f"select with the {reflex.name} at this gain ({reflex.unit}, in [0, "
+            f"{reflex.most:g}]), whatever the runs trained with (default: each run's own)",
+        )
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--out", type=Path, help="write the Markdown table here too")
-    parser.add_argument("--write", type=Path, help="write each run's selected gait to FILE.json (validate_gaits --gaits)")
+    parser.add_argument(
+        "--write", type=Path, help="write each run's selected gait to FILE.json (validate_gaits --gaits)"
+    )
     args = parser.parse_args(argv)
     if args.top < 1 or args.keep < 1 or args.seed < 1:
         parser.error("--top and --keep must be at least 1, and --seed at least 1 (seed 0 is the training set)")
@@ -180,24 +232,34 @@ def main(argv: list[str] | None = None) -> int:
     if override:
         runs = {label: {**row, **override} for label, row in runs.items()}
     stages, total = args.episodes, sum(args.episodes)
-    perturbations = ({args.perturb} if args.perturb is not None else
-                     {row.get("perturbation", "default") for row in runs.values()})
+    perturbations = (
+        {args.perturb} if args.perturb is not None else {row.get("perturbation", "default") for row in runs.values()}
+    )
     if args.pool and len(perturbations) > 1:
         parser.error(f"--pool races runs of one perturbation; these have {', '.join(sorted(perturbations))}")
     gains = {tuple(float(row.get(k, 0.0)) for k in REFLEXES) for row in runs.values()}
     if args.pool and len(gains) > 1:
-        parser.error(f"--pool races runs of one set of reflex gains ({', '.join(REFLEXES)}); these have "
-                     + ", ".join("/".join(f"{g:g}" for g in pair) for pair in sorted(gains)))
+        parser.error(
+            f"--pool races runs of one set of reflex gains ({', '.join(REFLEXES)}); these have "
+            + ", ".join("/".join(f"{g:g}" for g in pair) for pair in sorted(gains))
+        )
     staged = ""
     if len(stages) > 1:
-        staged = (" Stages: " + ", then ".join(f"{m} episodes (seed {args.seed + i})" for i, m in enumerate(stages))
-                  + f"; the best {args.keep} go on after each stage but the last.")
-    rule = ("the fewest falls, then the nearest to B" if args.max_falls is None else
-            f"the nearest to B with a selection fall share of at most {args.max_falls:g}, else the fewest falls")
+        staged = (
+            " Stages: "
+            + ", then ".join(f"{m} episodes (seed {args.seed + i})" for i, m in enumerate(stages))
+            + f"; the best {args.keep} go on after each stage but the last."
+        )
+    rule = (
+        "the fewest falls, then the nearest to B"
+        if args.max_falls is None
+        else f"the nearest to B with a selection fall share of at most {args.max_falls:g}, else the fewest falls"
+    )
     lines = [
         f"Selection: the {args.top} best distinct candidates of each run (training fall share, then training "
         f"distance), each on {stages[0]} fresh episodes (robust problem seed {args.seed}"
-        + ("" if args.perturb is None else f", perturbation `{args.perturb}`") + "); machine "
+        + ("" if args.perturb is None else f", perturbation `{args.perturb}`")
+        + "); machine "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}.{staged}"
         + (f" Pick: {rule}." if len(stages) > 1 or args.max_falls is not None or args.pool else "")
         + (" All runs' candidates race together." if args.pool else ""),
@@ -215,8 +277,16 @@ def main(argv: list[str] | None = None) -> int:
             rows = [c for label in labels for c in candidates(args.records / f"{label}.sqlite", label, args.top)]
             first = runs[labels[0]]
             perturbation = args.perturb if args.perturb is not None else first.get("perturbation", "default")
-            final = race(rows, stages, args.keep, args.seed, perturbation, pool,
-                         args.max_falls, {k: float(first.get(k, 0.0)) for k in REFLEXES})
+            final = race(
+                rows,
+                stages,
+                args.keep,
+                args.seed,
+                perturbation,
+                pool,
+                args.max_falls,
+                {k: float(first.get(k, 0.0)) for k in REFLEXES},
+            )
             best = final[0]
             row = runs[best["run"]]
             first_falls = sorted(c["sel_stage_falls"][0] for c in rows)
@@ -225,23 +295,37 @@ def main(argv: list[str] | None = None) -> int:
                 f"| {name} | {len(rows)} | {best['idx']} | {round(best['train_fall_share'] * best['train_episodes'])}"
                 f"/{best['train_episodes']}, {best['train_speed']:.3f} | {best['sel_falls']}/{best['sel_episodes']}, "
                 f"{best['sel_speed']:.3f} | {first_falls[0]} / {round(float(np.median(first_falls)))} / "
-                f"{first_falls[-1]} of {m} |")
+                f"{first_falls[-1]} of {m} |"
+            )
             selected[f"{best['run']} (reselected #{best['idx']})"] = {
-                **best, "method": row.get("method"), "fall_limit": row.get("fall_limit"),
+                **best,
+                "method": row.get("method"),
+                "fall_limit": row.get("fall_limit"),
                 "balance": float(row.get("balance", 0.0)),
-                **{key: float(row[key]) for key in OVERRIDES if row.get(key)}}
+                **{key: float(row[key]) for key in OVERRIDES if row.get(key)},
+            }
             finalists += final if len(stages) > 1 else []
-            print(f"{name}: {best['run']} #{best['idx']} selection falls {best['sel_falls']}/{best['sel_episodes']}, "
-                  f"{best['sel_speed']:.3f} m/s ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+            print(
+                f"{name}: {best['run']} #{best['idx']} selection falls {best['sel_falls']}/{best['sel_episodes']}, "
+                f"{best['sel_speed']:.3f} m/s ({time.perf_counter() - start:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
     if finalists:
-        lines += ["", f"Finalists (scored on all {total} selection episodes), in the order of the pick within each race:",
-                  "", "| run | evaluation | training: falls, speed m/s | falls per stage | selection: falls, mean speed m/s |",
-                  "|---|---:|---|---|---|"]
+        lines += [
+            "",
+            f"Finalists (scored on all {total} selection episodes), in the order of the pick within each race:",
+            "",
+            "| run | evaluation | training: falls, speed m/s | falls per stage | selection: falls, mean speed m/s |",
+            "|---|---:|---|---|---|",
+        ]
         for c in finalists:
             k = c["train_episodes"]
-            lines.append(f"| {c['run']} | {c['idx']} | {round(c['train_fall_share'] * k)}/{k}, {c['train_speed']:.3f} | "
-                         + ", ".join(f"{f}/{m}" for f, m in zip(c["sel_stage_falls"], stages))
-                         + f" | {c['sel_falls']}/{c['sel_episodes']}, {c['sel_speed']:.3f} |")
+            lines.append(
+                f"| {c['run']} | {c['idx']} | {round(c['train_fall_share'] * k)}/{k}, {c['train_speed']:.3f} | "
+                + ", ".join(f"{f}/{m}" for f, m in zip(c["sel_stage_falls"], stages))
+                + f" | {c['sel_falls']}/{c['sel_episodes']}, {c['sel_speed']:.3f} |"
+            )
     text = "\n".join(lines)
     print(text)
     if args.out:

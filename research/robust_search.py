@@ -75,8 +75,15 @@ DURATION = 20.0  # s, one episode
 
 
 def run_name(
-    method: str, budget: int, seed: int, episodes: int, perturb: str, fall_limit: float | None,
-    start: tuple[str, float] | None = None, options: dict[str, Any] | None = None, verify: int = 0,
+    method: str,
+    budget: int,
+    seed: int,
+    episodes: int,
+    perturb: str,
+    fall_limit: float | None,
+    start: tuple[str, float] | None = None,
+    options: dict[str, Any] | None = None,
+    verify: int = 0,
     gains: dict[str, float] | None = None,
 ) -> str:
     limit = ("free" if fall_limit is None else f"falls{fall_limit:g}") + (f"-verify{verify}" if verify else "")
@@ -87,9 +94,18 @@ def run_name(
 
 
 def run_one(
-    method: str, seed: int, budget: int, episodes: int, perturb: str, fall_limit: float | None, records: str,
-    warm: tuple[str, float, list[float]] | None = None, extra: dict[str, Any] | None = None,
-    fork_from: str | None = None, verify: int = 0, gains: dict[str, float] | None = None,
+    method: str,
+    seed: int,
+    budget: int,
+    episodes: int,
+    perturb: str,
+    fall_limit: float | None,
+    records: str,
+    warm: tuple[str, float, list[float]] | None = None,
+    extra: dict[str, Any] | None = None,
+    fork_from: str | None = None,
+    verify: int = 0,
+    gains: dict[str, float] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume, or read back) one recorded robust search; its best gait and training figures.
 
@@ -103,19 +119,24 @@ def run_one(
     from alliance.harness.storage import SQLiteStorage
     from alliance.walk import WalkTask
 
-    name = run_name(method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2], extra,
-                    verify, gains)
+    name = run_name(
+        method, budget, seed, episodes, perturb, fall_limit, None if warm is None else warm[:2], extra, verify, gains
+    )
     options: dict[str, Any] = {} if warm is None else {"x0": warm[2], START_SCALE[method]: warm[1]}
     options.update(extra or {})
     gains = {key: float(gain) for key, gain in (gains or {}).items()}
-    problem = WalkTask(**gains).problem(episodes=episodes, perturbation=perturb, fall_limit=fall_limit,
-                                        verify_episodes=verify)
+    problem = WalkTask(**gains).problem(
+        episodes=episodes, perturbation=perturb, fall_limit=fall_limit, verify_episodes=verify
+    )
     start = time.perf_counter()
 
     def progress(index: int, point: Any, evaluation: Any) -> None:
         if (index + 1) % 100 == 0:
-            print(f"  {name}: {index + 1}/{budget} candidates, {time.perf_counter() - start:.0f} s",
-                  file=sys.stderr, flush=True)
+            print(
+                f"  {name}: {index + 1}/{budget} candidates, {time.perf_counter() - start:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
 
     with SQLiteStorage(str(Path(records) / f"{name}.sqlite")) as storage:
         if fork_from is None:
@@ -124,25 +145,41 @@ def run_one(
             from fork_runs import fork
 
             with SQLiteStorage(fork_from) as source:
-                found = [r.name for r in source.runs() if (r.settings["method"], r.settings["seed"]) == (method, seed)
-                         and r.settings["budget"] >= budget]
+                found = [
+                    r.name
+                    for r in source.runs()
+                    if (r.settings["method"], r.settings["seed"]) == (method, seed) and r.settings["budget"] >= budget
+                ]
                 if len(found) != 1:
-                    raise SystemExit(f"error: --fork-from {fork_from}: expected one run of {method}, seed {seed}, "
-                                     f"a budget of at least {budget} in it, found {len(found)}")
+                    raise SystemExit(
+                        f"error: --fork-from {fork_from}: expected one run of {method}, seed {seed}, "
+                        f"a budget of at least {budget} in it, found {len(found)}"
+                    )
                 outcome, _ = fork(source, found[0], problem, options, storage, name, budget)
         scored = [r.evaluation for r in storage.evaluations(name)[:budget]] if verify else []
     verified = [e for e in scored if e.info.get("verified")]
     result = outcome.result
     info = dict(result.info)
     return {
-        "label": name, "method": method, "seed": seed, "fall_limit": fall_limit, "episodes": episodes,
-        "perturbation": perturb, "balance": gains.get("balance", 0.0),
-        **{key: gain for key, gain in gains.items() if gain and key != "balance"}, "params": [float(v) for v in result.x], "distance": float(result.objective),
-        "feasible": bool(result.feasible), "speed": float(info.get("speed", math.nan)),
-        "fall_share": float(info.get("fall_share", math.nan)), "energy": float(info.get("energy", math.nan)),
+        "label": name,
+        "method": method,
+        "seed": seed,
+        "fall_limit": fall_limit,
+        "episodes": episodes,
+        "perturbation": perturb,
+        "balance": gains.get("balance", 0.0),
+        **{key: gain for key, gain in gains.items() if gain and key != "balance"},
+        "params": [float(v) for v in result.x],
+        "distance": float(result.objective),
+        "feasible": bool(result.feasible),
+        "speed": float(info.get("speed", math.nan)),
+        "fall_share": float(info.get("fall_share", math.nan)),
+        "energy": float(info.get("energy", math.nan)),
         "scored_on": len(info.get("episodes", ())) or episodes,
-        "verified": len(verified), "confirmed": sum(problem.feasible(e) for e in verified),
-        "simulated": outcome.simulated, "seconds": time.perf_counter() - start,
+        "verified": len(verified),
+        "confirmed": sum(problem.feasible(e) for e in verified),
+        "simulated": outcome.simulated,
+        "seconds": time.perf_counter() - start,
     }
 
 
@@ -153,17 +190,35 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         f"({args.budget * args.episodes} episodes) per run.",
         f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}; {min(args.jobs, len(rows))} runs "
         f"at a time; wall time of this invocation {wall / 60:.1f} min (runs read back from the records cost nothing).",
-        *([f"Warm start: every run starts at the gait `{args.start_from}`, with a first search scale of "
-           f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."]
-          if args.start_from else []),
+        *(
+            [
+                f"Warm start: every run starts at the gait `{args.start_from}`, with a first search scale of "
+                f"{args.start_side:g} of each parameter's range (CMA-ES's sigma0, the adaptive AA's side0)."
+            ]
+            if args.start_from
+            else []
+        ),
         *([f"Options of the methods: {', '.join(args.option)}."] if args.option else []),
-        *(f"{reflex.name.capitalize()}: on, gain {getattr(args, key):g} {reflex.unit} (`WalkTask({key}=...)`, "
-          "beyond the paper)." for key, reflex in REFLEX_GAINS.items() if getattr(args, key)),
-        *([f"Verification: a candidate within the fall limit on its {args.episodes} episodes is scored on "
-           f"{args.verify_episodes} more (seeds {args.episodes}..{args.episodes + args.verify_episodes - 1}) and judged "
-           "on all of them."] if args.verify_episodes else []),
-        *([f"Forked from the recorded run in `{args.fork_from}` (its evaluations served where the points agree)."]
-          if args.fork_from else []),
+        *(
+            f"{reflex.name.capitalize()}: on, gain {getattr(args, key):g} {reflex.unit} (`WalkTask({key}=...)`, "
+            "beyond the paper)."
+            for key, reflex in REFLEX_GAINS.items()
+            if getattr(args, key)
+        ),
+        *(
+            [
+                f"Verification: a candidate within the fall limit on its {args.episodes} episodes is scored on "
+                f"{args.verify_episodes} more (seeds {args.episodes}..{args.episodes + args.verify_episodes - 1}) and judged "
+                "on all of them."
+            ]
+            if args.verify_episodes
+            else []
+        ),
+        *(
+            [f"Forked from the recorded run in `{args.fork_from}` (its evaluations served where the points agree)."]
+            if args.fork_from
+            else []
+        ),
         "",
         "| method | fall limit | search seed | mean distance, m | mean speed, m/s | training falls | meets limit | mean energy, J |",
         "|---|---:|---:|---:|---:|---:|---:|---:|",
@@ -175,14 +230,22 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
             f"{round(r['fall_share'] * r['scored_on'])}/{r['scored_on']} | {'yes' if r['feasible'] else 'no'} | "
             f"{r['energy']:.0f} |"
         )
-    scored = "the K training episodes" + (" (and the verification episodes of a candidate within the limit)"
-                                          if args.verify_episodes else "")
+    scored = "the K training episodes" + (
+        " (and the verification episodes of a candidate within the limit)" if args.verify_episodes else ""
+    )
     if args.verify_episodes:
-        lines += ["", "Verification, per run: of the candidates within the limit on their K episodes (verified), how "
-                  "many stay within it on all K + M (confirmed):", "",
-                  "| method | fall limit | search seed | verified | confirmed |", "|---|---:|---:|---:|---:|"]
-        lines += [f"| {r['method']} | {r['fall_limit']:g} | {r['seed']} | {r['verified']} | {r['confirmed']} |"
-                  for r in sorted(rows, key=lambda r: (r["fall_limit"], r["method"], r["seed"]))]
+        lines += [
+            "",
+            "Verification, per run: of the candidates within the limit on their K episodes (verified), how "
+            "many stay within it on all K + M (confirmed):",
+            "",
+            "| method | fall limit | search seed | verified | confirmed |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        lines += [
+            f"| {r['method']} | {r['fall_limit']:g} | {r['seed']} | {r['verified']} | {r['confirmed']} |"
+            for r in sorted(rows, key=lambda r: (r["fall_limit"], r["method"], r["seed"]))
+        ]
     lines += ["", f"Training figures are over {scored}; held-out figures come from `alliance validate`."]
     return "\n".join(lines)
 
@@ -196,25 +259,62 @@ def _limits(text: str) -> list[float | None]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
-    parser.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated methods (default: {','.join(METHODS)})")
-    parser.add_argument("--fall-limits", default="none,0.1", help="comma-separated fall limits, none for unconstrained (default: none,0.1)")
+    parser.add_argument(
+        "--methods", default=",".join(METHODS), help=f"comma-separated methods (default: {','.join(METHODS)})"
+    )
+    parser.add_argument(
+        "--fall-limits",
+        default="none,0.1",
+        help="comma-separated fall limits, none for unconstrained (default: none,0.1)",
+    )
     parser.add_argument("--seeds", type=int, default=1, help="how many search seeds, from --first-seed on (default 1)")
     parser.add_argument("--first-seed", type=int, default=0, metavar="S", help="the first search seed (default 0)")
     parser.add_argument("--budget", type=int, default=2000, help="candidates per run (default 2000)")
     parser.add_argument("--episodes", type=int, default=8, help="K, perturbed episodes per candidate (default 8)")
-    parser.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the fall limit on its K episodes on M more, judged on all (default 0)")
-    parser.add_argument("--perturb", default="default", type=perturbation_spec,
-                        help="perturbation of the training episodes: a preset name or JSON, such as '{\"push\": 1.5, "
-                             "\"friction\": true}' (in the run names as p and a digest; default: default)")
-    add_reflex_arguments(parser, default=0.0, default_help="default 0: none, the paper's open-loop gait; in the run names")
+    parser.add_argument(
+        "--verify-episodes",
+        type=int,
+        default=0,
+        metavar="M",
+        help="score a candidate within the fall limit on its K episodes on M more, judged on all (default 0)",
+    )
+    parser.add_argument(
+        "--perturb",
+        default="default",
+        type=perturbation_spec,
+        help='perturbation of the training episodes: a preset name or JSON, such as \'{"push": 1.5, '
+        '"friction": true}\' (in the run names as p and a digest; default: default)',
+    )
+    add_reflex_arguments(
+        parser, default=0.0, default_help="default 0: none, the paper's open-loop gait; in the run names"
+    )
     parser.add_argument("--records", type=Path, default=Path("robust-search"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
-    parser.add_argument("--start-from", metavar="GAIT", help="warm start at a gait: a preset (reference, robust, balanced) or a JSON parameters file (cma and alliance-adaptive)")
-    parser.add_argument("--start-side", type=float, default=0.2, metavar="S", help="with --start-from: the first search scale, a fraction of each range in (0, 1] (default 0.2)")
-    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                        help="an option of the methods, e.g. --option restart=local (values are JSON); in the run names")
-    parser.add_argument("--fork-from", metavar="FILE.sqlite", help="a records file holding a run of the same method "
-                        "and seed, with a budget at least --budget, whose evaluations serve every point asked again (one run only)")
+    parser.add_argument(
+        "--start-from",
+        metavar="GAIT",
+        help="warm start at a gait: a preset (reference, robust, balanced) or a JSON parameters file (cma and alliance-adaptive)",
+    )
+    parser.add_argument(
+        "--start-side",
+        type=float,
+        default=0.2,
+        metavar="S",
+        help="with --start-from: the first search scale, a fraction of each range in (0, 1] (default 0.2)",
+    )
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an option of the methods, e.g. --option restart=local (values are JSON); in the run names",
+    )
+    parser.add_argument(
+        "--fork-from",
+        metavar="FILE.sqlite",
+        help="a records file holding a run of the same method "
+        "and seed, with a budget at least --budget, whose evaluations serve every point asked again (one run only)",
+    )
     parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
     parser.add_argument("--gaits", type=Path, help="write each run's best gait and figures to FILE.json")
     args = parser.parse_args(argv)
@@ -226,8 +326,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.budget < 1 or args.seeds < 1 or args.jobs < 1 or args.episodes < 1:
         parser.error("--budget, --seeds, --episodes and --jobs must be at least 1")
     if args.verify_episodes < 0 or (args.verify_episodes and None in limits):
-        parser.error(f"--verify-episodes must be at least 0, and needs a fall limit on every run; got "
-                     f"{args.verify_episodes} with --fall-limits {args.fall_limits}")
+        parser.error(
+            f"--verify-episodes must be at least 0, and needs a fall limit on every run; got "
+            f"{args.verify_episodes} with --fall-limits {args.fall_limits}"
+        )
     if args.first_seed < 0:
         parser.error(f"--first-seed must be at least 0, got {args.first_seed}")
     from alliance.walk import WalkTask
@@ -264,15 +366,34 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
-        futures = [pool.submit(run_one, m, s, args.budget, args.episodes, args.perturb, limit, str(args.records), warm, extra,
-                               args.fork_from, args.verify_episodes, gains)
-                   for m, s, limit in tasks]
+        futures = [
+            pool.submit(
+                run_one,
+                m,
+                s,
+                args.budget,
+                args.episodes,
+                args.perturb,
+                limit,
+                str(args.records),
+                warm,
+                extra,
+                args.fork_from,
+                args.verify_episodes,
+                gains,
+            )
+            for m, s, limit in tasks
+        ]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()
             rows.append(row)
-            print(f"[{len(rows)}/{len(tasks)} {time.perf_counter() - start:6.0f} s] {row['label']}: "
-                  f"{row['distance']:.2f} m, {row['speed']:.3f} m/s, falls {row['fall_share']:.3f}, "
-                  f"{row['simulated']} candidates simulated", file=sys.stderr, flush=True)
+            print(
+                f"[{len(rows)}/{len(tasks)} {time.perf_counter() - start:6.0f} s] {row['label']}: "
+                f"{row['distance']:.2f} m, {row['speed']:.3f} m/s, falls {row['fall_share']:.3f}, "
+                f"{row['simulated']} candidates simulated",
+                file=sys.stderr,
+                flush=True,
+            )
     text = report(rows, args, time.perf_counter() - start)
     print(text)
     if args.write:

@@ -107,17 +107,17 @@ def gaits_file(path: Path) -> list[tuple[str, tuple[float, ...], dict[str, float
     except (OSError, ValueError) as exc:
         raise SystemExit(f"--gaits {path}: cannot read it as JSON ({exc})") from None
     if not isinstance(data, dict) or not data:
-        raise SystemExit(f"--gaits {path}: expected an object of label -> {{\"params\": [9 numbers], ...}}")
+        raise SystemExit(f'--gaits {path}: expected an object of label -> {{"params": [9 numbers], ...}}')
     gaits = []
     for label, row in data.items():
         params = row.get("params") if isinstance(row, dict) else None
         if not isinstance(params, list) or len(params) != 9:
-            raise SystemExit(f"--gaits {path}: {label!r} has no list of 9 \"params\"")
+            raise SystemExit(f'--gaits {path}: {label!r} has no list of 9 "params"')
         gains = {}
         for key in REFLEXES:
             gain = row.get(key, 0.0)
             if isinstance(gain, bool) or not isinstance(gain, int | float):
-                raise SystemExit(f"--gaits {path}: {label!r} has a \"{key}\" that is not a number: {gain!r}")
+                raise SystemExit(f'--gaits {path}: {label!r} has a "{key}" that is not a number: {gain!r}')
             if gain or key == "balance":
                 gains[key] = float(gain)
         gaits.append((str(label), tuple(float(v) for v in params), gains))
@@ -141,9 +141,11 @@ def _group(label: str, scenario: dict | None = None) -> str:
         gains = {key: 0.0 if found is None else float(found.group(1)) for key, found in named.items()}
     else:
         gains = {key: float(scenario.get(key) or 0.0) for key in REFLEXES}
-    return (f"robust {method}, {limit}"
-            + "".join(f", {REFLEX_GAINS[key].name} {gain:g}" for key, gain in gains.items() if gain)
-            + (", reselected" if "reselected" in label else ""))
+    return (
+        f"robust {method}, {limit}"
+        + "".join(f", {REFLEX_GAINS[key].name} {gain:g}" for key, gain in gains.items() if gain)
+        + (", reselected" if "reselected" in label else "")
+    )
 
 
 def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> None:
@@ -155,8 +157,25 @@ def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> 
 
     styles = {"reference (hand-tuned)": ("k", "*", 14), "deterministic search (CMA-ES, 1 episode)": ("0.55", "o", 7)}
     # a colour per search design, none of them the grey of the deterministic search's gaits
-    palette = iter(["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
-                    "tab:olive", "tab:cyan", "navy", "darkgoldenrod", "teal", "crimson", "darkviolet", "lime"])
+    palette = iter(
+        [
+            "tab:blue",
+            "tab:orange",
+            "tab:green",
+            "tab:red",
+            "tab:purple",
+            "tab:brown",
+            "tab:pink",
+            "tab:olive",
+            "tab:cyan",
+            "navy",
+            "darkgoldenrod",
+            "teal",
+            "crimson",
+            "darkviolet",
+            "lime",
+        ]
+    )
     fig, ax = plt.subplots(figsize=(11.0, 5.2))
     ax.axvspan(0.0, 0.02, ymin=0.0, ymax=1.0, color="tab:green", alpha=0.08, lw=0)
     ax.axhline(0.70, color="tab:green", lw=0.8, ls="--")
@@ -177,12 +196,28 @@ def figure(rows: list[tuple[str, dict]], path: str, timestep: float = 0.002) -> 
         low, high = summary["fall_share_interval"]
         speed = summary["speed"]
         yerr = None if speed["low"] is None else [[speed["mean"] - speed["low"]], [speed["high"] - speed["mean"]]]
-        ax.errorbar(share, speed["mean"], xerr=[[share - low], [high - share]], yerr=yerr, fmt=marker, color=colour,
-                    ms=size, elinewidth=0.8, capsize=2, label=None if group in seen else group)
+        ax.errorbar(
+            share,
+            speed["mean"],
+            xerr=[[share - low], [high - share]],
+            yerr=yerr,
+            fmt=marker,
+            color=colour,
+            ms=size,
+            elinewidth=0.8,
+            capsize=2,
+            label=None if group in seen else group,
+        )
         seen.add(group)
         if tuple(report["params"].values()) == tuple(ROBUST_GAIT):
-            ax.annotate("ROBUST_GAIT", (share, speed["mean"]), xytext=(12, 14), textcoords="offset points", fontsize=8,
-                        arrowprops={"arrowstyle": "-", "lw": 0.6})
+            ax.annotate(
+                "ROBUST_GAIT",
+                (share, speed["mean"]),
+                xytext=(12, 14),
+                textcoords="offset points",
+                fontsize=8,
+                arrowprops={"arrowstyle": "-", "lw": 0.6},
+            )
     ax.set_xlabel(f"share of 100 held-out perturbed episodes that fell, at {timestep * 1000:g} ms (95% Wilson)")
     ax.set_ylabel("held-out mean speed, m/s (95% t interval)")
     ax.set_xlim(-0.02, 1.02)
@@ -207,9 +242,11 @@ def table(rows: list[tuple[str, dict]], missing: list[str]) -> str:
         by_step = {s["timestep"]: s for s in report["summaries"]}
         coarse, fine = by_step[0.002], by_step[0.001]
         way = coarse["unperturbed"].get("walk_direction")
-        lines.append(f"| {label} | {_unperturbed(coarse)} / {_unperturbed(fine)} | "
-                     f"{'–' if way is None else f'{way:+.0f}°'} | {_share(coarse)} | {_speed(coarse)} "
-                     f"| {_share(fine)} | {_speed(fine)} |")
+        lines.append(
+            f"| {label} | {_unperturbed(coarse)} / {_unperturbed(fine)} | "
+            f"{'–' if way is None else f'{way:+.0f}°'} | {_share(coarse)} | {_speed(coarse)} "
+            f"| {_share(fine)} | {_speed(fine)} |"
+        )
     for name in missing:
         lines.append(f"| {name} | records file missing | | | | | |")
     return "\n".join(lines)
@@ -218,27 +255,34 @@ def table(rows: list[tuple[str, dict]], missing: list[str]) -> str:
 def push_table(rows: list[tuple[str, dict]]) -> str:
     """The Markdown table of falls by the push's direction relative to the robot, ``falls/episodes pushed that
     way`` at 2 ms and 1 ms, and the falls after the push; empty when no report has pushes."""
-    rows = [(label, report) for label, report in rows
-            if all(s.get("falls_by_push") for s in report["summaries"])]
+    rows = [(label, report) for label, report in rows if all(s.get("falls_by_push") for s in report["summaries"])]
     if not rows:
         return ""
     sectors = list(rows[0][1]["summaries"][0]["falls_by_push"])
-    lines = ["| gait (2 ms / 1 ms) | falls after the push | " + " | ".join(f"pushed {k}: falls/episodes" for k in sectors)
-             + " |", "|---|---|" + "---|" * len(sectors)]
+    lines = [
+        "| gait (2 ms / 1 ms) | falls after the push | "
+        + " | ".join(f"pushed {k}: falls/episodes" for k in sectors)
+        + " |",
+        "|---|---|" + "---|" * len(sectors),
+    ]
     for label, report in rows:
         by_step = {s["timestep"]: s for s in report["summaries"]}
         steps = [by_step[h] for h in (0.002, 0.001)]
         after = " / ".join(f"{s['falls_after_push']} of {s['falls']}" for s in steps)
-        cells = [" / ".join(f"{s['falls_by_push'][k]['falls']}/{s['falls_by_push'][k]['episodes']}" for s in steps)
-                 for k in sectors]
+        cells = [
+            " / ".join(f"{s['falls_by_push'][k]['falls']}/{s['falls_by_push'][k]['episodes']}" for s in steps)
+            for k in sectors
+        ]
         lines.append(f"| {label} | {after} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def kind_table(rows: list[tuple[str, dict[str, dict]]], kinds: tuple[str, ...], episodes: int) -> str:
     """The Markdown table of falls per kind alone: ``falls at 2 ms / falls at 1 ms`` of ``episodes``."""
-    lines = [f"| gait (falls of {episodes}, 2 ms / 1 ms) | " + " | ".join(f"`{k}`" for k in kinds) + " |",
-             "|---|" + "---|" * len(kinds)]
+    lines = [
+        f"| gait (falls of {episodes}, 2 ms / 1 ms) | " + " | ".join(f"`{k}`" for k in kinds) + " |",
+        "|---|" + "---|" * len(kinds),
+    ]
     for label, by_kind in rows:
         cells = []
         for kind in kinds:
@@ -251,26 +295,48 @@ def kind_table(rows: list[tuple[str, dict[str, dict]]], kinds: tuple[str, ...], 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
     parser.add_argument("--records", default="walk-methods", metavar="DIR", help="folder of the records files")
-    parser.add_argument("--pattern", default="cma-b1000-s{seed}-free.sqlite",
-                        help="records file name, {seed} replaced (default: cma-b1000-s{seed}-free.sqlite)")
+    parser.add_argument(
+        "--pattern",
+        default="cma-b1000-s{seed}-free.sqlite",
+        help="records file name, {seed} replaced (default: cma-b1000-s{seed}-free.sqlite)",
+    )
     parser.add_argument("--seeds", default="0-9", help="search seeds: 0-9, or 0,2,5 (default: 0-9)")
     parser.add_argument("--episodes", type=int, default=100, help="held-out episodes per gait (default: 100)")
     parser.add_argument("--seed", type=int, default=0, help="validation seed (default: 0)")
     parser.add_argument("--perturb", default="default", help="perturbation preset or JSON (default: default)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--no-reference", action="store_true", help="leave the reference gait out")
-    parser.add_argument("--each-kind", action="store_true",
-                        help="also run each kind of the perturbation alone, on the same seeds (a second table)")
-    parser.add_argument("--gaits", nargs="+", type=Path, metavar="FILE.json",
-                        help="validate the gaits of these files (robust_search.py --gaits) instead of the records'")
+    parser.add_argument(
+        "--each-kind",
+        action="store_true",
+        help="also run each kind of the perturbation alone, on the same seeds (a second table)",
+    )
+    parser.add_argument(
+        "--gaits",
+        nargs="+",
+        type=Path,
+        metavar="FILE.json",
+        help="validate the gaits of these files (robust_search.py --gaits) instead of the records'",
+    )
     parser.add_argument("--figure", default=None, metavar="FILE.png", help="draw speed against held-out fall share")
-    parser.add_argument("--with", dest="also", nargs="+", type=Path, default=[], metavar="FILE.json",
-                        help="add the gaits of earlier --json outputs to the figure")
+    parser.add_argument(
+        "--with",
+        dest="also",
+        nargs="+",
+        type=Path,
+        default=[],
+        metavar="FILE.json",
+        help="add the gaits of earlier --json outputs to the figure",
+    )
     parser.add_argument("--out", default=None, metavar="FILE.md", help="write the table here too")
     parser.add_argument("--json", default=None, metavar="FILE.json", help="write every report here")
-    parser.add_argument("--write-gaits", default=None, metavar="FILE.json",
-                        help="write the gaits validated (label -> params and reflex gains) here, an input of --gaits: the "
-                             "records' best gaits validated again anywhere, without the records")
+    parser.add_argument(
+        "--write-gaits",
+        default=None,
+        metavar="FILE.json",
+        help="write the gaits validated (label -> params and reflex gains) here, an input of --gaits: the "
+        "records' best gaits validated again anywhere, without the records",
+    )
     args = parser.parse_args(argv)
 
     gaits: list[tuple[str, tuple[float, ...], dict[str, float]]] = []
@@ -295,34 +361,45 @@ def main(argv: list[str] | None = None) -> None:
     reports: list[tuple[str, dict]] = []
     start = time.perf_counter()
     with make_executor(workers=args.workers) as executor:
-        print(f"{len(gaits)} gaits x {args.episodes} held-out episodes x (2 ms + 1 ms), validation seed {args.seed}, "
-              f"perturbation {perturbation!r}; {executor.description}", file=sys.stderr)
+        print(
+            f"{len(gaits)} gaits x {args.episodes} held-out episodes x (2 ms + 1 ms), validation seed {args.seed}, "
+            f"perturbation {perturbation!r}; {executor.description}",
+            file=sys.stderr,
+        )
         for label, x, gains in gaits:
             t0 = time.perf_counter()
-            report: ValidationReport = validate(x, args.episodes, args.seed, perturbation, map_episodes=episode_map(executor),
-                                                task=WalkTask(**gains))
+            report: ValidationReport = validate(
+                x, args.episodes, args.seed, perturbation, map_episodes=episode_map(executor), task=WalkTask(**gains)
+            )
             data = report.to_dict()
             reports.append((label, data))
             coarse, fine = report.summaries
-            print(f"{label}: 2 ms {coarse.falls + coarse.failures}/{coarse.episodes} fell, {coarse.speed.mean:.3f} m/s; "
-                  f"1 ms {fine.falls + fine.failures}/{fine.episodes} fell, {fine.speed.mean:.3f} m/s "
-                  f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+            print(
+                f"{label}: 2 ms {coarse.falls + coarse.failures}/{coarse.episodes} fell, {coarse.speed.mean:.3f} m/s; "
+                f"1 ms {fine.falls + fine.failures}/{fine.episodes} fell, {fine.speed.mean:.3f} m/s "
+                f"({time.perf_counter() - t0:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
         kinds = tuple(k for k in perturbation.kinds if k != "timesteps")
         per_kind: list[tuple[str, dict[str, dict]]] = []
         for label, x, gains in gaits if args.each_kind else ():
             by_kind = {}
             for kind in kinds:
                 alone = Perturbation(**{kind: getattr(perturbation, kind)})
-                by_kind[kind] = validate(x, args.episodes, args.seed, alone, map_episodes=episode_map(executor),
-                                         task=WalkTask(**gains)).to_dict()
+                by_kind[kind] = validate(
+                    x, args.episodes, args.seed, alone, map_episodes=episode_map(executor), task=WalkTask(**gains)
+                ).to_dict()
             per_kind.append((label, by_kind))
             print(f"{label}: each kind alone done", file=sys.stderr, flush=True)
     elapsed = time.perf_counter() - start
     text = table(reports, missing)
     pushes = push_table(reports)
     if pushes:
-        text += "\n\nFalls by the push's direction relative to the robot when the push began (front, left, back, " \
-                "right: 90° each):\n\n" + pushes
+        text += (
+            "\n\nFalls by the push's direction relative to the robot when the push began (front, left, back, "
+            "right: 90° each):\n\n" + pushes
+        )
     if per_kind:
         text += "\n\n" + kind_table(per_kind, kinds, args.episodes)
     print(text)
@@ -332,9 +409,13 @@ def main(argv: list[str] | None = None) -> None:
         Path(args.out).write_text(text + "\n", encoding="utf-8")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        payload = {"command": " ".join(sys.argv), "seconds": elapsed, "missing": missing,
-                   "gaits": [{"label": label, **data} for label, data in reports],
-                   "each_kind": [{"label": label, "kinds": by_kind} for label, by_kind in per_kind]}
+        payload = {
+            "command": " ".join(sys.argv),
+            "seconds": elapsed,
+            "missing": missing,
+            "gaits": [{"label": label, **data} for label, data in reports],
+            "each_kind": [{"label": label, "kinds": by_kind} for label, by_kind in per_kind],
+        }
         Path(args.json).write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
     if args.figure:
         earlier: list[tuple[str, dict]] = []

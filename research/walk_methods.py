@@ -60,7 +60,13 @@ def run_name(label: str, budget: int, seed: int, energy_limit: float | None, fal
 
 
 def run_one(
-    label: str, method: str, options: dict[str, Any], seed: int, budget: int, energy_limit: float | None, records: str,
+    label: str,
+    method: str,
+    options: dict[str, Any],
+    seed: int,
+    budget: int,
+    energy_limit: float | None,
+    records: str,
     fall_limit: float | None = None,
 ) -> dict[str, Any]:
     """Run (or resume, or read back) one recorded run; its best distance, energy and wall time.
@@ -79,16 +85,25 @@ def run_one(
     start = time.perf_counter()
     with SQLiteStorage(str(Path(records) / f"{name}.sqlite")) as storage:
         outcome = run_recorded(problem, method, budget, seed, options, storage, name)
-        upright = [r.index for r in storage.evaluations(name)
-                   if not r.evaluation.failed and r.evaluation.info.get("fell") is False]
+        upright = [
+            r.index
+            for r in storage.evaluations(name)
+            if not r.evaluation.failed and r.evaluation.info.get("fell") is False
+        ]
     result = outcome.result
     checkpoints = {n: float(best) for n, best in result.history if n in CHECKPOINTS}
     return {
         "checkpoints": checkpoints,
-        "label": label, "seed": seed, "distance": float(result.objective), "feasible": bool(result.feasible),
+        "label": label,
+        "seed": seed,
+        "distance": float(result.objective),
+        "feasible": bool(result.feasible),
         "energy": float(result.info.get("energy", math.nan)),
-        "simulated": outcome.simulated, "copied": outcome.copied, "seconds": time.perf_counter() - start,
-        "upright": len(upright), "first_upright": upright[0] + 1 if upright else None,
+        "simulated": outcome.simulated,
+        "copied": outcome.copied,
+        "seconds": time.perf_counter() - start,
+        "upright": len(upright),
+        "first_upright": upright[0] + 1 if upright else None,
     }
 
 
@@ -125,19 +140,35 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
         )
     shown = [c for c in CHECKPOINTS if c < args.budget]
     if shown:
-        lines += ["", "Median speed of the best gait so far (feasible, with a limit) after the first episodes of the same runs:", "",
-                  "| method | " + " | ".join(f"{c} episodes" for c in shown) + f" | {args.budget} episodes |",
-                  "|---|" + "---:|" * (len(shown) + 1)]
+        lines += [
+            "",
+            "Median speed of the best gait so far (feasible, with a limit) after the first episodes of the same runs:",
+            "",
+            "| method | " + " | ".join(f"{c} episodes" for c in shown) + f" | {args.budget} episodes |",
+            "|---|" + "---:|" * (len(shown) + 1),
+        ]
         for label in labels:
             mine = [r for r in rows if r["label"] == label]
             cells = [f"{statistics.median(speed(r['checkpoints'].get(c, DISTANCE)) for r in mine):.3f}" for c in shown]
-            lines.append(f"| {label} | " + " | ".join(cells) + f" | {statistics.median(speed(r['distance']) for r in mine):.3f} |")
-    lines += ["", "Episodes whose gait did not fall within the 20 s, per seed: the first one (its number in the run) / how many "
-              "in all (– : none):", "", "| method | " + " | ".join(f"s{k}" for k in range(args.seeds)) + " |",
-              "|---|" + "---:|" * args.seeds]
+            lines.append(
+                f"| {label} | "
+                + " | ".join(cells)
+                + f" | {statistics.median(speed(r['distance']) for r in mine):.3f} |"
+            )
+    lines += [
+        "",
+        "Episodes whose gait did not fall within the 20 s, per seed: the first one (its number in the run) / how many "
+        "in all (– : none):",
+        "",
+        "| method | " + " | ".join(f"s{k}" for k in range(args.seeds)) + " |",
+        "|---|" + "---:|" * args.seeds,
+    ]
     for label in labels:
         by_seed = {r["seed"]: r for r in rows if r["label"] == label}
-        cells = [f"{by_seed[k]['first_upright'] or '–'} / {by_seed[k]['upright']}" if k in by_seed else "" for k in range(args.seeds)]
+        cells = [
+            f"{by_seed[k]['first_upright'] or '–'} / {by_seed[k]['upright']}" if k in by_seed else ""
+            for k in range(args.seeds)
+        ]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += ["", "| comparison | A | p (two-sided Mann–Whitney U) |", "|---|---:|---:|"]
     for a, b in itertools.combinations(labels, 2):
@@ -151,16 +182,29 @@ def report(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float) ->
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.rsplit("\n\n", 1)[-1])
-    parser.add_argument("--methods", default="alliance,alliance-adaptive,cma",
-                        help=f"comma-separated, of {', '.join(METHODS)} (default: alliance,alliance-adaptive,cma)")
-    parser.add_argument("--arm", action="append", default=[], metavar="LABEL=METHOD[,key=value...]",
-                        help="another method or variant, e.g. adaptive-norestart=alliance-adaptive,restart_below=None "
-                             "(values are read as JSON, None as null); repeatable, added to --methods")
+    parser.add_argument(
+        "--methods",
+        default="alliance,alliance-adaptive,cma",
+        help=f"comma-separated, of {', '.join(METHODS)} (default: alliance,alliance-adaptive,cma)",
+    )
+    parser.add_argument(
+        "--arm",
+        action="append",
+        default=[],
+        metavar="LABEL=METHOD[,key=value...]",
+        help="another method or variant, e.g. adaptive-norestart=alliance-adaptive,restart_below=None "
+        "(values are read as JSON, None as null); repeatable, added to --methods",
+    )
     parser.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 (default 10)")
     parser.add_argument("--budget", type=int, default=3000, help="episodes per run (default 3000)")
     parser.add_argument("--energy-limit", type=float, default=None, metavar="J", help="energy limit in joules")
-    parser.add_argument("--fall-limit", type=float, default=None, metavar="P",
-                        help="the episode's fall (0 or 1) as a hard limit P (0: a gait that falls is infeasible)")
+    parser.add_argument(
+        "--fall-limit",
+        type=float,
+        default=None,
+        metavar="P",
+        help="the episode's fall (0 or 1) as a hard limit P (0: a gait that falls is infeasible)",
+    )
     parser.add_argument("--records", type=Path, default=Path("walk-methods"), help="folder of the records files")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
     parser.add_argument("--write", type=Path, help="also write the Markdown report to FILE")
@@ -190,16 +234,31 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict[str, Any]] = []
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.jobs, initializer=watch_driver) as pool:
-        futures = [pool.submit(run_one, label, *METHODS[label], seed, args.budget, args.energy_limit, str(args.records),
-                               args.fall_limit) for label, seed in tasks]
+        futures = [
+            pool.submit(
+                run_one,
+                label,
+                *METHODS[label],
+                seed,
+                args.budget,
+                args.energy_limit,
+                str(args.records),
+                args.fall_limit,
+            )
+            for label, seed in tasks
+        ]
         for future in concurrent.futures.as_completed(futures):
             row = future.result()
             rows.append(row)
             energy = f"{row['energy']:.0f} J, " if math.isfinite(row["energy"]) else ""
-            print(f"[{len(rows)}/{len(tasks)} {time.perf_counter() - start:6.0f} s] {row['label']} seed {row['seed']}: "
-                  f"{row['distance']:.2f} m, {speed(row['distance']):.3f} m/s, {energy}"
-                  f"{row['simulated']} episodes simulated"
-                  + (f", {row['copied']} copied (points asked again)" if row["copied"] else ""), file=sys.stderr, flush=True)
+            print(
+                f"[{len(rows)}/{len(tasks)} {time.perf_counter() - start:6.0f} s] {row['label']} seed {row['seed']}: "
+                f"{row['distance']:.2f} m, {speed(row['distance']):.3f} m/s, {energy}"
+                f"{row['simulated']} episodes simulated"
+                + (f", {row['copied']} copied (points asked again)" if row["copied"] else ""),
+                file=sys.stderr,
+                flush=True,
+            )
     text = report(rows, args, time.perf_counter() - start)
     print(text)
     if args.write:

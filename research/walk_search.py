@@ -34,8 +34,14 @@ HIGH = np.array([b[1] for b in PARAMETER_BOUNDS])
 def _run(args) -> dict:
     params, timestep = args
     o = WalkTask(timestep=timestep).run(params)
-    return {"params": list(params), "distance": o.distance, "speed": o.speed, "energy": o.energy,
-            "fell": o.fell, "fall_time": o.fall_time}
+    return {
+        "params": list(params),
+        "distance": o.distance,
+        "speed": o.speed,
+        "energy": o.energy,
+        "fell": o.fell,
+        "fall_time": o.fall_time,
+    }
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -65,26 +71,40 @@ def main(argv: list[str] | None = None) -> None:
             es.tell(xs, [r["distance"] for r in results])
             records.extend(results)
             best = min(records, key=lambda r: r["distance"])
-            print(f"{len(records):5d} evaluations, {time.perf_counter() - start:6.0f} s: best {best['speed']:.3f} m/s "
-                  f"({best['energy']:.0f} J, fell={best['fell']})", flush=True)
+            print(
+                f"{len(records):5d} evaluations, {time.perf_counter() - start:6.0f} s: best {best['speed']:.3f} m/s "
+                f"({best['energy']:.0f} J, fell={best['fell']})",
+                flush=True,
+            )
         wall = time.perf_counter() - start
         ranked = sorted(records, key=lambda r: r["distance"])
         top = ranked[:10]
         finer = list(pool.map(_run, [(tuple(r["params"]), 0.001) for r in top]))
     fell_rate = float(np.mean([r["fell"] for r in records]))
-    print(f"\nmachine: {os.cpu_count()} CPUs ({platform.machine()}), {args.workers} workers; "
-          f"{len(records)} episodes in {wall:.0f} s; {fell_rate:.0%} of them fell; problem {PROBLEM_VERSION}")
-    print("rank  speed  m/s   energy J   fell | at 1 ms: speed   energy  fell | params "
-          + " ".join(PARAMETER_NAMES))
+    print(
+        f"\nmachine: {os.cpu_count()} CPUs ({platform.machine()}), {args.workers} workers; "
+        f"{len(records)} episodes in {wall:.0f} s; {fell_rate:.0%} of them fell; problem {PROBLEM_VERSION}"
+    )
+    print("rank  speed  m/s   energy J   fell | at 1 ms: speed   energy  fell | params " + " ".join(PARAMETER_NAMES))
     for i, (r, f) in enumerate(zip(top, finer)):
-        print(f"{i + 1:4d}  {r['speed']:9.3f}  {r['energy']:9.1f}  {r['fell']!s:5s} | "
-              f"{f['speed']:14.3f}  {f['energy']:7.1f}  {f['fell']!s:5s} | "
-              + " ".join(f"{v:.3g}" for v in r["params"]))
+        print(
+            f"{i + 1:4d}  {r['speed']:9.3f}  {r['energy']:9.1f}  {r['fell']!s:5s} | "
+            f"{f['speed']:14.3f}  {f['energy']:7.1f}  {f['fell']!s:5s} | " + " ".join(f"{v:.3g}" for v in r["params"])
+        )
     with open(args.out, "w", encoding="utf-8") as handle:
-        json.dump({"version": PROBLEM_VERSION, "args": vars(args), "wall_s": wall, "evaluations": records,
-                   "top10": top, "top10_at_1ms": finer,
-                   "best": {"params": dict(zip(PARAMETER_NAMES, top[0]["params"])), **top[0]}},
-                  handle, indent=1)
+        json.dump(
+            {
+                "version": PROBLEM_VERSION,
+                "args": vars(args),
+                "wall_s": wall,
+                "evaluations": records,
+                "top10": top,
+                "top10_at_1ms": finer,
+                "best": {"params": dict(zip(PARAMETER_NAMES, top[0]["params"])), **top[0]},
+            },
+            handle,
+            indent=1,
+        )
     print(f"wrote {args.out}")
 
 

@@ -43,8 +43,10 @@ def main(argv: list[str] | None = None) -> None:
     for dt in STEPS:
         o = WalkTask(timestep=dt).run(STAND)
         drift = float(np.hypot(*(o.trajectory[-1, :2] - o.trajectory[0, :2])))
-        print(f"  step {dt * 1e3:g} ms: drift {drift * 1e3:6.2f} mm, heading change "
-              f"{np.degrees(o.trajectory[-1, 2] - o.trajectory[0, 2]):+.4f} deg, energy {o.energy:.3f} J, fell {o.fell}")
+        print(
+            f"  step {dt * 1e3:g} ms: drift {drift * 1e3:6.2f} mm, heading change "
+            f"{np.degrees(o.trajectory[-1, 2] - o.trajectory[0, 2]):+.4f} deg, energy {o.energy:.3f} J, fell {o.fell}"
+        )
     print("gaits on the paper's scenario: speed m/s / energy J / fell, per step")
     print("  " + " " * 12 + "".join(f"{dt * 1e3:>22g} ms" for dt in STEPS))
     for name, params in gaits:

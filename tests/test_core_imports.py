@@ -48,7 +48,11 @@ def run_without_extras(tmp_path: Path, script: str, *args: str) -> dict:
     (site / "sitecustomize.py").write_text(BLOCKER, encoding="utf-8")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(REPO)]))
     done = subprocess.run(
-        [sys.executable, "-c", textwrap.dedent(script), *args], cwd=tmp_path, env=env, capture_output=True, text=True,
+        [sys.executable, "-c", textwrap.dedent(script), *args],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
         timeout=300,
     )
     assert done.returncode == 0, done.stderr
@@ -56,7 +60,9 @@ def run_without_extras(tmp_path: Path, script: str, *args: str) -> dict:
 
 
 def test_the_blocker_refuses_the_extras_in_the_driver_and_in_its_workers(tmp_path):
-    report = run_without_extras(tmp_path, """
+    report = run_without_extras(
+        tmp_path,
+        """
         import importlib, json, sitecustomize
         from alliance.harness import make_executor
 
@@ -71,12 +77,15 @@ def test_the_blocker_refuses_the_extras_in_the_driver_and_in_its_workers(tmp_pat
             in_worker = [type(pool.submit(importlib.import_module, name).exception()).__name__
                          for name in ("optuna", "distributed")]
         print(json.dumps({"driver": [refused(name) for name in sitecustomize.OPTIONAL], "worker": in_worker}))
-    """)
+    """,
+    )
     assert report == {"driver": [True] * len(OPTIONAL), "worker": ["ModuleNotFoundError"] * 2}
 
 
 def test_the_core_imports_optimizes_and_records_without_the_extras(tmp_path):
-    report = run_without_extras(tmp_path, """
+    report = run_without_extras(
+        tmp_path,
+        """
         import json, sitecustomize
         import alliance, alliance.optim, alliance.walk, alliance.harness, alliance.integrations
         from alliance import Problem, minimize
@@ -93,14 +102,17 @@ def test_the_core_imports_optimizes_and_records_without_the_extras(tmp_path):
                     outcome = run_recorded(problem, "alliance", 50, 0, {}, storage, f"w{workers}", executor)
                 runs[workers] = [outcome.result == result, outcome.simulated, storage.get_run(f"w{workers}").status]
         print(json.dumps({"evaluations": result.evaluations, "runs": runs, "tried": sitecustomize.REFUSED}))
-    """)
+    """,
+    )
     assert report["evaluations"] == 50
     assert report["runs"] == {"0": [True, 50, "finished"], "2": [True, 50, "finished"]}
     assert report["tried"] == []  # the core path does not even look for the extras
 
 
 def test_a_method_or_executor_of_a_missing_extra_is_a_config_error_naming_it(tmp_path):
-    report = run_without_extras(tmp_path, """
+    report = run_without_extras(
+        tmp_path,
+        """
         import json
         from alliance import ConfigError, Problem, minimize
         from alliance.harness import make_executor
@@ -118,7 +130,8 @@ def test_a_method_or_executor_of_a_missing_extra_is_a_config_error_naming_it(tmp
             except ConfigError as exc:
                 errors[label] = str(exc)
         print(json.dumps(errors))
-    """)
+    """,
+    )
     assert set(report) == {"optuna", "nevergrad", "dask local", "dask remote"}
     extras = {"optuna": "optuna", "nevergrad": "nevergrad", "dask local": "dask", "dask remote": "dask"}
     for label, extra in extras.items():
@@ -128,7 +141,9 @@ def test_a_method_or_executor_of_a_missing_extra_is_a_config_error_naming_it(tmp
 
 @pytest.mark.parametrize("method, extra", [("alliance", None), ("optuna", "optuna")])
 def test_alliance_optimize_runs_without_the_extras_and_names_the_extra_a_method_needs(tmp_path, method, extra):
-    report = run_without_extras(tmp_path, """
+    report = run_without_extras(
+        tmp_path,
+        """
         import contextlib, io, json, sys
         from alliance.cli import main
 
@@ -137,7 +152,9 @@ def test_alliance_optimize_runs_without_the_extras_and_names_the_extra_a_method_
             code = main(["optimize", "--method", sys.argv[1], "--budget", "3", "--workers", "0", "--db", "runs.sqlite",
                          "--quiet", "--output", "best.json"])
         print(json.dumps({"code": code, "err": err.getvalue()}))
-    """, method)
+    """,
+        method,
+    )
     if extra is None:
         assert report["code"] == 0, report["err"]
         assert (tmp_path / "best.json").is_file()

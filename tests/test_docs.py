@@ -36,9 +36,24 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 RESEARCH = DOCS / "research"
 #: The guide's pages, in the order a reader meets them (the README first), then any other page of docs/.
-GUIDE_ORDER = ("README.md", "getting-started.md", "energy-budget.md", "optimizers.md", "walking.md", "parallel.md",
-               "reproduction.md", "specification.md", "index.md")
-PAGES = [ROOT / "README.md", *sorted(DOCS.glob("*.md"), key=lambda p: (GUIDE_ORDER.index(p.name) if p.name in GUIDE_ORDER else len(GUIDE_ORDER), p.name))]
+GUIDE_ORDER = (
+    "README.md",
+    "getting-started.md",
+    "energy-budget.md",
+    "optimizers.md",
+    "walking.md",
+    "parallel.md",
+    "reproduction.md",
+    "specification.md",
+    "index.md",
+)
+PAGES = [
+    ROOT / "README.md",
+    *sorted(
+        DOCS.glob("*.md"),
+        key=lambda p: (GUIDE_ORDER.index(p.name) if p.name in GUIDE_ORDER else len(GUIDE_ORDER), p.name),
+    ),
+]
 MARKER = "not run by the tests"
 
 #: Per subcommand: option -> the small value it takes in a test, and whether the test adds it when the command
@@ -201,8 +216,10 @@ def page_steps(path: Path, name: str | None = None) -> list[Step]:
                 continue
             part = _alliance_part(shlex.split(stripped, comments=True))
             if part is None:
-                raise ValueError(f"{name}:{number}: {stripped!r} is not an alliance command; run it here or mark it "
-                                 f"'# {MARKER}: <why>'")
+                raise ValueError(
+                    f"{name}:{number}: {stripped!r} is not an alliance command; run it here or mark it "
+                    f"'# {MARKER}: <why>'"
+                )
             argv, env = part
             steps.append(Step(name, number, "alliance", stripped, tuple(argv), tuple(env)))
     return steps
@@ -318,8 +335,14 @@ x = minimize(p, budget=2000)
 ```
 """)
     steps = [(s.kind, s.argv if s.kind != "skip" else s.text) for s in page_steps(page, "page.md")]
-    assert steps == [("alliance", ("runs",)), ("skip", "needs a display"), ("skip", "a cluster"),
-                     ("skip", "a cluster"), ("alliance", ("optimize", "--budget", "10")), ("python", ())]
+    assert steps == [
+        ("alliance", ("runs",)),
+        ("skip", "needs a display"),
+        ("skip", "a cluster"),
+        ("skip", "a cluster"),
+        ("alliance", ("optimize", "--budget", "10")),
+        ("python", ()),
+    ]
     page.write_text("```bash\npip install .\n```\n")
     with pytest.raises(ValueError, match="not an alliance command"):
         page_steps(page, "page.md")
@@ -328,8 +351,11 @@ x = minimize(p, budget=2000)
 _LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 
-@pytest.mark.parametrize("page", [*PAGES, *sorted(RESEARCH.glob("*.md")), RESEARCH / "data" / "reproduction-report.md"],
-                         ids=lambda p: p.relative_to(ROOT).as_posix())
+@pytest.mark.parametrize(
+    "page",
+    [*PAGES, *sorted(RESEARCH.glob("*.md")), RESEARCH / "data" / "reproduction-report.md"],
+    ids=lambda p: p.relative_to(ROOT).as_posix(),
+)
 def test_every_relative_link_reaches_a_file(page):
     text = page.read_text(encoding="utf-8")
     broken = []

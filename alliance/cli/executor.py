@@ -34,14 +34,27 @@ def add_executor_arguments(parser: argparse.ArgumentParser, what: str = "evaluat
         what: What one evaluation is, for the help of ``--eval-timeout`` (``"episode"``).
     """
     where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, metavar="N",
-                       help="worker processes (default: one per core; 0: in this process)")
-    where.add_argument("--dask", metavar="ADDRESS",
-                       help="local:N to start a local Dask cluster, or tcp://HOST:PORT (tls://HOST:PORT if secured "
-                            "with TLS) to join a scheduler")
-    parser.add_argument("--eval-timeout", type=float, default=None, metavar="S",
-                        help=f"seconds one {what} may run; a longer one is recorded as failed and the command goes on "
-                             "(default: no limit)")
+    where.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="worker processes (default: one per core; 0: in this process)",
+    )
+    where.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="local:N to start a local Dask cluster, or tcp://HOST:PORT (tls://HOST:PORT if secured "
+        "with TLS) to join a scheduler",
+    )
+    parser.add_argument(
+        "--eval-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help=f"seconds one {what} may run; a longer one is recorded as failed and the command goes on "
+        "(default: no limit)",
+    )
 
 
 def check_executor_arguments(args: argparse.Namespace) -> None:
@@ -83,8 +96,9 @@ def episode_map(
         ``map_episodes(problem, points, on_result) -> evaluations``.
     """
 
-    def map_episodes(problem: Problem, points: Sequence[np.ndarray],
-                     on_result: Callable[[int, np.ndarray, Evaluation], None]) -> list[Evaluation]:
+    def map_episodes(
+        problem: Problem, points: Sequence[np.ndarray], on_result: Callable[[int, np.ndarray, Evaluation], None]
+    ) -> list[Evaluation]:
         return BatchEvaluator(problem, executor, on_result=on_result)(list(points))
 
     return map_episodes

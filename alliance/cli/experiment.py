@@ -70,21 +70,38 @@ EXAMPLES = (
 
 def add_parser(subparsers: Any) -> None:
     """Declare the ``experiment`` subcommand."""
-    exp = add_command(subparsers, "experiment", run_experiment_command,
-                      help="run one of the paper's experiments (every arm and seed), recorded and resumable",
-                      description=DESCRIPTION, examples=EXAMPLES)
+    exp = add_command(
+        subparsers,
+        "experiment",
+        run_experiment_command,
+        help="run one of the paper's experiments (every arm and seed), recorded and resumable",
+        description=DESCRIPTION,
+        examples=EXAMPLES,
+    )
     exp.add_argument("experiment", nargs="?", help=f"the experiment: {', '.join(EXPERIMENTS)}")
     exp.add_argument("--list", action="store_true", help="list the experiments and their arms")
     add_db_argument(exp, DEFAULT_DB)
     add_budget_argument(exp, None, "episodes per run (default: the experiment's, 3000)")
-    exp.add_argument("--seeds", default=None, help="a count (4: seeds 0-3), a range (3-6) or a list (0,2,5) (default: 0-9)")
-    exp.add_argument("--arm", action="append", default=[], metavar="NAME=METHOD[,key=value...]",
-                     help="add an arm, or replace the arm of that name, e.g. --arm ga60=ga,reevaluate=false")
+    exp.add_argument(
+        "--seeds", default=None, help="a count (4: seeds 0-3), a range (3-6) or a list (0,2,5) (default: 0-9)"
+    )
+    exp.add_argument(
+        "--arm",
+        action="append",
+        default=[],
+        metavar="NAME=METHOD[,key=value...]",
+        help="add an arm, or replace the arm of that name, e.g. --arm ga60=ga,reevaluate=false",
+    )
     exp.add_argument("--arms", default=None, metavar="A,B,...", help="run only these arms (after --arm)")
-    add_energy_limit_argument(exp, "constrained experiments: auto (chosen from the unconstrained records; the default) "
-                                   "or joules", auto=True)
-    exp.add_argument("--energy-from", default=None, metavar="NAME",
-                     help="the unconstrained experiment --energy-limit auto reads (default: paper-unconstrained)")
+    add_energy_limit_argument(
+        exp, "constrained experiments: auto (chosen from the unconstrained records; the default) or joules", auto=True
+    )
+    exp.add_argument(
+        "--energy-from",
+        default=None,
+        metavar="NAME",
+        help="the unconstrained experiment --energy-limit auto reads (default: paper-unconstrained)",
+    )
     add_name_argument(exp, "store under this name instead of the experiment's (for a variant)", dest="store_name")
     add_duration_argument(exp, None, "default: 20, the paper's")
     add_executor_arguments(exp, "episode")
@@ -103,16 +120,27 @@ def build_experiment(args: argparse.Namespace) -> Experiment:
     if args.energy_from is not None and not base.constrained:
         raise ConfigError(f"--energy-from: experiment {base.name!r} is unconstrained and takes no energy limit")
     return base.changed(
-        name=args.store_name, budget=args.budget, seeds=parse_seeds(args.seeds) if args.seeds else None,
-        arms=arms, only=only, duration=args.duration, energy_from=args.energy_from,
+        name=args.store_name,
+        budget=args.budget,
+        seeds=parse_seeds(args.seeds) if args.seeds else None,
+        arms=arms,
+        only=only,
+        duration=args.duration,
+        energy_from=args.energy_from,
     )
 
 
 def _list() -> int:
     for exp in EXPERIMENTS.values():
         print(f"{exp.name}: {exp.description}")
-        print(f"  budget {exp.budget} episodes per run, seeds {exp.seeds[0]}-{exp.seeds[-1]}, "
-              + (f"energy limit chosen from {exp.energy_from} (--energy-limit auto)" if exp.constrained else "no energy limit"))
+        print(
+            f"  budget {exp.budget} episodes per run, seeds {exp.seeds[0]}-{exp.seeds[-1]}, "
+            + (
+                f"energy limit chosen from {exp.energy_from} (--energy-limit auto)"
+                if exp.constrained
+                else "no energy limit"
+            )
+        )
         for arm in exp.arms:
             opts = ",".join(f"{k}={v}" for k, v in arm.options.items())
             print(f"  arm {arm.name} = {arm.method}" + (f" ({opts})" if opts else ""))
@@ -166,12 +194,21 @@ def _run(
         storage = records.open()
         progress = ExperimentProgress(quiet=args.quiet)
         if not args.quiet:
-            print(f"experiment {experiment.name!r} in {args.db}: {len(experiment.arms)} arms x "
-                  f"{len(experiment.seeds)} seeds, {experiment.budget} episodes per run; {executor.description}",
-                  file=sys.stderr)
+            print(
+                f"experiment {experiment.name!r} in {args.db}: {len(experiment.arms)} arms x "
+                f"{len(experiment.seeds)} seeds, {experiment.budget} episodes per run; {executor.description}",
+                file=sys.stderr,
+            )
         try:
-            return run_experiment(experiment, storage, executor, energy_limit=limit, concurrent=args.concurrent,
-                                  progress=progress, where=args.db)
+            return run_experiment(
+                experiment,
+                storage,
+                executor,
+                energy_limit=limit,
+                concurrent=args.concurrent,
+                progress=progress,
+                where=args.db,
+            )
         except KeyboardInterrupt:
             runs = [storage.get_run(experiment.run_name(arm, seed)) for arm, seed in experiment.jobs()]
             report_interrupted(sum(info.n_evaluations for info in runs if info is not None), "episodes", args.db)
@@ -181,16 +218,20 @@ def _run(
 def _print_outcome(experiment: Experiment, outcome: ExperimentOutcome, db: str) -> None:
     if outcome.energy_choice is not None:
         c = outcome.energy_choice
-        print(f"energy limit {outcome.energy_limit:g} J, chosen by the rule: {c['rule']}; median best energy "
-              f"{c['median_best_energy']:.1f} J over {len(c['best_energies'])} runs of {c['source']}, reference gait "
-              f"{c['reference_energy']:.1f} J; it binds for {c['binds_for']}")
+        print(
+            f"energy limit {outcome.energy_limit:g} J, chosen by the rule: {c['rule']}; median best energy "
+            f"{c['median_best_energy']:.1f} J over {len(c['best_energies'])} runs of {c['source']}, reference gait "
+            f"{c['reference_energy']:.1f} J; it binds for {c['binds_for']}"
+        )
     elif outcome.energy_limit is not None:
         print(f"energy limit {outcome.energy_limit:g} J (given)")
-    print(f"experiment {experiment.name!r}: {outcome.runs} runs finished in {db} "
-          f"({outcome.simulated} episodes simulated now, {outcome.replayed} from the records"
-          + (f", {outcome.copied} copies of points asked again" if outcome.copied else "")
-          + f", {outcome.seconds:.1f} s); "
-          f"`alliance report --db {db}` writes the report")
+    print(
+        f"experiment {experiment.name!r}: {outcome.runs} runs finished in {db} "
+        f"({outcome.simulated} episodes simulated now, {outcome.replayed} from the records"
+        + (f", {outcome.copied} copies of points asked again" if outcome.copied else "")
+        + f", {outcome.seconds:.1f} s); "
+        f"`alliance report --db {db}` writes the report"
+    )
 
 
 class ExperimentProgress:
@@ -230,8 +271,15 @@ class ExperimentProgress:
         if not self.quiet and self.tty:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=self.total, initial=self.done, file=self.stream, unit="ep", dynamic_ncols=True,
-                            desc=self._desc(), smoothing=0.05)
+            self.bar = tqdm(
+                total=self.total,
+                initial=self.done,
+                file=self.stream,
+                unit="ep",
+                dynamic_ncols=True,
+                desc=self._desc(),
+                smoothing=0.05,
+            )
 
     def _desc(self) -> str:
         return f"{self.runs_done}/{self.runs} runs"
@@ -271,8 +319,10 @@ class ExperimentProgress:
         rate = self.simulated / max(now - self.start_time, 1e-9)
         left = (self.total - self.done) / rate if rate > 0 else math.inf
         eta = f"{left:.0f} s left" if math.isfinite(left) else "-- left"
-        line = (f"{self.runs_done}/{self.runs} runs | {self.done}/{self.total} episodes | best {self._bests()} | "
-                f"{rate:.2f} episodes/s | {eta}" + (f" | {note}" if note else ""))
+        line = (
+            f"{self.runs_done}/{self.runs} runs | {self.done}/{self.total} episodes | best {self._bests()} | "
+            f"{rate:.2f} episodes/s | {eta}" + (f" | {note}" if note else "")
+        )
         self.stream.write(line + "\n")
         self.stream.flush()
 

@@ -36,6 +36,7 @@ __all__ = [
     "way_in_words",
 ]
 
+
 def preset_help() -> str:
     """The named gaits of :data:`alliance.walk.presets.GAITS` in words, each with the reflex gains it walks with,
     for ``--help``.
@@ -54,14 +55,24 @@ def preset_help() -> str:
 def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
     """Add ``--preset``, ``--params`` and ``--params-file``, of which a command takes one (default: the reference)."""
     source = parser.add_mutually_exclusive_group()
-    source.add_argument("--preset", choices=sorted(GAITS),
-                        help=f"a named gait, with the reflex gains it walks with: {preset_help()} (default: reference)")
-    source.add_argument("--params", nargs="+", metavar="V",
-                        help="the 9 gait parameters, in order: 9 numbers, one comma-separated list, or JSON (a list "
-                             "or a name -> value object)")
-    source.add_argument("--params-file", metavar="FILE.json",
-                        help='JSON: a list of 9 numbers, or an object whose "params" is such a list or a name -> value '
-                             "mapping (what alliance optimize writes)")
+    source.add_argument(
+        "--preset",
+        choices=sorted(GAITS),
+        help=f"a named gait, with the reflex gains it walks with: {preset_help()} (default: reference)",
+    )
+    source.add_argument(
+        "--params",
+        nargs="+",
+        metavar="V",
+        help="the 9 gait parameters, in order: 9 numbers, one comma-separated list, or JSON (a list "
+        "or a name -> value object)",
+    )
+    source.add_argument(
+        "--params-file",
+        metavar="FILE.json",
+        help='JSON: a list of 9 numbers, or an object whose "params" is such a list or a name -> value '
+        "mapping (what alliance optimize writes)",
+    )
 
 
 def _read_json(path: str) -> Any:
@@ -76,7 +87,9 @@ def _read_json(path: str) -> Any:
     except UnicodeDecodeError as exc:
         raise ConfigError(f"the parameters file {path} is not UTF-8 text (byte {exc.start}); expected JSON") from exc
     except RecursionError:
-        raise ConfigError(f"the parameters file {path} is JSON nested too deeply; expected a list of 9 numbers") from None
+        raise ConfigError(
+            f"the parameters file {path} is JSON nested too deeply; expected a list of 9 numbers"
+        ) from None
     except json.JSONDecodeError as exc:
         raise ConfigError(f"the parameters file {path} is not valid JSON: {exc}") from exc
     return content
@@ -97,12 +110,15 @@ def _params_of(content: Any, where: str) -> list[float]:
         missing = [n for n in PARAMETER_NAMES if n not in params]
         extra = sorted(set(params) - set(PARAMETER_NAMES))
         if missing or extra:
-            raise ConfigError(f"{where}: the parameter mapping must have exactly the names {list(PARAMETER_NAMES)}; "
-                              f"missing {missing}, unknown {extra}")
+            raise ConfigError(
+                f"{where}: the parameter mapping must have exactly the names {list(PARAMETER_NAMES)}; "
+                f"missing {missing}, unknown {extra}"
+            )
         params = [params[n] for n in PARAMETER_NAMES]
     if not isinstance(params, list) or len(params) != len(PARAMETER_NAMES):
-        raise ConfigError(f"{where}: expected a list of 9 numbers or an object with \"params\" (a list or a name -> "
-                          f"value mapping)")
+        raise ConfigError(
+            f'{where}: expected a list of 9 numbers or an object with "params" (a list or a name -> value mapping)'
+        )
     if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in params):
         raise ConfigError(f"{where}: the parameters must be numbers (not booleans or strings), got {params!r}")
     return [float(v) for v in params]
@@ -155,8 +171,10 @@ def parse_params(tokens: list[str]) -> list[float]:
     else:
         items = [item for item in text.replace(",", " ").split() if item]
     if len(items) != len(PARAMETER_NAMES):
-        raise ConfigError(f"--params: expected {len(PARAMETER_NAMES)} values ({', '.join(PARAMETER_NAMES)}), "
-                          f"got {len(items)}: {text!r}")
+        raise ConfigError(
+            f"--params: expected {len(PARAMETER_NAMES)} values ({', '.join(PARAMETER_NAMES)}), "
+            f"got {len(items)}: {text!r}"
+        )
     try:
         return [float(v) for v in items]
     except (TypeError, ValueError):
@@ -201,7 +219,7 @@ def gait_gains(
             elif isinstance(content, dict) and content.get(key) is not None:
                 value = content[key]
                 if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise ConfigError(f"{params_file}: \"{key}\" must be a number (rad per m/s), got {value!r}")
+                    raise ConfigError(f'{params_file}: "{key}" must be a number (rad per m/s), got {value!r}')
             else:
                 value = 0.0
         gains[key] = float(value)

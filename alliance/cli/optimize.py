@@ -83,9 +83,29 @@ DEFAULT_DB = "alliance-runs.sqlite"
 #: reflex's word is its key without underscores.
 RUN_NAME_WORDS = {"balance": "balance", "side_balance": "sidebalance", "side_step": "step"}
 #: Arguments of ``alliance optimize`` itself: an ``--option`` of one of these names is a mistake.
-MAIN_ARGUMENTS = ("method", "budget", "seed", "energy_limit", "workers", "dask", "db", "name", "option", "output",
-                  "quiet", "problem", "episodes", "perturb", "objective", "cvar_level", "fall_limit", "episode_seed",
-                  "verify_episodes", "eval_timeout", "start_from")
+MAIN_ARGUMENTS = (
+    "method",
+    "budget",
+    "seed",
+    "energy_limit",
+    "workers",
+    "dask",
+    "db",
+    "name",
+    "option",
+    "output",
+    "quiet",
+    "problem",
+    "episodes",
+    "perturb",
+    "objective",
+    "cvar_level",
+    "fall_limit",
+    "episode_seed",
+    "verify_episodes",
+    "eval_timeout",
+    "start_from",
+)
 #: Methods that take a starting point (the option ``x0``), for ``--start-from``.
 WARM_START_METHODS = ("cma", "alliance-adaptive")
 
@@ -106,32 +126,94 @@ EXAMPLES = (
 
 def add_parser(subparsers: Any) -> None:
     """Declare the ``optimize`` subcommand."""
-    opt = add_command(subparsers, "optimize", run_optimize, help="optimize the gait on the walking task, recorded "
-                      "and resumable", description=DESCRIPTION, examples=EXAMPLES)
-    opt.add_argument("--method", default="alliance", help="alliance (the paper's AA), alliance-adaptive, ga, cma, optuna, random or nevergrad:<Name> (default: alliance)")
+    opt = add_command(
+        subparsers,
+        "optimize",
+        run_optimize,
+        help="optimize the gait on the walking task, recorded and resumable",
+        description=DESCRIPTION,
+        examples=EXAMPLES,
+    )
+    opt.add_argument(
+        "--method",
+        default="alliance",
+        help="alliance (the paper's AA), alliance-adaptive, ga, cma, optuna, random or nevergrad:<Name> (default: alliance)",
+    )
     add_budget_argument(opt, 2000, "number of candidate gaits to evaluate, each on --episodes episodes (default: 2000)")
     add_seed_argument(opt, "the optimizer")
-    add_energy_limit_argument(opt, "energy budget per episode in joules (with --episodes: of the mean episode; "
-                                   "default: none, unconstrained)")
-    robust = opt.add_argument_group("robust gaits", "score each candidate over K perturbed episodes (the same K for every candidate)")
-    robust.add_argument("--episodes", type=int, default=1, metavar="K", help="perturbed episodes per candidate (default: 1, the paper's single unperturbed episode)")
+    add_energy_limit_argument(
+        opt, "energy budget per episode in joules (with --episodes: of the mean episode; default: none, unconstrained)"
+    )
+    robust = opt.add_argument_group(
+        "robust gaits", "score each candidate over K perturbed episodes (the same K for every candidate)"
+    )
+    robust.add_argument(
+        "--episodes",
+        type=int,
+        default=1,
+        metavar="K",
+        help="perturbed episodes per candidate (default: 1, the paper's single unperturbed episode)",
+    )
     add_perturb_argument(robust, None, "default: default when robust")
-    robust.add_argument("--objective", default="mean", choices=("mean", "cvar", "worst"), help="of the K final distances (default: mean)")
-    robust.add_argument("--cvar-level", type=float, default=0.25, metavar="A", help="share of the worst episodes --objective cvar averages (default: 0.25)")
-    robust.add_argument("--fall-limit", type=float, default=None, metavar="P", help="hard limit on the share of the K episodes that fall, in [0, 1] (default: none)")
-    robust.add_argument("--verify-episodes", type=int, default=0, metavar="M", help="score a candidate within the limits on its K episodes on M more, and judge it on all K + M (needs --fall-limit or --energy-limit; default: 0)")
-    robust.add_argument("--episode-seed", type=int, default=0, metavar="S", help="seed of the K episodes' perturbations (default: 0)")
-    add_reflex_arguments(opt, default=0.0, default_help="default: 0, none; written to the output file, which alliance "
-                                                        "walk and alliance validate then use")
+    robust.add_argument(
+        "--objective",
+        default="mean",
+        choices=("mean", "cvar", "worst"),
+        help="of the K final distances (default: mean)",
+    )
+    robust.add_argument(
+        "--cvar-level",
+        type=float,
+        default=0.25,
+        metavar="A",
+        help="share of the worst episodes --objective cvar averages (default: 0.25)",
+    )
+    robust.add_argument(
+        "--fall-limit",
+        type=float,
+        default=None,
+        metavar="P",
+        help="hard limit on the share of the K episodes that fall, in [0, 1] (default: none)",
+    )
+    robust.add_argument(
+        "--verify-episodes",
+        type=int,
+        default=0,
+        metavar="M",
+        help="score a candidate within the limits on its K episodes on M more, and judge it on all K + M (needs --fall-limit or --energy-limit; default: 0)",
+    )
+    robust.add_argument(
+        "--episode-seed", type=int, default=0, metavar="S", help="seed of the K episodes' perturbations (default: 0)"
+    )
+    add_reflex_arguments(
+        opt,
+        default=0.0,
+        default_help="default: 0, none; written to the output file, which alliance walk and alliance validate then use",
+    )
     add_executor_arguments(opt, "episode")
     add_db_argument(opt, DEFAULT_DB)
     add_name_argument(opt, "run name (default: derived from the settings, so that the same command resumes)")
-    opt.add_argument("--start-from", default=None, metavar="GAIT",
-                     help=f"start the search at a gait: a preset ({preset_help()}: pair it with the reflex gains "
-                          "named) or a JSON parameters file such as this command writes; for cma (pair with --option "
-                          "sigma0=0.1) and alliance-adaptive (pair with --option side0=0.2)")
-    opt.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", help="an option of the method, e.g. --option n_tribes=10 --option batch=4 (values are JSON)")
-    opt.add_argument("--output", default=None, metavar="FILE.json", help="where to write the best parameters (default: best-<name>.json)")
+    opt.add_argument(
+        "--start-from",
+        default=None,
+        metavar="GAIT",
+        help=f"start the search at a gait: a preset ({preset_help()}: pair it with the reflex gains "
+        "named) or a JSON parameters file such as this command writes; for cma (pair with --option "
+        "sigma0=0.1) and alliance-adaptive (pair with --option side0=0.2)",
+    )
+    opt.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an option of the method, e.g. --option n_tribes=10 --option batch=4 (values are JSON)",
+    )
+    opt.add_argument(
+        "--output",
+        default=None,
+        metavar="FILE.json",
+        help="where to write the best parameters (default: best-<name>.json)",
+    )
     add_quiet_argument(opt)
 
 
@@ -150,8 +232,10 @@ def parse_options(items: list[str]) -> dict[str, Any]:
             raise ConfigError(f"--option expects KEY=VALUE, got {item!r}")
         if key.replace("-", "_") in MAIN_ARGUMENTS:
             flag = "--" + key.replace("_", "-")
-            raise ConfigError(f"--option {item}: {key} is an argument of alliance optimize itself, not an option of "
-                              f"the method; give {flag} {text}".rstrip())
+            raise ConfigError(
+                f"--option {item}: {key} is an argument of alliance optimize itself, not an option of "
+                f"the method; give {flag} {text}".rstrip()
+            )
         try:
             value = json.loads(text)
         except (json.JSONDecodeError, RecursionError):
@@ -165,7 +249,12 @@ def default_name(
 ) -> str:
     """A run name derived from the settings, so that re-running a command resumes its run (``robust``: the
     robust problem's settings, as :func:`robust_name` writes them)."""
-    parts = [method.replace(":", "-"), f"b{budget}", f"s{seed}", f"e{energy_limit:g}" if energy_limit is not None else "free"]
+    parts = [
+        method.replace(":", "-"),
+        f"b{budget}",
+        f"s{seed}",
+        f"e{energy_limit:g}" if energy_limit is not None else "free",
+    ]
     if robust:
         parts.append(robust)
     parts += [f"{k}{v}" for k, v in sorted(options.items())]
@@ -187,11 +276,20 @@ def perturbation_word(spec: str) -> str:
 
 def robust_name(args: argparse.Namespace) -> str:
     """The part of the default run name that says the robust settings; empty for the paper's problem."""
-    if (args.episodes == 1 and args.perturb is None and args.objective == "mean" and args.fall_limit is None
-            and not args.verify_episodes):
+    if (
+        args.episodes == 1
+        and args.perturb is None
+        and args.objective == "mean"
+        and args.fall_limit is None
+        and not args.verify_episodes
+    ):
         return ""
     perturb = perturbation_word("default" if args.perturb is None else args.perturb)
-    parts = [f"k{args.episodes}", perturb, args.objective + (f"{args.cvar_level:g}" if args.objective == "cvar" else "")]
+    parts = [
+        f"k{args.episodes}",
+        perturb,
+        args.objective + (f"{args.cvar_level:g}" if args.objective == "cvar" else ""),
+    ]
     if args.fall_limit is not None:
         parts.append(f"falls{args.fall_limit:g}")
     if args.verify_episodes:
@@ -237,15 +335,22 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     start_word = ""
     if args.start_from is not None:
         if args.method not in WARM_START_METHODS:
-            raise ConfigError(f"--start-from needs a method that takes a starting point "
-                              f"({', '.join(WARM_START_METHODS)}); got --method {args.method}")
+            raise ConfigError(
+                f"--start-from needs a method that takes a starting point "
+                f"({', '.join(WARM_START_METHODS)}); got --method {args.method}"
+            )
         if "x0" in options:
             raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
         options["x0"], start_word = gait_from(args.start_from)
     gains = {key: float(gain or 0.0) for key, gain in given_gains(args).items()}  # the options default to 0
     problem = WalkTask(reflexes=gains).problem(
-        energy_limit=args.energy_limit, episodes=args.episodes, perturbation=args.perturb, seed=args.episode_seed,
-        objective=args.objective, cvar_level=args.cvar_level, fall_limit=args.fall_limit,
+        energy_limit=args.energy_limit,
+        episodes=args.episodes,
+        perturbation=args.perturb,
+        seed=args.episode_seed,
+        objective=args.objective,
+        cvar_level=args.cvar_level,
+        fall_limit=args.fall_limit,
         verify_episodes=args.verify_episodes,
     )
     check_executor_arguments(args)
@@ -271,11 +376,14 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
             storage = records.open()
             served = storage.completed(run.name).keys() if storage.get_run(run.name) is not None else ()
             if not args.quiet:
-                print(f"run {run.name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
-                      f"{f'energy limit {args.energy_limit:g} J' if args.energy_limit else 'no energy limit'}"
-                      f"{'; ' + problem_summary(args) if run.robust else ''}"
-                      f"{''.join('; ' + words for words in reflex_words(run.gains))}; "
-                      f"{executor.description}", file=sys.stderr)
+                print(
+                    f"run {run.name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
+                    f"{f'energy limit {args.energy_limit:g} J' if args.energy_limit else 'no energy limit'}"
+                    f"{'; ' + problem_summary(args) if run.robust else ''}"
+                    f"{''.join('; ' + words for words in reflex_words(run.gains))}; "
+                    f"{executor.description}",
+                    file=sys.stderr,
+                )
             progress = Progress(args.budget, run.problem, served=served, quiet=args.quiet)
             try:
                 return run.plan.run(storage, run.name, executor=executor, on_result=progress)
@@ -320,9 +428,14 @@ def best_record(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome)
     record.update((key, gain) for key, gain in run.gains.items() if gain)
     if run.robust:
         record.update(
-            episodes=args.episodes, perturbation=args.perturb or "default", objective=args.objective,
-            fall_limit=args.fall_limit, episode_seed=args.episode_seed, fall_share=info.get("fall_share"),
-            verify_episodes=args.verify_episodes, scored_on=len(info.get("episodes", ())) or None,
+            episodes=args.episodes,
+            perturbation=args.perturb or "default",
+            objective=args.objective,
+            fall_limit=args.fall_limit,
+            episode_seed=args.episode_seed,
+            fall_share=info.get("fall_share"),
+            verify_episodes=args.verify_episodes,
+            scored_on=len(info.get("episodes", ())) or None,
         )
     return record
 
@@ -330,19 +443,32 @@ def best_record(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome)
 def print_outcome(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome, record: dict[str, Any]) -> None:
     """Say what the run did and found, where the best parameters are, and how to replay and validate them."""
     robust = bool(run.robust)
-    print(f"{'resumed' if outcome.resumed else 'finished'} run {run.name!r}: {outcome.result.evaluations} evaluations "
-          f"({outcome.simulated} simulated now, {outcome.replayed} from the records"
-          + (f", {outcome.copied} copies of points asked again" if outcome.copied else "") + ")")
+    print(
+        f"{'resumed' if outcome.resumed else 'finished'} run {run.name!r}: {outcome.result.evaluations} evaluations "
+        f"({outcome.simulated} simulated now, {outcome.replayed} from the records"
+        + (f", {outcome.copied} copies of points asked again" if outcome.copied else "")
+        + ")"
+    )
     distance = record["distance"]
-    print((f"best distance {distance:.3f} m" if math.isfinite(distance) else "no evaluation succeeded")
-          + ("" if record["feasible"] or not math.isfinite(distance)
-             else f" (infeasible: over {over_what(run.problem, outcome.result)})")
-          + (f", {'mean ' if robust else ''}speed {record['speed']:.3f} m/s" if "speed" in record else "")
-          + (f", {'mean ' if robust else ''}energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
-          + (f", fell in {round(record['fall_share'] * record['scored_on'])} of {record['scored_on']} episodes"
-             if robust and record.get("fall_share") is not None
-             else f", fell at {record['fall_time']:.1f} s" if record.get("fell")
-             else ", did not fall" if math.isfinite(distance) else ""))
+    print(
+        (f"best distance {distance:.3f} m" if math.isfinite(distance) else "no evaluation succeeded")
+        + (
+            ""
+            if record["feasible"] or not math.isfinite(distance)
+            else f" (infeasible: over {over_what(run.problem, outcome.result)})"
+        )
+        + (f", {'mean ' if robust else ''}speed {record['speed']:.3f} m/s" if "speed" in record else "")
+        + (f", {'mean ' if robust else ''}energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
+        + (
+            f", fell in {round(record['fall_share'] * record['scored_on'])} of {record['scored_on']} episodes"
+            if robust and record.get("fall_share") is not None
+            else f", fell at {record['fall_time']:.1f} s"
+            if record.get("fell")
+            else ", did not fall"
+            if math.isfinite(distance)
+            else ""
+        )
+    )
     print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in record["params"].items()))
     path = shlex.quote(str(run.output))
     limit = "" if args.energy_limit is None else f" --energy-limit {args.energy_limit:g}"
@@ -487,8 +613,9 @@ def check_output(output: str, db: str, name: str, derived: bool) -> Path:
     records = Path(db).resolve()
     target = path.resolve()
     if target in {records, *(records.with_name(records.name + s) for s in ("-wal", "-shm", "-journal"))}:
-        raise ConfigError(f"--output {output} is the records file {db}: writing it would destroy the records; "
-                          "give another --output")
+        raise ConfigError(
+            f"--output {output} is the records file {db}: writing it would destroy the records; give another --output"
+        )
     if path.exists() and not is_our_output(path):
         raise ConfigError(
             f"--output {output} exists and is not a parameters file written by alliance optimize; it was left "

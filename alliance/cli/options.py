@@ -99,9 +99,14 @@ def add_seed_argument(parser: Any, what: str) -> None:
 
 def add_perturb_argument(parser: Any, default: str | None, help: str, type: Any = None) -> None:
     """Add ``--perturb``: a perturbation preset's name or JSON of kinds and scales; ``help`` ends the help."""
-    parser.add_argument("--perturb", default=default, metavar="NAME_OR_JSON", type=type,
-                        help=f"the perturbation of the episodes: a preset ({', '.join(PERTURBATION_PRESETS)}) or JSON "
-                             f"of kinds and scales, such as '{{\"push\": 2.0}}' ({help})")
+    parser.add_argument(
+        "--perturb",
+        default=default,
+        metavar="NAME_OR_JSON",
+        type=type,
+        help=f"the perturbation of the episodes: a preset ({', '.join(PERTURBATION_PRESETS)}) or JSON "
+        f"of kinds and scales, such as '{{\"push\": 2.0}}' ({help})",
+    )
 
 
 def add_duration_argument(parser: Any, default: float | None, help: str = "default: 20, the paper's") -> None:
@@ -138,8 +143,13 @@ def deprecated_alias(new: str) -> type[argparse.Action]:
     """
 
     class DeprecatedAlias(argparse.Action):
-        def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
-                     option_string: str | None = None) -> None:
+        def __call__(
+            self,
+            parser: argparse.ArgumentParser,
+            namespace: argparse.Namespace,
+            values: Any,
+            option_string: str | None = None,
+        ) -> None:
             setattr(namespace, self.dest, values)
             old = dict(getattr(namespace, "deprecated", None) or {})
             old[self.dest] = (option_string, new)

@@ -58,10 +58,14 @@ def check_output_file(path: Any, what: str, types: tuple[str, ...] | None = None
         raise ConfigError(f"{what} {text[:40]}...: the file name is too long (longer than {name_max} bytes)")
     try:
         if out.is_dir():
-            raise ConfigError(f"{what} {text} is a folder; give a file name, e.g. {out / ('out' + (types or ('.json',))[0])}")
+            raise ConfigError(
+                f"{what} {text} is a folder; give a file name, e.g. {out / ('out' + (types or ('.json',))[0])}"
+            )
         if types is not None and out.suffix.lower() not in types:
-            raise ConfigError(f"{what} {text}: cannot write {out.suffix or 'a file without an extension'}; "
-                              f"expected one of {', '.join(types)}")
+            raise ConfigError(
+                f"{what} {text}: cannot write {out.suffix or 'a file without an extension'}; "
+                f"expected one of {', '.join(types)}"
+            )
         if not folder.is_dir():
             raise ConfigError(f"{what} {text}: folder {folder} does not exist; create it first")
         if out.exists():
@@ -117,8 +121,10 @@ def write_output(path: Path, text: str) -> None:
         handle = None
     except OSError as exc:
         reason = "file too large for the file-size limit (ulimit -f)" if exc.errno == 27 else exc.strerror or str(exc)
-        raise OutputError(f"cannot write {path}: {reason}; the run is recorded, so the same command writes it "
-                          "again without simulating anything") from exc
+        raise OutputError(
+            f"cannot write {path}: {reason}; the run is recorded, so the same command writes it "
+            "again without simulating anything"
+        ) from exc
     finally:
         if handle is not None:
             try:

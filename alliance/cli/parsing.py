@@ -67,7 +67,12 @@ def plain(text: str) -> str:
 
 
 def add_command(
-    subparsers: Any, name: str, handler: Callable[[argparse.Namespace], int], *, help: str, description: str,
+    subparsers: Any,
+    name: str,
+    handler: Callable[[argparse.Namespace], int],
+    *,
+    help: str,
+    description: str,
     examples: Sequence[str] = (),
 ) -> argparse.ArgumentParser:
     """Declare a subcommand: its one-line help, a plain description, its examples, and its handler.
@@ -84,7 +89,12 @@ def add_command(
         The subcommand's parser, which reports its errors in one line (:func:`one_line_errors`).
     """
     epilog = "examples:\n" + "\n".join(f"  {line}" for line in examples) if examples else None
-    parser = subparsers.add_parser(name, help=help, description=plain(description), epilog=epilog,
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = subparsers.add_parser(
+        name,
+        help=help,
+        description=plain(description),
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.set_defaults(handler=handler)
     return one_line_errors(parser)

@@ -77,7 +77,9 @@ class Records:
         self.close()
 
 
-def existing_records(db: str, first: str, example: str, before_opening: Callable[[], None] | None = None) -> SQLiteStorage:
+def existing_records(
+    db: str, first: str, example: str, before_opening: Callable[[], None] | None = None
+) -> SQLiteStorage:
     """Open a records file that must exist (for ``alliance runs`` and ``alliance report``).
 
     Args:

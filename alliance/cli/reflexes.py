@@ -37,11 +37,16 @@ def add_reflex_arguments(group: Any, default: float | None = None, default_help:
             ``None``: the parameters file's or the preset's, else 0.
     """
     if default_help is None:
-        default_help = 'default: the parameters file\'s "{key}" or the preset\'s, else 0: none'
+        default_help = "default: the parameters file's \"{key}\" or the preset's, else 0: none"
     for key, reflex in REFLEX_GAINS.items():
-        group.add_argument(reflex_flag(key), type=float, default=default, metavar="K",
-                           help=f"gain of the walking controller's {reflex.name}, {reflex.unit}, in [0, "
-                                f"{reflex.most:g}] (beyond the paper; {default_help.format(key=key)})")
+        group.add_argument(
+            reflex_flag(key),
+            type=float,
+            default=default,
+            metavar="K",
+            help=f"gain of the walking controller's {reflex.name}, {reflex.unit}, in [0, "
+            f"{reflex.most:g}] (beyond the paper; {default_help.format(key=key)})",
+        )
 
 
 def given_gains(args: argparse.Namespace) -> dict[str, float | None]:

@@ -20,11 +20,17 @@ _EXPERIMENT_PREFIX = "experiment:"
 def add_parser(subparsers: Any) -> None:
     """Declare the ``runs`` subcommand."""
     runs = add_command(
-        subparsers, "runs", run_runs, help="list the runs in a records file, or show one",
+        subparsers,
+        "runs",
+        run_runs,
+        help="list the runs in a records file, or show one",
         description="List the runs in a records file (every row is read, and so checked), or show one run's "
-                    "settings and best result. An experiment's own records are listed apart, under the runs.",
-        examples=("alliance runs", "alliance runs --db alliance-experiments.sqlite",
-                  "alliance runs alliance-b2000-s0-free"),
+        "settings and best result. An experiment's own records are listed apart, under the runs.",
+        examples=(
+            "alliance runs",
+            "alliance runs --db alliance-experiments.sqlite",
+            "alliance runs alliance-b2000-s0-free",
+        ),
     )
     runs.add_argument("name", nargs="?", help="the run to show")
     add_db_argument(runs, DEFAULT_DB)
@@ -55,7 +61,9 @@ def _list_runs(storage: SQLiteStorage, db: str) -> None:
     everything = storage.runs()
     for info in everything:
         storage.evaluations(info.name)  # checks every row
-    experiments = [i for i in everything if i.name.startswith(_EXPERIMENT_PREFIX) and i.settings.get("kind") == "experiment"]
+    experiments = [
+        i for i in everything if i.name.startswith(_EXPERIMENT_PREFIX) and i.settings.get("kind") == "experiment"
+    ]
     runs = [i for i in everything if i not in experiments]
     if not everything:
         print(f"no runs in {clean(db)}")
@@ -67,8 +75,10 @@ def _list_runs(storage: SQLiteStorage, db: str) -> None:
         for info in experiments:
             s = info.settings
             arms, seeds = s.get("arms"), s.get("seeds")
-            size = f"{len(arms)} arms x {len(seeds)} seeds" if isinstance(arms, list) and isinstance(seeds, list) else ""
-            print(f"  {clean(info.name[len(_EXPERIMENT_PREFIX):])}: {info.status}" + (f", {size}" if size else ""))
+            size = (
+                f"{len(arms)} arms x {len(seeds)} seeds" if isinstance(arms, list) and isinstance(seeds, list) else ""
+            )
+            print(f"  {clean(info.name[len(_EXPERIMENT_PREFIX) :])}: {info.status}" + (f", {size}" if size else ""))
 
 
 def _print_runs(runs: list[RunInfo]) -> None:
@@ -78,8 +88,10 @@ def _print_runs(runs: list[RunInfo]) -> None:
         s = info.settings
         best = (info.result or {}).get("objective") if isinstance(info.result, dict) else None
         best_text = f"{best:9.3f}" if isinstance(best, int | float) and not isinstance(best, bool) else "--"
-        print(f"{clean(info.name):{width}} {clean(s.get('method', '?')):16} {clean(s.get('seed', '?')):>4} "
-              f"{info.n_evaluations:>5}/{clean(s.get('budget', '?')):<5} {info.status:11} {best_text}")
+        print(
+            f"{clean(info.name):{width}} {clean(s.get('method', '?')):16} {clean(s.get('seed', '?')):>4} "
+            f"{info.n_evaluations:>5}/{clean(s.get('budget', '?')):<5} {info.status:11} {best_text}"
+        )
 
 
 def _show_run(storage: SQLiteStorage, db: str, name: str) -> None:
@@ -89,8 +101,10 @@ def _show_run(storage: SQLiteStorage, db: str, name: str) -> None:
         raise ConfigError(f"no run named {clean(name)!r} in {db} (runs: {names})")
     records = storage.evaluations(name)
     budget = info.settings.get("budget", "?")
-    print(f"run {clean(info.name)!r}: {info.status}, {len(records)}/{clean(budget)} evaluations, "
-          f"{sum(r.failed for r in records)} failed" + (f", run by {clean(info.holder)}" if info.holder else ""))
+    print(
+        f"run {clean(info.name)!r}: {info.status}, {len(records)}/{clean(budget)} evaluations, "
+        f"{sum(r.failed for r in records)} failed" + (f", run by {clean(info.holder)}" if info.holder else "")
+    )
     print("settings: " + json.dumps(info.settings, indent=2))
     if info.result:
         print("best: " + json.dumps(info.result, indent=2))

@@ -54,32 +54,56 @@ EXAMPLES = (
     "alliance validate --params-file best.json --held-out 100 --seed 0 --plot validate.png",
     "alliance validate --params-file best.json --energy-limit 700",
     "alliance validate --params 0.47,14,13.5,9,17,5,17,0,0.09 --perturb start --json",
-    "alliance validate --preset reference --perturb '{\"push\": 2.0, \"friction\": true}' --timesteps 0.002",
+    'alliance validate --preset reference --perturb \'{"push": 2.0, "friction": true}\' --timesteps 0.002',
 )
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Declare the ``validate`` subcommand and its options."""
     parser = add_command(
-        subparsers, "validate", run,
+        subparsers,
+        "validate",
+        run,
         help="run a gait on held-out perturbed episodes at 2 ms and 1 ms: fall share, speed, energy",
-        description=DESCRIPTION, examples=EXAMPLES,
+        description=DESCRIPTION,
+        examples=EXAMPLES,
     )
     add_gait_arguments(parser)
     episodes = parser.add_argument_group("episodes")
-    episodes.add_argument("--held-out", type=int, default=100, metavar="N",
-                          help="held-out perturbed episodes, each run at every physics step (default: 100)")
-    episodes.add_argument("--episodes", type=int, dest="held_out", metavar="N", action=deprecated_alias("--held-out"),
-                          help="deprecated: the old name of --held-out")
+    episodes.add_argument(
+        "--held-out",
+        type=int,
+        default=100,
+        metavar="N",
+        help="held-out perturbed episodes, each run at every physics step (default: 100)",
+    )
+    episodes.add_argument(
+        "--episodes",
+        type=int,
+        dest="held_out",
+        metavar="N",
+        action=deprecated_alias("--held-out"),
+        help="deprecated: the old name of --held-out",
+    )
     add_seed_argument(episodes, "the held-out episodes (the validation seed)")
-    add_perturb_argument(episodes, "default", "default: default, every kind; its timesteps kind is replaced by "
-                                              "--timesteps")
-    episodes.add_argument("--timesteps", nargs="+", type=float, default=list(DEFAULT_TIMESTEPS), metavar="S",
-                          help="physics steps, s, each episode runs at (default: 0.002 0.001)")
+    add_perturb_argument(
+        episodes, "default", "default: default, every kind; its timesteps kind is replaced by --timesteps"
+    )
+    episodes.add_argument(
+        "--timesteps",
+        nargs="+",
+        type=float,
+        default=list(DEFAULT_TIMESTEPS),
+        metavar="S",
+        help="physics steps, s, each episode runs at (default: 0.002 0.001)",
+    )
     add_duration_argument(episodes, 20.0, "default: 20, the paper's scenario")
     add_reflex_arguments(episodes)
-    add_energy_limit_argument(episodes, "energy budget per episode in joules: count per physics step the episodes "
-                                        "over it, and those that fell, failed or went over it (default: none)")
+    add_energy_limit_argument(
+        episodes,
+        "energy budget per episode in joules: count per physics step the episodes "
+        "over it, and those that fell, failed or went over it (default: none)",
+    )
     add_executor_arguments(parser, "episode")
     out = parser.add_argument_group("output")
     add_json_argument(out, "report (every episode, no trajectories)")
@@ -103,9 +127,17 @@ def run(args: argparse.Namespace) -> int:
         warn_deprecated(args, "validate")
         bar = _progress(len(args.timesteps) * (args.held_out + 1))
         try:
-            report = validate(gait.params, args.held_out, args.seed, perturbation, timesteps=args.timesteps, task=task,
-                              energy_limit=energy_limit, map_episodes=episode_map(executor),
-                              on_episode=None if bar is None else (lambda _: bar.update()))
+            report = validate(
+                gait.params,
+                args.held_out,
+                args.seed,
+                perturbation,
+                timesteps=args.timesteps,
+                task=task,
+                energy_limit=energy_limit,
+                map_episodes=episode_map(executor),
+                on_episode=None if bar is None else (lambda _: bar.update()),
+            )
         finally:
             if bar is not None:
                 bar.close()
@@ -117,8 +149,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_report(report, gait.source, description)
     if args.plot:
-        path = plot_validation(report, args.plot,
-                               title=f"{gait.source}: {report.episodes} held-out episodes, seed {report.seed}")
+        path = plot_validation(
+            report, args.plot, title=f"{gait.source}: {report.episodes} held-out episodes, seed {report.seed}"
+        )
         print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
@@ -148,9 +181,18 @@ def _estimate(e: Any, spec: str) -> str:
 
 
 #: The rows of the table, and with an energy limit (``{limit}`` its joules) the rows of the budget.
-_LABELS = ("unperturbed speed", "walks (vs heading)", "fell or failed (95%)", "speed m/s (mean [95%])",
-           "distance m (mean [95%])", "energy (mean)", "time of falls", "falls after the push", "by push direction",
-           "simulator failures")
+_LABELS = (
+    "unperturbed speed",
+    "walks (vs heading)",
+    "fell or failed (95%)",
+    "speed m/s (mean [95%])",
+    "distance m (mean [95%])",
+    "energy (mean)",
+    "time of falls",
+    "falls after the push",
+    "by push direction",
+    "simulator failures",
+)
 _BUDGET_LABELS = ("energy (median)", "over {limit:g} J", "fell, failed or over (95%)")
 
 
@@ -187,8 +229,10 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
     kinds = ", ".join(f"{k}={v:g}" for k, v in report.perturbation.to_dict().items()) or "none"
     task = report.task
     print(f"gait ({source}): {values}")
-    print(f"validation: {report.episodes} held-out perturbed episodes per physics step (seed {report.seed}), "
-          f"{task.duration:g} s each; {description}")
+    print(
+        f"validation: {report.episodes} held-out perturbed episodes per physics step (seed {report.seed}), "
+        f"{task.duration:g} s each; {description}"
+    )
     for key, reflex in REFLEX_GAINS.items():
         if task.reflexes.get(key):
             print(f"controller: {reflex.name} on, gain {task.reflexes[key]:g} {reflex.unit}")

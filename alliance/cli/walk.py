@@ -37,28 +37,55 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Declare the ``walk`` subcommand and its options."""
     table = ", ".join(f"{p.name} [{p.low:g}, {p.high:g}]{(' ' + p.unit) if p.unit else ''}" for p in GAIT_PARAMETERS)
     parser = add_command(
-        subparsers, "walk", run,
+        subparsers,
+        "walk",
+        run,
         help="evaluate a gait parameter set on the walking task (distance, speed, energy, fall)",
         description=f"Simulate one episode of the walking task ({PROBLEM_VERSION}). Parameters, in order: {table}.",
         examples=EXAMPLES,
     )
     add_gait_arguments(parser)
     scenario = parser.add_argument_group("scenario (defaults: the paper's)")
-    scenario.add_argument("--start", nargs=2, type=float, metavar=("X", "Y"), default=(-9.0, -6.0),
-                          help="start position, m (default: A = -9 -6)")
-    scenario.add_argument("--heading", type=float, default=0.0, metavar="DEG",
-                          help="initial heading, degrees, 0 along +x (default: 0, facing C)")
-    scenario.add_argument("--target", nargs=2, type=float, metavar=("X", "Y"), default=(9.0, 6.0),
-                          help="target position, m (default: B = 9 6)")
+    scenario.add_argument(
+        "--start",
+        nargs=2,
+        type=float,
+        metavar=("X", "Y"),
+        default=(-9.0, -6.0),
+        help="start position, m (default: A = -9 -6)",
+    )
+    scenario.add_argument(
+        "--heading",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="initial heading, degrees, 0 along +x (default: 0, facing C)",
+    )
+    scenario.add_argument(
+        "--target",
+        nargs=2,
+        type=float,
+        metavar=("X", "Y"),
+        default=(9.0, 6.0),
+        help="target position, m (default: B = 9 6)",
+    )
     add_duration_argument(scenario, 20.0, "default: 20")
-    scenario.add_argument("--timestep", type=float, default=DEFAULT_TIMESTEP, metavar="S",
-                          help=f"physics step, s (default: {DEFAULT_TIMESTEP})")
+    scenario.add_argument(
+        "--timestep",
+        type=float,
+        default=DEFAULT_TIMESTEP,
+        metavar="S",
+        help=f"physics step, s (default: {DEFAULT_TIMESTEP})",
+    )
     add_reflex_arguments(scenario)
     out = parser.add_argument_group("output")
     add_json_argument(out, "outcome (without the trajectory)")
     add_plot_argument(out, "draw the trajectory on the field (the paper's figure 1)")
-    out.add_argument("--video", metavar="FILE.mp4",
-                     help="render the episode offscreen to .mp4 (needs ffmpeg) or .gif (needs MUJOCO_GL=egl/osmesa)")
+    out.add_argument(
+        "--video",
+        metavar="FILE.mp4",
+        help="render the episode offscreen to .mp4 (needs ffmpeg) or .gif (needs MUJOCO_GL=egl/osmesa)",
+    )
     out.add_argument("--view", action="store_true", help="watch the episode in MuJoCo's interactive viewer")
     return parser
 
@@ -70,8 +97,14 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.plot, "--plot", PLOT_TYPES)
     if args.video:
         check_output_file(args.video, "--video", VIDEO_TYPES)
-    task = WalkTask(start=tuple(args.start), heading=args.heading, target=tuple(args.target),
-                    duration=args.duration, timestep=args.timestep, reflexes=gait.gains)
+    task = WalkTask(
+        start=tuple(args.start),
+        heading=args.heading,
+        target=tuple(args.target),
+        duration=args.duration,
+        timestep=args.timestep,
+        reflexes=gait.gains,
+    )
     outcome = _episode(task, gait.params, args)
     if args.json:
         data = outcome.to_dict()
@@ -115,9 +148,11 @@ def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: Wa
     values = " ".join(f"{n}={v:g}" for n, v in zip(PARAMETER_NAMES, params))
     fell = f"yes, at {outcome.fall_time:g} s" if outcome.fell else "no"
     print(f"gait ({source}): {values}")
-    print(f"scenario: start ({task.start[0]:g}, {task.start[1]:g}) heading {task.heading:g} deg, "
-          f"target ({task.target[0]:g}, {task.target[1]:g}), {task.duration:g} s"
-          + "".join(f"; {words}" for words in reflex_words(task)))
+    print(
+        f"scenario: start ({task.start[0]:g}, {task.start[1]:g}) heading {task.heading:g} deg, "
+        f"target ({task.target[0]:g}, {task.target[1]:g}), {task.duration:g} s"
+        + "".join(f"; {words}" for words in reflex_words(task))
+    )
     print(f"distance to target: {outcome.distance:.3f} m (from {outcome.initial_distance:.3f} m)")
     print(f"speed:              {outcome.speed:.3f} m/s")
     print(f"energy:             {outcome.energy:.1f} J")

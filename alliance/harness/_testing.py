@@ -67,8 +67,11 @@ class Scripted:
                 os.close(fd)
         if self.sleep:
             time.sleep(self.sleep)
-        if (self.kill_above is not None and x[0] > self.kill_above
-                and (self.kill_once_marker is None or _create(self.kill_once_marker))):
+        if (
+            self.kill_above is not None
+            and x[0] > self.kill_above
+            and (self.kill_once_marker is None or _create(self.kill_once_marker))
+        ):
             os.kill(os.getpid(), signal.SIGKILL)
         if self.raise_above is not None and x[0] > self.raise_above:
             raise ValueError(f"x[0] = {x[0]} > {self.raise_above}")
@@ -115,7 +118,11 @@ class Divided:
         if j >= self.pieces:
             return {"objective": 0.01 * j * (1.0 + float(np.sum(x**2))), "resource": 0.0, "pid": os.getpid()}
         part = np.asarray(x, dtype=float)[j :: self.pieces]
-        return {"objective": float(np.sum((part - 0.3) ** 2)), "resource": float(np.sum(np.abs(part))), "pid": os.getpid()}
+        return {
+            "objective": float(np.sum((part - 0.3) ** 2)),
+            "resource": float(np.sum(np.abs(part))),
+            "pid": os.getpid(),
+        }
 
     def join(self, x: np.ndarray, pieces: list[dict[str, float | int]]) -> tuple[float, list[float]]:
         return sum(p["objective"] for p in pieces), [sum(p["resource"] for p in pieces)]

@@ -231,7 +231,9 @@ class BatchEvaluator:
         self._todo: deque[tuple[int, int | None]] = deque()
         self._suspects: deque[tuple[int, int | None]] = deque()  # lost once: retried one at a time, alone
         self._attempts: dict[tuple[int, int | None], int] = {}
-        self._in_flight: dict[int, tuple[Any, tuple[int, int | None], int]] = {}  # id(future) -> (future, unit, generation)
+        self._in_flight: dict[
+            int, tuple[Any, tuple[int, int | None], int]
+        ] = {}  # id(future) -> (future, unit, generation)
         self.simulated = 0
         self.lost_attempts = 0
         self._stored: dict[int, Record] = (
@@ -349,7 +351,11 @@ class BatchEvaluator:
     def _submit(self, unit: tuple[int, int | None]) -> tuple[Any, int]:
         index, piece = unit
         point = self._points[index]
-        call = (evaluate_with_worker, self.problem, point) if piece is None else (evaluate_piece, self.problem, point, piece)
+        call = (
+            (evaluate_with_worker, self.problem, point)
+            if piece is None
+            else (evaluate_piece, self.problem, point, piece)
+        )
         generation = self.executor.generation
         for _ in range(2):
             try:
@@ -396,8 +402,14 @@ class BatchEvaluator:
     def _copy(self, index: int, point: np.ndarray, source: int, evaluation: Evaluation) -> Evaluation:
         """Record, at ``index``, the evaluation of the same point at ``source``: a deterministic problem's."""
         self.copied += 1
-        copy = Evaluation(evaluation.objective, evaluation.resources, evaluation.status, evaluation.message,
-                          dict(evaluation.info), 0.0)
+        copy = Evaluation(
+            evaluation.objective,
+            evaluation.resources,
+            evaluation.status,
+            evaluation.message,
+            dict(evaluation.info),
+            0.0,
+        )
         copy = self._record(index, point, copy, f"{COPY_PREFIX}{source}")
         if self.on_result is not None:
             self.on_result(index, point, copy)

@@ -131,8 +131,10 @@ class EnergyRule:
     digits: int = 2
 
     def describe(self) -> str:
-        return (f"limit = max({self.fraction:g} x median energy of the unconstrained runs' best gaits, "
-                f"{self.margin:g} x the reference gait's energy), rounded to {self.digits} significant digits")
+        return (
+            f"limit = max({self.fraction:g} x median energy of the unconstrained runs' best gaits, "
+            f"{self.margin:g} x the reference gait's energy), rounded to {self.digits} significant digits"
+        )
 
     def apply(self, best_energies: Sequence[float], reference_energy: float) -> tuple[float, dict[str, Any]]:
         """The limit and what it was chosen from (JSON data, kept in the records)."""
@@ -210,7 +212,9 @@ class Experiment:
         for arm in self.arms:
             if arm.name == name:
                 return arm
-        raise ConfigError(f"experiment {self.name!r} has no arm {name!r} (arms: {', '.join(a.name for a in self.arms)})")
+        raise ConfigError(
+            f"experiment {self.name!r} has no arm {name!r} (arms: {', '.join(a.name for a in self.arms)})"
+        )
 
     def jobs(self) -> list[tuple[Arm, int]]:
         """Every run, seed by seed (so that every arm advances together)."""
@@ -368,7 +372,9 @@ def parse_seeds(text: str) -> tuple[int, ...]:
                 raise ValueError
             seeds = tuple(range(n))
     except ValueError:
-        raise ConfigError(f"--seeds expects a count (4), a range (3-6) or a list (0,2,5) of seeds >= 0, got {text!r}") from None
+        raise ConfigError(
+            f"--seeds expects a count (4), a range (3-6) or a list (0,2,5) of seeds >= 0, got {text!r}"
+        ) from None
     if any(s < 0 for s in seeds):
         raise ConfigError(f"--seeds expects seeds >= 0, got {text!r}")
     return seeds
@@ -384,16 +390,22 @@ def experiment_record_name(name: str) -> str:
 
 def stored_experiments(storage: Storage) -> list[RunInfo]:
     """The experiment records of a storage, in the order they were created."""
-    return [info for info in storage.runs() if info.name.startswith(_PREFIX) and info.settings.get("kind") == "experiment"]
+    return [
+        info for info in storage.runs() if info.name.startswith(_PREFIX) and info.settings.get("kind") == "experiment"
+    ]
 
 
 def load_experiment(info: RunInfo) -> Experiment:
     """The :class:`Experiment` an experiment record describes."""
     s = info.settings
     return Experiment(
-        s["name"], s.get("description", ""), budget=int(s["budget"]), seeds=tuple(s["seeds"]),
+        s["name"],
+        s.get("description", ""),
+        budget=int(s["budget"]),
+        seeds=tuple(s["seeds"]),
         arms=tuple(Arm(a["name"], a["method"], a["options"]) for a in s["arms"]),
-        constrained=bool(s["constrained"]), energy_from=s.get("energy_from"),
+        constrained=bool(s["constrained"]),
+        energy_from=s.get("energy_from"),
         duration=float(s["scenario"]["duration"]),
     )
 
@@ -409,7 +421,9 @@ def best_record(records: Sequence[Record], limits: Sequence[float] = ()) -> Reco
     return best
 
 
-def choose_energy_limit(storage: Storage, experiment: Experiment, where: str = "the records") -> tuple[float, dict[str, Any]]:
+def choose_energy_limit(
+    storage: Storage, experiment: Experiment, where: str = "the records"
+) -> tuple[float, dict[str, Any]]:
     """Apply ``experiment.energy_rule`` to the finished records of ``experiment.energy_from``.
 
     Returns:
@@ -420,7 +434,9 @@ def choose_energy_limit(storage: Storage, experiment: Experiment, where: str = "
     """
     source = experiment.energy_from
     if source is None:
-        raise ConfigError(f"experiment {experiment.name!r} names no unconstrained experiment to choose its energy limit from")
+        raise ConfigError(
+            f"experiment {experiment.name!r} names no unconstrained experiment to choose its energy limit from"
+        )
     info = storage.get_run(experiment_record_name(source))
     if info is None:
         raise ConfigError(
@@ -614,8 +630,14 @@ def run_experiment(
     storage.set_status(record_name, FINISHED)
     counts = runs.counts
     return ExperimentOutcome(
-        experiment.name, len(experiment.jobs()), counts["simulated"], counts["replayed"], limit, choice,
-        time.perf_counter() - start, counts["copied"],
+        experiment.name,
+        len(experiment.jobs()),
+        counts["simulated"],
+        counts["replayed"],
+        limit,
+        choice,
+        time.perf_counter() - start,
+        counts["copied"],
     )
 
 
@@ -709,8 +731,12 @@ class _ExperimentRuns:
             while pending or running:
                 while pending and len(running) < concurrent and not self._errors:
                     arm, seed = pending.pop(0)
-                    thread = threading.Thread(target=self._in_thread, args=(arm, seed), daemon=True,
-                                              name=f"run {self.experiment.run_name(arm, seed)}")
+                    thread = threading.Thread(
+                        target=self._in_thread,
+                        args=(arm, seed),
+                        daemon=True,
+                        name=f"run {self.experiment.run_name(arm, seed)}",
+                    )
                     running[thread] = (arm, seed)
                     thread.start()
                 for thread in list(running):
@@ -739,8 +765,15 @@ class _ExperimentRuns:
                 progress.hook(name, arm, index, evaluation, problem.feasible(evaluation), index in served)
 
         outcome = run_recorded(
-            problem, arm.method, self.experiment.budget, seed, arm.options, self.guarded, name,
-            executor=None if self.in_process else self.executor, on_result=on_result,
+            problem,
+            arm.method,
+            self.experiment.budget,
+            seed,
+            arm.options,
+            self.guarded,
+            name,
+            executor=None if self.in_process else self.executor,
+            on_result=on_result,
         )
         with self._lock:
             self.counts["simulated"] += outcome.simulated

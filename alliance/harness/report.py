@@ -189,14 +189,30 @@ def load_experiment_data(storage: Storage, name: str) -> ExperimentData | None:
             if run.status != FINISHED:
                 missing.append(f"{run_name} ({len(records)}/{experiment.budget} episodes)")
             objectives = np.array([r.objective if not r.failed else math.inf for r in records], dtype=float)
-            feasible = np.array([not r.failed and all(u <= L for u, L in zip(r.resources, limits)) for r in records], dtype=bool)
+            feasible = np.array(
+                [not r.failed and all(u <= L for u, L in zip(r.resources, limits)) for r in records], dtype=bool
+            )
             curve = np.minimum.accumulate(np.where(feasible, objectives, initial)) if len(records) else np.zeros(0)
             curve = np.minimum(curve, initial) if len(records) else curve
-            runs.append(RunData(run_name, arm.name, seed, run.status, experiment.budget, objectives, feasible, curve,
-                                best_record(records, limits), records))
+            runs.append(
+                RunData(
+                    run_name,
+                    arm.name,
+                    seed,
+                    run.status,
+                    experiment.budget,
+                    objectives,
+                    feasible,
+                    curve,
+                    best_record(records, limits),
+                    records,
+                )
+            )
         arms.append(ArmRuns(arm.name, arm.method, dict(arm.options), runs))
     choice = (info.result or {}).get("energy_limit_choice")
-    return ExperimentData(experiment, None if limit is None else float(limit), choice, info.status, arms, missing, initial)
+    return ExperimentData(
+        experiment, None if limit is None else float(limit), choice, info.status, arms, missing, initial
+    )
 
 
 # -- statistics --------------------------------------------------------------------------------------
@@ -283,7 +299,9 @@ def _close_at(run: RunData, target: float) -> int | None:
     return int(hits[0]) + 1 if len(hits) else None
 
 
-def claims(free: ExperimentData | None, bound: ExperimentData | None, aa: str = "alliance", ga: str = "ga") -> list[Claim]:
+def claims(
+    free: ExperimentData | None, bound: ExperimentData | None, aa: str = "alliance", ga: str = "ga"
+) -> list[Claim]:
     """The verdicts on the paper's claims (a)-(d) (rules in the module docstring)."""
     a_free = free.arm(aa) if free else None
     g_free = free.arm(ga) if free else None
@@ -325,8 +343,10 @@ class _Tests:
 def _claim_a(free: ExperimentData | None, a_free: ArmRuns | None) -> Claim:
     """Claim (a): every AA run reaches a good gait, and half of them get close early."""
     text = "every AA run reaches a good gait, and half of them get close within 500 episodes"
-    rule = (f"holds if every AA run ends within {GOOD_MARGIN:g} m of d* and at least half get within "
-            f"{CLOSE_MARGIN:g} m of d* by episode {EARLY}; inconclusive with fewer than 3 AA runs")
+    rule = (
+        f"holds if every AA run ends within {GOOD_MARGIN:g} m of d* and at least half get within "
+        f"{CLOSE_MARGIN:g} m of d* by episode {EARLY}; inconclusive with fewer than 3 AA runs"
+    )
     if free is None or not a_free or not a_free.runs:
         return Claim("a", text, "inconclusive", rule, "no AA runs in the unconstrained experiment")
     best = free.best_final()
@@ -338,16 +358,23 @@ def _claim_a(free: ExperimentData | None, a_free: ArmRuns | None) -> Claim:
         verdict = "inconclusive"
     else:
         verdict = "holds" if good == n and 2 * early >= n else "does not hold"
-    return Claim("a", text, verdict, rule,
-                 f"d* = {_num(best)} m; {good} of {n} AA runs good; {early} of {n} close by episode {EARLY}")
+    return Claim(
+        "a",
+        text,
+        verdict,
+        rule,
+        f"d* = {_num(best)} m; {good} of {n} AA runs good; {early} of {n} close by episode {EARLY}",
+    )
 
 
 def _claim_b(free: ExperimentData | None, a_free: ArmRuns | None, g_free: ArmRuns | None, tests: _Tests) -> Claim:
     """Claim (b): the GA is less reliable than the AA (the unconstrained experiment's final distances)."""
     text = "the GA is less reliable than the AA"
-    rule = ("two-sided Mann–Whitney U of the runs' final distances, AA against GA; holds if p < 0.05 and "
-            "A(AA nearer) > 0.5; does not hold if p < 0.05 and A < 0.5, or if the GA has as many good runs as "
-            "the AA and A <= 0.5; inconclusive otherwise")
+    rule = (
+        "two-sided Mann–Whitney U of the runs' final distances, AA against GA; holds if p < 0.05 and "
+        "A(AA nearer) > 0.5; does not hold if p < 0.05 and A < 0.5, or if the GA has as many good runs as "
+        "the AA and A <= 0.5; inconclusive otherwise"
+    )
     if free is None or not (a_free and g_free and a_free.runs and g_free.runs):
         return Claim("b", text, "inconclusive", rule, "the unconstrained experiment lacks the AA or the GA")
     best = free.best_final()
@@ -364,9 +391,14 @@ def _claim_b(free: ExperimentData | None, a_free: ArmRuns | None, g_free: ArmRun
         verdict = "does not hold"
     else:
         verdict = "inconclusive"
-    return Claim("b", text, verdict, rule,
-                 f"median final distance AA {_num(np.median(fa))} m, GA {_num(np.median(fg))} m; "
-                 f"A = {_num(A)}; {tests.fmt_p('b')}; good runs AA {share_a:.0%}, GA {share_g:.0%}")
+    return Claim(
+        "b",
+        text,
+        verdict,
+        rule,
+        f"median final distance AA {_num(np.median(fa))} m, GA {_num(np.median(fg))} m; "
+        f"A = {_num(A)}; {tests.fmt_p('b')}; good runs AA {share_a:.0%}, GA {share_g:.0%}",
+    )
 
 
 def _claim_c(
@@ -374,9 +406,11 @@ def _claim_c(
 ) -> Claim:
     """Claim (c): the gap between the AA and the GA widens with the energy budget."""
     text = "with the energy budget the gap between the AA and the GA widens"
-    rule = ("gap = median final distance of the GA − that of the AA, in each experiment; holds if the 95% "
-            "bootstrap interval of gap(constrained) − gap(unconstrained) lies above 0, does not hold if it lies "
-            "below 0, inconclusive otherwise")
+    rule = (
+        "gap = median final distance of the GA − that of the AA, in each experiment; holds if the 95% "
+        "bootstrap interval of gap(constrained) − gap(unconstrained) lies above 0, does not hold if it lies "
+        "below 0, inconclusive otherwise"
+    )
     arms = (a_free, g_free, a_bound, g_bound)
     if not all(arm and arm.runs for arm in arms):
         return Claim("c", text, "inconclusive", rule, "both experiments with the AA and the GA are needed")
@@ -392,18 +426,25 @@ def _claim_c(
         verdict = "inconclusive"
     gap_u = float(np.median(samples[1]) - np.median(samples[0]))
     gap_c = float(np.median(samples[3]) - np.median(samples[2]))
-    return Claim("c", text, verdict, rule,
-                 f"gap unconstrained {_num(gap_u)} m, constrained {_num(gap_c)} m; difference {_num(delta)} m, "
-                 f"95% CI [{_num(low)}, {_num(high)}]; constrained AA against GA: "
-                 f"A = {_num(vargha_delaney(samples[2], samples[3]))}, {tests.fmt_p('c')}")
+    return Claim(
+        "c",
+        text,
+        verdict,
+        rule,
+        f"gap unconstrained {_num(gap_u)} m, constrained {_num(gap_c)} m; difference {_num(delta)} m, "
+        f"95% CI [{_num(low)}, {_num(high)}]; constrained AA against GA: "
+        f"A = {_num(vargha_delaney(samples[2], samples[3]))}, {tests.fmt_p('c')}",
+    )
 
 
 def _claim_d(periods_free: list[float], periods_bound: list[float], tests: _Tests) -> Claim:
     """Claim (d): constrained gaits prefer lower frequencies (the periods of every run's best gait)."""
     text = "constrained gaits prefer lower frequencies (longer periods)"
-    rule = ("two-sided Mann–Whitney U of the period of every run's best gait, constrained against unconstrained; "
-            "holds if p < 0.05 and A(constrained longer) > 0.5, does not hold if p < 0.05 and A < 0.5, "
-            "inconclusive otherwise")
+    rule = (
+        "two-sided Mann–Whitney U of the period of every run's best gait, constrained against unconstrained; "
+        "holds if p < 0.05 and A(constrained longer) > 0.5, does not hold if p < 0.05 and A < 0.5, "
+        "inconclusive otherwise"
+    )
     if not (periods_free and periods_bound):
         return Claim("d", text, "inconclusive", rule, "both experiments are needed")
     A = 1.0 - vargha_delaney(periods_bound, periods_free)  # the probability that a constrained period is longer
@@ -411,10 +452,15 @@ def _claim_d(periods_free: list[float], periods_bound: list[float], tests: _Test
     verdict = "holds" if p < ALPHA and A > 0.5 else "does not hold" if p < ALPHA and A < 0.5 else "inconclusive"
     if min(len(periods_free), len(periods_bound)) < MIN_RUNS:
         verdict = "inconclusive"
-    return Claim("d", text, verdict, rule,
-                 f"median period unconstrained {_num(np.median(periods_free), 3)} s "
-                 f"({len(periods_free)} runs), constrained {_num(np.median(periods_bound), 3)} s "
-                 f"({len(periods_bound)} runs); A = {_num(A)}; {tests.fmt_p('d')}")
+    return Claim(
+        "d",
+        text,
+        verdict,
+        rule,
+        f"median period unconstrained {_num(np.median(periods_free), 3)} s "
+        f"({len(periods_free)} runs), constrained {_num(np.median(periods_bound), 3)} s "
+        f"({len(periods_bound)} runs); A = {_num(A)}; {tests.fmt_p('d')}",
+    )
 
 
 # -- formatting --------------------------------------------------------------------------------------
@@ -493,12 +539,21 @@ def _figure1(data: ExperimentData, folder: Path, stem: str, written: list[str]) 
     if not outcomes:
         return {}
     main_label, main, main_color = min(outcomes, key=lambda o: o[1].distance)
-    title = (f"{data.name}: each arm's best gait (thick: the nearest to B)"
-             + (f" (limit {data.limit:g} J)" if data.limit else ""))
+    title = f"{data.name}: each arm's best gait (thick: the nearest to B)" + (
+        f" (limit {data.limit:g} J)" if data.limit else ""
+    )
     others = [(lab, o, c) for lab, o, c in outcomes if lab != main_label]
     for ext in ("png", "svg"):
-        plot_trajectory(task, main, folder / f"{stem}.{ext}", title=title, label=main_label, color=main_color,
-                        others=[(lab, o) for lab, o, _ in others], other_colors=[c for _, _, c in others])
+        plot_trajectory(
+            task,
+            main,
+            folder / f"{stem}.{ext}",
+            title=title,
+            label=main_label,
+            color=main_color,
+            others=[(lab, o) for lab, o, _ in others],
+            other_colors=[c for _, _, c in others],
+        )
         written.append(f"{stem}.{ext}")
     return {lab: o for lab, o, _ in outcomes}
 
@@ -544,7 +599,9 @@ def _energy_speed(data: ExperimentData, folder: Path, stem: str, written: list[s
                 if not rec.failed and not info.get("fell", True) and "speed" in info:
                     speeds.append(info["speed"])
                     energies.append(info["energy"])
-        ax.scatter(speeds, energies, s=4, color=colors[arm.name], alpha=0.25, lw=0, rasterized=True, label=f"{arm.name}")
+        ax.scatter(
+            speeds, energies, s=4, color=colors[arm.name], alpha=0.25, lw=0, rasterized=True, label=f"{arm.name}"
+        )
         bests = [(r.info("speed"), r.info("energy")) for r in arm.runs if r.best is not None]
         if bests:
             bx, by = zip(*bests)
@@ -561,7 +618,9 @@ def _energy_speed(data: ExperimentData, folder: Path, stem: str, written: list[s
     _save(fig, folder, stem, written)
 
 
-def _periods(free: ExperimentData | None, bound: ExperimentData | None, folder: Path, stem: str, written: list[str]) -> None:
+def _periods(
+    free: ExperimentData | None, bound: ExperimentData | None, folder: Path, stem: str, written: list[str]
+) -> None:
     import matplotlib.pyplot as plt
 
     names: list[str] = []
@@ -634,19 +693,47 @@ def _summary(data: ExperimentData) -> list[str]:
         seconds = sum(rec.seconds for rec in simulated)  # a copied episode (worker "copy of I") took no time
         rechecked = [r.recheck for r in arm.runs if r.recheck is not None]
         walks = sum(1 for o in rechecked if not o.fell)
-        recheck = (f"{walks}/{len(rechecked)} walk, median {_num(np.median([o.distance for o in rechecked]))} m"
-                   if rechecked else "–")
-        rows.append([
-            arm.name, f"{len(finals)}", f"{_num(med)} [{_num(low)}, {_num(high)}]", f"{_num(q25)}–{_num(q75)}",
-            _num(finals.min()), _num(finals.max()), _num(np.median(speeds), 3) if speeds else "–",
-            _num(np.median(energies), 1) if energies else "–", f"{feasible / episodes:.0%}" if episodes else "–",
-            f"{fell}/{n_best}", (f"{_num(np.median(reached), 0)} ({len(reached)}/{len(close)} runs)" if reached else f"never (0/{len(close)})"),
-            _num(len(simulated) / seconds, 1) if seconds > 0 else "–", recheck,
-        ])
-    header = ["arm", "runs", "final distance, median [95% CI] (m)", "IQR (m)", "best (m)", "worst (m)",
-              "speed, median (m/s)", "energy, median (J)", "feasible episodes", "best gaits that fall",
-              f"episodes to within {CLOSE_MARGIN:g} m of d*, median", "episodes simulated per worker-second",
-              "best gait at a 1 ms step"]
+        recheck = (
+            f"{walks}/{len(rechecked)} walk, median {_num(np.median([o.distance for o in rechecked]))} m"
+            if rechecked
+            else "–"
+        )
+        rows.append(
+            [
+                arm.name,
+                f"{len(finals)}",
+                f"{_num(med)} [{_num(low)}, {_num(high)}]",
+                f"{_num(q25)}–{_num(q75)}",
+                _num(finals.min()),
+                _num(finals.max()),
+                _num(np.median(speeds), 3) if speeds else "–",
+                _num(np.median(energies), 1) if energies else "–",
+                f"{feasible / episodes:.0%}" if episodes else "–",
+                f"{fell}/{n_best}",
+                (
+                    f"{_num(np.median(reached), 0)} ({len(reached)}/{len(close)} runs)"
+                    if reached
+                    else f"never (0/{len(close)})"
+                ),
+                _num(len(simulated) / seconds, 1) if seconds > 0 else "–",
+                recheck,
+            ]
+        )
+    header = [
+        "arm",
+        "runs",
+        "final distance, median [95% CI] (m)",
+        "IQR (m)",
+        "best (m)",
+        "worst (m)",
+        "speed, median (m/s)",
+        "energy, median (J)",
+        "feasible episodes",
+        "best gaits that fall",
+        f"episodes to within {CLOSE_MARGIN:g} m of d*, median",
+        "episodes simulated per worker-second",
+        "best gait at a 1 ms step",
+    ]
     return _table(header, rows)
 
 
@@ -657,8 +744,10 @@ def _comparisons(data: ExperimentData, reference: str = "alliance") -> list[str]
     others = [a for a in data.arms if a.name != reference and a.runs]
     raw = [mann_whitney(ref.finals(), a.finals()) for a in others]
     adjusted = holm(raw)
-    rows = [[f"{reference} vs {a.name}", _num(vargha_delaney(ref.finals(), a.finals())), _num(p, 4), _num(q, 4)]
-            for a, p, q in zip(others, raw, adjusted)]
+    rows = [
+        [f"{reference} vs {a.name}", _num(vargha_delaney(ref.finals(), a.finals())), _num(p, 4), _num(q, 4)]
+        for a, p, q in zip(others, raw, adjusted)
+    ]
     return _table(["comparison", f"A ({reference} nearer)", "p (Mann–Whitney U, two-sided)", "p (Holm)"], rows)
 
 
@@ -666,13 +755,33 @@ def _runs_table(data: ExperimentData) -> list[str]:
     rows = []
     for r in data.all_runs():
         o = r.recheck
-        rows.append([
-            r.name, f"{len(r.records)}/{r.budget}", _num(r.final), _num(r.info("speed"), 3), _num(r.info("energy"), 1),
-            "yes" if r.info("fell", False) else "no", _num(r.period, 3),
-            "–" if o is None else _num(o.distance), "–" if o is None else ("yes" if o.fell else "no"),
-        ])
-    return _table(["run", "episodes", "final distance (m)", "speed (m/s)", "energy (J)", "best gait falls",
-                   "period (s)", "at 1 ms: distance (m)", "at 1 ms: falls"], rows)
+        rows.append(
+            [
+                r.name,
+                f"{len(r.records)}/{r.budget}",
+                _num(r.final),
+                _num(r.info("speed"), 3),
+                _num(r.info("energy"), 1),
+                "yes" if r.info("fell", False) else "no",
+                _num(r.period, 3),
+                "–" if o is None else _num(o.distance),
+                "–" if o is None else ("yes" if o.fell else "no"),
+            ]
+        )
+    return _table(
+        [
+            "run",
+            "episodes",
+            "final distance (m)",
+            "speed (m/s)",
+            "energy (J)",
+            "best gait falls",
+            "period (s)",
+            "at 1 ms: distance (m)",
+            "at 1 ms: falls",
+        ],
+        rows,
+    )
 
 
 #: A gap between two records longer than this (s) is a stop of the experiment, not running time.
@@ -688,7 +797,11 @@ def running_time(written: Sequence[float], pause: float = PAUSE_S) -> tuple[floa
     """
     times = np.sort(np.asarray(written, dtype=float))
     gaps = np.diff(times)
-    return float(gaps[gaps <= pause].sum()), float(times[-1] - times[0]) if len(times) else 0.0, int((gaps > pause).sum())
+    return (
+        float(gaps[gaps <= pause].sum()),
+        float(times[-1] - times[0]) if len(times) else 0.0,
+        int((gaps > pause).sum()),
+    )
 
 
 def _duration(seconds: float) -> str:
@@ -701,31 +814,43 @@ def _duration(seconds: float) -> str:
 
 def _settings(data: ExperimentData) -> list[str]:
     e = data.experiment
-    lines = [f"### `{e.name}`", "", f"{e.description}.", "",
-             f"- status: {data.status}; {len(e.arms)} arms × {len(e.seeds)} seeds ({', '.join(map(str, e.seeds))}), "
-             f"{e.budget} episodes per run of {e.duration:g} s simulated",
-             "- arms: " + "; ".join(f"`{a.name}` = {a.method}" + (f" {a.options}" if a.options else "") for a in data.arms)]
+    lines = [
+        f"### `{e.name}`",
+        "",
+        f"{e.description}.",
+        "",
+        f"- status: {data.status}; {len(e.arms)} arms × {len(e.seeds)} seeds ({', '.join(map(str, e.seeds))}), "
+        f"{e.budget} episodes per run of {e.duration:g} s simulated",
+        "- arms: " + "; ".join(f"`{a.name}` = {a.method}" + (f" {a.options}" if a.options else "") for a in data.arms),
+    ]
     if data.limit is None:
         lines.append("- energy limit: none")
     elif data.choice:
         c = data.choice
-        lines.append(f"- energy limit: **{data.limit:g} J**, chosen by the rule: {c['rule']}; it read the best gaits of "
-                     f"`{c['source']}` (median energy {_num(c['median_best_energy'], 1)} J over "
-                     f"{len(c['best_energies'])} runs) and the reference gait ({_num(c['reference_energy'], 1)} J); "
-                     f"it binds for {c['binds_for']}")
+        lines.append(
+            f"- energy limit: **{data.limit:g} J**, chosen by the rule: {c['rule']}; it read the best gaits of "
+            f"`{c['source']}` (median energy {_num(c['median_best_energy'], 1)} J over "
+            f"{len(c['best_energies'])} runs) and the reference gait ({_num(c['reference_energy'], 1)} J); "
+            f"it binds for {c['binds_for']}"
+        )
     else:
         lines.append(f"- energy limit: **{data.limit:g} J** (given)")
     written = [rec.written for r in data.all_runs() for rec in r.records]
     if written:
         active, span, pauses = running_time(written)
         worker = sum(rec.seconds for r in data.all_runs() for rec in r.records)
-        lines.append(f"- time: **{_duration(active)} of wall time while running** (its records were written over "
-                     f"{_duration(span)}, in {pauses + 1} part{'s' if pauses else ''}: gaps of more than "
-                     f"{PAUSE_S / 60:g} min between two records are counted as stops); the episodes took "
-                     f"{_duration(worker)} of worker time")
+        lines.append(
+            f"- time: **{_duration(active)} of wall time while running** (its records were written over "
+            f"{_duration(span)}, in {pauses + 1} part{'s' if pauses else ''}: gaps of more than "
+            f"{PAUSE_S / 60:g} min between two records are counted as stops); the episodes took "
+            f"{_duration(worker)} of worker time"
+        )
     if data.missing:
-        lines.append(f"- **unfinished**: {len(data.missing)} runs: " + ", ".join(data.missing[:10])
-                     + (" ..." if len(data.missing) > 10 else ""))
+        lines.append(
+            f"- **unfinished**: {len(data.missing)} runs: "
+            + ", ".join(data.missing[:10])
+            + (" ..." if len(data.missing) > 10 else "")
+        )
     return lines
 
 
@@ -737,8 +862,13 @@ def _table2(free: ExperimentData | None, bound: ExperimentData | None) -> list[s
         for arm in data.arms:
             speeds = [r.info("speed") for r in arm.runs if r.best is not None]
             if speeds:
-                rows.append([f"ours: {arm.name} ({'constrained' if data.limit else 'unconstrained'})",
-                             _num(max(speeds)), _num(np.median(speeds))])
+                rows.append(
+                    [
+                        f"ours: {arm.name} ({'constrained' if data.limit else 'unconstrained'})",
+                        _num(max(speeds)),
+                        _num(np.median(speeds)),
+                    ]
+                )
     rows += [[f"paper: {team}", _num(speed), ""] for team, speed in PAPER_TABLE2]
     return _table(["gait", "speed of the best gait (m/s)", "median over runs (m/s)"], rows)
 
@@ -811,8 +941,10 @@ def _missing_parts(
             warn(f"{name!r} is not in {source}: its parts of the report are left out")
         elif data.missing:
             missing.append(f"{name}: {len(data.missing)} runs unfinished")
-            warn(f"{name!r} is unfinished in {source}: {len(data.missing)} runs missing or unfinished "
-                 f"(first: {data.missing[0]}); the report draws what exists")
+            warn(
+                f"{name!r} is unfinished in {source}: {len(data.missing)} runs missing or unfinished "
+                f"(first: {data.missing[0]}); the report draws what exists"
+            )
     return missing
 
 
@@ -870,7 +1002,13 @@ def _claims_section(verdicts: list[Claim]) -> list[str]:
     """The report's lines on the paper's claims, one verdict each."""
     md = ["## The paper's claims", ""]
     for c in verdicts:
-        md += [f"**({c.key}) {c.text}: {c.verdict.upper()}.**", "", f"- rule: {c.rule};", f"- numbers: {c.numbers}.", ""]
+        md += [
+            f"**({c.key}) {c.text}: {c.verdict.upper()}.**",
+            "",
+            f"- rule: {c.rule};",
+            f"- numbers: {c.numbers}.",
+            "",
+        ]
     return md
 
 
@@ -881,10 +1019,18 @@ def _experiment_section(data: ExperimentData, unconstrained: bool, written: list
     md = [f"## `{data.name}`", ""]
     if f"figure1-{tag}.png" in written:
         md += ["Figure 1: each arm's best gait on the field, A → B.", "", f"![figure 1, {tag}](figure1-{tag}.png)", ""]
-    md += [f"Figure {number}: best {'feasible ' if data.limit else ''}distance so far against cumulative episodes.", "",
-           f"![figure {number}](figure{number}-{tag}.png)", "",
-           "Energy against speed of every gait that did not fall.", "", f"![energy against speed](energy-speed-{tag}.png)", "",
-           "Summary per arm:", ""]
+    md += [
+        f"Figure {number}: best {'feasible ' if data.limit else ''}distance so far against cumulative episodes.",
+        "",
+        f"![figure {number}](figure{number}-{tag}.png)",
+        "",
+        "Energy against speed of every gait that did not fall.",
+        "",
+        f"![energy against speed](energy-speed-{tag}.png)",
+        "",
+        "Summary per arm:",
+        "",
+    ]
     md += [*_summary(data), ""]
     if not recheck:
         md += ["(the 1 ms re-simulation was skipped: `--no-recheck`)", ""]
@@ -895,10 +1041,12 @@ def _experiment_section(data: ExperimentData, unconstrained: bool, written: list
 
 def _closing_sections(free: ExperimentData | None, bound: ExperimentData | None) -> list[str]:
     """The report's last lines: the gait periods, and Table 2 next to the paper's speeds."""
-    md = ["## Gait periods", "", "![gait periods](gait-periods.png)", "",
-          "## Table 2: speeds next to the paper's", ""]
+    md = ["## Gait periods", "", "![gait periods](gait-periods.png)", "", "## Table 2: speeds next to the paper's", ""]
     md += [*_table2(free, bound), ""]
-    md += ["The paper's speeds were measured in the RoboCup 3D simulator (SimSpark), the teams' mostly on straight "
-           "walks; ours are in MuJoCo with our NAO-scale model and motor model, on the paper's scenario (turn, then "
-           "walk from A to B in 20 s): speed = (21.63 m − final distance) / 20 s.", ""]
+    md += [
+        "The paper's speeds were measured in the RoboCup 3D simulator (SimSpark), the teams' mostly on straight "
+        "walks; ours are in MuJoCo with our NAO-scale model and motor model, on the paper's scenario (turn, then "
+        "walk from A to B in 20 s): speed = (21.63 m − final distance) / 20 s.",
+        "",
+    ]
     return md

@@ -36,7 +36,11 @@ __all__ = ["RunOutcome", "RunPlan", "result_summary", "run_recorded", "run_setti
 
 
 def run_settings(
-    problem: Problem, method: str, budget: int, seed: int, options: Mapping[str, Any],
+    problem: Problem,
+    method: str,
+    budget: int,
+    seed: int,
+    options: Mapping[str, Any],
     configuration: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The settings that define a run's result, as stored with it.

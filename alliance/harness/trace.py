@@ -183,12 +183,16 @@ def trace_run(storage: Storage, name: str) -> RunTrace:
     method = settings.get("method")
     if method not in TRACEABLE_METHODS:
         what = f"of method {method!r}" if method is not None else "not an optimizer run (its settings name no method)"
-        raise ConfigError(f"run {name!r} is {what}; only runs of the Alliance Algorithm (methods "
-                          f"{' and '.join(map(repr, TRACEABLE_METHODS))}) can be traced")
+        raise ConfigError(
+            f"run {name!r} is {what}; only runs of the Alliance Algorithm (methods "
+            f"{' and '.join(map(repr, TRACEABLE_METHODS))}) can be traced"
+        )
     missing = [key for key in _NEEDED if key not in settings]
     if missing:
-        raise StorageError(f"run {name!r} has no {', '.join(missing)} in its stored settings, which the replay "
-                           "needs to rebuild its optimizer")
+        raise StorageError(
+            f"run {name!r} has no {', '.join(missing)} in its stored settings, which the replay "
+            "needs to rebuild its optimizer"
+        )
     problem = _problem(name, settings["problem"])
     optimizer = make_optimizer(problem, method, settings["budget"], settings["seed"], **settings["options"])
     if not isinstance(optimizer, AllianceAlgorithm):  # cannot be: the method was checked above
@@ -245,13 +249,22 @@ def _problem(name: str, stored: Any) -> Problem:
     """The run's problem as its settings describe it, with a function that is never called."""
     missing = [key for key in _NEEDED_OF_PROBLEM if not isinstance(stored, dict) or key not in stored]
     if missing:
-        raise StorageError(f"run {name!r} has no {', '.join(missing)} in its stored problem, which the replay needs "
-                           "to rebuild it")
-    return Problem(stored["bounds"], _never_called, stored["resource_limits"], stored["names"],
-                   name=stored["name"], version=stored["version"])
+        raise StorageError(
+            f"run {name!r} has no {', '.join(missing)} in its stored problem, which the replay needs to rebuild it"
+        )
+    return Problem(
+        stored["bounds"],
+        _never_called,
+        stored["resource_limits"],
+        stored["names"],
+        name=stored["name"],
+        version=stored["version"],
+    )
 
 
-def _replay(optimizer: AllianceAlgorithm, problem: Problem, records: dict[int, Record], name: str) -> list[IterationTrace]:
+def _replay(
+    optimizer: AllianceAlgorithm, problem: Problem, records: dict[int, Record], name: str
+) -> list[IterationTrace]:
     """Ask ``optimizer`` for points and tell it the recorded evaluations until they or its budget end."""
     full = problem.upper - problem.lower
     done: list[IterationTrace] = []
@@ -265,9 +278,16 @@ def _replay(optimizer: AllianceAlgorithm, problem: Problem, records: dict[int, R
             if current is not None:
                 done.append(IterationTrace(**current))
             now = optimizer.restarts
-            current = {"iteration": optimizer.iteration, "first": index, "evaluations": 0, "best": best,
-                       "side": float(np.max(optimizer.box_side / full)), "restart": now > restarts,
-                       "fell": 0, "known_falls": 0}
+            current = {
+                "iteration": optimizer.iteration,
+                "first": index,
+                "evaluations": 0,
+                "best": best,
+                "side": float(np.max(optimizer.box_side / full)),
+                "restart": now > restarts,
+                "fell": 0,
+                "known_falls": 0,
+            }
             restarts = now
         evaluations = _recorded(records, points, index, name)
         if evaluations is None:  # the records end inside this batch
@@ -300,8 +320,10 @@ def _recorded(records: dict[int, Record], points: list[np.ndarray], first: int, 
         if record is None:
             return None
         if not np.allclose(record.point, point, rtol=0, atol=1e-12):
-            raise StorageError(f"the replay of run {name!r} asks for another point at evaluation {index} than the "
-                               "one recorded: the records were not made by this version of the method, so its "
-                               "iterations cannot be recovered")
+            raise StorageError(
+                f"the replay of run {name!r} asks for another point at evaluation {index} than the "
+                "one recorded: the records were not made by this version of the method, so its "
+                "iterations cannot be recovered"
+            )
         evaluations.append(record.evaluation)
     return evaluations

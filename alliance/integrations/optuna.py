@@ -145,7 +145,9 @@ class AllianceSampler(BaseSampler):
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
             raise ConfigError(f"seed must be a non-negative integer or None, got {seed!r}")
         if constraints_func is not None and not callable(constraints_func):
-            raise ConfigError(f"constraints_func must be callable (trial -> sequence of floats), got {constraints_func!r}")
+            raise ConfigError(
+                f"constraints_func must be callable (trial -> sequence of floats), got {constraints_func!r}"
+            )
         if budget is not None and (isinstance(budget, bool) or not isinstance(budget, int) or budget < 1):
             raise ConfigError(f"budget must be a positive number of trials or None, got {budget!r}")
         self._seed = int(seed)
@@ -278,7 +280,9 @@ class AllianceSampler(BaseSampler):
                         f"{stored.tolist()}; the study's run cannot be resumed with this version of the AA"
                     )
                 self._results[index] = self._evaluation(
-                    study, old.state, old.value if old.state == TrialState.COMPLETE else None,
+                    study,
+                    old.state,
+                    old.value if old.state == TrialState.COMPLETE else None,
                     old.system_attrs.get(CONSTRAINTS_KEY),
                 )
             else:
@@ -354,7 +358,11 @@ class AllianceSampler(BaseSampler):
     ) -> Any:
         if self._warn and self._space is not None and param_name not in self._space:
             # (an AA parameter sampled here, because the AA had no point for the trial, was warned of then)
-            why = "it is not a float without step" if not _is_aa_float(param_distribution) else "it is not in the AA's search space"
+            why = (
+                "it is not a float without step"
+                if not _is_aa_float(param_distribution)
+                else "it is not in the AA's search space"
+            )
             warnings.warn(
                 f"trial {trial.number}: parameter {param_name!r} is sampled by "
                 f"{type(self._independent).__name__}, not by AllianceSampler: {why}",

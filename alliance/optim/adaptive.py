@@ -215,16 +215,25 @@ class AdaptiveConfig(AllianceConfig):
             object.__setattr__(self, "x0", tuple(check_start(self.x0).tolist()))
         _number("side0", self.side0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
         if self.restart_below is not None and self.side0 <= self.restart_below:
-            raise ConfigError(f"side0 ({self.side0!r}) must exceed restart_below ({self.restart_below!r}): a box that "
-                              "starts collapsed would restart at once")
+            raise ConfigError(
+                f"side0 ({self.side0!r}) must exceed restart_below ({self.restart_below!r}): a box that "
+                "starts collapsed would restart at once"
+            )
         if self.x0 is None and self.side0 != 1.0:
             raise ConfigError(f"side0={self.side0!r} sizes the box around x0; give x0 too, or leave side0 at 1")
 
 
 #: Every component off, and the paper's N = 10 and replacement: the paper's Alliance Algorithm, point for point.
 PAPER = dict(
-    n_tribes=10, replace="weakest", box="shrink", carry=False, shape="fixed", weights="mean", restart_below=None,
-    infeasible="hard", boundary="shift",
+    n_tribes=10,
+    replace="weakest",
+    box="shrink",
+    carry=False,
+    shape="fixed",
+    weights="mean",
+    restart_below=None,
+    infeasible="hard",
+    boundary="shift",
 )
 
 
@@ -290,7 +299,9 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
         super().__init__(problem, budget, seed, config, **options)
         cfg = self.config
         most = cfg.max_tribes if cfg.max_tribes is not None else 6 * cfg.n_tribes
-        self._check_size(most, "max_tribes" if cfg.max_tribes is not None else "max_tribes (6 x n_tribes)", most=MAX_TRIBES)
+        self._check_size(
+            most, "max_tribes" if cfg.max_tribes is not None else "max_tribes (6 x n_tribes)", most=MAX_TRIBES
+        )
         self._n = self.config.n_tribes
         self._start_key: tuple = (3, math.inf, math.inf)
         self._improved = 0

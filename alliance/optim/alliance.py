@@ -177,7 +177,9 @@ class AllianceConfig:
             raise ConfigError(f"elitist must be True or False, got {self.elitist!r}")
         if self.memory not in MEMORY_MODES:
             raise ConfigError(f"memory must be one of {MEMORY_MODES}, got {self.memory!r}")
-        if self.step_cap is not None and (isinstance(self.step_cap, bool) or not isinstance(self.step_cap, int) or self.step_cap < 1):
+        if self.step_cap is not None and (
+            isinstance(self.step_cap, bool) or not isinstance(self.step_cap, int) or self.step_cap < 1
+        ):
             raise ConfigError(f"step_cap must be a positive integer or None, got {self.step_cap!r}")
         check_batch(self.batch)
         if self.speculate not in ("eager", "lazy"):
@@ -281,7 +283,14 @@ class Iteration:
         steps: Steps (decided requests) so far.
     """
 
-    def __init__(self, config: AllianceConfig, problem: Problem, index: int, box: tuple[np.ndarray, np.ndarray], points: np.ndarray) -> None:
+    def __init__(
+        self,
+        config: AllianceConfig,
+        problem: Problem,
+        index: int,
+        box: tuple[np.ndarray, np.ndarray],
+        points: np.ndarray,
+    ) -> None:
         self.config, self.problem, self.index, self.box, self.points = config, problem, index, box, points
         self.n = n = len(points)
         self.alliance_of: list[Members] = [frozenset((t,)) for t in range(n)]
@@ -335,7 +344,11 @@ class Iteration:
         return [a for a in self.alliances if len(a) + len(self.asked_or_requested(a, requested)) < n]
 
     def propose(
-        self, rng: np.random.Generator, eligible: list[Members], k: int, algorithm: Any,
+        self,
+        rng: np.random.Generator,
+        eligible: list[Members],
+        k: int,
+        algorithm: Any,
         requested: dict[Members, set[int]] | None = None,
     ) -> list[tuple[Members, int]]:
         """Up to ``k`` requests ``(holder, tribe)`` from distinct holders: token policy, then tribe policy."""
@@ -727,8 +740,17 @@ class AllianceAlgorithm(Optimizer):
         it = self._it
         if it is None:
             n, d = self.config.n_tribes, self.problem.dim
-            return AllianceState(-1, (self._box[0].copy(), self._box[1].copy()), np.zeros((n, d)), (), (), (), (), (),
-                                 limits=self.problem.resource_limits)
+            return AllianceState(
+                -1,
+                (self._box[0].copy(), self._box[1].copy()),
+                np.zeros((n, d)),
+                (),
+                (),
+                (),
+                (),
+                (),
+                limits=self.problem.resource_limits,
+            )
         alliances = it.alliances
         values = it.values
         return AllianceState(

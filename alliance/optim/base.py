@@ -138,7 +138,9 @@ class Optimizer:
             ConfigError: Naming the setting, the limit and what to do.
         """
         if count > most:
-            raise ConfigError(f"{name}={count} is beyond the limit of {most:,} for one generation, iteration or batch; use fewer")
+            raise ConfigError(
+                f"{name}={count} is beyond the limit of {most:,} for one generation, iteration or batch; use fewer"
+            )
         nbytes = count * self.problem.dim * 8
         if nbytes > MAX_BYTES_AT_ONCE:
             raise ConfigError(

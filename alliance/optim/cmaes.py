@@ -124,8 +124,9 @@ class CMAES(Optimizer):
                 # its AugmentedLagrangian still makes that folder when it is built, so it is built here and the
                 # folder removed again when it made it (empty: nothing is logged)
                 made = not os.path.exists(_PYCMA_LOG_FOLDER)
-                self._al = cma.ConstrainedFitnessAL(self._objective, self._constraints, dimension=self.problem.dim,
-                                                    logging=0)
+                self._al = cma.ConstrainedFitnessAL(
+                    self._objective, self._constraints, dimension=self.problem.dim, logging=0
+                )
                 self._al.al  # noqa: B018  (builds it)
                 if made:
                     with contextlib.suppress(OSError):  # not empty, or not there: leave it
@@ -165,7 +166,9 @@ class CMAES(Optimizer):
 
     def configuration(self) -> dict[str, Any]:
         return {
-            "sigma0": self.sigma0, "popsize": self.popsize, "cma_options": dict(self.cma_options),
+            "sigma0": self.sigma0,
+            "popsize": self.popsize,
+            "cma_options": dict(self.cma_options),
             "x0": None if self.x0 is None else self.x0.tolist(),
         }
 

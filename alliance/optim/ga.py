@@ -110,7 +110,9 @@ class GeneticAlgorithm(Optimizer):
         try:
             self.config = config if config is not None else GAConfig(**options)
         except TypeError as exc:
-            raise ConfigError(f"unknown GA option: {exc}; known options: {', '.join(GAConfig.__dataclass_fields__)}") from None
+            raise ConfigError(
+                f"unknown GA option: {exc}; known options: {', '.join(GAConfig.__dataclass_fields__)}"
+            ) from None
         self._check_size(self.config.population, "population", GAConfig.population)
         self._random = IsolatedGlobalRNG(seed_int(self.rng))
         self._sigma = list(self.config.sigma * (problem.upper - problem.lower))
@@ -155,9 +157,7 @@ class GeneticAlgorithm(Optimizer):
         for i, evaluation in zip(self._to_evaluate, evaluations):
             infeasible, value = penalized_key(evaluation, limits)
             self._children[i].fitness = (-infeasible, -value)
-        complete = len(evaluations) == len(self._to_evaluate) and all(
-            hasattr(c, "fitness") for c in self._children
-        )
+        complete = len(evaluations) == len(self._to_evaluate) and all(hasattr(c, "fitness") for c in self._children)
         if complete:
             self._population = self._children
         if self.generation == 0 and not complete:

@@ -51,7 +51,9 @@ def optimizer_class(method: str) -> Callable[..., Optimizer]:
         ) from exc
 
 
-def make_optimizer(problem: Problem, method: str = "alliance", budget: int = 2000, seed: Seed = 0, **options: Any) -> Optimizer:
+def make_optimizer(
+    problem: Problem, method: str = "alliance", budget: int = 2000, seed: Seed = 0, **options: Any
+) -> Optimizer:
     """Create the optimizer ``method`` for ``problem`` (see :func:`minimize`).
 
     Raises:

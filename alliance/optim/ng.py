@@ -131,7 +131,9 @@ class NevergradOptimizer(Optimizer):
     def _ask(self, limit: int) -> list[np.ndarray]:
         with _nevergrad_call(self._random):
             self._candidates = [self._opt.ask() for _ in range(min(limit, self.batch))]
-        return [np.clip(np.asarray(c.value, dtype=float), self.problem.lower, self.problem.upper) for c in self._candidates]
+        return [
+            np.clip(np.asarray(c.value, dtype=float), self.problem.lower, self.problem.upper) for c in self._candidates
+        ]
 
     def _tell(self, points: list[np.ndarray], evaluations: list[Evaluation]) -> None:
         with _nevergrad_call(self._random):

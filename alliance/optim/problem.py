@@ -92,7 +92,9 @@ def _resource_values(resources: Any) -> tuple[float, ...]:
             return tuple(resources)
         if kinds <= {float, np.float64}:
             return tuple(map(float, resources))
-    if isinstance(resources, str | bytes) or not all(_is_number(v) for v in np.asarray(resources, dtype=object).reshape(-1)):
+    if isinstance(resources, str | bytes) or not all(
+        _is_number(v) for v in np.asarray(resources, dtype=object).reshape(-1)
+    ):
         raise TypeError("not numbers")
     return tuple(np.asarray(resources, dtype=float).reshape(-1).tolist())
 
@@ -278,8 +280,10 @@ class Problem:
             objective, resources, info = evaluation.objective, evaluation.resources, evaluation.info
         else:
             info = {}
-            if isinstance(raw, tuple | list) and len(raw) == 2 and (
-                type(raw[1]) in (tuple, list) or isinstance(raw[1], np.ndarray) or not np.isscalar(raw[1])
+            if (
+                isinstance(raw, tuple | list)
+                and len(raw) == 2
+                and (type(raw[1]) in (tuple, list) or isinstance(raw[1], np.ndarray) or not np.isscalar(raw[1]))
             ):
                 objective, resources = raw
             elif self.n_resources == 0:
@@ -296,8 +300,9 @@ class Problem:
                 raise EvaluationShapeError(
                     f"expected {self.n_resources} resource value(s), got {len(resources)}: {list(resources)}"
                 )
-        if not _is_number(objective) and not (isinstance(objective, np.ndarray) and objective.shape == ()
-                                               and objective.dtype.kind in "iuf"):
+        if not _is_number(objective) and not (
+            isinstance(objective, np.ndarray) and objective.shape == () and objective.dtype.kind in "iuf"
+        ):
             raise EvaluationShapeError(
                 f"the objective must be a number, got {type(objective).__name__} {objective!r} (a bool or a string is not)"
             )

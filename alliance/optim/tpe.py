@@ -74,9 +74,7 @@ class OptunaTPE(Optimizer):
             for _ in range(min(limit, self.batch)):
                 trial = self._study.ask()
                 points.append(
-                    np.array(
-                        [trial.suggest_float(f"x{i}", lo, hi) for i, (lo, hi) in enumerate(self.problem.bounds)]
-                    )
+                    np.array([trial.suggest_float(f"x{i}", lo, hi) for i, (lo, hi) in enumerate(self.problem.bounds)])
                 )
                 self._trials.append(trial)
         return points

@@ -65,7 +65,9 @@ SLOW_RADIUS = 0.5
 POSITION_GAIN = 50.0
 
 
-def walking_commands(x: float, y: float, heading: float, target_x: float, target_y: float) -> tuple[float, float, float]:
+def walking_commands(
+    x: float, y: float, heading: float, target_x: float, target_y: float
+) -> tuple[float, float, float]:
     """Forward, sideways and turning commands, each in [−1, 1], towards the target.
 
     Args:

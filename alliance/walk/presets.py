@@ -100,7 +100,11 @@ class NamedGait:
 
 
 _GAITS: Registry[NamedGait] = Registry(
-    NamedGait, lambda gait: gait.name, "a gait named {key} is registered already", "unknown gait {key}: expected one of {known}")
+    NamedGait,
+    lambda gait: gait.name,
+    "a gait named {key} is registered already",
+    "unknown gait {key}: expected one of {known}",
+)
 #: The named gaits by name, in registration order (a read-only view: change it with :func:`register_gait`).
 GAITS: Mapping[str, NamedGait] = _GAITS.view
 
@@ -139,18 +143,40 @@ def unregister_gait(name: str) -> None:
     _GAITS.remove(name)
 
 
-register_gait(NamedGait(
-    "reference", REFERENCE_GAIT, {}, "hand-tuned to walk the paper's scenario without falling (docs/walking.md)"))
-register_gait(NamedGait(
-    "robust", ROBUST_GAIT, {},
-    "the adaptive AA's robust search with a hard fall limit, candidate 1853 (docs/research/robustness.md, section (c))"))
-register_gait(NamedGait(
-    "balanced", BALANCED_GAIT, {"balance": BALANCED_GAIN},
-    "#81 of the adaptive AA's search from CMA-ES's fast gait, with the balance reflex (docs/research/robustness.md, (e), (i))"))
-register_gait(NamedGait(
-    "sidestep", SIDESTEP_GAIT, {"balance": SIDESTEP_BALANCE, "side_balance": SIDESTEP_SIDE_BALANCE},
-    "#133 of the adaptive AA's search from #478 with the balance and sideways reflexes (docs/research/robustness.md, (k))"))
-register_gait(NamedGait(
-    "stepping", SIDESTEP_GAIT,
-    {"balance": STEPPING_BALANCE, "side_balance": STEPPING_SIDE_BALANCE, "side_step": STEPPING_SIDE_STEP},
-    "the gait of sidestep with all three reflexes, gains chosen on 800 development episodes (docs/research/robustness.md, (l))"))
+register_gait(
+    NamedGait(
+        "reference", REFERENCE_GAIT, {}, "hand-tuned to walk the paper's scenario without falling (docs/walking.md)"
+    )
+)
+register_gait(
+    NamedGait(
+        "robust",
+        ROBUST_GAIT,
+        {},
+        "the adaptive AA's robust search with a hard fall limit, candidate 1853 (docs/research/robustness.md, section (c))",
+    )
+)
+register_gait(
+    NamedGait(
+        "balanced",
+        BALANCED_GAIT,
+        {"balance": BALANCED_GAIN},
+        "#81 of the adaptive AA's search from CMA-ES's fast gait, with the balance reflex (docs/research/robustness.md, (e), (i))",
+    )
+)
+register_gait(
+    NamedGait(
+        "sidestep",
+        SIDESTEP_GAIT,
+        {"balance": SIDESTEP_BALANCE, "side_balance": SIDESTEP_SIDE_BALANCE},
+        "#133 of the adaptive AA's search from #478 with the balance and sideways reflexes (docs/research/robustness.md, (k))",
+    )
+)
+register_gait(
+    NamedGait(
+        "stepping",
+        SIDESTEP_GAIT,
+        {"balance": STEPPING_BALANCE, "side_balance": STEPPING_SIDE_BALANCE, "side_step": STEPPING_SIDE_STEP},
+        "the gait of sidestep with all three reflexes, gains chosen on 800 development episodes (docs/research/robustness.md, (l))",
+    )
+)

@@ -41,8 +41,14 @@ def draw_field(ax: Any, task: WalkTask) -> None:
     ax.add_patch(plt.Circle((0, 0), 1.8, fill=False, edgecolor="#2b6a2b", lw=0.8))
     for label, (x, y) in (("A", (-9, -6)), ("B", (9, 6)), ("C", (9, -6))):
         ax.plot(x, y, "ko", ms=5)
-        ax.annotate(label, (x, y), textcoords="offset points", xytext=(-14 if x < 0 else 6, -14 if y < 0 else 6),
-                    fontsize=13, fontweight="bold")
+        ax.annotate(
+            label,
+            (x, y),
+            textcoords="offset points",
+            xytext=(-14 if x < 0 else 6, -14 if y < 0 else 6),
+            fontsize=13,
+            fontweight="bold",
+        )
     ax.plot(*task.target, marker="*", color="#d4a017", ms=14, ls="", label="target")
     ax.plot([task.start[0], task.target[0]], [task.start[1], task.target[1]], ls=":", color="gray", lw=1)
     ax.set_xlim(-10, 10)
@@ -93,8 +99,9 @@ def plot_trajectory(
         ax.plot(traj[-1, 0], traj[-1, 1], "x", color=color, ms=10, mew=2, label=f"fell at {outcome.fall_time:g} s")
     ax.set_ylabel("y (m)")
     if title is None:
-        title = (f"{outcome.speed:.2f} m/s, {outcome.distance:.2f} m left, {outcome.energy:.0f} J"
-                 + (f", fell at {outcome.fall_time:g} s" if outcome.fell else ""))
+        title = f"{outcome.speed:.2f} m/s, {outcome.distance:.2f} m left, {outcome.energy:.0f} J" + (
+            f", fell at {outcome.fall_time:g} s" if outcome.fell else ""
+        )
     ax.set_title(title)
     ax.legend(loc="center right", fontsize=8)
     fig.tight_layout()
@@ -150,8 +157,27 @@ def render_video(
     every = 50 // fps
     tick = [0]
     proc = subprocess.Popen(
-        [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}",
-         "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p", "-vcodec", "libx264", os.fspath(path)],
+        [
+            ffmpeg,
+            "-y",
+            "-loglevel",
+            "error",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-s",
+            f"{width}x{height}",
+            "-r",
+            str(fps),
+            "-i",
+            "-",
+            "-pix_fmt",
+            "yuv420p",
+            "-vcodec",
+            "libx264",
+            os.fspath(path),
+        ],
         stdin=subprocess.PIPE,
     )
     frames = proc.stdin

@@ -151,29 +151,68 @@ def build_xml(timestep: float = DEFAULT_TIMESTEP) -> str:
     ET.SubElement(visual, "global", offwidth="960", offheight="540")
     ET.SubElement(visual, "quality", shadowsize="2048")
     asset = ET.SubElement(root, "asset")
-    ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", rgb1=".25 .45 .25",
-                  rgb2=".22 .40 .22", width="512", height="512")
+    ET.SubElement(
+        asset,
+        "texture",
+        name="grid",
+        type="2d",
+        builtin="checker",
+        rgb1=".25 .45 .25",
+        rgb2=".22 .40 .22",
+        width="512",
+        height="512",
+    )
     ET.SubElement(asset, "material", name="grass", texture="grid", texrepeat="18 12", reflectance="0")
     ET.SubElement(asset, "material", name="body", rgba=".85 .85 .9 1")
     ET.SubElement(asset, "material", name="limb", rgba=".3 .45 .8 1")
     default = ET.SubElement(root, "default")
     ET.SubElement(default, "joint", type="hinge", armature=f"{ARMATURE:g}", damping=f"{DAMPING:g}", limited="true")
-    ET.SubElement(default, "geom", contype="1", conaffinity="0", condim="3", friction=f"{FRICTION:g} 0.005 0.0001",
-                  material="limb")
-    ET.SubElement(default, "velocity", kv=f"{MOTOR_KV:g}",
-                  ctrlrange=f"{-MOTOR_MAX_SPEED:.6g} {MOTOR_MAX_SPEED:.6g}",
-                  forcerange=f"{-MOTOR_MAX_TORQUE:.6g} {MOTOR_MAX_TORQUE:.6g}")
+    ET.SubElement(
+        default,
+        "geom",
+        contype="1",
+        conaffinity="0",
+        condim="3",
+        friction=f"{FRICTION:g} 0.005 0.0001",
+        material="limb",
+    )
+    ET.SubElement(
+        default,
+        "velocity",
+        kv=f"{MOTOR_KV:g}",
+        ctrlrange=f"{-MOTOR_MAX_SPEED:.6g} {MOTOR_MAX_SPEED:.6g}",
+        forcerange=f"{-MOTOR_MAX_TORQUE:.6g} {MOTOR_MAX_TORQUE:.6g}",
+    )
 
     world = ET.SubElement(root, "worldbody")
     half_l, half_w = _FACTS["field"]["length"] / 2, _FACTS["field"]["width"] / 2
     ET.SubElement(world, "light", pos="0 0 6", dir="0 0 -1", directional="true")
     # the ground is infinite; the material shows the 18 m x 12 m field
-    ET.SubElement(world, "geom", name="floor", type="plane", size=f"{half_l + 3:g} {half_w + 3:g} 0.1",
-                  contype="0", conaffinity="1", material="grass", friction=f"{FRICTION:g} 0.005 0.0001")
-    for label, (x, y), rgba in (("A", (-half_l, -half_w), "1 .2 .2 1"), ("B", (half_l, half_w), "1 .9 .1 1"),
-                                ("C", (half_l, -half_w), ".2 .6 1 1")):
-        ET.SubElement(world, "site", name=f"corner_{label}", type="cylinder", pos=f"{x:g} {y:g} 0.001",
-                      size="0.15 0.001", rgba=rgba)
+    ET.SubElement(
+        world,
+        "geom",
+        name="floor",
+        type="plane",
+        size=f"{half_l + 3:g} {half_w + 3:g} 0.1",
+        contype="0",
+        conaffinity="1",
+        material="grass",
+        friction=f"{FRICTION:g} 0.005 0.0001",
+    )
+    for label, (x, y), rgba in (
+        ("A", (-half_l, -half_w), "1 .2 .2 1"),
+        ("B", (half_l, half_w), "1 .9 .1 1"),
+        ("C", (half_l, -half_w), ".2 .6 1 1"),
+    ):
+        ET.SubElement(
+            world,
+            "site",
+            name=f"corner_{label}",
+            type="cylinder",
+            pos=f"{x:g} {y:g} 0.001",
+            size="0.15 0.001",
+            rgba=rgba,
+        )
 
     torso = ET.SubElement(world, "body", name="torso", pos="0 0 0.4")
     ET.SubElement(torso, "freejoint", name="root")
@@ -189,8 +228,9 @@ def build_xml(timestep: float = DEFAULT_TIMESTEP) -> str:
         offset = _sub(facts["centre"], joint["anchor"])
         if facts["shape"] is None:
             inertia = 0.4 * facts["mass"] * _SMALL_RADIUS**2
-            ET.SubElement(child, "inertial", pos=_fmt(offset), mass=f"{facts['mass']:.6g}",
-                          diaginertia=_fmt((inertia,) * 3))
+            ET.SubElement(
+                child, "inertial", pos=_fmt(offset), mass=f"{facts['mass']:.6g}", diaginertia=_fmt((inertia,) * 3)
+            )
         else:
             _add_geom(child, joint["child"], facts, offset)
         elements[joint["child"]] = (child, joint["anchor"])

@@ -231,7 +231,9 @@ class RobustWalkEvaluator:
                 )
         verified = len(pieces) == self.episodes + self.verify_episodes > self.episodes
         if len(pieces) != self.episodes and not (verified and self._within_limits(pieces[: self.episodes])):
-            expected = f"{self.episodes}" + (f" (or {len(self.seeds)} when within the limits)" if self.verify_episodes else "")
+            expected = f"{self.episodes}" + (
+                f" (or {len(self.seeds)} when within the limits)" if self.verify_episodes else ""
+            )
             raise ConfigError(f"expected the results of {expected} episodes, got {len(pieces)}")
         distances = np.array([p["distance"] for p in pieces])
         falls = [bool(p["fell"]) for p in pieces]

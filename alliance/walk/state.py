@@ -102,8 +102,10 @@ class BipedState:
         qpos = [int(model.jnt_qposadr[j]) for j in joints]
         dofs = [int(model.jnt_dofadr[j]) for j in joints]
         # one contiguous block each, so that the views are slices (views), never fancy-indexed copies
-        if min(joints) < 0 or qpos != list(range(qpos[0], qpos[0] + len(joints))) or dofs != list(
-            range(dofs[0], dofs[0] + len(joints))
+        if (
+            min(joints) < 0
+            or qpos != list(range(qpos[0], qpos[0] + len(joints)))
+            or dofs != list(range(dofs[0], dofs[0] + len(joints)))
         ):
             raise ConfigError(f"expected the 22 hinge joints {JOINT_NAMES[0]}..{JOINT_NAMES[-1]} in one block")
         if model.nu != len(joints) or list(model.actuator_trnid[:, 0]) != joints:

@@ -366,7 +366,9 @@ class WalkTask:
         state.place(x, y, 0.4 + _SOLE_CLEARANCE - sole, math.radians(heading))
         mujoco.mj_forward(model, data)
 
-    def run(self, params: Any, *, on_step: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None) -> WalkOutcome:
+    def run(
+        self, params: Any, *, on_step: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None
+    ) -> WalkOutcome:
         """Simulate one episode with the given gait parameters.
 
         Args:
@@ -496,8 +498,13 @@ class WalkTask:
             limits = (check_limit(energy_limit, "energy_limit", "joules"),)
         if isinstance(episodes, bool):
             raise ConfigError(f"episodes must be a whole number in [1, 65536], got {episodes!r}")
-        robust = (episodes != 1 or perturbation is not None or objective != "mean" or fall_limit is not None
-                  or verify_episodes != 0)
+        robust = (
+            episodes != 1
+            or perturbation is not None
+            or objective != "mean"
+            or fall_limit is not None
+            or verify_episodes != 0
+        )
         if not robust:
             function: Any = WalkEvaluator(self, constrained=bool(limits))
             tag = ""

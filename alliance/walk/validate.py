@@ -312,7 +312,10 @@ class TimestepSummary:
 
     @classmethod
     def of(
-        cls, timestep: float, results: Sequence[EpisodeResult], unperturbed: EpisodeResult,
+        cls,
+        timestep: float,
+        results: Sequence[EpisodeResult],
+        unperturbed: EpisodeResult,
         energy_limit: float | None = None,
     ) -> TimestepSummary:
         """Summarize the perturbed ``results`` of one physics step (``energy_limit``: J per episode, or ``None``)."""
@@ -480,8 +483,16 @@ class _Episodes:
             if tick < len(outcome.trajectory) - 1:  # it began before the episode ended
                 push_time, push_direction = push.time, push.direction(float(outcome.trajectory[tick, 2]))
         result = EpisodeResult(
-            timestep, seed, outcome.distance, outcome.speed, outcome.energy, outcome.fell, outcome.fall_time,
-            push_time=push_time, push_direction=push_direction, walk_direction=outcome.walk_direction,
+            timestep,
+            seed,
+            outcome.distance,
+            outcome.speed,
+            outcome.energy,
+            outcome.fell,
+            outcome.fall_time,
+            push_time=push_time,
+            push_direction=push_direction,
+            walk_direction=outcome.walk_direction,
             trajectory=outcome.trajectory,
         )
         return Evaluation(outcome.distance, (), info={"result": result})
@@ -587,12 +598,14 @@ def validate(
     if map_episodes is None:
         map_episodes = serial_map
     if not callable(map_episodes):
-        raise ConfigError(f"map_episodes must be a function (problem, points, on_result) -> evaluations, "
-                          f"got {map_episodes!r}")
+        raise ConfigError(
+            f"map_episodes must be a function (problem, points, on_result) -> evaluations, got {map_episodes!r}"
+        )
     seeds = held_out_seeds(used_seed, n)
     jobs = tuple((h, None) for h in steps) + tuple((h, s) for h in steps for s in seeds)
-    problem = Problem([(0.0, float(len(jobs)))], _Episodes(task, x, perturbation, jobs), name="validate",
-                      version=PROBLEM_VERSION)
+    problem = Problem(
+        [(0.0, float(len(jobs)))], _Episodes(task, x, perturbation, jobs), name="validate", version=PROBLEM_VERSION
+    )
 
     def report(index: int, point: np.ndarray, evaluation: Evaluation) -> None:
         if on_episode is not None:
@@ -646,8 +659,11 @@ def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title:
         ax.plot([], [], color="#c0392b", lw=1, label="fell")
         ax.legend(loc="center right", fontsize=8)
         failed = f", {summary.failures} failed" if summary.failures else ""
-        ax.set_title(f"{summary.timestep * 1000:g} ms: {summary.falls}/{summary.episodes} fell{failed}, "
-                     f"{summary.speed.mean:.2f} m/s mean", fontsize=11)
+        ax.set_title(
+            f"{summary.timestep * 1000:g} ms: {summary.falls}/{summary.episodes} fell{failed}, "
+            f"{summary.speed.mean:.2f} m/s mean",
+            fontsize=11,
+        )
     axes[0][0].set_ylabel("y (m)")
     if title:
         fig.suptitle(title)

@@ -118,8 +118,9 @@ def test_one_run_and_its_report():
 def test_the_dask_overhead_stand_in_burns_the_cpu_time_it_is_given():
     """The stand-in spends its durations on the CPU, as the kernel counts this process's time (through psutil,
     as the benchmark counts its workers'), not waiting, and says how much it spent."""
-    pytest.importorskip("psutil", reason="dask_overhead counts CPU time with psutil, in the bench extra: "
-                        "pip install -e '.[bench]'")
+    pytest.importorskip(
+        "psutil", reason="dask_overhead counts CPU time with psutil, in the bench extra: pip install -e '.[bench]'"
+    )
     import dask_overhead
 
     before = dask_overhead._cpu_of_tree()

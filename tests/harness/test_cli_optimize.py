@@ -58,8 +58,13 @@ def start(*args, cwd, hold=None):
     """Start the command line in its own process group (as a shell job is), output to pipes; with ``hold``
     (the ``hold`` fixture's), held still part-way until the test signals it."""
     return subprocess.Popen(
-        hold.command(*args) if hold is not None else [*PYTHON, *map(str, args)], cwd=cwd, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_as_a_terminal_job,
+        hold.command(*args) if hold is not None else [*PYTHON, *map(str, args)],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=_as_a_terminal_job,
     )
 
 
@@ -230,12 +235,34 @@ def test_ctrl_c_stops_cleanly_and_the_same_command_resumes(tmp_path, where, hold
 
 def test_other_settings_under_the_same_name_are_refused(tmp_path, capsys):
     db = tmp_path / "runs.sqlite"
-    assert main(["optimize", "--budget", "8", "--workers", "0", "--name", "mine", "--db", str(db), "--quiet",
-                 "--output", str(tmp_path / "b.json")]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--budget",
+                "8",
+                "--workers",
+                "0",
+                "--name",
+                "mine",
+                "--db",
+                str(db),
+                "--quiet",
+                "--output",
+                str(tmp_path / "b.json"),
+            ]
+        )
+        == 0
+    )
     info, before = run_info(db, "mine"), records(db, "mine")
     capsys.readouterr()
-    for change in (["--budget", "9"], ["--budget", "8", "--seed", "1"], ["--budget", "8", "--method", "random"],
-                   ["--budget", "8", "--energy-limit", "400"], ["--budget", "8", "--option", "batch=2"]):
+    for change in (
+        ["--budget", "9"],
+        ["--budget", "8", "--seed", "1"],
+        ["--budget", "8", "--method", "random"],
+        ["--budget", "8", "--energy-limit", "400"],
+        ["--budget", "8", "--option", "batch=2"],
+    ):
         assert main(["optimize", *change, "--workers", "0", "--name", "mine", "--db", str(db), "--quiet"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1, err
@@ -259,7 +286,10 @@ BAD = [
     (["--dask", "somewhere"], "local:N"),
     (["--dask", "tcp://127.0.0.1:9"], "no Dask scheduler answered at tcp://127.0.0.1:9"),
     (["--method", "ga", "--start-from", "robust"], "--start-from needs a method that takes a starting point (cma"),
-    (["--method", "cma", "--start-from", "fastest"], "--start-from fastest: expected a preset (balanced, reference, robust, sidestep, stepping)"),
+    (
+        ["--method", "cma", "--start-from", "fastest"],
+        "--start-from fastest: expected a preset (balanced, reference, robust, sidestep, stepping)",
+    ),
     (["--method", "cma", "--start-from", "robust", "--option", "x0=[0.5]"], "give the starting point once"),
     (["--method", "cma", "--option", "x0=[0.5]"], "x0 must have one value per variable (9), got 1"),
 ]
@@ -278,8 +308,23 @@ def test_bad_input_is_one_line_exit_2_and_nothing_recorded(tmp_path, capsys, arg
 @pytest.mark.parametrize("args,message", [BAD[0], BAD[4], BAD[12]], ids=["method", "budget", "dask"])
 def test_bad_input_leaves_an_existing_records_file_as_it_was(tmp_path, capsys, args, message):
     db = tmp_path / "runs.sqlite"
-    assert main(["optimize", "--budget", "4", "--workers", "0", "--db", str(db), "--quiet",
-                 "--output", str(tmp_path / "b.json")]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--budget",
+                "4",
+                "--workers",
+                "0",
+                "--db",
+                str(db),
+                "--quiet",
+                "--output",
+                str(tmp_path / "b.json"),
+            ]
+        )
+        == 0
+    )
     content = db.read_bytes()
     capsys.readouterr()
     assert main(["optimize", "--budget", "5", *args, "--db", str(db), "--quiet"]) == 2
@@ -321,8 +366,25 @@ def test_runs_errors_are_one_line(tmp_path, capsys):
     assert main(["runs", "--db", str(tmp_path / "none.sqlite")]) == 2
     assert "no records file" in capsys.readouterr().err
     db = tmp_path / "runs.sqlite"
-    assert main(["optimize", "--budget", "3", "--workers", "0", "--db", str(db), "--quiet", "--name", "a",
-                 "--output", str(tmp_path / "a.json")]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--budget",
+                "3",
+                "--workers",
+                "0",
+                "--db",
+                str(db),
+                "--quiet",
+                "--name",
+                "a",
+                "--output",
+                str(tmp_path / "a.json"),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["runs", "b", "--db", str(db)]) == 2
     err = capsys.readouterr().err
@@ -354,7 +416,11 @@ def test_optimize_shows_a_live_bar_on_a_terminal(tmp_path):
     fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))  # 40 rows, 120 columns
     process = subprocess.Popen(
         [*PYTHON, "optimize", "--budget", "12", "--workers", "0", "--db", str(tmp_path / "runs.sqlite")],
-        cwd=tmp_path, stdin=secondary, stdout=secondary, stderr=secondary, close_fds=True,
+        cwd=tmp_path,
+        stdin=secondary,
+        stdout=secondary,
+        stderr=secondary,
+        close_fds=True,
     )
     os.close(secondary)
     try:
@@ -433,17 +499,20 @@ def test_optimize_builds_its_optimizer_once_and_opens_the_records_once(tmp_path,
     assert f"speed {best['speed']:.3f} m/s" in capsys.readouterr().out
 
 
-def test_optimize_ends_with_the_file_it_wrote_and_the_commands_that_replay_and_validate_it(tmp_path, monkeypatch,
-                                                                                          capsys):
+def test_optimize_ends_with_the_file_it_wrote_and_the_commands_that_replay_and_validate_it(
+    tmp_path, monkeypatch, capsys
+):
     monkeypatch.chdir(tmp_path)
     db, out = tmp_path / "runs.sqlite", tmp_path / "my best.json"
     argv = ["optimize", "--budget", "2", "--workers", "0", "--db", str(db), "--quiet", "--method", "random"]
     assert main([*argv, "--output", str(out), "--energy-limit", "700"]) == 0
     lines = capsys.readouterr().out.splitlines()
     quoted = shlex.quote(str(out))
-    assert lines[-3:] == [f"wrote the best parameters to {out}",
-                          f"replay them:   alliance walk --params-file {quoted} --plot walk.png",
-                          f"validate them: alliance validate --params-file {quoted} --energy-limit 700"]
+    assert lines[-3:] == [
+        f"wrote the best parameters to {out}",
+        f"replay them:   alliance walk --params-file {quoted} --plot walk.png",
+        f"validate them: alliance validate --params-file {quoted} --energy-limit 700",
+    ]
     assert json.loads(out.read_text())["energy_limit"] == 700
     validate = shlex.split(lines[-1].split(": ", 1)[1])[1:]  # the printed command runs as it is
     assert main([*validate, "--held-out", "1", "--timesteps", "0.002", "--duration", "1", "--workers", "0"]) == 0
@@ -461,8 +530,15 @@ def test_runs_lists_experiment_records_apart_and_prints_no_control_characters(tm
     listed apart, under the runs. Whatever a records file holds is printed without terminal escapes."""
     db = tmp_path / "runs.sqlite"
     with SQLiteStorage(db) as storage:
-        storage.open_run("experiment:paper-unconstrained", {"kind": "experiment", "name": "paper-unconstrained",
-                                                            "arms": [{"name": "aa"}, {"name": "ga"}], "seeds": [0, 1, 2]})
+        storage.open_run(
+            "experiment:paper-unconstrained",
+            {
+                "kind": "experiment",
+                "name": "paper-unconstrained",
+                "arms": [{"name": "aa"}, {"name": "ga"}],
+                "seeds": [0, 1, 2],
+            },
+        )
         storage.set_status("experiment:paper-unconstrained", FINISHED)
         storage.open_run("paper-unconstrained/aa/s0", {"method": "alliance\x1b[2J", "seed": 0, "budget": 10})
         storage.set_status("paper-unconstrained/aa/s0", FINISHED, result={"objective": 1.5})
@@ -479,16 +555,52 @@ def test_runs_lists_experiment_records_apart_and_prints_no_control_characters(tm
 
 def test_runs_reports_a_damaged_file_naming_run_and_row_in_one_line(tmp_path, capsys):
     db = tmp_path / "runs.sqlite"
-    assert main(["optimize", "--method", "random", "--budget", "3", "--workers", "0", "--db", str(db), "--quiet",
-                 "--name", "a", "--output", str(tmp_path / "a.json")]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--method",
+                "random",
+                "--budget",
+                "3",
+                "--workers",
+                "0",
+                "--db",
+                str(db),
+                "--quiet",
+                "--name",
+                "a",
+                "--output",
+                str(tmp_path / "a.json"),
+            ]
+        )
+        == 0
+    )
     con = sqlite3.connect(db)
     con.execute("UPDATE evaluations SET objective = 'far' WHERE idx = 1")
     con.commit()
     con.close()
     capsys.readouterr()
-    for argv in (["runs", "--db", str(db)], ["runs", "a", "--db", str(db)],
-                 ["optimize", "--method", "random", "--budget", "3", "--workers", "0", "--db", str(db), "--quiet",
-                  "--name", "a", "--output", str(tmp_path / "a.json")]):
+    for argv in (
+        ["runs", "--db", str(db)],
+        ["runs", "a", "--db", str(db)],
+        [
+            "optimize",
+            "--method",
+            "random",
+            "--budget",
+            "3",
+            "--workers",
+            "0",
+            "--db",
+            str(db),
+            "--quiet",
+            "--name",
+            "a",
+            "--output",
+            str(tmp_path / "a.json"),
+        ],
+    ):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "is damaged: run 'a', evaluation 1: the objective is text 'far'" in err, err
@@ -501,8 +613,22 @@ def test_a_search_started_from_a_gait_evaluates_it_first_and_resumes_by_its_name
     from alliance.walk import ROBUST_GAIT
 
     db = tmp_path / "runs.sqlite"
-    argv = ["optimize", "--method", "alliance-adaptive", "--start-from", "robust", "--option", "side0=0.1",
-            "--budget", "3", "--workers", "0", "--db", str(db), "--quiet"]
+    argv = [
+        "optimize",
+        "--method",
+        "alliance-adaptive",
+        "--start-from",
+        "robust",
+        "--option",
+        "side0=0.1",
+        "--budget",
+        "3",
+        "--workers",
+        "0",
+        "--db",
+        str(db),
+        "--quiet",
+    ]
     assert main([*argv, "--output", str(tmp_path / "a.json")]) == 0
     name = "alliance-adaptive-b3-s0-free-fromrobust-side00.1"
     assert f"run {name!r}" in capsys.readouterr().out
@@ -511,15 +637,52 @@ def test_a_search_started_from_a_gait_evaluates_it_first_and_resumes_by_its_name
     assert main([*argv, "--output", str(tmp_path / "a.json")]) == 0
     assert counts(capsys.readouterr().out) == (0, 3)
     # a parameters file (what this command writes) works the same; its run is named by the gait's digest
-    assert main(["optimize", "--method", "cma", "--start-from", str(tmp_path / "a.json"), "--budget", "2",
-                 "--workers", "0", "--db", str(db), "--output", str(tmp_path / "b.json"), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--method",
+                "cma",
+                "--start-from",
+                str(tmp_path / "a.json"),
+                "--budget",
+                "2",
+                "--workers",
+                "0",
+                "--db",
+                str(db),
+                "--output",
+                str(tmp_path / "b.json"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert re.search(r"run 'cma-b2-s0-free-fromp[0-9a-f]{8}'", capsys.readouterr().out)
 
 
 def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(tmp_path, capsys):
     db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
-    argv = ["optimize", "--method", "random", "--budget", "4", "--episodes", "2", "--perturb", "start",
-            "--fall-limit", "0.5", "--workers", "0", "--db", str(db), "--output", str(out), "--quiet"]
+    argv = [
+        "optimize",
+        "--method",
+        "random",
+        "--budget",
+        "4",
+        "--episodes",
+        "2",
+        "--perturb",
+        "start",
+        "--fall-limit",
+        "0.5",
+        "--workers",
+        "0",
+        "--db",
+        str(db),
+        "--output",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 0
     first = capsys.readouterr().out
     name = "random-b4-s0-free-k2-start-mean-falls0.5"
@@ -534,16 +697,52 @@ def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(t
     assert main(argv) == 0
     assert counts(capsys.readouterr().out) == (0, 4)
     # the same command without the robust settings is another run, not a resume of this one
-    assert main(["optimize", "--method", "random", "--budget", "4", "--workers", "0", "--db", str(db),
-                 "--output", str(tmp_path / "plain.json"), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--method",
+                "random",
+                "--budget",
+                "4",
+                "--workers",
+                "0",
+                "--db",
+                str(db),
+                "--output",
+                str(tmp_path / "plain.json"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert "random-b4-s0-free'" in capsys.readouterr().out
 
 
 def test_verification_episodes_score_a_candidate_within_the_limits_on_more_and_name_the_run(tmp_path, capsys):
     db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
-    argv = ["optimize", "--method", "random", "--budget", "3", "--episodes", "2", "--perturb", "start",
-            "--fall-limit", "1", "--verify-episodes", "3", "--workers", "0", "--db", str(db), "--output", str(out),
-            "--quiet"]
+    argv = [
+        "optimize",
+        "--method",
+        "random",
+        "--budget",
+        "3",
+        "--episodes",
+        "2",
+        "--perturb",
+        "start",
+        "--fall-limit",
+        "1",
+        "--verify-episodes",
+        "3",
+        "--workers",
+        "0",
+        "--db",
+        str(db),
+        "--output",
+        str(out),
+        "--quiet",
+    ]
     assert main(argv) == 0
     printed = capsys.readouterr().out
     name = "random-b3-s0-free-k2-start-mean-falls1-verify3"

@@ -35,15 +35,18 @@ def records(tmp_path_factory):
         results = {"aa": run_recorded(PROBLEM, "alliance", 400, 0, {}, storage, "aa").result}
         for seed in (0, 1):
             name = f"ad{seed}"
-            results[name] = run_recorded(PROBLEM, "alliance-adaptive", 600, seed, {"restart_below": 0.2, "patience": 2},
-                                         storage, name).result
+            results[name] = run_recorded(
+                PROBLEM, "alliance-adaptive", 600, seed, {"restart_below": 0.2, "patience": 2}, storage, name
+            ).result
         run_recorded(PROBLEM, "random", 20, 0, {}, storage, "rs")
     return db, results
 
 
 def _rows(out: str) -> list[list[str]]:
     """The cells of the table rows of ``out`` (not the header or the rule)."""
-    lines = [line for line in out.splitlines() if re.match(r"\| \S", line) and not line.startswith(("| iteration", "| run"))]
+    lines = [
+        line for line in out.splitlines() if re.match(r"\| \S", line) and not line.startswith(("| iteration", "| run"))
+    ]
     return [[cell.strip() for cell in line.strip("|").split("|")] for line in lines]
 
 
@@ -96,11 +99,17 @@ def test_the_summary_is_one_line_per_run(records, capsys):
             assert row[8] == f"{s.found[0]}–{s.found[1]}" and row[9] == "–"
 
 
-@pytest.mark.parametrize("name,message", [
-    ("nope", "no run named 'nope' in .*records.sqlite; runs: 'aa', 'ad0', 'ad1', 'rs'"),
-    ("rs", r"run 'rs' is of method 'random'; only runs of the Alliance Algorithm \(methods 'alliance' and "
-           r"'alliance-adaptive'\) can be traced"),
-])
+@pytest.mark.parametrize(
+    "name,message",
+    [
+        ("nope", "no run named 'nope' in .*records.sqlite; runs: 'aa', 'ad0', 'ad1', 'rs'"),
+        (
+            "rs",
+            r"run 'rs' is of method 'random'; only runs of the Alliance Algorithm \(methods 'alliance' and "
+            r"'alliance-adaptive'\) can be traced",
+        ),
+    ],
+)
 def test_what_cannot_be_traced_is_one_line_and_status_2(records, capsys, name, message):
     db, _ = records
     assert main(["trace", "--db", str(db), "aa", name]) == 2

@@ -47,8 +47,11 @@ class _Stop(Exception):
     pass
 
 
-@pytest.mark.parametrize("kwargs, seed, kept", [({"pieces": 3}, 1, 15), ({"pieces": 2, "more": 2, "more_below": 0.2}, 4, 12)],
-                         ids=["one stage", "two stages"])
+@pytest.mark.parametrize(
+    "kwargs, seed, kept",
+    [({"pieces": 3}, 1, 15), ({"pieces": 2, "more": 2, "more_below": 0.2}, 4, 12)],
+    ids=["one stage", "two stages"],
+)
 def test_a_divisible_run_killed_midway_resumes_on_a_pool_to_the_serial_run(kwargs, seed, kept):
     problem = divided(**kwargs)
     whole = run_recorded(problem, "alliance", 40, seed, {}, InMemoryStorage(), "r")

@@ -102,7 +102,9 @@ def test_serial_executor_runs_in_this_process(sphere):
 # --------------------------------------------------------------------------------------------- streaming
 
 
-def test_streaming_resume_serves_recorded_points_and_runs_the_rest(tmp_path, sphere, batches, expected, read_calls, stream_all):
+def test_streaming_resume_serves_recorded_points_and_runs_the_rest(
+    tmp_path, sphere, batches, expected, read_calls, stream_all
+):
     point_batches = batches(sizes=(4, 4, 4))
     calls_file = tmp_path / "calls.txt"
     storage = InMemoryStorage()

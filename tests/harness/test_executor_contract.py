@@ -150,7 +150,10 @@ def test_an_evaluation_error_is_a_failed_evaluation_not_a_lost_worker(executor, 
     assert evaluator.lost_attempts == 0
 
 
-@pytest.mark.parametrize("method,options", [("alliance", {"batch": 4}), ("alliance", {"batch": 3, "schedule": "pipeline"}), ("random", {"batch": 7})])
+@pytest.mark.parametrize(
+    "method,options",
+    [("alliance", {"batch": 4}), ("alliance", {"batch": 3, "schedule": "pipeline"}), ("random", {"batch": 7})],
+)
 def test_minimize_with_the_executor_gives_the_serial_result(executor, sphere, method, options):
     problem = sphere()
     assert minimize(problem, method, 40, 3, executor=executor, **options) == minimize(problem, method, 40, 3, **options)
@@ -159,11 +162,15 @@ def test_minimize_with_the_executor_gives_the_serial_result(executor, sphere, me
 # --------------------------------------------------------------------------------------------- dead workers
 
 
-def test_a_worker_killed_once_is_retried_and_the_run_goes_on(recovering, sphere, tmp_path, read_calls, batches, run_all, expected):
+def test_a_worker_killed_once_is_retried_and_the_run_goes_on(
+    recovering, sphere, tmp_path, read_calls, batches, run_all, expected
+):
     point_batches = batches(sizes=(6,))
     point_batches[0][2, 0] = 0.95  # this one kills its worker, the first time only
     log = tmp_path / "calls.log"
-    killer = sphere(Scripted(calls_file=str(log), kill_above=0.9, kill_once_marker=str(tmp_path / "killed"), sleep=0.05))
+    killer = sphere(
+        Scripted(calls_file=str(log), kill_above=0.9, kill_once_marker=str(tmp_path / "killed"), sleep=0.05)
+    )
     storage = InMemoryStorage()
     storage.open_run("r", {})
     evaluator = BatchEvaluator(killer, recovering, storage, "r")
@@ -179,7 +186,9 @@ def test_a_worker_killed_once_is_retried_and_the_run_goes_on(recovering, sphere,
         assert recovering.generation > generation  # the broken pool was replaced
 
 
-def test_a_worker_killed_twice_records_a_failed_evaluation(recovering, sphere, tmp_path, read_calls, batches, run_all, expected):
+def test_a_worker_killed_twice_records_a_failed_evaluation(
+    recovering, sphere, tmp_path, read_calls, batches, run_all, expected
+):
     point_batches = batches(sizes=(6, 2))
     point_batches[0][3, 0] = 0.95  # this one kills every worker that runs it
     log = tmp_path / "calls.log"

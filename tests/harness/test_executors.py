@@ -31,7 +31,8 @@ from alliance.harness._testing import Scripted, shifted_sphere
 
 
 @pytest.mark.parametrize(
-    "spec", ["local:0", "local:-1", "local:x", "foo", "", "tcp://", "tcp://host", "tcp://h:0", "tcp://h:99999", "http://h:1"]
+    "spec",
+    ["local:0", "local:-1", "local:x", "foo", "", "tcp://", "tcp://host", "tcp://h:0", "tcp://h:99999", "http://h:1"],
 )
 def test_malformed_dask_addresses_are_config_errors(spec):
     with pytest.raises(ConfigError, match="local:N|1-65535|at least 1"):
@@ -77,7 +78,9 @@ def test_serial_executor_returns_done_futures_holding_results_or_errors():
 
 def test_the_default_pool_has_one_worker_per_core_and_runs_elsewhere():
     with make_executor() as executor:
-        assert isinstance(executor, ProcessPool) and executor.kind == "process" and executor.workers == available_cores()
+        assert (
+            isinstance(executor, ProcessPool) and executor.kind == "process" and executor.workers == available_cores()
+        )
         assert f"{available_cores()} worker" in executor.description
         assert executor.submit(os.getpid).result() != os.getpid()
     with make_executor(workers=1) as executor:
@@ -146,8 +149,6 @@ def test_joining_a_running_scheduler(dask_local):
         killed = KilledWorker("task", "worker", 1)
         assert remote.attempts_lost(killed) == 1  # we retry: the scheduler's own limit is unknown
     assert dask_local.attempts_lost(killed) == 1  # the scheduler does not retry: we do, alone
-
-
 
 
 def test_a_process_started_while_sigint_is_blocked_starts_with_it_blocked_and_the_ctrl_c_is_not_lost():

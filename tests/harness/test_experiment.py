@@ -39,8 +39,17 @@ def snapshot(storage) -> dict:
         out[info.name] = (
             info.status,
             json.dumps(info.settings, sort_keys=True),
-            [(r.index, tuple(r.point_array.tolist()), r.objective, r.resources, r.status, json.dumps(r.info, sort_keys=True))
-             for r in recs],
+            [
+                (
+                    r.index,
+                    tuple(r.point_array.tolist()),
+                    r.objective,
+                    r.resources,
+                    r.status,
+                    json.dumps(r.info, sort_keys=True),
+                )
+                for r in recs
+            ],
         )
     return out
 
@@ -58,7 +67,9 @@ def test_paper_experiments_are_the_papers():
 
 
 def test_arms_and_seeds_parse():
-    assert parse_arm("ga40=ga,population=40,reevaluate=true") == Arm("ga40", "ga", {"population": 40, "reevaluate": True})
+    assert parse_arm("ga40=ga,population=40,reevaluate=true") == Arm(
+        "ga40", "ga", {"population": 40, "reevaluate": True}
+    )
     assert parse_seeds("3") == (0, 1, 2) and parse_seeds("2-4") == (2, 3, 4) and parse_seeds("5,1") == (5, 1)
     for bad in ("ga", "=ga", "x=ga,pop"):
         with pytest.raises(ConfigError, match="--arm"):
@@ -79,7 +90,9 @@ def test_records_are_the_same_whatever_the_workers_and_runs_at_once():
     with make_executor(workers=2) as executor:
         run_experiment(exp, pooled, executor, concurrent=3)
     assert snapshot(pooled) == snapshot(serial)
-    assert sorted(snapshot(serial)) == sorted([experiment_record_name(exp.name)] + [exp.run_name(a, s) for a, s in exp.jobs()])
+    assert sorted(snapshot(serial)) == sorted(
+        [experiment_record_name(exp.name)] + [exp.run_name(a, s) for a, s in exp.jobs()]
+    )
     again = run_experiment(exp, serial)  # finished: nothing to do
     assert again.simulated == 0
 
@@ -108,7 +121,11 @@ def test_energy_limit_auto_follows_the_stated_rule_and_is_kept():
     choice = out.energy_choice
     assert len(choice["best_energies"]) == 4 and choice["source"] == "paper-unconstrained"
     expected, _ = EnergyRule().apply(choice["best_energies"], choice["reference_energy"])
-    assert out.energy_limit == expected == float(f"{max(0.8 * choice['median_best_energy'], 1.05 * choice['reference_energy']):.2g}")
+    assert (
+        out.energy_limit
+        == expected
+        == float(f"{max(0.8 * choice['median_best_energy'], 1.05 * choice['reference_energy']):.2g}")
+    )
     assert out.energy_limit >= choice["reference_energy"]  # the reference gait stays feasible
     stored = storage.get_run(experiment_record_name(bound.name))
     assert stored.settings["energy_limit"] == out.energy_limit
@@ -156,8 +173,23 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, argv
 
 def test_cli_refuses_other_settings_and_leaves_the_file(tmp_path, capsys):
     db = tmp_path / "e.sqlite"
-    args = ["experiment", "paper-unconstrained", "--db", str(db), "--workers", "0", "--quiet",
-            "--budget", "6", "--seeds", "1", "--arms", "random", "--duration", "0.2"]
+    args = [
+        "experiment",
+        "paper-unconstrained",
+        "--db",
+        str(db),
+        "--workers",
+        "0",
+        "--quiet",
+        "--budget",
+        "6",
+        "--seeds",
+        "1",
+        "--arms",
+        "random",
+        "--duration",
+        "0.2",
+    ]
     assert main(args) == 0
     data = db.read_bytes()
     assert main([*args[:-2], "--duration", "0.4"]) == 2
@@ -172,8 +204,27 @@ def test_cli_refuses_other_settings_and_leaves_the_file(tmp_path, capsys):
 
 def test_progress_plain_lines_off_a_terminal(tmp_path, capsys):
     db = tmp_path / "e.sqlite"
-    assert main(["experiment", "paper-unconstrained", "--db", str(db), "--workers", "0",
-                 "--budget", "4", "--seeds", "2", "--arms", "random", "--duration", "0.2"]) == 0
+    assert (
+        main(
+            [
+                "experiment",
+                "paper-unconstrained",
+                "--db",
+                str(db),
+                "--workers",
+                "0",
+                "--budget",
+                "4",
+                "--seeds",
+                "2",
+                "--arms",
+                "random",
+                "--duration",
+                "0.2",
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert "2/2 runs | 8/8 episodes | best random" in err and "\r" not in err
 
@@ -196,8 +247,23 @@ def _as_a_terminal_job():
 def test_killed_experiment_resumes_to_the_uninterrupted_records(tmp_path, sig, hold):
     # A real subprocess, killed while its runs are under way (held still at its 25th record until the signal
     # is sent, then let go on for whatever the signal has not stopped); the same command then finishes it.
-    args = ["experiment", "paper-unconstrained", "--budget", "30", "--seeds", "2", "--arms", "alliance,ga",
-            "--duration", "0.4", "--workers", "1", "--concurrent", "2", "--quiet"]
+    args = [
+        "experiment",
+        "paper-unconstrained",
+        "--budget",
+        "30",
+        "--seeds",
+        "2",
+        "--arms",
+        "alliance,ga",
+        "--duration",
+        "0.4",
+        "--workers",
+        "1",
+        "--concurrent",
+        "2",
+        "--quiet",
+    ]
     reference = tmp_path / "reference.sqlite"
     assert main([*args, "--db", str(reference)]) == 0
     db = tmp_path / "killed.sqlite"
@@ -207,8 +273,13 @@ def test_killed_experiment_resumes_to_the_uninterrupted_records(tmp_path, sig, h
     with open(log, "w") as err:
         # Its own process group, like a shell job: the signal goes to the driver and its workers, as a
         # terminal's Ctrl-C does (SIGKILL of the whole group: the machine going down).
-        proc = subprocess.Popen(held.command(*args, "--db", db), stdout=subprocess.DEVNULL, stderr=err,
-                                start_new_session=True, preexec_fn=_as_a_terminal_job)
+        proc = subprocess.Popen(
+            held.command(*args, "--db", db),
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+            preexec_fn=_as_a_terminal_job,
+        )
         try:
             held.wait(proc)
             assert 25 <= _count(db) <= 26, "each of the two runs holds at its first record from the 25th"

@@ -13,8 +13,13 @@ from alliance.harness.runner import run_recorded
 
 
 def sphere(calls_file: str, deterministic: bool = True, raise_above: float | None = None) -> Problem:
-    return Problem([(-1.0, 1.0)] * 3, Scripted(calls_file=calls_file, raise_above=raise_above), resource_limits=(2.5,),
-                   name="s", deterministic=deterministic)
+    return Problem(
+        [(-1.0, 1.0)] * 3,
+        Scripted(calls_file=calls_file, raise_above=raise_above),
+        resource_limits=(2.5,),
+        name="s",
+        deterministic=deterministic,
+    )
 
 
 def calls(path) -> int:

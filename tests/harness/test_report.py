@@ -30,13 +30,31 @@ def tiny_reports(tmp_path_factory):
 
 def test_tiny_experiment_end_to_end_report(tiny_reports):
     text = (tiny_reports / "one" / "report.md").read_text()
-    for part in ("## The paper's claims", "(a) every AA run", "(b) the GA is less reliable", "(c) with the energy budget",
-                 "(d) constrained gaits prefer", "Summary per arm", "best gait at a 1 ms step",
-                 "## Table 2", "0.93", "Shafii et al", "energy limit: **", "chosen by the rule"):
+    for part in (
+        "## The paper's claims",
+        "(a) every AA run",
+        "(b) the GA is less reliable",
+        "(c) with the energy budget",
+        "(d) constrained gaits prefer",
+        "Summary per arm",
+        "best gait at a 1 ms step",
+        "## Table 2",
+        "0.93",
+        "Shafii et al",
+        "energy limit: **",
+        "chosen by the rule",
+    ):
         assert part in text, part
     assert text.count("INCONCLUSIVE") == 4  # two runs per arm are too few for any verdict
-    for stem in ("figure1-unconstrained", "figure1-constrained", "figure3-unconstrained", "figure4-constrained",
-                 "energy-speed-unconstrained", "energy-speed-constrained", "gait-periods"):
+    for stem in (
+        "figure1-unconstrained",
+        "figure1-constrained",
+        "figure3-unconstrained",
+        "figure4-constrained",
+        "energy-speed-unconstrained",
+        "energy-speed-constrained",
+        "gait-periods",
+    ):
         for ext in ("png", "svg"):
             assert (tiny_reports / "one" / f"{stem}.{ext}").stat().st_size > 1000
             assert f"{stem}.png" in text or stem.startswith("figure1")
@@ -71,7 +89,12 @@ def _synthetic(storage, experiment, limit, finals, reach, periods, energy=100.0)
                 d = finals[arm.name][i] if k >= reach[arm.name][i] else 21.0
                 point = [periods[arm.name][i]] + [0.5] * 8 if k == reach[arm.name][i] else [0.5] * 9
                 point[1] = k / 1000  # every point differs
-                storage.record(name, k, point, Evaluation(d, resources, info={"speed": (21.63 - d) / 20, "energy": energy, "fell": False}))
+                storage.record(
+                    name,
+                    k,
+                    point,
+                    Evaluation(d, resources, info={"speed": (21.63 - d) / 20, "energy": energy, "fell": False}),
+                )
             storage.set_status(name, FINISHED)
     storage.set_status(experiment_record_name(exp.name), FINISHED)
 
@@ -79,30 +102,50 @@ def _synthetic(storage, experiment, limit, finals, reach, periods, energy=100.0)
 def _verdicts(aa, ga, aa_c, ga_c, reach_aa, period_u, period_c):
     storage = InMemoryStorage()
     n = len(aa)
-    _synthetic(storage, PAPER_UNCONSTRAINED, None, {"alliance": aa, "ga": ga},
-               {"alliance": reach_aa, "ga": [300] * n}, {"alliance": period_u, "ga": period_u})
-    _synthetic(storage, PAPER_CONSTRAINED, 500.0, {"alliance": aa_c, "ga": ga_c},
-               {"alliance": reach_aa, "ga": [300] * n}, {"alliance": period_c, "ga": period_c})
-    found = claims(load_experiment_data(storage, "paper-unconstrained"), load_experiment_data(storage, "paper-constrained"))
+    _synthetic(
+        storage,
+        PAPER_UNCONSTRAINED,
+        None,
+        {"alliance": aa, "ga": ga},
+        {"alliance": reach_aa, "ga": [300] * n},
+        {"alliance": period_u, "ga": period_u},
+    )
+    _synthetic(
+        storage,
+        PAPER_CONSTRAINED,
+        500.0,
+        {"alliance": aa_c, "ga": ga_c},
+        {"alliance": reach_aa, "ga": [300] * n},
+        {"alliance": period_c, "ga": period_c},
+    )
+    found = claims(
+        load_experiment_data(storage, "paper-unconstrained"), load_experiment_data(storage, "paper-constrained")
+    )
     return {c.key: c.verdict for c in found}, found
 
 
 def test_claims_that_hold():
     verdicts, found = _verdicts(
-        aa=[5.0, 5.2, 5.4, 5.6, 5.8, 6.0], ga=[11.0, 12.0, 13.0, 14.0, 15.0, 16.0],
-        aa_c=[6.0, 6.2, 6.4, 6.6, 6.8, 7.0], ga_c=[17.0, 18.0, 19.0, 19.5, 20.0, 20.5],
+        aa=[5.0, 5.2, 5.4, 5.6, 5.8, 6.0],
+        ga=[11.0, 12.0, 13.0, 14.0, 15.0, 16.0],
+        aa_c=[6.0, 6.2, 6.4, 6.6, 6.8, 7.0],
+        ga_c=[17.0, 18.0, 19.0, 19.5, 20.0, 20.5],
         reach_aa=[100, 200, 300, 400, 520, 580],
-        period_u=[0.30, 0.32, 0.34, 0.36, 0.38, 0.40], period_c=[0.60, 0.62, 0.64, 0.66, 0.68, 0.70],
+        period_u=[0.30, 0.32, 0.34, 0.36, 0.38, 0.40],
+        period_c=[0.60, 0.62, 0.64, 0.66, 0.68, 0.70],
     )
     assert verdicts == {"a": "holds", "b": "holds", "c": "holds", "d": "holds"}, found
 
 
 def test_claims_that_do_not_hold():
     verdicts, found = _verdicts(
-        aa=[11.0, 12.0, 13.0, 14.0, 15.0, 16.0], ga=[5.0, 5.2, 5.4, 5.6, 5.8, 6.0],
-        aa_c=[18.0, 18.2, 18.4, 18.6, 18.8, 19.0], ga_c=[3.0, 3.2, 3.4, 3.6, 3.8, 4.0],  # the GA's lead: 8 m -> 15 m
+        aa=[11.0, 12.0, 13.0, 14.0, 15.0, 16.0],
+        ga=[5.0, 5.2, 5.4, 5.6, 5.8, 6.0],
+        aa_c=[18.0, 18.2, 18.4, 18.6, 18.8, 19.0],
+        ga_c=[3.0, 3.2, 3.4, 3.6, 3.8, 4.0],  # the GA's lead: 8 m -> 15 m
         reach_aa=[550, 560, 570, 580, 590, 599],
-        period_u=[0.60, 0.62, 0.64, 0.66, 0.68, 0.70], period_c=[0.30, 0.32, 0.34, 0.36, 0.38, 0.40],
+        period_u=[0.60, 0.62, 0.64, 0.66, 0.68, 0.70],
+        period_c=[0.30, 0.32, 0.34, 0.36, 0.38, 0.40],
     )
     assert verdicts == {"a": "does not hold", "b": "does not hold", "c": "does not hold", "d": "does not hold"}, found
 
@@ -110,8 +153,13 @@ def test_claims_that_do_not_hold():
 def test_claim_a_needs_half_the_runs_close_early():
     # Every AA run good, but only 2 of 6 close within 500 episodes.
     verdicts, _ = _verdicts(
-        aa=[5.0] * 6, ga=[5.0] * 6, aa_c=[5.0] * 6, ga_c=[5.0] * 6, reach_aa=[100, 200, 520, 540, 560, 580],
-        period_u=[0.5] * 6, period_c=[0.5] * 6,
+        aa=[5.0] * 6,
+        ga=[5.0] * 6,
+        aa_c=[5.0] * 6,
+        ga_c=[5.0] * 6,
+        reach_aa=[100, 200, 520, 540, 560, 580],
+        period_u=[0.5] * 6,
+        period_c=[0.5] * 6,
     )
     assert verdicts["a"] == "does not hold"
     assert verdicts["d"] == "inconclusive"  # no difference
@@ -148,7 +196,12 @@ def test_report_of_an_unfinished_experiment_warns_and_draws_what_exists(tmp_path
         name = exp.run_name("alliance", 0)
         storage.open_run(name, {"method": "alliance", "seed": 0})
         for k in range(5):
-            storage.record(name, k, [0.5, k / 10] + [0.5] * 7, Evaluation(20.0 - k, (), info={"speed": 0.1, "energy": 50.0, "fell": False}))
+            storage.record(
+                name,
+                k,
+                [0.5, k / 10] + [0.5] * 7,
+                Evaluation(20.0 - k, (), info={"speed": 0.1, "energy": 50.0, "fell": False}),
+            )
     out = tmp_path / "out"
     assert main(["report", "--db", str(db), "--out", str(out), "--no-recheck"]) == 0
     err = capsys.readouterr().err
@@ -180,10 +233,17 @@ def test_report_into_a_place_that_cannot_hold_a_folder_is_one_line_and_writes_no
     data = db.read_bytes()
     a_file = tmp_path / "report.md"
     a_file.write_text("mine")
-    for out, fragment in ((a_file, "it is a file, not a folder"), (a_file / "sub", "report.md is a file, not a folder")):
+    for out, fragment in (
+        (a_file, "it is a file, not a folder"),
+        (a_file / "sub", "report.md is a file, not a folder"),
+    ):
         assert main(["report", "--db", str(db), "--out", str(out), "--no-recheck"]) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith("alliance report: error: cannot write the report") and fragment in err[0]
+        assert (
+            len(err) == 1
+            and err[0].startswith("alliance report: error: cannot write the report")
+            and fragment in err[0]
+        )
     assert a_file.read_text() == "mine" and db.read_bytes() == data
 
 

@@ -69,7 +69,8 @@ PIPELINE = {"batch": 3, "schedule": "pipeline"}
 
 
 @pytest.mark.parametrize(
-    "method,options", [("alliance", {}), ("alliance", {"batch": 3}), ("alliance", PIPELINE), ("random", {}), ("cma", {})]
+    "method,options",
+    [("alliance", {}), ("alliance", {"batch": 3}), ("alliance", PIPELINE), ("random", {}), ("cma", {})],
 )
 def test_a_recorded_run_gives_the_result_of_minimize(storage, method, options):
     problem = sphere()
@@ -242,7 +243,9 @@ def test_walking_same_seed_same_result_serial_pool_and_dask():
         with make_executor(**kwargs) as executor:
             for run, (budget, options) in runs.items():
                 storage = InMemoryStorage()
-                outcomes[label, run] = run_recorded(problem, "alliance", budget, 11, options, storage, "walk", executor=executor)
+                outcomes[label, run] = run_recorded(
+                    problem, "alliance", budget, 11, options, storage, "walk", executor=executor
+                )
                 histories[label, run] = history(storage, "walk")
                 if label != "serial":
                     workers = {r.worker for r in storage.evaluations("walk")}
@@ -255,14 +258,20 @@ def test_walking_same_seed_same_result_serial_pool_and_dask():
         assert np.isfinite(outcomes["serial", run].result.objective)
 
 
-
 def test_a_run_resumed_after_its_method_s_defaults_changed_is_refused_and_left_as_it_was(tmp_path):
     problem = sphere()
     path = tmp_path / "runs.sqlite"
     with SQLiteStorage(path) as storage:
-        storage.open_run("r", {**run_settings(problem, "alliance-adaptive", 40, 7, {}),
-                               "configuration": {**make_optimizer(problem, "alliance-adaptive", 40, 7).configuration(),
-                                                 "restart_below": 0.05}})  # as an older version's defaults
+        storage.open_run(
+            "r",
+            {
+                **run_settings(problem, "alliance-adaptive", 40, 7, {}),
+                "configuration": {
+                    **make_optimizer(problem, "alliance-adaptive", 40, 7).configuration(),
+                    "restart_below": 0.05,
+                },
+            },
+        )  # as an older version's defaults
     before = path.read_bytes()
     with SQLiteStorage(path) as storage:
         with pytest.raises(StorageError) as caught:
@@ -279,8 +288,10 @@ def _as_if_recorded_by_an_older_version(path, edit, keep):
     (text,) = con.execute("SELECT settings FROM runs WHERE name = 'r'").fetchone()
     settings = json.loads(text)
     edit(settings)
-    con.execute("UPDATE runs SET settings = ?, status = 'interrupted' WHERE name = 'r'",
-                (json.dumps(settings, sort_keys=True, separators=(",", ":")),))
+    con.execute(
+        "UPDATE runs SET settings = ?, status = 'interrupted' WHERE name = 'r'",
+        (json.dumps(settings, sort_keys=True, separators=(",", ":")),),
+    )
     con.execute("DELETE FROM evaluations WHERE idx >= ?", (keep,))
     con.commit()
     con.close()
@@ -326,8 +337,9 @@ def test_a_run_recorded_before_a_setting_was_added_resumes_only_at_its_old_value
 
 def _engined(engine):
     base = sphere()
-    return Problem(base.bounds, base.function, base.resource_limits, name=base.name, version=base.version,
-                   engine=engine)
+    return Problem(
+        base.bounds, base.function, base.resource_limits, name=base.name, version=base.version, engine=engine
+    )
 
 
 def test_a_run_recorded_under_another_engine_is_refused_and_left_as_it_was(tmp_path):
@@ -360,4 +372,3 @@ def test_a_run_recorded_before_engines_were_stored_resumes_exactly(tmp_path):
         assert len(kept) == 25 and all(final[r.index] == r for r in kept), "the kept records are served as they were"
         assert storage.get_run("r").status == FINISHED
         assert "engine" not in storage.get_run("r").settings["problem"], "the run stays as it was recorded"
-

@@ -65,7 +65,7 @@ def test_the_falls_are_counted_per_iteration_from_the_records_info():
     records = storage.evaluations("r")
     trace = trace_run(storage, "r")
     for it in trace.iterations:
-        part = records[it.first:it.first + it.evaluations]
+        part = records[it.first : it.first + it.evaluations]
         assert it.known_falls == it.evaluations
         assert it.fell == sum(r.evaluation.info["fell"] for r in part)
     assert trace.fell_share == sum(r.evaluation.info["fell"] for r in records) / len(records)
@@ -127,8 +127,16 @@ def test_what_cannot_be_traced_is_refused_saying_why():
     storage.open_run("bare", {"method": "alliance", "seed": 0})
     with pytest.raises(StorageError, match="no budget, options, problem in its stored settings"):
         trace_run(storage, "bare")
-    storage.open_run("no bounds", {"method": "alliance", "seed": 0, "budget": 10, "options": {},
-                                   "problem": {"name": "p", "version": "1", "names": None, "resource_limits": []}})
+    storage.open_run(
+        "no bounds",
+        {
+            "method": "alliance",
+            "seed": 0,
+            "budget": 10,
+            "options": {},
+            "problem": {"name": "p", "version": "1", "names": None, "resource_limits": []},
+        },
+    )
     with pytest.raises(StorageError, match="run 'no bounds' has no bounds in its stored problem"):
         trace_run(storage, "no bounds")
     with pytest.raises(ConfigError, match="it holds no runs"):

@@ -14,8 +14,22 @@ import coco
 
 
 def test_runs_write_coco_data_and_resume(tmp_path, capsys):
-    argv = ["--out", str(tmp_path), "--methods", "alliance,random", "--dimensions", "2", "--functions", "1,44",
-            "--instances", "1", "--budget-multiplier", "5", "--workers", "1"]
+    argv = [
+        "--out",
+        str(tmp_path),
+        "--methods",
+        "alliance,random",
+        "--dimensions",
+        "2",
+        "--functions",
+        "1,44",
+        "--instances",
+        "1",
+        "--budget-multiplier",
+        "5",
+        "--workers",
+        "1",
+    ]
     assert coco.main(argv) == 0
     records = sorted((tmp_path / "done").rglob("*.json"))
     assert len(records) == 4
@@ -40,8 +54,22 @@ def test_the_same_seed_for_every_method_and_a_new_one_per_problem():
 
 
 def test_postprocess_refuses_a_method_whose_runs_have_different_configurations(tmp_path, capsys):
-    argv = ["--out", str(tmp_path), "--methods", "alliance-adaptive", "--dimensions", "2", "--functions", "1,2",
-            "--instances", "1", "--budget-multiplier", "5", "--workers", "1"]
+    argv = [
+        "--out",
+        str(tmp_path),
+        "--methods",
+        "alliance-adaptive",
+        "--dimensions",
+        "2",
+        "--functions",
+        "1,2",
+        "--instances",
+        "1",
+        "--budget-multiplier",
+        "5",
+        "--workers",
+        "1",
+    ]
     assert coco.main(argv) == 0
     path = tmp_path / "done" / "alliance-adaptive" / "bbob-constrained_f002_i01_d02.json"
     record = json.loads(path.read_text())

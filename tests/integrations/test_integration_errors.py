@@ -31,14 +31,19 @@ def test_search_space_with_no_float_parameter():
         return trial.suggest_int("n", 0, 5) + trial.suggest_categorical("c", [0, 1])
 
     study.optimize(ints_only, n_trials=1)  # the first trial reveals the space: nothing for the AA
-    with pytest.raises(ConfigError, match="searches float parameters, and this study's search space has none: c=Categorical.*n=Int"):
+    with pytest.raises(
+        ConfigError, match="searches float parameters, and this study's search space has none: c=Categorical.*n=Int"
+    ):
         study.optimize(ints_only, n_trials=1, catch=())
 
 
 @pytest.mark.parametrize(
     "space, match",
     [
-        ({"n": optuna.distributions.IntDistribution(0, 5)}, "must hold float distributions without step \\(the AA searches boxes\\); got n=IntDistribution"),
+        (
+            {"n": optuna.distributions.IntDistribution(0, 5)},
+            "must hold float distributions without step \\(the AA searches boxes\\); got n=IntDistribution",
+        ),
         ({"x": optuna.distributions.FloatDistribution(0, 1, step=0.1)}, "got x=FloatDistribution\\(.*step=0.1\\)"),
         ({}, "search_space is empty"),
         ([("x", 1)], "must be a dict of name -> FloatDistribution, got list"),
@@ -66,7 +71,10 @@ def test_sampler_options(kwargs, match):
 
 
 def test_multi_objective_study():
-    study = optuna.create_study(directions=["minimize", "minimize"], sampler=AllianceSampler(seed=0, search_space={"x": optuna.distributions.FloatDistribution(0, 1)}))
+    study = optuna.create_study(
+        directions=["minimize", "minimize"],
+        sampler=AllianceSampler(seed=0, search_space={"x": optuna.distributions.FloatDistribution(0, 1)}),
+    )
     with pytest.raises(ConfigError, match="one objective; this study has 2 directions"):
         study.optimize(lambda t: (t.suggest_float("x", 0, 1), 0.0), n_trials=1, catch=())
 
@@ -100,10 +108,13 @@ def test_nevergrad_options(kwargs, match):
         ParametrizedAlliance(**kwargs)
 
 
-@pytest.mark.parametrize("build", [
-    lambda: AllianceAlgorithm(ng.p.Array(shape=(2,)), budget=10),
-    lambda: AllianceSampler(seed=0, search_space={}),
-])
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda: AllianceAlgorithm(ng.p.Array(shape=(2,)), budget=10),
+        lambda: AllianceSampler(seed=0, search_space={}),
+    ],
+)
 def test_errors_are_value_errors_too(build):
     """A caller who knows only the builtins catches the integrations' bad input as a ValueError, and one who
     knows the package catches it as its AllianceError."""

@@ -110,7 +110,10 @@ def test_failed_losses_and_more_asks_than_points():
 
 def test_structured_parametrization_and_log_scalar():
     param = ng.p.Instrumentation(
-        ng.p.Array(shape=(2,), lower=-1, upper=1), gain=ng.p.Log(lower=1e-3, upper=10.0), offset=ng.p.Scalar(lower=0, upper=3), tag="k"
+        ng.p.Array(shape=(2,), lower=-1, upper=1),
+        gain=ng.p.Log(lower=1e-3, upper=10.0),
+        offset=ng.p.Scalar(lower=0, upper=3),
+        tag="k",
     )
     param.random_state.seed(0)
     opt = ang.AllianceAlgorithm(param, budget=120)

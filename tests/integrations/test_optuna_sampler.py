@@ -1,6 +1,5 @@
 """AllianceSampler: the AA's points as Optuna trials, constraints, failures, n_jobs and resume from storage."""
 
-
 import numpy as np
 import pytest
 
@@ -113,7 +112,9 @@ def test_other_parameters_fall_back_with_a_warning():
 
 def test_maximize_is_minimizing_the_negated_value():
     points, _ = recorded_minimize(budget=40, seed=3)
-    study = optuna.create_study(direction="maximize", sampler=AllianceSampler(seed=3, search_space=SPACE, constraints_func=constraints))
+    study = optuna.create_study(
+        direction="maximize", sampler=AllianceSampler(seed=3, search_space=SPACE, constraints_func=constraints)
+    )
     study.optimize(lambda t: -study_objective(t), n_trials=40)
     np.testing.assert_array_equal(params(study.trials), points)
 
@@ -145,7 +146,9 @@ def test_ask_and_tell_with_pending_trials_does_not_hang():
 def test_resume_from_sqlite_is_the_uninterrupted_run(tmp_path):
     points, _ = recorded_minimize(budget=45, seed=6)
     url = f"sqlite:///{tmp_path / 'study.db'}"
-    study = optuna.create_study(study_name="s", storage=url, sampler=AllianceSampler(seed=6, search_space=SPACE, constraints_func=constraints))
+    study = optuna.create_study(
+        study_name="s", storage=url, sampler=AllianceSampler(seed=6, search_space=SPACE, constraints_func=constraints)
+    )
     study.optimize(study_objective, n_trials=20)
     # a trial left running by a process that stopped: its point is handed to a new trial after the resume
     stale = study.ask()

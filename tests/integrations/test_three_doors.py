@@ -64,7 +64,9 @@ def through_nevergrad(excess):
         points.append(np.array(x))
         return objective(x)
 
-    best = opt.minimize(f, constraint_violation=[lambda x, i=i: excess(x)[i] for i in range(len(excess(np.zeros(DIM))))])
+    best = opt.minimize(
+        f, constraint_violation=[lambda x, i=i: excess(x)[i] for i in range(len(excess(np.zeros(DIM))))]
+    )
     return np.array(points), opt.aa.result, best.value
 
 

@@ -87,7 +87,7 @@ def test_the_best_alliance_starts_the_next_iteration_allied_with_its_known_value
             iteration = state.iteration
             big = [(a, s) for a, s in zip(state.alliances, state.strengths) if len(a) >= 2]
             if big:  # only the carried alliance can have two members before any step
-                (members, strength), = big
+                ((members, strength),) = big
                 assert members == tuple(range(len(members)))
                 assert strength == -aa.best[1].objective, "the carried alliance is the best point, not re-evaluated"
                 np.testing.assert_allclose(state.tribe_points[list(members)].mean(axis=0), aa.best[0])
@@ -105,7 +105,7 @@ def test_rank_weights_lean_towards_the_strongest_member():
         before = aa.state
         aa.tell(points, [problem.evaluate(p) for p in points])
         state = aa.state
-        for members in state.evaluated_sets[len(before.evaluated_sets):]:
+        for members in state.evaluated_sets[len(before.evaluated_sets) :]:
             if len(members) == 2 and state.iteration == before.iteration:
                 a, b = sorted(members)
                 sa, sb = (-problem.evaluate(state.tribe_points[t]).objective for t in (a, b))
@@ -144,7 +144,9 @@ def test_a_local_restart_widens_the_box_around_the_best_point_and_keeps_the_trib
     assert result.extra["restarts"] >= 2
     assert 1.0 in result.extra["box_side"][1:], "the box regains the whole range's size"
     global_ = minimize(problem, "alliance-adaptive", 3000, 0, **{**options, "restart": "global"})
-    assert max(global_.evaluations_per_iteration) > max(result.evaluations_per_iteration), "the tribes are not multiplied"
+    assert max(global_.evaluations_per_iteration) > max(result.evaluations_per_iteration), (
+        "the tribes are not multiplied"
+    )
 
     # after a local restart the run's best point is carried: the new iteration's tribes include it
     aa = AdaptiveAllianceAlgorithm(problem, 3000, 0, **options)
@@ -183,7 +185,9 @@ def test_clipped_tribes_reach_an_optimum_on_the_bounds():
 
 def test_successes_counted_among_feasible_evaluations_keep_a_box_across_a_limit_larger(sphere9):
     """``success_base="feasible"``: without limits nothing changes; across one, the box contracts less."""
-    assert minimize(sphere9, "alliance-adaptive", 600, 0, success_base="feasible") == minimize(sphere9, "alliance-adaptive", 600, 0)
+    assert minimize(sphere9, "alliance-adaptive", 600, 0, success_base="feasible") == minimize(
+        sphere9, "alliance-adaptive", 600, 0
+    )
     sides = {}
     for base in ("all", "feasible"):
         result = minimize(TIGHT, "alliance-adaptive", 1500, 0, success_base=base)
@@ -232,7 +236,13 @@ def test_a_run_does_not_depend_on_the_blas_kernel_the_cpu_picks():
     AA's rank weights once went through ``@``, and differed."""
 
     def run(**env):
-        return subprocess.run([sys.executable, "-c", _KERNEL_RUN], env={**os.environ, **env}, capture_output=True,
-                              text=True, timeout=120, check=True).stdout
+        return subprocess.run(
+            [sys.executable, "-c", _KERNEL_RUN],
+            env={**os.environ, **env},
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=True,
+        ).stdout
 
     assert run(OPENBLAS_CORETYPE="Prescott") == run()

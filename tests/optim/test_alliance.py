@@ -57,7 +57,11 @@ def _run_checked(problem, budget, seed, grouping=None, **options):
         outstanding += aa.ask()
         if not outstanding:
             break
-        take = len(outstanding) if grouping is None or not aa.streaming else int(grouping.integers(1, len(outstanding) + 1))
+        take = (
+            len(outstanding)
+            if grouping is None or not aa.streaming
+            else int(grouping.integers(1, len(outstanding) + 1))
+        )
         points, outstanding = outstanding[:take], outstanding[take:]
         if aa.state.iteration != iteration:  # a new iteration: its box is centred on the best so far
             iteration = aa.state.iteration
@@ -109,7 +113,7 @@ def test_alliance_points_are_the_mean_of_their_members():
         after = aa.state
         if after.iteration != before.iteration:
             continue  # a new iteration has replaced the tribes
-        new_sets = after.evaluated_sets[len(before.evaluated_sets):]
+        new_sets = after.evaluated_sets[len(before.evaluated_sets) :]
         assert len(new_sets) == len(points)
         for members, point in zip(new_sets, points):
             np.testing.assert_allclose(point, after.tribe_points[sorted(members)].mean(axis=0))

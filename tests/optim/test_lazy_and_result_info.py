@@ -23,7 +23,9 @@ def test_the_walking_task_and_the_harness_do_not_import_the_ga():
 
 
 def _with_info(x):
-    return Evaluation(float(x @ x), (float(abs(x[0])),), info={"where": [float(v) for v in x], "norm1": float(np.abs(x).sum())})
+    return Evaluation(
+        float(x @ x), (float(abs(x[0])),), info={"where": [float(v) for v in x], "norm1": float(np.abs(x).sum())}
+    )
 
 
 @pytest.mark.parametrize("method", ["alliance", "ga", "random", "cma"])

@@ -90,8 +90,17 @@ def test_bad_method_budget_and_options_are_refused():
 
 @pytest.mark.parametrize(
     "resources",
-    [(3.0, 4.0), [3.0, 4.0], (np.float64(3.0), 4.0), np.array([3.0, 4.0]), np.array([3, 4]),
-     np.array([3.0, 4.0], dtype=np.float32), (3, 4), [[3.0], [4.0]], (np.int64(3), np.float32(4.0))],
+    [
+        (3.0, 4.0),
+        [3.0, 4.0],
+        (np.float64(3.0), 4.0),
+        np.array([3.0, 4.0]),
+        np.array([3, 4]),
+        np.array([3.0, 4.0], dtype=np.float32),
+        (3, 4),
+        [[3.0], [4.0]],
+        (np.int64(3), np.float32(4.0)),
+    ],
 )
 def test_every_real_valued_form_of_resources_gives_the_same_plain_float_evaluation(resources):
     p = Problem([(0, 1)], lambda x: (np.float64(1.5), resources), resource_limits=(5.0, 5.0))
@@ -106,7 +115,10 @@ def test_every_real_valued_form_of_resources_gives_the_same_plain_float_evaluati
 )
 def test_resources_that_are_not_all_real_numbers_are_refused(resources):
     p = Problem([(0, 1)], lambda x: (1.0, resources), resource_limits=(5.0, 5.0))
-    with pytest.raises(EvaluationShapeError, match="resources must be numbers|expected 2 resource value|expected \\(objective, resources\\)"):
+    with pytest.raises(
+        EvaluationShapeError,
+        match="resources must be numbers|expected 2 resource value|expected \\(objective, resources\\)",
+    ):
         p.evaluate([0.2])
 
 

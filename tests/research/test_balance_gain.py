@@ -25,15 +25,42 @@ def test_each_row_is_the_robust_problem_of_its_gain_on_the_development_episodes(
     assert rows[0][5].startswith("–") and rows[1][5].strip(" |") == "1"
 
 
-@pytest.mark.parametrize("gait,params,flags,reflex,gains,title", [
-    ("balanced", BALANCED_GAIT, ["--balance", "0.2"], "side_balance", (0.0, 0.3),
-     "Sideways reflex gains k_s (with the balance reflex at 0.2)"),
-    ("sidestep", SIDESTEP_GAIT, ["--balance", "0.2", "--side-balance", "0.4"], "side_step", (0.0, 0.4),
-     "Stepping reflex gains k_p (with the balance reflex at 0.2 and the sideways reflex at 0.4)"),
-], ids=["sideways", "stepping"])
+@pytest.mark.parametrize(
+    "gait,params,flags,reflex,gains,title",
+    [
+        (
+            "balanced",
+            BALANCED_GAIT,
+            ["--balance", "0.2"],
+            "side_balance",
+            (0.0, 0.3),
+            "Sideways reflex gains k_s (with the balance reflex at 0.2)",
+        ),
+        (
+            "sidestep",
+            SIDESTEP_GAIT,
+            ["--balance", "0.2", "--side-balance", "0.4"],
+            "side_step",
+            (0.0, 0.4),
+            "Stepping reflex gains k_p (with the balance reflex at 0.2 and the sideways reflex at 0.4)",
+        ),
+    ],
+    ids=["sideways", "stepping"],
+)
 def test_a_reflex_is_swept_with_the_others_held(capsys, gait, params, flags, reflex, gains, title):
-    argv = ["--gaits", gait, "--reflex", reflex, *flags, "--gains", ",".join(f"{g:g}" for g in gains),
-            "--episodes", "2", "--workers", "1"]
+    argv = [
+        "--gaits",
+        gait,
+        "--reflex",
+        reflex,
+        *flags,
+        "--gains",
+        ",".join(f"{g:g}" for g in gains),
+        "--episodes",
+        "2",
+        "--workers",
+        "1",
+    ]
     assert balance_gain.main(argv) == 0
     out = capsys.readouterr().out
     assert title in out
@@ -46,17 +73,20 @@ def test_a_reflex_is_swept_with_the_others_held(capsys, gait, params, flags, ref
     assert rows[0][4] != rows[1][4]
 
 
-@pytest.mark.parametrize("argv,message", [
-    (["--seed", "1"], "--seed must be at least 4"),
-    (["--gains", "0,0,0.2"], "the gains must differ"),
-    (["--gains", "0,2.5"], "balance must be a gain in [0, 2]"),
-    (["--reflex", "side_balance", "--gains", "0,1.5"], "side_balance must be a gain in [0, 1]"),
-    (["--balance", "0.2"], "--balance holds the balance reflex fixed"),
-    (["--reflex", "side_step", "--side-step", "0.2"], "--side-step holds the stepping reflex fixed"),
-    (["--reflex", "side_step", "--gains", "0,-0.2"], "side_step must be a gain in [0, 1]"),
-    (["--gaits", "nowhere.json"], "expected a preset"),
-    (["--episodes", "0"], "--episodes must be at least 1"),
-])
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--seed", "1"], "--seed must be at least 4"),
+        (["--gains", "0,0,0.2"], "the gains must differ"),
+        (["--gains", "0,2.5"], "balance must be a gain in [0, 2]"),
+        (["--reflex", "side_balance", "--gains", "0,1.5"], "side_balance must be a gain in [0, 1]"),
+        (["--balance", "0.2"], "--balance holds the balance reflex fixed"),
+        (["--reflex", "side_step", "--side-step", "0.2"], "--side-step holds the stepping reflex fixed"),
+        (["--reflex", "side_step", "--gains", "0,-0.2"], "side_step must be a gain in [0, 1]"),
+        (["--gaits", "nowhere.json"], "expected a preset"),
+        (["--episodes", "0"], "--episodes must be at least 1"),
+    ],
+)
 def test_bad_settings_are_refused_before_any_episode(argv, message, capsys):
     with pytest.raises(SystemExit) as stopped:
         balance_gain.main(argv)

@@ -24,8 +24,11 @@ OPTIONS = {"restart_below": 0.05, "patience": 3, "contract": 0.5, "n_tribes": 5}
 
 
 def test_a_fork_is_the_fresh_run_of_the_variant_and_simulates_only_what_differs(tmp_path):
-    with SQLiteStorage(tmp_path / "source.sqlite") as source, SQLiteStorage(tmp_path / "forks.sqlite") as target, \
-            SQLiteStorage(tmp_path / "fresh.sqlite") as fresh:
+    with (
+        SQLiteStorage(tmp_path / "source.sqlite") as source,
+        SQLiteStorage(tmp_path / "forks.sqlite") as target,
+        SQLiteStorage(tmp_path / "fresh.sqlite") as fresh,
+    ):
         run_recorded(PROBLEM, "alliance-adaptive", 1500, 2, OPTIONS, source, "src")
         outcome, reuse = fork_runs.fork(source, "src", PROBLEM, {"restart": "local"}, target, "fork")
         direct = run_recorded(PROBLEM, "alliance-adaptive", 1500, 2, {**OPTIONS, "restart": "local"}, fresh, "fresh")
@@ -65,8 +68,20 @@ def test_the_command_forks_an_experiment_s_arm_and_compares_it_with_every_arm(tm
     experiment = PAPER_UNCONSTRAINED.changed(budget=30, seeds=(0, 1), only=("alliance", "random"), duration=0.2)
     with SQLiteStorage(db) as storage:
         run_experiment(experiment, storage)
-    argv = ["--db", str(db), "--out", str(out), "--experiment", "paper-unconstrained", "--arm", "alliance",
-            "--option", "n_tribes=6", "--as", "aa6"]
+    argv = [
+        "--db",
+        str(db),
+        "--out",
+        str(out),
+        "--experiment",
+        "paper-unconstrained",
+        "--arm",
+        "alliance",
+        "--option",
+        "n_tribes=6",
+        "--as",
+        "aa6",
+    ]
     assert fork_runs.main(argv) == 0
     text = capsys.readouterr().out
     rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}

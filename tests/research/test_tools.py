@@ -16,8 +16,17 @@ TOOLS = sorted(path.stem for path in RESEARCH.glob("*.py"))
 
 
 def test_the_research_folder_holds_the_tools():
-    assert {"aa_ablation", "balance_gain", "fork_runs", "reselect_gaits", "robust_search",
-            "validate_gaits", "walk_methods", "walk_search", "walk_timestep"} <= set(TOOLS)
+    assert {
+        "aa_ablation",
+        "balance_gain",
+        "fork_runs",
+        "reselect_gaits",
+        "robust_search",
+        "validate_gaits",
+        "walk_methods",
+        "walk_search",
+        "walk_timestep",
+    } <= set(TOOLS)
 
 
 @pytest.mark.parametrize("name", TOOLS)
@@ -34,15 +43,31 @@ def test_the_help_says_where_the_output_goes(name, capsys):
 def test_the_ablation_s_table_is_its_runs_and_renders_again_from_them(tmp_path, capsys):
     aa_ablation = importlib.import_module("aa_ablation")
     raw = tmp_path / "runs.json"
-    chosen = ["--problems", "sphere9", "--budget", "120", "--seeds", "2", "--workers", "1",
-              "--only", "defaults", "--only", "carry: elitism only"]
+    chosen = [
+        "--problems",
+        "sphere9",
+        "--budget",
+        "120",
+        "--seeds",
+        "2",
+        "--workers",
+        "1",
+        "--only",
+        "defaults",
+        "--only",
+        "carry: elitism only",
+    ]
     assert aa_ablation.main([*chosen, "--raw", str(raw)]) == 0
     table = capsys.readouterr().out.split("\n\n", 1)[1]
     assert table.splitlines()[0] == "| problem | defaults | carry: elitism only |"
     assert table.splitlines()[2].startswith("| sphere9 | ")
     runs = json.loads(raw.read_text())["runs"]
-    assert sorted((r["method"], r["seed"]) for r in runs) == [("carry: elitism only", 0), ("carry: elitism only", 1),
-                                                             ("defaults", 0), ("defaults", 1)]
+    assert sorted((r["method"], r["seed"]) for r in runs) == [
+        ("carry: elitism only", 0),
+        ("carry: elitism only", 1),
+        ("defaults", 0),
+        ("defaults", 1),
+    ]
     assert all(r["evaluations"] == 120 and not r["error"] for r in runs)
     assert aa_ablation.main(["--render", str(raw), "--only", "defaults", "--only", "carry: elitism only"]) == 0
     assert capsys.readouterr().out.split("\n\n", 1)[1] == table
@@ -50,7 +75,9 @@ def test_the_ablation_s_table_is_its_runs_and_renders_again_from_them(tmp_path, 
 
 def _search(tmp_path: Path) -> Path:
     out = tmp_path / "walk_search.json"
-    importlib.import_module("walk_search").main(["--budget", "4", "--popsize", "4", "--workers", "1", "--out", str(out)])
+    importlib.import_module("walk_search").main(
+        ["--budget", "4", "--popsize", "4", "--workers", "1", "--out", str(out)]
+    )
     return out
 
 

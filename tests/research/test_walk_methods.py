@@ -31,8 +31,20 @@ def test_the_upright_table_counts_the_recorded_episodes_that_did_not_fall(tmp_pa
 
 
 def test_with_the_fall_as_a_hard_limit_a_run_is_feasible_exactly_when_one_of_its_gaits_stayed_up(tmp_path, capsys):
-    args = ["--methods", "cma", "--seeds", "3", "--budget", "6", "--jobs", "1", "--records", str(tmp_path),
-            "--fall-limit", "0"]
+    args = [
+        "--methods",
+        "cma",
+        "--seeds",
+        "3",
+        "--budget",
+        "6",
+        "--jobs",
+        "1",
+        "--records",
+        str(tmp_path),
+        "--fall-limit",
+        "0",
+    ]
     assert walk_methods.main(args) == 0
     out = capsys.readouterr().out
     assert "the fall as a hard limit" in out

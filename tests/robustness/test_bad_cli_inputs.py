@@ -30,17 +30,33 @@ CASES = [
     ("option bool for a number", [*OPT, "--method", "cma", "--option", "sigma0=true"], "sigma0"),
     ("option bool for an integer", [*OPT, "--option", "n_tribes=true"], "n_tribes"),
     ("option string for an integer", [*OPT, "--option", 'batch="4"'], "batch must be an integer"),
-    ("ga option bool for a probability", [*OPT, "--method", "ga", "--option", "crossover=true"], "crossover must be a probability"),
+    (
+        "ga option bool for a probability",
+        [*OPT, "--method", "ga", "--option", "crossover=true"],
+        "crossover must be a probability",
+    ),
     ("ga option bool for sigma", [*OPT, "--method", "ga", "--option", "sigma=true"], "sigma must be a positive"),
     # robust problems and the evaluation time limit
     ("episodes 0", [*OPT, "--episodes", "0"], "episodes must be a whole number in [1, 65536]"),
     ("fall limit over 1", [*OPT, "--fall-limit", "1.5"], "fall_limit must be a number in [0, 1]"),
     ("fall limit -inf", [*OPT, "--fall-limit", "-inf"], "fall_limit must be a number in [0, 1]"),
-    ("verify without a limit", [*OPT, "--episodes", "4", "--verify-episodes", "8"], "verify_episodes=8 needs a fall_limit or an energy_limit"),
-    ("verify negative", [*OPT, "--fall-limit", "0.1", "--verify-episodes", "-2"], "verify_episodes must be a whole number in [0, 65535]"),
+    (
+        "verify without a limit",
+        [*OPT, "--episodes", "4", "--verify-episodes", "8"],
+        "verify_episodes=8 needs a fall_limit or an energy_limit",
+    ),
+    (
+        "verify negative",
+        [*OPT, "--fall-limit", "0.1", "--verify-episodes", "-2"],
+        "verify_episodes must be a whole number in [0, 65535]",
+    ),
     ("unknown perturbation", [*OPT, "--perturb", "shaky"], "unknown perturbation 'shaky'"),
     ("negative perturbation scale", [*OPT, "--perturb", '{{"mass": -0.1}}'], "mass must be a scale >= 0"),
-    ("cvar level 0", [*OPT, "--episodes", "4", "--objective", "cvar", "--cvar-level", "0"], "cvar_level must be in (0, 1]"),
+    (
+        "cvar level 0",
+        [*OPT, "--episodes", "4", "--objective", "cvar", "--cvar-level", "0"],
+        "cvar_level must be in (0, 1]",
+    ),
     ("unknown objective", [*OPT, "--objective", "median"], "invalid choice: 'median'"),
     ("eval timeout negative", [*OPT, "--eval-timeout", "-1"], "eval_timeout must be a positive, finite number"),
     # numbers argparse would take for options, numbers that are not
@@ -134,14 +150,25 @@ def snapshot(folder) -> dict[str, str]:
 
 
 @pytest.mark.parametrize("args,message", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
-def test_a_bad_command_line_is_one_line_exit_2_and_changes_nothing(template, tmp_path, monkeypatch, capsys, args, message):
+def test_a_bad_command_line_is_one_line_exit_2_and_changes_nothing(
+    template, tmp_path, monkeypatch, capsys, args, message
+):
     here = tmp_path / "here"
     shutil.copytree(template, here)
     os.mkfifo(here / "fifo")
     os.mkfifo(here / "pipe.png")
-    places = {"fifo": "fifo", "pipe": "pipe.png", "folder": "a-folder", "missing": "no-such-folder", "db": "runs.sqlite",
-              "notes": "notes.txt", "latin1": "latin1.json", "deep": "deep.json", "bools": "bools.json",
-              "strings": "strings.json"}
+    places = {
+        "fifo": "fifo",
+        "pipe": "pipe.png",
+        "folder": "a-folder",
+        "missing": "no-such-folder",
+        "db": "runs.sqlite",
+        "notes": "notes.txt",
+        "latin1": "latin1.json",
+        "deep": "deep.json",
+        "bools": "bools.json",
+        "strings": "strings.json",
+    }
     argv = [a.format(**places) if "{" in a else a for a in args]
     monkeypatch.chdir(here)
     before = snapshot(here)
@@ -177,18 +204,45 @@ from alliance.errors import ConfigError, EvaluationShapeError, ProblemError  # n
 from alliance.optim._checks import check_limit  # noqa: E402
 
 LIBRARY = [
-    ("objective True", lambda: Problem([(-1, 1)] * 2, lambda x: True).evaluate([0, 0]), EvaluationShapeError, "objective"),
-    ("objective string", lambda: Problem([(-1, 1)] * 2, lambda x: "1.5").evaluate([0, 0]), EvaluationShapeError, "objective"),
-    ("resource True", lambda: Problem([(-1, 1)] * 2, lambda x: (1.0, [True]), [2.0]).evaluate([0, 0]),
-     EvaluationShapeError, "resources must be numbers"),
-    ("limit True", lambda: Problem([(-1, 1)] * 2, lambda x: 1.0, resource_limits=[True]), ProblemError, "resource_limits"),
+    (
+        "objective True",
+        lambda: Problem([(-1, 1)] * 2, lambda x: True).evaluate([0, 0]),
+        EvaluationShapeError,
+        "objective",
+    ),
+    (
+        "objective string",
+        lambda: Problem([(-1, 1)] * 2, lambda x: "1.5").evaluate([0, 0]),
+        EvaluationShapeError,
+        "objective",
+    ),
+    (
+        "resource True",
+        lambda: Problem([(-1, 1)] * 2, lambda x: (1.0, [True]), [2.0]).evaluate([0, 0]),
+        EvaluationShapeError,
+        "resources must be numbers",
+    ),
+    (
+        "limit True",
+        lambda: Problem([(-1, 1)] * 2, lambda x: 1.0, resource_limits=[True]),
+        ProblemError,
+        "resource_limits",
+    ),
     ("bounds strings", lambda: Problem([("-1", "1")] * 2, lambda x: 1.0), ProblemError, "bounds"),
     ("check_limit True", lambda: check_limit(True, "energy_limit", "joules"), ConfigError, "a number of joules"),
     ("check_limit string", lambda: check_limit("800", "energy_limit", "joules"), ConfigError, "a number of joules"),
-    ("cma sigma0 True", lambda: minimize(Problem([(-1, 1)] * 2, lambda x: 1.0), method="cma", budget=4, sigma0=True),
-     ConfigError, "sigma0"),
-    ("cma in one dimension", lambda: minimize(Problem([(-1, 1)], lambda x: 1.0), method="cma", budget=4), ConfigError,
-     "CMA-ES needs at least 2 variables"),
+    (
+        "cma sigma0 True",
+        lambda: minimize(Problem([(-1, 1)] * 2, lambda x: 1.0), method="cma", budget=4, sigma0=True),
+        ConfigError,
+        "sigma0",
+    ),
+    (
+        "cma in one dimension",
+        lambda: minimize(Problem([(-1, 1)], lambda x: 1.0), method="cma", budget=4),
+        ConfigError,
+        "CMA-ES needs at least 2 variables",
+    ),
 ]
 
 
@@ -201,6 +255,7 @@ def test_the_library_refuses_booleans_and_strings_where_numbers_belong(call, err
 def test_numbers_of_numpy_still_pass():
     import numpy as np
 
-    problem = Problem(np.array([[-1.0, 1.0]] * 2), lambda x: (np.float64(x @ x), np.array([1])),
-                      resource_limits=[np.float32(2.0)])
+    problem = Problem(
+        np.array([[-1.0, 1.0]] * 2), lambda x: (np.float64(x @ x), np.array([1])), resource_limits=[np.float32(2.0)]
+    )
     assert problem.evaluate([0.5, 0.0]) == Evaluation(0.25, (1.0,))

@@ -27,7 +27,11 @@ def cli(*args, cwd, limit_bytes=None, timeout=180):
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
 
     return subprocess.run(
-        [*PYTHON, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout,
+        [*PYTHON, *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
         preexec_fn=limited if limit_bytes is not None else None,
     )
 
@@ -81,8 +85,12 @@ def test_two_processes_creating_one_records_file_at_once_both_succeed(tmp_path):
     n = 8
     names = ("left", "right")
     procs = [
-        subprocess.Popen([sys.executable, "-c", CREATE, str(tmp_path), name, other, str(n)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        subprocess.Popen(
+            [sys.executable, "-c", CREATE, str(tmp_path), name, other, str(n)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         for name, other in (names, names[::-1])
     ]
     for proc in procs:
@@ -100,15 +108,23 @@ def test_two_optimize_commands_creating_one_records_file_both_succeed(tmp_path):
     db = tmp_path / "shared.sqlite"
     common = ["optimize", "--method", "random", "--budget", "3", "--workers", "0", "--db", db, "--quiet"]
     procs = [
-        subprocess.Popen([*PYTHON, *map(str, common), "--name", name], cwd=tmp_path, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+        subprocess.Popen(
+            [*PYTHON, *map(str, common), "--name", name],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         for name in ("one", "two")
     ]
     for proc in procs:
         _out, err = proc.communicate(timeout=120)
         assert proc.returncode == 0, err
     with SQLiteStorage(db) as storage:
-        assert {(r.name, r.n_evaluations, r.status) for r in storage.runs()} == {("one", 3, "finished"), ("two", 3, "finished")}
+        assert {(r.name, r.n_evaluations, r.status) for r in storage.runs()} == {
+            ("one", 3, "finished"),
+            ("two", 3, "finished"),
+        }
 
 
 # --------------------------------------------------------------------------------------------- the same run
@@ -116,10 +132,23 @@ def test_two_optimize_commands_creating_one_records_file_both_succeed(tmp_path):
 
 def test_a_run_held_by_a_live_process_is_refused_and_a_killed_one_reads_interrupted(tmp_path):
     db = tmp_path / "runs.sqlite"
-    command = ["optimize", "--method", "random", "--budget", "400", "--workers", "0", "--db", db, "--name", "shared",
-               "--quiet"]
-    first = subprocess.Popen([*PYTHON, *map(str, command)], cwd=tmp_path, stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
+    command = [
+        "optimize",
+        "--method",
+        "random",
+        "--budget",
+        "400",
+        "--workers",
+        "0",
+        "--db",
+        db,
+        "--name",
+        "shared",
+        "--quiet",
+    ]
+    first = subprocess.Popen(
+        [*PYTHON, *map(str, command)], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         deadline = time.monotonic() + 60
         while (not db.exists() or count(db) < 2) and time.monotonic() < deadline:
@@ -155,7 +184,20 @@ def test_a_file_size_limit_says_so_keeps_the_records_and_the_resume_is_exact(tmp
     command, so the write raises EFBIG instead of killing it); the records written stay, and the same command
     without the limit ends in exactly the uninterrupted run."""
     cut, whole = tmp_path / "cut.sqlite", tmp_path / "whole.sqlite"
-    run = ["optimize", "--method", "random", "--budget", "40", "--seed", "2", "--workers", "0", "--quiet", "--name", "r"]
+    run = [
+        "optimize",
+        "--method",
+        "random",
+        "--budget",
+        "40",
+        "--seed",
+        "2",
+        "--workers",
+        "0",
+        "--quiet",
+        "--name",
+        "r",
+    ]
     limited = cli(*run, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path, limit_bytes=96 * 1024)
     assert limited.returncode == 2, (limited.returncode, limited.stderr)
     assert limited.stderr.count("\n") == 1 and "Traceback" not in limited.stderr, limited.stderr
@@ -172,7 +214,9 @@ def test_a_file_size_limit_says_so_keeps_the_records_and_the_resume_is_exact(tmp
 
     def history(db):
         with SQLiteStorage(db) as storage:
-            return [(r.index, r.point, r.objective, r.resources, r.status, dict(r.info)) for r in storage.evaluations("r")]
+            return [
+                (r.index, r.point, r.objective, r.resources, r.status, dict(r.info)) for r in storage.evaluations("r")
+            ]
 
     assert history(cut) == history(whole)
     assert json.loads((tmp_path / "cut.json").read_text()) == json.loads((tmp_path / "whole.json").read_text())

@@ -40,8 +40,11 @@ def test_another_process_cannot_join_it(cluster):
     address = cluster.client.scheduler.address
     clients = set(cluster.cluster.scheduler.clients)
     # with credentials of its own (another certificate authority): the TLS handshake fails on our certificate
-    with pytest.raises(ExecutorError, match=r"the TLS handshake with the Dask scheduler at tls://.* failed: .*"
-                       r"certificate verify failed"):
+    with pytest.raises(
+        ExecutorError,
+        match=r"the TLS handshake with the Dask scheduler at tls://.* failed: .*"
+        r"certificate verify failed",
+    ):
         DaskRemoteExecutor(address, connect_timeout=2.0, security=Security.temporary())
     # without TLS at all
     with pytest.raises(ExecutorError, match="does not speak Dask|no Dask scheduler answered|without a Dask handshake"):

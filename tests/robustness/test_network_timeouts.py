@@ -85,7 +85,9 @@ def test_a_peer_that_is_not_a_dask_scheduler_is_a_clear_error(peer):
     assert isinstance(error, ExecutorError), f"expected an ExecutorError, got {error!r}"
     message = str(error)
     assert peer in message and "\n" not in message
-    assert any(words in message for words in ("no Dask scheduler answered", "does not speak Dask", "without a Dask handshake"))
+    assert any(
+        words in message for words in ("no Dask scheduler answered", "does not speak Dask", "without a Dask handshake")
+    )
 
 
 def test_a_port_nobody_listens_on_is_a_clear_error():

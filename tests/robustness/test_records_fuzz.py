@@ -23,43 +23,69 @@ from hypothesis import strategies as st
 from alliance.cli import main
 
 NAME = "fuzzed"
-RUN = ["optimize", "--method", "random", "--budget", "4", "--workers", "0", "--quiet", "--name", NAME,
-       "--db", "runs.sqlite", "--output", "best.json"]
+RUN = [
+    "optimize",
+    "--method",
+    "random",
+    "--budget",
+    "4",
+    "--workers",
+    "0",
+    "--quiet",
+    "--name",
+    NAME,
+    "--db",
+    "runs.sqlite",
+    "--output",
+    "best.json",
+]
 
-EVALUATION_COLUMNS = ["idx", "point", "objective", "resources", "status", "message", "info", "seconds", "worker",
-                      "written"]
+EVALUATION_COLUMNS = [
+    "idx",
+    "point",
+    "objective",
+    "resources",
+    "status",
+    "message",
+    "info",
+    "seconds",
+    "worker",
+    "written",
+]
 RUN_COLUMNS = ["name", "settings", "status", "result", "created", "updated"]
 
 #: Values as (SQL expression, parameter): what a damaged or forged file may hold.
-VALUES = st.sampled_from([
-    ("CAST(? AS TEXT)", b"[0.5,\xff\xfe]"),              # text that is not UTF-8
-    ("CAST(? AS TEXT)", b"\xc3\x28"),
-    ("?", ("nested", 5000)),                            # deeper than Python's recursion
-    ("?", ("nested", 70)),                              # deeper than we ever write
-    ("?", '{"a": '),                                    # broken JSON
-    ("?", "fast"),                                      # text where a number belongs
-    ("?", ""),
-    ("?", "[]"),
-    ("?", '["1", "2"]'),
-    ("?", "[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0]"),   # too many values
-    ("?", '{"$float": "huge"}'),
-    ("?", '{"$float": "nan"}'),
-    ("?", "{}"),
-    ("?", "null"),
-    ("?", "true"),
-    ("?", b"\x00\x01blob"),                             # a blob
-    ("?", 2**62),
-    ("?", -1),
-    ("?", 3),
-    ("?", 1e308),
-    ("?", 0.5),
-    ("?", "ok"),
-    ("?", "failed"),
-    ("?", "running"),
-    ("?", "weird"),
-    ("?", "\x1b[31mred\x1b[0m"),                        # terminal escapes
-    ("?", None),
-])
+VALUES = st.sampled_from(
+    [
+        ("CAST(? AS TEXT)", b"[0.5,\xff\xfe]"),  # text that is not UTF-8
+        ("CAST(? AS TEXT)", b"\xc3\x28"),
+        ("?", ("nested", 5000)),  # deeper than Python's recursion
+        ("?", ("nested", 70)),  # deeper than we ever write
+        ("?", '{"a": '),  # broken JSON
+        ("?", "fast"),  # text where a number belongs
+        ("?", ""),
+        ("?", "[]"),
+        ("?", '["1", "2"]'),
+        ("?", "[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0]"),  # too many values
+        ("?", '{"$float": "huge"}'),
+        ("?", '{"$float": "nan"}'),
+        ("?", "{}"),
+        ("?", "null"),
+        ("?", "true"),
+        ("?", b"\x00\x01blob"),  # a blob
+        ("?", 2**62),
+        ("?", -1),
+        ("?", 3),
+        ("?", 1e308),
+        ("?", 0.5),
+        ("?", "ok"),
+        ("?", "failed"),
+        ("?", "running"),
+        ("?", "weird"),
+        ("?", "\x1b[31mred\x1b[0m"),  # terminal escapes
+        ("?", None),
+    ]
+)
 
 
 @pytest.fixture(scope="module")
@@ -122,8 +148,9 @@ TARGETS = st.one_of(
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(target=TARGETS, row=st.integers(0, 3), value=VALUES)
-def test_every_command_refuses_malformed_records_cleanly_or_works(template, tmp_path, monkeypatch, capsys,
-                                                                 target, row, value):
+def test_every_command_refuses_malformed_records_cleanly_or_works(
+    template, tmp_path, monkeypatch, capsys, target, row, value
+):
     here = tmp_path / f"case-{os.urandom(4).hex()}"
     here.mkdir()
     db = here / "runs.sqlite"

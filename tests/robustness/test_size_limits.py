@@ -39,38 +39,50 @@ def test_the_worker_limit_is_a_multiple_of_the_cores_and_capped(monkeypatch, cor
         assert pool.workers == limit
 
 
-@pytest.mark.parametrize("build", [
-    lambda n: make_executor(workers=n),
-    lambda n: ProcessPool(n),
-    lambda n: make_executor(dask=f"local:{n}"),
-])
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda n: make_executor(workers=n),
+        lambda n: ProcessPool(n),
+        lambda n: make_executor(dask=f"local:{n}"),
+    ],
+)
 def test_too_many_workers_are_refused_before_any_starts(build):
-    with pytest.raises(ConfigError, match=rf"{max_workers() + 1} .* beyond the limit of {max_workers()} on this machine"):
+    with pytest.raises(
+        ConfigError, match=rf"{max_workers() + 1} .* beyond the limit of {max_workers()} on this machine"
+    ):
         build(max_workers() + 1)
     with pytest.raises(ConfigError, match="beyond the limit"):
         build(10**9)
 
 
-@pytest.mark.parametrize("method, options, limit", [
-    ("ga", {"population": 10**9}, "population=1000000000 is beyond the limit of 100,000"),
-    ("cma", {"popsize": 10**6}, "popsize=1000000 is beyond the limit of 100,000"),
-    ("alliance", {"n_tribes": 10**6}, "n_tribes=1000000 is beyond the limit of 10,000"),
-    ("alliance-adaptive", {"max_tribes": 10**6}, "max_tribes=1000000 is beyond the limit of 10,000"),
-    ("alliance-adaptive", {"n_tribes": 5000}, r"max_tribes \(6 x n_tribes\)=30000 is beyond the limit of 10,000"),
-    ("alliance", {"batch": 10**9}, "batch=1000000000 is beyond the limit of 100,000"),
-    ("random", {"batch": MAX_POINTS_AT_ONCE + 1}, "batch=100001 is beyond the limit of 100,000"),
-    ("optuna", {"batch": 10**9}, "batch=1000000000 is beyond the limit of 100,000"),
-    ("nevergrad:DE", {"batch": 10**9}, "batch=1000000000 is beyond the limit of 100,000"),
-])
+@pytest.mark.parametrize(
+    "method, options, limit",
+    [
+        ("ga", {"population": 10**9}, "population=1000000000 is beyond the limit of 100,000"),
+        ("cma", {"popsize": 10**6}, "popsize=1000000 is beyond the limit of 100,000"),
+        ("alliance", {"n_tribes": 10**6}, "n_tribes=1000000 is beyond the limit of 10,000"),
+        ("alliance-adaptive", {"max_tribes": 10**6}, "max_tribes=1000000 is beyond the limit of 10,000"),
+        ("alliance-adaptive", {"n_tribes": 5000}, r"max_tribes \(6 x n_tribes\)=30000 is beyond the limit of 10,000"),
+        ("alliance", {"batch": 10**9}, "batch=1000000000 is beyond the limit of 100,000"),
+        ("random", {"batch": MAX_POINTS_AT_ONCE + 1}, "batch=100001 is beyond the limit of 100,000"),
+        ("optuna", {"batch": 10**9}, "batch=1000000000 is beyond the limit of 100,000"),
+        ("nevergrad:DE", {"batch": 10**9}, "batch=1000000000 is beyond the limit of 100,000"),
+    ],
+)
 def test_counts_beyond_the_limit_are_refused(method, options, limit):
     with pytest.raises(ConfigError, match=limit):
         minimize(SMALL, method, budget=10**7, seed=0, **options)
 
 
-@pytest.mark.parametrize("method, options", [("ga", {"population": 500}), ("alliance", {"n_tribes": 300}), ("cma", {"popsize": 500})])
+@pytest.mark.parametrize(
+    "method, options", [("ga", {"population": 500}), ("alliance", {"n_tribes": 300}), ("cma", {"popsize": 500})]
+)
 def test_a_population_larger_than_the_budget_is_refused(method, options):
     name = next(iter(options))
-    with pytest.raises(ConfigError, match=f"{name}={options[name]} cannot fit the budget of 200 evaluations.*at most 200"):
+    with pytest.raises(
+        ConfigError, match=f"{name}={options[name]} cannot fit the budget of 200 evaluations.*at most 200"
+    ):
         minimize(SMALL, method, budget=200, seed=0, **options)
     minimize(SMALL, method, budget=options[name], seed=0, **options)  # as large as the budget: accepted
 

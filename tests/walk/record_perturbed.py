@@ -21,8 +21,15 @@ from alliance.walk.perturb import DEFAULT, START, Perturbation
 
 #: docs/research/data/robust-gait-81.json
 GAIT_81 = (
-    0.3571790889530455, 8.264472202744482, 3.280030818050506, 16.761274690626145, 7.98834502625567,
-    0.3494521897128218, 26.132665098986266, 2.065041752765457, 0.08419459691649278,
+    0.3571790889530455,
+    8.264472202744482,
+    3.280030818050506,
+    16.761274690626145,
+    7.98834502625567,
+    0.3494521897128218,
+    26.132665098986266,
+    2.065041752765457,
+    0.08419459691649278,
 )
 #: alliance validate's perturbation: the default one with its physics steps off (each episode runs at each step)
 HELD_OUT = dataclasses.replace(DEFAULT, timesteps=None)
@@ -35,17 +42,42 @@ OUT = Path(__file__).with_name("data") / "perturbed_episodes.json"
 def cases() -> list[dict]:
     """The recorded cases: the reference gait under each preset and step, #81 on a held-out episode."""
     return [
-        {"name": "reference-default-3s", "params": list(REFERENCE_GAIT), "perturbation": DEFAULT.to_dict(),
-         "seed": 0, "task": {"duration": 3.0}},
-        {"name": "reference-default-1ms-2s", "params": list(REFERENCE_GAIT), "perturbation": HELD_OUT.to_dict(),
-         "seed": 5, "task": {"duration": 2.0, "timestep": 0.001}},
+        {
+            "name": "reference-default-3s",
+            "params": list(REFERENCE_GAIT),
+            "perturbation": DEFAULT.to_dict(),
+            "seed": 0,
+            "task": {"duration": 3.0},
+        },
+        {
+            "name": "reference-default-1ms-2s",
+            "params": list(REFERENCE_GAIT),
+            "perturbation": HELD_OUT.to_dict(),
+            "seed": 5,
+            "task": {"duration": 2.0, "timestep": 0.001},
+        },
         # the start height of seed 11's sample came out differently with OpenBLAS's SSE3 (Prescott) kernel
-        {"name": "reference-held-out-11-3s", "params": list(REFERENCE_GAIT), "perturbation": HELD_OUT.to_dict(),
-         "seed": 11, "task": {"duration": 3.0}},
-        {"name": "reference-start-3s", "params": list(REFERENCE_GAIT), "perturbation": START.to_dict(),
-         "seed": 2, "task": {"duration": 3.0}},
-        {"name": "gait81-held-out-20s", "params": list(GAIT_81), "perturbation": HELD_OUT.to_dict(),
-         "seed": SEED_AT_THE_EDGE, "task": {}},
+        {
+            "name": "reference-held-out-11-3s",
+            "params": list(REFERENCE_GAIT),
+            "perturbation": HELD_OUT.to_dict(),
+            "seed": 11,
+            "task": {"duration": 3.0},
+        },
+        {
+            "name": "reference-start-3s",
+            "params": list(REFERENCE_GAIT),
+            "perturbation": START.to_dict(),
+            "seed": 2,
+            "task": {"duration": 3.0},
+        },
+        {
+            "name": "gait81-held-out-20s",
+            "params": list(GAIT_81),
+            "perturbation": HELD_OUT.to_dict(),
+            "seed": SEED_AT_THE_EDGE,
+            "task": {},
+        },
     ]
 
 

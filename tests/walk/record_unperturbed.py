@@ -20,8 +20,15 @@ from alliance.walk import GAIT_PARAMETERS, PROBLEM_VERSION, REFERENCE_GAIT, Walk
 
 # gait #3 of the CMA-ES search in docs/research/walking.md (as in test_walk_fast.py)
 FAST_GAIT = (
-    0.35520943602036703, 21.534040721587164, 19.856730493951314, 8.553797605274985, 13.094157404278853,
-    3.0611059480961025, 6.046764188546442, 2.744912015911778, 0.036991063110254595,
+    0.35520943602036703,
+    21.534040721587164,
+    19.856730493951314,
+    8.553797605274985,
+    13.094157404278853,
+    3.0611059480961025,
+    6.046764188546442,
+    2.744912015911778,
+    0.036991063110254595,
 )
 OUT = Path(__file__).with_name("data") / "unperturbed_episodes.json"
 
@@ -35,8 +42,11 @@ def cases() -> list[dict]:
     return [
         {"name": "reference-paper-20s", "params": list(REFERENCE_GAIT), "task": {}},
         {"name": "reference-1ms-2s", "params": list(REFERENCE_GAIT), "task": {"duration": 2.0, "timestep": 0.001}},
-        {"name": "reference-left-3s", "params": list(REFERENCE_GAIT),
-         "task": {"start": [0.0, 0.0], "heading": 90.0, "target": [0.0, 5.0], "duration": 3.0}},
+        {
+            "name": "reference-left-3s",
+            "params": list(REFERENCE_GAIT),
+            "task": {"start": [0.0, 0.0], "heading": 90.0, "target": [0.0, 5.0], "duration": 3.0},
+        },
         {"name": "fast-3-4s", "params": list(FAST_GAIT), "task": {"duration": 4.0}},
         *({"name": f"random-{i}-3s", "params": p, "task": {"duration": 3.0}} for i, p in enumerate(random_gaits)),
     ]

@@ -42,6 +42,13 @@ def test_perturbed_episodes_do_not_depend_on_the_blas_kernel_the_cpu_picks():
         "print(json.dumps([outcome_record(run_case(c)) == c['outcome'] for c in cases]))"
     )
     env = {**os.environ, "OPENBLAS_CORETYPE": "Prescott"}
-    out = subprocess.run([sys.executable, "-c", script], cwd=Path(__file__).parent, env=env, capture_output=True,
-                         text=True, timeout=300, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=Path(__file__).parent,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    ).stdout
     assert dict(zip(CASES, json.loads(out))) == {name: True for name in CASES}

@@ -39,8 +39,15 @@ class SwayLaw:
         return -self.gain * state.sideways_speed(heading)
 
 
-SWAY = Reflex(key="sway", name="sway reflex", unit="rad of ankle roll per m/s of sideways speed", most=0.5,
-              symbol="k_u", acts_on="roll", law=SwayLaw)
+SWAY = Reflex(
+    key="sway",
+    name="sway reflex",
+    unit="rad of ankle roll per m/s of sideways speed",
+    most=0.5,
+    symbol="k_u",
+    acts_on="roll",
+    law=SwayLaw,
+)
 
 
 @pytest.fixture
@@ -56,7 +63,10 @@ def test_the_built_in_reflexes_are_one_module_each_and_the_tasks_table_reads_the
     assert REFLEXES == ("balance", "side_balance", "side_step") == tuple(REGISTRY)
     assert REFLEX_GAINS is REGISTRY
     assert (REGISTRY["balance"], REGISTRY["side_balance"], REGISTRY["side_step"]) == (
-        balance.BALANCE, sideways.SIDE_BALANCE, stepping.SIDE_STEP)
+        balance.BALANCE,
+        sideways.SIDE_BALANCE,
+        stepping.SIDE_STEP,
+    )
     assert [REFLEX_GAINS[k].most for k in REFLEXES] == [MAX_BALANCE, MAX_SIDE_BALANCE, MAX_SIDE_STEP] == [2.0, 1.0, 1.0]
     assert [REFLEX_GAINS[k].symbol for k in REFLEXES] == ["k", "k_s", "k_p"]
     assert REFLEX_GAINS["side_balance"].name == "sideways reflex"

@@ -74,8 +74,27 @@ def test_a_bad_gain_is_refused_with_the_range(value):
 def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys):
     out = tmp_path / "best.json"
     db = tmp_path / "runs.sqlite"
-    assert main(["optimize", "--method", "random", "--budget", "2", "--balance", "0.2", "--db", str(db),
-                 "--output", str(out), "--workers", "0", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--method",
+                "random",
+                "--budget",
+                "2",
+                "--balance",
+                "0.2",
+                "--db",
+                str(db),
+                "--output",
+                str(out),
+                "--workers",
+                "0",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     record = json.loads(out.read_text())
     assert record["balance"] == 0.2 and record["run"].endswith("-balance0.2")
     capsys.readouterr()
@@ -87,8 +106,25 @@ def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys)
     assert walked["distance"] == WalkTask(balance=0.2).run(params).distance
     assert main(["walk", "--params-file", str(out), "--balance", "0", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["distance"] == WalkTask().run(params).distance
-    assert main(["validate", "--params-file", str(out), "--episodes", "1", "--timesteps", "0.002", "--duration", "1",
-                 "--workers", "0", "--json"]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--params-file",
+                str(out),
+                "--episodes",
+                "1",
+                "--timesteps",
+                "0.002",
+                "--duration",
+                "1",
+                "--workers",
+                "0",
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["scenario"]["balance"] == 0.2
 
 

@@ -26,7 +26,10 @@ def test_walk_says_which_way_the_gait_walks_relative_to_where_it_faces(capsys):
 def test_walk_json_and_plot(tmp_path, capsys):
     png = tmp_path / "walk.png"
     params = [str(v) for v in REFERENCE_GAIT]
-    assert main(["walk", "--params", *params, "--target", "-4", "-6", "--duration", "1", "--json", "--plot", str(png)]) == 0
+    assert (
+        main(["walk", "--params", *params, "--target", "-4", "-6", "--duration", "1", "--json", "--plot", str(png)])
+        == 0
+    )
     out = capsys.readouterr().out
     data = json.loads(out[: out.rindex("}") + 1])
     assert set(data) >= {"distance", "speed", "energy", "joint_energy", "fell", "fall_time", "params", "version"}
@@ -60,7 +63,9 @@ def test_bad_input_is_a_one_line_error(tmp_path, capsys):
     assert "whole multiple" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("command", [["walk"], ["validate", "--episodes", "1", "--timesteps", "0.002", "--workers", "0"]])
+@pytest.mark.parametrize(
+    "command", [["walk"], ["validate", "--episodes", "1", "--timesteps", "0.002", "--workers", "0"]]
+)
 def test_a_parameters_file_is_read_once_for_its_gait_and_its_gains(command, tmp_path, monkeypatch, capsys):
     import alliance.cli.gaits as walk_cli
 

@@ -64,9 +64,14 @@ def _seen(perturbation, seed=0, task=TASK, params=REFERENCE_GAIT):
         steps.append(d.time)
         if len(steps) == 10:
             seen.update(
-                model=m, timestep=m.opt.timestep, mass=m.body_mass.copy(), subtree=float(m.body_subtreemass[1]),
-                gain=m.actuator_gainprm[:, 0].copy(), bias=m.actuator_biasprm[:, 2].copy(),
-                contacts=d.contact.friction[: d.ncon, 0].copy(), ncon=d.ncon,
+                model=m,
+                timestep=m.opt.timestep,
+                mass=m.body_mass.copy(),
+                subtree=float(m.body_subtreemass[1]),
+                gain=m.actuator_gainprm[:, 0].copy(),
+                bias=m.actuator_biasprm[:, 2].copy(),
+                contacts=d.contact.friction[: d.ncon, 0].copy(),
+                ncon=d.ncon,
             )
 
     outcome = task.episode(params, perturbation, seed, on_step=grab)
@@ -165,16 +170,16 @@ def test_the_step_changes_the_step():
     assert seen["timestep"] == 0.001 and outcome.perturbation.timestep == 0.001
     # and is then the episode of a task with that step, bit for bit
     assert _same(outcome, WalkTask(duration=0.4, timestep=0.001).run(REFERENCE_GAIT))
-    drawn = {task.episode(REFERENCE_GAIT, Perturbation.of("timesteps"), seed).perturbation.timestep
-             for seed in range(8)}
+    drawn = {
+        task.episode(REFERENCE_GAIT, Perturbation.of("timesteps"), seed).perturbation.timestep for seed in range(8)
+    }
     assert drawn == {0.001, 0.002}
 
 
 def test_a_start_offset_is_the_episode_of_a_moved_start():
     outcome = TASK.episode(REFERENCE_GAIT, Perturbation(start_position=0.05, start_heading=5.0), seed=8)
     s = outcome.perturbation
-    moved = WalkTask(start=(-9.0 + s.start_offset[0], -6.0 + s.start_offset[1]), heading=s.heading_offset,
-                     duration=1.0)
+    moved = WalkTask(start=(-9.0 + s.start_offset[0], -6.0 + s.start_offset[1]), heading=s.heading_offset, duration=1.0)
     assert 0 < abs(s.heading_offset) <= 5.0 and 0 < max(map(abs, s.start_offset)) <= 0.05
     assert _same(outcome, moved.run(REFERENCE_GAIT))
     assert outcome.initial_distance == moved.initial_distance != TASK.initial_distance
@@ -201,8 +206,9 @@ def test_a_push_changes_the_trajectory_from_the_push_on():
     pert = Perturbation(push=2.0)
     task = WalkTask(duration=2.0)
     sample = pert.sample(1, duration=task.duration)
-    outcome = task.episode(REFERENCE_GAIT, sample,
-                           on_step=lambda m, d: forces.append(d.xfrc_applied[m.body("torso").id].copy()))
+    outcome = task.episode(
+        REFERENCE_GAIT, sample, on_step=lambda m, d: forces.append(d.xfrc_applied[m.body("torso").id].copy())
+    )
     plain = task.run(REFERENCE_GAIT)
     start = round(sample.push.time / 0.02)
     forces = np.array(forces)
@@ -236,7 +242,13 @@ def test_push_directions_and_their_quarters():
     assert Push(1.0, (0.0, -3.0)).direction(0.0) == -90.0  # to the right
     assert -180.0 < Push(1.0, (-10.0, -1e-9)).direction(0.0) <= 180.0
     assert [Push.sector(a) for a in (-45.0, -46.0, 134.0, 135.0, -180.0, 90.0)] == [
-        "front", "right", "left", "back", "back", "left"]
+        "front",
+        "right",
+        "left",
+        "back",
+        "back",
+        "left",
+    ]
     assert set(PUSH_SECTORS) == {"front", "left", "back", "right"}
 
 
@@ -296,8 +308,17 @@ def test_the_sample_and_the_outcome_are_json():
     o = TASK.episode(REFERENCE_GAIT, DEFAULT, seed=3)
     d = json.loads(json.dumps(o.to_dict()))["perturbation"]
     assert d["seed"] == 3 and list(d["joint_offsets"]) == list(JOINT_NAMES) and list(d["mass"]) == list(BODY_NAMES)
-    assert set(d) == {"seed", "start_offset", "heading_offset", "joint_offsets", "friction", "mass", "motor_gain",
-                      "push", "timestep"}
+    assert set(d) == {
+        "seed",
+        "start_offset",
+        "heading_offset",
+        "joint_offsets",
+        "friction",
+        "mass",
+        "motor_gain",
+        "push",
+        "timestep",
+    }
 
 
 def test_a_perturbation_is_frozen_and_hashable():
@@ -337,8 +358,11 @@ def test_bad_scales_are_refused(kwargs, match):
     [
         (lambda: Perturbation.of("wind"), "unknown perturbation kind 'wind'; expected one of start_position, "),
         (lambda: Perturbation.of(mass_factor=0.1), "unknown perturbation kind 'mass_factor'"),
-        (lambda: Perturbation.parse("strong"), r"unknown perturbation 'strong'; expected a preset \(none, start, "
-                                               r"default\) or a JSON object"),
+        (
+            lambda: Perturbation.parse("strong"),
+            r"unknown perturbation 'strong'; expected a preset \(none, start, "
+            r"default\) or a JSON object",
+        ),
         (lambda: Perturbation.parse('{"wind": 1}'), "unknown perturbation kind 'wind'"),
         (lambda: Perturbation.parse('{"friction": 0.2'), "not valid JSON"),
         (lambda: Perturbation.parse('{"friction": -0.2}'), "friction must be a scale >= 0"),
@@ -346,8 +370,11 @@ def test_bad_scales_are_refused(kwargs, match):
         (lambda: START.sample(-1), "seed must be an integer >= 0"),
         (lambda: START.sample(1.5), "seed must be an integer >= 0"),
         (lambda: START.sample(1, duration=0.0), "duration must be at least one control step"),
-        (lambda: TASK.episode(REFERENCE_GAIT, "default", seed=1), r"perturbation must be an alliance.walk.Perturbation"
-                                                                  r".*Perturbation.parse\(\)"),
+        (
+            lambda: TASK.episode(REFERENCE_GAIT, "default", seed=1),
+            r"perturbation must be an alliance.walk.Perturbation"
+            r".*Perturbation.parse\(\)",
+        ),
     ],
 )
 def test_bad_input_gets_a_clear_error(call, match):

@@ -21,7 +21,9 @@ def test_plot_marks_the_field(tmp_path):
     colours = {tuple(p) for p in np.round(pixels.reshape(-1, 3) * 255).astype(int)}
     assert (0xE8, 0xF3, 0xE8) in colours and (0xC0, 0x39, 0x2B) in colours  # the field and the torso's path
     with matplotlib.rc_context({"svg.fonttype": "none"}):  # text as text, to read it back
-        svg = (tmp_path / "fig1.svg").read_text() if render.plot_trajectory(task, outcome, tmp_path / "fig1.svg") else ""
+        svg = (
+            (tmp_path / "fig1.svg").read_text() if render.plot_trajectory(task, outcome, tmp_path / "fig1.svg") else ""
+        )
     title = f"{outcome.speed:.2f} m/s, {outcome.distance:.2f} m left, {outcome.energy:.0f} J"
     for text in ("A", "B", "C", "target", "torso", title):  # the corners, the legend, the outcome's figures
         assert f">{text}<" in svg, text
@@ -35,12 +37,24 @@ def test_plot_labels_and_colours_every_path(tmp_path):
     task = WalkTask(duration=0.5)
     main, other = task.run(REFERENCE_GAIT), task.run([0.3, 10, 20, 5, 10, 5, 10, 10, 0.5])
     with matplotlib.rc_context({"svg.fonttype": "none"}):
-        render.plot_trajectory(task, main, tmp_path / "f.svg", label="cma (seed 2)", color="#2ca02c",
-                               others=[("ga (seed 4)", other)], other_colors=["#d62728"])
+        render.plot_trajectory(
+            task,
+            main,
+            tmp_path / "f.svg",
+            label="cma (seed 2)",
+            color="#2ca02c",
+            others=[("ga (seed 4)", other)],
+            other_colors=["#d62728"],
+        )
     svg = (tmp_path / "f.svg").read_text()
     assert ">cma (seed 2)<" in svg and ">ga (seed 4)<" in svg and ">torso<" not in svg
-    render.plot_trajectory(task, main, tmp_path / "f.png", color="#2ca02c", others=[("x", other)], other_colors=["#d62728"])
-    colours = {tuple(p) for p in np.round(matplotlib.image.imread(tmp_path / "f.png")[..., :3].reshape(-1, 3) * 255).astype(int)}
+    render.plot_trajectory(
+        task, main, tmp_path / "f.png", color="#2ca02c", others=[("x", other)], other_colors=["#d62728"]
+    )
+    colours = {
+        tuple(p)
+        for p in np.round(matplotlib.image.imread(tmp_path / "f.png")[..., :3].reshape(-1, 3) * 255).astype(int)
+    }
     assert (0x2C, 0xA0, 0x2C) in colours and (0xC0, 0x39, 0x2B) not in colours
 
 

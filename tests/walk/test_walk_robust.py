@@ -135,8 +135,10 @@ def test_verification_is_a_second_stage_of_pieces_and_changes_the_version_only_w
     with pytest.raises(ConfigError, match="expected the results of 2 \\(or 5 when within the limits\\) episodes"):
         function.join(gait, pieces[:4])
     plain = TASK.problem(episodes=2, perturbation=START, fall_limit=1.0)
-    assert plain.version + ";verify=3" == TASK.problem(episodes=2, perturbation=START, fall_limit=1.0,
-                                                       verify_episodes=3).version
+    assert (
+        plain.version + ";verify=3"
+        == TASK.problem(episodes=2, perturbation=START, fall_limit=1.0, verify_episodes=3).version
+    )
     assert "verify" not in plain.version and "verified" not in plain.evaluate(gait).info
 
 
@@ -146,8 +148,10 @@ class _Stop(Exception):
 
 def _history(storage):
     """What run 'r' depends on, record by record, the episodes of each included (not timings or worker ids)."""
-    return [(r.index, r.point, r.objective, r.resources, r.status, r.message, dict(r.info))
-            for r in storage.evaluations("r")]
+    return [
+        (r.index, r.point, r.objective, r.resources, r.status, r.message, dict(r.info))
+        for r in storage.evaluations("r")
+    ]
 
 
 def test_a_robust_search_resumes_exactly():
@@ -193,7 +197,10 @@ def test_a_robust_search_resumes_exactly():
         ({"episodes": 2, "seed": -1}, "seed must be a whole number"),
         ({"fall_limit": 0.1, "verify_episodes": -1}, "verify_episodes must be a whole number in \\[0, 65535\\]"),
         ({"fall_limit": 0.1, "verify_episodes": 2.5}, "verify_episodes must be a whole number"),
-        ({"episodes": 16, "fall_limit": 0.1, "verify_episodes": 2**16}, "verify_episodes must be a whole number in \\[0, 65520\\]"),
+        (
+            {"episodes": 16, "fall_limit": 0.1, "verify_episodes": 2**16},
+            "verify_episodes must be a whole number in \\[0, 65520\\]",
+        ),
         ({"episodes": 4, "verify_episodes": 4}, "verify_episodes=4 needs a fall_limit or an energy_limit"),
     ],
 )

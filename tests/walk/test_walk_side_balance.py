@@ -101,8 +101,29 @@ def test_a_bad_gain_is_refused_with_the_range(value):
 def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys):
     out = tmp_path / "best.json"
     db = tmp_path / "runs.sqlite"
-    assert main(["optimize", "--method", "random", "--budget", "2", "--balance", "0.2", "--side-balance", "0.3",
-                 "--db", str(db), "--output", str(out), "--workers", "0", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--method",
+                "random",
+                "--budget",
+                "2",
+                "--balance",
+                "0.2",
+                "--side-balance",
+                "0.3",
+                "--db",
+                str(db),
+                "--output",
+                str(out),
+                "--workers",
+                "0",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     record = json.loads(out.read_text())
     assert record["balance"] == 0.2 and record["side_balance"] == 0.3
     assert record["run"].endswith("-balance0.2-sidebalance0.3")
@@ -115,17 +136,52 @@ def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys)
     assert walked["distance"] == WalkTask(balance=0.2, side_balance=0.3).run(params).distance
     assert main(["walk", "--params-file", str(out), "--side-balance", "0", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["distance"] == WalkTask(balance=0.2).run(params).distance
-    assert main(["validate", "--params-file", str(out), "--episodes", "1", "--timesteps", "0.002", "--duration", "1",
-                 "--workers", "0"]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--params-file",
+                str(out),
+                "--episodes",
+                "1",
+                "--timesteps",
+                "0.002",
+                "--duration",
+                "1",
+                "--workers",
+                "0",
+            ]
+        )
+        == 0
+    )
     assert "sideways reflex on, gain 0.3" in capsys.readouterr().out
-    assert main(["validate", "--params-file", str(out), "--episodes", "1", "--timesteps", "0.002", "--duration", "1",
-                 "--workers", "0", "--json"]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--params-file",
+                str(out),
+                "--episodes",
+                "1",
+                "--timesteps",
+                "0.002",
+                "--duration",
+                "1",
+                "--workers",
+                "0",
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["scenario"]["side_balance"] == 0.3
 
 
 @pytest.mark.parametrize("command", [["walk"], ["validate", "--episodes", "1"], ["optimize", "--budget", "1"]])
 def test_a_bad_gain_on_the_command_line_is_a_one_line_error_and_status_2(command, tmp_path, capsys):
-    argv = [*command, "--side-balance", "2"] + (["--db", str(tmp_path / "r.sqlite")] if command[0] == "optimize" else [])
+    argv = [*command, "--side-balance", "2"] + (
+        ["--db", str(tmp_path / "r.sqlite")] if command[0] == "optimize" else []
+    )
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "side_balance must be a gain in [0, 1] rad per m/s" in err and err.count("\n") == 1
@@ -143,7 +199,10 @@ def test_the_sidestep_preset_walks_with_both_gains_unless_told_otherwise(capsys)
     both = WalkTask(duration=2.0, balance=0.2, side_balance=0.2)
     assert data["distance"] == both.run(SIDESTEP_GAIT).distance
     assert main(["walk", "--preset", "sidestep", "--duration", "2", "--side-balance", "0", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["distance"] == WalkTask(duration=2.0, balance=0.2).run(SIDESTEP_GAIT).distance
+    assert (
+        json.loads(capsys.readouterr().out)["distance"]
+        == WalkTask(duration=2.0, balance=0.2).run(SIDESTEP_GAIT).distance
+    )
     assert main(["walk", "--preset", "balanced", "--duration", "2", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["side_balance"] == 0.0
 

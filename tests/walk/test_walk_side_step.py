@@ -93,9 +93,31 @@ def test_a_bad_gain_is_refused_with_the_range(value):
 
 def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys):
     out = tmp_path / "best.json"
-    assert main(["optimize", "--method", "random", "--budget", "2", "--balance", "0.2", "--side-balance", "0.3",
-                 "--side-step", "0.4", "--db", str(tmp_path / "runs.sqlite"), "--output", str(out), "--workers", "0",
-                 "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--method",
+                "random",
+                "--budget",
+                "2",
+                "--balance",
+                "0.2",
+                "--side-balance",
+                "0.3",
+                "--side-step",
+                "0.4",
+                "--db",
+                str(tmp_path / "runs.sqlite"),
+                "--output",
+                str(out),
+                "--workers",
+                "0",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     record = json.loads(out.read_text())
     assert (record["balance"], record["side_balance"], record["side_step"]) == (0.2, 0.3, 0.4)
     assert record["run"].endswith("-balance0.2-sidebalance0.3-step0.4")
@@ -106,18 +128,55 @@ def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys)
     assert walked["side_step"] == 0.4
     assert walked["distance"] == WalkTask(balance=0.2, side_balance=0.3, side_step=0.4).run(params).distance
     assert main(["walk", "--params-file", str(out), "--side-step", "0", "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["distance"] == WalkTask(balance=0.2, side_balance=0.3).run(params).distance
-    assert main(["validate", "--params-file", str(out), "--episodes", "1", "--timesteps", "0.002", "--duration", "1",
-                 "--workers", "0"]) == 0
+    assert (
+        json.loads(capsys.readouterr().out)["distance"] == WalkTask(balance=0.2, side_balance=0.3).run(params).distance
+    )
+    assert (
+        main(
+            [
+                "validate",
+                "--params-file",
+                str(out),
+                "--episodes",
+                "1",
+                "--timesteps",
+                "0.002",
+                "--duration",
+                "1",
+                "--workers",
+                "0",
+            ]
+        )
+        == 0
+    )
     assert "stepping reflex on, gain 0.4 rad of the swing leg's hip roll" in capsys.readouterr().out
-    assert main(["validate", "--params-file", str(out), "--episodes", "1", "--timesteps", "0.002", "--duration", "1",
-                 "--workers", "0", "--json"]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--params-file",
+                str(out),
+                "--episodes",
+                "1",
+                "--timesteps",
+                "0.002",
+                "--duration",
+                "1",
+                "--workers",
+                "0",
+                "--json",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["scenario"]["side_step"] == 0.4
 
 
 @pytest.mark.parametrize("command", [["walk"], ["validate", "--episodes", "1"], ["optimize", "--budget", "1"]])
 def test_a_bad_gain_on_the_command_line_is_a_one_line_error_and_status_2(command, tmp_path, capsys):
-    argv = [*command, "--side-step", "-0.5"] + (["--db", str(tmp_path / "r.sqlite")] if command[0] == "optimize" else [])
+    argv = [*command, "--side-step", "-0.5"] + (
+        ["--db", str(tmp_path / "r.sqlite")] if command[0] == "optimize" else []
+    )
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "side_step must be a gain in [0, 1] rad per m/s" in err and err.count("\n") == 1

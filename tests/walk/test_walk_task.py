@@ -28,11 +28,26 @@ def paper_outcome():
 
 def test_parameters_follow_the_spec_table():
     assert PARAMETER_NAMES == (
-        "period", "amp_up", "amp_forward", "amp_side", "amp_turn", "amp_lean",
-        "bend_velocity", "bend_acceleration", "ema",
+        "period",
+        "amp_up",
+        "amp_forward",
+        "amp_side",
+        "amp_turn",
+        "amp_lean",
+        "bend_velocity",
+        "bend_acceleration",
+        "ema",
     )
     assert [(p.low, p.high) for p in GAIT_PARAMETERS] == [
-        (0, 1), (0, 40), (0, 70), (0, 25), (0, 40), (0, 30), (0, 45), (0, 40), (0, 1)
+        (0, 1),
+        (0, 40),
+        (0, 70),
+        (0, 25),
+        (0, 40),
+        (0, 30),
+        (0, 45),
+        (0, 40),
+        (0, 1),
     ]
 
 
@@ -56,7 +71,7 @@ def test_walk_direction_is_the_way_moved_relative_to_the_heading(paper_outcome):
 
     north = [math.pi / 2] * 2
     assert outcome([(0, 0), (0, 1), (0, 2)], north).walk_direction == pytest.approx(0.0)
-    assert outcome([(0, 0), (-1, 0), (-2, 0)], north).walk_direction == pytest.approx(90.0)   # west: its left
+    assert outcome([(0, 0), (-1, 0), (-2, 0)], north).walk_direction == pytest.approx(90.0)  # west: its left
     assert outcome([(0, 0), (1, 0), (2, 0)], north).walk_direction == pytest.approx(-90.0)
     assert outcome([(0, 0), (0, -1), (0, -2)], north).walk_direction == pytest.approx(180.0)
     assert outcome([(0, 0), (0, 0), (0, 0)], north).walk_direction is None
@@ -208,7 +223,7 @@ def test_problem_unconstrained_and_constrained():
     task = WalkTask(duration=2.0)
     p = task.problem()
     assert isinstance(p, alliance.Problem)
-    assert p.name == "walk" and p.version == PROBLEM_VERSION + p.version[len(PROBLEM_VERSION):]
+    assert p.name == "walk" and p.version == PROBLEM_VERSION + p.version[len(PROBLEM_VERSION) :]
     assert WalkTask().problem().version == "nao_v1/walk_v1/gait_v1"
     assert p.names == PARAMETER_NAMES and p.dim == 9 and p.resource_limits == ()
     e = p.evaluate(np.array(REFERENCE_GAIT))

@@ -45,7 +45,12 @@ def test_each_episode_is_the_perturbed_episode_of_its_held_out_seed():
         assert [r.seed for r in results] == list(report.seeds)
         for r in results:
             outcome = task.episode(REFERENCE_GAIT, report.perturbation, r.seed)
-            assert (r.distance, r.speed, r.energy, r.fell) == (outcome.distance, outcome.speed, outcome.energy, outcome.fell)
+            assert (r.distance, r.speed, r.energy, r.fell) == (
+                outcome.distance,
+                outcome.speed,
+                outcome.energy,
+                outcome.fell,
+            )
             assert np.array_equal(r.trajectory, outcome.trajectory)
             assert r.walk_direction == outcome.walk_direction and r.to_dict()["walk_direction"] == r.walk_direction
         unperturbed = task.run(REFERENCE_GAIT)
@@ -120,14 +125,28 @@ def test_a_simulator_failure_is_a_failed_episode_not_a_crash(monkeypatch):
         assert summary.fall_share == (summary.falls + 1) / 3
         assert summary.speed.n == 2
     json.dumps(report.to_dict())  # a failure stays JSON-compatible (no NaN)
-    assert report.to_dict()["results"][1] == {"timestep": 0.002, "seed": doomed, "failed": True,
-                                              "error": failed[0].error}
+    assert report.to_dict()["results"][1] == {
+        "timestep": 0.002,
+        "seed": doomed,
+        "failed": True,
+        "error": failed[0].error,
+    }
 
 
 def _results(falls: int, n: int, speeds=None) -> list[EpisodeResult]:
     speeds = speeds if speeds is not None else [0.5] * n
-    return [EpisodeResult(0.002, i, distance=10.0, speed=s, energy=500.0, fell=i < falls,
-                          fall_time=float(1 + i) if i < falls else None) for i, s in enumerate(speeds)]
+    return [
+        EpisodeResult(
+            0.002,
+            i,
+            distance=10.0,
+            speed=s,
+            energy=500.0,
+            fell=i < falls,
+            fall_time=float(1 + i) if i < falls else None,
+        )
+        for i, s in enumerate(speeds)
+    ]
 
 
 def test_fall_share_has_wilson_interval_and_means_a_t_interval():
@@ -137,7 +156,9 @@ def test_fall_share_has_wilson_interval_and_means_a_t_interval():
     assert summary.fall_share_interval == pytest.approx((0.01025, 0.08452), abs=1e-5)  # Wilson, 3 of 100
     assert summary.fall_time_median == 2.0 and summary.fall_time_min == 1.0
     none_fell = TimestepSummary.of(0.002, _results(0, 100), base)
-    assert none_fell.fall_share_interval[0] == 0.0 and none_fell.fall_share_interval[1] == pytest.approx(0.03699, abs=1e-5)
+    assert none_fell.fall_share_interval[0] == 0.0 and none_fell.fall_share_interval[1] == pytest.approx(
+        0.03699, abs=1e-5
+    )
     assert none_fell.fall_time_median is None
     # mean 2.5, s = 1.2910, t(0.975, 3) = 3.1824: 2.5 ± 2.0543
     speed = TimestepSummary.of(0.002, _results(0, 4, [1.0, 2.0, 3.0, 4.0]), base).speed
@@ -168,8 +189,14 @@ def test_validate_command_prints_each_physics_step(capsys):
     assert "2 held-out perturbed episodes per physics step (seed 0)" in out
     header = next(line for line in out.splitlines() if "2 ms" in line)
     assert "1 ms" in header
-    for label in ("unperturbed speed", "fell or failed (95%)", "speed m/s", "energy (mean)", "time of falls",
-                  "falls after the push"):
+    for label in (
+        "unperturbed speed",
+        "fell or failed (95%)",
+        "speed m/s",
+        "energy (mean)",
+        "time of falls",
+        "falls after the push",
+    ):
         assert label in out
     by_push = next(line for line in out.splitlines() if line.startswith("by push direction"))
     assert all(word in by_push for word in ("front", "left", "back", "right"))
@@ -178,8 +205,24 @@ def test_validate_command_prints_each_physics_step(capsys):
 
 
 def test_validate_says_that_the_balanced_gait_sidesteps_so_pushes_to_its_left_are_along_its_way(capsys):
-    assert main(["validate", "--preset", "balanced", "--held-out", "1", "--timesteps", "0.002", "--duration", "5",
-                 "--workers", "0"]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--preset",
+                "balanced",
+                "--held-out",
+                "1",
+                "--timesteps",
+                "0.002",
+                "--duration",
+                "5",
+                "--workers",
+                "0",
+            ]
+        )
+        == 0
+    )
     way = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("walks (vs heading)"))
     degrees = float(way.split()[3].rstrip("°"))
     assert 60.0 <= degrees <= 120.0 and "(sideways to its left)" in way
@@ -190,17 +233,53 @@ def test_validate_command_json_plot_and_the_gait_sources(tmp_path, capsys):
     path = tmp_path / "best.json"
     path.write_text(json.dumps(record))
     png = tmp_path / "validate.png"
-    argv = ["validate", "--params-file", str(path), "--held-out", "2", "--seed", "3", "--perturb", "start",
-            "--timesteps", "0.002", "--json", "--plot", str(png), *SHORT]
+    argv = [
+        "validate",
+        "--params-file",
+        str(path),
+        "--held-out",
+        "2",
+        "--seed",
+        "3",
+        "--perturb",
+        "start",
+        "--timesteps",
+        "0.002",
+        "--json",
+        "--plot",
+        str(png),
+        *SHORT,
+    ]
     assert main(argv) == 0
     data = json.loads(capsys.readouterr().out)
-    assert data["source"] == str(path) and data["seed"] == 3 and data["perturbation"] == Perturbation.of(
-        "start_position", "start_heading").to_dict()
+    assert (
+        data["source"] == str(path)
+        and data["seed"] == 3
+        and data["perturbation"] == Perturbation.of("start_position", "start_heading").to_dict()
+    )
     assert [s["timestep"] for s in data["summaries"]] == [0.002] and len(data["results"]) == 2
     assert png.stat().st_size > 1000
     comma = ",".join(str(v) for v in REFERENCE_GAIT)
-    assert main(["validate", "--params", comma, "--held-out", "2", "--seed", "3", "--perturb", "start",
-                 "--timesteps", "0.002", "--json", *SHORT]) == 0
+    assert (
+        main(
+            [
+                "validate",
+                "--params",
+                comma,
+                "--held-out",
+                "2",
+                "--seed",
+                "3",
+                "--perturb",
+                "start",
+                "--timesteps",
+                "0.002",
+                "--json",
+                *SHORT,
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["summaries"] == data["summaries"]
 
 
@@ -235,9 +314,22 @@ def test_a_gait_registered_is_a_preset_of_walk_and_validate_with_its_gains(capsy
         (["--plot", "v.txt"], "cannot write .txt"),
         (["--episodes", "many"], "invalid int value: 'many'"),
     ],
-    ids=["negative-episodes", "no-episodes", "no-held-out", "negative-seed", "unknown-perturbation", "bad-scale",
-         "unreadable-file", "short-params", "bad-workers", "bad-timestep", "boolean-params", "plot-folder", "plot-type",
-         "episodes-not-a-number"],
+    ids=[
+        "negative-episodes",
+        "no-episodes",
+        "no-held-out",
+        "negative-seed",
+        "unknown-perturbation",
+        "bad-scale",
+        "unreadable-file",
+        "short-params",
+        "bad-workers",
+        "bad-timestep",
+        "boolean-params",
+        "plot-folder",
+        "plot-type",
+        "episodes-not-a-number",
+    ],
 )
 def test_bad_input_is_a_one_line_error_and_status_2(argv, message, capsys):
     try:
@@ -263,8 +355,11 @@ def test_an_energy_limit_counts_the_episodes_over_it_and_those_outside_the_budge
     assert s.outside_budget_share == s.outside_budget / 4 and s.outside_budget_interval[0] <= s.outside_budget_share
     # the limit changes nothing else, and without one the report's data are as before
     assert [r.to_dict() for r in report.results] == [r.to_dict() for r in free.results]
-    assert (s.falls, s.fall_share, s.energy) == (free.summaries[0].falls, free.summaries[0].fall_share,
-                                                 free.summaries[0].energy)
+    assert (s.falls, s.fall_share, s.energy) == (
+        free.summaries[0].falls,
+        free.summaries[0].fall_share,
+        free.summaries[0].energy,
+    )
     data = report.to_dict()
     assert data["energy_limit"] == limit and "energy_limit" not in free.to_dict()
     summary = data["summaries"][0]

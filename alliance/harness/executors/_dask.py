@@ -132,7 +132,9 @@ class DaskExecutor(ManagedExecutor):
                 client.close()
                 if cluster is not None:
                     cluster.close()
-            raise ExecutorError(f"could not place evaluation actors on the Dask workers of {description}: {exc}") from exc
+            raise ExecutorError(
+                f"could not place evaluation actors on the Dask workers of {description}: {exc}"
+            ) from exc
         logging.getLogger("tornado.application").addFilter(_DROP_CANCELLED)
 
     def _submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
@@ -300,7 +302,11 @@ class DaskRemoteExecutor(DaskExecutor):
         from distributed.security import Security
 
         check_eval_timeout(eval_timeout)
-        if isinstance(connect_timeout, bool) or not isinstance(connect_timeout, int | float) or not 0 < connect_timeout < float("inf"):
+        if (
+            isinstance(connect_timeout, bool)
+            or not isinstance(connect_timeout, int | float)
+            or not 0 < connect_timeout < float("inf")
+        ):
             raise ConfigError(f"connect_timeout must be a positive, finite number of seconds, got {connect_timeout!r}")
         if security is None:
             security = Security()  # from Dask's configuration
@@ -322,6 +328,8 @@ class DaskRemoteExecutor(DaskExecutor):
         except Exception as exc:
             with _quiet_loggers("tornado.application", "distributed"):
                 client.close()
-            raise ExecutorError(f"the Dask scheduler at {address} did not say its workers within {connect_timeout:g} s: {exc}") from exc
+            raise ExecutorError(
+                f"the Dask scheduler at {address} did not say its workers within {connect_timeout:g} s: {exc}"
+            ) from exc
         description = f"Dask scheduler at {address}: {n_workers} worker(s) connected"
         super().__init__(n_workers, description, client, eval_timeout=eval_timeout)

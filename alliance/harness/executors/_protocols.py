@@ -82,7 +82,6 @@ def is_worker_loss(exc: BaseException) -> bool:
     return isinstance(exc, BrokenProcessPool | WorkerLost) or _is_killed_worker(exc)
 
 
-
 def _is_killed_worker(exc: BaseException) -> bool:
     # Only a process that imported Distributed can hold its KilledWorker: no import of the (optional, slow to
     # import) package to classify the error of a process pool.

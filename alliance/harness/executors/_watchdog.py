@@ -36,9 +36,12 @@ def watch_driver(driver: int | None = None) -> None:
         3
     """
     parent = os.getppid()
-    threading.Thread(target=_exit_with_driver, args=(parent if driver is None else driver, parent),
-                     name="alliance-orphan-watch", daemon=True).start()
-
+    threading.Thread(
+        target=_exit_with_driver,
+        args=(parent if driver is None else driver, parent),
+        name="alliance-orphan-watch",
+        daemon=True,
+    ).start()
 
 
 def _exit_with_driver(driver: int, parent: int) -> None:

@@ -218,8 +218,13 @@ def settings_conflict(name: str, stored: dict, asked: dict) -> StorageError | No
     """
     if isinstance(stored, dict) and isinstance(asked, dict) and "configuration" not in stored:
         asked = {k: v for k, v in asked.items() if k != "configuration"}
-    if isinstance(stored, dict) and isinstance(asked, dict) and isinstance(stored.get("problem"), dict) \
-            and isinstance(asked.get("problem"), dict) and "engine" not in stored["problem"]:
+    if (
+        isinstance(stored, dict)
+        and isinstance(asked, dict)
+        and isinstance(stored.get("problem"), dict)
+        and isinstance(asked.get("problem"), dict)
+        and "engine" not in stored["problem"]
+    ):
         asked = {**asked, "problem": {k: v for k, v in asked["problem"].items() if k != "engine"}}
     keys = settings_diff(stored, asked)
     if not keys:
@@ -228,11 +233,15 @@ def settings_conflict(name: str, stored: dict, asked: dict) -> StorageError | No
     more = f" (and {len(keys) - 8} more)" if len(keys) > 8 else ""
     why = ""
     if all(k.startswith("configuration") for k in keys):
-        why = (" The method's options are the same, so its defaults must have changed since the run was recorded "
-               "(another version of alliance): resuming would mix two algorithms in one run.")
+        why = (
+            " The method's options are the same, so its defaults must have changed since the run was recorded "
+            "(another version of alliance): resuming would mix two algorithms in one run."
+        )
     elif keys == ["problem.engine"]:
-        why = (f" The run was recorded with {short(_lookup(stored, 'problem.engine'))}: another version computes "
-               "other evaluations, and resuming would mix the two in one run; install that version to resume it.")
+        why = (
+            f" The run was recorded with {short(_lookup(stored, 'problem.engine'))}: another version computes "
+            "other evaluations, and resuming would mix the two in one run; install that version to resume it."
+        )
     return StorageError(
         f"run {name!r} already exists with other settings ({detail}{more}); nothing was changed.{why} "
         "Resume it with the same settings, or start a new run under another --name."

@@ -248,7 +248,9 @@ def short(value: Any) -> str:
 Row = tuple
 
 
-def make_row(run_name: str, index: int, point: Any, evaluation: Evaluation, worker: str, written: float) -> tuple[Row, Record]:
+def make_row(
+    run_name: str, index: int, point: Any, evaluation: Evaluation, worker: str, written: float
+) -> tuple[Row, Record]:
     """The row to store, and the record that reading it back will give (built without reading it back).
 
     Raises:
@@ -294,7 +296,9 @@ def row_to_record(run_name: str, row: Row, limits: tuple = (None, None, None)) -
     Raises:
         Damaged: If the row holds what this package never writes (the message names the field).
     """
-    index, point, objective, resources, status, message, info, seconds, worker, written = check_evaluation_row(row, limits)
+    index, point, objective, resources, status, message, info, seconds, worker, written = check_evaluation_row(
+        row, limits
+    )
     evaluation = Evaluation(objective, resources, status, message, info, seconds)
     return Record(run_name, index, point, evaluation, worker, written)
 

@@ -64,7 +64,13 @@ class InMemoryStorage(Storage):
             run = self._runs.get(name)
             if run is None:
                 now = time.time()
-                self._runs[name] = {"settings": canonical, "status": RUNNING, "result": None, "created": now, "updated": now}
+                self._runs[name] = {
+                    "settings": canonical,
+                    "status": RUNNING,
+                    "result": None,
+                    "created": now,
+                    "updated": now,
+                }
                 self._rows[name] = {}
             elif run["settings"] != canonical:
                 conflict = settings_conflict(name, loads(run["settings"]), loads(canonical))

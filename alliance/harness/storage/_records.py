@@ -23,7 +23,9 @@ _MAX_NAME = 200
 def check_name(name: Any) -> str:
     """A run name, or ConfigError: a non-empty printable string of at most 200 characters."""
     if not isinstance(name, str) or not name or len(name) > _MAX_NAME or not name.isprintable():
-        raise ConfigError(f"a run name must be a non-empty printable string of at most {_MAX_NAME} characters, got {name!r}")
+        raise ConfigError(
+            f"a run name must be a non-empty printable string of at most {_MAX_NAME} characters, got {name!r}"
+        )
     return name
 
 

@@ -53,7 +53,14 @@ from alliance.harness.storage._records import (
 from alliance.harness.storage._validate import Damaged, check_run_row, run_limits
 from alliance.optim.problem import Evaluation
 
-__all__ = ["APPLICATION_ID", "HEARTBEAT_INTERVAL", "LEASE_TIMEOUT", "SCHEMA_VERSION", "SQLiteStorage", "check_records_path"]
+__all__ = [
+    "APPLICATION_ID",
+    "HEARTBEAT_INTERVAL",
+    "LEASE_TIMEOUT",
+    "SCHEMA_VERSION",
+    "SQLiteStorage",
+    "check_records_path",
+]
 
 #: ``PRAGMA application_id`` of every records file: the bytes ``b"ALLI"``. A file with another id is not ours.
 APPLICATION_ID = int.from_bytes(b"ALLI", "big")
@@ -150,7 +157,9 @@ def check_records_path(path: str | os.PathLike[str]) -> bool:
         if not path.exists():
             parent = path.parent
             if not parent.is_dir():
-                raise StorageError(f"cannot create records file {path}: folder {parent} does not exist; create it first")
+                raise StorageError(
+                    f"cannot create records file {path}: folder {parent} does not exist; create it first"
+                )
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise StorageError(f"cannot create records file {path}: folder {parent} is not writable")
             if len(os.fsencode(path.name)) > _name_max(parent):
@@ -160,8 +169,13 @@ def check_records_path(path: str | os.PathLike[str]) -> bool:
     except OSError as exc:
         raise StorageError(f"cannot use records file {path}: {exc.strerror or exc}") from exc
     if not stat.S_ISREG(mode):
-        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else (
-            "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        kind = (
+            "a FIFO"
+            if stat.S_ISFIFO(mode)
+            else "a device"
+            if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+            else ("a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        )
         raise StorageError(f"records file {path} is {kind}; give the path of a regular file, e.g. runs.sqlite")
     if not os.access(path, os.R_OK):
         raise StorageError(f"records file {path} is not readable (check its permissions)")
@@ -524,7 +538,11 @@ class SQLiteStorage(Storage):
         """Whether a lease is live: ours, or of a process that is alive and beating."""
         if owner == self._token:
             return True
-        if isinstance(beat, bool) or not isinstance(beat, int | float) or not -LEASE_TIMEOUT <= now - beat <= LEASE_TIMEOUT:
+        if (
+            isinstance(beat, bool)
+            or not isinstance(beat, int | float)
+            or not -LEASE_TIMEOUT <= now - beat <= LEASE_TIMEOUT
+        ):
             return False  # stale, or from the future (a forged or broken row)
         if isinstance(pid, bool) or not isinstance(pid, int) or not 0 < pid < 1 << 22:  # Linux's pid_max at most
             return False
@@ -625,7 +643,9 @@ class SQLiteStorage(Storage):
             if inserted:
                 return fresh
             existing = self._read(
-                con, f"SELECT {_EVAL_COLUMNS} FROM evaluations WHERE run_id = ? AND idx = ?", (run_id, row[0]),
+                con,
+                f"SELECT {_EVAL_COLUMNS} FROM evaluations WHERE run_id = ? AND idx = ?",
+                (run_id, row[0]),
                 f"run {run_name!r}, evaluation",
             )[0]
         try:
@@ -639,7 +659,9 @@ class SQLiteStorage(Storage):
             run_id = self._run_id(con, run_name)
             limits = self._run_limits(con, run_id, run_name)
             rows = self._read(
-                con, f"SELECT {_EVAL_COLUMNS} FROM evaluations WHERE run_id = ? ORDER BY idx", (run_id,),
+                con,
+                f"SELECT {_EVAL_COLUMNS} FROM evaluations WHERE run_id = ? ORDER BY idx",
+                (run_id,),
                 f"run {run_name!r}, evaluation",
             )
         records = []
@@ -684,7 +706,9 @@ class SQLiteStorage(Storage):
             return self._info_rows(self._connection())
 
     def _missing(self, name: str) -> StorageError:
-        names = [row[0] for row in self._read(self._connection(), "SELECT name FROM runs ORDER BY id LIMIT 10", (), "run")]
+        names = [
+            row[0] for row in self._read(self._connection(), "SELECT name FROM runs ORDER BY id LIMIT 10", (), "run")
+        ]
         return missing_run(name, self.path, names)
 
     def close(self) -> None:

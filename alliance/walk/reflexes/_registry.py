@@ -93,8 +93,11 @@ class Reflex:
 
 
 _REFLEXES: Registry[Reflex] = Registry(
-    Reflex, lambda reflex: reflex.key, "a reflex with the key {key} is registered already",
-    "unknown reflex {key}: the reflexes are {known}")
+    Reflex,
+    lambda reflex: reflex.key,
+    "a reflex with the key {key} is registered already",
+    "unknown reflex {key}: the reflexes are {known}",
+)
 #: The registered reflexes by key, in registration order (a read-only view: change it with
 #: :func:`register_reflex`).
 REGISTRY: Mapping[str, Reflex] = _REFLEXES.view

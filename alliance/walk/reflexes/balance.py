@@ -62,12 +62,14 @@ class BalanceLaw:
 
 
 #: The balance reflex's declaration (registered).
-BALANCE = register_reflex(Reflex(
-    key="balance",
-    name="balance reflex",
-    unit="rad of torso bend per m/s of forward speed",
-    most=MAX_BALANCE,
-    symbol="k",
-    acts_on="bend",
-    law=BalanceLaw,
-))
+BALANCE = register_reflex(
+    Reflex(
+        key="balance",
+        name="balance reflex",
+        unit="rad of torso bend per m/s of forward speed",
+        most=MAX_BALANCE,
+        symbol="k",
+        acts_on="bend",
+        law=BalanceLaw,
+    )
+)

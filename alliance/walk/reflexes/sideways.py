@@ -92,12 +92,14 @@ class SidewaysLaw(SidewaysChange):
 
 
 #: The sideways reflex's declaration (registered).
-SIDE_BALANCE = register_reflex(Reflex(
-    key="side_balance",
-    name="sideways reflex",
-    unit="rad of ankle roll per m/s of change in sideways speed",
-    most=MAX_SIDE_BALANCE,
-    symbol="k_s",
-    acts_on="roll",
-    law=SidewaysLaw,
-))
+SIDE_BALANCE = register_reflex(
+    Reflex(
+        key="side_balance",
+        name="sideways reflex",
+        unit="rad of ankle roll per m/s of change in sideways speed",
+        most=MAX_SIDE_BALANCE,
+        symbol="k_s",
+        acts_on="roll",
+        law=SidewaysLaw,
+    )
+)

@@ -47,12 +47,14 @@ class SteppingLaw(SidewaysChange):
 
 
 #: The stepping reflex's declaration (registered).
-SIDE_STEP = register_reflex(Reflex(
-    key="side_step",
-    name="stepping reflex",
-    unit="rad of the swing leg's hip roll per m/s of change in sideways speed",
-    most=MAX_SIDE_STEP,
-    symbol="k_p",
-    acts_on="step",
-    law=SteppingLaw,
-))
+SIDE_STEP = register_reflex(
+    Reflex(
+        key="side_step",
+        name="stepping reflex",
+        unit="rad of the swing leg's hip roll per m/s of change in sideways speed",
+        most=MAX_SIDE_STEP,
+        symbol="k_p",
+        acts_on="step",
+        law=SteppingLaw,
+    )
+)

@@ -20,7 +20,6 @@ def ok(objective, **info):
     return Evaluation(objective, (1.0,), info=info, seconds=0.125)
 
 
-
 def test_sqlite_file_is_ours_wal_and_versioned(tmp_path):
     path = tmp_path / "runs.db"
     SQLiteStorage(path).close()

@@ -18,7 +18,10 @@ from alliance.harness import SCHEMA_VERSION, SQLiteStorage
 from alliance.harness.storage import _sqlite
 
 SETTINGS = {
-    "method": "random", "options": {}, "seed": 0, "budget": 4,
+    "method": "random",
+    "options": {},
+    "seed": 0,
+    "budget": 4,
     "problem": {"name": "p", "version": "1", "bounds": [[-1, 1], [-1, 1]], "names": None, "resource_limits": [2.0]},
 }
 
@@ -46,10 +49,12 @@ def tamper(path, *statements, args=()):
 
 
 PLANTED = {
-    "trigger": ("CREATE TRIGGER t AFTER INSERT ON evaluations BEGIN DELETE FROM evaluations WHERE idx < 2; END",
-                "a trigger 't'"),
+    "trigger": (
+        "CREATE TRIGGER t AFTER INSERT ON evaluations BEGIN DELETE FROM evaluations WHERE idx < 2; END",
+        "a trigger 't'",
+    ),
     "view": ("CREATE VIEW v AS SELECT * FROM runs", "a view 'v'"),
-    "index": ("CREATE INDEX i ON evaluations(objective)", "an index 'i'" ),
+    "index": ("CREATE INDEX i ON evaluations(objective)", "an index 'i'"),
     "column": ("ALTER TABLE runs ADD COLUMN extra TEXT", "table 'runs' with other columns"),
     "table": ("CREATE TABLE notes (x)", "a table 'notes'"),
 }
@@ -86,24 +91,49 @@ def test_connections_run_with_trusted_schema_off(tmp_path):
 # --------------------------------------------------------------------------------------------- rows
 
 DAMAGE = {
-    "invalid UTF-8 in the point": ("UPDATE evaluations SET point = CAST(X'5B31FF5D' AS TEXT) WHERE idx = 1", "evaluation 1", "UTF-8"),
+    "invalid UTF-8 in the point": (
+        "UPDATE evaluations SET point = CAST(X'5B31FF5D' AS TEXT) WHERE idx = 1",
+        "evaluation 1",
+        "UTF-8",
+    ),
     "broken JSON": ("UPDATE evaluations SET info = '{\"k\": ' WHERE idx = 2", "evaluation 2", "not valid JSON"),
-    "deeply nested JSON": (f"UPDATE evaluations SET info = '{'[' * 50000}{']' * 50000}' WHERE idx = 0", "evaluation 0", "nested too deeply"),
+    "deeply nested JSON": (
+        f"UPDATE evaluations SET info = '{'[' * 50000}{']' * 50000}' WHERE idx = 0",
+        "evaluation 0",
+        "nested too deeply",
+    ),
     "a text objective": ("UPDATE evaluations SET objective = 'fast' WHERE idx = 1", "evaluation 1", "the objective"),
     "a blob for text": ("UPDATE evaluations SET message = X'0102' WHERE idx = 1", "evaluation 1", "the message"),
     "an unknown status": ("UPDATE evaluations SET status = 'great' WHERE idx = 2", "evaluation 2", "the status"),
-    "too many resources": ("UPDATE evaluations SET resources = '[1.0,2.0]' WHERE idx = 0", "evaluation 0", "expected 1"),
+    "too many resources": (
+        "UPDATE evaluations SET resources = '[1.0,2.0]' WHERE idx = 0",
+        "evaluation 0",
+        "expected 1",
+    ),
     "a point of the wrong size": ("UPDATE evaluations SET point = '[0.5]' WHERE idx = 0", "evaluation 0", "expected 2"),
-    "a row beyond the budget": ("UPDATE evaluations SET idx = 9 WHERE idx = 2", "evaluation 9", "beyond the run's budget of 4"),
-    "a string in the resources": ("UPDATE evaluations SET resources = '[\"1\"]' WHERE idx = 0", "evaluation 0", "list of numbers"),
+    "a row beyond the budget": (
+        "UPDATE evaluations SET idx = 9 WHERE idx = 2",
+        "evaluation 9",
+        "beyond the run's budget of 4",
+    ),
+    "a string in the resources": (
+        "UPDATE evaluations SET resources = '[\"1\"]' WHERE idx = 0",
+        "evaluation 0",
+        "list of numbers",
+    ),
     "an unknown run status": ("UPDATE runs SET status = 'done'", "run 'a'", "the status"),
     "settings that are not an object": ("UPDATE runs SET settings = '[1]'", "run 'a'", "a JSON object"),
     "a broken result": ("UPDATE runs SET result = '{'", "run 'a'", "the result"),
-    "an unknown float tag": ("UPDATE evaluations SET info = '{\"k\": {\"$float\": \"huge\"}}' WHERE idx = 1",
-                             "evaluation 1", "unknown float tag"),
+    "an unknown float tag": (
+        'UPDATE evaluations SET info = \'{"k": {"$float": "huge"}}\' WHERE idx = 1',
+        "evaluation 1",
+        "unknown float tag",
+    ),
     "an unknown float tag, its key escaped": (
-        "UPDATE evaluations SET info = '{\"k\": {\"\\u0024float\": \"huge\"}}' WHERE idx = 1",
-        "evaluation 1", "unknown float tag"),
+        'UPDATE evaluations SET info = \'{"k": {"\\u0024float": "huge"}}\' WHERE idx = 1',
+        "evaluation 1",
+        "unknown float tag",
+    ),
 }
 
 

@@ -71,7 +71,9 @@ def test_a_missing_or_extra_settings_key_is_a_difference(storage):
 def test_record_round_trips_every_field(storage):
     storage.open_run("a", SETTINGS)
     point = [0.1, 1 / 3, -2.5e-300, 123456.789]
-    evaluation = Evaluation(0.30000000000000004, (17.25, 0.5), info={"speed": 0.2, "fell": False, "parts": [1, 2]}, seconds=0.1234)
+    evaluation = Evaluation(
+        0.30000000000000004, (17.25, 0.5), info={"speed": 0.2, "fell": False, "parts": [1, 2]}, seconds=0.1234
+    )
     written = storage.record("a", 0, np.array(point), evaluation, worker="host:42")
     (record,) = storage.evaluations("a")
     assert record == written
