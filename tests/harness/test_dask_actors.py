@@ -62,7 +62,6 @@ def _gated():
 
     def gated(folder, key, go):
         import os
-        import time
         from pathlib import Path
 
         Path(folder, f"{key}.started").touch()
@@ -99,18 +98,26 @@ def test_a_worker_holds_one_evaluation_waiting_and_the_rest_go_where_there_is_ro
     assert first_pid != second_pid and behind[0].result(timeout=60) == first_pid
 
 
-def test_cancelled_calls_that_were_still_queued_never_run(dispatcher, tmp_path):
-    log = tmp_path / "ran.log"
-    futures = [dispatcher.submit(pid_after, 0.3, str(log)) for _ in range(10)]
-    time.sleep(0.1)  # the first four are on the workers by now, the other six wait here
-    cancelled = [f for f in futures if f.cancel()]
-    assert len(cancelled) >= 5
-    for future in futures:
-        if future not in cancelled:
-            future.result(timeout=30)
-    time.sleep(0.5)
-    ran = log.read_text().split()
-    assert len(ran) == len(futures) - len(cancelled)
+def test_cancelled_calls_that_were_still_queued_never_run(dispatcher, tmp_path, wait_for):
+    gated, folder = _gated(), str(tmp_path)
+    try:
+        futures = [dispatcher.submit(gated, folder, f"call{i}", "go") for i in range(10)]
+        # two run, one on each worker, and two wait on them: four are sent, the other six wait here
+        assert wait_for(lambda: len(list(tmp_path.glob("*.started"))) == 2 and sum(f.running() for f in futures) == 4)
+        cancelled = [f for f in futures if f.cancel()]
+        assert len(cancelled) == 6 and not any(f.cancelled() for f in futures if f not in cancelled)
+    finally:
+        (tmp_path / "go").touch()
+    sent = [f"call{i}" for i, f in enumerate(futures) if f not in cancelled]
+    assert all(isinstance(f.result(timeout=60), int) for f in futures if f not in cancelled)
+    # a call still queued would run before later ones: two more calls, one a worker, done, and still none of
+    # the cancelled ones has started
+    assert all(
+        isinstance(f.result(timeout=60), int)
+        for f in [dispatcher.submit(gated, folder, f"last{i}", "go") for i in range(2)]
+    )
+    started = sorted(path.name.removesuffix(".started") for path in tmp_path.glob("*.started"))
+    assert started == sorted([*sent, "last0", "last1"])
 
 
 def test_a_killed_worker_fails_its_calls_with_worker_lost_and_its_successor_is_used(dispatcher, cluster, wait_for):

@@ -11,6 +11,7 @@ import os
 import socket
 import threading
 from concurrent.futures import Future
+from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 import pytest
@@ -90,7 +91,7 @@ def test_the_default_pool_has_one_worker_per_core_and_runs_elsewhere():
 def test_restart_replaces_a_broken_pool():
     with make_executor(workers=1) as executor:
         doomed = executor.submit(Scripted(kill_above=0.0), np.ones(3))
-        with pytest.raises(Exception) as info:
+        with pytest.raises(BrokenProcessPool) as info:
             doomed.result()
         assert executor.attempts_lost(info.value) == 1
         executor.restart()
@@ -103,7 +104,7 @@ def test_restart_replaces_a_broken_pool():
 def test_concurrent_restarts_of_one_broken_pool_replace_it_once():
     # runs sharing a pool (experiment arms in threads) all see the same break and all ask for a restart
     with make_executor(workers=1) as executor:
-        with pytest.raises(Exception) as info:
+        with pytest.raises(BrokenProcessPool) as info:
             executor.submit(Scripted(kill_above=0.0), np.ones(3)).result()
         assert executor.attempts_lost(info.value) == 1
         start = threading.Barrier(8)
