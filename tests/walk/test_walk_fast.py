@@ -1,4 +1,4 @@
-"""Long checks (pytest -m slow): a fast gait found by benchmarks/walk_search.py still walks."""
+"""Long checks (pytest -m slow): a fast gait found by research/walk_search.py still walks."""
 
 import pytest
 
