@@ -43,7 +43,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from alliance.cli.options import perturbation_spec  # noqa: E402
-from alliance.cli.reflexes import reflex_flag  # noqa: E402
+from alliance.cli.reflexes import add_reflex_arguments, reflex_flag  # noqa: E402
 from alliance.errors import AllianceError  # noqa: E402
 from alliance.harness import BatchEvaluator, make_executor  # noqa: E402
 from alliance.walk.task import REFLEX_GAINS, REFLEXES  # noqa: E402
@@ -111,15 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         default="balance",
         help="which reflex's gain --gains sets (default: balance, the forward one)",
     )
-    for key, reflex in REFLEX_GAINS.items():
-        parser.add_argument(
-            reflex_flag(key),
-            type=float,
-            default=None,
-            metavar="K",
-            help=f"the {reflex.name}'s gain, {reflex.unit}, in [0, {reflex.most:g}], held fixed while "
-            "another reflex is swept (default: 0)",
-        )
+    add_reflex_arguments(parser, default_help="held fixed while another reflex is swept; default: 0")
     parser.add_argument("--episodes", type=int, default=100, metavar="N", help="development episodes (default: 100)")
     parser.add_argument(
         "--perturb",

@@ -50,11 +50,11 @@ from typing import Any
 import numpy as np
 
 from alliance.cli.options import perturbation_spec
-from alliance.cli.reflexes import reflex_flag
+from alliance.cli.reflexes import add_reflex_arguments, reflex_flag
 from alliance.errors import AllianceError
 from alliance.harness import BatchEvaluator, SQLiteStorage, make_executor
 from alliance.walk import WalkTask
-from alliance.walk.task import REFLEX_GAINS, REFLEXES
+from alliance.walk.task import REFLEXES
 
 #: The reflexes whose gain the selection may set for every run (``--side-balance``, ``--side-step``).
 OVERRIDES = ("side_balance", "side_step")
@@ -200,16 +200,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--seed", type=int, default=1, help="seed of the (first stage's) selection episodes (default 1; training is 0)"
     )
-    for key in OVERRIDES:
-        reflex = REFLEX_GAINS[key]
-        parser.add_argument(
-            reflex_flag(key),
-            type=float,
-            default=None,
-            metavar="K",
-            help=f"select with the {reflex.name} at this gain ({reflex.unit}, in [0, "
-            f"{reflex.most:g}]), whatever the runs trained with (default: each run's own)",
-        )
+    add_reflex_arguments(
+        parser,
+        default_help="select with it at this gain, whatever the runs trained with; default: each run's own",
+        keys=OVERRIDES,
+    )
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: one per core)")
     parser.add_argument("--out", type=Path, help="write the Markdown table here too")
     parser.add_argument(

@@ -7,7 +7,7 @@ there is an option of ``alliance walk``, ``validate`` and ``optimize`` with noth
 from __future__ import annotations
 
 import argparse
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from alliance.walk.task import REFLEX_GAINS
@@ -25,7 +25,9 @@ def reflex_flag(key: str) -> str:
     return "--" + key.replace("_", "-")
 
 
-def add_reflex_arguments(group: Any, default: float | None = None, default_help: str | None = None) -> None:
+def add_reflex_arguments(
+    group: Any, default: float | None = None, default_help: str | None = None, keys: Sequence[str] | None = None
+) -> None:
     """Add an option per reflex gain of :data:`~alliance.walk.task.REFLEX_GAINS` (``--balance``, ``--side-balance``,
     ``--side-step``).
 
@@ -35,10 +37,12 @@ def add_reflex_arguments(group: Any, default: float | None = None, default_help:
             gait's own.
         default_help: What the help says of the default, with ``{key}`` for the gain's name in gait files;
             ``None``: the parameters file's or the preset's, else 0.
+        keys: The reflexes to add an option for (keys of :data:`~alliance.walk.task.REFLEX_GAINS`); ``None``: all.
     """
     if default_help is None:
         default_help = "default: the parameters file's \"{key}\" or the preset's, else 0: none"
-    for key, reflex in REFLEX_GAINS.items():
+    for key in REFLEX_GAINS if keys is None else keys:
+        reflex = REFLEX_GAINS[key]
         group.add_argument(
             reflex_flag(key),
             type=float,
