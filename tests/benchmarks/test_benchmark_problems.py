@@ -60,7 +60,7 @@ def test_unconstrained_optimum_is_off_centre(name):
 
 @pytest.mark.parametrize("name", list(PYMOO_NAMES))
 def test_cec2006_formulas_match_pymoo(name):
-    pytest.importorskip("pymoo")
+    pytest.importorskip("pymoo", reason="needs pymoo, of the test and bench extras: pip install -e '.[test]'")
     from pymoo.problems import get_problem
 
     spec = problems.get(name)

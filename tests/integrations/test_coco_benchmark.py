@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("cocoex")  # the bench extra: pip install -e ".[bench]"
+pytest.importorskip("cocoex", reason="needs the bench extra: pip install -e '.[bench]'")
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
