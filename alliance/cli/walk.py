@@ -29,7 +29,7 @@ EXAMPLES = (
     "alliance walk --preset balanced                  # with the balance reflex, at the preset's gain",
     "alliance walk --params 0.47 14 13.5 9 17 5 17 0 0.09 --plot walk.png",
     "alliance walk --params-file best.json --target 9 -6 --duration 10 --json",
-    "MUJOCO_GL=egl alliance walk --preset reference --video walk.mp4",
+    "alliance walk --preset reference --video walk.mp4   # no display needed: EGL or OSMesa is picked",
 )
 
 
@@ -80,11 +80,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_reflex_arguments(scenario)
     out = parser.add_argument_group("output")
     add_json_argument(out, "outcome (without the trajectory)")
-    add_plot_argument(out, "draw the trajectory on the field (the paper's figure 1)")
+    add_plot_argument(out, "draw the path on the field (the paper's figure 1), an arrow each second where it faced")
     out.add_argument(
         "--video",
         metavar="FILE.mp4",
-        help="render the episode offscreen to .mp4 (needs ffmpeg) or .gif (needs MUJOCO_GL=egl/osmesa)",
+        help="render the episode offscreen to .mp4 or .gif (without a display, EGL or OSMesa; MUJOCO_GL overrides)",
     )
     out.add_argument("--view", action="store_true", help="watch the episode in MuJoCo's interactive viewer")
     return parser

@@ -1,5 +1,16 @@
 """Seeing an episode: the trajectory on the field (the paper's figure 1), a video, the interactive viewer.
 
+The trajectory plot marks where the torso faces along its path: an arrow of :data:`HEADING_TICK_LENGTH` m at
+every :data:`HEADING_TICK_EVERY` s of the episode, along the heading θ at that time (from the trajectory's
+``(x, y, θ)`` rows, one per control step), so a gait that sidesteps shows arrows across its path.
+
+Videos render offscreen. MuJoCo picks its OpenGL backend from ``MUJOCO_GL`` once, when ``import mujoco`` runs
+(its ``__init__`` imports ``mujoco.rendering.classic.gl_context``, which binds ``GLContext`` then; unset means
+GLFW, which needs a display), and :class:`mujoco.Renderer` takes that binding each time one is made. So where
+``MUJOCO_GL`` is unset and Linux has no display, :func:`render_video` chooses before its first renderer
+(:func:`choose_gl_backend`: EGL, else OSMesa, each tried in a child process), sets ``MUJOCO_GL`` and has MuJoCo
+bind it again. A ``MUJOCO_GL`` of the user's own is always kept.
+
 Example:
     >>> import tempfile, os
     >>> task = WalkTask(duration=2.0)
@@ -11,23 +22,47 @@ Example:
 
 from __future__ import annotations
 
+import importlib
 import os
+import platform
 import shutil
 import subprocess
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from alliance.errors import ConfigError, RenderError
-from alliance.walk.gait import REFERENCE_GAIT
+from alliance.walk.gait import CONTROL_PERIOD, REFERENCE_GAIT
 from alliance.walk.task import WalkOutcome, WalkTask
 
-__all__ = ["draw_field", "plot_trajectory", "render_video", "view"]
+__all__ = [
+    "HEADING_TICK_EVERY",
+    "HEADING_TICK_LENGTH",
+    "OFFSCREEN_BACKENDS",
+    "HeadingTicks",
+    "choose_gl_backend",
+    "draw_field",
+    "draw_heading_ticks",
+    "heading_ticks",
+    "plot_trajectory",
+    "render_video",
+    "view",
+]
+
+#: Time between two heading ticks of a trajectory plot, s.
+HEADING_TICK_EVERY = 1.0
+#: Length of a heading tick on the field, m (about 16 pixels on the 20 m wide plot).
+HEADING_TICK_LENGTH = 0.5
+#: The offscreen backends tried, in order, where MUJOCO_GL is unset and there is no display: EGL (a GPU's, or
+#: Mesa's software one, in libegl1), then OSMesa (software, libosmesa6).
+OFFSCREEN_BACKENDS = ("egl", "osmesa")
 
 _GL_HELP = (
-    "set MUJOCO_GL=egl (GPU, needs libegl1) or MUJOCO_GL=osmesa (software, needs libosmesa6: "
-    "apt-get install libosmesa6) and try again"
+    "set MUJOCO_GL=egl (needs libegl1: a GPU's, or Mesa's in software) or MUJOCO_GL=osmesa (software, needs "
+    "libosmesa6: apt-get install libosmesa6) and try again"
 )
 
 
@@ -57,6 +92,107 @@ def draw_field(ax: Any, task: WalkTask) -> None:
     ax.set_xlabel("x (m)")
 
 
+@dataclass(frozen=True)
+class HeadingTicks:
+    """Where the torso faced along an episode's path, at regular times: what :func:`draw_heading_ticks` draws.
+
+    Attributes:
+        times: The simulated time of each tick, s, shape ``(n,)``.
+        positions: The torso's ``(x, y)`` on the ground then, m, shape ``(n, 2)``; each tick starts there.
+        directions: The unit vector ``(cos θ, sin θ)`` of its heading θ then, shape ``(n, 2)``; each tick points
+            that way.
+        length: The length of each tick on the field, m.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    directions: np.ndarray
+    length: float
+
+
+def heading_ticks(
+    trajectory: np.ndarray, *, every: float = HEADING_TICK_EVERY, length: float = HEADING_TICK_LENGTH
+) -> HeadingTicks:
+    """The heading ticks of a trajectory: one at the start and one every ``every`` seconds while it lasts.
+
+    Args:
+        trajectory: Torso ``(x, y, heading)`` rows, one at the start of every control step and one at the end
+            (:attr:`WalkOutcome.trajectory <alliance.walk.WalkOutcome.trajectory>`), m and rad.
+        every: Time between ticks, s (positive; rounded to whole control steps).
+        length: The ticks' length on the field, m (positive).
+
+    Returns:
+        The ticks.
+
+    Raises:
+        ConfigError: If ``every`` or ``length`` is not a positive number, or ``trajectory`` has not 3 columns.
+
+    Example:
+        >>> ticks = heading_ticks(WalkTask(duration=2.0).run(REFERENCE_GAIT).trajectory)
+        >>> ticks.times.tolist(), ticks.positions[0].tolist(), ticks.directions[0].tolist()
+        ([0.0, 1.0, 2.0], [-9.0, -6.0], [1.0, 0.0])
+    """
+    path = np.asarray(trajectory, dtype=float)
+    if path.ndim != 2 or path.shape[1] != 3:
+        raise ConfigError(f"a trajectory has rows (x, y, heading), got an array of shape {path.shape}")
+    for name, value in (("every", every), ("length", length)):
+        if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            raise ConfigError(f"heading ticks: {name} must be a positive number, got {value!r}")
+    stride = max(1, round(every / CONTROL_PERIOD))
+    rows = np.arange(0, len(path), stride)
+    return HeadingTicks(
+        times=np.round(rows * CONTROL_PERIOD, 10),
+        positions=path[rows, :2].copy(),
+        directions=np.column_stack([np.cos(path[rows, 2]), np.sin(path[rows, 2])]),
+        length=float(length),
+    )
+
+
+def draw_heading_ticks(
+    ax: Any,
+    trajectory: np.ndarray,
+    *,
+    color: str = "#1a1a1a",
+    label: str | None = "heading, every second",
+    every: float = HEADING_TICK_EVERY,
+    length: float = HEADING_TICK_LENGTH,
+) -> HeadingTicks:
+    """Draw arrows on a matplotlib ``ax`` where the torso faced along its path (:func:`heading_ticks`).
+
+    Args:
+        ax: The axes, in metres (:func:`draw_field`'s).
+        trajectory: Torso ``(x, y, heading)`` rows, one per control step and one at the end.
+        color: The arrows' colour.
+        label: Their legend entry; ``None`` for none.
+        every: Time between arrows, s.
+        length: Their length on the field, m.
+
+    Returns:
+        The ticks drawn.
+    """
+    ticks = heading_ticks(trajectory, every=every, length=length)
+    tips = ticks.directions * ticks.length
+    ax.quiver(
+        ticks.positions[:, 0],
+        ticks.positions[:, 1],
+        tips[:, 0],
+        tips[:, 1],
+        angles="xy",
+        scale_units="xy",
+        scale=1.0,
+        color=color,
+        width=0.004,
+        headwidth=4.0,
+        headlength=4.5,
+        headaxislength=4.0,
+        zorder=1.9,  # under the path's line: arrows along a forward path would hide it
+    )
+    if label:
+        # a quiver's own legend entry is a filled box; an arrow says what the marks are
+        ax.plot([], [], ls="", marker=r"$\rightarrow$", ms=11, color=color, label=label)
+    return ticks
+
+
 def plot_trajectory(
     task: WalkTask,
     outcome: WalkOutcome,
@@ -68,7 +204,8 @@ def plot_trajectory(
     color: str = "#c0392b",
     other_colors: Sequence[str] | None = None,
 ) -> str:
-    """Draw the torso's path on the 18 m × 12 m field with A, B and C marked, like the paper's figure 1.
+    """Draw the torso's path on the 18 m × 12 m field with A, B and C marked, like the paper's figure 1, with an
+    arrow every second where the torso faced (:func:`draw_heading_ticks`).
 
     Args:
         task: The task that produced the outcome (its start and target are drawn).
@@ -95,6 +232,7 @@ def plot_trajectory(
         ax.plot(other.trajectory[:, 0], other.trajectory[:, 1], lw=1.2, alpha=0.8, label=other_label, **style)
     traj = outcome.trajectory
     ax.plot(traj[:, 0], traj[:, 1], color=color, lw=2.0, label=label)
+    draw_heading_ticks(ax, traj)
     if outcome.fell:
         ax.plot(traj[-1, 0], traj[-1, 1], "x", color=color, ms=10, mew=2, label=f"fell at {outcome.fall_time:g} s")
     ax.set_ylabel("y (m)")
@@ -110,9 +248,100 @@ def plot_trajectory(
     return os.fspath(path)
 
 
+#: What a child process runs to learn whether a backend renders here: one small frame.
+_PROBE = (
+    "import mujoco\n"
+    "renderer = mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), height=16, width=16)\n"
+    "renderer.render()\n"
+    "renderer.close()\n"
+)
+
+
+def choose_gl_backend(
+    environ: Mapping[str, str],
+    system: str,
+    probe: Callable[[str], str | None],
+) -> str | None:
+    """The ``MUJOCO_GL`` that offscreen rendering should set here, or ``None`` to leave MuJoCo's own choice.
+
+    ``None`` where the user set ``MUJOCO_GL`` (theirs always wins), off Linux (macOS's CGL and Windows' WGL need
+    no display), or where Linux has a display (``DISPLAY`` or ``WAYLAND_DISPLAY``: MuJoCo's GLFW default works);
+    otherwise the first of :data:`OFFSCREEN_BACKENDS` (EGL, then OSMesa) that ``probe`` finds working.
+
+    Args:
+        environ: The environment (``os.environ``).
+        system: The operating system, as :func:`platform.system` names it (``"Linux"``, ...).
+        probe: Backend name -> ``None`` where it renders, else one line on why not.
+
+    Returns:
+        The backend to set, or ``None``.
+
+    Raises:
+        RenderError: Where none of the offscreen backends works (the message says what to install).
+
+    Example:
+        >>> choose_gl_backend({"DISPLAY": ":0"}, "Linux", lambda backend: None) is None
+        True
+        >>> choose_gl_backend({}, "Linux", lambda backend: None if backend == "osmesa" else "no libEGL")
+        'osmesa'
+    """
+    if environ.get("MUJOCO_GL", "").strip() or system != "Linux":
+        return None
+    if environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY"):
+        return None
+    why = []
+    for backend in OFFSCREEN_BACKENDS:
+        failure = probe(backend)
+        if failure is None:
+            return backend
+        why.append(f"{backend}: {failure}")
+    raise RenderError(
+        f"rendering without a display needs EGL or OSMesa, and neither works here ({'; '.join(why)}): "
+        "install libegl1 (apt-get install libegl1) or libosmesa6 (apt-get install libosmesa6), "
+        "or set MUJOCO_GL to a backend that works"
+    )
+
+
+def _probe(backend: str) -> str | None:
+    """Whether MuJoCo renders with ``MUJOCO_GL=backend``, tried in a child process: a backend that fails
+    leaves PyOpenGL bound to its platform for good, and a broken driver may crash the process that tries."""
+    env = {**os.environ, "MUJOCO_GL": backend}
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120, check=False
+        )
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"the test render did not finish ({exc})"
+    if done.returncode == 0:
+        return None
+    lines = [line.strip() for line in done.stderr.splitlines() if line.strip()]
+    last = lines[-1] if lines else f"exit status {done.returncode}"
+    return last if len(last) <= 160 else last[:157] + "..."
+
+
+def _use_offscreen_gl() -> None:
+    """Choose the offscreen backend where there is no display and the user chose none, and have MuJoCo bind it
+    (it read ``MUJOCO_GL`` when it was imported: see the module's docstring)."""
+    backend = choose_gl_backend(os.environ, platform.system(), _probe)
+    if backend is None:
+        return
+    import mujoco
+
+    # mujoco.Renderer takes its GLContext from the module it imported gl_context as, when one is made
+    gl_context = getattr(sys.modules.get(mujoco.Renderer.__module__), "gl_context", None)
+    if gl_context is None:
+        raise RenderError(
+            f"this MuJoCo ({mujoco.__version__}) has no gl_context module beside its Renderer to bind "
+            f"MUJOCO_GL={backend} to; set MUJOCO_GL={backend} before starting Python"
+        )
+    os.environ["MUJOCO_GL"] = backend
+    importlib.reload(gl_context)  # it reads MUJOCO_GL again and binds that backend's GLContext
+
+
 def _renderer(model, width: int, height: int):
     import mujoco
 
+    _use_offscreen_gl()
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:  # no OpenGL context of any kind
@@ -131,8 +360,9 @@ def render_video(
 ) -> WalkOutcome:
     """Render an episode offscreen with MuJoCo's renderer, following the robot, into an MP4 or GIF file.
 
-    MP4 frames are piped to the ``ffmpeg`` program (or the one of ``imageio-ffmpeg`` if installed); a path
-    ending in ``.gif`` is written with Pillow instead (no ffmpeg needed).
+    MP4 frames are piped to the ``ffmpeg`` program on PATH, else to the one ``imageio-ffmpeg`` ships; a path
+    ending in ``.gif`` is written with Pillow instead (no ffmpeg needed). Without a display, and without a
+    ``MUJOCO_GL`` of the user's, it picks EGL or OSMesa itself (:func:`choose_gl_backend`).
 
     Args:
         task: The scenario.
@@ -146,7 +376,7 @@ def render_video(
         The episode's outcome (the same as :meth:`WalkTask.run` gives).
 
     Raises:
-        RenderError: Without an OpenGL backend (set ``MUJOCO_GL=egl`` or ``osmesa``) or without ffmpeg.
+        RenderError: Without a working OpenGL backend (the message says what to install) or without ffmpeg.
     """
     if fps <= 0 or 50 % fps:
         raise ConfigError(f"fps must divide the 50 Hz control rate (1, 2, 5, 10, 25 or 50), got {fps}")
@@ -224,6 +454,8 @@ def _render_gif(task: WalkTask, params: Any, path, *, fps: int, width: int, heig
 
 
 def _ffmpeg() -> str:
+    """The ffmpeg program: the one on PATH (the user's own build, with whatever codecs they chose), else the
+    one imageio-ffmpeg ships (a dependency, so that MP4 works from a plain pip install)."""
     found = shutil.which("ffmpeg")
     if found:
         return found
@@ -231,9 +463,10 @@ def _ffmpeg() -> str:
         import imageio_ffmpeg
 
         return imageio_ffmpeg.get_ffmpeg_exe()
-    except ImportError:
+    except (ImportError, RuntimeError) as exc:  # not installed, or installed without a binary for this machine
         raise RenderError(
-            "writing MP4 needs ffmpeg: install it (apt-get install ffmpeg, or pip install imageio-ffmpeg), "
+            f"writing MP4 needs ffmpeg, and there is none on PATH nor from imageio-ffmpeg ({exc}): "
+            "pip install imageio-ffmpeg (a dependency of this package) or apt-get install ffmpeg, "
             "or ask for a .gif file instead"
         ) from None
 
