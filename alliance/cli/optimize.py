@@ -37,11 +37,13 @@ from alliance.cli.interrupts import report_interrupted
 from alliance.cli.options import (
     add_budget_argument,
     add_energy_limit_argument,
+    add_max_walk_angle_argument,
     add_perturb_argument,
     add_quiet_argument,
     add_seed_argument,
     check_budget_argument,
     check_energy_limit,
+    check_max_walk_angle_argument,
 )
 from alliance.cli.outputs import (
     check_output_file,
@@ -88,6 +90,7 @@ MAIN_ARGUMENTS = (
     "budget",
     "seed",
     "energy_limit",
+    "max_walk_angle",
     "workers",
     "dask",
     "db",
@@ -118,6 +121,7 @@ DESCRIPTION = (
 EXAMPLES = (
     "alliance optimize --budget 2000 --seed 0",
     "alliance optimize --budget 2000 --energy-limit 700 --output best-700.json",
+    "alliance optimize --budget 2000 --max-walk-angle 30     # a gait that walks where it faces",
     "alliance optimize --method cma --budget 1000 --start-from reference --option sigma0=0.1",
     "alliance optimize --episodes 16 --perturb default --objective cvar --fall-limit 0.1 --balance 0.2",
     "alliance optimize --dask local:4 --budget 3000",
@@ -143,6 +147,12 @@ def add_parser(subparsers: Any) -> None:
     add_seed_argument(opt, "the optimizer")
     add_energy_limit_argument(
         opt, "energy budget per episode in joules (with --episodes: of the mean episode; default: none, unconstrained)"
+    )
+    add_max_walk_angle_argument(
+        opt,
+        "hard limit on the walk angle, degrees in (0, 180]: the mean angle between where the robot walks and where "
+        "it faces, per second, weighted by the distance walked (180 if it walked less than 0.5 m; with --episodes: "
+        "over the K episodes, weighted by their paths); default: none",
     )
     robust = opt.add_argument_group(
         "robust gaits", "score each candidate over K perturbed episodes (the same K for every candidate)"
@@ -245,16 +255,30 @@ def parse_options(items: list[str]) -> dict[str, Any]:
 
 
 def default_name(
-    method: str, budget: int, seed: int, energy_limit: float | None, options: dict[str, Any], robust: str = ""
+    method: str,
+    budget: int,
+    seed: int,
+    energy_limit: float | None,
+    options: dict[str, Any],
+    robust: str = "",
+    max_walk_angle: float | None = None,
 ) -> str:
     """A run name derived from the settings, so that re-running a command resumes its run (``robust``: the
-    robust problem's settings, as :func:`robust_name` writes them)."""
+    robust problem's settings, as :func:`robust_name` writes them; ``max_walk_angle``: the word ``a<DEG>`` after
+    the energy's).
+
+    Example:
+        >>> default_name("alliance", 300, 0, None, {}), default_name("cma", 300, 0, 700.0, {}, max_walk_angle=30.0)
+        ('alliance-b300-s0-free', 'cma-b300-s0-e700-a30')
+    """
     parts = [
         method.replace(":", "-"),
         f"b{budget}",
         f"s{seed}",
         f"e{energy_limit:g}" if energy_limit is not None else "free",
     ]
+    if max_walk_angle is not None:
+        parts.append(f"a{max_walk_angle:g}")
     if robust:
         parts.append(robust)
     parts += [f"{k}{v}" for k, v in sorted(options.items())]
@@ -328,6 +352,7 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     """
     check_budget_argument(args.budget)
     check_energy_limit(args.energy_limit)
+    max_walk_angle = check_max_walk_angle_argument(args.max_walk_angle)
     if args.name is not None:
         check_new_name(args.name)
     options = parse_options(args.option)
@@ -352,13 +377,16 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
         cvar_level=args.cvar_level,
         fall_limit=args.fall_limit,
         verify_episodes=args.verify_episodes,
+        max_walk_angle=max_walk_angle,
     )
     check_executor_arguments(args)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
     reflexes = [f"{RUN_NAME_WORDS.get(key, key.replace('_', ''))}{gain:g}" for key, gain in gains.items() if gain]
     settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "", *reflexes]))
-    name = args.name or default_name(args.method, args.budget, args.seed, args.energy_limit, named, settings)
+    name = args.name or default_name(
+        args.method, args.budget, args.seed, args.energy_limit, named, settings, max_walk_angle=max_walk_angle
+    )
     check_new_name(name)
     output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
     return OptimizeRun(name, problem, plan, gains, robust, output)
@@ -379,6 +407,7 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
                 print(
                     f"run {run.name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
                     f"{f'energy limit {args.energy_limit:g} J' if args.energy_limit else 'no energy limit'}"
+                    f"{'' if args.max_walk_angle is None else f'; walk angle limit {args.max_walk_angle:g}°'}"
                     f"{'; ' + problem_summary(args) if run.robust else ''}"
                     f"{''.join('; ' + words for words in reflex_words(run.gains))}; "
                     f"{executor.description}",
@@ -426,6 +455,8 @@ def best_record(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome)
         **{k: info[k] for k in ("speed", "energy", "fell", "fall_time") if k in info},
     }
     record.update((key, gain) for key, gain in run.gains.items() if gain)
+    if args.max_walk_angle is not None:
+        record.update(max_walk_angle=args.max_walk_angle, walk_angle=info.get("walk_angle"))
     if run.robust:
         record.update(
             episodes=args.episodes,
@@ -459,6 +490,7 @@ def print_outcome(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcom
         )
         + (f", {'mean ' if robust else ''}speed {record['speed']:.3f} m/s" if "speed" in record else "")
         + (f", {'mean ' if robust else ''}energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
+        + (f", walk angle {record['walk_angle']:.1f}°" if record.get("walk_angle") is not None else "")
         + (
             f", fell in {round(record['fall_share'] * record['scored_on'])} of {record['scored_on']} episodes"
             if robust and record.get("fall_share") is not None
@@ -472,6 +504,8 @@ def print_outcome(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcom
     print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in record["params"].items()))
     path = shlex.quote(str(run.output))
     limit = "" if args.energy_limit is None else f" --energy-limit {args.energy_limit:g}"
+    if args.max_walk_angle is not None:
+        limit += f" --max-walk-angle {args.max_walk_angle:g}"
     print(f"wrote the best parameters to {run.output}")
     print(f"replay them:   alliance walk --params-file {path} --plot walk.png")
     print(f"validate them: alliance validate --params-file {path}{limit}")
@@ -487,10 +521,14 @@ def problem_summary(args: argparse.Namespace) -> str:
 
 
 def over_what(problem: Any, result: Any) -> str:
-    """Which limits an infeasible result is over, in words (a robust problem's fall limit is its last resource)."""
+    """Which limits an infeasible result is over, in words (the resources come in the order energy, falls, walk
+    angle, each when the problem has it)."""
+    function = problem.function
     names = ["the energy limit"] * problem.n_resources
-    if getattr(problem.function, "fall_limit", None) is not None:
-        names[-1] = "the fall limit"
+    if getattr(function, "walk_angle", False) or getattr(function, "max_walk_angle", None) is not None:
+        names[-1] = "the walk angle limit"
+    if getattr(function, "fall_limit", None) is not None:
+        names[1 if getattr(function, "energy_limit", None) is not None else 0] = "the fall limit"
     over = [n for n, used, limit in zip(names, result.resources, problem.resource_limits) if used > limit]
     return " and ".join(over) or "a limit"
 

@@ -1,7 +1,8 @@
 """Options that several subcommands take, each defined once, and the checks of budgets and energy limits.
 
 A word means one thing in every subcommand: ``--budget`` is the number of evaluations a run may spend,
-``--energy-limit`` the joules one episode may spend, ``--seed`` the seed of what the command draws,
+``--energy-limit`` the joules one episode may spend, ``--max-walk-angle`` the degrees its walk may be from where
+the robot faces, ``--seed`` the seed of what the command draws,
 ``--perturb`` the perturbation of the episodes, ``--duration`` an episode's length, ``--json`` the result as
 JSON on standard output, ``--plot`` a figure file, ``--quiet`` no progress display. The episodes a
 candidate is scored on in ``alliance optimize`` are ``--episodes``; the held-out episodes of ``alliance
@@ -16,6 +17,7 @@ from typing import Any
 
 from alliance.errors import ConfigError
 from alliance.optim._checks import check_budget, check_limit
+from alliance.walk.outcome import check_max_walk_angle
 from alliance.walk.perturb import PRESETS as PERTURBATION_PRESETS
 from alliance.walk.perturb import Perturbation
 
@@ -24,12 +26,14 @@ __all__ = [
     "add_duration_argument",
     "add_energy_limit_argument",
     "add_json_argument",
+    "add_max_walk_angle_argument",
     "add_perturb_argument",
     "add_plot_argument",
     "add_quiet_argument",
     "add_seed_argument",
     "check_budget_argument",
     "check_energy_limit",
+    "check_max_walk_angle_argument",
     "deprecated_alias",
     "energy_limit_or_auto",
     "option_name",
@@ -71,6 +75,25 @@ def check_energy_limit(limit: float | None) -> float | None:
         (700.0, None)
     """
     return None if limit is None else check_limit(limit, "--energy-limit", "joules")
+
+
+def add_max_walk_angle_argument(parser: Any, help: str) -> None:
+    """Add ``--max-walk-angle DEG``: the hard limit on the walk angle, the mean angle between where the robot
+    walks and where it faces (:attr:`WalkOutcome.walk_angle <alliance.walk.WalkOutcome.walk_angle>`)."""
+    parser.add_argument("--max-walk-angle", type=float, default=None, metavar="DEG", help=help)
+
+
+def check_max_walk_angle_argument(limit: float | None) -> float | None:
+    """``--max-walk-angle``, checked: a number of degrees in (0, 180] (or ``None``, no limit).
+
+    Raises:
+        ConfigError: If it is not in (0, 180] (NaN is not).
+
+    Example:
+        >>> check_max_walk_angle_argument(30.0), check_max_walk_angle_argument(None)
+        (30.0, None)
+    """
+    return None if limit is None else check_max_walk_angle(limit, "--max-walk-angle")
 
 
 def energy_limit_or_auto(text: str | None) -> float | str | None:

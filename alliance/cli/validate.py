@@ -14,10 +14,12 @@ from alliance.cli.options import (
     add_duration_argument,
     add_energy_limit_argument,
     add_json_argument,
+    add_max_walk_angle_argument,
     add_perturb_argument,
     add_plot_argument,
     add_seed_argument,
     check_energy_limit,
+    check_max_walk_angle_argument,
     deprecated_alias,
     option_name,
     warn_deprecated,
@@ -48,11 +50,17 @@ DESCRIPTION = (
     "With --energy-limit J (the limit the gait was optimized within), it also reports per step how many episodes "
     "spent more than J joules and the median energy, and counts an episode that fell, failed or spent more than J "
     "as outside the budget."
+    "\n\n"
+    "Every step reports the median walk angle: the mean angle between where the robot walked and where it faced, "
+    "per second, weighted by the distance (180 for an episode that moved less than 0.5 m). With --max-walk-angle "
+    "DEG (the limit the gait was optimized within), it also counts per step the episodes whose walk angle is over "
+    "DEG."
 )
 EXAMPLES = (
     "alliance validate --preset reference",
     "alliance validate --params-file best.json --held-out 100 --seed 0 --plot validate.png",
     "alliance validate --params-file best.json --energy-limit 700",
+    "alliance validate --params-file best.json --max-walk-angle 30",
     "alliance validate --params 0.47,14,13.5,9,17,5,17,0,0.09 --perturb start --json",
     'alliance validate --preset reference --perturb \'{"push": 2.0, "friction": true}\' --timesteps 0.002',
 )
@@ -104,6 +112,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "energy budget per episode in joules: count per physics step the episodes "
         "over it, and those that fell, failed or went over it (default: none)",
     )
+    add_max_walk_angle_argument(
+        episodes,
+        "limit on the walk angle, degrees in (0, 180]: count per physics step the episodes over it (default: none)",
+    )
     add_executor_arguments(parser, "episode")
     out = parser.add_argument_group("output")
     add_json_argument(out, "report (every episode, no trajectories)")
@@ -119,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
     energy_limit = check_energy_limit(args.energy_limit)
+    max_walk_angle = check_max_walk_angle_argument(args.max_walk_angle)
     perturbation = Perturbation.parse(args.perturb)
     task = WalkTask(duration=args.duration, reflexes=gait.gains)
     if args.plot:
@@ -135,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
                 timesteps=args.timesteps,
                 task=task,
                 energy_limit=energy_limit,
+                max_walk_angle=max_walk_angle,
                 map_episodes=episode_map(executor),
                 on_episode=None if bar is None else (lambda _: bar.update()),
             )
@@ -194,6 +208,9 @@ _LABELS = (
     "simulator failures",
 )
 _BUDGET_LABELS = ("energy (median)", "over {limit:g} J", "fell, failed or over (95%)")
+#: The row of the walk angle, and with a limit (``{limit}`` its degrees) the row of the episodes over it.
+_ANGLE_LABEL = "walk angle (median)"
+_ANGLE_LIMIT_LABEL = "walk angle over {limit:g}°"
 
 
 def _rows(s: TimestepSummary) -> list[str]:
@@ -221,6 +238,9 @@ def _rows(s: TimestepSummary) -> list[str]:
             f"{s.over_energy_limit}/{s.episodes - s.failures}",
             _share(s.outside_budget, s.episodes, s.outside_budget_share, s.outside_budget_interval),
         ]
+    rows.append(_fmt(s.walk_angle_median, ".1f", "°"))
+    if s.max_walk_angle is not None:
+        rows.append(f"{s.over_walk_angle}/{s.episodes - s.failures}")
     return rows
 
 
@@ -241,6 +261,10 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
     if report.energy_limit is not None:
         print(f"energy limit: {report.energy_limit:g} J per episode")
         labels += [label.format(limit=report.energy_limit) for label in _BUDGET_LABELS]
+    labels.append(_ANGLE_LABEL)
+    if report.max_walk_angle is not None:
+        print(f"walk angle limit: {report.max_walk_angle:g}° per episode")
+        labels.append(_ANGLE_LIMIT_LABEL.format(limit=report.max_walk_angle))
     columns = [_rows(s) for s in report.summaries]
     steps = [f"{s.timestep * 1000:g} ms" for s in report.summaries]
     widths = [max(len(step), *(len(c) for c in col)) for step, col in zip(steps, columns)]

@@ -18,6 +18,7 @@ from alliance.cli.parsing import add_command
 from alliance.cli.reflexes import add_reflex_arguments, reflex_words
 from alliance.errors import OutputError
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
+from alliance.walk.outcome import NOT_WALKED, WALK_ANGLE_MIN_PATH
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkOutcome, WalkTask
 
@@ -113,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         data["version"] = PROBLEM_VERSION
         data.update((key, task.reflexes.get(key, 0.0)) for key in REFLEX_GAINS)
         data["walk_direction"] = outcome.walk_direction
+        data["walk_angle"] = outcome.walk_angle
         print(json.dumps(data, indent=2))
     else:
         _print_outcome(task, gait.params, gait.source, outcome)
@@ -160,3 +162,10 @@ def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: Wa
     way = outcome.walk_direction
     if way is not None:
         print(f"walked:             {way:+.0f}° to its heading ({way_in_words(way)})")
+    path = outcome.walk_path
+    if path < WALK_ANGLE_MIN_PATH:
+        print(
+            f"walk angle:         {NOT_WALKED:g}° (it moved {path:.2f} m, less than the {WALK_ANGLE_MIN_PATH:g} m of a walk)"
+        )
+    else:
+        print(f"walk angle:         {outcome.walk_angle:.1f}° from where it faced (mean per second, over {path:.1f} m)")

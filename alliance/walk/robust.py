@@ -10,17 +10,25 @@ so every candidate of a search meets the same K episodes (common random numbers)
 deterministic function of x, and a resumed run is served exactly what it recorded. These training seeds lie in
 [0, 2⁶²); held-out validation (:mod:`alliance.walk.validate`) draws its seeds from outside that range.
 
-With d_j the final distance to the target of episode j, e_j its energy and f_j ∈ {0, 1} whether it fell:
+With d_j the final distance to the target of episode j, e_j its energy, f_j ∈ {0, 1} whether it fell, and a_j
+its walk angle over the path P_j its torso walked (:attr:`WalkOutcome.walk_angle
+<alliance.walk.WalkOutcome.walk_angle>` and ``walk_path``):
 
 - **objective** ``"mean"``: (1/K) Σ_j d_j; ``"worst"``: max_j d_j; ``"cvar"``: the conditional value at risk
   at level α (``cvar_level``, default 0.25) of the distance, the mean of its worst ⌈α·K⌉ values
   (α = 1 is the mean, α → 0 the worst);
 - **resources**, in this order, each only when its limit is given: the mean energy (1/K) Σ_j e_j ≤
-  ``energy_limit`` J, and the share of falls (1/K) Σ_j f_j ≤ ``fall_limit`` (a hard limit, as the energy is;
-  the Alliance Algorithm treats it natively);
+  ``energy_limit`` J, the share of falls (1/K) Σ_j f_j ≤ ``fall_limit`` (a hard limit, as the energy is;
+  the Alliance Algorithm treats it natively), and the walk angle over the episodes, their mean weighted by the
+  path each walked, Σ_j P_j·a_j / Σ_j P_j ≤ ``max_walk_angle`` degrees (180 when no episode moved): the
+  windows of all K episodes pooled as one walk, each episode's own weighted by its distance, so that an
+  episode that fell at once weighs what it walked, not a K-th of the mean (an episode that did not walk
+  counts its short path at 180°);
 - **info**: ``speed`` (the mean speed), ``energy`` (the mean energy), ``joint_energy`` (the mean per joint),
   ``fall_share``, ``fell`` (whether any episode fell), ``fall_time`` (the earliest fall, s, or ``None``) and
-  ``episodes``, one entry per episode: ``seed``, ``distance``, ``speed``, ``energy``, ``fell``, ``fall_time``.
+  ``episodes``, one entry per episode: ``seed``, ``distance``, ``speed``, ``energy``, ``fell``, ``fall_time``;
+  with ``max_walk_angle``, also ``walk_angle`` (over the episodes) and each episode's ``walk_angle`` and
+  ``walk_path``.
 
 An episode that diverges makes the candidate's evaluation failed, with the episode and its seed in the message.
 
@@ -67,11 +75,11 @@ import numpy as np
 from alliance.errors import ConfigError
 from alliance.optim._checks import check_limit
 from alliance.optim.problem import Evaluation
-from alliance.walk.outcome import SimulationDiverged
+from alliance.walk.outcome import NOT_WALKED, SimulationDiverged, check_max_walk_angle, walk_angle_tag
 from alliance.walk.perturb import DEFAULT, Perturbation
 from alliance.walk.robot import JOINT_NAMES
 
-__all__ = ["MAX_EPISODES", "OBJECTIVES", "SEED_STRIDE", "RobustWalkEvaluator", "episode_seeds"]
+__all__ = ["MAX_EPISODES", "OBJECTIVES", "SEED_STRIDE", "RobustWalkEvaluator", "episode_seeds", "walk_angle_over"]
 
 #: The robust objectives over the K episodes' final distances.
 OBJECTIVES = ("mean", "cvar", "worst")
@@ -90,6 +98,20 @@ def episode_seeds(seed: int, episodes: int) -> tuple[int, ...]:
         ((0, 1, 2), (65536, 65537))
     """
     return tuple(seed * SEED_STRIDE + j for j in range(episodes))
+
+
+def walk_angle_over(episodes: Sequence[dict[str, Any]]) -> float:
+    """The walk angle over episodes, each a dict with its ``walk_angle`` and ``walk_path``: their mean weighted
+    by the path, Σ_j P_j·a_j / Σ_j P_j, degrees; 180 (:data:`~alliance.walk.outcome.NOT_WALKED`) when none moved.
+
+    Example:
+        >>> walk_angle_over([{"walk_angle": 10.0, "walk_path": 9.0}, {"walk_angle": 180.0, "walk_path": 1.0}])
+        27.0
+    """
+    path = sum(float(e["walk_path"]) for e in episodes)
+    if not path > 0.0:
+        return NOT_WALKED
+    return sum(float(e["walk_angle"]) * float(e["walk_path"]) for e in episodes) / path
 
 
 def _check_count(value: Any, name: str, low: int, high: int) -> int:
@@ -123,6 +145,7 @@ class RobustWalkEvaluator:
         fall_limit: The limit on the share of episodes that fall, in [0, 1], or ``None``.
         verify_episodes: M, the episodes more for a candidate within the limits on its K (0: none); needs a
             limit, and K + M ≤ :data:`MAX_EPISODES`.
+        max_walk_angle: The limit on the walk angle over the episodes, degrees in (0, 180], or ``None``.
 
     Raises:
         ConfigError: On a setting out of its range.
@@ -137,6 +160,7 @@ class RobustWalkEvaluator:
     energy_limit: float | None = None
     fall_limit: float | None = None
     verify_episodes: int = 0
+    max_walk_angle: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "episodes", _check_count(self.episodes, "episodes", 1, MAX_EPISODES))
@@ -152,18 +176,20 @@ class RobustWalkEvaluator:
             object.__setattr__(self, "energy_limit", check_limit(self.energy_limit, "energy_limit", "joules"))
         if self.fall_limit is not None:
             object.__setattr__(self, "fall_limit", _check_share(self.fall_limit, "fall_limit"))
+        if self.max_walk_angle is not None:
+            object.__setattr__(self, "max_walk_angle", check_max_walk_angle(self.max_walk_angle))
         verify = _check_count(self.verify_episodes, "verify_episodes", 0, MAX_EPISODES - self.episodes)
         if verify and not self.resource_limits:
             raise ConfigError(
-                f"verify_episodes={verify} needs a fall_limit or an energy_limit: only a candidate within the "
-                "limits on its training episodes is verified on more"
+                f"verify_episodes={verify} needs a fall_limit or an energy_limit (or a max_walk_angle): only a "
+                "candidate within the limits on its training episodes is verified on more"
             )
         object.__setattr__(self, "verify_episodes", verify)
 
     @property
     def resource_limits(self) -> tuple[float, ...]:
-        """The limits of the resources, in order: mean energy, share of falls (each when given)."""
-        return tuple(v for v in (self.energy_limit, self.fall_limit) if v is not None)
+        """The limits of the resources, in order: mean energy, share of falls, walk angle (each when given)."""
+        return tuple(v for v in (self.energy_limit, self.fall_limit, self.max_walk_angle) if v is not None)
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -185,6 +211,8 @@ class RobustWalkEvaluator:
             tag += ";falls"
         if self.verify_episodes:
             tag += f";verify={self.verify_episodes}"
+        if self.max_walk_angle is not None:
+            tag += walk_angle_tag(self.max_walk_angle)
         return tag
 
     def piece(self, x: Sequence[float], j: int) -> dict[str, Any]:
@@ -194,7 +222,7 @@ class RobustWalkEvaluator:
             outcome = self.task.episode(x, self.perturbation, seed)
         except SimulationDiverged as exc:
             return {"seed": seed, "diverged": str(exc)}
-        return {
+        piece = {
             "seed": seed,
             "distance": outcome.distance,
             "speed": outcome.speed,
@@ -203,6 +231,9 @@ class RobustWalkEvaluator:
             "fell": outcome.fell,
             "fall_time": outcome.fall_time,
         }
+        if self.max_walk_angle is not None:  # only then: the records of a problem without it stay as they were
+            piece.update(walk_angle=outcome.walk_angle, walk_path=outcome.walk_path)
+        return piece
 
     def more_pieces(self, x: Sequence[float], pieces: Sequence[dict[str, Any]]) -> int:
         """How many episodes candidate x needs after ``pieces``: M after K within the limits, else 0."""
@@ -218,8 +249,12 @@ class RobustWalkEvaluator:
         """The mean energy, the share of falls, and the resources (those of them that have a limit)."""
         energy = float(np.mean([p["energy"] for p in pieces]))
         fall_share = sum(bool(p["fell"]) for p in pieces) / len(pieces)
-        limited = ((energy, self.energy_limit), (fall_share, self.fall_limit))
-        return energy, fall_share, [v for v, limit in limited if limit is not None]
+        resources = [
+            v for v, limit in ((energy, self.energy_limit), (fall_share, self.fall_limit)) if limit is not None
+        ]
+        if self.max_walk_angle is not None:
+            resources.append(walk_angle_over(pieces))
+        return energy, fall_share, resources
 
     def join(self, x: Sequence[float], pieces: Sequence[dict[str, Any]]) -> Evaluation:
         """The evaluation of candidate x from its K (or K + M) episodes' pieces, in episode order."""
@@ -258,6 +293,8 @@ class RobustWalkEvaluator:
         }
         if self.verify_episodes:
             info["verified"] = verified
+        if self.max_walk_angle is not None:
+            info["walk_angle"] = resources[-1]
         return Evaluation(objective, tuple(resources), info=info)
 
     def __call__(self, x: Sequence[float]) -> Evaluation:

@@ -22,6 +22,10 @@ q_{k+1} = q_k + h·ω_{k+1}), so that each term is exactly the absolute work |τ
 the nominal pose) or the torso is tilted more than :data:`FALL_TILT` (60°) from upright, checked at every
 control step. The distance is then taken where the robot fell.
 
+**Walk angle**: the mean absolute angle between where the torso moved and where it faced, per second of the
+trajectory, weighted by the distance moved (formula in :mod:`alliance.walk.outcome`; 180° for a robot that did
+not walk 0.5 m): :attr:`WalkOutcome.walk_angle`, and with ``max_walk_angle`` a resource of :meth:`WalkTask.problem`.
+
 **Divergence**: a NaN in the state or a MuJoCo instability warning raises :class:`SimulationDiverged`; as a
 problem, it is a failed evaluation with the message.
 
@@ -65,7 +69,7 @@ from alliance.walk.gait import (
     Gait,
     check_params,
 )
-from alliance.walk.outcome import SimulationDiverged, WalkOutcome
+from alliance.walk.outcome import SimulationDiverged, WalkOutcome, check_max_walk_angle, walk_angle_tag
 from alliance.walk.perturb import _PUSH_TICKS, Perturbation, PerturbationSample
 from alliance.walk.reflexes import (
     MAX_BALANCE,
@@ -454,15 +458,21 @@ class WalkTask:
         cvar_level: float = 0.25,
         fall_limit: float | None = None,
         verify_episodes: int = 0,
+        max_walk_angle: float | None = None,
     ) -> Problem:
-        """The task as a problem: minimize the final distance, optionally with an energy limit (J).
+        """The task as a problem: minimize the final distance, optionally with an energy limit (J) and a limit on
+        the walk angle (degrees).
 
         With the defaults it is the paper's problem, one unperturbed episode per candidate. Any of
         ``episodes`` > 1, a ``perturbation``, an ``objective`` other than the mean or a ``fall_limit`` makes it
         a robust problem (:mod:`alliance.walk.robust`): each candidate scored over the same K perturbed
         episodes, the energy resource their mean energy, and with ``fall_limit`` the share of episodes that
         fall a second resource with that limit. With ``verify_episodes`` M, a candidate within the limits on
-        its K episodes is scored on M more, and judged on all K + M.
+        its K episodes is scored on M more, and judged on all K + M. With ``max_walk_angle``, the walk angle
+        (:attr:`WalkOutcome.walk_angle`; a robust problem: the mean over its episodes, weighted by the path each
+        walked, :mod:`alliance.walk.robust`) is a resource with that limit, after the others, and the problem's
+        version ends with ``;max_walk_angle=<limit>``; without it, the problem is the one it was before the walk
+        angle existed, its version too.
 
         Args:
             energy_limit: Upper limit on the episode's energy (a robust problem: the mean energy), J; ``None``
@@ -475,11 +485,13 @@ class WalkTask:
             cvar_level: Share of the worst episodes the CVaR averages, in (0, 1].
             fall_limit: Upper limit on the share of the K episodes that fall, in [0, 1]; ``None`` for none.
             verify_episodes: M, the episodes more for a candidate within the limits on its K (0: none).
+            max_walk_angle: Upper limit on the walk angle, degrees in (0, 180]; ``None`` for none (no resource).
 
         Returns:
             An :class:`alliance.Problem` named ``"walk"`` over the 9 gait parameters; its evaluations carry
             ``speed``, ``energy``, ``joint_energy`` (joint name -> J), ``fell``, ``fall_time`` and
-            ``sim_time`` in ``info`` (a robust problem: see :mod:`alliance.walk.robust`).
+            ``sim_time`` in ``info``, and with ``max_walk_angle`` ``walk_angle`` (a robust problem: see
+            :mod:`alliance.walk.robust`).
 
         Raises:
             ConfigError: If a limit, count, seed, objective or perturbation is malformed.
@@ -492,10 +504,15 @@ class WalkTask:
             (0.1,)
             >>> WalkTask(duration=1.0).problem(episodes=16, fall_limit=0.02, verify_episodes=48).function.seeds[-1]
             63
+            >>> p = WalkTask(duration=2.0).problem(max_walk_angle=30.0)
+            >>> p.resource_limits, p.version.endswith(";max_walk_angle=30")
+            ((30.0,), True)
         """
         limits: tuple[float, ...] = ()
         if energy_limit is not None:
             limits = (check_limit(energy_limit, "energy_limit", "joules"),)
+        if max_walk_angle is not None:
+            max_walk_angle = check_max_walk_angle(max_walk_angle, "max_walk_angle")
         if isinstance(episodes, bool):
             raise ConfigError(f"episodes must be a whole number in [1, 65536], got {episodes!r}")
         robust = (
@@ -506,8 +523,11 @@ class WalkTask:
             or verify_episodes != 0
         )
         if not robust:
-            function: Any = WalkEvaluator(self, constrained=bool(limits))
+            function: Any = WalkEvaluator(self, constrained=bool(limits), walk_angle=max_walk_angle is not None)
             tag = ""
+            if max_walk_angle is not None:
+                limits += (max_walk_angle,)
+                tag = walk_angle_tag(max_walk_angle)
         else:
             function = RobustWalkEvaluator(
                 self,
@@ -519,6 +539,7 @@ class WalkTask:
                 energy_limit=energy_limit,
                 fall_limit=fall_limit,
                 verify_episodes=verify_episodes,
+                max_walk_angle=max_walk_angle,
             )
             limits = function.resource_limits
             tag = function.version_tag
@@ -549,13 +570,19 @@ class WalkEvaluator:
     """The picklable evaluation function of :meth:`WalkTask.problem` (holds only the task's settings).
 
     Each process builds and caches its own model on the first call.
+
+    Attributes:
+        task: The scenario.
+        constrained: Whether the energy is a resource (the first).
+        walk_angle: Whether the walk angle is a resource (after the energy), and in ``info``.
     """
 
     task: WalkTask
     constrained: bool = False
+    walk_angle: bool = False
 
     def __call__(self, x: Sequence[float]) -> Evaluation:
-        n = 1 if self.constrained else 0
+        n = self.constrained + self.walk_angle
         try:
             outcome = self.task.run(x)
         except SimulationDiverged as exc:
@@ -568,7 +595,11 @@ class WalkEvaluator:
             "fall_time": outcome.fall_time,
             "sim_time": outcome.sim_time,
         }
-        resources = (outcome.energy,) if self.constrained else ()
+        resources: tuple[float, ...] = (outcome.energy,) if self.constrained else ()
+        if self.walk_angle:
+            angle = outcome.walk_angle
+            info["walk_angle"] = angle
+            resources += (angle,)
         return Evaluation(outcome.distance, resources, info=info)
 
 

@@ -49,6 +49,12 @@ summary also counts the episodes that spent more than J, gives the median energy
 budget* every episode that fell, failed or spent more than J, with its share and 95% Wilson interval: what
 "does my gait keep walking within my budget?" asks of each episode.
 
+**Walk angle.** Each summary gives the median walk angle of the episodes that did not fail (the mean angle
+between where the robot walked and where it faced, per second, weighted by the distance:
+:attr:`WalkOutcome.walk_angle <alliance.walk.WalkOutcome.walk_angle>`; 180° for one that walked less than
+0.5 m); given a limit (degrees, the one a gait was optimized within), it also counts the episodes whose walk
+angle is over it.
+
 **Where the episodes run.** Episode i is the point [i] of a one-variable :class:`~alliance.optim.Problem`;
 by default the points are evaluated one after another in this process. ``map_episodes(problem, points,
 on_result)`` runs them elsewhere: it returns the evaluations in the order of the points and calls
@@ -80,6 +86,7 @@ from alliance.errors import ConfigError
 from alliance.optim._checks import check_limit
 from alliance.optim.problem import Evaluation, Problem
 from alliance.walk.gait import PARAMETER_NAMES, check_params
+from alliance.walk.outcome import check_max_walk_angle
 from alliance.walk.perturb import (
     DEFAULT,
     PUSH_SECTORS,
@@ -167,6 +174,8 @@ class EpisodeResult:
             (−180, 180]: 0 forwards, 90 sideways to the left (:attr:`WalkOutcome.walk_direction
             <alliance.walk.WalkOutcome.walk_direction>`); it tells which push directions are along the
             gait's way. ``None`` when failed or when the torso did not move.
+        walk_angle: The mean absolute angle between where the torso moved and where it faced, degrees in
+            [0, 180] (:attr:`WalkOutcome.walk_angle <alliance.walk.WalkOutcome.walk_angle>`); ``None`` when failed.
         trajectory: Torso ``(x, y, heading)`` per control step, shape ``(n + 1, 3)`` (``None`` when failed).
     """
 
@@ -181,6 +190,7 @@ class EpisodeResult:
     push_time: float | None = None
     push_direction: float | None = None
     walk_direction: float | None = None
+    walk_angle: float | None = None
     trajectory: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -208,6 +218,7 @@ class EpisodeResult:
             "push_time": self.push_time,
             "push_direction": self.push_direction,
             "walk_direction": self.walk_direction,
+            "walk_angle": self.walk_angle,
         }
 
 
@@ -287,6 +298,9 @@ class TimestepSummary:
             falls and failures).
         outside_budget_share: ``outside_budget / N``.
         outside_budget_interval: Its 95% Wilson interval ``(low, high)``.
+        walk_angle_median: Median walk angle, degrees, over the episodes that did not fail (NaN when all failed).
+        max_walk_angle: The limit on the walk angle, degrees, or ``None`` (no limit).
+        over_walk_angle: Episodes (not failed) whose walk angle is over the limit (0 without one).
     """
 
     timestep: float
@@ -309,6 +323,9 @@ class TimestepSummary:
     outside_budget: int = 0
     outside_budget_share: float = 0.0
     outside_budget_interval: tuple[float, float] = (0.0, 1.0)
+    walk_angle_median: float = math.nan
+    max_walk_angle: float | None = None
+    over_walk_angle: int = 0
 
     @classmethod
     def of(
@@ -317,8 +334,10 @@ class TimestepSummary:
         results: Sequence[EpisodeResult],
         unperturbed: EpisodeResult,
         energy_limit: float | None = None,
+        max_walk_angle: float | None = None,
     ) -> TimestepSummary:
-        """Summarize the perturbed ``results`` of one physics step (``energy_limit``: J per episode, or ``None``)."""
+        """Summarize the perturbed ``results`` of one physics step (``energy_limit``: J per episode, or ``None``;
+        ``max_walk_angle``: degrees, or ``None``)."""
         n = len(results)
         done = [r for r in results if not r.failed]
         falls = sum(r.fell for r in done)
@@ -332,6 +351,7 @@ class TimestepSummary:
                 by_push[sector] = (sum(r.fell for r in group), len(group))
         over = [r for r in done if energy_limit is not None and r.energy > energy_limit]
         outside = falls + failures + sum(not r.fell for r in over)
+        angles = [r.walk_angle for r in done if r.walk_angle is not None]
         return cls(
             timestep=timestep,
             episodes=n,
@@ -353,10 +373,14 @@ class TimestepSummary:
             outside_budget=outside,
             outside_budget_share=outside / n,
             outside_budget_interval=_wilson(outside, n),
+            walk_angle_median=float(np.median(angles)) if angles else math.nan,
+            max_walk_angle=max_walk_angle,
+            over_walk_angle=0 if max_walk_angle is None else sum(a > max_walk_angle for a in angles),
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """As JSON-compatible data (the energy budget's counts only with an energy limit)."""
+        """As JSON-compatible data (the energy budget's counts only with an energy limit, the count over the walk
+        angle limit only with one)."""
         data = {
             "timestep": self.timestep,
             "episodes": self.episodes,
@@ -372,6 +396,7 @@ class TimestepSummary:
             "unperturbed": self.unperturbed.to_dict(),
             "falls_after_push": self.falls_after_push,
             "falls_by_push": {k: {"falls": f, "episodes": n} for k, (f, n) in self.falls_by_push.items()},
+            "walk_angle_median": None if math.isnan(self.walk_angle_median) else self.walk_angle_median,
         }
         if self.energy_limit is not None:
             data.update(
@@ -382,6 +407,8 @@ class TimestepSummary:
                 outside_budget_share=self.outside_budget_share,
                 outside_budget_interval=list(self.outside_budget_interval),
             )
+        if self.max_walk_angle is not None:
+            data.update(max_walk_angle=self.max_walk_angle, over_walk_angle=self.over_walk_angle)
         return data
 
 
@@ -400,6 +427,7 @@ class ValidationReport:
             :attr:`seeds`.
         seeds: The held-out perturbation seeds (:func:`held_out_seeds`).
         energy_limit: The energy limit, J per episode, the summaries count episodes over; ``None``: none.
+        max_walk_angle: The limit on the walk angle, degrees, the summaries count episodes over; ``None``: none.
     """
 
     params: tuple[float, ...]
@@ -411,6 +439,7 @@ class ValidationReport:
     results: tuple[EpisodeResult, ...] = field(repr=False)
     seeds: tuple[int, ...] = field(repr=False)
     energy_limit: float | None = None
+    max_walk_angle: float | None = None
 
     @property
     def episodes(self) -> int:
@@ -435,8 +464,10 @@ class ValidationReport:
 
     def to_dict(self) -> dict[str, Any]:
         """The report as JSON-compatible data: settings, summaries, every episode (without trajectories); the
-        energy limit only when there is one."""
+        energy limit and the walk angle limit only when there is one."""
         limit = {} if self.energy_limit is None else {"energy_limit": self.energy_limit}
+        if self.max_walk_angle is not None:
+            limit["max_walk_angle"] = self.max_walk_angle
         return {
             "version": PROBLEM_VERSION,
             "params": dict(zip(PARAMETER_NAMES, self.params)),
@@ -493,6 +524,7 @@ class _Episodes:
             push_time=push_time,
             push_direction=push_direction,
             walk_direction=outcome.walk_direction,
+            walk_angle=outcome.walk_angle,
             trajectory=outcome.trajectory,
         )
         return Evaluation(outcome.distance, (), info={"result": result})
@@ -546,6 +578,7 @@ def validate(
     timesteps: Sequence[float] = DEFAULT_TIMESTEPS,
     task: WalkTask | None = None,
     energy_limit: float | None = None,
+    max_walk_angle: float | None = None,
     map_episodes: MapEpisodes | None = None,
     on_episode: Callable[[EpisodeResult], None] | None = None,
 ) -> ValidationReport:
@@ -563,6 +596,8 @@ def validate(
         timesteps: The physics steps, s, each episode runs at (default 2 ms and 1 ms).
         task: The scenario (default: the paper's, ``WalkTask()``); its own physics step is replaced.
         energy_limit: Joules one episode may spend (the module docstring's energy budget), or ``None``.
+        max_walk_angle: Degrees in (0, 180] an episode's walk angle may reach (the summaries count the episodes
+            over it), or ``None``.
         map_episodes: How the episodes run (:data:`MapEpisodes`; default :func:`serial_map`, in this
             process); for example :func:`alliance.cli.executor.episode_map` of a process pool.
         on_episode: Called with each :class:`EpisodeResult` as it completes (completion order), for
@@ -573,8 +608,8 @@ def validate(
 
     Raises:
         ProblemError: On bad gait parameters.
-        ConfigError: On a bad number of episodes, seed, perturbation, physics step, task, energy limit or
-            ``map_episodes``.
+        ConfigError: On a bad number of episodes, seed, perturbation, physics step, task, energy limit, walk
+            angle limit or ``map_episodes``.
 
     Example:
         >>> from alliance.walk import REFERENCE_GAIT, WalkTask
@@ -595,6 +630,8 @@ def validate(
     steps = _check_timesteps(timesteps, task)
     if energy_limit is not None:
         energy_limit = check_limit(energy_limit, "energy_limit", "joules")
+    if max_walk_angle is not None:
+        max_walk_angle = check_max_walk_angle(max_walk_angle, "max_walk_angle")
     if map_episodes is None:
         map_episodes = serial_map
     if not callable(map_episodes):
@@ -615,9 +652,12 @@ def validate(
     results = [_result(job, e) for job, e in zip(jobs, evaluations)]
     unperturbed, perturbed = results[: len(steps)], results[len(steps) :]
     summaries = tuple(
-        TimestepSummary.of(h, perturbed[i * n : (i + 1) * n], unperturbed[i], energy_limit) for i, h in enumerate(steps)
+        TimestepSummary.of(h, perturbed[i * n : (i + 1) * n], unperturbed[i], energy_limit, max_walk_angle)
+        for i, h in enumerate(steps)
     )
-    return ValidationReport(x, perturbation, used_seed, steps, task, summaries, tuple(perturbed), seeds, energy_limit)
+    return ValidationReport(
+        x, perturbation, used_seed, steps, task, summaries, tuple(perturbed), seeds, energy_limit, max_walk_angle
+    )
 
 
 def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title: str | None = None) -> str:
