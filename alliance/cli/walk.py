@@ -18,7 +18,7 @@ from alliance.cli.parsing import add_command
 from alliance.cli.reflexes import add_reflex_arguments, reflex_words
 from alliance.errors import OutputError
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
-from alliance.walk.outcome import NOT_WALKED, WALK_ANGLE_MIN_PATH
+from alliance.walk.outcome import NOT_WALKED
 from alliance.walk.robot import DEFAULT_TIMESTEP
 from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkOutcome, WalkTask
 
@@ -163,9 +163,9 @@ def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: Wa
     if way is not None:
         print(f"walked:             {way:+.0f}° to its heading ({way_in_words(way)})")
     path = outcome.walk_path
-    if path < WALK_ANGLE_MIN_PATH:
+    if outcome.walk_angle == NOT_WALKED and path < outcome.walk_min_path:
         print(
-            f"walk angle:         {NOT_WALKED:g}° (it moved {path:.2f} m, less than the {WALK_ANGLE_MIN_PATH:g} m of a walk)"
+            f"walk angle:         {NOT_WALKED:g}° (it moved {path:.2f} m, less than the {outcome.walk_min_path:g} m of a walk)"
         )
     else:
         print(f"walk angle:         {outcome.walk_angle:.1f}° from where it faced (mean per second, over {path:.1f} m)")

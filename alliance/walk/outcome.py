@@ -12,7 +12,9 @@ the end or the fall). Window i, from control step a to b, has the torso's horizo
 Its angle is α_i = atan2(Δy_i, Δx_i) − φ_i, wrapped into (−180°, 180°] (0 forwards, 90 to the left: the sign of
 :attr:`WalkOutcome.walk_direction`), and ::
 
-    walk angle = Σ_i |α_i| · d_i / Σ_i d_i,      or 180° when the path P = Σ_i d_i < WALK_ANGLE_MIN_PATH (0.5 m)
+    walk angle = Σ_i |α_i| · d_i / Σ_i d_i,      or 180° when the path P = Σ_i d_i < v_min · T
+
+with v_min = :data:`WALK_ANGLE_MIN_SPEED` (0.025 m/s) and T the task's duration (0.5 m in the paper's 20 s).
 
 Weighted by the distance each window moved, so that standing, or the slow end of a walk, adds nothing spurious.
 Why a window of 1 s and not each control step: the torso sways sideways with every step, so the angle of each
@@ -25,10 +27,13 @@ full gait cycle (the period is at most 1 s), so a stride's sway cancels within i
 window to the next. Measured on the paper's scenario at 2 ms, 20 s.
 
 **A fallen robot** has the angle of what it walked before it fell (its last window ends at the fall, the fall's
-own movement in it). A robot whose path P is below :data:`WALK_ANGLE_MIN_PATH` (0.5 m: more than a fall alone
-moves the torso, whose centre is 0.36 m high, and less than any gait that walks a few seconds) has not walked,
-and its angle is :data:`NOT_WALKED`, 180°: under a limit, "walks where it faces" then asks that it walk, and a
-gait that falls at once or stands is outside the limit rather than at an angle drawn from how it fell. A fall
+own movement in it). A robot whose path P is below v_min · T has not walked, and its angle is
+:data:`NOT_WALKED`, 180°: under a limit, "walks where it faces" then asks that it walk, and a gait that falls at
+once or stands is outside the limit rather than at an angle drawn from how it fell. In the paper's 20 s, v_min · T
+is 0.5 m: more than a fall alone moves the torso's centre (0.36 m high at the nominal pose, 0.2 to 0.4 m of
+ground in the random gaits that fall within a second), and less than any gait that walks for a few seconds (the
+reference gait walks 8 m). It scales with the duration, so that a short episode (2 s: 5 cm) is judged on what
+it had the time to walk. A fall
 after a walk is not 180° itself: falls have their own price (the distance where it fell, and a robust
 problem's fall limit), and an angle limit that counted them again would be a second fall limit.
 """
@@ -48,7 +53,7 @@ from alliance.walk.robot import JOINT_NAMES
 
 __all__ = [
     "NOT_WALKED",
-    "WALK_ANGLE_MIN_PATH",
+    "WALK_ANGLE_MIN_SPEED",
     "WALK_ANGLE_WINDOW",
     "SimulationDiverged",
     "WalkOutcome",
@@ -58,8 +63,9 @@ __all__ = [
 
 #: The window of the walk angle, s (module docstring): 50 control steps.
 WALK_ANGLE_WINDOW = 1.0
-#: The shortest path, m, over which a robot has walked; below it its walk angle is :data:`NOT_WALKED`.
-WALK_ANGLE_MIN_PATH = 0.5
+#: The slowest mean speed along its path, m/s over the task's duration, at which a robot has walked; below it its
+#: walk angle is :data:`NOT_WALKED` (0.5 m in 20 s).
+WALK_ANGLE_MIN_SPEED = 0.025
 #: The walk angle of a robot that did not walk, degrees.
 NOT_WALKED = 180.0
 _WINDOW_TICKS = round(WALK_ANGLE_WINDOW / CONTROL_PERIOD)
@@ -123,6 +129,7 @@ class WalkOutcome:
             ``(n + 1, 3)``, m and rad (read-only).
         sim_time: Simulated time, s (the duration, or the fall time).
         initial_distance: Distance to the target at the start, m.
+        duration: The task's duration, s (a fall does not shorten it; 0 for an outcome made by hand).
         perturbation: The perturbation of the episode (:meth:`WalkTask.episode <alliance.walk.WalkTask.episode>`),
             ``None`` for :meth:`WalkTask.run <alliance.walk.WalkTask.run>`.
     """
@@ -136,6 +143,7 @@ class WalkOutcome:
     trajectory: np.ndarray = field(repr=False, compare=False)
     sim_time: float = 0.0
     initial_distance: float = 0.0
+    duration: float = 0.0
     perturbation: PerturbationSample | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -191,10 +199,15 @@ class WalkOutcome:
         return float(self.walk_windows[:, 1].sum())
 
     @property
+    def walk_min_path(self) -> float:
+        """The shortest path, m, over which the robot has walked: :data:`WALK_ANGLE_MIN_SPEED` × the duration."""
+        return WALK_ANGLE_MIN_SPEED * self.duration
+
+    @property
     def walk_angle(self) -> float:
         """The mean absolute angle between where the torso moved and where it faced, degrees in [0, 180]
         (module docstring): 0 walks where it faces, 90 sideways; :data:`NOT_WALKED` (180) when its path is
-        shorter than :data:`WALK_ANGLE_MIN_PATH`.
+        shorter than :attr:`walk_min_path`.
 
         Example:
             >>> from alliance.walk import REFERENCE_GAIT, WalkTask
@@ -203,7 +216,7 @@ class WalkOutcome:
         """
         windows = self.walk_windows
         path = float(windows[:, 1].sum())
-        if not path >= WALK_ANGLE_MIN_PATH:
+        if not (path > 0.0 and path >= self.walk_min_path):
             return NOT_WALKED
         return float(np.abs(windows[:, 0]) @ windows[:, 1] / path)
 

@@ -24,7 +24,7 @@ control step. The distance is then taken where the robot fell.
 
 **Walk angle**: the mean absolute angle between where the torso moved and where it faced, per second of the
 trajectory, weighted by the distance moved (formula in :mod:`alliance.walk.outcome`; 180° for a robot that did
-not walk 0.5 m): :attr:`WalkOutcome.walk_angle`, and with ``max_walk_angle`` a resource of :meth:`WalkTask.problem`.
+not walk 0.5 m in 20 s): :attr:`WalkOutcome.walk_angle`, and with ``max_walk_angle`` a resource of :meth:`WalkTask.problem`.
 
 **Divergence**: a NaN in the state or a MuJoCo instability warning raises :class:`SimulationDiverged`; as a
 problem, it is a failed evaluation with the message.
@@ -731,5 +731,6 @@ def _outcome(
         trajectory=path,
         sim_time=fall_time if fall_time is not None else round(task.n_control_steps * CONTROL_PERIOD, 10),
         initial_distance=initial,
+        duration=task.duration,
         perturbation=sample,
     )

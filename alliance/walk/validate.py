@@ -52,7 +52,7 @@ budget* every episode that fell, failed or spent more than J, with its share and
 **Walk angle.** Each summary gives the median walk angle of the episodes that did not fail (the mean angle
 between where the robot walked and where it faced, per second, weighted by the distance:
 :attr:`WalkOutcome.walk_angle <alliance.walk.WalkOutcome.walk_angle>`; 180° for one that walked less than
-0.5 m); given a limit (degrees, the one a gait was optimized within), it also counts the episodes whose walk
+0.5 m in 20 s); given a limit (degrees, the one a gait was optimized within), it also counts the episodes whose walk
 angle is over it.
 
 **Where the episodes run.** Episode i is the point [i] of a one-variable :class:`~alliance.optim.Problem`;
