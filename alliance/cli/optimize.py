@@ -150,9 +150,9 @@ def add_parser(subparsers: Any) -> None:
     )
     add_max_walk_angle_argument(
         opt,
-        "hard limit on the walk angle, degrees in (0, 180]: the mean angle between where the robot walks and where "
-        "it faces, per second, weighted by the distance walked (180 if it walked less than 0.5 m in 20 s; with --episodes: "
-        "over the K episodes, weighted by their paths); default: none",
+        "hard limit on the walk angle, degrees in (0, 180]: the mean angle between where the robot walks and "
+        "where it faces, per second, weighted by the distance walked (180 if it walked less than 0.5 m in 20 s; "
+        "with --episodes: over the K episodes, weighted by their paths); default: none",
     )
     robust = opt.add_argument_group(
         "robust gaits", "score each candidate over K perturbed episodes (the same K for every candidate)"

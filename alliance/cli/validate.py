@@ -52,9 +52,9 @@ DESCRIPTION = (
     "as outside the budget."
     "\n\n"
     "Every step reports the median walk angle: the mean angle between where the robot walked and where it faced, "
-    "per second, weighted by the distance (180 for an episode that moved less than 0.5 m in 20 s). With --max-walk-angle "
-    "DEG (the limit the gait was optimized within), it also counts per step the episodes whose walk angle is over "
-    "DEG."
+    "per second, weighted by the distance (180 for an episode that moved less than 0.5 m in 20 s). With "
+    "--max-walk-angle DEG (the limit the gait was optimized within), it also counts per step the episodes whose "
+    "walk angle is over DEG."
 )
 EXAMPLES = (
     "alliance validate --preset reference",

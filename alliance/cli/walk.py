@@ -162,10 +162,8 @@ def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: Wa
     way = outcome.walk_direction
     if way is not None:
         print(f"walked:             {way:+.0f}° to its heading ({way_in_words(way)})")
-    path = outcome.walk_path
-    if outcome.walk_angle == NOT_WALKED and path < outcome.walk_min_path:
-        print(
-            f"walk angle:         {NOT_WALKED:g}° (it moved {path:.2f} m, less than the {outcome.walk_min_path:g} m of a walk)"
-        )
+    path, shortest = outcome.walk_path, outcome.walk_min_path
+    if outcome.walk_angle == NOT_WALKED and path < shortest:
+        print(f"walk angle:         {NOT_WALKED:g}° (it moved {path:.2f} m, less than the {shortest:g} m of a walk)")
     else:
-        print(f"walk angle:         {outcome.walk_angle:.1f}° from where it faced (mean per second, over {path:.1f} m)")
+        print(f"walk angle:         {outcome.walk_angle:.1f}° from where it faced (per second, over {path:.1f} m)")

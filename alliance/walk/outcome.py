@@ -33,9 +33,9 @@ once or stands is outside the limit rather than at an angle drawn from how it fe
 is 0.5 m: more than a fall alone moves the torso's centre (0.36 m high at the nominal pose, 0.2 to 0.4 m of
 ground in the random gaits that fall within a second), and less than any gait that walks for a few seconds (the
 reference gait walks 8 m). It scales with the duration, so that a short episode (2 s: 5 cm) is judged on what
-it had the time to walk. A fall
-after a walk is not 180° itself: falls have their own price (the distance where it fell, and a robust
-problem's fall limit), and an angle limit that counted them again would be a second fall limit.
+it had the time to walk. A fall after a walk is not 180° itself: falls have their own price (the distance where
+it fell, and a robust problem's fall limit), and an angle limit that counted them again would be a second fall
+limit.
 """
 
 from __future__ import annotations

@@ -24,7 +24,8 @@ control step. The distance is then taken where the robot fell.
 
 **Walk angle**: the mean absolute angle between where the torso moved and where it faced, per second of the
 trajectory, weighted by the distance moved (formula in :mod:`alliance.walk.outcome`; 180° for a robot that did
-not walk 0.5 m in 20 s): :attr:`WalkOutcome.walk_angle`, and with ``max_walk_angle`` a resource of :meth:`WalkTask.problem`.
+not walk 0.5 m in 20 s): :attr:`WalkOutcome.walk_angle`, and with ``max_walk_angle`` a resource of
+:meth:`WalkTask.problem`.
 
 **Divergence**: a NaN in the state or a MuJoCo instability warning raises :class:`SimulationDiverged`; as a
 problem, it is a failed evaluation with the message.
