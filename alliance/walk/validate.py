@@ -679,7 +679,7 @@ def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title:
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    from alliance.walk.render import draw_field
+    from alliance.walk.render import draw_field, draw_heading_ticks
 
     k = len(report.summaries)
     fig, axes = plt.subplots(1, k, figsize=(6.4 * k, 5.0), squeeze=False)
@@ -695,6 +695,7 @@ def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title:
         base = summary.unperturbed
         if base.trajectory is not None:
             ax.plot(base.trajectory[:, 0], base.trajectory[:, 1], color="black", lw=1.8, label="unperturbed")
+            draw_heading_ticks(ax, base.trajectory)  # where the unperturbed robot faced, every second
         ax.plot([], [], color="#2e6fb5", lw=1, label="walked")
         ax.plot([], [], color="#c0392b", lw=1, label="fell")
         ax.legend(loc="center right", fontsize=8)
