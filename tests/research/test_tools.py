@@ -20,6 +20,7 @@ def test_the_research_folder_holds_the_tools():
         "aa_ablation",
         "balance_gain",
         "fork_runs",
+        "physics_convergence",
         "reselect_gaits",
         "robust_search",
         "validate_gaits",
