@@ -67,7 +67,7 @@ import numpy as np
 
 from alliance.cli.gaits import gait_gains
 from alliance.errors import AllianceError
-from alliance.walk import GAITS, PARAMETER_NAMES, WalkTask, check_params, named_gait
+from alliance.walk import GAITS, PARAMETER_BOUNDS, PARAMETER_NAMES, WalkTask, check_params, named_gait
 from alliance.walk.controller import POSITION_GAIN
 from alliance.walk.outcome import SimulationDiverged
 from alliance.walk.state import BipedState
@@ -427,6 +427,45 @@ def agrees(row: dict[str, Any], ref: dict[str, Any], tolerance: float) -> bool:
     return row["fell"] == ref["fell"] and abs(row["speed"] - ref["speed"]) <= tolerance
 
 
+def jittered(gait: GaitEntry, copy: int, scale: float) -> GaitEntry:
+    """Copy ``copy`` (1, 2, ...) of a gait with each parameter p made p·(1 + scale·u), u uniform in [−1, 1] drawn
+    from seed ``copy`` (the same for every gait), kept within the parameters' bounds.
+
+    Example:
+        >>> from alliance.walk import REFERENCE_GAIT
+        >>> g = GaitEntry("r", "preset", tuple(REFERENCE_GAIT), {})
+        >>> j = jittered(g, 1, 1e-6)
+        >>> j.label, max(abs(a / b - 1) for a, b in zip(j.params, g.params) if b) <= 1e-6
+        ('r ~1', True)
+    """
+    u = np.random.default_rng(copy).uniform(-1.0, 1.0, len(gait.params))
+    low, high = np.array(PARAMETER_BOUNDS).T
+    params = np.clip(np.array(gait.params) * (1.0 + scale * u), low, high)
+    source = f"{gait.label}, each parameter p·(1 + {scale:g}·u), u uniform in [-1, 1] from seed {copy}"
+    return GaitEntry(f"{gait.label} ~{copy}", source, tuple(float(v) for v in params), dict(gait.gains))
+
+
+def determinate(
+    runs: dict[tuple, dict[str, Any]],
+    gait: GaitEntry,
+    copies: int,
+    reference: tuple[Setting, float],
+    duration: float,
+    tolerance: float,
+) -> bool | None:
+    """Whether a gait's outcome is determined at the reference: every jittered copy agrees with the reference's
+    episode (``None`` without copies). A gait whose walk or fall turns on the sixth digit of its parameters has
+    no outcome any finer physics could converge to."""
+    if copies == 0:
+        return None
+    setting, step = reference
+    ref = runs[(gait.label, setting.label, step, duration)]
+    return all(
+        agrees(runs[(f"{gait.label} ~{j}", setting.label, step, duration)], ref, tolerance)
+        for j in range(1, copies + 1)
+    )
+
+
 def summarize(
     runs: dict[tuple, dict[str, Any]],
     gaits: Sequence[GaitEntry],
@@ -434,10 +473,13 @@ def summarize(
     reference: tuple[Setting, float],
     duration: float,
     tolerance: float,
+    copies: int = 0,
 ) -> list[dict[str, Any]]:
-    """Per setting and step: the gaits that agree with the reference, the speed differences and the cost."""
+    """Per setting and step: the gaits that agree with the reference (all of them, and those whose outcome is
+    determinate), the walks and falls it gets wrong, the speed and energy differences and the cost."""
     ref_setting, ref_step = reference
     refs = {g.label: runs[(g.label, ref_setting.label, ref_step, duration)] for g in gaits}
+    fixed = {g.label: determinate(runs, g, copies, reference, duration, tolerance) for g in gaits}
     today = [runs.get((g.label, "today", 2.0, duration)) for g in gaits]
     base = _cost([r for r in today if r is not None]) if all(r is not None for r in today) else None
     summary = []
@@ -446,26 +488,32 @@ def summarize(
         own = [runs[(g.label, setting.label, finest, duration)] for g in gaits]
         for step in steps:
             rows = [runs[(g.label, setting.label, step, duration)] for g in gaits]
-            pairs = [(r, refs[g.label]) for r, g in zip(rows, gaits)]
-            valid = [(r, f) for r, f in pairs if not (r["diverged"] or f["diverged"])]
-            dv = [abs(r["speed"] - f["speed"]) for r, f in valid]
+            pairs = [(r, refs[g.label], fixed[g.label]) for r, g in zip(rows, gaits)]
+            valid = [(r, f, d) for r, f, d in pairs if not (r["diverged"] or f["diverged"])]
+            dv = [abs(r["speed"] - f["speed"]) for r, f, d in valid if d is not False]
+            de = [abs(r["energy"] / f["energy"] - 1) for r, f, d in valid if not (r["fell"] or f["fell"])]
             cost = _cost(rows)
             summary.append(
                 {
                     "setting": setting.label,
                     "step_ms": step,
                     "gaits": len(gaits),
-                    "agree": sum(agrees(r, f, tolerance) for r, f in pairs),
+                    "agree": sum(agrees(r, f, tolerance) for r, f, _ in pairs),
+                    "determinate": sum(d is True for d in fixed.values()) if copies else None,
+                    "agree_determinate": sum(agrees(r, f, tolerance) for r, f, d in pairs if d) if copies else None,
+                    "walks_where_reference_falls": sum(f["fell"] and not r["fell"] for r, f, _ in valid),
+                    "falls_where_reference_walks": sum(r["fell"] and not f["fell"] for r, f, _ in valid),
+                    "walks": sum(not r["fell"] for r, _, _ in valid),
+                    "diverged": sum(bool(r["diverged"]) for r in rows),
+                    # over the determinate gaits (all, without copies): the others' speeds say nothing of the step
+                    "mean_abs_dspeed": float(np.mean(dv)) if dv else None,
+                    "max_abs_dspeed": float(np.max(dv)) if dv else None,
+                    "mean_rel_denergy": float(np.mean(de)) if de else None,
                     # the same setting at its finest step here: whether the step has converged for this setting
                     "own_finest_ms": finest if step != finest else None,
                     "agree_own_finest": sum(agrees(r, f, tolerance) for r, f in zip(rows, own))
                     if step != finest
                     else None,
-                    "same_fall": sum(r["fell"] == f["fell"] for r, f in valid),
-                    "walks": sum(not r["fell"] for r, _ in valid),
-                    "diverged": sum(bool(r["diverged"]) for r in rows),
-                    "mean_abs_dspeed": float(np.mean(dv)) if dv else None,
-                    "max_abs_dspeed": float(np.max(dv)) if dv else None,
                     "cpu_s_per_episode": cost,
                     "cpu_ratio": cost / base if base else None,
                 }
@@ -496,36 +544,51 @@ def gait_table(
     steps: Sequence[float],
     reference: tuple[Setting, float],
     duration: float,
+    tolerance: float,
+    copies: int = 0,
 ) -> str:
-    """Markdown: per gait, today's setting at each step and the reference (speed, energy, walk direction)."""
+    """Markdown: per gait, today's setting at each step and the reference (speed, energy, walk direction), and
+    how many of its jittered copies agree with the reference."""
     ref_setting, ref_step = reference
     head = [f"today, {s:g} ms" for s in steps] + [f"reference ({ref_setting.label}, {ref_step:g} ms)"]
+    if copies:
+        head.append("jittered copies that agree")
     lines = ["| gait | " + " | ".join(head) + " |", "|---|" + "---|" * len(head)]
     for g in gaits:
         cells = [_cell(runs.get((g.label, "today", s, duration))) for s in steps]
-        cells.append(_cell(runs.get((g.label, ref_setting.label, ref_step, duration))))
+        ref = runs[(g.label, ref_setting.label, ref_step, duration)]
+        cells.append(_cell(ref))
+        if copies:
+            copy_rows = [runs[(f"{g.label} ~{j}", ref_setting.label, ref_step, duration)] for j in range(1, copies + 1)]
+            agree = sum(agrees(r, ref, tolerance) for r in copy_rows)
+            cells.append(f"{agree}/{copies}" if agree == copies else f"**{agree}/{copies}**")
         lines.append(f"| {g.label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def setting_table(summary: Sequence[dict[str, Any]], tolerance: float) -> str:
     """Markdown: per setting and step, the agreement with the reference and the cost."""
+    determinate = summary[0]["determinate"] if summary else None
     lines = [
-        f"| setting | step | agree (same walk/fall, speed within {tolerance:g} m/s) | same walk/fall | walk | "
-        "mean abs Δspeed, m/s | max abs Δspeed, m/s | agree with its own finest step | CPU s per 20 s episode | "
-        "× today at 2 ms |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        f"| setting | step | agree (same walk/fall, speed within {tolerance:g} m/s) |"
+        + (f" agree, of the {determinate} determinate |" if determinate is not None else "")
+        + " walks where the reference falls | falls where it walks | mean abs Δspeed, m/s | max abs Δspeed, m/s |"
+        " mean abs Δenergy (both walk) | agree with its own finest step | CPU s per 20 s episode | × today at 2 ms |",
+        "|---|---|---|" + ("---|" if determinate is not None else "") + "---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         n = s["gaits"]
         mean = "–" if s["mean_abs_dspeed"] is None else f"{s['mean_abs_dspeed']:.3f}"
         most = "–" if s["max_abs_dspeed"] is None else f"{s['max_abs_dspeed']:.3f}"
+        energy = "–" if s["mean_rel_denergy"] is None else f"{100 * s['mean_rel_denergy']:.1f}%"
         ratio = "–" if s["cpu_ratio"] is None else f"{s['cpu_ratio']:.2f}"
         diverged = f" ({s['diverged']} diverged)" if s["diverged"] else ""
         own = "–" if s["own_finest_ms"] is None else f"{s['agree_own_finest']}/{n} (at {s['own_finest_ms']:g} ms)"
+        fixed = f" {s['agree_determinate']}/{s['determinate']} |" if determinate is not None else ""
         lines.append(
-            f"| {s['setting']} | {s['step_ms']:g} ms | {s['agree']}/{n}{diverged} | {s['same_fall']}/{n} | "
-            f"{s['walks']}/{n} | {mean} | {most} | {own} | {s['cpu_s_per_episode']:.2f} | {ratio} |"
+            f"| {s['setting']} | {s['step_ms']:g} ms | {s['agree']}/{n}{diverged} |{fixed} "
+            f"{s['walks_where_reference_falls']} | {s['falls_where_reference_walks']} | {mean} | {most} | {energy} | "
+            f"{own} | {s['cpu_s_per_episode']:.2f} | {ratio} |"
         )
     return "\n".join(lines)
 
@@ -572,6 +635,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--tolerance", type=float, default=0.05, help="speed difference that agrees, m/s (default: 0.05)"
     )
+    parser.add_argument(
+        "--jitter",
+        type=int,
+        default=4,
+        metavar="N",
+        help="copies of each gait, its parameters jittered by --jitter-scale, run at the reference: a gait is "
+        "determinate when all agree with it (default: 4; 0: none)",
+    )
+    parser.add_argument(
+        "--jitter-scale", type=float, default=1e-6, help="relative jitter of the parameters (default: 1e-6)"
+    )
     parser.add_argument("--json", metavar="FILE", help="write every episode and the summaries as JSON")
     parser.add_argument("--resume", action="store_true", help="with --json: keep the episodes FILE holds already")
     parser.add_argument("--write", metavar="FILE.md", help="write the tables as Markdown")
@@ -589,26 +663,34 @@ def main(argv: list[str] | None = None) -> int:
         reference = (ref_setting, ref_steps[0])
         plan = [(Setting(), steps)] + [parse_plan(text, setting_steps) for text in args.settings]
         gaits = load_gaits(args.gaits)
-        if not (math.isfinite(args.tolerance) and args.tolerance >= 0):
-            raise ValueError(f"--tolerance must be a number >= 0, got {args.tolerance}")
+        for name, value in (("--tolerance", args.tolerance), ("--jitter-scale", args.jitter_scale)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a number >= 0, got {value}")
+        if args.jitter < 0:
+            raise ValueError(f"--jitter must be >= 0, got {args.jitter}")
         WalkTask(duration=args.duration)
     except (ValueError, AllianceError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    copies = [jittered(g, j, args.jitter_scale) for g in gaits for j in range(1, args.jitter + 1)]
 
     runs: dict[tuple, dict[str, Any]] = {}
     if args.resume and args.json and Path(args.json).exists():
         saved = json.loads(Path(args.json).read_text(encoding="utf-8"))
         # an episode is kept only where its gait is still the same gait under the same label
-        same = {g.label for g in gaits if json.loads(json.dumps(dataclasses.asdict(g))) in saved.get("gait_list", [])}
+        known = saved.get("gait_list", []) + saved.get("jittered", [])
+        same = {g.label for g in gaits + copies if json.loads(json.dumps(dataclasses.asdict(g))) in known}
         runs = {_key(row): row for row in saved.get("runs", []) if row["gait"] in same}
-    measured = [(ref_setting, (reference[1],)), *plan]
+    measured = [(ref_setting, (reference[1],), gaits + copies), *((s, st, gaits) for s, st in plan)]
 
     def save() -> None:
         if not args.json:
             return
         done = all(
-            (g.label, s.label, step, args.duration) in runs for s, steps_ in measured for step in steps_ for g in gaits
+            (g.label, s.label, step, args.duration) in runs
+            for s, steps_, group in measured
+            for step in steps_
+            for g in group
         )
         out = {
             "tool": "research/physics_convergence.py",
@@ -619,16 +701,25 @@ def main(argv: list[str] | None = None) -> int:
             "duration": args.duration,
             "tolerance": args.tolerance,
             "reference": f"{ref_setting.label}@{reference[1]:g}",
+            "jitter": {"copies": args.jitter, "scale": args.jitter_scale},
             "gait_list": [dataclasses.asdict(g) for g in gaits],
-            "summary": summarize(runs, gaits, plan, reference, args.duration, args.tolerance) if done else None,
+            "jittered": [dataclasses.asdict(g) for g in copies],
+            "determinate": {
+                g.label: determinate(runs, g, args.jitter, reference, args.duration, args.tolerance) for g in gaits
+            }
+            if done
+            else None,
+            "summary": summarize(runs, gaits, plan, reference, args.duration, args.tolerance, args.jitter)
+            if done
+            else None,
             "runs": sorted(runs.values(), key=lambda r: (r["setting"], r["step_ms"], r["gait"])),
         }
         Path(args.json).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
 
     started = time.process_time()
-    for setting, steps_ in measured:
+    for setting, steps_, group in measured:
         for step in steps_:
-            for g in gaits:
+            for g in group:
                 key = (g.label, setting.label, step, args.duration)
                 if key not in runs:
                     runs[key] = run_episode(g, setting, step, args.duration)
@@ -638,13 +729,19 @@ def main(argv: list[str] | None = None) -> int:
             )
         save()
 
-    summary = summarize(runs, gaits, plan, reference, args.duration, args.tolerance)
+    summary = summarize(runs, gaits, plan, reference, args.duration, args.tolerance, args.jitter)
+    jitter = (
+        f" A gait is determinate when its {args.jitter} copies, each parameter p made p·(1 + {args.jitter_scale:g}·u), "
+        "all agree with it at the reference; the speed differences are over the determinate gaits."
+        if args.jitter
+        else ""
+    )
     text = (
         f"Machine: {machine()}; {len(gaits)} gaits, the paper's unperturbed {args.duration:g} s episode; CPU time "
         "of this process (time.process_time), on cores shared with other work: read the ratios.\n\n"
         "Today's setting at each step, and the reference (speed, energy, walk direction relative to heading):\n\n"
-        + gait_table(runs, gaits, steps, reference, args.duration)
-        + f"\n\nEach setting against the reference ({ref_setting.label} at {reference[1]:g} ms):\n\n"
+        + gait_table(runs, gaits, steps, reference, args.duration, args.tolerance, args.jitter)
+        + f"\n\nEach setting against the reference ({ref_setting.label} at {reference[1]:g} ms).{jitter}\n\n"
         + setting_table(summary, args.tolerance)
         + "\n"
     )

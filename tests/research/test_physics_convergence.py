@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import physics_convergence as pc
 
-from alliance.walk import REFERENCE_GAIT, WalkTask, named_gait
+from alliance.walk import PARAMETER_BOUNDS, REFERENCE_GAIT, WalkTask, named_gait
 from alliance.walk.robot import build_model
 
 
@@ -66,7 +66,7 @@ def test_the_motor_loop_s_callback_recovers_the_gait_s_targets():
 def test_the_tool_measures_the_gaits_and_counts_their_agreement(tmp_path, capsys):
     out, md = tmp_path / "convergence.json", tmp_path / "convergence.md"
     argv = ["--gaits", "reference", "stepping", "--duration", "1", "--steps", "2,1", "--json", str(out)]
-    argv += ["--reference", "cone=elliptic@0.5", "--settings", "motor=physics@2", "--write", str(md)]
+    argv += ["--reference", "cone=elliptic@0.5", "--settings", "motor=physics@2", "--write", str(md), "--jitter", "1"]
     assert pc.main(argv) == 0
     printed = capsys.readouterr().out
     assert printed == md.read_text()
@@ -75,7 +75,12 @@ def test_the_tool_measures_the_gaits_and_counts_their_agreement(tmp_path, capsys
     assert [g["label"] for g in saved["gait_list"]] == ["reference", "stepping"]
     assert saved["gait_list"][1]["gains"] == dict(named_gait("stepping").gains)
     runs = {(r["gait"], r["setting"], r["step_ms"]): r for r in saved["runs"]}
-    assert len(runs) == 2 * (1 + 2 + 1)
+    assert len(runs) == 2 * (1 + 2 + 1) + 2  # the reference, today at 2 steps, the setting; a jittered copy each
+    copy = runs[("stepping ~1", "cone=elliptic", 0.5)]
+    assert copy["distance"] != runs[("stepping", "cone=elliptic", 0.5)]["distance"]
+    ref = {g: runs[(g, "cone=elliptic", 0.5)] for g in ("reference", "stepping")}
+    fixed = {g: pc.agrees(runs[(f"{g} ~1", "cone=elliptic", 0.5)], ref[g], 0.05) for g in ref}
+    assert saved["determinate"] == fixed
     stepping = named_gait("stepping")
     direct = WalkTask(duration=1.0, timestep=0.001, reflexes=stepping.gains).run(stepping.params)
     row = runs[("stepping", "today", 1.0)]
@@ -89,7 +94,7 @@ def test_the_tool_measures_the_gaits_and_counts_their_agreement(tmp_path, capsys
             and abs(runs[(g, setting, step)]["speed"] - runs[(g, "cone=elliptic", 0.5)]["speed"]) <= 0.05
             for g in ("reference", "stepping")
         )
-        assert s["agree"] == agree and s["gaits"] == 2
+        assert s["agree"] == agree and s["gaits"] == 2 and s["determinate"] == sum(fixed.values())
     assert summary[("today", 2.0)]["cpu_ratio"] == pytest.approx(1.0)
     assert summary[("today", 2.0)]["own_finest_ms"] == 1.0 and summary[("today", 1.0)]["own_finest_ms"] is None
     assert "| reference | " in printed and "| motor=physics | 2 ms | " in printed
@@ -97,6 +102,17 @@ def test_the_tool_measures_the_gaits_and_counts_their_agreement(tmp_path, capsys
     # resumed, it runs nothing again: the episodes, CPU times included, are those saved
     assert pc.main([*argv, "--resume"]) == 0
     assert json.loads(out.read_text())["runs"] == saved["runs"]
+
+
+def test_a_jittered_copy_is_within_its_scale_and_the_bounds():
+    gait = pc.load_gaits(["reference"])[0]
+    copies = [pc.jittered(gait, j, 1e-6) for j in (1, 2)]
+    assert copies[0] == pc.jittered(gait, 1, 1e-6) and copies[0].params != copies[1].params
+    for copy in copies:
+        assert copy.gains == gait.gains and copy.label.startswith("reference ~")
+        assert all(abs(a - b) <= 1e-6 * abs(b) for a, b in zip(copy.params, gait.params))
+    edge = pc.GaitEntry("edge", "test", tuple(high for _, high in PARAMETER_BOUNDS), {})
+    assert all(v <= high for v, (_, high) in zip(pc.jittered(edge, 1, 0.1).params, PARAMETER_BOUNDS))
 
 
 def test_gait_files_of_both_kinds_are_read_with_their_gains(tmp_path):
