@@ -1,13 +1,14 @@
 """Where the walking task's physics converges: gaits re-simulated at finer steps and under other MuJoCo settings.
 
 Each gait (``--gaits``: ``presets`` for the reference gait and every named gait of
-:data:`alliance.walk.presets.GAITS`, one preset's name, a gait file of label -> ``{"params": [...], "balance":
-...}`` such as docs/research/data/fragility-gaits.json, or a parameters file such as ``alliance optimize``
-writes) runs the paper's unperturbed episode, ``WalkTask(timestep=T, reflexes=gains).run(params)`` with the
-gait's reflex gains, under each physics setting at each physics step T. An episode gives: walks or falls (and
-when), the distance to B, the speed, the motor energy, the walk direction relative to the heading
-(``WalkOutcome.walk_direction``) and its CPU seconds (``time.process_time``, this process only, so that other
-work on the machine's cores counts less; the ratio to today's setting is what to read).
+:data:`alliance.walk.presets.GAITS`, one preset's name, ``stand`` (the reference gait with ema 0, whose commands
+stay 0: it stands still, and a motor that chatters shows in its energy), a gait file of label -> ``{"params":
+[...], "balance": ...}`` such as docs/research/data/fragility-gaits.json, or a parameters file such as
+``alliance optimize`` writes, or this tool's JSON output, for its gaits again) runs the paper's unperturbed
+episode, ``WalkTask(timestep=T, reflexes=gains).run(params)`` with the gait's reflex gains, under each physics setting at each physics step T. An
+episode gives: walks or falls (and when), the distance to B, the speed, the motor energy, the walk direction
+relative to the heading (``WalkOutcome.walk_direction``) and its CPU seconds (``time.process_time``, this process
+only, so that other work on the machine's cores counts less; the ratio to today's setting is what to read).
 
 A **setting** is today's model (integrator ``implicitfast``, pyramidal friction cone, Newton solver with 20
 iterations and tolerance 1e-8, MuJoCo's default contact softness solref (0.02, 1) and solimp (0.9, 0.95, 0.001),
@@ -32,12 +33,17 @@ Python call per step is part of its cost. No problem, record or version string o
 
 A setting **agrees** with the reference (``--reference``, by default the finest: 0.25 ms, elliptic cone, 100
 iterations, tolerance 1e-10) on a gait when both walk or both fall and their speeds differ by at most
-``--tolerance`` (0.05 m/s). Per setting and step it reports how many gaits agree, the mean and largest speed
-difference, and the cost: CPU seconds per 20 s of simulated time (the episodes' CPU time over their simulated
-time, falls included), and its ratio to today's setting at 2 ms.
+``--tolerance`` (0.05 m/s). A gait is **determinate** when ``--jitter`` copies of it (4), each parameter p made
+p·(1 + 10⁻⁶·u) with u uniform in [−1, 1], all agree with it at the reference: a gait whose walk or fall turns on
+the sixth digit of its parameters has no outcome that finer physics converges to, and its agreement says nothing
+of a setting. Per setting and step it reports how many gaits agree (of all, and of the determinate ones), the
+walks where the reference falls and the falls where it walks, the speed differences (over the determinate
+gaits), the energy differences (over the gaits that walk in both), the agreement with the same setting at its
+finest step measured, and the cost: CPU seconds per 20 s of simulated time (the episodes' CPU time over their
+simulated time, falls included), and its ratio to today's setting at 2 ms.
 
-Run:  python research/physics_convergence.py --gaits presets docs/research/data/fragility-gaits.json \\
-          /tmp/best-{0..9}.json --json docs/research/data/physics-convergence.json --write tables.md
+Run:  python research/physics_convergence.py --gaits presets stand docs/research/data/fragility-gaits.json \\
+          best-{0..9}.json --json docs/research/data/physics-convergence.json --write tables.md
       python research/physics_convergence.py --gaits reference --duration 1 --settings cone=elliptic@2
 
 Output: the tables on stdout (per gait and step under today's setting, with the reference; per setting and
@@ -67,7 +73,7 @@ import numpy as np
 
 from alliance.cli.gaits import gait_gains
 from alliance.errors import AllianceError
-from alliance.walk import GAITS, PARAMETER_BOUNDS, PARAMETER_NAMES, WalkTask, check_params, named_gait
+from alliance.walk import GAITS, PARAMETER_BOUNDS, PARAMETER_NAMES, REFERENCE_GAIT, WalkTask, check_params, named_gait
 from alliance.walk.controller import POSITION_GAIN
 from alliance.walk.outcome import SimulationDiverged
 from alliance.walk.state import BipedState
@@ -87,8 +93,8 @@ STEPS_MS = (2.0, 1.0, 0.5, 0.25)
 #: The finest setting, which every other is compared with.
 REFERENCE = "cone=elliptic,iterations=100,tolerance=1e-10@0.25"
 #: The settings measured by default: each axis around today's at 2, 1 and 0.5 ms (RK4, at four model
-#: evaluations per step, at 2 and 1 ms), the reference's solver at the coarser steps, and the reference's own
-#: check at half its step.
+#: evaluations per step, at 2 and 1 ms), the reference's solver at the coarser steps, the elliptic cone with the
+#: other integrators, and the reference's own check at half its step.
 SETTINGS = (
     "integrator=euler@2,1,0.5",
     "integrator=implicit@2,1,0.5",
@@ -96,6 +102,10 @@ SETTINGS = (
     "cone=elliptic@2,1,0.5",
     "iterations=100,tolerance=1e-10@2,1,0.5",
     "cone=elliptic,iterations=100,tolerance=1e-10@2,1,0.5",
+    "cone=elliptic@0.25",
+    "integrator=euler,cone=elliptic@2,1",
+    "integrator=euler,cone=elliptic,iterations=100,tolerance=1e-10@2,1",
+    "integrator=rk4,cone=elliptic@2",
     "noslip=10@2,1",
     "timeconst=0.01@2,1,0.5",
     "timeconst=0.005@2,1,0.5",
@@ -317,7 +327,8 @@ def _entry(label: str, source: str, params: Any, gains: dict[str, float]) -> Gai
 
 
 def load_gaits(sources: Sequence[str]) -> list[GaitEntry]:
-    """The gaits of ``--gaits``: ``presets``, a preset's name, a gait file or a parameters file (module docstring).
+    """The gaits of ``--gaits``: ``presets``, a preset's name, ``stand``, a gait file or a parameters file (module
+    docstring).
 
     Raises:
         AllianceError: On an unknown name, or a file that is not one of the two kinds.
@@ -326,6 +337,10 @@ def load_gaits(sources: Sequence[str]) -> list[GaitEntry]:
     for source in sources:
         if source == "presets":
             gaits += [_entry(name, "preset", g.params, dict(g.gains)) for name, g in GAITS.items()]
+            continue
+        if source == "stand":
+            params = (*REFERENCE_GAIT[:-1], 0.0)
+            gaits.append(_entry("stand", "the reference gait with ema 0: its commands stay 0, it stands", params, {}))
             continue
         if source in GAITS:
             gait = named_gait(source)
@@ -340,6 +355,9 @@ def load_gaits(sources: Sequence[str]) -> list[GaitEntry]:
             ) from None
         if not isinstance(content, dict) or not content:
             raise AllianceError(f"--gaits {source}: expected a JSON object")
+        if "gait_list" in content:  # this tool's own output: the same gaits again
+            gaits += [_entry(g["label"], g["source"], g["params"], g["gains"]) for g in content["gait_list"]]
+            continue
         if "params" in content:  # one gait, as alliance optimize writes it
             params = content["params"]
             if isinstance(params, dict):
@@ -432,7 +450,6 @@ def jittered(gait: GaitEntry, copy: int, scale: float) -> GaitEntry:
     from seed ``copy`` (the same for every gait), kept within the parameters' bounds.
 
     Example:
-        >>> from alliance.walk import REFERENCE_GAIT
         >>> g = GaitEntry("r", "preset", tuple(REFERENCE_GAIT), {})
         >>> j = jittered(g, 1, 1e-6)
         >>> j.label, max(abs(a / b - 1) for a, b in zip(j.params, g.params) if b) <= 1e-6
@@ -609,8 +626,8 @@ def main(argv: list[str] | None = None) -> int:
         nargs="+",
         default=["presets"],
         metavar="GAIT",
-        help="presets (the reference and every named gait), a preset's name, a gait file (label -> "
-        '{"params": ...}) or a parameters file of alliance optimize (default: presets)',
+        help="presets (the reference and every named gait), a preset's name, stand, a gait file (label -> "
+        '{"params": ...}), a parameters file of alliance optimize or this tool\'s --json (default: presets)',
     )
     parser.add_argument(
         "--steps",

@@ -99,6 +99,8 @@ def test_the_tool_measures_the_gaits_and_counts_their_agreement(tmp_path, capsys
     assert summary[("today", 2.0)]["own_finest_ms"] == 1.0 and summary[("today", 1.0)]["own_finest_ms"] is None
     assert "| reference | " in printed and "| motor=physics | 2 ms | " in printed
 
+    assert pc.load_gaits([str(out)]) == pc.load_gaits(["reference", "stepping"])  # its JSON gives its gaits again
+
     # resumed, it runs nothing again: the episodes, CPU times included, are those saved
     assert pc.main([*argv, "--resume"]) == 0
     assert json.loads(out.read_text())["runs"] == saved["runs"]
@@ -124,9 +126,11 @@ def test_gait_files_of_both_kinds_are_read_with_their_gains(tmp_path):
     many.write_text(
         json.dumps({"a": {"params": list(REFERENCE_GAIT), "balance": 0.0}, "b": {"params": list(REFERENCE_GAIT)}})
     )
-    gaits = pc.load_gaits([str(one), str(many)])
-    assert [(g.label, g.gains) for g in gaits] == [("run-s3", {"balance": 0.2}), ("a", {}), ("b", {})]
-    assert all(g.params == tuple(REFERENCE_GAIT) for g in gaits)
+    gaits = pc.load_gaits([str(one), str(many), "stand"])
+    assert [(g.label, g.gains) for g in gaits] == [("run-s3", {"balance": 0.2}), ("a", {}), ("b", {}), ("stand", {})]
+    assert all(g.params == tuple(REFERENCE_GAIT) for g in gaits[:3])
+    stand = WalkTask(duration=1.0).run(gaits[3].params)
+    assert not stand.fell and abs(stand.speed) < 1e-3  # the reference gait with ema 0 stands
 
 
 @pytest.mark.parametrize(
