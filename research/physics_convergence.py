@@ -38,7 +38,7 @@ p·(1 + 10⁻⁶·u) with u uniform in [−1, 1], all agree with it at the refer
 the sixth digit of its parameters has no outcome that finer physics converges to, and its agreement says nothing
 of a setting. Per setting and step it reports how many gaits agree (of all, and of the determinate ones), the
 walks where the reference falls and the falls where it walks, the speed differences (over the determinate
-gaits), the energy differences (over the gaits that walk in both), the agreement with the same setting at its
+gaits), the energy difference (Σ|E − E_ref| / Σ E_ref over the gaits that walk in both), the agreement with the same setting at its
 finest step measured, and the cost: CPU seconds per 20 s of simulated time (the episodes' CPU time over their
 simulated time, falls included), and its ratio to today's setting at 2 ms.
 
@@ -359,11 +359,10 @@ def load_gaits(sources: Sequence[str]) -> list[GaitEntry]:
             gaits += [_entry(g["label"], g["source"], g["params"], g["gains"]) for g in content["gait_list"]]
             continue
         if "params" in content:  # one gait, as alliance optimize writes it
-            params = content["params"]
-            if isinstance(params, dict):
-                params = [params[name] for name in PARAMETER_NAMES]
+            given = content["params"]
+            values = [given[name] for name in PARAMETER_NAMES] if isinstance(given, dict) else given
             label = str(content.get("run") or path.stem)
-            gaits.append(_entry(label, source, params, gait_gains({}, source, content=content)))
+            gaits.append(_entry(label, source, values, gait_gains({}, source, content=content)))
             continue
         for label, row in content.items():
             if not isinstance(row, dict) or "params" not in row:
@@ -388,7 +387,7 @@ def run_episode(gait: GaitEntry, setting: Setting, step_ms: float, duration: flo
         try:
             outcome = task.run(gait.params, on_step=loop.tick if loop is not None else None)
         except SimulationDiverged as exc:
-            row.update(diverged=str(exc), cpu_s=time.process_time() - start)
+            row.update(diverged=str(exc), cpu_s=round(time.process_time() - start, 4))
             return row
         finally:
             if loop is not None:
@@ -405,7 +404,29 @@ def run_episode(gait: GaitEntry, setting: Setting, step_ms: float, duration: flo
         sim_time=outcome.sim_time,
         cpu_s=cpu,
     )
-    return row
+    return rounded(row)
+
+
+#: Decimals kept of an episode's figures: nm and nm/s (a jittered copy's differ in the µm), µJ, 0.01°, 0.1 ms of CPU (the JSON of a full measurement
+#: stays a few hundred kB; every table is read from the rounded figures, resumed or not).
+_DECIMALS = {"distance": 9, "speed": 9, "energy": 6, "walk_direction": 2, "cpu_s": 4}
+
+
+def rounded(row: dict[str, Any]) -> dict[str, Any]:
+    """An episode's row with its figures rounded to :data:`_DECIMALS`."""
+    return {k: round(v, _DECIMALS[k]) if k in _DECIMALS and v is not None else v for k, v in row.items()}
+
+
+def _dumps(out: dict[str, Any]) -> str:
+    """JSON of the output, one item per line in its lists."""
+    lines = []
+    for key, value in out.items():
+        if isinstance(value, list) and value:
+            items = ",\n".join(f"  {json.dumps(item)}" for item in value)
+            lines.append(f" {json.dumps(key)}: [\n{items}\n ]")
+        else:
+            lines.append(f" {json.dumps(key)}: {json.dumps(value)}")
+    return "{\n" + ",\n".join(lines) + "\n}\n"
 
 
 def parse_plan(text: str, default_steps: Sequence[float]) -> tuple[Setting, tuple[float, ...]]:
@@ -508,7 +529,7 @@ def summarize(
             pairs = [(r, refs[g.label], fixed[g.label]) for r, g in zip(rows, gaits)]
             valid = [(r, f, d) for r, f, d in pairs if not (r["diverged"] or f["diverged"])]
             dv = [abs(r["speed"] - f["speed"]) for r, f, d in valid if d is not False]
-            de = [abs(r["energy"] / f["energy"] - 1) for r, f, d in valid if not (r["fell"] or f["fell"])]
+            both = [(r["energy"], f["energy"]) for r, f, _ in valid if not (r["fell"] or f["fell"])]
             cost = _cost(rows)
             summary.append(
                 {
@@ -525,7 +546,8 @@ def summarize(
                     # over the determinate gaits (all, without copies): the others' speeds say nothing of the step
                     "mean_abs_dspeed": float(np.mean(dv)) if dv else None,
                     "max_abs_dspeed": float(np.max(dv)) if dv else None,
-                    "mean_rel_denergy": float(np.mean(de)) if de else None,
+                    # Σ|E − E_ref| / Σ E_ref over the gaits that walk in both: the error of an energy budget's J
+                    "rel_denergy": sum(abs(e - f) for e, f in both) / sum(f for _, f in both) if both else None,
                     # the same setting at its finest step here: whether the step has converged for this setting
                     "own_finest_ms": finest if step != finest else None,
                     "agree_own_finest": sum(agrees(r, f, tolerance) for r, f in zip(rows, own))
@@ -590,14 +612,14 @@ def setting_table(summary: Sequence[dict[str, Any]], tolerance: float) -> str:
         f"| setting | step | agree (same walk/fall, speed within {tolerance:g} m/s) |"
         + (f" agree, of the {determinate} determinate |" if determinate is not None else "")
         + " walks where the reference falls | falls where it walks | mean abs Δspeed, m/s | max abs Δspeed, m/s |"
-        " mean abs Δenergy (both walk) | agree with its own finest step | CPU s per 20 s episode | × today at 2 ms |",
+        " abs Δenergy (Σ over the gaits that walk in both) | agree with its own finest step | CPU s per 20 s episode | × today at 2 ms |",
         "|---|---|---|" + ("---|" if determinate is not None else "") + "---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
         n = s["gaits"]
         mean = "–" if s["mean_abs_dspeed"] is None else f"{s['mean_abs_dspeed']:.3f}"
         most = "–" if s["max_abs_dspeed"] is None else f"{s['max_abs_dspeed']:.3f}"
-        energy = "–" if s["mean_rel_denergy"] is None else f"{100 * s['mean_rel_denergy']:.1f}%"
+        energy = "–" if s["rel_denergy"] is None else f"{100 * s['rel_denergy']:.1f}%"
         ratio = "–" if s["cpu_ratio"] is None else f"{s['cpu_ratio']:.2f}"
         diverged = f" ({s['diverged']} diverged)" if s["diverged"] else ""
         own = "–" if s["own_finest_ms"] is None else f"{s['agree_own_finest']}/{n} (at {s['own_finest_ms']:g} ms)"
@@ -697,8 +719,10 @@ def main(argv: list[str] | None = None) -> int:
         # an episode is kept only where its gait is still the same gait under the same label
         known = saved.get("gait_list", []) + saved.get("jittered", [])
         same = {g.label for g in gaits + copies if json.loads(json.dumps(dataclasses.asdict(g))) in known}
-        runs = {_key(row): row for row in saved.get("runs", []) if row["gait"] in same}
+        runs = {_key(row): rounded(row) for row in saved.get("runs", []) if row["gait"] in same}
     measured = [(ref_setting, (reference[1],), gaits + copies), *((s, st, gaits) for s, st in plan)]
+    # the tables end with the reference itself: agreement by definition, and its cost
+    shown = [*plan, (ref_setting, (reference[1],))]
 
     def save() -> None:
         if not args.json:
@@ -726,12 +750,12 @@ def main(argv: list[str] | None = None) -> int:
             }
             if done
             else None,
-            "summary": summarize(runs, gaits, plan, reference, args.duration, args.tolerance, args.jitter)
+            "summary": summarize(runs, gaits, shown, reference, args.duration, args.tolerance, args.jitter)
             if done
             else None,
             "runs": sorted(runs.values(), key=lambda r: (r["setting"], r["step_ms"], r["gait"])),
         }
-        Path(args.json).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+        Path(args.json).write_text(_dumps(out), encoding="utf-8")
 
     started = time.process_time()
     for setting, steps_, group in measured:
@@ -746,7 +770,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         save()
 
-    summary = summarize(runs, gaits, plan, reference, args.duration, args.tolerance, args.jitter)
+    summary = summarize(runs, gaits, shown, reference, args.duration, args.tolerance, args.jitter)
     jitter = (
         f" A gait is determinate when its {args.jitter} copies, each parameter p made p·(1 + {args.jitter_scale:g}·u), "
         "all agree with it at the reference; the speed differences are over the determinate gaits."

@@ -84,10 +84,11 @@ def test_the_tool_measures_the_gaits_and_counts_their_agreement(tmp_path, capsys
     stepping = named_gait("stepping")
     direct = WalkTask(duration=1.0, timestep=0.001, reflexes=stepping.gains).run(stepping.params)
     row = runs[("stepping", "today", 1.0)]
-    assert (row["distance"], row["energy"], row["fell"]) == (direct.distance, direct.energy, direct.fell)
-    assert row["walk_direction"] == direct.walk_direction
+    assert row["distance"] == round(direct.distance, 9) and row["energy"] == round(direct.energy, 6)
+    assert row["fell"] == direct.fell and row["walk_direction"] == round(direct.walk_direction, 2)
     summary = {(s["setting"], s["step_ms"]): s for s in saved["summary"]}
-    assert list(summary) == [("today", 2.0), ("today", 1.0), ("motor=physics", 2.0)]
+    assert list(summary) == [("today", 2.0), ("today", 1.0), ("motor=physics", 2.0), ("cone=elliptic", 0.5)]
+    assert summary[("cone=elliptic", 0.5)]["agree"] == 2
     for (setting, step), s in summary.items():
         agree = sum(
             runs[(g, setting, step)]["fell"] == runs[(g, "cone=elliptic", 0.5)]["fell"]
