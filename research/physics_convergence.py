@@ -27,9 +27,10 @@ the position loop's motor commands held over the control step) with some of thes
   20 ms control step, are held over its physics steps) or ``physics`` (K·(q* − q) recomputed before every
   physics step from the joint angles of that step, the gait's targets q* still once per control step).
 
-The tool sets a setting on the model that ``WalkTask.run`` runs on (the one :func:`alliance.walk.robot.build_model`
-caches per step) for its own episodes only, and puts every value back after each; ``motor=physics`` runs the position loop in MuJoCo's control callback (``mujoco.set_mjcb_control``), whose
-Python call per step is part of its cost. No problem, record or version string of the package is involved.
+The tool sets a setting on the model that ``WalkTask.run`` runs on (the one
+:func:`alliance.walk.robot.build_model` caches per step) for its own episodes only, and puts every value back
+after each; ``motor=physics`` runs the position loop in MuJoCo's control callback (``mujoco.set_mjcb_control``),
+whose Python call per step is part of its cost. No problem, record or version string of the package is involved.
 
 A setting **agrees** with the reference (``--reference``, by default the finest: 0.25 ms, elliptic cone, 100
 iterations, tolerance 1e-10) on a gait when both walk or both fall and their speeds differ by at most
@@ -38,9 +39,9 @@ p·(1 + 10⁻⁶·u) with u uniform in [−1, 1], all agree with it at the refer
 the sixth digit of its parameters has no outcome that finer physics converges to, and its agreement says nothing
 of a setting. Per setting and step it reports how many gaits agree (of all, and of the determinate ones), the
 walks where the reference falls and the falls where it walks, the speed differences (over the determinate
-gaits), the energy difference (Σ|E − E_ref| / Σ E_ref over the gaits that walk in both), the agreement with the same setting at its
-finest step measured, and the cost: CPU seconds per 20 s of simulated time (the episodes' CPU time over their
-simulated time, falls included), and its ratio to today's setting at 2 ms.
+gaits), the energy difference (Σ|E − E_ref| / Σ E_ref over the gaits that walk in both), the agreement with the
+same setting at its finest step measured, and the cost: CPU seconds per 20 s of simulated time (the episodes'
+CPU time over their simulated time, falls included), and its ratio to today's setting at 2 ms.
 
 Run:  python research/physics_convergence.py --gaits presets stand docs/research/data/fragility-gaits.json \\
           best-{0..9}.json --json docs/research/data/physics-convergence.json --write tables.md
