@@ -5,10 +5,11 @@ Each gait (``--gaits``: ``presets`` for the reference gait and every named gait 
 stay 0: it stands still, and a motor that chatters shows in its energy), a gait file of label -> ``{"params":
 [...], "balance": ...}`` such as docs/research/data/fragility-gaits.json, or a parameters file such as
 ``alliance optimize`` writes, or this tool's JSON output, for its gaits again) runs the paper's unperturbed
-episode, ``WalkTask(timestep=T, reflexes=gains).run(params)`` with the gait's reflex gains, under each physics setting at each physics step T. An
-episode gives: walks or falls (and when), the distance to B, the speed, the motor energy, the walk direction
-relative to the heading (``WalkOutcome.walk_direction``) and its CPU seconds (``time.process_time``, this process
-only, so that other work on the machine's cores counts less; the ratio to today's setting is what to read).
+episode, ``WalkTask(timestep=T, reflexes=gains).run(params)`` with the gait's reflex gains, under each physics
+setting at each physics step T. An episode gives: walks or falls (and when), the distance to B, the speed, the
+motor energy, the walk direction relative to the heading (``WalkOutcome.walk_direction``) and its CPU seconds
+(``time.process_time``, this process only, so that other work on the machine's cores counts less; the ratio to
+today's setting is what to read).
 
 A **setting** is today's model (integrator ``implicitfast``, pyramidal friction cone, Newton solver with 20
 iterations and tolerance 1e-8, MuJoCo's default contact softness solref (0.02, 1) and solimp (0.9, 0.95, 0.001),
@@ -408,8 +409,9 @@ def run_episode(gait: GaitEntry, setting: Setting, step_ms: float, duration: flo
     return rounded(row)
 
 
-#: Decimals kept of an episode's figures: nm and nm/s (a jittered copy's differ in the µm), µJ, 0.01°, 0.1 ms of CPU (the JSON of a full measurement
-#: stays a few hundred kB; every table is read from the rounded figures, resumed or not).
+#: Decimals kept of an episode's figures: nm and nm/s (a jittered copy's differ in the µm), µJ, 0.01°, 0.1 ms of
+#: CPU (the JSON of a full measurement stays a few hundred kB; every table is read from the rounded figures,
+#: resumed or not).
 _DECIMALS = {"distance": 9, "speed": 9, "energy": 6, "walk_direction": 2, "cpu_s": 4}
 
 
@@ -613,7 +615,8 @@ def setting_table(summary: Sequence[dict[str, Any]], tolerance: float) -> str:
         f"| setting | step | agree (same walk/fall, speed within {tolerance:g} m/s) |"
         + (f" agree, of the {determinate} determinate |" if determinate is not None else "")
         + " walks where the reference falls | falls where it walks | mean abs Δspeed, m/s | max abs Δspeed, m/s |"
-        " abs Δenergy (Σ over the gaits that walk in both) | agree with its own finest step | CPU s per 20 s episode | × today at 2 ms |",
+        " abs Δenergy (Σ over the gaits that walk in both) | agree with its own finest step |"
+        " CPU s per 20 s episode | × today at 2 ms |",
         "|---|---|---|" + ("---|" if determinate is not None else "") + "---|---|---|---|---|---|---|---|",
     ]
     for s in summary:
@@ -773,8 +776,9 @@ def main(argv: list[str] | None = None) -> int:
 
     summary = summarize(runs, gaits, shown, reference, args.duration, args.tolerance, args.jitter)
     jitter = (
-        f" A gait is determinate when its {args.jitter} copies, each parameter p made p·(1 + {args.jitter_scale:g}·u), "
-        "all agree with it at the reference; the speed differences are over the determinate gaits."
+        f" A gait is determinate when its {args.jitter} copies, each parameter p made "
+        f"p·(1 + {args.jitter_scale:g}·u), all agree with it at the reference; the speed differences are over the "
+        "determinate gaits."
         if args.jitter
         else ""
     )
