@@ -28,10 +28,12 @@ the position loop's motor commands held over the control step) with some of thes
   20 ms control step, are held over its physics steps) or ``physics`` (K·(q* − q) recomputed before every
   physics step from the joint angles of that step, the gait's targets q* still once per control step).
 
-The tool sets a setting on the model that ``WalkTask.run`` runs on (the one
-:func:`alliance.walk.robot.build_model` caches per step) for its own episodes only, and puts every value back
-after each; ``motor=physics`` runs the position loop in MuJoCo's control callback (``mujoco.set_mjcb_control``),
-whose Python call per step is part of its cost. No problem, record or version string of the package is involved.
+An episode runs on ``WalkTask(physics=...)`` with the setting's integrator, cone, iterations and tolerance
+(:class:`alliance.walk.Physics`, the model :func:`alliance.walk.robot.build_model` caches per step and physics);
+the tool sets the rest of the setting on that model for its own episodes only, and puts every value back after
+each; ``motor=physics`` runs the position loop in MuJoCo's control callback (``mujoco.set_mjcb_control``),
+whose Python call per step is part of its cost. No problem, record or version string of the package is involved (with the package's own setting,
+``--physics converged``, the converged setting's episodes are those here: tested).
 
 A setting **agrees** with the reference (``--reference``, by default the finest: 0.25 ms, elliptic cone, 100
 iterations, tolerance 1e-10) on a gait when both walk or both fall and their speeds differ by at most
@@ -78,16 +80,12 @@ from alliance.errors import AllianceError
 from alliance.walk import GAITS, PARAMETER_BOUNDS, PARAMETER_NAMES, REFERENCE_GAIT, WalkTask, check_params, named_gait
 from alliance.walk.controller import POSITION_GAIN
 from alliance.walk.outcome import SimulationDiverged
+from alliance.walk.physics import CONE_NAMES, DEFAULT_PHYSICS, INTEGRATORS, Physics
 from alliance.walk.state import BipedState
 from alliance.walk.task import PROBLEM_VERSION
 
-_INTEGRATORS = {
-    "euler": mujoco.mjtIntegrator.mjINT_EULER,
-    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-}
-_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+_INTEGRATORS = INTEGRATORS
+_CONES = CONE_NAMES
 _MOTOR_RATES = ("control", "physics")
 
 #: Today's steps, the default grid of the per-gait table, ms.
@@ -137,10 +135,10 @@ class Setting:
             ``physics`` (each physics step).
     """
 
-    integrator: str = "implicitfast"
-    cone: str = "pyramidal"
-    iterations: int = 20
-    tolerance: float = 1e-8
+    integrator: str = DEFAULT_PHYSICS.integrator
+    cone: str = DEFAULT_PHYSICS.cone
+    iterations: int = DEFAULT_PHYSICS.iterations
+    tolerance: float = DEFAULT_PHYSICS.tolerance
     ls_iterations: int = 8
     noslip: int = 0
     timeconst: float = 0.02
@@ -238,6 +236,11 @@ class Setting:
             dmax=float(solimp[0, 1]),
             width=float(solimp[0, 2]),
         )
+
+    @property
+    def physics(self) -> Physics:
+        """The package's part of this setting: integrator, cone, iterations and tolerance."""
+        return Physics(self.integrator, self.cone, self.iterations, self.tolerance)
 
     @contextlib.contextmanager
     def applied(self, model: mujoco.MjModel) -> Iterator[None]:
@@ -379,7 +382,7 @@ def load_gaits(sources: Sequence[str]) -> list[GaitEntry]:
 
 def run_episode(gait: GaitEntry, setting: Setting, step_ms: float, duration: float) -> dict[str, Any]:
     """One unperturbed episode of ``gait`` under ``setting`` at a step of ``step_ms``: its outcome and CPU time."""
-    task = WalkTask(timestep=step_ms / 1000.0, duration=duration, reflexes=gait.gains)
+    task = WalkTask(timestep=step_ms / 1000.0, duration=duration, reflexes=gait.gains, physics=setting.physics)
     loop = PhysicsRateLoop() if setting.motor == "physics" else None
     row: dict[str, Any] = {"gait": gait.label, "setting": setting.label, "step_ms": step_ms, "duration": duration}
     with setting.applied(task.model):

@@ -39,6 +39,7 @@ from alliance.cli.options import (
     add_energy_limit_argument,
     add_max_walk_angle_argument,
     add_perturb_argument,
+    add_physics_argument,
     add_quiet_argument,
     add_seed_argument,
     check_budget_argument,
@@ -108,6 +109,7 @@ MAIN_ARGUMENTS = (
     "verify_episodes",
     "eval_timeout",
     "start_from",
+    "physics",
 )
 #: Methods that take a starting point (the option ``x0``), for ``--start-from``.
 WARM_START_METHODS = ("cma", "alliance-adaptive")
@@ -125,6 +127,7 @@ EXAMPLES = (
     "alliance optimize --method cma --budget 1000 --start-from reference --option sigma0=0.1",
     "alliance optimize --episodes 16 --perturb default --objective cvar --fall-limit 0.1 --balance 0.2",
     "alliance optimize --dask local:4 --budget 3000",
+    "alliance optimize --budget 2000 --physics converged   # under the physics that converges (not the default)",
 )
 
 
@@ -154,6 +157,7 @@ def add_parser(subparsers: Any) -> None:
         "where it faces, per second, weighted by the distance walked (180 if it walked less than 0.5 m in 20 s; "
         "with --episodes: over the K episodes, weighted by their paths); default: none",
     )
+    add_physics_argument(opt)
     robust = opt.add_argument_group(
         "robust gaits", "score each candidate over K perturbed episodes (the same K for every candidate)"
     )
@@ -368,7 +372,7 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
             raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
         options["x0"], start_word = gait_from(args.start_from)
     gains = {key: float(gain or 0.0) for key, gain in given_gains(args).items()}  # the options default to 0
-    problem = WalkTask(reflexes=gains).problem(
+    problem = WalkTask(reflexes=gains, physics=args.physics).problem(
         energy_limit=args.energy_limit,
         episodes=args.episodes,
         perturbation=args.perturb,
@@ -383,7 +387,8 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
     reflexes = [f"{RUN_NAME_WORDS.get(key, key.replace('_', ''))}{gain:g}" for key, gain in gains.items() if gain]
-    settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "", *reflexes]))
+    physics = f"physics-{args.physics}" if args.physics != "default" else ""
+    settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "", *reflexes, physics]))
     name = args.name or default_name(
         args.method, args.budget, args.seed, args.energy_limit, named, settings, max_walk_angle=max_walk_angle
     )
@@ -409,7 +414,8 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
                     f"{f'energy limit {args.energy_limit:g} J' if args.energy_limit else 'no energy limit'}"
                     f"{'' if args.max_walk_angle is None else f'; walk angle limit {args.max_walk_angle:g}°'}"
                     f"{'; ' + problem_summary(args) if run.robust else ''}"
-                    f"{''.join('; ' + words for words in reflex_words(run.gains))}; "
+                    f"{''.join('; ' + words for words in reflex_words(run.gains))}"
+                    f"{'' if args.physics == 'default' else f'; physics {args.physics}'}; "
                     f"{executor.description}",
                     file=sys.stderr,
                 )
@@ -455,6 +461,8 @@ def best_record(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome)
         **{k: info[k] for k in ("speed", "energy", "fell", "fall_time") if k in info},
     }
     record.update((key, gain) for key, gain in run.gains.items() if gain)
+    if args.physics != "default":  # the default physics leaves the file as it was
+        record["physics"] = args.physics
     if args.max_walk_angle is not None:
         record.update(max_walk_angle=args.max_walk_angle, walk_angle=info.get("walk_angle"))
     if run.robust:
@@ -506,8 +514,10 @@ def print_outcome(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcom
     limit = "" if args.energy_limit is None else f" --energy-limit {args.energy_limit:g}"
     if args.max_walk_angle is not None:
         limit += f" --max-walk-angle {args.max_walk_angle:g}"
+    physics = "" if args.physics == "default" else f" --physics {args.physics}"
+    limit += physics
     print(f"wrote the best parameters to {run.output}")
-    print(f"replay them:   alliance walk --params-file {path} --plot walk.png")
+    print(f"replay them:   alliance walk --params-file {path}{physics} --plot walk.png")
     print(f"validate them: alliance validate --params-file {path}{limit}")
 
 

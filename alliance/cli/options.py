@@ -3,7 +3,8 @@
 A word means one thing in every subcommand: ``--budget`` is the number of evaluations a run may spend,
 ``--energy-limit`` the joules one episode may spend, ``--max-walk-angle`` the degrees its walk may be from where
 the robot faces, ``--seed`` the seed of what the command draws,
-``--perturb`` the perturbation of the episodes, ``--duration`` an episode's length, ``--json`` the result as
+``--perturb`` the perturbation of the episodes, ``--physics`` the physics preset they run under (default:
+``default``), ``--duration`` an episode's length, ``--json`` the result as
 JSON on standard output, ``--plot`` a figure file, ``--quiet`` no progress display. The episodes a
 candidate is scored on in ``alliance optimize`` are ``--episodes``; the held-out episodes of ``alliance
 validate`` are ``--held-out``.
@@ -20,6 +21,7 @@ from alliance.optim._checks import check_budget, check_limit
 from alliance.walk.outcome import check_max_walk_angle
 from alliance.walk.perturb import PRESETS as PERTURBATION_PRESETS
 from alliance.walk.perturb import Perturbation
+from alliance.walk.physics import PHYSICS_PRESETS, PRESET_HELP
 
 __all__ = [
     "add_budget_argument",
@@ -28,6 +30,7 @@ __all__ = [
     "add_json_argument",
     "add_max_walk_angle_argument",
     "add_perturb_argument",
+    "add_physics_argument",
     "add_plot_argument",
     "add_quiet_argument",
     "add_seed_argument",
@@ -129,6 +132,20 @@ def add_perturb_argument(parser: Any, default: str | None, help: str, type: Any 
         type=type,
         help=f"the perturbation of the episodes: a preset ({', '.join(PERTURBATION_PRESETS)}) or JSON "
         f"of kinds and scales, such as '{{\"push\": 2.0}}' ({help})",
+    )
+
+
+def add_physics_argument(parser: Any) -> None:
+    """Add ``--physics NAME``: the physics preset of the episodes (:data:`alliance.walk.PHYSICS_PRESETS`),
+    ``default`` by default."""
+    presets = "; ".join(f"{name}: {PRESET_HELP[name]}" for name in PHYSICS_PRESETS)
+    parser.add_argument(
+        "--physics",
+        default="default",
+        choices=tuple(PHYSICS_PRESETS),
+        metavar="NAME",
+        help=f"MuJoCo's integrator, friction cone and solver of the episodes ({presets}); a physics other than "
+        "default is part of the problem's version (default: default)",
     )
 
 

@@ -16,6 +16,7 @@ from alliance.cli.options import (
     add_json_argument,
     add_max_walk_angle_argument,
     add_perturb_argument,
+    add_physics_argument,
     add_plot_argument,
     add_seed_argument,
     check_energy_limit,
@@ -63,6 +64,7 @@ EXAMPLES = (
     "alliance validate --params-file best.json --max-walk-angle 30",
     "alliance validate --params 0.47,14,13.5,9,17,5,17,0,0.09 --perturb start --json",
     'alliance validate --preset reference --perturb \'{"push": 2.0, "friction": true}\' --timesteps 0.002',
+    "alliance validate --params-file best.json --physics converged",
 )
 
 
@@ -106,6 +108,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="physics steps, s, each episode runs at (default: 0.002 0.001)",
     )
     add_duration_argument(episodes, 20.0, "default: 20, the paper's scenario")
+    add_physics_argument(episodes)
     add_reflex_arguments(episodes)
     add_energy_limit_argument(
         episodes,
@@ -133,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     energy_limit = check_energy_limit(args.energy_limit)
     max_walk_angle = check_max_walk_angle_argument(args.max_walk_angle)
     perturbation = Perturbation.parse(args.perturb)
-    task = WalkTask(duration=args.duration, reflexes=gait.gains)
+    task = WalkTask(duration=args.duration, reflexes=gait.gains, physics=args.physics)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
     with command_executor(args) as executor:
@@ -159,6 +162,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         data = report.to_dict()
         data["source"] = gait.source
+        if task.physics.version_tag:  # the default physics leaves the report as it was
+            data["physics"] = args.physics
         print(json.dumps(data, indent=2))
     else:
         _print_report(report, gait.source, description)
@@ -257,6 +262,8 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
         if task.reflexes.get(key):
             print(f"controller: {reflex.name} on, gain {task.reflexes[key]:g} {reflex.unit}")
     print(f"perturbation: {kinds}")
+    if task.physics.version_tag:
+        print(f"physics: {task.physics.name} ({task.physics.label})")
     labels = list(_LABELS)
     if report.energy_limit is not None:
         print(f"energy limit: {report.energy_limit:g} J per episode")

@@ -11,6 +11,7 @@ from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
 from alliance.cli.options import (
     add_duration_argument,
     add_json_argument,
+    add_physics_argument,
     add_plot_argument,
 )
 from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, check_output_file
@@ -31,6 +32,7 @@ EXAMPLES = (
     "alliance walk --params 0.47 14 13.5 9 17 5 17 0 0.09 --plot walk.png",
     "alliance walk --params-file best.json --target 9 -6 --duration 10 --json",
     "alliance walk --preset reference --video walk.mp4   # no display needed: EGL or OSMesa is picked",
+    "alliance walk --preset reference --physics converged   # where the physics converges (not the default)",
 )
 
 
@@ -78,6 +80,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="S",
         help=f"physics step, s (default: {DEFAULT_TIMESTEP})",
     )
+    add_physics_argument(scenario)
     add_reflex_arguments(scenario)
     out = parser.add_argument_group("output")
     add_json_argument(out, "outcome (without the trajectory)")
@@ -105,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
         timestep=args.timestep,
         reflexes=gait.gains,
+        physics=args.physics,
     )
     outcome = _episode(task, gait.params, args)
     if args.json:
@@ -115,6 +119,8 @@ def run(args: argparse.Namespace) -> int:
         data.update((key, task.reflexes.get(key, 0.0)) for key in REFLEX_GAINS)
         data["walk_direction"] = outcome.walk_direction
         data["walk_angle"] = outcome.walk_angle
+        if task.physics.version_tag:  # the default physics leaves the output as it was
+            data["physics"] = args.physics
         print(json.dumps(data, indent=2))
     else:
         _print_outcome(task, gait.params, gait.source, outcome)
@@ -154,6 +160,7 @@ def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: Wa
         f"scenario: start ({task.start[0]:g}, {task.start[1]:g}) heading {task.heading:g} deg, "
         f"target ({task.target[0]:g}, {task.target[1]:g}), {task.duration:g} s"
         + "".join(f"; {words}" for words in reflex_words(task))
+        + (f"; physics {task.physics.name} ({task.physics.label})" if task.physics.version_tag else "")
     )
     print(f"distance to target: {outcome.distance:.3f} m (from {outcome.initial_distance:.3f} m)")
     print(f"speed:              {outcome.speed:.3f} m/s")

@@ -5,6 +5,7 @@ A = (−9, −6) facing C = (9, −6), target B = (9, 6) on an 18 m × 12 m fiel
 got to the target and how much energy its motors spent.
 
 - :mod:`alliance.walk.robot`: the robot model ``nao_v1``, built from the facts in ``data/nao_facts.json``;
+- :mod:`alliance.walk.physics`: MuJoCo's integrator, friction cone and solver of the model, and their presets;
 - :mod:`alliance.walk.gait`: the gait generator ``gait_v1`` and its 9 parameters;
 - :mod:`alliance.walk.presets`: the named gaits (parameters and reflex gains, with their provenance);
 - :mod:`alliance.walk.reflexes`: the reflexes of the controller (beyond the paper), one module each, and their
@@ -47,6 +48,7 @@ from alliance.walk.gait import (
 )
 from alliance.walk.perturb import PRESETS as PERTURBATIONS
 from alliance.walk.perturb import Perturbation, PerturbationSample, Push
+from alliance.walk.physics import CONVERGED, DEFAULT_PHYSICS, PHYSICS_PRESETS, Physics, physics_preset
 from alliance.walk.presets import (
     GAITS,
     NamedGait,
@@ -76,6 +78,8 @@ from alliance.walk.task import (
 __all__ = [
     "BALANCED_GAIN",
     "BALANCED_GAIT",
+    "CONVERGED",
+    "DEFAULT_PHYSICS",
     "FALL_HEIGHT",
     "FALL_TILT",
     "GAITS",
@@ -86,6 +90,7 @@ __all__ = [
     "PARAMETER_BOUNDS",
     "PARAMETER_NAMES",
     "PERTURBATIONS",
+    "PHYSICS_PRESETS",
     "PROBLEM_VERSION",
     "REFERENCE_GAIT",
     "ROBUST_GAIT",
@@ -102,6 +107,7 @@ __all__ = [
     "NamedGait",
     "Perturbation",
     "PerturbationSample",
+    "Physics",
     "Push",
     "Reflex",
     "ReflexGains",
@@ -112,6 +118,7 @@ __all__ = [
     "build_model",
     "check_params",
     "named_gait",
+    "physics_preset",
     "register_gait",
     "register_reflex",
     "unregister_gait",

@@ -32,6 +32,9 @@ Departures from the facts (and why):
       (the server dropped it from a torso height of 0.4 m with straight legs).
     - **Arms** are held by their motors at a fixed pose, arms down (the server's agents did the same).
 
+Physics: integrator ``implicitfast``, the pyramidal cone, 20 solver iterations at MuJoCo's tolerance 1e-8, unless
+another :class:`~alliance.walk.physics.Physics` is given (:mod:`alliance.walk.physics`: the ``converged`` preset).
+
 Example:
     >>> model = build_model()
     >>> model.nu, model.njnt - 1
@@ -51,6 +54,7 @@ import numpy as np
 
 from alliance.errors import ConfigError
 from alliance.walk.facts import SIDES, joint_facts, load_facts, to_mujoco
+from alliance.walk.physics import DEFAULT_PHYSICS, Physics
 
 __all__ = [
     "ARMATURE",
@@ -122,28 +126,34 @@ def _body_facts() -> dict[str, dict]:
 
 
 # Long for a reason: the model's MJCF text, written out body by body in the order MuJoCo reads it.
-def build_xml(timestep: float = DEFAULT_TIMESTEP) -> str:
-    """The MJCF text of model ``nao_v1`` with the given physics step.
+def build_xml(timestep: float = DEFAULT_TIMESTEP, physics: Physics = DEFAULT_PHYSICS) -> str:
+    """The MJCF text of model ``nao_v1`` with the given physics step and physics.
 
     Args:
         timestep: Physics step, s; at most 0.005 and a whole fraction of the 0.02 s control period.
+        physics: Integrator, friction cone and solver (:mod:`alliance.walk.physics`); the default's text is the
+            model's as it always was.
 
     Returns:
         The MJCF document as a string.
+
+    Raises:
+        ConfigError: On a bad step, or a physics that is not a :class:`~alliance.walk.physics.Physics`.
     """
     _check_timestep(timestep)
+    _check_physics(physics)
     bodies = _body_facts()
     root = ET.Element("mujoco", model=MODEL_VERSION)
     ET.SubElement(root, "compiler", angle="degree", autolimits="true")
     option = ET.SubElement(
         root,
         "option",
-        timestep=f"{timestep:.6g}",
-        gravity=f"0 0 {-float(_FACTS['gravity']):.6g}",
-        integrator="implicitfast",
-        cone="pyramidal",
-        iterations="20",
-        ls_iterations="8",
+        {
+            "timestep": f"{timestep:.6g}",
+            "gravity": f"0 0 {-float(_FACTS['gravity']):.6g}",
+            **physics.mjcf_option(),
+            "ls_iterations": "8",
+        },
     )
     # a diverging simulation must show as NaN (our check), not be reset silently by MuJoCo
     ET.SubElement(option, "flag", autoreset="disable")
@@ -268,20 +278,37 @@ def _check_timestep(timestep: float) -> None:
         )
 
 
-@functools.lru_cache(maxsize=8)
-def build_model(timestep: float = DEFAULT_TIMESTEP) -> mujoco.MjModel:
-    """The compiled model ``nao_v1`` (cached per step; treat it as read-only).
+def _check_physics(physics: Physics) -> None:
+    if not isinstance(physics, Physics):
+        raise ConfigError(
+            f"physics must be an alliance.walk.Physics (for a preset's name use physics_preset()), got "
+            f"{type(physics).__name__} {physics!r}"
+        )
+
+
+def build_model(timestep: float = DEFAULT_TIMESTEP, physics: Physics = DEFAULT_PHYSICS) -> mujoco.MjModel:
+    """The compiled model ``nao_v1`` (cached per step and physics; treat it as read-only).
 
     Args:
         timestep: Physics step, s (see :func:`build_xml`).
+        physics: Integrator, friction cone and solver (:mod:`alliance.walk.physics`).
 
     Returns:
         The compiled :class:`mujoco.MjModel`.
 
     Raises:
-        ConfigError: If the step is not in (0, 0.005] s or does not divide the control period.
+        ConfigError: If the step is not in (0, 0.005] s or does not divide the control period, or the physics is
+            not a :class:`~alliance.walk.physics.Physics`.
     """
-    return mujoco.MjModel.from_xml_string(build_xml(timestep))
+    _check_physics(physics)
+    return _compiled(timestep, physics)
+
+
+# Unbounded: the episodes' per-thread data hold on to the model they were made for, which must stay the one
+# build_model (and WalkTask.model) returns, however many steps and physics a process has used.
+@functools.cache
+def _compiled(timestep: float, physics: Physics) -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_string(build_xml(timestep, physics))
 
 
 def joint_ranges(model: mujoco.MjModel) -> np.ndarray:

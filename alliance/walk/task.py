@@ -72,6 +72,7 @@ from alliance.walk.gait import (
 )
 from alliance.walk.outcome import SimulationDiverged, WalkOutcome, check_max_walk_angle, walk_angle_tag
 from alliance.walk.perturb import _PUSH_TICKS, Perturbation, PerturbationSample
+from alliance.walk.physics import DEFAULT_PHYSICS, Physics, physics_preset
 from alliance.walk.reflexes import (
     MAX_BALANCE,
     MAX_SIDE_BALANCE,
@@ -164,14 +165,15 @@ def _pair(value: Any, name: str) -> tuple[float, float]:
 _LOCAL = threading.local()
 
 
-def _data_for(timestep: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
+def _data_for(timestep: float, physics: Physics = DEFAULT_PHYSICS) -> tuple[mujoco.MjModel, mujoco.MjData]:
     cache = getattr(_LOCAL, "data", None)
     if cache is None:
         cache = _LOCAL.data = {}
-    if timestep not in cache:
-        model = build_model(timestep)
-        cache[timestep] = (model, mujoco.MjData(model))
-    return cache[timestep]
+    key = (timestep, physics)
+    if key not in cache:
+        model = build_model(timestep, physics)
+        cache[key] = (model, mujoco.MjData(model))
+    return cache[key]
 
 
 def _state(model: mujoco.MjModel, data: mujoco.MjData) -> BipedState:
@@ -187,19 +189,22 @@ def _state(model: mujoco.MjModel, data: mujoco.MjData) -> BipedState:
     return entry
 
 
-def _episode_data(sample: PerturbationSample, timestep: float) -> tuple[mujoco.MjModel, mujoco.MjData]:
+def _episode_data(
+    sample: PerturbationSample, timestep: float, physics: Physics = DEFAULT_PHYSICS
+) -> tuple[mujoco.MjModel, mujoco.MjData]:
     """The model and data a perturbed episode runs on: the cached ones, or the working copy, rewritten."""
     step = timestep if sample.timestep is None else sample.timestep
     if not sample.changes_model:
-        return _data_for(step)
+        return _data_for(step, physics)
     cache = getattr(_LOCAL, "work", None)
     if cache is None:
         cache = _LOCAL.work = {}
-    if step not in cache:
-        work = copy.copy(build_model(step))  # a deep copy of the compiled model
-        cache[step] = (work, mujoco.MjData(work))
-    model, data = cache[step]
-    sample.apply_to(model, build_model(step), data)
+    key = (step, physics)
+    if key not in cache:
+        work = copy.copy(build_model(step, physics))  # a deep copy of the compiled model
+        cache[key] = (work, mujoco.MjData(work))
+    model, data = cache[key]
+    sample.apply_to(model, build_model(step, physics), data)
     return model, data
 
 
@@ -228,9 +233,12 @@ class WalkTask:
             sets ``reflexes["side_step"]``.
         reflexes: The gains of any registered reflexes (:data:`REFLEX_GAINS`), reflex key -> gain (0: off); kept
             as a :class:`~alliance.walk.reflexes.ReflexGains` of those that are on, with the three above.
+        physics: MuJoCo's integrator, friction cone and solver (:class:`~alliance.walk.physics.Physics`, or a
+            preset's name: ``default``, ``converged``); the default is the model's physics of every recorded
+            run, and another one ends the problem's version with ``;physics=<label>``.
 
     Raises:
-        ConfigError: On a malformed setting, or an unknown reflex.
+        ConfigError: On a malformed setting, an unknown reflex or physics preset.
 
     Example:
         >>> task = WalkTask(target=(-4.0, -6.0), duration=5.0)   # a straight walk, 5 m ahead
@@ -248,6 +256,7 @@ class WalkTask:
     duration: float
     timestep: float
     reflexes: ReflexGains
+    physics: Physics
 
     def __init__(
         self,
@@ -260,7 +269,9 @@ class WalkTask:
         side_balance: float | None = None,
         side_step: float | None = None,
         reflexes: Mapping[str, float] | None = None,
+        physics: Physics | str = DEFAULT_PHYSICS,
     ) -> None:
+        physics = physics_preset(physics)
         if reflexes is not None and not isinstance(reflexes, Mapping):
             raise ConfigError(f"reflexes must be a mapping reflex -> gain, got {type(reflexes).__name__} {reflexes!r}")
         given = dict(reflexes or {})
@@ -299,11 +310,12 @@ class WalkTask:
                 "duration or coarsen the step"
             )
         gains = ReflexGains(given)
-        build_model(timestep)
+        build_model(timestep, physics)
         object.__setattr__(self, "heading", heading)
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "timestep", timestep)
         object.__setattr__(self, "reflexes", gains)
+        object.__setattr__(self, "physics", physics)
 
     @property
     def balance(self) -> float:
@@ -323,8 +335,8 @@ class WalkTask:
 
     @property
     def model(self) -> mujoco.MjModel:
-        """The compiled robot model (shared and cached per physics step: do not modify)."""
-        return build_model(self.timestep)
+        """The compiled robot model (shared and cached per physics step and physics: do not modify)."""
+        return build_model(self.timestep, self.physics)
 
     @property
     def initial_distance(self) -> float:
@@ -393,7 +405,7 @@ class WalkTask:
             False
         """
         x = check_params(params)
-        model, data = _data_for(self.timestep)
+        model, data = _data_for(self.timestep, self.physics)
         return _simulate(self, x, model, data, on_step)
 
     def episode(
@@ -445,7 +457,7 @@ class WalkTask:
                 f"perturbation must be an alliance.walk.Perturbation (or a sample of one) or None, got "
                 f"{type(perturbation).__name__} {perturbation!r}; for a preset name use Perturbation.parse()"
             )
-        model, data = _episode_data(sample, self.timestep)
+        model, data = _episode_data(sample, self.timestep, self.physics)
         return _simulate(self, x, model, data, on_step, sample)
 
     def problem(
@@ -563,7 +575,7 @@ class WalkTask:
             f"/start={self.start[0]:g},{self.start[1]:g};heading={self.heading:g};"
             f"target={self.target[0]:g},{self.target[1]:g};duration={self.duration:g};dt={self.timestep:g}"
         )
-        return tag + "".join(f";{key}={gain!r}" for key, gain in self.reflexes.items())
+        return tag + "".join(f";{key}={gain!r}" for key, gain in self.reflexes.items()) + self.physics.version_tag
 
 
 @dataclass(frozen=True)
