@@ -20,6 +20,7 @@ from typing import Any
 from alliance.cli.reflexes import given_gains, reflex_flag
 from alliance.errors import ConfigError
 from alliance.walk.gait import PARAMETER_NAMES, check_params
+from alliance.walk.physics import PHYSICS_PRESETS
 from alliance.walk.presets import GAITS, named_gait
 from alliance.walk.task import REFLEX_GAINS
 
@@ -234,11 +235,14 @@ class ChosenGait:
         params: The 9 parameters, checked against their ranges.
         source: Where they came from, in words (``preset reference``, ``--params``, the file's path).
         gains: The reflex gains it walks with (:func:`gait_gains`), the ``reflexes`` of ``WalkTask``.
+        physics: The physics preset it runs under: ``--physics`` if given, else the parameters file's
+            ``"physics"`` (a gait found under a physics is replayed under it), else ``default``.
     """
 
     params: list[float]
     source: str
     gains: dict[str, float]
+    physics: str = "default"
 
 
 def chosen_gait(args: argparse.Namespace) -> ChosenGait:
@@ -257,7 +261,20 @@ def chosen_gait(args: argparse.Namespace) -> ChosenGait:
         name = args.preset or "reference"
         params, source = list(named_gait(name).params), f"preset {name}"
     params = check_params(params).tolist()
-    return ChosenGait(params, source, gait_gains(given_gains(args), args.params_file, args.preset, content))
+    gains = gait_gains(given_gains(args), args.params_file, args.preset, content)
+    return ChosenGait(params, source, gains, _physics_of(getattr(args, "physics", None), args.params_file, content))
+
+
+def _physics_of(given: str | None, params_file: str | None, content: Any) -> str:
+    """The physics preset of a gait: ``given`` (``--physics``), else its parameters file's, else ``default``."""
+    if given is not None:
+        return given
+    name = content.get("physics") if isinstance(content, dict) else None
+    if name is None:
+        return "default"
+    if name not in PHYSICS_PRESETS:
+        raise ConfigError(f'{params_file}: "physics" must be one of {", ".join(PHYSICS_PRESETS)}, got {name!r}')
+    return str(name)
 
 
 def gait_from(text: str, flag: str = "--start-from") -> tuple[list[float], str]:

@@ -135,17 +135,24 @@ def add_perturb_argument(parser: Any, default: str | None, help: str, type: Any 
     )
 
 
-def add_physics_argument(parser: Any) -> None:
-    """Add ``--physics NAME``: the physics preset of the episodes (:data:`alliance.walk.PHYSICS_PRESETS`),
-    ``default`` by default."""
+def add_physics_argument(parser: Any, from_file: bool = False) -> None:
+    """Add ``--physics NAME``: the physics preset of the episodes (:data:`alliance.walk.PHYSICS_PRESETS`).
+
+    Args:
+        parser: The parser or argument group.
+        from_file: Whether a gait's parameters file may name it (its ``"physics"``, which ``alliance optimize``
+            writes): then the option's default is ``None``, not given (:func:`alliance.cli.gaits.chosen_gait`
+            settles it), else ``default``.
+    """
     presets = "; ".join(f"{name}: {PRESET_HELP[name]}" for name in PHYSICS_PRESETS)
+    default = 'the parameters file\'s "physics", else default' if from_file else "default"
     parser.add_argument(
         "--physics",
-        default="default",
+        default=None if from_file else "default",
         choices=tuple(PHYSICS_PRESETS),
         metavar="NAME",
         help=f"MuJoCo's integrator, friction cone and solver of the episodes ({presets}); a physics other than "
-        "default is part of the problem's version (default: default)",
+        f"default is part of the problem's version (default: {default})",
     )
 
 

@@ -108,7 +108,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="physics steps, s, each episode runs at (default: 0.002 0.001)",
     )
     add_duration_argument(episodes, 20.0, "default: 20, the paper's scenario")
-    add_physics_argument(episodes)
+    add_physics_argument(episodes, from_file=True)
     add_reflex_arguments(episodes)
     add_energy_limit_argument(
         episodes,
@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     energy_limit = check_energy_limit(args.energy_limit)
     max_walk_angle = check_max_walk_angle_argument(args.max_walk_angle)
     perturbation = Perturbation.parse(args.perturb)
-    task = WalkTask(duration=args.duration, reflexes=gait.gains, physics=args.physics)
+    task = WalkTask(duration=args.duration, reflexes=gait.gains, physics=gait.physics)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
     with command_executor(args) as executor:
@@ -163,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
         data = report.to_dict()
         data["source"] = gait.source
         if task.physics.version_tag:  # the default physics leaves the report as it was
-            data["physics"] = args.physics
+            data["physics"] = gait.physics
         print(json.dumps(data, indent=2))
     else:
         _print_report(report, gait.source, description)

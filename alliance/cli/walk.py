@@ -80,7 +80,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="S",
         help=f"physics step, s (default: {DEFAULT_TIMESTEP})",
     )
-    add_physics_argument(scenario)
+    add_physics_argument(scenario, from_file=True)
     add_reflex_arguments(scenario)
     out = parser.add_argument_group("output")
     add_json_argument(out, "outcome (without the trajectory)")
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
         timestep=args.timestep,
         reflexes=gait.gains,
-        physics=args.physics,
+        physics=gait.physics,
     )
     outcome = _episode(task, gait.params, args)
     if args.json:
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
         data["walk_direction"] = outcome.walk_direction
         data["walk_angle"] = outcome.walk_angle
         if task.physics.version_tag:  # the default physics leaves the output as it was
-            data["physics"] = args.physics
+            data["physics"] = gait.physics
         print(json.dumps(data, indent=2))
     else:
         _print_outcome(task, gait.params, gait.source, outcome)

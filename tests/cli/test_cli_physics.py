@@ -97,3 +97,26 @@ def test_optimize_under_the_converged_physics_names_records_and_writes_it(tmp_pa
     assert "physics" not in json.loads(plain.read_text())
     with SQLiteStorage(db) as storage:
         assert storage.get_run("random-b3-s0-free").settings["problem"]["version"] == PROBLEM_VERSION
+
+
+def test_a_gait_file_carries_its_physics_to_walk_and_validate(tmp_path, capsys):
+    found = tmp_path / "best.json"
+    found.write_text(json.dumps({"params": list(REFERENCE_GAIT), "physics": "converged"}), encoding="utf-8")
+    argv = ["walk", "--params-file", str(found), "--duration", "1", "--json"]
+    assert main(argv) == 0  # replayed under the physics it was found under, without --physics
+    data = json.loads(capsys.readouterr().out)
+    assert data["physics"] == "converged"
+    assert data["distance"] == WalkTask(duration=1.0, physics=CONVERGED).run(REFERENCE_GAIT).distance
+    assert main([*argv, "--physics", "default"]) == 0  # the command line wins
+    assert "physics" not in json.loads(capsys.readouterr().out)
+    validate = ["validate", "--params-file", str(found), "--duration", "1", "--held-out", "1", "--workers", "0"]
+    assert main([*validate, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["physics"] == "converged"
+
+
+def test_a_gait_file_with_an_unknown_physics_is_one_line_exit_2(tmp_path, capsys):
+    found = tmp_path / "best.json"
+    found.write_text(json.dumps({"params": list(REFERENCE_GAIT), "physics": "finest"}), encoding="utf-8")
+    assert run_main(["walk", "--params-file", str(found), "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and '"physics" must be one of default, converged' in err and "finest" in err
