@@ -64,7 +64,7 @@ def test_bad_input_is_a_one_line_error(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "command", [["walk"], ["validate", "--episodes", "1", "--timesteps", "0.002", "--workers", "0"]]
+    "command", [["walk"], ["validate", "--held-out", "1", "--timesteps", "0.002", "--workers", "0"]]
 )
 def test_a_parameters_file_is_read_once_for_its_gait_and_its_gains(command, tmp_path, monkeypatch, capsys):
     import alliance.cli.gaits as walk_cli

@@ -232,7 +232,7 @@ def test_the_robust_gait_is_a_preset_of_walk_and_validate(capsys):
     assert GAITS["robust"].params == ROBUST_GAIT
     assert main(["walk", "--preset", "robust", "--duration", "1"]) == 0
     assert "gait (preset robust): period=0.22692" in capsys.readouterr().out
-    short = ["--episodes", "1", "--timesteps", "0.002", "--duration", "1", "--workers", "0"]
+    short = ["--held-out", "1", "--timesteps", "0.002", "--duration", "1", "--workers", "0"]
     assert main(["validate", "--preset", "robust", *short]) == 0
     assert "gait (preset robust): period=0.22692" in capsys.readouterr().out
 
