@@ -149,7 +149,7 @@ def test_alliance_optimize_runs_without_the_extras_and_names_the_extra_a_method_
 
         err = io.StringIO()
         with contextlib.redirect_stderr(err):
-            code = main(["optimize", "--method", sys.argv[1], "--budget", "3", "--workers", "0", "--db", "runs.sqlite",
+            code = main(["optimize", "--problem", "paper", "--method", sys.argv[1], "--budget", "3", "--workers", "0", "--db", "runs.sqlite",
                          "--quiet", "--output", "best.json"])
         print(json.dumps({"code": code, "err": err.getvalue()}))
     """,

@@ -5,14 +5,21 @@ one worker per core) or a Dask cluster, recording every evaluation in an SQLite 
 resumes an interrupted run. It ends by writing the best parameters to a JSON file that ``alliance walk`` and
 ``alliance validate`` read, and printing that file's path and the commands that replay and validate it.
 
-The command is three parts: :func:`build_optimize` checks every setting and builds the run before any file
-or worker is touched, :func:`execute` runs it on the records and the executor, and :func:`best_record` and
-:func:`print_outcome` say what it found.
+A named problem (``--problem``, :mod:`alliance.walk.problems`) gives every setting the command line does not:
+``default``, a gait that walks where it faces on perturbed episodes under the converged physics, or ``paper``,
+the paper's problem with the run names it always had (:func:`resolve_problem`, :func:`run_name`). With the
+problem's check (``--validate N``), the command ends by running the best gait on held-out episodes and printing
+the verdict (:mod:`alliance.cli.verdict`).
+
+The command is four parts: :func:`build_optimize` checks every setting and builds the run before any file
+or worker is touched, :func:`execute` runs it on the records and the executor, :func:`best_record` and
+:func:`print_outcome` say what it found, and :func:`check_best` checks it.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import math
@@ -37,7 +44,6 @@ from alliance.cli.interrupts import report_interrupted
 from alliance.cli.options import (
     add_budget_argument,
     add_energy_limit_argument,
-    add_max_walk_angle_argument,
     add_perturb_argument,
     add_physics_argument,
     add_quiet_argument,
@@ -60,12 +66,15 @@ from alliance.cli.records import (
     check_not_running,
 )
 from alliance.cli.reflexes import add_reflex_arguments, given_gains, reflex_words
+from alliance.cli.verdict import GaitCheck, check_gait, print_check
 from alliance.errors import ConfigError
 from alliance.harness.runner import RunOutcome, RunPlan
 from alliance.harness.storage import dumps
 from alliance.optim.problem import Evaluation, Problem
 from alliance.walk.gait import PARAMETER_NAMES
-from alliance.walk.task import WalkTask
+from alliance.walk.perturb import DEFAULT, Perturbation
+from alliance.walk.problems import PROBLEMS, problem_preset
+from alliance.walk.task import REFLEX_GAINS, WalkTask
 
 __all__ = [
     "DEFAULT_DB",
@@ -110,6 +119,8 @@ MAIN_ARGUMENTS = (
     "eval_timeout",
     "start_from",
     "physics",
+    "fresh_episodes",
+    "validate",
 )
 #: Methods that take a starting point (the option ``x0``), for ``--start-from``.
 WARM_START_METHODS = ("cma", "alliance-adaptive")
@@ -117,17 +128,18 @@ WARM_START_METHODS = ("cma", "alliance-adaptive")
 DESCRIPTION = (
     "Optimize the gait of the walking task with any method of alliance.minimize, evaluating on a process pool "
     "(default: one worker per core) or a Dask cluster and recording every evaluation in an SQLite file; the same "
-    "command resumes an interrupted run. It ends by writing the best parameters to a JSON file that alliance walk "
-    "and alliance validate read, and prints the commands that replay and validate it."
+    "command resumes an interrupted run. A named problem (--problem) gives every setting not given: by default, "
+    "a gait that walks where it faces on perturbed episodes under the converged physics, then checked on held-out "
+    "episodes at 2, 1 and 0.5 ms; --problem paper is the paper's problem. It ends by writing the best parameters to "
+    "a JSON file that alliance walk and alliance validate read, and prints the commands that replay and validate it."
 )
 EXAMPLES = (
-    "alliance optimize --budget 2000 --seed 0",
-    "alliance optimize --budget 2000 --energy-limit 700 --output best-700.json",
-    "alliance optimize --budget 2000 --max-walk-angle 30     # a gait that walks where it faces",
-    "alliance optimize --method cma --budget 1000 --start-from reference --option sigma0=0.1",
-    "alliance optimize --episodes 16 --perturb default --objective cvar --fall-limit 0.1 --balance 0.2",
-    "alliance optimize --dask local:4 --budget 3000",
-    "alliance optimize --budget 2000 --physics converged   # under the physics that converges (not the default)",
+    "alliance optimize                         # the default problem: a gait that walks forward, checked",
+    "alliance optimize --seed 1 --budget 600 --energy-limit 900",
+    "alliance optimize --problem paper         # the paper's problem: its AA, 2,000 episodes",
+    "alliance optimize --problem paper --method cma --budget 1000 --start-from reference --option sigma0=0.1",
+    "alliance optimize --problem paper --episodes 16 --perturb default --fall-limit 0.1 --balance 0.2",
+    "alliance optimize --dask local:4 --budget 800",
 )
 
 
@@ -142,38 +154,53 @@ def add_parser(subparsers: Any) -> None:
         examples=EXAMPLES,
     )
     opt.add_argument(
-        "--method",
-        default="alliance",
-        help="alliance (the paper's AA), alliance-adaptive, ga, cma, optuna, random or nevergrad:<Name> (default: alliance)",
+        "--problem",
+        default="default",
+        choices=tuple(PROBLEMS),
+        metavar="NAME",
+        help="the named problem whose settings fill in every option not given: "
+        + "; ".join(f"{name}: {preset.summary}" for name, preset in PROBLEMS.items())
+        + " (default: default)",
     )
-    add_budget_argument(opt, 2000, "number of candidate gaits to evaluate, each on --episodes episodes (default: 2000)")
+    opt.add_argument(
+        "--method",
+        default=None,
+        help="alliance (the paper's AA), alliance-adaptive, ga, cma, optuna, random or nevergrad:<Name> "
+        f"(default: {problems_default('method')})",
+    )
+    add_budget_argument(opt, None, f"number of candidate gaits to evaluate (default: {problems_default('budget')})")
     add_seed_argument(opt, "the optimizer")
     add_energy_limit_argument(
         opt, "energy budget per episode in joules (with --episodes: of the mean episode; default: none, unconstrained)"
     )
-    add_max_walk_angle_argument(
-        opt,
-        "hard limit on the walk angle, degrees in (0, 180]: the mean angle between where the robot walks and "
-        "where it faces, per second, weighted by the distance walked (180 if it walked less than 0.5 m in 20 s; "
-        "with --episodes: over the K episodes, weighted by their paths); default: none",
+    opt.add_argument(
+        "--max-walk-angle",
+        type=limit_or_none,
+        default=None,
+        metavar="DEG",
+        help="hard limit on the walk angle, degrees in (0, 180], or none: the mean angle between where the robot "
+        "walks and where it faces, per second, weighted by the distance walked (180 if it walked less than 0.5 m "
+        "in 20 s; with --episodes: over the K episodes, weighted by their paths) "
+        f"(default: {problems_default('max_walk_angle')})",
     )
-    add_physics_argument(opt)
+    add_physics_argument(opt, default_help=problems_default("physics"))
     robust = opt.add_argument_group(
         "robust gaits", "score each candidate over K perturbed episodes (the same K for every candidate)"
     )
     robust.add_argument(
         "--episodes",
         type=int,
-        default=1,
+        default=None,
         metavar="K",
-        help="perturbed episodes per candidate (default: 1, the paper's single unperturbed episode)",
+        help="perturbed episodes per candidate; 1 and no --perturb: the paper's single unperturbed episode "
+        f"(default: {problems_default('episodes')})",
     )
-    add_perturb_argument(robust, None, "default: default when robust")
+    add_perturb_argument(robust, None, f"default: {problems_default('perturbation')}; default when robust")
     robust.add_argument(
         "--objective",
-        default="mean",
+        default=None,
         choices=("mean", "cvar", "worst"),
-        help="of the K final distances (default: mean)",
+        help=f"of the K final distances (default: {problems_default('objective')})",
     )
     robust.add_argument(
         "--cvar-level",
@@ -184,26 +211,41 @@ def add_parser(subparsers: Any) -> None:
     )
     robust.add_argument(
         "--fall-limit",
-        type=float,
+        type=limit_or_none,
         default=None,
         metavar="P",
-        help="hard limit on the share of the K episodes that fall, in [0, 1] (default: none)",
+        help="hard limit on the share of the K episodes that fall, in [0, 1], or none "
+        f"(default: {problems_default('fall_limit')})",
     )
     robust.add_argument(
         "--verify-episodes",
         type=int,
-        default=0,
+        default=None,
         metavar="M",
-        help="score a candidate within the limits on its K episodes on M more, and judge it on all K + M (needs --fall-limit or --energy-limit; default: 0)",
+        help="score a candidate within the limits on its K episodes on M more, and judge it on all K + M (needs "
+        f"--fall-limit or --energy-limit; default: {problems_default('verify_episodes')})",
+    )
+    robust.add_argument(
+        "--fresh-episodes",
+        choices=("yes", "no"),
+        default=None,
+        help="yes: each candidate meets episodes of its own, drawn from its parameters, so that a search cannot fit "
+        "the same K + M; no: the same K + M for every candidate (default: the problem's: "
+        + ", ".join(f"{'yes' if p.fresh_episodes else 'no'} for {n}" for n, p in PROBLEMS.items())
+        + ")",
     )
     robust.add_argument(
         "--episode-seed", type=int, default=0, metavar="S", help="seed of the K episodes' perturbations (default: 0)"
     )
-    add_reflex_arguments(
-        opt,
-        default=0.0,
-        default_help="default: 0, none; written to the output file, which alliance walk and alliance validate then use",
-    )
+    for key in REFLEX_GAINS:
+        gains = ", ".join(f"{preset.gains.get(key, 0.0):g} for {name}" for name, preset in PROBLEMS.items())
+        add_reflex_arguments(
+            opt,
+            default=None,
+            default_help=f"default: the problem's, {gains} (0: none); written to the output file, which alliance "
+            "walk and alliance validate then use",
+            keys=[key],
+        )
     add_executor_arguments(opt, "episode")
     add_db_argument(opt, DEFAULT_DB)
     add_name_argument(opt, "run name (default: derived from the settings, so that the same command resumes)")
@@ -212,8 +254,18 @@ def add_parser(subparsers: Any) -> None:
         default=None,
         metavar="GAIT",
         help=f"start the search at a gait: a preset ({preset_help()}: pair it with the reflex gains "
-        "named) or a JSON parameters file such as this command writes; for cma (pair with --option "
-        "sigma0=0.1) and alliance-adaptive (pair with --option side0=0.2)",
+        "named) or a JSON parameters file such as this command writes, or none; for cma (pair with --option "
+        "sigma0=0.1) and alliance-adaptive (pair with --option side0=0.2) (default: "
+        f"{problems_default('start_from')}, for the methods that take a start)",
+    )
+    opt.add_argument(
+        "--validate",
+        type=int,
+        default=None,
+        metavar="N",
+        help="at the end, run the best gait on N held-out perturbed episodes at the task's step, and on the first "
+        "of them at the finer steps, as alliance validate does, and print the verdict (0: not; default: "
+        f"{problems_default('held_out')})",
     )
     opt.add_argument(
         "--option",
@@ -229,6 +281,94 @@ def add_parser(subparsers: Any) -> None:
         help="where to write the best parameters (default: best-<name>.json)",
     )
     add_quiet_argument(opt)
+
+
+def problems_default(setting: str) -> str:
+    """What ``--help`` says of a default that the problem gives: each named problem's value of ``setting``.
+
+    Example:
+        >>> problems_default("method")
+        "the problem's: cma for default, alliance for paper"
+    """
+    values = []
+    for name, preset in PROBLEMS.items():
+        value = getattr(preset, setting)
+        values.append(
+            f"{'none' if value is None else format(value, 'g') if isinstance(value, float) else value} for {name}"
+        )
+    return "the problem's: " + ", ".join(values)
+
+
+def limit_or_none(text: str) -> float | str:
+    """An argparse ``type`` for a limit that may be turned off: a number, or the word ``none`` (kept as is).
+
+    Example:
+        >>> limit_or_none("20"), limit_or_none("none")
+        (20.0, 'none')
+    """
+    if text.strip().lower() == "none":
+        return NONE
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or none, got {text!r}") from None
+
+
+#: The word that turns off a setting the problem gives (``--max-walk-angle none``, ``--start-from none``).
+NONE = "none"
+
+#: The settings a named problem fills in when not given: the argument, and the preset's field it comes from.
+PROBLEM_SETTINGS = {
+    "method": "method",
+    "budget": "budget",
+    "energy_limit": "energy_limit",
+    "max_walk_angle": "max_walk_angle",
+    "physics": "physics",
+    "episodes": "episodes",
+    "perturb": "perturbation",
+    "objective": "objective",
+    "fall_limit": "fall_limit",
+    "verify_episodes": "verify_episodes",
+    "fresh_episodes": "fresh_episodes",
+    "start_from": "start_from",
+    "validate": "held_out",
+}
+
+
+def resolve_problem(args: argparse.Namespace) -> argparse.Namespace:
+    """The command line with every setting it did not give taken from its named problem (``--problem``).
+
+    A setting given wins; ``none`` turns off a limit or a start the problem gives. The problem's starting gait
+    applies only to a method that takes one (:data:`WARM_START_METHODS`), and its options for a method are added
+    under those given. The result also holds ``given``, the names of the settings given, and ``preset``.
+
+    Example:
+        >>> args = argparse.Namespace(**{key: None for key in PROBLEM_SETTINGS}, problem="default", option=[],
+        ...                           balance=None, side_balance=None, side_step=None)
+        >>> resolved = resolve_problem(args)
+        >>> resolved.method, resolved.max_walk_angle, resolved.side_step, sorted(resolved.given)
+        ('cma', 20.0, 0.4, [])
+    """
+    preset = problem_preset(args.problem)
+    resolved = argparse.Namespace(**vars(args))
+    given = {key for key in PROBLEM_SETTINGS if getattr(args, key) is not None}
+    for key, field in PROBLEM_SETTINGS.items():
+        if key not in given:
+            setattr(resolved, key, getattr(preset, field))
+        elif getattr(args, key) == NONE:
+            setattr(resolved, key, None)
+    if isinstance(resolved.fresh_episodes, str):
+        resolved.fresh_episodes = resolved.fresh_episodes == "yes"
+    if "start_from" not in given and resolved.method not in WARM_START_METHODS:
+        resolved.start_from = None
+    for key in REFLEX_GAINS:
+        if getattr(args, key) is None:
+            setattr(resolved, key, preset.gains.get(key, 0.0))
+        else:
+            given.add(key)
+    resolved.preset_options = preset.method_options(resolved.method)
+    resolved.given, resolved.preset = frozenset(given), preset
+    return resolved
 
 
 def parse_options(items: list[str]) -> dict[str, Any]:
@@ -289,6 +429,61 @@ def default_name(
     return "-".join(str(p) for p in parts)
 
 
+def setting_words(args: argparse.Namespace, start_word: str, gains: dict[str, float]) -> dict[str, str]:
+    """Each setting of a resolved command line (:func:`resolve_problem`) as a word of a run name ('' for none)."""
+    words = {
+        "energy": f"e{args.energy_limit:g}" if args.energy_limit is not None else "free",
+        "angle": f"a{args.max_walk_angle:g}" if args.max_walk_angle is not None else "",
+        "robust": robust_name(args),
+        "start": f"from{start_word}" if start_word else "",
+    }
+    for key, gain in gains.items():
+        words[key] = f"{RUN_NAME_WORDS.get(key, key.replace('_', ''))}{gain:g}" if gain else ""
+    words["physics"] = f"physics-{args.physics}" if args.physics != "default" else ""
+    return words
+
+
+def off_word(setting: str) -> str:
+    """The word of a run name for a setting of the problem turned off: a reflex's word and 0 (``step0``), else
+    ``no<setting>`` (``noangle``)."""
+    if setting in REFLEX_GAINS:
+        return f"{RUN_NAME_WORDS.get(setting, setting.replace('_', ''))}0"
+    return f"no{setting}"
+
+
+def run_name(args: argparse.Namespace, start_word: str, gains: dict[str, float], options: dict[str, Any]) -> str:
+    """The default run name of a resolved command line, so that the same command resumes its run.
+
+    The paper's problem keeps the names it always had (:func:`default_name`). Another named problem's runs are
+    ``<problem>-<method>-b<budget>-s<seed>``, then a word for each setting given that is not the problem's own
+    (:func:`off_word` where ``none`` or a gain of 0 turned one off), then the options given.
+    """
+    words = setting_words(args, start_word, gains)
+    if args.problem == "paper":
+        settings = [words[key] for key in words if key not in ("energy", "angle")]
+        return default_name(
+            args.method,
+            args.budget,
+            args.seed,
+            args.energy_limit,
+            options,
+            "-".join(filter(None, settings)),
+            max_walk_angle=args.max_walk_angle,
+        )
+    bare = argparse.Namespace(**{**vars(args), **{key: None for key in PROBLEM_SETTINGS if key != "method"}})
+    for key in REFLEX_GAINS:
+        setattr(bare, key, None)
+    baseline_args = resolve_problem(bare)
+    preset_start = baseline_args.start_from
+    baseline = setting_words(
+        baseline_args, preset_start or "", {key: getattr(baseline_args, key) for key in REFLEX_GAINS}
+    )
+    parts = [args.problem, args.method.replace(":", "-"), f"b{args.budget}", f"s{args.seed}"]
+    parts += [word or off_word(key) for key, word in words.items() if word != baseline.get(key, "")]
+    parts += [f"{k}{v}" for k, v in sorted(options.items())]
+    return "-".join(str(p) for p in parts)
+
+
 def perturbation_word(spec: str) -> str:
     """A ``--perturb`` value as a word of a run's name: a preset's name as it is, JSON as ``p`` and 8
     hexadecimal digits of its text's digest (so that the name stays a file-name-safe word).
@@ -310,6 +505,7 @@ def robust_name(args: argparse.Namespace) -> str:
         and args.objective == "mean"
         and args.fall_limit is None
         and not args.verify_episodes
+        and not args.fresh_episodes
     ):
         return ""
     perturb = perturbation_word("default" if args.perturb is None else args.perturb)
@@ -322,6 +518,8 @@ def robust_name(args: argparse.Namespace) -> str:
         parts.append(f"falls{args.fall_limit:g}")
     if args.verify_episodes:
         parts.append(f"verify{args.verify_episodes}")
+    if args.fresh_episodes:
+        parts.append("fresh")
     if args.episode_seed:
         parts.append(f"es{args.episode_seed}")
     return "-".join(parts)
@@ -356,11 +554,13 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     """
     check_budget_argument(args.budget)
     check_energy_limit(args.energy_limit)
+    if args.validate < 0:
+        raise ConfigError(f"--validate must be a whole number of held-out episodes >= 0, got {args.validate}")
     max_walk_angle = check_max_walk_angle_argument(args.max_walk_angle)
     if args.name is not None:
         check_new_name(args.name)
-    options = parse_options(args.option)
-    named = dict(options)  # what the default run name lists: the options given, a start by its word
+    given_options = parse_options(args.option)
+    options = {**args.preset_options, **given_options}
     start_word = ""
     if args.start_from is not None:
         if args.method not in WARM_START_METHODS:
@@ -371,7 +571,7 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
         if "x0" in options:
             raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
         options["x0"], start_word = gait_from(args.start_from)
-    gains = {key: float(gain or 0.0) for key, gain in given_gains(args).items()}  # the options default to 0
+    gains = {key: float(gain or 0.0) for key, gain in given_gains(args).items()}
     problem = WalkTask(reflexes=gains, physics=args.physics).problem(
         energy_limit=args.energy_limit,
         episodes=args.episodes,
@@ -382,16 +582,12 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
         fall_limit=args.fall_limit,
         verify_episodes=args.verify_episodes,
         max_walk_angle=max_walk_angle,
+        fresh=args.fresh_episodes,
     )
     check_executor_arguments(args)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
-    reflexes = [f"{RUN_NAME_WORDS.get(key, key.replace('_', ''))}{gain:g}" for key, gain in gains.items() if gain]
-    physics = f"physics-{args.physics}" if args.physics != "default" else ""
-    settings = "-".join(filter(None, [robust, f"from{start_word}" if start_word else "", *reflexes, physics]))
-    name = args.name or default_name(
-        args.method, args.budget, args.seed, args.energy_limit, named, settings, max_walk_angle=max_walk_angle
-    )
+    name = args.name or run_name(args, start_word, gains, given_options)
     check_new_name(name)
     output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
     return OptimizeRun(name, problem, plan, gains, robust, output)
@@ -410,7 +606,8 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
             served = storage.completed(run.name).keys() if storage.get_run(run.name) is not None else ()
             if not args.quiet:
                 print(
-                    f"run {run.name!r} in {args.db}: {args.method}, budget {args.budget}, seed {args.seed}, "
+                    f"run {run.name!r} in {args.db}: problem {args.problem}; {args.method}"
+                    f"{f' from {args.start_from}' if args.start_from else ''}, budget {args.budget}, seed {args.seed}, "
                     f"{f'energy limit {args.energy_limit:g} J' if args.energy_limit else 'no energy limit'}"
                     f"{'' if args.max_walk_angle is None else f'; walk angle limit {args.max_walk_angle:g}°'}"
                     f"{'; ' + problem_summary(args) if run.robust else ''}"
@@ -433,6 +630,7 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
 def run_optimize(args: argparse.Namespace) -> int:
     """Carry out ``alliance optimize``: build, run, write the best parameters and say what was found."""
     ignore_file_size_signal()
+    args = resolve_problem(args)
     run = build_optimize(args)
     outcome = execute(args, run)
     if outcome is None:
@@ -440,7 +638,69 @@ def run_optimize(args: argparse.Namespace) -> int:
     record = best_record(args, run, outcome)
     write_output(run.output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print_outcome(args, run, outcome, record)
+    if not args.validate:
+        return 0
+    if not math.isfinite(record["distance"]):
+        print("no gait to validate: no evaluation succeeded")
+        return 0
+    check = check_best(args, run, record)
+    if check is None:
+        return 130
+    record["validation"] = check.to_dict()
+    write_output(run.output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
+    print_check(check)
     return 0
+
+
+def held_out_perturbation(spec: str | None) -> str:
+    """The perturbation of the check's held-out episodes: the training episodes' (``default`` when they had
+    none), named ``default`` when it is the default but for the physics step, which the check sets itself.
+
+    Example:
+        >>> held_out_perturbation("fixed-step"), held_out_perturbation(None), held_out_perturbation("start")
+        ('default', 'default', 'start')
+    """
+    if spec is None:
+        return "default"
+    steady = dataclasses.replace(Perturbation.parse(spec), timesteps=None)
+    return "default" if steady == dataclasses.replace(DEFAULT, timesteps=None) else spec
+
+
+def check_best(args: argparse.Namespace, run: OptimizeRun, record: dict[str, Any]) -> GaitCheck | None:
+    """Run the best gait on held-out episodes (:mod:`alliance.cli.verdict`); ``None`` when Ctrl-C stopped it."""
+    preset = args.preset
+    task = WalkTask(reflexes=run.gains, physics=args.physics)
+    if not args.quiet:
+        finer = min(preset.finer_held_out, args.validate)
+        steps = " and ".join(f"{1000 * h:g}" for h in preset.finer_timesteps)
+        print(
+            f"validating the best gait on {args.validate} held-out perturbed episodes at {1000 * task.timestep:g} ms"
+            + (f" and {finer} of them at {steps} ms" if finer and steps else "")
+            + "...",
+            file=sys.stderr,
+        )
+    try:
+        with command_executor(args) as executor:
+            return check_gait(
+                list(record["params"].values()),
+                task=task,
+                perturbation=held_out_perturbation(args.perturb),
+                held_out=args.validate,
+                finer_held_out=min(preset.finer_held_out, args.validate),
+                finer_timesteps=preset.finer_timesteps,
+                pass_fall_share=preset.pass_fall_share,
+                max_walk_angle=args.max_walk_angle,
+                energy_limit=args.energy_limit,
+                executor=executor,
+                params_file=str(run.output),
+            )
+    except KeyboardInterrupt:
+        print(
+            f"interrupted the validation; the best parameters are in {run.output}; validate them with "
+            f"alliance validate --params-file {shlex.quote(str(run.output))}",
+            file=sys.stderr,
+        )
+        return None
 
 
 def best_record(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome) -> dict[str, Any]:
@@ -476,6 +736,8 @@ def best_record(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome)
             verify_episodes=args.verify_episodes,
             scored_on=len(info.get("episodes", ())) or None,
         )
+        if args.fresh_episodes:  # only then: the files of the common episodes stay as they were
+            record["fresh_episodes"] = True
     return record
 
 
@@ -527,6 +789,8 @@ def problem_summary(args: argparse.Namespace) -> str:
     falls = f", fall limit {args.fall_limit:g}" if args.fall_limit is not None else ""
     if args.verify_episodes:
         falls += f", {args.verify_episodes} more within the limits"
+    if args.fresh_episodes:
+        falls += ", each candidate's own episodes"
     return f"{args.episodes} episodes per candidate ({args.perturb or 'default'} perturbation, {objective}{falls})"
 
 

@@ -135,7 +135,7 @@ def add_perturb_argument(parser: Any, default: str | None, help: str, type: Any 
     )
 
 
-def add_physics_argument(parser: Any, from_file: bool = False) -> None:
+def add_physics_argument(parser: Any, from_file: bool = False, default_help: str | None = None) -> None:
     """Add ``--physics NAME``: the physics preset of the episodes (:data:`alliance.walk.PHYSICS_PRESETS`).
 
     Args:
@@ -143,16 +143,20 @@ def add_physics_argument(parser: Any, from_file: bool = False) -> None:
         from_file: Whether a gait's parameters file may name it (its ``"physics"``, which ``alliance optimize``
             writes): then the option's default is ``None``, not given (:func:`alliance.cli.gaits.chosen_gait`
             settles it), else ``default``.
+        default_help: What the help says of the default when something else settles it (then the option's
+            default is ``None``, not given).
     """
     presets = "; ".join(f"{name}: {PRESET_HELP[name]}" for name in PHYSICS_PRESETS)
-    default = 'the parameters file\'s "physics", else default' if from_file else "default"
+    given_later = from_file or default_help is not None
+    if default_help is None:
+        default_help = 'the parameters file\'s "physics", else default' if from_file else "default"
     parser.add_argument(
         "--physics",
-        default=None if from_file else "default",
+        default=None if given_later else "default",
         choices=tuple(PHYSICS_PRESETS),
         metavar="NAME",
         help=f"MuJoCo's integrator, friction cone and solver of the episodes ({presets}); a physics other than "
-        f"default is part of the problem's version (default: {default})",
+        f"default is part of the problem's version (default: {default_help})",
     )
 
 

@@ -32,7 +32,7 @@ EXAMPLES = (
     "alliance walk --params 0.47 14 13.5 9 17 5 17 0 0.09 --plot walk.png",
     "alliance walk --params-file best.json --target 9 -6 --duration 10 --json",
     "alliance walk --preset reference --video walk.mp4   # no display needed: EGL or OSMesa is picked",
-    "alliance walk --preset reference --physics converged   # where the physics converges (not the default)",
+    "alliance walk --preset reference --physics converged   # where the physics converges",
 )
 
 

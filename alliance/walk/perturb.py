@@ -41,7 +41,8 @@ before it runs: nothing depends on the episode before. That costs 0.23 ms per ep
 modifying the cached model and restoring it afterwards (and 1.8 ms once for the copy; see docs/research/walking.md).
 
 Presets (module constants): :data:`NONE` (no perturbation: the unperturbed episode, bit for bit),
-:data:`START` (start position and heading), :data:`DEFAULT` (every kind at its default scale);
+:data:`START` (start position and heading), :data:`DEFAULT` (every kind at its default scale),
+:data:`FIXED_STEP` (``fixed-step``: every kind but the physics step, at the task's own step);
 :data:`PRESETS` names them for the command line, and :meth:`Perturbation.parse` reads a name or JSON.
 
 Example:
@@ -76,6 +77,7 @@ __all__ = [
     "BODY_NAMES",
     "DEFAULT",
     "DEFAULT_SCALES",
+    "FIXED_STEP",
     "KINDS",
     "NONE",
     "PRESETS",
@@ -523,7 +525,10 @@ NONE = Perturbation()
 START = Perturbation.of("start_position", "start_heading")
 #: Every kind at its default scale.
 DEFAULT = Perturbation.of(*KINDS)
+#: Every kind at its default scale but the physics step: the episodes run at the task's own step (for a physics
+#: that has converged there, where the finer steps are checked apart: ``alliance optimize``'s default problem).
+FIXED_STEP = Perturbation.of(*(kind for kind in KINDS if kind != "timesteps"))
 #: The presets by name (``alliance`` command lines: ``--perturb NAME``).
-PRESETS: Mapping[str, Perturbation] = {"none": NONE, "start": START, "default": DEFAULT}
+PRESETS: Mapping[str, Perturbation] = {"none": NONE, "start": START, "default": DEFAULT, "fixed-step": FIXED_STEP}
 
 assert set(DEFAULT_SCALES) == set(KINDS) == {f.name for f in fields(Perturbation)}

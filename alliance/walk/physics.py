@@ -13,7 +13,8 @@ Presets, by name (:data:`PHYSICS_PRESETS`, :func:`physics_preset`):
   setting that at the 2 ms step agrees with the finest physics measured (0.25 ms, elliptic cone, 100
   iterations) on 18 of the 19 determinate gaits, never walks where the finest falls, spends within 1.4% of
   its energy and costs the same CPU time as ``default`` (docs/walking.md, "Does the physics converge?";
-  docs/research/physics-convergence.md). Not the default: a gait found under one physics is a different
+  docs/research/physics-convergence.md). The physics of ``alliance optimize``'s default problem
+  (:mod:`alliance.walk.problems`), not the task's: a gait found under one physics is a different
   result under the other.
 
 Example:
@@ -137,7 +138,7 @@ class Physics:
 
 #: The model's physics since ``nao_v1``: every recorded run's.
 DEFAULT_PHYSICS = Physics()
-#: Where the physics converges at the 2 ms step (module docstring); not the default.
+#: Where the physics converges at the 2 ms step (module docstring); the default problem's, not the task's default.
 CONVERGED = Physics(integrator="euler", cone="elliptic", iterations=100, tolerance=1e-10)
 
 #: The presets, by name.

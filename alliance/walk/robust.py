@@ -32,6 +32,18 @@ its walk angle over the path P_j its torso walked (:attr:`WalkOutcome.walk_angle
 
 An episode that diverges makes the candidate's evaluation failed, with the episode and its seed in the message.
 
+**Episodes of its own** (``fresh=True``). Common episodes are what a search fits: over hundreds of candidates
+it finds gaits that survive the particular K + M pushes, and fall on others
+(docs/research/main-job.md: gaits that fall in none of 20 common episodes fall in a fifth of held-out ones).
+With ``fresh``, each candidate meets episodes of its own, drawn from its parameters' bits::
+
+    s_j(x) = w_j >> 2,    (w_0, …, w_{K+M−1}) = SeedSequence([FRESH_TAG, seed, b_0, …, b_8]).generate_state(K + M, uint64)
+
+where b_i are the IEEE 754 bits of x_i as 64-bit unsigned integers and :data:`FRESH_TAG` = ``0x46524553``
+("FRES"). The problem stays a deterministic function of x (the same x meets the same episodes, so a resumed run
+is served exactly what it recorded), the seeds stay in [0, 2⁶²), below the held-out ones, but no two candidates
+share their episodes, so a gait is feasible only by surviving pushes it was not selected on.
+
 **Verification episodes.** A fall share judged on K = 16 episodes cannot tell a gait that falls in 5% of
 them from one that never falls (0.95¹⁶ ≈ 0.44), so a search under a fall limit keeps candidates that fall
 held out. With ``verify_episodes`` M > 0, a candidate that is within every limit on its K episodes is scored
@@ -79,7 +91,16 @@ from alliance.walk.outcome import NOT_WALKED, SimulationDiverged, check_max_walk
 from alliance.walk.perturb import DEFAULT, Perturbation
 from alliance.walk.robot import JOINT_NAMES
 
-__all__ = ["MAX_EPISODES", "OBJECTIVES", "SEED_STRIDE", "RobustWalkEvaluator", "episode_seeds", "walk_angle_over"]
+__all__ = [
+    "FRESH_TAG",
+    "MAX_EPISODES",
+    "OBJECTIVES",
+    "SEED_STRIDE",
+    "RobustWalkEvaluator",
+    "candidate_seeds",
+    "episode_seeds",
+    "walk_angle_over",
+]
 
 #: The robust objectives over the K episodes' final distances.
 OBJECTIVES = ("mean", "cvar", "worst")
@@ -88,6 +109,8 @@ MAX_EPISODES = 2**16
 #: Episode j of a problem with seed S is drawn with seed ``S * SEED_STRIDE + j``.
 SEED_STRIDE = 2**16
 _MAX_SEED = 2**46  # so that every training seed is below 2**62
+#: The first word of the seed sequence of a candidate's own episodes (``fresh``), the bytes ``"FRES"``.
+FRESH_TAG = 0x46524553
 
 
 def episode_seeds(seed: int, episodes: int) -> tuple[int, ...]:
@@ -98,6 +121,21 @@ def episode_seeds(seed: int, episodes: int) -> tuple[int, ...]:
         ((0, 1, 2), (65536, 65537))
     """
     return tuple(seed * SEED_STRIDE + j for j in range(episodes))
+
+
+def candidate_seeds(seed: int, x: Sequence[float], episodes: int) -> tuple[int, ...]:
+    """The perturbation seeds of candidate x's own episodes (``fresh``; the formula in the module docstring).
+
+    Example:
+        >>> a = candidate_seeds(0, [0.5] * 9, 3)
+        >>> a == candidate_seeds(0, [0.5] * 9, 3), a[:2] == candidate_seeds(0, [0.5] * 9, 2)
+        (True, True)
+        >>> a == candidate_seeds(0, [0.5] * 8 + [0.25], 3), all(s < 2**62 for s in a)
+        (False, True)
+    """
+    bits = np.asarray(x, dtype=np.float64).view(np.uint64).tolist()
+    words = np.random.SeedSequence([FRESH_TAG, seed, *bits]).generate_state(episodes, np.uint64)
+    return tuple(int(w) >> 2 for w in words)
 
 
 def walk_angle_over(episodes: Sequence[dict[str, Any]]) -> float:
@@ -146,6 +184,8 @@ class RobustWalkEvaluator:
         verify_episodes: M, the episodes more for a candidate within the limits on its K (0: none); needs a
             limit, and K + M ≤ :data:`MAX_EPISODES`.
         max_walk_angle: The limit on the walk angle over the episodes, degrees in (0, 180], or ``None``.
+        fresh: Each candidate meets episodes of its own, drawn from its parameters (module docstring), instead
+            of the K + M common to every candidate.
 
     Raises:
         ConfigError: On a setting out of its range.
@@ -161,6 +201,7 @@ class RobustWalkEvaluator:
     fall_limit: float | None = None
     verify_episodes: int = 0
     max_walk_angle: float | None = None
+    fresh: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "episodes", _check_count(self.episodes, "episodes", 1, MAX_EPISODES))
@@ -185,6 +226,8 @@ class RobustWalkEvaluator:
                 "candidate within the limits on its training episodes is verified on more"
             )
         object.__setattr__(self, "verify_episodes", verify)
+        if not isinstance(self.fresh, bool):
+            raise ConfigError(f"fresh must be True or False, got {self.fresh!r}")
 
     @property
     def resource_limits(self) -> tuple[float, ...]:
@@ -193,8 +236,15 @@ class RobustWalkEvaluator:
 
     @property
     def seeds(self) -> tuple[int, ...]:
-        """The perturbation seeds of the K episodes, then of the M verification episodes."""
+        """The perturbation seeds of the K episodes, then of the M verification episodes, common to every
+        candidate (with ``fresh``, those of a candidate are :meth:`seeds_of` it)."""
         return episode_seeds(self.seed, self.episodes + self.verify_episodes)
+
+    def seeds_of(self, x: Sequence[float]) -> tuple[int, ...]:
+        """The perturbation seeds of candidate x's K + M episodes."""
+        if self.fresh:
+            return candidate_seeds(self.seed, x, self.episodes + self.verify_episodes)
+        return self.seeds
 
     @property
     def n_pieces(self) -> int:
@@ -211,13 +261,15 @@ class RobustWalkEvaluator:
             tag += ";falls"
         if self.verify_episodes:
             tag += f";verify={self.verify_episodes}"
+        if self.fresh:
+            tag += ";fresh"
         if self.max_walk_angle is not None:
             tag += walk_angle_tag(self.max_walk_angle)
         return tag
 
     def piece(self, x: Sequence[float], j: int) -> dict[str, Any]:
         """Simulate episode j of candidate x (on any worker): its results as a small dict."""
-        seed = self.seeds[j]
+        seed = self.seeds_of(x)[j]
         try:
             outcome = self.task.episode(x, self.perturbation, seed)
         except SimulationDiverged as exc:

@@ -472,6 +472,7 @@ class WalkTask:
         fall_limit: float | None = None,
         verify_episodes: int = 0,
         max_walk_angle: float | None = None,
+        fresh: bool = False,
     ) -> Problem:
         """The task as a problem: minimize the final distance, optionally with an energy limit (J) and a limit on
         the walk angle (degrees).
@@ -499,6 +500,8 @@ class WalkTask:
             fall_limit: Upper limit on the share of the K episodes that fall, in [0, 1]; ``None`` for none.
             verify_episodes: M, the episodes more for a candidate within the limits on its K (0: none).
             max_walk_angle: Upper limit on the walk angle, degrees in (0, 180]; ``None`` for none (no resource).
+            fresh: Each candidate meets K (+ M) episodes of its own, drawn from its parameters, instead of
+                episodes common to every candidate (:mod:`alliance.walk.robust`); makes the problem robust.
 
         Returns:
             An :class:`alliance.Problem` named ``"walk"`` over the 9 gait parameters; its evaluations carry
@@ -534,6 +537,7 @@ class WalkTask:
             or objective != "mean"
             or fall_limit is not None
             or verify_episodes != 0
+            or fresh
         )
         if not robust:
             function: Any = WalkEvaluator(self, constrained=bool(limits), walk_angle=max_walk_angle is not None)
@@ -553,6 +557,7 @@ class WalkTask:
                 fall_limit=fall_limit,
                 verify_episodes=verify_episodes,
                 max_walk_angle=max_walk_angle,
+                fresh=fresh,
             )
             limits = function.resource_limits
             tag = function.version_tag

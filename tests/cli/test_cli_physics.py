@@ -75,7 +75,20 @@ def test_validate_under_the_converged_physics_says_so(capsys):
 
 def test_optimize_under_the_converged_physics_names_records_and_writes_it(tmp_path, capsys):
     db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
-    base = ["optimize", "--method", "random", "--budget", "3", "--workers", "0", "--db", str(db), "--quiet"]
+    base = [
+        "optimize",
+        "--problem",
+        "paper",
+        "--method",
+        "random",
+        "--budget",
+        "3",
+        "--workers",
+        "0",
+        "--db",
+        str(db),
+        "--quiet",
+    ]
     assert main([*base, "--physics", "converged", "--output", str(out)]) == 0
     printed = capsys.readouterr().out
     name = "random-b3-s0-free-physics-converged"

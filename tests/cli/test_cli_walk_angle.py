@@ -32,7 +32,7 @@ def records(db, name):
 
 
 @pytest.mark.parametrize("value", BAD)
-@pytest.mark.parametrize("command", ["optimize", "validate"])
+@pytest.mark.parametrize("command", ["optimize", "--problem", "paper", "validate"])
 def test_a_bad_limit_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, monkeypatch, command, value):
     monkeypatch.chdir(tmp_path)  # where the default output file would go
     argv = [command, "--max-walk-angle", value, "--workers", "0"]
@@ -49,7 +49,20 @@ def test_a_bad_limit_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, mo
 
 def test_optimize_under_the_limit_names_records_and_reports_it_and_resumes(tmp_path, capsys):
     db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
-    base = ["optimize", "--method", "random", "--budget", "4", "--workers", "0", "--db", str(db), "--quiet"]
+    base = [
+        "optimize",
+        "--problem",
+        "paper",
+        "--method",
+        "random",
+        "--budget",
+        "4",
+        "--workers",
+        "0",
+        "--db",
+        str(db),
+        "--quiet",
+    ]
     argv = [*base, "--max-walk-angle", "30", "--output", str(out)]
     assert main(argv) == 0
     printed = capsys.readouterr().out
@@ -76,7 +89,19 @@ def test_optimize_under_the_limit_names_records_and_reports_it_and_resumes(tmp_p
 
 def test_the_walk_angle_comes_after_the_energy_and_an_infeasible_best_says_which_limit(tmp_path, capsys):
     db = tmp_path / "runs.sqlite"
-    argv = ["optimize", "--method", "random", "--budget", "3", "--energy-limit", "700", "--max-walk-angle", "0.01"]
+    argv = [
+        "optimize",
+        "--problem",
+        "paper",
+        "--method",
+        "random",
+        "--budget",
+        "3",
+        "--energy-limit",
+        "700",
+        "--max-walk-angle",
+        "0.01",
+    ]
     argv += ["--workers", "0", "--db", str(db), "--output", str(tmp_path / "b.json"), "--quiet"]
     assert main(argv) == 0
     printed = capsys.readouterr().out
@@ -85,7 +110,19 @@ def test_the_walk_angle_comes_after_the_energy_and_an_infeasible_best_says_which
     for record in records(db, name):
         info = record.evaluation.info
         assert record.evaluation.resources == (info["energy"], info["walk_angle"])
-    robust = ["optimize", "--method", "random", "--budget", "2", "--episodes", "2", "--perturb", "start"]
+    robust = [
+        "optimize",
+        "--problem",
+        "paper",
+        "--method",
+        "random",
+        "--budget",
+        "2",
+        "--episodes",
+        "2",
+        "--perturb",
+        "start",
+    ]
     robust += ["--fall-limit", "1", "--max-walk-angle", "0.01", "--workers", "0", "--db", str(db)]
     assert main([*robust, "--output", str(tmp_path / "r.json"), "--quiet"]) == 0
     printed = capsys.readouterr().out

@@ -34,11 +34,11 @@ from alliance.harness import FINISHED, INTERRUPTED, SQLiteStorage
 PYTHON = [sys.executable, "-m", "alliance.cli"]
 #: The run the kill test interrupts (held still part-way by the ``hold`` fixture until the signal is sent),
 #: short enough to finish twice within the test time.
-LONG = ["optimize", "--budget", "200", "--seed", "3", "--option", "batch=2", "--workers", "2"]
+LONG = ["optimize", "--problem", "paper", "--budget", "200", "--seed", "3", "--option", "batch=2", "--workers", "2"]
 LONG_NAME = "alliance-b200-s3-free-batch2"
 #: For Ctrl-C: AA one point at a time on two workers, so that one worker is idle, waiting for work, when
 #: the signal comes (the state in which a worker that does not ignore SIGINT prints a traceback).
-SERIAL_AA = ["optimize", "--budget", "200", "--seed", "3"]
+SERIAL_AA = ["optimize", "--problem", "paper", "--budget", "200", "--seed", "3"]
 SERIAL_AA_NAME = "alliance-b200-s3-free"
 
 
@@ -113,7 +113,7 @@ def counts(stdout: str) -> tuple[int, int]:
 
 def test_optimize_end_to_end_then_walk_and_runs(tmp_path):
     db = tmp_path / "runs.sqlite"
-    done = cli("optimize", "--budget", 24, "--workers", 2, "--db", db, cwd=tmp_path)
+    done = cli("optimize", "--problem", "paper", "--budget", 24, "--workers", 2, "--db", db, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     name = "alliance-b24-s0-free"
     assert f"finished run {name!r}: 24 evaluations (24 simulated now, 0 from the records)" in done.stdout
@@ -191,6 +191,33 @@ def test_sigkill_part_way_then_resume_gives_the_uninterrupted_history(tmp_path, 
     assert run_info(cut, LONG_NAME).result == run_info(whole, LONG_NAME).result
 
 
+#: The default problem (converged physics, perturbed episodes of each candidate's own, reflexes, CMA-ES from the
+#: reference gait), its episodes' count and check made small.
+DEFAULT_PROBLEM = ["optimize", "--budget", "8", "--episodes", "1", "--verify-episodes", "1", "--validate", "0"]
+DEFAULT_PROBLEM += ["--workers", "2"]
+DEFAULT_NAME = "default-cma-b8-s0-k1-fixed-step-mean-falls0-verify1-fresh"
+
+
+def test_the_default_problem_killed_part_way_resumes_to_the_uninterrupted_result(tmp_path, hold):
+    """Issue 31, item 6: the main job's problem, killed with SIGKILL, resumed by the same command."""
+    cut, whole = tmp_path / "cut.sqlite", tmp_path / "whole.sqlite"
+    held = hold(3)
+    process = start(*DEFAULT_PROBLEM, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path, hold=held)
+    try:
+        held.wait(process)
+        assert recorded(cut) == 3
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.communicate(timeout=60)
+    resumed = cli(*DEFAULT_PROBLEM, "--db", cut, "--output", tmp_path / "cut.json", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"resumed run {DEFAULT_NAME!r}" in resumed.stdout and counts(resumed.stdout) == (5, 3)
+    reference = cli(*DEFAULT_PROBLEM, "--db", whole, "--output", tmp_path / "whole.json", cwd=tmp_path)
+    assert reference.returncode == 0, reference.stderr
+    assert history(cut, DEFAULT_NAME) == history(whole, DEFAULT_NAME)
+    assert json.loads((tmp_path / "cut.json").read_text()) == json.loads((tmp_path / "whole.json").read_text())
+
+
 def stop_part_way(where, db, cwd, send, hold):
     """Start the serial AA run, ``send(process)`` once it holds at its 20th record (then let it go on, for
     whatever the signal has not stopped yet); the process and its stderr."""
@@ -239,6 +266,8 @@ def test_other_settings_under_the_same_name_are_refused(tmp_path, capsys):
         main(
             [
                 "optimize",
+                "--problem",
+                "paper",
                 "--budget",
                 "8",
                 "--workers",
@@ -263,7 +292,24 @@ def test_other_settings_under_the_same_name_are_refused(tmp_path, capsys):
         ["--budget", "8", "--energy-limit", "400"],
         ["--budget", "8", "--option", "batch=2"],
     ):
-        assert main(["optimize", *change, "--workers", "0", "--name", "mine", "--db", str(db), "--quiet"]) == 2
+        assert (
+            main(
+                [
+                    "optimize",
+                    "--problem",
+                    "paper",
+                    *change,
+                    "--workers",
+                    "0",
+                    "--name",
+                    "mine",
+                    "--db",
+                    str(db),
+                    "--quiet",
+                ]
+            )
+            == 2
+        )
         err = capsys.readouterr().err
         assert err.count("\n") == 1, err
         assert err.startswith("alliance optimize: error: run 'mine' already exists with other settings")
@@ -298,7 +344,7 @@ BAD = [
 @pytest.mark.parametrize("args,message", BAD, ids=[" ".join(a) for a, _ in BAD])
 def test_bad_input_is_one_line_exit_2_and_nothing_recorded(tmp_path, capsys, args, message):
     db = tmp_path / "new.sqlite"
-    assert main(["optimize", "--budget", "5", *args, "--db", str(db), "--quiet"]) == 2
+    assert main(["optimize", "--problem", "paper", "--budget", "5", *args, "--db", str(db), "--quiet"]) == 2
     _out, err = capsys.readouterr()
     assert err.count("\n") == 1 and err.startswith("alliance optimize: error: "), err
     assert message in err
@@ -312,6 +358,8 @@ def test_bad_input_leaves_an_existing_records_file_as_it_was(tmp_path, capsys, a
         main(
             [
                 "optimize",
+                "--problem",
+                "paper",
                 "--budget",
                 "4",
                 "--workers",
@@ -327,7 +375,7 @@ def test_bad_input_leaves_an_existing_records_file_as_it_was(tmp_path, capsys, a
     )
     content = db.read_bytes()
     capsys.readouterr()
-    assert main(["optimize", "--budget", "5", *args, "--db", str(db), "--quiet"]) == 2
+    assert main(["optimize", "--problem", "paper", "--budget", "5", *args, "--db", str(db), "--quiet"]) == 2
     assert message in capsys.readouterr().err
     assert db.read_bytes() == content
     with SQLiteStorage(db) as storage:
@@ -352,7 +400,10 @@ def test_unusable_db_paths_are_one_line_errors_and_are_left_untouched(tmp_path, 
         (tmp_path / "missing" / "runs.sqlite", "does not exist"),
     ]
     for path, message in cases:
-        assert main(["optimize", "--budget", "5", "--workers", "0", "--db", str(path), "--quiet"]) == 2, path
+        assert (
+            main(["optimize", "--problem", "paper", "--budget", "5", "--workers", "0", "--db", str(path), "--quiet"])
+            == 2
+        ), path
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("alliance optimize: error: "), err
         assert message in err, err
@@ -370,6 +421,8 @@ def test_runs_errors_are_one_line(tmp_path, capsys):
         main(
             [
                 "optimize",
+                "--problem",
+                "paper",
                 "--budget",
                 "3",
                 "--workers",
@@ -415,7 +468,18 @@ def test_optimize_shows_a_live_bar_on_a_terminal(tmp_path):
     primary, secondary = pty.openpty()
     fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))  # 40 rows, 120 columns
     process = subprocess.Popen(
-        [*PYTHON, "optimize", "--budget", "12", "--workers", "0", "--db", str(tmp_path / "runs.sqlite")],
+        [
+            *PYTHON,
+            "optimize",
+            "--problem",
+            "paper",
+            "--budget",
+            "12",
+            "--workers",
+            "0",
+            "--db",
+            str(tmp_path / "runs.sqlite"),
+        ],
         cwd=tmp_path,
         stdin=secondary,
         stdout=secondary,
@@ -491,7 +555,25 @@ def test_optimize_builds_its_optimizer_once_and_opens_the_records_once(tmp_path,
 
     monkeypatch.setattr(cli_module, "SQLiteStorage", CountingStorage)
     db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
-    assert main(["optimize", "--budget", "4", "--workers", "0", "--db", str(db), "--quiet", "--output", str(out)]) == 0
+    assert (
+        main(
+            [
+                "optimize",
+                "--problem",
+                "paper",
+                "--budget",
+                "4",
+                "--workers",
+                "0",
+                "--db",
+                str(db),
+                "--quiet",
+                "--output",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert built == ["alliance"]  # the settings were checked by building the one optimizer that ran
     assert opened == [str(db)]  # the best gait's speed came with the result, not from reading the records again
     best = json.loads(out.read_text())
@@ -504,7 +586,20 @@ def test_optimize_ends_with_the_file_it_wrote_and_the_commands_that_replay_and_v
 ):
     monkeypatch.chdir(tmp_path)
     db, out = tmp_path / "runs.sqlite", tmp_path / "my best.json"
-    argv = ["optimize", "--budget", "2", "--workers", "0", "--db", str(db), "--quiet", "--method", "random"]
+    argv = [
+        "optimize",
+        "--problem",
+        "paper",
+        "--budget",
+        "2",
+        "--workers",
+        "0",
+        "--db",
+        str(db),
+        "--quiet",
+        "--method",
+        "random",
+    ]
     assert main([*argv, "--output", str(out), "--energy-limit", "700"]) == 0
     lines = capsys.readouterr().out.splitlines()
     quoted = shlex.quote(str(out))
@@ -559,6 +654,8 @@ def test_runs_reports_a_damaged_file_naming_run_and_row_in_one_line(tmp_path, ca
         main(
             [
                 "optimize",
+                "--problem",
+                "paper",
                 "--method",
                 "random",
                 "--budget",
@@ -586,6 +683,8 @@ def test_runs_reports_a_damaged_file_naming_run_and_row_in_one_line(tmp_path, ca
         ["runs", "a", "--db", str(db)],
         [
             "optimize",
+            "--problem",
+            "paper",
             "--method",
             "random",
             "--budget",
@@ -615,6 +714,8 @@ def test_a_search_started_from_a_gait_evaluates_it_first_and_resumes_by_its_name
     db = tmp_path / "runs.sqlite"
     argv = [
         "optimize",
+        "--problem",
+        "paper",
         "--method",
         "alliance-adaptive",
         "--start-from",
@@ -641,6 +742,8 @@ def test_a_search_started_from_a_gait_evaluates_it_first_and_resumes_by_its_name
         main(
             [
                 "optimize",
+                "--problem",
+                "paper",
                 "--method",
                 "cma",
                 "--start-from",
@@ -665,6 +768,8 @@ def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(t
     db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
     argv = [
         "optimize",
+        "--problem",
+        "paper",
         "--method",
         "random",
         "--budget",
@@ -701,6 +806,8 @@ def test_a_robust_optimization_scores_each_candidate_on_k_episodes_and_resumes(t
         main(
             [
                 "optimize",
+                "--problem",
+                "paper",
                 "--method",
                 "random",
                 "--budget",
@@ -723,6 +830,8 @@ def test_verification_episodes_score_a_candidate_within_the_limits_on_more_and_n
     db, out = tmp_path / "runs.sqlite", tmp_path / "best.json"
     argv = [
         "optimize",
+        "--problem",
+        "paper",
         "--method",
         "random",
         "--budget",

@@ -19,7 +19,7 @@ import pytest
 from alliance.cli import main
 
 #: Optimizations that would start if a check were missing are cut to 2 episodes in this process.
-OPT = ["optimize", "--budget", "2", "--workers", "0", "--quiet"]
+OPT = ["optimize", "--problem", "paper", "--budget", "2", "--workers", "0", "--quiet"]
 LONG_NAME = "é" * 150  # 300 bytes in UTF-8: a run name of 150 characters, a file name longer than 255 bytes
 
 CASES = [
@@ -64,7 +64,7 @@ CASES = [
     ("energy limit -1e3", [*OPT, "--energy-limit", "-1e3"], "--energy-limit must be a positive number of joules"),
     ("energy limit inf", [*OPT, "--energy-limit", "inf"], "--energy-limit must be a positive number of joules"),
     ("energy limit text", [*OPT, "--energy-limit", "lots"], "invalid float value: 'lots'"),
-    ("budget float", ["optimize", "--budget", "1e3"], "invalid int value: '1e3'"),
+    ("budget float", ["optimize", "--problem", "paper", "--budget", "1e3"], "invalid int value: '1e3'"),
     ("unknown argument", [*OPT, "--bugdet", "3"], "unrecognized arguments: --bugdet 3"),
     # records files SQLite would misread, or that are not files
     ("db uri", [*OPT, "--db", "file:runs.sqlite?mode=memory"], "would be read by SQLite as a URI"),

@@ -106,7 +106,20 @@ def test_two_processes_creating_one_records_file_at_once_both_succeed(tmp_path):
 
 def test_two_optimize_commands_creating_one_records_file_both_succeed(tmp_path):
     db = tmp_path / "shared.sqlite"
-    common = ["optimize", "--method", "random", "--budget", "3", "--workers", "0", "--db", db, "--quiet"]
+    common = [
+        "optimize",
+        "--problem",
+        "paper",
+        "--method",
+        "random",
+        "--budget",
+        "3",
+        "--workers",
+        "0",
+        "--db",
+        db,
+        "--quiet",
+    ]
     procs = [
         subprocess.Popen(
             [*PYTHON, *map(str, common), "--name", name],
@@ -134,6 +147,8 @@ def test_a_run_held_by_a_live_process_is_refused_and_a_killed_one_reads_interrup
     db = tmp_path / "runs.sqlite"
     command = [
         "optimize",
+        "--problem",
+        "paper",
         "--method",
         "random",
         "--budget",
@@ -186,6 +201,8 @@ def test_a_file_size_limit_says_so_keeps_the_records_and_the_resume_is_exact(tmp
     cut, whole = tmp_path / "cut.sqlite", tmp_path / "whole.sqlite"
     run = [
         "optimize",
+        "--problem",
+        "paper",
         "--method",
         "random",
         "--budget",

@@ -25,6 +25,8 @@ from alliance.cli import main
 NAME = "fuzzed"
 RUN = [
     "optimize",
+    "--problem",
+    "paper",
     "--method",
     "random",
     "--budget",

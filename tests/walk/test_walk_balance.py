@@ -78,6 +78,8 @@ def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys)
         main(
             [
                 "optimize",
+                "--problem",
+                "paper",
                 "--method",
                 "random",
                 "--budget",
@@ -128,7 +130,9 @@ def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys)
     assert json.loads(capsys.readouterr().out)["scenario"]["balance"] == 0.2
 
 
-@pytest.mark.parametrize("command", [["walk"], ["validate", "--held-out", "1"], ["optimize", "--budget", "1"]])
+@pytest.mark.parametrize(
+    "command", [["walk"], ["validate", "--held-out", "1"], ["optimize", "--problem", "paper", "--budget", "1"]]
+)
 def test_a_bad_gain_on_the_command_line_is_a_one_line_error_and_status_2(command, tmp_path, capsys):
     argv = [*command, "--balance", "-1"] + (["--db", str(tmp_path / "r.sqlite")] if command[0] == "optimize" else [])
     assert main(argv) == 2

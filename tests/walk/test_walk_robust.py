@@ -18,7 +18,7 @@ from alliance.harness.runner import run_recorded
 from alliance.walk import PROBLEM_VERSION, REFERENCE_GAIT, ROBUST_GAIT, Perturbation, WalkTask
 from alliance.walk.perturb import DEFAULT, START
 from alliance.walk.presets import GAITS
-from alliance.walk.robust import RobustWalkEvaluator, episode_seeds
+from alliance.walk.robust import RobustWalkEvaluator, candidate_seeds, episode_seeds
 from alliance.walk.validate import held_out_seeds
 
 TASK = WalkTask(duration=2.0)
@@ -49,6 +49,30 @@ def test_each_candidate_meets_the_same_episodes():
         episodes = problem.evaluate(params).info["episodes"]
         assert [e["seed"] for e in episodes] == [0, 1]
         assert [e["distance"] for e in episodes] == [TASK.episode(params, START, seed=s).distance for s in (0, 1)]
+
+
+def test_with_fresh_episodes_each_candidate_meets_its_own_and_the_same_again():
+    problem = TASK.problem(episodes=2, perturbation=START, fresh=True)
+    gait = np.array(REFERENCE_GAIT)
+    gait[0] *= 0.9
+    seeds = {}
+    for params in (REFERENCE_GAIT, gait):
+        evaluation = problem.evaluate(params)
+        seeds[tuple(params)] = [e["seed"] for e in evaluation.info["episodes"]]
+        assert seeds[tuple(params)] == list(candidate_seeds(0, params, 2))
+        assert [e["distance"] for e in evaluation.info["episodes"]] == [
+            TASK.episode(params, START, seed=s).distance for s in seeds[tuple(params)]
+        ]
+        assert problem.evaluate(np.array(params)) == evaluation  # a function of x: resumes exactly
+    first, second = seeds.values()
+    assert not set(first) & set(second) and all(0 <= s < 2**62 for s in first + second)  # below the held-out seeds
+    assert problem.version.endswith(";fresh") and TASK.problem(episodes=2, perturbation=START).version + ";fresh" == (
+        problem.version
+    )
+    function = problem.function
+    pieces = [function.piece(np.array(gait), j) for j in range(2)]
+    assert function.join(gait, pieces) == function(np.array(gait))
+    assert candidate_seeds(1, gait, 2) != candidate_seeds(0, gait, 2)  # the problem's seed still chooses
 
 
 def test_the_objectives_are_the_mean_the_cvar_and_the_worst_of_the_distances():

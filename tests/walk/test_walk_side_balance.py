@@ -105,6 +105,8 @@ def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys)
         main(
             [
                 "optimize",
+                "--problem",
+                "paper",
                 "--method",
                 "random",
                 "--budget",
@@ -177,7 +179,9 @@ def test_optimize_writes_the_gain_and_walk_and_validate_use_it(tmp_path, capsys)
     assert json.loads(capsys.readouterr().out)["scenario"]["side_balance"] == 0.3
 
 
-@pytest.mark.parametrize("command", [["walk"], ["validate", "--held-out", "1"], ["optimize", "--budget", "1"]])
+@pytest.mark.parametrize(
+    "command", [["walk"], ["validate", "--held-out", "1"], ["optimize", "--problem", "paper", "--budget", "1"]]
+)
 def test_a_bad_gain_on_the_command_line_is_a_one_line_error_and_status_2(command, tmp_path, capsys):
     argv = [*command, "--side-balance", "2"] + (
         ["--db", str(tmp_path / "r.sqlite")] if command[0] == "optimize" else []
