@@ -26,11 +26,15 @@ import io
 import os
 import re
 import shlex
+import tempfile
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+
+from alliance.cli import build_parser
+from alliance.cli.optimize import build_optimize, resolve_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -94,7 +98,7 @@ def small_name(token: str) -> str:
         >>> small_name("alliance-b2000-s0-free"), small_name("--budget")
         ('alliance-b6-s0-free', '--budget')
     """
-    if not re.search(r"-b\d+-s\d+-(e[\d.]+|free)", token):
+    if not re.search(r"-b\d+-s\d+(-|\.json|$)", token):
         return token
     token = re.sub(r"-b\d+-", "-b" + SMALL["optimize"]["--budget"][0] + "-", token)
     token = re.sub(r"-k\d+-", "-k" + SMALL["optimize"]["--episodes"][0] + "-", token)
@@ -105,8 +109,8 @@ def small_argv(argv: list[str]) -> list[str]:
     """An ``alliance`` command line with the budgets of :data:`SMALL` and the file names that follow them.
 
     Example:
-        >>> small_argv(["optimize", "--energy-limit", "800"])
-        ['optimize', '--energy-limit', '800', '--budget', '6', '--workers', '0']
+        >>> small_argv(["optimize", "--problem", "paper", "--energy-limit", "800"])
+        ['optimize', '--problem', 'paper', '--energy-limit', '800', '--budget', '6', '--workers', '0']
         >>> small_argv(["walk", "--params-file", "best-alliance-b2000-s0-free.json"])
         ['walk', '--params-file', 'best-alliance-b6-s0-free.json', '--duration', '2']
     """
@@ -127,8 +131,32 @@ def small_argv(argv: list[str]) -> list[str]:
     for option, (value, add) in table.items():
         if add and option not in argv:
             out += [option, value]
+    if command == "optimize" and "--problem" not in argv and "--help" not in argv:
+        out += small_default_problem(argv)
     if command in TAKES_WORKERS and "--workers" not in argv and "--dask" not in argv and "--list" not in argv:
         out += ["--workers", "0"]
+    return out
+
+
+#: What the test adds to a command of the default problem (12 episodes of 20 s per candidate, a check on 140).
+SMALL_DEFAULT_PROBLEM = {"--episodes": "1", "--verify-episodes": "1", "--validate": "2"}
+
+
+def small_default_problem(argv: list[str]) -> list[str]:
+    """The options that make a command of ``alliance optimize``'s default problem small: one episode and one
+    more per candidate, a check on 2 held-out episodes, and the run's name as the page derives it (so that the
+    page's file names and a second command that resumes hold), with the test's budget.
+
+    Example:
+        >>> small_default_problem(["optimize", "--energy-limit", "800"])
+        ['--episodes', '1', '--verify-episodes', '1', '--validate', '2', '--name', 'default-cma-b6-s0-e800']
+    """
+    out = [word for option, value in SMALL_DEFAULT_PROBLEM.items() if option not in argv for word in (option, value)]
+    if "--name" not in argv:
+        with tempfile.TemporaryDirectory() as folder:
+            parsed = build_parser().parse_args([*argv, "--db", os.path.join(folder, "r.sqlite")])
+            name = build_optimize(resolve_problem(parsed)).name
+        out += ["--name", small_name(name)]
     return out
 
 
@@ -311,7 +339,7 @@ def test_the_guide_has_its_commands_and_marks_only_what_cannot_run():
     commands = {s.argv[0] for s in steps if s.kind == "alliance" and s.argv}
     assert {"optimize", "validate", "walk", "runs", "experiment", "report"} <= commands
     energy = [s.argv for s in steps if s.page == "docs/energy-budget.md" and s.kind == "alliance"]
-    assert ("optimize", "--energy-limit", "800") in energy
+    assert ("optimize", "--problem", "paper", "--energy-limit", "800") in energy
     assert any(a[0] == "validate" and "--energy-limit" in a and "--held-out" in a for a in energy)
     skipped = [s for s in steps if s.kind == "skip"]
     assert skipped, "the guide's installs, displays and clusters are marked"

@@ -709,6 +709,7 @@ def best_record(args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome)
     info = result.info
     record = {
         "run": run.name,
+        **({} if args.problem == "paper" else {"problem": args.problem}),  # the paper's files stay as they were
         "method": args.method,
         "seed": args.seed,
         "budget": args.budget,

@@ -99,6 +99,7 @@ def test_the_main_job_ends_with_the_check_of_its_gait_and_the_commands_that_repr
     assert all(" 2 episodes: fell in " in line and "; unperturbed: " in line for line in steps)
     assert lines[start + 4].startswith(("verdict: passes", "verdict: does not pass: "))
     best = json.loads(out.read_text())
+    assert best["problem"] == "default" and best["physics"] == "converged" and best["fresh_episodes"] is True
     check = best["validation"]
     assert [s["timestep"] for s in check["steps"]] == [0.002, 0.001, 0.0005]
     assert check["passes"] == lines[start + 4].startswith("verdict: passes")
