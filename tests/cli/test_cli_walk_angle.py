@@ -32,7 +32,7 @@ def records(db, name):
 
 
 @pytest.mark.parametrize("value", BAD)
-@pytest.mark.parametrize("command", ["optimize", "--problem", "paper", "validate"])
+@pytest.mark.parametrize("command", ["optimize", "validate"])
 def test_a_bad_limit_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, monkeypatch, command, value):
     monkeypatch.chdir(tmp_path)  # where the default output file would go
     argv = [command, "--max-walk-angle", value, "--workers", "0"]

@@ -1,5 +1,6 @@
 """Perturbed episodes: reproducible, each kind moves what it should, the cached model untouched, clear errors."""
 
+import dataclasses
 import json
 import math
 
@@ -21,6 +22,7 @@ from alliance.walk.perturb import (
     BODY_NAMES,
     DEFAULT,
     DEFAULT_SCALES,
+    FIXED_STEP,
     KINDS,
     NONE,
     PUSH_DURATION,
@@ -291,7 +293,8 @@ def test_none_is_the_unperturbed_episode():
 
 def test_presets():
     assert NONE.kinds == () and START.kinds == ("start_position", "start_heading") and DEFAULT.kinds == KINDS
-    assert PERTURBATIONS == {"none": NONE, "start": START, "default": DEFAULT}
+    assert PERTURBATIONS == {"none": NONE, "start": START, "default": DEFAULT, "fixed-step": FIXED_STEP}
+    assert FIXED_STEP.timesteps is None and dataclasses.replace(DEFAULT, timesteps=None) == FIXED_STEP
     assert all(getattr(DEFAULT, k) == (tuple(v) if k == "timesteps" else v) for k, v in DEFAULT_SCALES.items())
     assert DEFAULT.timesteps == (0.002, 0.001) and DEFAULT.friction == 0.3 and DEFAULT.mass == 0.05
 
@@ -361,7 +364,7 @@ def test_bad_scales_are_refused(kwargs, match):
         (
             lambda: Perturbation.parse("strong"),
             r"unknown perturbation 'strong'; expected a preset \(none, start, "
-            r"default\) or a JSON object",
+            r"default, fixed-step\) or a JSON object",
         ),
         (lambda: Perturbation.parse('{"wind": 1}'), "unknown perturbation kind 'wind'"),
         (lambda: Perturbation.parse('{"friction": 0.2'), "not valid JSON"),
