@@ -347,7 +347,7 @@ def resolve_problem(args: argparse.Namespace) -> argparse.Namespace:
         ...                           balance=None, side_balance=None, side_step=None)
         >>> resolved = resolve_problem(args)
         >>> resolved.method, resolved.max_walk_angle, resolved.side_step, sorted(resolved.given)
-        ('cma', 20.0, 0.4, [])
+        ('cma', 20.0, 0.8, [])
     """
     preset = problem_preset(args.problem)
     resolved = argparse.Namespace(**vars(args))
