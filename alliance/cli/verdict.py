@@ -103,8 +103,8 @@ def _faults(s: TimestepSummary, pass_fall_share: float, finer: bool) -> tuple[st
     if not finer and s.fall_share > pass_fall_share:
         faults.append(f"falls in {share} (at most {100 * pass_fall_share:g}%)")
     if finer and s.fall_share_interval[0] > pass_fall_share:
-        low, high = (100 * v for v in s.fall_share_interval)
-        faults.append(f"falls in {share} (95% [{low:.0f}%, {high:.0f}%]: more than {100 * pass_fall_share:g}%)")
+        low = 100 * s.fall_share_interval[0]
+        faults.append(f"falls in {share} (its 95% interval starts at {low:.1f}%: more than {100 * pass_fall_share:g}%)")
     if not s.unperturbed.walked:
         faults.append(f"does not walk the unperturbed episode {at}")
     if s.energy_limit is not None and not s.energy_median <= s.energy_limit:
