@@ -16,6 +16,8 @@ got to the target and how much energy its motors spent.
 - :mod:`alliance.walk.task`: the episode and the task as an :class:`alliance.Problem`;
 - :mod:`alliance.walk.outcome`: what an episode gives;
 - :mod:`alliance.walk.robust`: robust problems, each candidate scored over perturbed episodes;
+- :mod:`alliance.walk.problems`: the named problems of ``alliance optimize`` (``default``, ``paper``): the
+  problem, its reflexes, the search and the check of its gait;
 - :mod:`alliance.walk.perturb`: seeded perturbations of an episode (start, joints, ground, masses, motors,
   pushes, physics step) and their presets;
 - :mod:`alliance.walk.render`: the trajectory plot (the paper's figure 1), video, interactive viewer.
