@@ -670,8 +670,8 @@ def check_best(args: argparse.Namespace, run: OptimizeRun, record: dict[str, Any
     """Run the best gait on held-out episodes (:mod:`alliance.cli.verdict`); ``None`` when Ctrl-C stopped it."""
     preset = args.preset
     task = WalkTask(reflexes=run.gains, physics=args.physics)
+    finer = min(preset.finer_held_out, args.validate)  # the first of the held-out episodes, at the finer steps
     if not args.quiet:
-        finer = min(preset.finer_held_out, args.validate)
         steps = " and ".join(f"{1000 * h:g}" for h in preset.finer_timesteps)
         print(
             f"validating the best gait on {args.validate} held-out perturbed episodes at {1000 * task.timestep:g} ms"
@@ -686,7 +686,7 @@ def check_best(args: argparse.Namespace, run: OptimizeRun, record: dict[str, Any
                 task=task,
                 perturbation=held_out_perturbation(args.perturb),
                 held_out=args.validate,
-                finer_held_out=min(preset.finer_held_out, args.validate),
+                finer_held_out=finer,
                 finer_timesteps=preset.finer_timesteps,
                 pass_fall_share=preset.pass_fall_share,
                 max_walk_angle=args.max_walk_angle,
