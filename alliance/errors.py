@@ -12,6 +12,7 @@ __all__ = [
     "ConfigError",
     "EvaluationShapeError",
     "ExecutorError",
+    "NothingSucceeded",
     "OutputError",
     "ProblemError",
     "RenderError",
@@ -54,3 +55,7 @@ class WorkerLost(ExecutorError):
 
 class OutputError(AllianceError, OSError):
     """A file the command was asked to write (the best parameters, a plot, a video) cannot be written."""
+
+
+class NothingSucceeded(AllianceError, RuntimeError):
+    """Every evaluation of a run failed (timed out, diverged, raised): there is no best point to hand out."""

@@ -17,12 +17,12 @@ them imports it.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 from alliance.cli import experiment, optimize, report, runs, trace, validate, walk
 from alliance.cli.interrupts import TerminateAsInterrupt
 from alliance.cli.parsing import one_line_errors, plain
+from alliance.cli.streams import prepare_streams, silence_stdout
 from alliance.errors import AllianceError
 
 __all__ = ["build_parser", "main"]
@@ -60,18 +60,32 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
+    prepare_streams()
     parser = build_parser()
     args = parser.parse_args(argv)
     with TerminateAsInterrupt() as signals:
         try:
             status = int(args.handler(args) or 0)
+            sys.stdout.flush()  # a full disk under stdout fails here rather than at exit
             return 143 if signals.terminated and status == 130 else status
         except AllianceError as exc:
-            print(f"alliance {args.command}: error: {exc}", file=sys.stderr)
+            _say(f"alliance {args.command}: error: {exc}")
             return 2
         except KeyboardInterrupt:
-            print(f"alliance {args.command}: {'terminated' if signals.terminated else 'interrupted'}", file=sys.stderr)
+            _say(f"alliance {args.command}: {'terminated' if signals.terminated else 'interrupted'}")
             return 143 if signals.terminated else 130
         except BrokenPipeError:  # the reader went away (`alliance runs | head`): nothing left to say
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit-time flush is silent
+            silence_stdout()  # so the exit-time flush is silent
             return 0
+        except OSError as exc:  # a write to stdout failed (a full disk): what was recorded stays recorded
+            silence_stdout()
+            _say(f"alliance {args.command}: error: cannot write the output: {exc.strerror or exc}")
+            return 2
+
+
+def _say(line: str) -> None:
+    """One line on stderr, or silence if stderr cannot be written."""
+    try:
+        print(line, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        pass

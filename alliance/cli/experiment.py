@@ -33,7 +33,7 @@ from alliance.cli.records import (
     Records,
     add_db_argument,
     add_name_argument,
-    check_new_name,
+    check_experiment_name,
 )
 from alliance.errors import ConfigError
 from alliance.harness.experiments import (
@@ -119,6 +119,11 @@ def build_experiment(args: argparse.Namespace) -> Experiment:
     only = [a.strip() for a in args.arms.split(",")] if args.arms else None
     if args.energy_from is not None and not base.constrained:
         raise ConfigError(f"--energy-from: experiment {base.name!r} is unconstrained and takes no energy limit")
+    if args.energy_from in EXPERIMENTS and get_experiment(args.energy_from).constrained:
+        raise ConfigError(
+            f"--energy-from {args.energy_from}: {args.energy_from!r} is a constrained experiment; the energy limit "
+            "is chosen from the runs of an unconstrained one, such as paper-unconstrained"
+        )
     return base.changed(
         name=args.store_name,
         budget=args.budget,
@@ -153,7 +158,7 @@ def run_experiment_command(args: argparse.Namespace) -> int:
         return _list()
     ignore_file_size_signal()
     if args.store_name is not None:
-        check_new_name(args.store_name)
+        check_experiment_name(args.store_name)
     experiment = build_experiment(args)
     limit = energy_limit_or_auto(args.energy_limit)
     if limit is not None and not experiment.constrained:

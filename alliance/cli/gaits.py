@@ -19,6 +19,7 @@ from typing import Any
 
 from alliance.cli.reflexes import given_gains, reflex_flag
 from alliance.errors import ConfigError
+from alliance.optim._json import loads_bounded
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.physics import PHYSICS_PRESETS
 from alliance.walk.presets import GAITS, named_gait
@@ -76,13 +77,22 @@ def add_gait_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+#: The most characters of a parameters file that are read (one of ours is under 2 KiB).
+_MAX_FILE_CHARS = 1 << 24
+
+
 def _read_json(path: str) -> Any:
     """The content of a JSON parameters file."""
     try:
         if not stat.S_ISREG(os.stat(path).st_mode):  # a FIFO would block the read for ever
             raise ConfigError(f"the parameters file {path} is not a regular file (a FIFO, a device or a folder?)")
         with open(path, encoding="utf-8") as handle:
-            content = json.load(handle)
+            text = handle.read(_MAX_FILE_CHARS + 1)
+        if len(text) > _MAX_FILE_CHARS:
+            raise ConfigError(
+                f"the parameters file {path} is over {_MAX_FILE_CHARS >> 20} MiB; expected a small JSON file"
+            )
+        content = loads_bounded(text, f"the parameters file {path}")
     except OSError as exc:
         raise ConfigError(f"cannot read the parameters file {path}: {exc.strerror}") from exc
     except UnicodeDecodeError as exc:
@@ -161,7 +171,7 @@ def parse_params(tokens: list[str]) -> list[float]:
     text = " ".join(tokens).strip()
     if text.startswith(("[", "{")):
         try:
-            value = json.loads(text)
+            value = loads_bounded(text, "--params")
         except json.JSONDecodeError as exc:
             raise ConfigError(f"--params is not valid JSON ({exc}): {text!r}") from None
         if isinstance(value, dict):

@@ -39,7 +39,7 @@ from alliance.cli.executor import (
     check_executor_arguments,
     command_executor,
 )
-from alliance.cli.gaits import gait_from, preset_help
+from alliance.cli.gaits import gait_from, gait_gains, preset_help
 from alliance.cli.interrupts import report_interrupted
 from alliance.cli.options import (
     add_budget_argument,
@@ -53,8 +53,10 @@ from alliance.cli.options import (
     check_max_walk_angle_argument,
 )
 from alliance.cli.outputs import (
+    add_force_argument,
     check_output_file,
     ignore_file_size_signal,
+    is_ours,
     write_output,
 )
 from alliance.cli.parsing import add_command
@@ -62,17 +64,19 @@ from alliance.cli.records import (
     Records,
     add_db_argument,
     add_name_argument,
-    check_new_name,
     check_not_running,
+    check_run_name,
 )
-from alliance.cli.reflexes import add_reflex_arguments, given_gains, reflex_words
+from alliance.cli.reflexes import add_reflex_arguments, given_gains, reflex_flag, reflex_words
 from alliance.cli.verdict import GaitCheck, check_gait, print_check
-from alliance.errors import ConfigError
+from alliance.errors import ConfigError, NothingSucceeded
 from alliance.harness.runner import RunOutcome, RunPlan
 from alliance.harness.storage import dumps
+from alliance.optim._json import loads_bounded
 from alliance.optim.problem import Evaluation, Problem
 from alliance.walk.gait import PARAMETER_NAMES
 from alliance.walk.perturb import DEFAULT, Perturbation
+from alliance.walk.presets import GAITS
 from alliance.walk.problems import PROBLEMS, problem_preset
 from alliance.walk.task import REFLEX_GAINS, WalkTask
 
@@ -280,7 +284,33 @@ def add_parser(subparsers: Any) -> None:
         metavar="FILE.json",
         help="where to write the best parameters (default: best-<name>.json)",
     )
+    add_force_argument(opt)
     add_quiet_argument(opt)
+
+
+def note_start_gains(start: str, gains: dict[str, float]) -> None:
+    """Say, on stderr, where the starting gait walked with reflex gains other than the run searches with.
+
+    A start without gains (the reference gait, a file of the paper's problem) is parameters only, and says
+    nothing.
+
+    The start gives the search its 9 parameters only: the run's gains are its problem's (and the options
+    given). A gait found with other gains may walk differently under them, so the difference is named, with
+    the options that would search under the start's own gains.
+    """
+    if start in GAITS:
+        theirs = {key: GAITS[start].gain(key) for key in REFLEX_GAINS}
+    else:
+        theirs = gait_gains({}, start)
+    differ = {key: value for key, value in theirs.items() if value and abs(value - gains.get(key, 0.0)) > 1e-12}
+    if differ:
+        mine = ", ".join(f"{reflex_flag(k)} {gains.get(k, 0.0):g}" for k in differ)
+        yours = " ".join(f"{reflex_flag(k)} {v:g}" for k, v in differ.items())
+        print(
+            f"alliance optimize: note: --start-from {start} walked with {yours}; this run searches with {mine} "
+            f"(the start gives its parameters only); give {yours} to search with the start's gains",
+            file=sys.stderr,
+        )
 
 
 def problems_default(setting: str) -> str:
@@ -391,8 +421,8 @@ def parse_options(items: list[str]) -> dict[str, Any]:
                 f"the method; give {flag} {text}".rstrip()
             )
         try:
-            value = json.loads(text)
-        except (json.JSONDecodeError, RecursionError):
+            value = loads_bounded(text, f"--option {key}")
+        except json.JSONDecodeError:
             value = text
         options[key] = value
     return options
@@ -558,7 +588,7 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
         raise ConfigError(f"--validate must be a whole number of held-out episodes >= 0, got {args.validate}")
     max_walk_angle = check_max_walk_angle_argument(args.max_walk_angle)
     if args.name is not None:
-        check_new_name(args.name)
+        check_run_name(args.name)
     given_options = parse_options(args.option)
     options = {**args.preset_options, **given_options}
     start_word = ""
@@ -572,6 +602,8 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
             raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
         options["x0"], start_word = gait_from(args.start_from)
     gains = {key: float(gain or 0.0) for key, gain in given_gains(args).items()}
+    if args.start_from is not None:
+        note_start_gains(args.start_from, gains)
     problem = WalkTask(reflexes=gains, physics=args.physics).problem(
         energy_limit=args.energy_limit,
         episodes=args.episodes,
@@ -588,8 +620,10 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
     name = args.name or run_name(args, start_word, gains, given_options)
-    check_new_name(name)
-    output = check_output(args.output or f"best-{name}.json", args.db, name, derived=args.output is None)
+    check_run_name(name)
+    output = check_output(
+        args.output or f"best-{name}.json", args.db, name, derived=args.output is None, force=args.force
+    )
     return OptimizeRun(name, problem, plan, gains, robust, output)
 
 
@@ -618,13 +652,22 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
                 )
             progress = Progress(args.budget, run.problem, served=served, quiet=args.quiet)
             try:
-                return run.plan.run(storage, run.name, executor=executor, on_result=progress)
+                outcome = run.plan.run(storage, run.name, executor=executor, on_result=progress)
             except KeyboardInterrupt:
                 progress.close()  # before the message, so that the bar does not write over it
                 report_interrupted(len(storage.completed(run.name)), "evaluations", args.db)
                 return None
             finally:
                 progress.close()
+            result = outcome.result
+            if result.evaluations and result.failed == result.evaluations:
+                last = storage.evaluations(run.name)[-1].evaluation.message
+                raise NothingSucceeded(
+                    f"every one of the {result.evaluations} evaluations of run {run.name!r} failed (the last: "
+                    f"{last or 'no reason recorded'}); no best parameters were written. The records are in "
+                    f"{args.db}; fix the cause and start a new run under another --name"
+                )
+            return outcome
 
 
 def run_optimize(args: argparse.Namespace) -> int:
@@ -639,9 +682,6 @@ def run_optimize(args: argparse.Namespace) -> int:
     write_output(run.output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print_outcome(args, run, outcome, record)
     if not args.validate:
-        return 0
-    if not math.isfinite(record["distance"]):
-        print("no gait to validate: no evaluation succeeded")
         return 0
     check = check_best(args, run, record)
     if check is None:
@@ -901,7 +941,7 @@ def is_our_output(path: Path) -> bool:
     return isinstance(content, dict) and {"run", "method", "params", "distance"} <= content.keys()
 
 
-def check_output(output: str, db: str, name: str, derived: bool) -> Path:
+def check_output(output: str, db: str, name: str, derived: bool, force: bool = False) -> Path:
     """Check, before the run, that the best parameters can be written to ``output`` without destroying anything.
 
     Args:
@@ -909,29 +949,26 @@ def check_output(output: str, db: str, name: str, derived: bool) -> Path:
         db: The records file, which it must not be.
         name: The run's name.
         derived: Whether ``output`` was derived from the name (no ``--output``).
+        force: Replace an existing file that is neither a parameters file of ours nor in the folder's ledger.
 
     Returns:
         The path.
 
     Raises:
         ConfigError: If it is the records file (or one of SQLite's files beside it), an existing file that
-            is not a previous output of ``alliance optimize``, or a path that cannot be written.
+            is not a previous output of ``alliance optimize`` (without ``force``), or a path that cannot be
+            written.
     """
     if derived and ("/" in name or os.sep in name or ".." in name or "\x00" in name):
         raise ConfigError(
             f"--name {name!r}: the default output file best-<name>.json cannot be made of a name with '/' or '..'; "
             "give another --name or an --output file"
         )
-    path = check_output_file(output, "--output" if not derived else "the output file (best-<name>.json)")
-    records = Path(db).resolve()
-    target = path.resolve()
-    if target in {records, *(records.with_name(records.name + s) for s in ("-wal", "-shm", "-journal"))}:
+    what = "--output" if not derived else "the output file (best-<name>.json)"
+    path = check_output_file(output, what, records=db, ours=True)
+    if path.exists() and not (force or is_our_output(path) or is_ours(path)):
         raise ConfigError(
-            f"--output {output} is the records file {db}: writing it would destroy the records; give another --output"
-        )
-    if path.exists() and not is_our_output(path):
-        raise ConfigError(
-            f"--output {output} exists and is not a parameters file written by alliance optimize; it was left "
-            "untouched. Remove it yourself or give another --output"
+            f"{what} {output} exists and is not a parameters file written by alliance optimize; it was left "
+            "untouched. Remove it yourself, give another --output, or add --force to replace it"
         )
     return path

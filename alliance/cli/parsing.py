@@ -38,7 +38,7 @@ def one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser._negative_number_matcher = _NEGATIVE_NUMBER  # argparse's own hook for negative numbers
 
     def error(message: str) -> None:
-        parser.exit(2, f"{parser.prog}: error: {message} (see {parser.prog} --help)\n")
+        parser.exit(2, f"{parser.prog}: error: {_shortened(message)} (see {parser.prog} --help)\n")
 
     parser.error = error  # type: ignore[method-assign, assignment]
     known = parser.parse_known_args
@@ -52,6 +52,22 @@ def one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
     parser.parse_known_args = parse_known_args  # type: ignore[method-assign]
     return parser
+
+
+def _shortened(message: str, longest: int = 80) -> str:
+    """An argparse message with each quoted value of more than ``longest`` characters cut, its length said.
+
+    Example:
+        >>> _shortened("invalid int value: '" + "9" * 500 + "'")
+        "invalid int value: '9999999999999999999999999999999999999999...' (500 characters)"
+    """
+    import re
+
+    def cut(match: re.Match[str]) -> str:
+        value = match.group(1)
+        return f"'{value[:40]}...' ({len(value)} characters)" if len(value) > longest else match.group(0)
+
+    return re.sub(r"'([^']*)'", cut, message)
 
 
 def plain(text: str) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 from collections.abc import Callable
 from typing import Self
 
@@ -21,7 +22,21 @@ from alliance.harness.storage import (
     check_records_path,
 )
 
-__all__ = ["Records", "add_db_argument", "add_name_argument", "check_new_name", "check_not_running", "existing_records"]
+__all__ = [
+    "Records",
+    "add_db_argument",
+    "add_name_argument",
+    "check_experiment_name",
+    "check_new_name",
+    "check_not_running",
+    "check_run_name",
+    "existing_records",
+]
+
+#: A run name of this form is an experiment's run (``EXPERIMENT/ARM/sSEED``).
+_EXPERIMENT_RUN = re.compile(r"[^/]+/[^/]+/s[0-9]+")
+#: The prefix of the records that hold an experiment's settings.
+_EXPERIMENT_RECORD = "experiment:"
 
 
 def add_db_argument(parser: argparse.ArgumentParser, default: str) -> None:
@@ -90,7 +105,7 @@ def existing_records(
             checks, so that a command refused leaves the file untouched).
 
     Raises:
-        ConfigError: If ``db`` is empty or there is no file there.
+        ConfigError: If ``db`` is empty, there is no file there, or the file is empty (0 bytes).
         StorageError: If it is not a records file (a FIFO, a device, a path SQLite would read as a URI).
     """
     if not str(db).strip():
@@ -98,9 +113,43 @@ def existing_records(
     if not os.path.lexists(db):
         raise ConfigError(f"no records file at {db} (run `{first}` first, or give --db)")
     check_records_path(db)  # refused, untouched
+    if os.path.getsize(db) == 0:  # SQLite would make it a records file: a command that reads never writes
+        raise ConfigError(f"{db} is empty (0 bytes), not a records file yet; run `{first}` first, or give --db")
     if before_opening is not None:
         before_opening()
     return SQLiteStorage(db)
+
+
+def check_run_name(name: str) -> str:
+    """The name of an ``alliance optimize`` run: :func:`check_new_name`, and none of the forms experiments use.
+
+    Raises:
+        ConfigError: If the name is empty or padded, starts with ``experiment:`` (an experiment's settings
+            record) or has the form ``EXPERIMENT/ARM/sSEED`` (an experiment's run).
+    """
+    check_new_name(name)
+    if name.startswith(_EXPERIMENT_RECORD) or _EXPERIMENT_RUN.fullmatch(name):
+        raise ConfigError(
+            f"--name {name!r}: names that begin with {_EXPERIMENT_RECORD!r} or have the form EXPERIMENT/ARM/sSEED "
+            "are the records of alliance experiment; give another name"
+        )
+    return name
+
+
+def check_experiment_name(name: str) -> str:
+    """The name an experiment is stored under (``--name``): :func:`check_new_name`, without ``/`` or the prefix
+    ``experiment:``, which its runs' and settings' names are made with.
+
+    Raises:
+        ConfigError: If it is not.
+    """
+    check_new_name(name)
+    if "/" in name or name.startswith(_EXPERIMENT_RECORD):
+        raise ConfigError(
+            f"--name {name!r}: an experiment's name may not contain '/' or begin with {_EXPERIMENT_RECORD!r} "
+            "(its runs are named NAME/ARM/sSEED); give another name"
+        )
+    return name
 
 
 def check_not_running(storage: SQLiteStorage, name: str) -> None:

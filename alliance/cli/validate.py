@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
 from alliance.cli.executor import add_executor_arguments, command_executor, episode_map
@@ -25,7 +26,7 @@ from alliance.cli.options import (
     option_name,
     warn_deprecated,
 )
-from alliance.cli.outputs import PLOT_TYPES, check_output_file
+from alliance.cli.outputs import PLOT_TYPES, add_force_argument, check_output_file, written
 from alliance.cli.parsing import add_command
 from alliance.cli.reflexes import add_reflex_arguments
 from alliance.errors import ConfigError
@@ -123,6 +124,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     out = parser.add_argument_group("output")
     add_json_argument(out, "report (every episode, no trajectories)")
     add_plot_argument(out, "overlay every trajectory on the field, one panel per step")
+    add_force_argument(out)
     return parser
 
 
@@ -138,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     perturbation = Perturbation.parse(args.perturb)
     task = WalkTask(duration=args.duration, reflexes=gait.gains, physics=gait.physics)
     if args.plot:
-        check_output_file(args.plot, "--plot", PLOT_TYPES)  # before the episodes, which may take minutes
+        check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)  # before the episodes (minutes)
     with command_executor(args) as executor:
         warn_deprecated(args, "validate")
         bar = _progress(len(args.timesteps) * (args.held_out + 1))
@@ -168,10 +170,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_report(report, gait.source, description)
     if args.plot:
-        path = plot_validation(
-            report, args.plot, title=f"{gait.source}: {report.episodes} held-out episodes, seed {report.seed}"
-        )
-        print(f"wrote {path}", file=sys.stderr if args.json else sys.stdout)
+        title = f"{gait.source}: {report.episodes} held-out episodes, seed {report.seed}"
+        with written(Path(args.plot), "alliance validate", "--plot") as temporary:
+            plot_validation(report, temporary, title=title)
+        print(f"wrote {args.plot}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
 

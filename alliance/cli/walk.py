@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
@@ -14,10 +15,9 @@ from alliance.cli.options import (
     add_physics_argument,
     add_plot_argument,
 )
-from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, check_output_file
+from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, add_force_argument, check_output_file, written
 from alliance.cli.parsing import add_command
 from alliance.cli.reflexes import add_reflex_arguments, reflex_words
-from alliance.errors import OutputError
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
 from alliance.walk.outcome import NOT_WALKED
 from alliance.walk.robot import DEFAULT_TIMESTEP
@@ -91,6 +91,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="render the episode offscreen to .mp4 or .gif (without a display, EGL or OSMesa; MUJOCO_GL overrides)",
     )
     out.add_argument("--view", action="store_true", help="watch the episode in MuJoCo's interactive viewer")
+    add_force_argument(out)
     return parser
 
 
@@ -98,9 +99,9 @@ def run(args: argparse.Namespace) -> int:
     """Carry out ``alliance walk``; returns the exit status."""
     gait = chosen_gait(args)
     if args.plot:
-        check_output_file(args.plot, "--plot", PLOT_TYPES)
+        check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)
     if args.video:
-        check_output_file(args.video, "--video", VIDEO_TYPES)
+        check_output_file(args.video, "--video", VIDEO_TYPES, force=args.force)
     task = WalkTask(
         start=tuple(args.start),
         heading=args.heading,
@@ -127,10 +128,9 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from alliance.walk.render import plot_trajectory
 
-        try:
-            print(f"wrote {plot_trajectory(task, outcome, args.plot)}")
-        except OSError as exc:
-            raise OutputError(f"cannot write --plot {args.plot}: {exc.strerror or exc}") from exc
+        with written(Path(args.plot), "alliance walk", "--plot") as temporary:
+            plot_trajectory(task, outcome, temporary)
+        print(f"wrote {args.plot}")
     if args.video:
         print(f"wrote {args.video}")
     return 0 if math.isfinite(outcome.distance) else 1
@@ -141,10 +141,8 @@ def _episode(task: WalkTask, params: list[float], args: argparse.Namespace) -> W
     if args.video:
         from alliance.walk.render import render_video
 
-        try:
-            return render_video(task, params, args.video)
-        except OSError as exc:
-            raise OutputError(f"cannot write --video {args.video}: {exc.strerror or exc}") from exc
+        with written(Path(args.video), "alliance walk", "--video") as temporary:
+            return render_video(task, params, temporary)
     if args.view:
         from alliance.walk.render import view
 

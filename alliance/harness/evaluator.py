@@ -153,8 +153,13 @@ def _wait_any(futures: list[Any]) -> list[Any]:
     own ``distributed.wait``; anything else with ``done()`` is polled.
     """
     if all(isinstance(f, concurrent.futures.Future) for f in futures):
-        finished, _ = concurrent.futures.wait(futures, return_when=concurrent.futures.FIRST_COMPLETED)
-        return list(finished)
+        while True:  # in slices: a future cancelled by the pool's shutdown wakes no waiter, but reads as done
+            finished, _ = concurrent.futures.wait(futures, timeout=0.25, return_when=concurrent.futures.FIRST_COMPLETED)
+            if finished:
+                return list(finished)
+            cancelled = [f for f in futures if f.done()]
+            if cancelled:
+                return cancelled
     distributed = sys.modules.get("distributed")  # Dask futures exist only where Distributed (an extra) was imported
     if distributed is not None and all(isinstance(f, distributed.Future) for f in futures):
         distributed.wait(futures, return_when="FIRST_COMPLETED")

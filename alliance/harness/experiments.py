@@ -57,6 +57,7 @@ from typing import Any
 from alliance.errors import ConfigError, StorageError
 from alliance.harness.runner import run_recorded
 from alliance.harness.storage import FINISHED, INTERRUPTED, RUNNING, Record, RunInfo, Storage
+from alliance.optim._json import loads_bounded
 from alliance.optim.minimize import make_optimizer
 from alliance.optim.problem import Evaluation
 
@@ -345,7 +346,7 @@ def parse_arm(text: str) -> Arm:
         if not sep or not key.strip():
             raise ConfigError(f"--arm {text!r}: options are key=value, got {item!r}")
         try:
-            options[key.strip()] = json.loads(value)
+            options[key.strip()] = loads_bounded(value, f"--arm {name.strip()}: {key.strip()}")
         except json.JSONDecodeError:
             options[key.strip()] = value
     return Arm(name.strip(), method.strip(), options)
@@ -430,7 +431,7 @@ def choose_energy_limit(
         The limit in joules and what it was chosen from (the rule, the energies read, the source).
 
     Raises:
-        ConfigError: If the unconstrained experiment is not in the records or not finished.
+        ConfigError: If the unconstrained experiment is not in the records, not finished, or constrained.
     """
     source = experiment.energy_from
     if source is None:
@@ -444,6 +445,11 @@ def choose_energy_limit(
             f"run `alliance experiment {source}` first (same --db, budget and seeds), or give --energy-limit J"
         )
     unconstrained = load_experiment(info)
+    if unconstrained.constrained or source == experiment.name:
+        raise ConfigError(
+            f"--energy-from {source}: {source!r} is a constrained experiment; the energy limit is chosen from the "
+            "runs of an unconstrained one, such as paper-unconstrained"
+        )
     if unconstrained.duration != experiment.duration:
         raise ConfigError(
             f"--energy-limit auto: {source!r} in {where} has episodes of {unconstrained.duration:g} s and "
@@ -745,11 +751,12 @@ class _ExperimentRuns:
                         del running[thread]
                 if self._errors:
                     raise self._errors[0]
-        except BaseException:
+        except BaseException as exc:
             self.guarded.stop()  # from now on a run records nothing, even when its evaluation is cancelled
             shutdown = getattr(self.executor, "shutdown", None)
             if running and callable(shutdown):
-                shutdown(wait=True, cancel_futures=True)  # the runs' threads wake up and end
+                # the runs' threads wake up and end; interrupted, the workers are ended, not waited for
+                shutdown(wait=not isinstance(exc, KeyboardInterrupt), cancel_futures=True)
                 for thread in running:
                     thread.join(timeout=10.0)
             raise

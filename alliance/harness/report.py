@@ -67,6 +67,7 @@ __all__ = [
     "CLOSE_MARGIN",
     "GOOD_MARGIN",
     "PAPER_TABLE2",
+    "REPORT_FILES",
     "ArmRuns",
     "Claim",
     "ExperimentData",
@@ -900,7 +901,8 @@ def write_report(
         The :class:`ReportFiles`.
 
     Raises:
-        ConfigError: If neither experiment is in the records (nothing is written).
+        ConfigError: If neither experiment is in the records, or none of their runs recorded an episode
+            (nothing is written).
     """
     free = load_experiment_data(storage, unconstrained)
     bound = load_experiment_data(storage, constrained)
@@ -911,10 +913,17 @@ def write_report(
             f"{', '.join(known) or 'none'}); run `alliance experiment {unconstrained}` first, or name them with "
             "--unconstrained/--constrained"
         )
+    present = [d for d in (free, bound) if d is not None]
+    if not any(len(run.objectives) for data in present for run in data.all_runs()):
+        names = " and ".join(repr(n) for n, d in ((unconstrained, free), (constrained, bound)) if d is not None)
+        raise ConfigError(
+            f"nothing to report: {names} in {source} {'has' if len(present) == 1 else 'have'} no recorded episode "
+            f"(stopped before the first); run `alliance experiment {unconstrained if free else constrained}` again "
+            "to resume it, then report"
+        )
     missing = _missing_parts(((unconstrained, free), (constrained, bound)), source, warn)
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
-    present = [d for d in (free, bound) if d is not None]
     if recheck:
         for data in present:
             _recheck(data)
@@ -946,6 +955,25 @@ def _missing_parts(
                 f"(first: {data.missing[0]}); the report draws what exists"
             )
     return missing
+
+
+#: Every file :func:`write_report` can write into its folder (which of them depends on the experiments present).
+REPORT_FILES: tuple[str, ...] = (
+    "report.md",
+    *(
+        f"{stem}.{ext}"
+        for stem in (
+            "figure1-unconstrained",
+            "figure3-unconstrained",
+            "energy-speed-unconstrained",
+            "figure1-constrained",
+            "figure4-constrained",
+            "energy-speed-constrained",
+            "gait-periods",
+        )
+        for ext in ("png", "svg")
+    ),
+)
 
 
 def _draw_figures(

@@ -2,8 +2,10 @@
 
 A problem is evaluated one point at a time. One call yields both the objective and the resource
 consumptions (one simulation gives both). A point ``x`` is *feasible* when ``resources[i] <= limits[i]``
-for every resource ``i``. Evaluations that raise, or return a NaN, are *failed*: they count as
-evaluations, are infeasible and rank worst (objective ``+inf``), and never stop a run.
+for every resource ``i``. Evaluations that raise, or return a NaN, an infinite objective or a resource of
+``-inf``, are *failed*: they count as evaluations, are infeasible and rank worst (objective ``+inf``), and
+never stop a run. (An objective of ``-inf`` would otherwise be the best point of every run, whatever it
+is; a resource of ``+inf`` is a consumption over any limit, and stays one.)
 
 Ranking of evaluations, used by every optimizer's best-so-far tracking (:func:`rank_key`):
 
@@ -52,7 +54,7 @@ class Evaluation:
 
     @property
     def failed(self) -> bool:
-        """Whether the evaluation failed (raised, returned NaN, or the simulator diverged)."""
+        """Whether the evaluation failed (raised, returned NaN or an infinite objective, or the simulator diverged)."""
         return self.status != OK
 
     @classmethod
@@ -311,9 +313,12 @@ class Problem:
             if not all(_is_number(r) for r in resources):
                 raise EvaluationShapeError(f"resources must be numbers, got {list(resources)!r}")
             resources = tuple(float(r) for r in resources)
-        if math.isnan(objective) or any(map(math.isnan, resources)):
+        if not math.isfinite(objective) or any(math.isnan(r) or r == -math.inf for r in resources):
             return Evaluation.failure(
-                f"NaN in evaluation (objective={objective}, resources={resources})", self.n_resources, seconds
+                f"{'NaN' if math.isnan(objective) or any(map(math.isnan, resources)) else 'infinity'} in evaluation "
+                f"(objective={objective}, resources={resources}): not a value any point can be ranked by",
+                self.n_resources,
+                seconds,
             )
         return Evaluation(objective, resources, OK, "", dict(info), seconds)
 

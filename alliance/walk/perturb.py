@@ -68,6 +68,7 @@ import mujoco
 import numpy as np
 
 from alliance.errors import ConfigError
+from alliance.optim._json import loads_bounded
 from alliance.optim._rng import fresh_seed
 from alliance.walk.facts import joint_facts
 from alliance.walk.gait import CONTROL_PERIOD
@@ -437,7 +438,7 @@ class Perturbation:
                     f'of kinds and scales such as {{"friction": 0.2, "push": true}}'
                 )
             try:
-                spec = json.loads(text)
+                spec = loads_bounded(text, "--perturb")
             except json.JSONDecodeError as exc:
                 raise ConfigError(f"the perturbation is not valid JSON ({exc}): {spec!r}") from None
         if not isinstance(spec, Mapping):

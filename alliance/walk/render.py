@@ -492,6 +492,7 @@ def view(task: WalkTask, params: Any = REFERENCE_GAIT) -> WalkOutcome:
         raise RenderError(f"MuJoCo's viewer cannot be loaded: {exc}") from exc
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and os.name != "nt":
         raise RenderError("the interactive viewer needs a display (DISPLAY is not set); use --video or --plot")
+    _check_display()
     try:
         handle = mujoco.viewer.launch_passive(task.model, _viewer_data(task))
     except Exception as exc:
@@ -509,6 +510,43 @@ def view(task: WalkTask, params: Any = REFERENCE_GAIT) -> WalkOutcome:
         return task.run(params, on_step=show)
     finally:
         handle.close()
+
+
+def _check_display() -> None:
+    """Raise :class:`RenderError` unless GLFW can open the display, before MuJoCo's viewer tries.
+
+    MuJoCo's viewer, on a display that does not answer, prints GLFW's warnings, writes ``MUJOCO_LOG.TXT``
+    into the current folder and ends the process; GLFW's own ``init`` fails quietly, with a reason.
+    """
+    try:
+        import glfw
+    except Exception as exc:
+        raise RenderError(f"MuJoCo's viewer needs GLFW, which cannot be loaded: {exc}") from exc
+    reasons: list[str] = []
+
+    def heard(code: int, text: Any) -> None:  # GLFW hands its message over as bytes
+        reasons.append(text.decode(errors="replace") if isinstance(text, bytes) else str(text or code))
+
+    previous = getattr(glfw, "ERROR_REPORTING", None)
+    try:
+        glfw.ERROR_REPORTING = "ignore"
+        glfw.set_error_callback(heard)
+        ok = glfw.init()
+    except Exception as exc:
+        ok, reasons = False, [str(exc)]
+    finally:
+        try:
+            glfw.set_error_callback(None)  # type: ignore[arg-type]  # None removes the callback
+        except Exception:
+            pass
+        if previous is not None:
+            glfw.ERROR_REPORTING = previous
+    if not ok:
+        where = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or "the display"
+        raise RenderError(
+            f"the interactive viewer cannot open {where} ({'; '.join(reasons) or 'GLFW did not start'}); "
+            "use --video or --plot"
+        )
 
 
 _VIEW: dict[str, Any] = {}  # "data": the viewer's MjData, which each step's state is copied into

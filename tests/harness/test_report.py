@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 from alliance.cli import main
+from alliance.cli.outputs import LEDGER
 from alliance.harness import FINISHED, InMemoryStorage, SQLiteStorage
 from alliance.harness.experiments import PAPER_CONSTRAINED, PAPER_UNCONSTRAINED, experiment_record_name
-from alliance.harness.report import claims, holm, load_experiment_data, running_time, vargha_delaney
+from alliance.harness.report import REPORT_FILES, claims, holm, load_experiment_data, running_time, vargha_delaney
 from alliance.optim.problem import Evaluation
 
 TINY = ["--budget", "8", "--seeds", "2", "--arms", "alliance,ga", "--duration", "0.2", "--workers", "0", "--quiet"]
@@ -62,8 +63,9 @@ def test_tiny_experiment_end_to_end_report(tiny_reports):
 
 def test_the_same_records_give_the_same_report(tiny_reports):
     one, two = tiny_reports / "one", tiny_reports / "two"
-    names = sorted(p.name for p in one.iterdir())
-    assert names == sorted(p.name for p in two.iterdir())
+    names = sorted(p.name for p in one.iterdir() if p.name != LEDGER)  # the ledger holds report.md's date's hash
+    assert names == sorted(p.name for p in two.iterdir() if p.name != LEDGER)
+    assert set(names) <= set(REPORT_FILES)  # what the command checks before it writes is all it writes
     for name in names:
         a, b = (one / name).read_bytes(), (two / name).read_bytes()
         if name == "report.md":
@@ -211,18 +213,16 @@ def test_report_of_an_unfinished_experiment_warns_and_draws_what_exists(tmp_path
     assert (out / "figure3-unconstrained.png").exists()
 
 
-def test_report_of_an_empty_experiment(tmp_path, capsys):
+def test_report_of_an_empty_experiment_says_there_is_nothing_to_report_and_writes_nothing(tmp_path, capsys):
     db = tmp_path / "runs.sqlite"
     with SQLiteStorage(db) as storage:
         exp = PAPER_CONSTRAINED.changed(budget=10, seeds=range(2), only=["alliance", "ga"], duration=0.2)
         storage.open_run(experiment_record_name(exp.name), exp.settings(300.0))
     out = tmp_path / "out"
-    assert main(["report", "--db", str(db), "--out", str(out)]) == 0
-    err = capsys.readouterr().err
-    assert "'paper-constrained' is unfinished" in err and "4 runs missing or unfinished" in err
-    text = (out / "report.md").read_text()
-    assert "paper-constrained/alliance/s0 (not started)" in text and text.count("INCONCLUSIVE") == 4
-    assert "energy limit: **300 J** (given)" in text
+    assert main(["report", "--db", str(db), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "nothing to report: 'paper-constrained'" in err[0] and "no recorded episode" in err[0]
+    assert not out.exists()
 
 
 def test_report_into_a_place_that_cannot_hold_a_folder_is_one_line_and_writes_nothing(tmp_path, capsys):

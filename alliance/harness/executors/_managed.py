@@ -89,8 +89,9 @@ class ManagedExecutor(abc.ABC):
     def __enter__(self) -> ManagedExecutor:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.shutdown()
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        # Interrupted (Ctrl-C, SIGTERM): the evaluations in flight are not wanted; stop now, not after them.
+        self.shutdown(wait=not (kind is not None and issubclass(kind, KeyboardInterrupt)))
 
     @abc.abstractmethod
     def _submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:

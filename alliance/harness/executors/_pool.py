@@ -104,9 +104,27 @@ class ProcessPool(ManagedExecutor):
         old.shutdown(wait=False, cancel_futures=True)
 
     def _close(self, wait: bool) -> None:
+        """Shut the pool down; without ``wait`` (the driver was interrupted) end its workers first.
+
+        A worker still starting (spawn: unpickling its queues) when the driver releases the queues' semaphores
+        would die on a missing semaphore with a traceback on the terminal. Ended with SIGTERM, which a worker
+        does not handle, it dies silently, starting or busy; the driver then joins it.
+        """
         with self._lock:
             pool = self._pool
-        pool.shutdown(wait=wait, cancel_futures=True)
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        if not wait:
+            for process in processes:
+                try:
+                    process.terminate()
+                except (OSError, ValueError, AttributeError):  # already gone, or closed
+                    pass
+        pool.shutdown(wait=True, cancel_futures=True)
+        for process in processes:
+            try:
+                process.join(timeout=2.0)
+            except (OSError, ValueError, AttributeError, AssertionError):
+                pass
 
 
 def _init_pool_worker(driver: int) -> None:

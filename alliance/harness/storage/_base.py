@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from alliance.errors import StorageError
-from alliance.harness.storage._codec import Row, row_to_record, same_point, settings_diff, short
+from alliance.harness.storage._codec import Row, full, row_to_record, same_point, settings_diff, short
 from alliance.harness.storage._records import Record, RunInfo
 from alliance.optim.problem import Evaluation
 
@@ -226,11 +226,18 @@ def settings_conflict(name: str, stored: dict, asked: dict) -> StorageError | No
         and "engine" not in stored["problem"]
     ):
         asked = {**asked, "problem": {k: v for k, v in asked["problem"].items() if k != "engine"}}
-    keys = settings_diff(stored, asked)
+    keys = sorted(settings_diff(stored, asked), key=_importance)
     if not keys:
         return None
-    detail = "; ".join(f"{k}: stored {short(_lookup(stored, k))}, given {short(_lookup(asked, k))}" for k in keys[:8])
-    more = f" (and {len(keys) - 8} more)" if len(keys) > 8 else ""
+    if "method" in keys:  # another method has another configuration: its keys say nothing more
+        keys = [k for k in keys if not k.startswith("configuration")]
+    first = keys[0]
+    was, now = _lookup(stored, first), _lookup(asked, first)
+    detail = f"{'the method differs: ' if first == 'method' else ''}{first}: stored {full(was)}, given {full(now)}"
+    if isinstance(was, str) and isinstance(now, str):
+        detail += _version_difference(was, now)
+    more = f"; {len(keys) - 1} more differ: {', '.join(keys[1:9])}{', ...' if len(keys) > 9 else ''}"
+    more = more if len(keys) > 1 else ""
     why = ""
     if all(k.startswith("configuration") for k in keys):
         why = (
@@ -246,6 +253,37 @@ def settings_conflict(name: str, stored: dict, asked: dict) -> StorageError | No
         f"run {name!r} already exists with other settings ({detail}{more}); nothing was changed.{why} "
         "Resume it with the same settings, or start a new run under another --name."
     )
+
+
+#: The order in which a refused resume names the settings that differ: what a user chose before what follows.
+_ORDER = ("method", "seed", "budget", "problem", "options", "configuration")
+
+
+def _importance(dotted: str) -> tuple[int, str]:
+    top = dotted.split(".", 1)[0]
+    return (_ORDER.index(top) if top in _ORDER else len(_ORDER) - 1, dotted)
+
+
+def _version_difference(stored: str, given: str) -> str:
+    """What two version strings (``a/b;c=1``) hold that the other does not, for a message; empty if nothing.
+
+    Example:
+        >>> _version_difference("walk_v1/dt=0.002;balance=0", "walk_v1/dt=0.002;balance=0.3")
+        ' (only stored: balance=0; only given: balance=0.3)'
+    """
+    import re
+
+    def parts(text: str) -> list[str]:
+        return [p for p in re.split(r"[/;]", text) if p]
+
+    if not any(sep in text for text in (stored, given) for sep in "/;"):
+        return ""  # not a version: the two values say it all
+
+    mine, yours = parts(stored), parts(given)
+    lost = [p for p in mine if p not in yours]
+    new = [p for p in yours if p not in mine]
+    said = [f"only stored: {', '.join(lost)}" if lost else "", f"only given: {', '.join(new)}" if new else ""]
+    return f" ({'; '.join(w for w in said if w)})" if lost or new else ""
 
 
 def _lookup(settings: Any, dotted: str) -> Any:

@@ -235,6 +235,11 @@ def _is_nan(value: Any) -> bool:
     return isinstance(value, float) and math.isnan(value)
 
 
+def full(value: Any) -> str:
+    """A value as JSON text, whole, for messages that must show it in full."""
+    return json.dumps(encode(value, "value"), sort_keys=True)
+
+
 def short(value: Any) -> str:
     """A value as JSON text of at most 60 characters, for messages."""
     text = json.dumps(encode(value, "value"), sort_keys=True)

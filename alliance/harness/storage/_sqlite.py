@@ -235,6 +235,16 @@ def _write_error(path: Path, exc: sqlite3.Error) -> StorageError:
     return StorageError(f"cannot write records file {path}: {exc}")
 
 
+#: How often :meth:`SQLiteStorage.record` checks that the records file is still there, s.
+_PRESENCE_INTERVAL = 1.0
+
+
+def _identity(path: str) -> tuple[int, int]:
+    """The (device, inode) of a file: which file a path names."""
+    info = os.stat(path)
+    return info.st_dev, info.st_ino
+
+
 class SQLiteStorage(Storage):
     """Runs and evaluations in an SQLite file (standard library ``sqlite3``; WAL journal).
 
@@ -274,6 +284,7 @@ class SQLiteStorage(Storage):
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
+        self._abspath = os.path.abspath(self.path)
         self._lock = threading.RLock()
         self._ids: dict[str, int] = {}
         self._limits: dict[int, tuple] = {}
@@ -285,10 +296,12 @@ class SQLiteStorage(Storage):
         self._con = self._connect()
         try:
             self._prepare(version)
+            self._identity = _identity(self._abspath)
         except BaseException:
             self._con.close()
             self._con = None
             raise
+        self._checked = time.monotonic()
 
     def __repr__(self) -> str:
         return f"SQLiteStorage({str(self.path)!r})"
@@ -440,6 +453,35 @@ class SQLiteStorage(Storage):
         if self._con is None:
             raise StorageError(f"{self} is closed")
         return self._con
+
+    def check_present(self) -> None:
+        """Raise unless the records file is still where it was opened, the same file, and writable.
+
+        SQLite goes on writing into a file that was deleted, or whose folder was removed, as long as it is
+        open: nothing would tell the run that its records are gone. :meth:`record` calls this at most once a
+        second and :meth:`set_status` always, so that a run never reports success into a file that is not there.
+
+        Raises:
+            StorageError: The file is gone (or its folder), was replaced by another file, or became read-only.
+        """
+        self._checked = time.monotonic()
+        try:
+            now = _identity(self._abspath)
+        except FileNotFoundError:
+            problem = "was deleted (or its folder removed)"
+        except OSError as exc:
+            problem = f"can no longer be reached ({exc.strerror or exc})"
+        else:
+            if now == self._identity:
+                if os.access(self._abspath, os.W_OK):
+                    return
+                problem = "became read-only"
+            else:
+                problem = "was replaced by another file"
+        raise StorageError(
+            f"records file {self.path} {problem} while the run went on; stopped, rather than record into a file "
+            "nobody can open. The same command starts over, or resumes with --db naming where the file is now"
+        )
 
     def _damaged(self, where: str, detail: str) -> StorageError:
         return StorageError(
@@ -628,6 +670,8 @@ class SQLiteStorage(Storage):
         row, fresh = make_row(run_name, index, point, evaluation, worker, time.time())
         with self._lock:
             con = self._connection()
+            if time.monotonic() - self._checked >= _PRESENCE_INTERVAL:
+                self.check_present()
             run_id = self._run_id(con, run_name)
             limits = self._run_limits(con, run_id, run_name)
             try:
@@ -677,6 +721,7 @@ class SQLiteStorage(Storage):
         encoded = None if result is None else dumps(result, "result")
         with self._lock:
             con = self._connection()
+            self.check_present()
             run_id = self._run_id(con, run_name)
 
             def work() -> None:
