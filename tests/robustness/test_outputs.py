@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from pathlib import Path
 
 import pytest
 
@@ -27,7 +28,19 @@ WRITERS = [
     ("walk --plot", ["walk", "--duration", "0.2", "--plot", "{out}"], "walk.png", ""),
     (
         "validate --plot",
-        ["validate", "--held-out", "1", "--duration", "0.2", "--timesteps", "0.002", "--workers", "0", "--plot", "{out}"],
+        [
+            "validate",
+            "--held-out",
+            "1",
+            "--duration",
+            "0.2",
+            "--timesteps",
+            "0.002",
+            "--workers",
+            "0",
+            "--plot",
+            "{out}",
+        ],
         "validate.png",
         "",
     ),
@@ -60,8 +73,8 @@ def digests(folder) -> dict[str, str]:
     for root, _, files in os.walk(folder):
         for name in files:
             if name != LEDGER:
-                path = os.path.join(root, name)
-                out[os.path.relpath(path, folder)] = hashlib.sha256(open(path, "rb").read()).hexdigest()
+                path = Path(root, name)
+                out[os.path.relpath(path, folder)] = hashlib.sha256(path.read_bytes()).hexdigest()
     return out
 
 
