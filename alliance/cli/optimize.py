@@ -79,6 +79,7 @@ from alliance.walk.perturb import DEFAULT, Perturbation
 from alliance.walk.presets import GAITS
 from alliance.walk.problems import PROBLEMS, problem_preset
 from alliance.walk.task import REFLEX_GAINS, WalkTask
+from alliance.walk.validate import MAX_HELD_OUT
 
 __all__ = [
     "DEFAULT_DB",
@@ -584,8 +585,10 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     """
     check_budget_argument(args.budget)
     check_energy_limit(args.energy_limit)
-    if args.validate < 0:
-        raise ConfigError(f"--validate must be a whole number of held-out episodes >= 0, got {args.validate}")
+    if not 0 <= args.validate <= MAX_HELD_OUT:
+        raise ConfigError(
+            f"--validate must be a whole number of held-out episodes in [0, {MAX_HELD_OUT:,}], got {args.validate}"
+        )
     max_walk_angle = check_max_walk_angle_argument(args.max_walk_angle)
     if args.name is not None:
         check_run_name(args.name)

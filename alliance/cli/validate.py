@@ -35,6 +35,7 @@ from alliance.walk.perturb import Perturbation
 from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkTask
 from alliance.walk.validate import (
     DEFAULT_TIMESTEPS,
+    MAX_HELD_OUT,
     TimestepSummary,
     ValidationReport,
     plot_validation,
@@ -131,8 +132,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Carry out ``alliance validate``; returns the exit status."""
     gait = chosen_gait(args)
-    if args.held_out < 1:
-        raise ConfigError(f"{option_name(args, 'held_out', '--held-out')} must be at least 1, got {args.held_out}")
+    if not 1 <= args.held_out <= MAX_HELD_OUT:
+        raise ConfigError(
+            f"{option_name(args, 'held_out', '--held-out')} must be a whole number in [1, {MAX_HELD_OUT:,}], "
+            f"got {args.held_out}"
+        )
     if args.seed < 0:
         raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
     energy_limit = check_energy_limit(args.energy_limit)

@@ -352,30 +352,50 @@ def parse_arm(text: str) -> Arm:
     return Arm(name.strip(), method.strip(), options)
 
 
+#: The most seeds (runs per arm) an experiment takes, and the largest seed.
+MAX_SEEDS = 10_000
+MAX_SEED = 2**63 - 1
+
+
 def parse_seeds(text: str) -> tuple[int, ...]:
-    """``"4"``: seeds 0-3; ``"3-6"``: seeds 3, 4, 5, 6; ``"0,2,5"``: those.
+    """``"4"``: seeds 0-3; ``"3-6"``: seeds 3, 4, 5, 6; ``"0,2,5"``: those; at most :data:`MAX_SEEDS` of them,
+    each at most :data:`MAX_SEED`, checked before any is made.
 
     Example:
         >>> parse_seeds("2"), parse_seeds("3-5"), parse_seeds("0,7")
         ((0, 1), (3, 4, 5), (0, 7))
     """
+
+    def number(word: str) -> int:
+        if len(word.strip().lstrip("+-")) > 19:
+            raise ValueError
+        return int(word)
+
+    count = 0
     try:
         if "," in text:
-            seeds = tuple(int(s) for s in text.split(","))
+            count = text.count(",") + 1
+            seeds = () if count > MAX_SEEDS else tuple(number(s) for s in text.split(","))
         elif "-" in text.strip("-"):
-            lo, hi = (int(s) for s in text.split("-"))
+            lo, hi = (number(s) for s in text.split("-"))
             if hi < lo:
                 raise ValueError
-            seeds = tuple(range(lo, hi + 1))
+            count = hi - lo + 1
+            seeds = () if count > MAX_SEEDS else tuple(range(lo, hi + 1))
         else:
-            n = int(text)
-            if n < 1:
+            count = number(text)
+            if count < 1:
                 raise ValueError
-            seeds = tuple(range(n))
+            seeds = () if count > MAX_SEEDS else tuple(range(count))
     except ValueError:
         raise ConfigError(
-            f"--seeds expects a count (4), a range (3-6) or a list (0,2,5) of seeds >= 0, got {text!r}"
+            f"--seeds expects a count (4), a range (3-6) or a list (0,2,5) of seeds in [0, {MAX_SEED}], "
+            f"got {text[:60]!r}"
         ) from None
+    if count > MAX_SEEDS:  # checked before a tuple of them is made
+        raise ConfigError(f"--seeds {text[:40]!r}: {count:,} seeds; at most {MAX_SEEDS:,} (runs per arm)")
+    if any(s > MAX_SEED for s in seeds):
+        raise ConfigError(f"--seeds expects seeds in [0, {MAX_SEED}], got {text[:60]!r}")
     if any(s < 0 for s in seeds):
         raise ConfigError(f"--seeds expects seeds >= 0, got {text!r}")
     return seeds

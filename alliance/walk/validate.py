@@ -100,6 +100,7 @@ from alliance.walk.task import PROBLEM_VERSION, REFLEXES, WalkTask
 __all__ = [
     "DEFAULT_TIMESTEPS",
     "HELD_OUT_BASE",
+    "MAX_HELD_OUT",
     "VALIDATION_TAG",
     "EpisodeResult",
     "Estimate",
@@ -122,9 +123,16 @@ DEFAULT_TIMESTEPS: tuple[float, ...] = (DEFAULT_TIMESTEP, 0.001)
 _Z = 1.959963984540054  # the 97.5% quantile of the standard normal distribution
 
 
+#: The most held-out episodes one validation runs (a million: days on one machine), checked before any is drawn.
+MAX_HELD_OUT = 1_000_000
+
+
 def _check_episodes(episodes: Any) -> int:
-    if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1:
-        raise ConfigError(f"episodes must be an integer >= 1 (the number of held-out episodes), got {episodes!r}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or not 1 <= episodes <= MAX_HELD_OUT:
+        raise ConfigError(
+            f"episodes must be a whole number in [1, {MAX_HELD_OUT:,}] (the number of held-out episodes), "
+            f"got {episodes!r}"
+        )
     return int(episodes)
 
 

@@ -135,7 +135,7 @@ def test_the_default_problem_is_deterministic_serial_or_parallel(tmp_path):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--validate", "-1"], "--validate must be a whole number of held-out episodes >= 0, got -1"),
+        (["--validate", "-1"], "--validate must be a whole number of held-out episodes in [0, 1,000,000], got -1"),
         (["--validate", "x"], "argument --validate: invalid int value: 'x'"),
         (["--problem", "nope"], "argument --problem: invalid choice: 'nope'"),
         (["--fall-limit", "some"], "argument --fall-limit: expected a number or none, got 'some'"),

@@ -94,7 +94,7 @@ def test_held_out_seeds_lie_apart_from_training_seeds():
     assert not set(held_out_seeds(1, 100)) & set(seeds)
     # the last training seed a robust problem can use (seed 2**46 - 1, the most episodes) is below them
     assert robust.episode_seeds(2**46 - 1, robust.MAX_EPISODES)[-1] < HELD_OUT_BASE
-    with pytest.raises(ConfigError, match="episodes must be an integer >= 1"):
+    with pytest.raises(ConfigError, match="episodes must be a whole number in \\[1, 1,000,000\\]"):
         held_out_seeds(0, 0)
 
 
@@ -169,7 +169,7 @@ def test_fall_share_has_wilson_interval_and_means_a_t_interval():
 
 
 def test_bad_arguments_are_refused_before_any_episode():
-    with pytest.raises(ConfigError, match="episodes must be an integer >= 1"):
+    with pytest.raises(ConfigError, match="episodes must be a whole number in \\[1, 1,000,000\\]"):
         validate(REFERENCE_GAIT, episodes=0, task=TASK)
     with pytest.raises(ConfigError, match="seed must be an integer >= 0"):
         validate(REFERENCE_GAIT, episodes=1, seed=-1, task=TASK)
@@ -299,9 +299,10 @@ def test_a_gait_registered_is_a_preset_of_walk_and_validate_with_its_gains(capsy
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["--episodes", "-5"], "--episodes must be at least 1, got -5"),
-        (["--episodes", "0"], "--episodes must be at least 1"),
-        (["--held-out", "0"], "--held-out must be at least 1, got 0"),
+        (["--episodes", "-5"], "--episodes must be a whole number in [1, 1,000,000], got -5"),
+        (["--episodes", "0"], "--episodes must be a whole number in"),
+        (["--held-out", "1000001"], "--held-out must be a whole number in [1, 1,000,000], got 1000001"),
+        (["--held-out", "0"], "--held-out must be a whole number in [1, 1,000,000], got 0"),
         (["--seed", "-1"], "--seed must be an integer >= 0"),
         (["--perturb", "wobbly"], "unknown perturbation 'wobbly'"),
         (["--perturb", '{"mass": -1}'], "mass must be a scale >= 0"),
@@ -318,6 +319,7 @@ def test_a_gait_registered_is_a_preset_of_walk_and_validate_with_its_gains(capsy
         "negative-episodes",
         "no-episodes",
         "no-held-out",
+        "too-many-held-out",
         "negative-seed",
         "unknown-perturbation",
         "bad-scale",

@@ -104,27 +104,42 @@ class ProcessPool(ManagedExecutor):
         old.shutdown(wait=False, cancel_futures=True)
 
     def _close(self, wait: bool) -> None:
-        """Shut the pool down; without ``wait`` (the driver was interrupted) end its workers first.
+        """Shut the pool down; without ``wait`` (the driver was interrupted) end its workers rather than wait.
 
         A worker still starting (spawn: unpickling its queues) when the driver releases the queues' semaphores
-        would die on a missing semaphore with a traceback on the terminal. Ended with SIGTERM, which a worker
-        does not handle, it dies silently, starting or busy; the driver then joins it.
+        would die on a missing semaphore with a traceback on the terminal, and a worker waiting for work can
+        keep the pool's manager joining it for ever. So the pool is first closed to new work (no submit can
+        start another worker after that), then every worker is sent SIGTERM, which a worker does not handle:
+        it dies silently, starting, idle or busy, and the manager and the workers are joined.
         """
         with self._lock:
             pool = self._pool
-        processes = list((getattr(pool, "_processes", None) or {}).values())
-        if not wait:
-            for process in processes:
-                try:
-                    process.terminate()
-                except (OSError, ValueError, AttributeError):  # already gone, or closed
-                    pass
-        pool.shutdown(wait=True, cancel_futures=True)
-        for process in processes:
+        if wait:
+            pool.shutdown(wait=True, cancel_futures=True)
+            return
+        processes = getattr(pool, "_processes", None) or {}  # the pool's own dict: complete once shut down
+        manager = getattr(pool, "_executor_manager_thread", None)
+        pool.shutdown(wait=False, cancel_futures=True)
+        workers = list(processes.values())
+        for process in workers:
+            _end(process, "terminate")
+        if manager is not None:
+            manager.join(timeout=5.0)
+        for process in workers:
             try:
-                process.join(timeout=2.0)
-            except (OSError, ValueError, AttributeError, AssertionError):
+                process.join(timeout=1.0)
+            except (OSError, ValueError, AssertionError):
                 pass
+            if process.is_alive():
+                _end(process, "kill")
+
+
+def _end(process: Any, how: str) -> None:
+    """``process.terminate()`` or ``.kill()``, for a process that may be gone already."""
+    try:
+        getattr(process, how)()
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 def _init_pool_worker(driver: int) -> None:

@@ -1,0 +1,65 @@
+"""Stops are prompt and quiet: Ctrl-C or SIGTERM at any moment of a command ends it within 2 s, with one line.
+
+Each row starts the ``alliance`` entry point (a subprocess in a session of its own, so that Ctrl-C can be sent
+to its process group, as a terminal does), waits a moment, sends the signal and times the end. The moments
+span the command's imports (before it has installed anything), the start of its worker pool and its runs.
+A signal in the first tenth of a second or so reaches Python's own start-up, before any of the package runs,
+and is left out: there the interpreter itself reports it.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+EXPERIMENT = ["experiment", "paper-unconstrained", "--seeds", "2", "--budget", "400", "--arms", "alliance"]
+EXPERIMENT += ["--workers", "2", "--quiet", "--db", "e.sqlite"]
+OPTIMIZE = ["optimize", "--problem", "paper", "--budget", "400", "--workers", "2", "--quiet", "--db", "o.sqlite"]
+
+#: (name, command, signal, to whom: "group" as a terminal's Ctrl-C, "process" as kill, "both" as timeout(1),
+#: seconds after the start).
+MOMENTS = [
+    ("experiment, Ctrl-C in its imports", EXPERIMENT, signal.SIGINT, "group", 0.5),
+    ("experiment, Ctrl-C as its pool starts", EXPERIMENT, signal.SIGINT, "group", 1.5),
+    ("experiment, Ctrl-C while it runs", EXPERIMENT, signal.SIGINT, "group", 3.0),
+    ("experiment, SIGTERM in its imports", EXPERIMENT, signal.SIGTERM, "process", 0.5),
+    ("experiment, SIGTERM as its pool starts", EXPERIMENT, signal.SIGTERM, "process", 1.5),
+    ("experiment, SIGTERM to it and its group", EXPERIMENT, signal.SIGTERM, "both", 2.0),
+    ("optimize, Ctrl-C as its pool starts", OPTIMIZE, signal.SIGINT, "group", 1.5),
+    ("optimize, SIGTERM while it runs", OPTIMIZE, signal.SIGTERM, "process", 3.0),
+]
+
+
+@pytest.mark.parametrize("argv,signum,whom,after", [m[1:] for m in MOMENTS], ids=[m[0] for m in MOMENTS])
+def test_a_signal_at_any_moment_ends_the_command_within_2_s_with_one_line(tmp_path, argv, signum, whom, after):
+    process = subprocess.Popen(
+        [sys.executable, "-m", "alliance", *argv],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        time.sleep(after)
+        sent = time.monotonic()
+        if whom in ("process", "both"):
+            process.send_signal(signum)
+        if whom in ("group", "both"):
+            os.killpg(process.pid, signum)
+        out, err = process.communicate(timeout=30)
+        took = time.monotonic() - sent
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.communicate()
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert process.returncode == (130 if signum == signal.SIGINT else 143), (out, err)
+    assert len(lines) == 1 and ("interrupted" in lines[0] or "terminated" in lines[0]), lines
+    assert took < 2.0, f"ended {took:.1f} s after the signal"
+    assert "finished" not in out
