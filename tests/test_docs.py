@@ -138,18 +138,19 @@ def small_argv(argv: list[str]) -> list[str]:
     return out
 
 
-#: What the test adds to a command of the default problem (12 episodes of 20 s per candidate, a check on 140).
-SMALL_DEFAULT_PROBLEM = {"--episodes": "1", "--verify-episodes": "1", "--validate": "2"}
+#: What the test adds to a command of the default problem (12 episodes of 20 s per candidate, 16 for each of 8
+#: finalists, a check on 140).
+SMALL_DEFAULT_PROBLEM = {"--episodes": "1", "--verify-episodes": "1", "--finalist-episodes": "1", "--validate": "2"}
 
 
 def small_default_problem(argv: list[str]) -> list[str]:
     """The options that make a command of ``alliance optimize``'s default problem small: one episode and one
-    more per candidate, a check on 2 held-out episodes, and the run's name as the page derives it (so that the
+    more per candidate, one for each finalist, a check on 2 held-out episodes, and the run's name as the page derives it (so that the
     page's file names and a second command that resumes hold), with the test's budget.
 
     Example:
         >>> small_default_problem(["optimize", "--energy-limit", "800"])
-        ['--episodes', '1', '--verify-episodes', '1', '--validate', '2', '--name', 'default-cma-b6-s0-e800']
+        ['--episodes', '1', '--verify-episodes', '1', '--finalist-episodes', '1', '--validate', '2', '--name', 'default-cma-b6-s0-e800']
     """
     out = [word for option, value in SMALL_DEFAULT_PROBLEM.items() if option not in argv for word in (option, value)]
     if "--name" not in argv:

@@ -38,6 +38,7 @@ from alliance.cli.executor import (
     add_executor_arguments,
     check_executor_arguments,
     command_executor,
+    episode_map,
 )
 from alliance.cli.gaits import gait_from, gait_gains, preset_help
 from alliance.cli.interrupts import report_interrupted
@@ -74,6 +75,7 @@ from alliance.harness.runner import RunOutcome, RunPlan
 from alliance.harness.storage import dumps
 from alliance.optim._json import loads_bounded
 from alliance.optim.problem import Evaluation, Problem
+from alliance.walk.finalists import Finalist, FinalistChoice, choose_finalist
 from alliance.walk.gait import PARAMETER_NAMES
 from alliance.walk.perturb import DEFAULT, Perturbation
 from alliance.walk.presets import GAITS
@@ -264,6 +266,22 @@ def add_parser(subparsers: Any) -> None:
         f"{problems_default('start_from')}, for the methods that take a start)",
     )
     opt.add_argument(
+        "--finalists",
+        type=int,
+        default=None,
+        metavar="K",
+        help="at the end, run the search's K best feasible candidates on episodes none of them met and hand out "
+        "the one of the fewest falls, then the fastest (0: the search's best; needs perturbed episodes; default: "
+        f"{problems_default('finalists')})",
+    )
+    opt.add_argument(
+        "--finalist-episodes",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"the episodes each finalist runs (default: {problems_default('finalist_episodes')})",
+    )
+    opt.add_argument(
         "--validate",
         type=int,
         default=None,
@@ -362,6 +380,8 @@ PROBLEM_SETTINGS = {
     "verify_episodes": "verify_episodes",
     "fresh_episodes": "fresh_episodes",
     "start_from": "start_from",
+    "finalists": "finalists",
+    "finalist_episodes": "finalist_episodes",
     "validate": "held_out",
 }
 
@@ -585,6 +605,12 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     """
     check_budget_argument(args.budget)
     check_energy_limit(args.energy_limit)
+    if not 0 <= args.finalists <= MAX_FINALISTS:
+        raise ConfigError(f"--finalists must be a whole number in [0, {MAX_FINALISTS}], got {args.finalists}")
+    if not 1 <= args.finalist_episodes <= MAX_HELD_OUT:
+        raise ConfigError(
+            f"--finalist-episodes must be a whole number in [1, {MAX_HELD_OUT:,}], got {args.finalist_episodes}"
+        )
     if not 0 <= args.validate <= MAX_HELD_OUT:
         raise ConfigError(
             f"--validate must be a whole number of held-out episodes in [0, {MAX_HELD_OUT:,}], got {args.validate}"
@@ -622,6 +648,11 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     check_executor_arguments(args)
     plan = RunPlan(problem, args.method, args.budget, args.seed, options)  # unknown method/option: fail now
     robust = robust_name(args)
+    if args.finalists and not robust and "finalists" in args.given:
+        raise ConfigError(
+            f"--finalists {args.finalists} needs perturbed episodes (--episodes, --perturb): on the one unperturbed "
+            "episode a finalist's second run is its first again"
+        )
     name = args.name or run_name(args, start_word, gains, given_options)
     check_run_name(name)
     output = check_output(
@@ -681,9 +712,19 @@ def run_optimize(args: argparse.Namespace) -> int:
     outcome = execute(args, run)
     if outcome is None:
         return 130
+    choice = None
+    if args.finalists and run.robust and outcome.result.feasible:
+        chosen = pick_finalist(args, run, outcome)
+        if chosen is None:
+            return 130
+        outcome, choice = chosen
     record = best_record(args, run, outcome)
+    if choice is not None:
+        record["finalists"] = choice.to_dict()
     write_output(run.output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print_outcome(args, run, outcome, record)
+    if choice is not None:
+        print(finalists_line(choice))
     if not args.validate:
         return 0
     check = check_best(args, run, record)
@@ -707,6 +748,90 @@ def held_out_perturbation(spec: str | None) -> str:
         return "default"
     steady = dataclasses.replace(Perturbation.parse(spec), timesteps=None)
     return "default" if steady == dataclasses.replace(DEFAULT, timesteps=None) else spec
+
+
+#: The most finalists (each runs its episodes one after another).
+MAX_FINALISTS = 1000
+
+
+def finalist_candidates(db: str, name: str, problem: Problem, k: int) -> list[Any]:
+    """The run's ``k`` best feasible records, each point once, the best first (:func:`alliance.optim.rank_key`'s
+    order among feasible points: the lower objective, then the earlier)."""
+    from alliance.harness.storage import SQLiteStorage
+
+    with SQLiteStorage(db) as storage:
+        records = storage.evaluations(name)
+    feasible = sorted(
+        (r for r in records if problem.feasible(r.evaluation)), key=lambda r: (r.evaluation.objective, r.index)
+    )
+    chosen, seen = [], set()
+    for record in feasible:
+        if record.point not in seen:
+            seen.add(record.point)
+            chosen.append(record)
+        if len(chosen) == k:
+            break
+    return chosen
+
+
+def pick_finalist(
+    args: argparse.Namespace, run: OptimizeRun, outcome: RunOutcome
+) -> tuple[RunOutcome, FinalistChoice] | None:
+    """Run the search's best feasible candidates on fresh episodes and take the one to hand out
+    (:mod:`alliance.walk.finalists`); ``None`` when Ctrl-C stopped it."""
+    candidates = finalist_candidates(args.db, run.name, run.problem, args.finalists)
+    if not args.quiet:
+        print(
+            f"running the {len(candidates)} best feasible candidates on {args.finalist_episodes} episodes none of "
+            "them met...",
+            file=sys.stderr,
+        )
+    try:
+        with command_executor(args) as executor:
+            choice = choose_finalist(
+                [(r.index, r.point, r.evaluation.objective) for r in candidates],
+                args.finalist_episodes,
+                task=WalkTask(reflexes=run.gains, physics=args.physics),
+                perturbation=held_out_perturbation(args.perturb),
+                max_walk_angle=args.max_walk_angle,
+                energy_limit=args.energy_limit,
+                map_episodes=episode_map(executor),
+            )
+    except KeyboardInterrupt:
+        print(
+            "interrupted the finalists; the search is recorded, and the same command runs them again",
+            file=sys.stderr,
+        )
+        return None
+    record = next(r for r in candidates if r.index == choice.chosen.index)
+    evaluation = record.evaluation
+    result = dataclasses.replace(
+        outcome.result,
+        x=np.array(record.point, dtype=float),
+        objective=evaluation.objective,
+        resources=evaluation.resources,
+        info=dict(evaluation.info),
+    )
+    return dataclasses.replace(outcome, result=result), choice
+
+
+def finalists_line(choice: FinalistChoice) -> str:
+    """What the finalists stage chose, in one line."""
+    chosen, first = choice.chosen, choice.first
+    n = chosen.episodes
+
+    def said(f: Finalist) -> str:
+        return f"fell in {f.falls} of {n}, {f.speed:.3f} m/s"
+
+    if chosen is first:
+        return (
+            f"finalists: kept the search's best, #{first.index}, of the {len(choice.finalists)} best run on {n} "
+            f"episodes none of them met ({said(first)})"
+        )
+    return (
+        f"finalists: chose #{chosen.index} ({said(chosen)}) of the {len(choice.finalists)} best run on {n} "
+        f"episodes none of them met; the search's best, #{first.index}: {said(first)}"
+    )
 
 
 def check_best(args: argparse.Namespace, run: OptimizeRun, record: dict[str, Any]) -> GaitCheck | None:

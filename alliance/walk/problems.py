@@ -16,8 +16,9 @@ The built-in presets (:data:`PROBLEMS`):
   none and its walk angle, the mean over the 12 weighted by the paths, is at most 20°. The physics is
   ``converged`` (:data:`alliance.walk.physics.CONVERGED`), the controller has the balance reflex at 0.2 and the
   stepping reflex at 0.8, and CMA-ES starts from the hand-tuned reference gait (the prior knowledge the paper
-  allows its initial tribes) with a step size of 0.1 of each parameter's range, for 350 candidates. Its best
-  gait is then run on 100 held-out episodes at 2 ms and on the first 20 of them at 1 and 0.5 ms
+  allows its initial tribes) with a step size of 0.1 of each parameter's range, for 350 candidates. Its 8 best
+  feasible candidates then run on 16 episodes none of them met, and the one of the fewest falls (then the
+  fastest) is handed out (:mod:`alliance.walk.finalists`). That gait is run on 100 held-out episodes at 2 ms and on the first 20 of them at 1 and 0.5 ms
   (:mod:`alliance.cli.verdict` says when it passes). The choice and its measurements are in
   docs/research/main-job.md.
 - ``paper``: the paper's problem, one unperturbed 20 s episode per candidate under the model's first physics,
@@ -79,6 +80,10 @@ class ProblemPreset:
         fall_limit: The largest share of the episodes that may fall, in [0, 1], or ``None``.
         verify_episodes: M, the episodes more for a candidate within the limits on its K.
         fresh_episodes: Each candidate meets episodes of its own (:mod:`alliance.walk.robust`), not the same K + M.
+        finalists: k, how many of the search's best feasible candidates run again, on ``finalist_episodes``
+            episodes none of them met, before one is handed out (:mod:`alliance.walk.finalists`; 0: the search's
+            best, as it is).
+        finalist_episodes: n, the episodes each finalist runs.
         held_out: Held-out perturbed episodes its best gait is run on at the task's step (0: no check).
         finer_held_out: How many of them also run at each of ``finer_timesteps`` (at most all of them; with a
             check asked for, ``alliance optimize --validate N``, even where ``held_out`` is 0).
@@ -106,6 +111,8 @@ class ProblemPreset:
     fall_limit: float | None = None
     verify_episodes: int = 0
     fresh_episodes: bool = False
+    finalists: int = 0
+    finalist_episodes: int = 16
     held_out: int = 0
     finer_held_out: int = 0
     finer_timesteps: tuple[float, ...] = ()
@@ -127,8 +134,9 @@ class ProblemPreset:
             )
         for label in ("budget", "episodes"):
             _check_count(self, label, least=1)
-        for label in ("verify_episodes", "held_out", "finer_held_out"):
+        for label in ("verify_episodes", "held_out", "finer_held_out", "finalists"):
             _check_count(self, label, least=0)
+        _check_count(self, "finalist_episodes", least=1)
         steps = tuple(float(h) for h in self.finer_timesteps)
         if any(not (math.isfinite(h) and h > 0) for h in steps):
             raise ConfigError(f"problem preset {self.name}: finer_timesteps must be positive seconds, got {steps}")
@@ -216,6 +224,8 @@ register_problem(
         fall_limit=0.0,
         verify_episodes=8,
         fresh_episodes=True,
+        finalists=8,
+        finalist_episodes=16,
         held_out=100,
         finer_held_out=20,
         finer_timesteps=(0.001, 0.0005),

@@ -21,8 +21,10 @@ from alliance.harness import SQLiteStorage
 from alliance.walk import REFERENCE_GAIT
 from alliance.walk.problems import problem_preset
 
-#: A short run of the default problem: 3 candidates of 1 episode and 1 more, a check on 2 held-out episodes.
-SHORT = ["--budget", "3", "--episodes", "1", "--verify-episodes", "1", "--validate", "2", "--workers", "0"]
+#: A short run of the default problem: 3 candidates of 1 episode and 1 more, 1 episode for each finalist, a check
+#: on 2 held-out episodes.
+SHORT = ["--budget", "3", "--episodes", "1", "--verify-episodes", "1", "--finalist-episodes", "1", "--validate", "2"]
+SHORT += ["--workers", "0"]
 
 
 def built(*argv):
@@ -141,6 +143,9 @@ def test_the_default_problem_is_deterministic_serial_or_parallel(tmp_path):
         (["--fall-limit", "some"], "argument --fall-limit: expected a number or none, got 'some'"),
         (["--start-from", "nowhere"], "--start-from nowhere: expected a preset"),
         (["--method", "ga", "--start-from", "reference"], "--start-from needs a method that takes a starting point"),
+        (["--finalists", "-1"], "--finalists must be a whole number in [0, 1000], got -1"),
+        (["--finalist-episodes", "0"], "--finalist-episodes must be a whole number in [1, 1,000,000], got 0"),
+        (["--problem", "paper", "--finalists", "3"], "--finalists 3 needs perturbed episodes"),
     ],
 )
 def test_bad_values_are_one_line_exit_2_and_nothing_written(tmp_path, capsys, monkeypatch, argv, message):
@@ -166,3 +171,23 @@ def test_an_interrupted_check_keeps_the_gait_and_says_how_to_validate_it(tmp_pat
     assert f"interrupted the validation; the best parameters are in {out}" in err
     with SQLiteStorage(tmp_path / "r.sqlite") as storage:
         assert len(storage.completed("default-cma-b3-s0-k1-fixed-step-mean-falls0-verify1-fresh")) == 3
+
+
+def test_the_finalists_run_on_episodes_of_their_own_and_the_output_says_which_was_chosen(tmp_path, capsys):
+    out = tmp_path / "best.json"
+    argv = ["optimize", "--budget", "6", "--episodes", "1", "--verify-episodes", "1", "--validate", "0"]
+    argv += ["--finalists", "3", "--finalist-episodes", "2", "--workers", "0", "--db", str(tmp_path / "r.sqlite")]
+    assert main([*argv, "--output", str(out), "--quiet"]) == 0
+    line = [x for x in capsys.readouterr().out.splitlines() if x.startswith("finalists: ")]
+    best = json.loads(out.read_text())
+    stage = best["finalists"]
+    assert stage["seed"] == 1 and stage["episodes"] == 2 and 1 <= len(stage["finalists"]) <= 3
+    chosen = next(f for f in stage["finalists"] if f["index"] == stage["chosen"])
+    assert len(line) == 1 and f"#{stage['chosen']}" in line[0]
+    ranked = sorted(stage["finalists"], key=lambda f: (not f["within"], f["falls"], -f["speed"]))
+    assert chosen == ranked[0]  # the fewest falls within the limits, then the fastest
+    with SQLiteStorage(tmp_path / "r.sqlite") as storage:  # the file's gait is the chosen record's
+        record = next(r for r in storage.evaluations(best["run"]) if r.index == stage["chosen"])
+    assert list(best["params"].values()) == list(record.point)
+    objectives = [f["objective"] for f in stage["finalists"]]
+    assert objectives == sorted(objectives)  # the search's best first

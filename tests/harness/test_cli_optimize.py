@@ -194,6 +194,7 @@ def test_sigkill_part_way_then_resume_gives_the_uninterrupted_history(tmp_path, 
 #: The default problem (converged physics, perturbed episodes of each candidate's own, reflexes, CMA-ES from the
 #: reference gait), its episodes' count and check made small.
 DEFAULT_PROBLEM = ["optimize", "--budget", "8", "--episodes", "1", "--verify-episodes", "1", "--validate", "0"]
+DEFAULT_PROBLEM += ["--finalist-episodes", "1"]
 DEFAULT_PROBLEM += ["--workers", "2"]
 DEFAULT_NAME = "default-cma-b8-s0-k1-fixed-step-mean-falls0-verify1-fresh"
 
