@@ -22,7 +22,7 @@ import sys
 from alliance.cli import experiment, optimize, report, runs, trace, validate, walk
 from alliance.cli.interrupts import TerminateAsInterrupt
 from alliance.cli.parsing import one_line_errors, plain
-from alliance.cli.streams import prepare_streams, silence_stdout
+from alliance.cli.streams import one_line, prepare_streams, silence_stdout
 from alliance.errors import AllianceError
 
 __all__ = ["build_parser", "main"]
@@ -61,6 +61,18 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     prepare_streams()
+    words = sys.argv[1:] if argv is None else argv
+    for word in words:
+        if not isinstance(word, str):
+            continue
+        try:
+            word.encode("utf-8")
+        except UnicodeEncodeError:  # a byte that is not UTF-8, which Python decodes as a lone surrogate
+            shown = word.encode("utf-8", "surrogateescape").decode("ascii", "backslashreplace")
+            _say(
+                f"alliance: error: the argument '{shown[:80]}' is not UTF-8 text; alliance reads its arguments as UTF-8"
+            )
+            return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     with TerminateAsInterrupt() as signals:
@@ -84,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _say(line: str) -> None:
-    """One line on stderr, or silence if stderr cannot be written."""
+    """One line on stderr (a value's line breaks written as ``\\n``), or silence if stderr cannot be written."""
     try:
-        print(line, file=sys.stderr, flush=True)
+        print(one_line(line), file=sys.stderr, flush=True)
     except (OSError, ValueError):
         pass

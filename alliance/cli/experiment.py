@@ -127,7 +127,7 @@ def build_experiment(args: argparse.Namespace) -> Experiment:
     return base.changed(
         name=args.store_name,
         budget=args.budget,
-        seeds=parse_seeds(args.seeds) if args.seeds else None,
+        seeds=parse_seeds(args.seeds) if args.seeds is not None else None,
         arms=arms,
         only=only,
         duration=args.duration,

@@ -69,6 +69,7 @@ from alliance.cli.records import (
     check_run_name,
 )
 from alliance.cli.reflexes import add_reflex_arguments, given_gains, reflex_flag, reflex_words
+from alliance.cli.streams import one_line
 from alliance.cli.verdict import GaitCheck, check_gait, print_check
 from alliance.errors import ConfigError, NothingSucceeded
 from alliance.harness.runner import RunOutcome, RunPlan
@@ -631,8 +632,6 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
             raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
         options["x0"], start_word = gait_from(args.start_from)
     gains = {key: float(gain or 0.0) for key, gain in given_gains(args).items()}
-    if args.start_from is not None:
-        note_start_gains(args.start_from, gains)
     problem = WalkTask(reflexes=gains, physics=args.physics).problem(
         energy_limit=args.energy_limit,
         episodes=args.episodes,
@@ -672,16 +671,20 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
         with command_executor(args) as executor:
             storage = records.open()
             served = storage.completed(run.name).keys() if storage.get_run(run.name) is not None else ()
+            if args.start_from is not None:  # once every check has passed, so that an error stays one line
+                note_start_gains(args.start_from, run.gains)
             if not args.quiet:
                 print(
-                    f"run {run.name!r} in {args.db}: problem {args.problem}; {args.method}"
-                    f"{f' from {args.start_from}' if args.start_from else ''}, budget {args.budget}, seed {args.seed}, "
-                    f"{f'energy limit {args.energy_limit:g} J' if args.energy_limit else 'no energy limit'}"
-                    f"{'' if args.max_walk_angle is None else f'; walk angle limit {args.max_walk_angle:g}°'}"
-                    f"{'; ' + problem_summary(args) if run.robust else ''}"
-                    f"{''.join('; ' + words for words in reflex_words(run.gains))}"
-                    f"{'' if args.physics == 'default' else f'; physics {args.physics}'}; "
-                    f"{executor.description}",
+                    one_line(
+                        f"run {run.name!r} in {args.db}: problem {args.problem}; {args.method}"
+                        f"{f' from {args.start_from}' if args.start_from else ''}, budget {args.budget}, seed {args.seed}, "
+                        f"{f'energy limit {args.energy_limit:g} J' if args.energy_limit else 'no energy limit'}"
+                        f"{'' if args.max_walk_angle is None else f'; walk angle limit {args.max_walk_angle:g}°'}"
+                        f"{'; ' + problem_summary(args) if run.robust else ''}"
+                        f"{''.join('; ' + words for words in reflex_words(run.gains))}"
+                        f"{'' if args.physics == 'default' else f'; physics {args.physics}'}; "
+                        f"{executor.description}"
+                    ),
                     file=sys.stderr,
                 )
             progress = Progress(args.budget, run.problem, served=served, quiet=args.quiet)

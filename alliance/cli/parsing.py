@@ -13,6 +13,8 @@ import textwrap
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from alliance.cli.streams import one_line
+
 __all__ = ["add_command", "one_line_errors"]
 
 #: What argparse should read as a negative number, not an option: -1, -0.5, -1e3, -inf, -nan.
@@ -38,7 +40,7 @@ def one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser._negative_number_matcher = _NEGATIVE_NUMBER  # argparse's own hook for negative numbers
 
     def error(message: str) -> None:
-        parser.exit(2, f"{parser.prog}: error: {_shortened(message)} (see {parser.prog} --help)\n")
+        parser.exit(2, f"{parser.prog}: error: {one_line(_shortened(message))} (see {parser.prog} --help)\n")
 
     parser.error = error  # type: ignore[method-assign, assignment]
     known = parser.parse_known_args

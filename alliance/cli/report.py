@@ -27,7 +27,7 @@ from alliance.cli.outputs import (
 )
 from alliance.cli.parsing import add_command
 from alliance.cli.records import add_db_argument, existing_records
-from alliance.errors import AllianceError, OutputError
+from alliance.errors import AllianceError, ConfigError, OutputError
 
 __all__ = ["DEFAULT_REPORT", "add_parser", "run_report_command"]
 
@@ -87,6 +87,8 @@ def run_report_command(args: argparse.Namespace) -> int:
     """Carry out ``alliance report``."""
     from alliance.harness.report import write_report
 
+    if not str(args.out).strip():
+        raise ConfigError(f"--out is empty; give the folder to write the report into, e.g. --out {DEFAULT_REPORT}")
     out = Path(args.out)
 
     def check_outputs() -> None:

@@ -20,7 +20,7 @@ import io
 import os
 import sys
 
-__all__ = ["ASCII_SPELLINGS", "ERROR_HANDLER", "prepare_streams", "silence_stdout"]
+__all__ = ["ASCII_SPELLINGS", "ERROR_HANDLER", "one_line", "prepare_streams", "silence_stdout"]
 
 #: How the symbols the commands print are spelt in ASCII.
 ASCII_SPELLINGS = {
@@ -60,6 +60,18 @@ def _spell(error: UnicodeError) -> tuple[str, int]:
 
 
 codecs.register_error(ERROR_HANDLER, _spell)
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: the line breaks and other control characters a value brought written as escapes.
+
+    Example:
+        >>> one_line("no records file at a\nb")
+        'no records file at a\\nb'
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() or c == "\t" else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
 def prepare_streams() -> None:

@@ -36,6 +36,7 @@ from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkTask
 from alliance.walk.validate import (
     DEFAULT_TIMESTEPS,
     MAX_HELD_OUT,
+    check_timesteps,
     TimestepSummary,
     ValidationReport,
     plot_validation,
@@ -145,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
     task = WalkTask(duration=args.duration, reflexes=gait.gains, physics=gait.physics)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)  # before the episodes (minutes)
+    check_timesteps(args.timesteps, task)  # here, so that the deprecation line below never precedes an error
     with command_executor(args) as executor:
         warn_deprecated(args, "validate")
         bar = _progress(len(args.timesteps) * (args.held_out + 1))

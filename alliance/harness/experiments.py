@@ -373,6 +373,8 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 
     count = 0
     try:
+        if not text.strip():
+            raise ValueError
         if "," in text:
             count = text.count(",") + 1
             seeds = () if count > MAX_SEEDS else tuple(number(s) for s in text.split(","))

@@ -128,7 +128,9 @@ _UNITS = {
     "push": "N·s",
 }
 _RELATIVE = ("friction", "mass", "motor_gain")
-_MAX = {"start_heading": 180.0}
+#: The largest scale of each absolute kind: far beyond any perturbation of interest (a push of 20 N·s changes the
+#: robot's velocity by 4.4 m/s), and below what breaks the simulation (MuJoCo's "unstable" warnings at 1e6 N·s).
+_MAX = {"start_position": 5.0, "start_heading": 180.0, "joint_angles": 45.0, "push": 20.0}
 
 #: The bodies whose masses ``mass`` scales, in the model's order (every body but the world): the torso, then
 #: the child of each joint in joint order.

@@ -268,8 +268,8 @@ def _add_geom(parent: ET.Element, name: str, facts: dict, offset, material: str 
 
 def _check_timestep(timestep: float) -> None:
     control_period = float(_FACTS["control_period"])
-    if not (isinstance(timestep, int | float) and math.isfinite(timestep) and 0 < timestep <= 0.005):
-        raise ConfigError(f"the physics step must be a number in (0, 0.005] s, got {timestep!r}")
+    if not (isinstance(timestep, int | float) and math.isfinite(timestep) and 1e-6 <= timestep <= 0.005):
+        raise ConfigError(f"the physics step must be a number in [1e-06, 0.005] s, got {timestep!r}")
     n = control_period / timestep
     if abs(n - round(n)) > 1e-6:
         raise ConfigError(
@@ -297,7 +297,7 @@ def build_model(timestep: float = DEFAULT_TIMESTEP, physics: Physics = DEFAULT_P
         The compiled :class:`mujoco.MjModel`.
 
     Raises:
-        ConfigError: If the step is not in (0, 0.005] s or does not divide the control period, or the physics is
+        ConfigError: If the step is not in [1e-06, 0.005] s or does not divide the control period, or the physics is
             not a :class:`~alliance.walk.physics.Physics`.
     """
     _check_physics(physics)

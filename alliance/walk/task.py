@@ -296,6 +296,8 @@ class WalkTask:
         if not (math.isfinite(duration) and duration > 0):
             raise ConfigError(f"duration must be a positive number of seconds, got {settings['duration']!r}")
         ticks = duration / CONTROL_PERIOD
+        if round(ticks) < 1:
+            raise ConfigError(f"duration must be at least one control step (0.02 s), got {duration:g} s")
         if abs(ticks - round(ticks)) > 1e-6:
             raise ConfigError(f"duration must be a whole number of 0.02 s control steps, got {duration} s")
         if duration > MAX_DURATION:

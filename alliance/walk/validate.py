@@ -101,6 +101,7 @@ __all__ = [
     "DEFAULT_TIMESTEPS",
     "HELD_OUT_BASE",
     "MAX_HELD_OUT",
+    "check_timesteps",
     "VALIDATION_TAG",
     "EpisodeResult",
     "Estimate",
@@ -720,3 +721,12 @@ def plot_validation(report: ValidationReport, path: str | os.PathLike, *, title:
     fig.savefig(os.fspath(path), dpi=110)
     plt.close(fig)
     return os.fspath(path)
+
+
+def check_timesteps(timesteps: Sequence[float], task: WalkTask) -> tuple[float, ...]:
+    """The physics steps of a validation, checked (each a valid step of ``task``, at least one, distinct).
+
+    Raises:
+        ConfigError: If they are not.
+    """
+    return _check_timesteps(timesteps, task)

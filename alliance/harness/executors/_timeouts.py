@@ -44,6 +44,10 @@ class EvaluationTimeout(ExecutorError):
         return f"evaluation timed out after {self.seconds:g} s"
 
 
+#: The longest evaluation time limit, s: a year (the interval timer takes no more than 2^63 ns).
+MAX_EVAL_TIMEOUT = 365 * 24 * 3600.0
+
+
 def check_eval_timeout(seconds: Any) -> float | None:
     """An evaluation time limit: None (no limit) or a positive, finite number of seconds.
 
@@ -54,8 +58,11 @@ def check_eval_timeout(seconds: Any) -> float | None:
         return None
     if isinstance(seconds, bool) or not isinstance(seconds, int | float):
         raise ConfigError(f"eval_timeout must be a number of seconds or None, got {seconds!r}")
-    if not (seconds > 0 and seconds < float("inf")):
-        raise ConfigError(f"eval_timeout must be a positive, finite number of seconds, got {seconds!r}")
+    if not (seconds > 0 and seconds <= MAX_EVAL_TIMEOUT):
+        raise ConfigError(
+            f"eval_timeout must be a positive, finite number of seconds, at most {MAX_EVAL_TIMEOUT:g} (a year), "
+            f"got {seconds!r}"
+        )
     return float(seconds)
 
 
