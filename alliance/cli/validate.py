@@ -36,9 +36,9 @@ from alliance.walk.task import PROBLEM_VERSION, REFLEX_GAINS, WalkTask
 from alliance.walk.validate import (
     DEFAULT_TIMESTEPS,
     MAX_HELD_OUT,
-    check_timesteps,
     TimestepSummary,
     ValidationReport,
+    check_timesteps,
     plot_validation,
     validate,
 )
