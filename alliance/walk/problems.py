@@ -16,8 +16,8 @@ The built-in presets (:data:`PROBLEMS`):
   none and its walk angle, the mean over the 12 weighted by the paths, is at most 20°. The physics is
   ``converged`` (:data:`alliance.walk.physics.CONVERGED`), the controller has the balance reflex at 0.2 and the
   stepping reflex at 0.8, and CMA-ES starts from the hand-tuned reference gait (the prior knowledge the paper
-  allows its initial tribes) with a step size of 0.1 of each parameter's range, for 350 candidates. Its 8 best
-  feasible candidates then run on 16 episodes none of them met, and the one of the fewest falls (then the
+  allows its initial tribes) with a step size of 0.1 of each parameter's range, for 350 candidates. Its 16 best
+  feasible candidates then run on 24 episodes none of them met, and the one of the fewest falls (then the
   fastest) is handed out (:mod:`alliance.walk.finalists`). That gait is run on 100 held-out episodes at 2 ms and on the first 20 of them at 1 and 0.5 ms
   (:mod:`alliance.cli.verdict` says when it passes). The choice and its measurements are in
   docs/research/main-job.md.
@@ -224,8 +224,8 @@ register_problem(
         fall_limit=0.0,
         verify_episodes=8,
         fresh_episodes=True,
-        finalists=8,
-        finalist_episodes=16,
+        finalists=16,
+        finalist_episodes=24,
         held_out=100,
         finer_held_out=20,
         finer_timesteps=(0.001, 0.0005),
