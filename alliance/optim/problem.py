@@ -191,6 +191,14 @@ class Problem:
         if np.any(low >= high):
             bad = int(np.flatnonzero(low >= high)[0])
             raise ProblemError(f"bounds need low < high; variable {bad} has low={low[bad]:g}, high={high[bad]:g}")
+        with np.errstate(over="ignore"):
+            width = high - low
+        if not np.all(np.isfinite(width)):  # every sampler draws low + u * (high - low)
+            bad = int(np.flatnonzero(~np.isfinite(width))[0])
+            raise ProblemError(
+                f"bounds: variable {bad}'s range, high - low = {high[bad]:g} - {low[bad]:g}, is beyond the largest float "
+                "(1.8e308), which no sampler can draw from; rescale the variable"
+            )
         if not callable(evaluate):
             raise ProblemError(f"evaluate must be callable, got {type(evaluate).__name__}")
         try:

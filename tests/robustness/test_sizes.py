@@ -41,3 +41,12 @@ SIZES = [
 @pytest.mark.parametrize("argv,message", [s[1:] for s in SIZES], ids=[s[0] for s in SIZES])
 def test_a_size_beyond_its_limit_is_refused_before_anything_is_allocated(refused, argv, message):
     assert message in refused(argv)
+
+
+@pytest.mark.parametrize("bounds", [[(-1e308, 1e308)] * 2, [(0.0, 1.0), (-1.7e308, 1.7e308)]])
+def test_bounds_whose_range_no_sampler_can_draw_from_are_refused(bounds):
+    from alliance import Problem
+    from alliance.errors import ProblemError
+
+    with pytest.raises(ProblemError, match="is beyond the largest float"):
+        Problem(bounds, lambda x: 0.0)
