@@ -63,11 +63,13 @@ codecs.register_error(ERROR_HANDLER, _spell)
 
 
 def one_line(text: str) -> str:
-    """``text`` on one line: the line breaks and other control characters a value brought written as escapes.
+    r"""``text`` on one line: the line breaks and other control characters a value brought written as escapes.
 
     Example:
         >>> one_line("no records file at a\nb")
         'no records file at a\\nb'
+        >>> print(one_line("no records file at a\nb"))
+        no records file at a\nb
     """
     if text.isprintable():
         return text
