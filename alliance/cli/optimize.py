@@ -311,12 +311,10 @@ def add_parser(subparsers: Any) -> None:
 def note_start_gains(start: str, gains: dict[str, float]) -> None:
     """Say, on stderr, where the starting gait walked with reflex gains other than the run searches with.
 
-    A start without gains (the reference gait, a file of the paper's problem) is parameters only, and says
-    nothing.
-
     The start gives the search its 9 parameters only: the run's gains are its problem's (and the options
     given). A gait found with other gains may walk differently under them, so the difference is named, with
-    the options that would search under the start's own gains.
+    the options that would search under the start's own gains; a start without gains (the reference gait, a
+    file of the paper's problem) says nothing.
     """
     if start in GAITS:
         theirs = {key: GAITS[start].gain(key) for key in REFLEX_GAINS}
