@@ -17,6 +17,8 @@ ROOT = Path(__file__).resolve().parents[1] / "alliance"
 
 #: Each subpackage's layer: a module may import only its own subpackage and those of lower layers.
 LAYERS = {"alliance.optim": 0, "alliance.integrations": 1, "alliance.walk": 1, "alliance.harness": 2, "alliance.cli": 3}
+#: The command's entry point (``alliance`` and ``python -m alliance``), the one module above the command line.
+ENTRY = "alliance.__main__"
 #: Importable from every layer (the top level imports only the optimizers and the errors).
 SHARED = {"alliance", "alliance.errors"}
 
@@ -60,6 +62,8 @@ def layer_of(name: str) -> str | None:
 
 
 def allowed(importer: str, imported: str) -> bool:
+    if importer == ENTRY:
+        return imported in SHARED or layer_of(imported) == "alliance.cli"
     if importer == "alliance":
         return imported in SHARED or layer_of(imported) == "alliance.optim"
     if imported in SHARED:
@@ -72,7 +76,7 @@ def allowed(importer: str, imported: str) -> bool:
 
 def test_every_subpackage_has_a_layer():
     assert {layer_of(name) for name in MODULES} - {None} == set(LAYERS)
-    assert {name for name in MODULES if layer_of(name) is None} == SHARED
+    assert {name for name in MODULES if layer_of(name) is None} == SHARED | {ENTRY}
 
 
 def test_no_layer_imports_a_higher_one():

@@ -35,6 +35,12 @@ MOMENTS = [
 ]
 
 
+def _as_from_a_terminal() -> None:
+    """In the child: Ctrl-C as a terminal's command gets it, whatever this test run inherited (a shell in the
+    background, ``nohup``, starts its jobs with SIGINT ignored, and an ignored signal stays ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("argv,signum,whom,after", [m[1:] for m in MOMENTS], ids=[m[0] for m in MOMENTS])
 def test_a_signal_at_any_moment_ends_the_command_within_2_s_with_one_line(tmp_path, argv, signum, whom, after):
     process = subprocess.Popen(
@@ -44,6 +50,7 @@ def test_a_signal_at_any_moment_ends_the_command_within_2_s_with_one_line(tmp_pa
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        preexec_fn=_as_from_a_terminal,
     )
     try:
         time.sleep(after)

@@ -346,7 +346,7 @@ def test_a_perturbation_is_frozen_and_hashable():
         ({"friction": "high"}, "friction must be a number"),
         ({"mass": True}, "mass must be a number"),
         ({"timesteps": 0.003}, "timesteps: the control period .* whole multiple"),
-        ({"timesteps": (0.002, 0.01)}, r"timesteps: the physics step must be a number in \(0, 0.005\]"),
+        ({"timesteps": (0.002, 0.01)}, r"timesteps: the physics step must be a number in \[1e-06, 0.005\]"),
         ({"timesteps": ()}, "timesteps must name at least one physics step"),
         ({"timesteps": "fast"}, "timesteps must be a physics step or a list"),
     ],
