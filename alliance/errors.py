@@ -12,6 +12,7 @@ __all__ = [
     "ConfigError",
     "EvaluationShapeError",
     "ExecutorError",
+    "LeagueError",
     "NothingSucceeded",
     "OutputError",
     "ProblemError",
@@ -59,3 +60,7 @@ class OutputError(AllianceError, OSError):
 
 class NothingSucceeded(AllianceError, RuntimeError):
     """Every evaluation of a run failed (timed out, diverged, raised): there is no best point to hand out."""
+
+
+class LeagueError(AllianceError, RuntimeError):
+    """The RoboCup league's server cannot be found, started or spoken to (:mod:`alliance.walk.league`)."""

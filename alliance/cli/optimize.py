@@ -42,6 +42,18 @@ from alliance.cli.executor import (
 )
 from alliance.cli.gaits import gait_from, gait_gains, preset_help
 from alliance.cli.interrupts import report_interrupted
+from alliance.cli.league import (
+    LEAGUE_PAPER_SEARCH,
+    LEAGUE_SEARCH,
+    add_robot_arguments,
+    is_league,
+    league_task,
+    league_words,
+    reference_of,
+    refuse_nao_settings,
+    replay_lines,
+    robot_of,
+)
 from alliance.cli.options import (
     add_budget_argument,
     add_energy_limit_argument,
@@ -304,6 +316,7 @@ def add_parser(subparsers: Any) -> None:
         metavar="FILE.json",
         help="where to write the best parameters (default: best-<name>.json)",
     )
+    add_robot_arguments(opt)
     add_force_argument(opt)
     add_quiet_argument(opt)
 
@@ -658,8 +671,11 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     return OptimizeRun(name, problem, plan, gains, robust, output)
 
 
-def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
-    """Run (or resume) the run on its records and executor; ``None`` when Ctrl-C stopped it (it says so)."""
+def execute(args: argparse.Namespace, run: OptimizeRun, first_line: str | None = None) -> RunOutcome | None:
+    """Run (or resume) the run on its records and executor; ``None`` when Ctrl-C stopped it (it says so).
+
+    ``first_line``: what the run is, said on standard error before it starts (default: the nao_v1 problem's words).
+    """
     with Records(args.db) as records:
         existing = records.existing()
         if existing is not None:
@@ -671,7 +687,9 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
             served = storage.completed(run.name).keys() if storage.get_run(run.name) is not None else ()
             if args.start_from is not None:  # once every check has passed, so that an error stays one line
                 note_start_gains(args.start_from, run.gains)
-            if not args.quiet:
+            if not args.quiet and first_line is not None:
+                print(one_line(f"{first_line}; {executor.description}"), file=sys.stderr)
+            elif not args.quiet:
                 print(
                     one_line(
                         f"run {run.name!r} in {args.db}: problem {args.problem}; {args.method}"
@@ -708,6 +726,9 @@ def execute(args: argparse.Namespace, run: OptimizeRun) -> RunOutcome | None:
 def run_optimize(args: argparse.Namespace) -> int:
     """Carry out ``alliance optimize``: build, run, write the best parameters and say what was found."""
     ignore_file_size_signal()
+    robot = robot_of(args)
+    if is_league(robot):
+        return run_league_optimize(args, robot)
     args = resolve_problem(args)
     run = build_optimize(args)
     outcome = execute(args, run)
@@ -734,6 +755,135 @@ def run_optimize(args: argparse.Namespace) -> int:
     record["validation"] = check.to_dict()
     write_output(run.output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
     print_check(check)
+    return 0
+
+
+#: The options of the nao_v1 problems that a league robot refuses when given (flag -> argument).
+NAO_ONLY = {
+    "--physics": "physics",
+    "--episodes": "episodes",
+    "--perturb": "perturb",
+    "--objective": "objective",
+    "--fall-limit": "fall_limit",
+    "--verify-episodes": "verify_episodes",
+    "--fresh-episodes": "fresh_episodes",
+    "--finalists": "finalists",
+    "--finalist-episodes": "finalist_episodes",
+    "--validate": "validate",
+    "--max-walk-angle": "max_walk_angle",
+}
+
+
+def build_league_optimize(args: argparse.Namespace, robot: str) -> tuple[OptimizeRun, argparse.Namespace, Any]:
+    """Check the command line of ``alliance optimize --robot K1`` and build its run (:mod:`alliance.cli.league`).
+
+    Returns:
+        The run, the command line with the search's settings filled in, and the task.
+
+    Raises:
+        ConfigError: On an option of the nao_v1 problems, an unknown problem, a bad budget, limit, name or start.
+        LeagueError: If no server is installed (the problem's engine names the model files' digest).
+    """
+    given = {flag: getattr(args, dest) is not None for flag, dest in NAO_ONLY.items()}
+    given["--episode-seed"] = args.episode_seed != 0
+    given.update({reflex_flag(key): getattr(args, key) is not None for key in REFLEX_GAINS})
+    refuse_nao_settings(robot, given)
+    if args.problem not in ("default", "paper"):
+        raise ConfigError(f"--problem {args.problem} is a nao_v1 problem; with --robot {robot}: default or paper")
+    search = LEAGUE_PAPER_SEARCH if args.problem == "paper" else LEAGUE_SEARCH
+    args = argparse.Namespace(**vars(args))
+    args.method = args.method or search["method"]
+    args.budget = args.budget if args.budget is not None else search["budget"]
+    check_budget_argument(args.budget)
+    check_energy_limit(args.energy_limit)
+    if args.name is not None:
+        check_run_name(args.name)
+    given_options = parse_options(args.option)
+    options = {**(search["options"] if args.method == search["method"] else {}), **given_options}
+    start = args.start_from
+    if start is None and args.method in WARM_START_METHODS and args.method == search["method"]:
+        start = search["start_from"]
+    start_word = ""
+    if start is not None and start != NONE:
+        if args.method not in WARM_START_METHODS:
+            raise ConfigError(
+                f"--start-from needs a method that takes a starting point ({', '.join(WARM_START_METHODS)}); "
+                f"got --method {args.method}"
+            )
+        if "x0" in options:
+            raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
+        if start == "reference":
+            options["x0"], start_word = reference_of(robot), "reference"
+        elif start in GAITS:
+            raise ConfigError(f"--start-from {start} is a nao_v1 gait; on {robot}: reference or a parameters file")
+        else:
+            options["x0"], start_word = gait_from(start)
+    task = league_task(args, robot)
+    problem = task.problem(args.energy_limit)
+    check_executor_arguments(args)
+    plan = RunPlan(problem, args.method, args.budget, args.seed, options)
+    if args.name is None:
+        path = "inprocess" if task.league == "inprocess" else "server"
+        words = [robot, path] + ([] if args.problem == "default" else [args.problem])
+        default_start = search["start_from"] if args.method == search["method"] else None
+        extra = {} if start_word in ("", default_start) else {"from": start_word}
+        name = "-".join([*words, default_name(args.method, args.budget, args.seed, args.energy_limit, {**extra, **given_options})])
+    else:
+        name = args.name
+    check_run_name(name)
+    output = check_output(
+        args.output or f"best-{name}.json", args.db, name, derived=args.output is None, force=args.force
+    )
+    args.start_from, args.physics, args.max_walk_angle = None, "default", None
+    return OptimizeRun(name, problem, plan, {}, "", output), args, task
+
+
+def run_league_optimize(args: argparse.Namespace, robot: str) -> int:
+    """``alliance optimize --robot K1``: the run on the league robot, its best gait written with the robot named."""
+    run, args, task = build_league_optimize(args, robot)
+    limit = f"energy limit {args.energy_limit:g} J" if args.energy_limit is not None else "no energy limit"
+    first = (
+        f"run {run.name!r} in {args.db}: {league_words(task)}; the paper's problem; {args.method}, budget "
+        f"{args.budget}, seed {args.seed}, {limit}"
+    )
+    outcome = execute(args, run, first_line=first)
+    if outcome is None:
+        return 130
+    result = outcome.result
+    info = result.info
+    record = {
+        "run": run.name,
+        "robot": robot,
+        **({} if task.league == "auto" else {"league": task.league}),
+        "engine": run.problem.engine,
+        "problem": args.problem,
+        "method": args.method,
+        "seed": args.seed,
+        "budget": args.budget,
+        "energy_limit": args.energy_limit,
+        "params": dict(zip(PARAMETER_NAMES, (float(v) for v in result.x))),
+        "distance": float(result.objective),
+        "feasible": result.feasible,
+        "evaluations": result.evaluations,
+        **{k: info[k] for k in ("speed", "energy", "fell", "fall_time", "walk_angle") if k in info},
+    }
+    write_output(run.output, dumps(record, "the best parameters", indent=2, sort_keys=False) + "\n")
+    print(
+        f"{'resumed' if outcome.resumed else 'finished'} run {run.name!r}: {result.evaluations} evaluations "
+        f"({outcome.simulated} simulated now, {outcome.replayed} from the records)"
+    )
+    fell = f"fell at {record['fall_time']:.1f} s" if record.get("fell") else "did not fall"
+    print(
+        f"best distance {record['distance']:.3f} m"
+        + ("" if record["feasible"] else " (infeasible: over the energy limit)")
+        + (f", speed {record['speed']:.3f} m/s" if "speed" in record else "")
+        + (f", energy {record['energy']:.0f} J" if record.get("energy") is not None else "")
+        + f", {fell}"
+    )
+    print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in record["params"].items()))
+    print(f"wrote the best parameters to {run.output}")
+    for line in replay_lines(robot, task, str(run.output), args.energy_limit):
+        print(line)
     return 0
 
 

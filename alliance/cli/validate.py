@@ -10,7 +10,16 @@ from pathlib import Path
 from typing import Any
 
 from alliance.cli.executor import add_executor_arguments, command_executor, episode_map
-from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
+from alliance.cli.gaits import add_gait_arguments, chosen_gait, read_gait_file, way_in_words
+from alliance.cli.league import (
+    add_robot_arguments,
+    is_league,
+    league_task,
+    league_words,
+    reference_of,
+    refuse_nao_settings,
+    robot_of,
+)
 from alliance.cli.options import (
     add_duration_argument,
     add_energy_limit_argument,
@@ -68,6 +77,7 @@ EXAMPLES = (
     "alliance validate --params 0.47,14,13.5,9,17,5,17,0,0.09 --perturb start --json",
     'alliance validate --preset reference --perturb \'{"push": 2.0, "friction": true}\' --timesteps 0.002',
     "alliance validate --params-file best.json --physics converged",
+    "alliance validate --robot K1 --preset reference --held-out 20   # on the league server, then in-process",
 )
 
 
@@ -127,11 +137,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     add_json_argument(out, "report (every episode, no trajectories)")
     add_plot_argument(out, "overlay every trajectory on the field, one panel per step")
     add_force_argument(out)
+    add_robot_arguments(parser)
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     """Carry out ``alliance validate``; returns the exit status."""
+    content = read_gait_file(args.params_file)[1] if args.params_file else None
+    robot = robot_of(args, content, args.params_file or "")
+    if is_league(robot):
+        return run_league(args, robot)
     gait = chosen_gait(args)
     if not 1 <= args.held_out <= MAX_HELD_OUT:
         raise ConfigError(
@@ -288,3 +303,74 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
     print((" " * label_width + "  " + header).rstrip())
     for i, label in enumerate(labels):
         print(f"{label:<{label_width}}  " + "  ".join(f"{col[i]:<{w}}" for col, w in zip(columns, widths)).rstrip())
+
+
+def run_league(args: argparse.Namespace, robot: str) -> int:
+    """``alliance validate --robot K1``: held-out starts on the league's server, and at finer steps in-process
+    (:mod:`alliance.walk.league.validate`)."""
+    from alliance.walk.league.validate import FINER_TIMESTEPS, league_validate
+
+    given = {
+        "--perturb": args.perturb != "default",
+        "--physics": getattr(args, "physics", None) is not None,
+        "--max-walk-angle": args.max_walk_angle is not None,
+        "--plot": bool(args.plot),
+    }
+    given.update({f"--{key.replace('_', '-')}": getattr(args, key, None) is not None for key in REFLEX_GAINS})
+    refuse_nao_settings(robot, given)
+    if args.preset not in (None, "reference"):
+        raise ConfigError(f"--preset {args.preset} is a nao_v1 gait; on {robot}: reference, --params or --params-file")
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
+    energy_limit = check_energy_limit(args.energy_limit)
+    if args.params is not None or args.params_file:
+        gait = chosen_gait(args)
+        params, source = gait.params, gait.source
+    else:
+        params, source = reference_of(robot), f"preset reference of {robot}"
+    task = league_task(args, robot, duration=args.duration)
+    steps = FINER_TIMESTEPS if list(args.timesteps) == list(DEFAULT_TIMESTEPS) else tuple(args.timesteps)
+    finer = min(20, args.held_out)
+    with command_executor(args) as executor:
+        bar = _progress(args.held_out + finer * len(steps))
+        try:
+            report = league_validate(
+                task,
+                params,
+                args.held_out,
+                args.seed,
+                finer=finer,
+                timesteps=steps,
+                map_episodes=episode_map(executor),
+                on_result=None if bar is None else (lambda *_: bar.update()),
+            )
+        finally:
+            if bar is not None:
+                bar.close()
+        description = executor.description
+    if args.json:
+        data = report.to_dict()
+        data["source"] = source
+        print(json.dumps(data, indent=2))
+        return 0
+    values = " ".join(f"{n}={v:g}" for n, v in zip(PARAMETER_NAMES, params))
+    print(f"gait ({source}): {values}")
+    print(
+        f"validation: {league_words(task)}; {args.held_out} held-out starts (seed {args.seed}: up to 0.1 m and 10° "
+        f"off), {task.duration:g} s each, the first {finer} also in-process at each finer step; {description}"
+    )
+    print(f"{'path':<10} {'step':>7}  {'fell (95%)':<22} {'speed m/s':>9} {'energy J':>9} {'walk angle':>10}")
+    for s in report.summaries:
+        low, high = s.fall_interval
+        fell = f"{s.falls}/{s.episodes} [{100 * low:.0f}%, {100 * high:.0f}%]"
+        print(
+            f"{s.path:<10} {s.timestep * 1000:>5g} ms  {fell:<22} {_fmt(s.speed, '.3f'):>9} "
+            f"{_fmt(s.energy, '.0f'):>9} {_fmt(s.walk_angle, '.1f', '°'):>10}"
+        )
+        for error in s.errors:
+            print(f"  failed: {error}")
+    if energy_limit is not None:
+        over = [s for s in report.summaries if not math.isnan(s.energy) and s.energy > energy_limit]
+        print(f"energy limit {energy_limit:g} J: " + ("the mean is over it at " + ", ".join(
+            f"{s.path} {s.timestep * 1000:g} ms" for s in over) if over else "every mean within it"))
+    return 0

@@ -8,7 +8,16 @@ import math
 from pathlib import Path
 from typing import Any
 
-from alliance.cli.gaits import add_gait_arguments, chosen_gait, way_in_words
+from alliance.cli.gaits import add_gait_arguments, chosen_gait, read_gait_file, way_in_words
+from alliance.cli.league import (
+    add_robot_arguments,
+    is_league,
+    league_task,
+    print_league_outcome,
+    reference_of,
+    refuse_nao_settings,
+    robot_of,
+)
 from alliance.cli.options import (
     add_duration_argument,
     add_json_argument,
@@ -17,6 +26,7 @@ from alliance.cli.options import (
 )
 from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, add_force_argument, check_output_file, written
 from alliance.cli.parsing import add_command
+from alliance.errors import ConfigError
 from alliance.cli.reflexes import add_reflex_arguments, reflex_words
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
 from alliance.walk.outcome import NOT_WALKED
@@ -33,6 +43,7 @@ EXAMPLES = (
     "alliance walk --params-file best.json --target 9 -6 --duration 10 --json",
     "alliance walk --preset reference --video walk.mp4   # no display needed: EGL or OSMesa is picked",
     "alliance walk --preset reference --physics converged   # where the physics converges",
+    "alliance walk --robot K1 --preset reference      # the league's K1 on its own server (rcssservermj)",
 )
 
 
@@ -76,9 +87,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     scenario.add_argument(
         "--timestep",
         type=float,
-        default=DEFAULT_TIMESTEP,
+        default=None,
         metavar="S",
-        help=f"physics step, s (default: {DEFAULT_TIMESTEP})",
+        help=f"physics step, s (default: {DEFAULT_TIMESTEP}; a league robot: 0.005, the server's, and another "
+        "only with --league inprocess)",
     )
     add_physics_argument(scenario, from_file=True)
     add_reflex_arguments(scenario)
@@ -92,11 +104,18 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     out.add_argument("--view", action="store_true", help="watch the episode in MuJoCo's interactive viewer")
     add_force_argument(out)
+    add_robot_arguments(parser)
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     """Carry out ``alliance walk``; returns the exit status."""
+    content = read_gait_file(args.params_file)[1] if args.params_file else None
+    robot = robot_of(args, content, args.params_file or "")
+    if is_league(robot):
+        return run_league(args, robot)
+    if args.timestep is None:
+        args.timestep = DEFAULT_TIMESTEP
     gait = chosen_gait(args)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)
@@ -172,3 +191,45 @@ def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: Wa
         print(f"walk angle:         {NOT_WALKED:g}° (it moved {path:.2f} m, less than the {shortest:g} m of a walk)")
     else:
         print(f"walk angle:         {outcome.walk_angle:.1f}° from where it faced (per second, over {path:.1f} m)")
+
+
+def run_league(args: argparse.Namespace, robot: str) -> int:
+    """``alliance walk --robot K1``: one episode of a league robot (:mod:`alliance.cli.league`)."""
+    from alliance.walk.task import REFLEX_GAINS as GAINS
+
+    given = {"--physics": getattr(args, "physics", None) is not None, "--video": bool(args.video), "--view": args.view}
+    given.update({f"--{key.replace('_', '-')}": getattr(args, key, None) is not None for key in GAINS})
+    refuse_nao_settings(robot, given)
+    if args.preset not in (None, "reference"):
+        raise ConfigError(f"--preset {args.preset} is a nao_v1 gait; on {robot}: reference, --params or --params-file")
+    if args.plot:
+        check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)
+    if args.params is not None or args.params_file:
+        gait = chosen_gait(args)
+        params, source = gait.params, gait.source
+    else:
+        params, source = reference_of(robot), f"preset reference of {robot}"
+    task = league_task(
+        args, robot, start=tuple(args.start), heading=args.heading, target=tuple(args.target), duration=args.duration
+    )
+    step = None if args.timestep is None or args.timestep == 0.005 else args.timestep
+    episode = task.episode(params, step=step)
+    outcome = episode.outcome
+    if args.json:
+        data = outcome.to_dict()
+        del data["trajectory"]
+        data["params"] = dict(zip(PARAMETER_NAMES, params))
+        data["robot"], data["version"], data["engine"] = robot, task.version, task.engine
+        data["walk_direction"], data["walk_angle"] = outcome.walk_direction, outcome.walk_angle
+        if episode.exact_energy is not None:
+            data["exact_energy"] = sum(episode.exact_energy)
+        print(json.dumps(data, indent=2))
+    else:
+        print_league_outcome(outcome, task, params, source, episode.exact_energy)
+    if args.plot:
+        from alliance.walk.render import plot_trajectory
+
+        with written(Path(args.plot), "alliance walk", "--plot") as temporary:
+            plot_trajectory(task, outcome, temporary)  # type: ignore[arg-type]  (its start and target are drawn)
+        print(f"wrote {args.plot}")
+    return 0

@@ -269,6 +269,12 @@ class Gait:
     Args:
         params: The 9 gait parameters (checked with :func:`check_params`).
         joint_ranges: Optional (22, 2) joint ranges in radians; targets are clipped to them.
+        leg_nominal: The nominal pose of the 12 leg joints, radians, left leg then right, each in the order hip
+            yaw(-pitch), hip roll, hip pitch, knee, ankle pitch, ankle roll, in this generator's sign conventions
+            (default: :data:`NOMINAL_POSE`'s). A robot of another build (:mod:`alliance.walk.league`) stands on
+            its own.
+        yaw_pitch: How much of the turn's hip yaw(-pitch) angle the hip pitch takes back: cos 45° for the NAO's
+            yaw-pitch joint on a 45° axis (the default), 0 for a robot with a hip yaw about the vertical.
 
     Example:
         >>> gait = Gait([0.5, 20, 15, 0, 0, 5, 0, 0, 0.2])
@@ -277,7 +283,14 @@ class Gait:
         0.2
     """
 
-    def __init__(self, params: Any, joint_ranges: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        params: Any,
+        joint_ranges: np.ndarray | None = None,
+        *,
+        leg_nominal: tuple[float, ...] | None = None,
+        yaw_pitch: float = _COS45,
+    ) -> None:
         x = check_params(params)
         self.params = x
         period, up, fwd, side, turn, lean, bend_v, bend_a, ema = (float(v) for v in x)
@@ -292,8 +305,13 @@ class Gait:
         nominal = np.zeros(len(JOINT_NAMES))
         for name, value in NOMINAL_POSE.items():
             nominal[_index(name)] = value * _DEG
+        if leg_nominal is not None:
+            if len(leg_nominal) != 12:
+                raise ProblemError(f"leg_nominal must be 12 angles (left, then right leg), got {len(leg_nominal)}")
+            nominal[_LEG_SLICE] = leg_nominal
         self._nominal = nominal
         self._nominal_leg = tuple(nominal[_LEG_SLICE].tolist())
+        self._yaw_pitch = float(yaw_pitch)
         self._targets = nominal.copy()
         self._leg_targets = self._targets[_LEG_SLICE]
         # the joint limits (lower, upper), radians, that the targets are clipped to; None for no clipping
@@ -374,16 +392,17 @@ class Gait:
         else:
             yaw_l = yaw_r = 0.0
         n = self._nominal_leg
+        yaw_pitch = self._yaw_pitch
         self._leg_targets[:] = (
             n[0] + yaw_l,
             n[1] + roll_l,
-            n[2] + lift_l + swing_l + bend + yaw_l * _COS45,
+            n[2] + lift_l + swing_l + bend + yaw_l * yaw_pitch,
             n[3] - 2.0 * lift_l,
             n[4] + lift_l - swing_l,
             n[5] - roll_l,
             n[6] + yaw_r,
             n[7] + roll_r,
-            n[8] + lift_r - swing_l + bend + yaw_r * _COS45,
+            n[8] + lift_r - swing_l + bend + yaw_r * yaw_pitch,
             n[9] - 2.0 * lift_r,
             n[10] + lift_r + swing_l,
             n[11] - roll_r,

@@ -1,0 +1,27 @@
+"""The league's server for the tests: the one the README's install line puts in ``.league/`` (or named by
+``ALLIANCE_LEAGUE_BIN``). Without one the tests of this folder are skipped, saying how to install it; the README's
+test command and CI install it, so there they run."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from alliance.errors import LeagueError
+from alliance.walk.league import ENV_BIN, league_install
+
+
+@pytest.fixture(scope="session")
+def league():
+    """The installation of the league's server."""
+    try:
+        return league_install()
+    except LeagueError as exc:
+        pytest.skip(f"no league server: {exc}")
+
+
+@pytest.fixture
+def league_env(league):
+    """The environment a command run in another folder finds the server with."""
+    return {**os.environ, ENV_BIN: str(league.executable)}
