@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import io
+import itertools
 import os
 import re
 import shlex
@@ -131,8 +132,8 @@ def small_argv(argv: list[str]) -> list[str]:
     for option, (value, add) in table.items():
         if add and option not in argv:
             out += [option, value]
-    if command == "optimize" and "--problem" not in argv and "--help" not in argv:
-        out += small_default_problem(argv)
+    if command == "optimize" and "--problem" not in argv and "--help" not in argv and not _names_a_league_robot(argv):
+        out += small_default_problem(argv)  # a league robot's search is small with the budget alone
     if command in TAKES_WORKERS and "--workers" not in argv and "--dask" not in argv and "--list" not in argv:
         out += ["--workers", "0"]
     return out
@@ -262,15 +263,33 @@ def _reason(text: str) -> str:
 
 
 def _missing_extra(step: Step) -> str | None:
-    """The extra a step needs that is not installed, if any."""
+    """The extra a step needs that is not installed, if any (the league's server counts as one)."""
     if step.kind == "python":
         needs = [m for m in EXTRAS if re.search(rf"^\s*(import|from)\s+{m}\b", step.text, re.MULTILINE)]
     else:
         needs = ["distributed"] if "--dask" in step.argv else []
+        if _names_a_league_robot(step.argv) and not _league_server():
+            return "the league server (the README's install line: .league/)"
     for module in needs:
         if importlib.util.find_spec(module) is None:
             return EXTRAS[module]
     return None
+
+
+def _names_a_league_robot(argv) -> bool:
+    from alliance.walk.league import ROBOTS
+
+    return any(a == "--robot" and b in ROBOTS for a, b in itertools.pairwise(argv))
+
+
+def _league_server() -> str | None:
+    """The league server the guide's commands use: ``$ALLIANCE_LEAGUE_BIN``, else the checkout's ``.league/``."""
+    from alliance.walk.league import ENV_BIN
+
+    if os.environ.get(ENV_BIN):
+        return os.environ[ENV_BIN]
+    local = ROOT / ".league" / "bin" / "rcssservermj"
+    return str(local) if local.is_file() else None
 
 
 def _run(step: Step, namespace: dict) -> str | None:
@@ -318,6 +337,10 @@ def test_every_command_and_example_of_the_page_runs(page, tmp_path, monkeypatch)
         pytest.skip(f"{page.name} has no command or example to run")
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    if _league_server():  # the pages run in a scratch folder, where .league/ is not
+        from alliance.walk.league import ENV_BIN
+
+        monkeypatch.setenv(ENV_BIN, _league_server())
     failures, not_installed = [], []
     namespace: dict = {"__name__": "__docs__"}
     for step in steps:

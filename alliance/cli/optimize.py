@@ -827,7 +827,9 @@ def build_league_optimize(args: argparse.Namespace, robot: str) -> tuple[Optimiz
         words = [robot, path] + ([] if args.problem == "default" else [args.problem])
         default_start = search["start_from"] if args.method == search["method"] else None
         extra = {} if start_word in ("", default_start) else {"from": start_word}
-        name = "-".join([*words, default_name(args.method, args.budget, args.seed, args.energy_limit, {**extra, **given_options})])
+        name = "-".join(
+            [*words, default_name(args.method, args.budget, args.seed, args.energy_limit, {**extra, **given_options})]
+        )
     else:
         name = args.name
     check_run_name(name)

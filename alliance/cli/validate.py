@@ -371,6 +371,12 @@ def run_league(args: argparse.Namespace, robot: str) -> int:
             print(f"  failed: {error}")
     if energy_limit is not None:
         over = [s for s in report.summaries if not math.isnan(s.energy) and s.energy > energy_limit]
-        print(f"energy limit {energy_limit:g} J: " + ("the mean is over it at " + ", ".join(
-            f"{s.path} {s.timestep * 1000:g} ms" for s in over) if over else "every mean within it"))
+        print(
+            f"energy limit {energy_limit:g} J: "
+            + (
+                "the mean is over it at " + ", ".join(f"{s.path} {s.timestep * 1000:g} ms" for s in over)
+                if over
+                else "every mean within it"
+            )
+        )
     return 0

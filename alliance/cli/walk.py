@@ -26,8 +26,8 @@ from alliance.cli.options import (
 )
 from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, add_force_argument, check_output_file, written
 from alliance.cli.parsing import add_command
-from alliance.errors import ConfigError
 from alliance.cli.reflexes import add_reflex_arguments, reflex_words
+from alliance.errors import ConfigError
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
 from alliance.walk.outcome import NOT_WALKED
 from alliance.walk.robot import DEFAULT_TIMESTEP
@@ -230,6 +230,6 @@ def run_league(args: argparse.Namespace, robot: str) -> int:
         from alliance.walk.render import plot_trajectory
 
         with written(Path(args.plot), "alliance walk", "--plot") as temporary:
-            plot_trajectory(task, outcome, temporary)  # type: ignore[arg-type]  (its start and target are drawn)
+            plot_trajectory(task, outcome, temporary)  # type: ignore[arg-type]
         print(f"wrote {args.plot}")
     return 0

@@ -56,6 +56,36 @@ time.sleep(120)
 """
 
 
+LEAGUE_DRIVER = """
+import os, time
+from pathlib import Path
+from alliance.harness import make_executor
+from alliance.walk.league import LeagueTask
+
+executor = make_executor(workers=2)
+problem = LeagueTask("K1", duration=120.0).problem()  # two long episodes: each worker starts its own server
+running = [executor.submit(problem.function, [0.5] + [0.0] * 8) for _ in range(2)]
+
+def servers():
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if b"rcssservermj" in (entry / "cmdline").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                pass
+    return found
+
+deadline = time.monotonic() + 60
+while len(servers()) < 2 and time.monotonic() < deadline:
+    time.sleep(0.1)
+time.sleep(1.0)  # both episodes under way
+print("ready", flush=True)
+time.sleep(120)
+"""
+
+
 def _children() -> dict[int, list[int]]:
     tree: dict[int, list[int]] = {}
     for entry in Path("/proc").iterdir():
@@ -126,3 +156,22 @@ def test_a_killed_benchmark_driver_leaves_no_worker_of_its_standard_library_pool
 
 def test_a_killed_driver_leaves_no_dask_worker():
     _assert_all_gone(DASK_DRIVER, 1, "the Dask cluster's processes")
+
+
+def test_a_killed_driver_leaves_no_league_server(league_bin):
+    # the workers end themselves (the watchdog), and the kernel ends each one's server with it (PR_SET_PDEATHSIG)
+    _assert_all_gone(LEAGUE_DRIVER, 5, "the pool's processes and their league servers")  # 2 workers, tracker, 2 servers
+
+
+@pytest.fixture
+def league_bin(monkeypatch):
+    """The league's server (the README's install line puts it in .league/); skipped without one."""
+    from alliance.errors import LeagueError
+    from alliance.walk.league import ENV_BIN, league_install
+
+    try:
+        install = league_install()
+    except LeagueError as exc:
+        pytest.skip(f"no league server: {exc}")
+    monkeypatch.setenv(ENV_BIN, str(install.executable))
+    return install.executable

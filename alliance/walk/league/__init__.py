@@ -14,7 +14,7 @@ Example:
     >>> from alliance.walk.league import LeagueTask
     >>> task = LeagueTask("K1", league="inprocess", duration=2.0)
     >>> task.version
-    'league_K1/league_walk_v1/gait_v1/inprocess/start=-9,-6;heading=0;target=9,6;duration=2'
+    'league_K1/league_walk_v1/gait_v1/inprocess/start=-27,-6;heading=0;target=-9,6;duration=2'
 """
 
 from alliance.walk.league.install import ENV_BIN, INSTALL_LINE, LEAGUE_VERSION, find_executable, league_install

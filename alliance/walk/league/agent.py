@@ -44,7 +44,7 @@ import numpy as np
 
 from alliance.errors import LeagueError
 from alliance.walk.controller import walking_commands
-from alliance.walk.gait import CONTROL_PERIOD, Gait, _LEG_SLICE
+from alliance.walk.gait import _LEG_SLICE, CONTROL_PERIOD, Gait
 from alliance.walk.league.robots import Robot
 
 __all__ = ["LeagueController", "Perception", "effector_message", "parse_perception"]
@@ -97,7 +97,9 @@ def parse_perception(message: bytes, names: Sequence[str]) -> Perception:
     t, pos, quat = _TIME.search(message), _POS.search(message), _QUAT.search(message)
     if t is None or pos is None or quat is None:
         shown = message[:120].decode("ascii", "replace")
-        raise LeagueError(f"garbled perception from the league server (no time, torso position or orientation): {shown!r}")
+        raise LeagueError(
+            f"garbled perception from the league server (no time, torso position or orientation): {shown!r}"
+        )
     found = {name: (a, v) for name, a, v in _JOINT.findall(message)}
     try:
         rows = [found[name.encode()] for name in names]
@@ -117,6 +119,7 @@ def effector_message(robot: Robot, targets: np.ndarray, sent: np.ndarray | None 
     """``(effector q* 0 kp kd 0)`` for each joint, angles in degrees to 4 decimals; with ``sent`` (the degrees
     sent last, updated here) only for the joints whose target changed."""
     degrees = np.round(np.degrees(targets), 4)
+    changed: Sequence[int]
     if sent is None:
         changed = range(len(degrees))
     else:
@@ -142,7 +145,7 @@ class LeagueController:
         >>> control = LeagueController(robot, REFERENCE_GAIT, (9.0, 6.0))  # doctest: +SKIP
     """
 
-    def __init__(self, robot: Robot, params: Sequence[float], target: tuple[float, float]) -> None:
+    def __init__(self, robot: Robot, params: Sequence[float] | np.ndarray, target: tuple[float, float]) -> None:
         self.robot = robot
         self._gait = Gait(params, leg_nominal=robot.leg_nominal, yaw_pitch=0.0)
         self._target = target

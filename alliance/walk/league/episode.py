@@ -37,7 +37,7 @@ import functools
 import math
 import threading
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -49,8 +49,21 @@ from alliance.walk.league.robots import Robot
 from alliance.walk.league.server import Address, Connection
 from alliance.walk.outcome import WalkOutcome
 
-if TYPE_CHECKING:
-    from alliance.walk.league.task import LeagueTask
+
+class LeagueTask(Protocol):
+    """What an episode reads of its task (:class:`alliance.walk.league.LeagueTask`): the scenario."""
+
+    @property
+    def start(self) -> tuple[float, float]: ...
+    @property
+    def heading(self) -> float: ...
+    @property
+    def target(self) -> tuple[float, float]: ...
+    @property
+    def duration(self) -> float: ...
+    @property
+    def initial_distance(self) -> float: ...
+
 
 __all__ = ["LeagueEpisode", "inprocess_episode", "server_episode"]
 
@@ -235,8 +248,8 @@ def _perceive(w: _World, data: mujoco.MjData, time: float) -> Perception:
     quat = np.trunc(s[w.sensor_quat : w.sensor_quat + 4] * 1000.0) / 1000.0
     return Perception(
         round(time, 2),
-        tuple(pos.tolist()),  # type: ignore[arg-type]
-        tuple(quat.tolist()),  # type: ignore[arg-type]
+        tuple(pos.tolist()),
+        tuple(quat.tolist()),
         np.radians(angles),
         np.radians(speeds),
     )

@@ -129,7 +129,9 @@ def _interpreter(executable: Path) -> Path:
     with open(executable, "rb") as handle:
         first = handle.readline(4096)
     if not first.startswith(b"#!"):
-        raise LeagueError(f"{executable} is not the script pip installs (no '#!' line): install it with {INSTALL_LINE!r}")
+        raise LeagueError(
+            f"{executable} is not the script pip installs (no '#!' line): install it with {INSTALL_LINE!r}"
+        )
     words = first[2:].decode("utf-8", "replace").split()
     if not words:
         raise LeagueError(f"{executable}'s first line names no interpreter")

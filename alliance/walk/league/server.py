@@ -208,7 +208,7 @@ class LeagueServer:
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.DEVNULL,
                 stderr=self._log,
-                preexec_fn=_die_with_parent,  # noqa: PLW1509 (no threads start servers concurrently: _LOCK)
+                preexec_fn=_die_with_parent,
             )
         except OSError as exc:
             self.stop()

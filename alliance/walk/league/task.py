@@ -13,6 +13,11 @@ Where episodes run (``league``):
   a failed evaluation;
 - ``"inprocess"``: this project's MuJoCo, on the same model files (:func:`~.episode.inprocess_episode`).
 
+**The scenario** is the paper's, A to B across an 18 m × 12 m field, facing +x (towards C) at the start, but moved
+18 m along −x: A = (−27, −6), B = (−9, 6) on the league's 105 m × 68 m field. The league's ball lies on the centre
+spot, which the paper's own diagonal, (−9, −6) to (9, 6), crosses half-way (a fast gait reaches it in 20 s), and the
+0.2.1 server's simulation thread dies when a robot touches it. Moved, the robot never comes within 9 m of it.
+
 The problem is the paper's: minimize the final distance to the target, optionally under a limit on the episode's
 energy (J). Its version names the robot's model, the task, the gait generator and the path; its engine names the
 simulator's version and the digest of the model files, so a run recorded on other files or another server is
@@ -29,6 +34,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import mujoco
+import numpy as np
 
 from alliance.errors import ConfigError, LeagueError
 from alliance.optim._checks import check_limit
@@ -45,6 +51,10 @@ __all__ = ["LEAGUE_TASK_VERSION", "LeagueEvaluator", "LeagueTask"]
 
 #: Version of the league task (scenario, agent, falls, energy); part of every result's problem version.
 LEAGUE_TASK_VERSION = "league_walk_v1"
+#: The paper's corners A and B on the league's field: its 18 m × 12 m, moved 18 m along -x into the left half
+#: (module docstring: the ball lies on the field's centre spot, which the paper's diagonal crosses).
+START = (-27.0, -6.0)
+TARGET = (-9.0, 6.0)
 #: Seconds a server may stay silent during an episode before it is given up on.
 DEFAULT_TIMEOUT = 10.0
 
@@ -60,9 +70,10 @@ class LeagueTask:
 
     Args:
         robot: The robot's name (:data:`~.robots.ROBOTS`: ``K1``, ``T1``).
-        start: Torso start (x, y), m; x < 0 (the server beams the left team into its own half).
+        start: Torso start (x, y), m; x <= 0 (the server beams the left team into its own half); default A,
+            :data:`START`.
         heading: Initial heading, degrees (0 along +x).
-        target: Target (x, y), m.
+        target: Target (x, y), m; default B, :data:`TARGET`.
         duration: Seconds of an episode (after the robot's settle time), a whole number of 0.02 s cycles.
         league: ``"auto"``, ``"inprocess"`` or ``"HOST:PORT,..."`` (module docstring).
         league_bin: The server's executable (:func:`~.install.find_executable`), made absolute.
@@ -72,7 +83,7 @@ class LeagueTask:
         ConfigError: On an unknown robot, a malformed setting or address list.
 
     Example:
-        >>> LeagueTask("K1", league="inprocess").initial_distance
+        >>> LeagueTask("K1", league="inprocess").initial_distance   # A to B, as in the paper
         21.633307652783937
         >>> LeagueTask("K1", start=(3.0, 0.0))
         Traceback (most recent call last):
@@ -81,9 +92,9 @@ class LeagueTask:
     """
 
     robot: str
-    start: tuple[float, float] = (-9.0, -6.0)
+    start: tuple[float, float] = START
     heading: float = 0.0
-    target: tuple[float, float] = (9.0, 6.0)
+    target: tuple[float, float] = TARGET
     duration: float = 20.0
     league: str = "auto"
     league_bin: str | None = None
@@ -129,7 +140,7 @@ class LeagueTask:
         """
         return _robot(self.robot, self.league_bin)
 
-    def episode(self, params: Sequence[float], *, step: float | None = None) -> LeagueEpisode:
+    def episode(self, params: Sequence[float] | np.ndarray, *, step: float | None = None) -> LeagueEpisode:
         """One episode of ``params`` where the task runs them (``step``: the physics step in-process, s).
 
         Raises:
@@ -140,7 +151,9 @@ class LeagueTask:
         if self.league == "inprocess":
             return inprocess_episode(self, params, robot, *(() if step is None else (step,)))
         if step is not None:
-            raise ConfigError("the league server's physics step is its own (5 ms): a step is only for --league inprocess")
+            raise ConfigError(
+                "the league server's physics step is its own (5 ms): a step is only for --league inprocess"
+            )
         if self.league == "auto":
             try:
                 return server_episode(self, params, robot, local_server(robot.install).address, self.timeout)
@@ -168,7 +181,7 @@ class LeagueTask:
         """The problem's version: robot, task, gait generator, path and scenario."""
         path = "inprocess" if self.league == "inprocess" else "server"
         scenario = ""
-        if (self.start, self.heading, self.target, self.duration) != ((-9.0, -6.0), 0.0, (9.0, 6.0), 20.0):
+        if (self.start, self.heading, self.target, self.duration) != (START, 0.0, TARGET, 20.0):
             scenario = (
                 f"/start={self.start[0]:g},{self.start[1]:g};heading={self.heading:g};"
                 f"target={self.target[0]:g},{self.target[1]:g};duration={self.duration:g}"
@@ -207,7 +220,7 @@ class LeagueEvaluator:
     task: LeagueTask
     constrained: bool = False
 
-    def __call__(self, x: Sequence[float]) -> Evaluation:
+    def __call__(self, x: Sequence[float] | np.ndarray) -> Evaluation:
         try:
             episode = self.task.episode(x)
         except LeagueError as exc:

@@ -83,7 +83,7 @@ def test_the_digest_follows_every_byte_of_the_model(tmp_path, league):
 
 
 def test_a_description_that_does_not_fit_the_model_is_refused_naming_the_joint(league):
-    spec = dataclasses.replace(robot_spec("K1"), legs=(("Left_Tail", 1),) + robot_spec("K1").legs[1:])
+    spec = dataclasses.replace(robot_spec("K1"), legs=(("Left_Tail", 1), *robot_spec("K1").legs[1:]))
     with pytest.raises(LeagueError, match="Left_Tail"):
         spec.resolve(league)
 
