@@ -100,7 +100,11 @@ def measure(robot: str, n: int, spread: float, seed: int) -> dict:
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog="Output: the summary on stdout; with --out, every episode and the summary in FILE.json by robot "
+        "(docs/research/data/league-measurements.json, which docs/research/league.md quotes).",
+    )
     parser.add_argument("robot", choices=("K1", "T1"))
     parser.add_argument("--gaits", type=int, default=40)
     parser.add_argument("--spread", type=float, default=0.1)

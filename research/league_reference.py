@@ -83,7 +83,11 @@ def stage(robot: str, starts, x0, sigma0: float, budget: int, seed: int, workers
 
 
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog="Output: one JSON line per stage on stdout; with --write, both stages in FILE.json by robot "
+        "(docs/research/data/league-reference.json).",
+    )
     parser.add_argument("robot", choices=("K1", "T1"))
     parser.add_argument("--budgets", nargs=2, type=int, default=(1000, 500), metavar=("B1", "B2"))
     parser.add_argument("--seed", type=int, default=1)

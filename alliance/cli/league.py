@@ -18,10 +18,9 @@ from __future__ import annotations
 import argparse
 import math
 import shlex
-import sys
 from typing import Any
 
-from alliance.cli.outputs import check_output_file, written  # noqa: F401  (re-used by the commands)
+from alliance.cli.gaits import way_in_words
 from alliance.errors import ConfigError
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.league import ENV_BIN, INSTALL_LINE, ROBOTS, LeagueTask, robot_spec
@@ -145,8 +144,6 @@ def league_words(task: LeagueTask) -> str:
 
 def print_league_outcome(outcome: Any, task: LeagueTask, params: list[float], source: str, exact: Any) -> None:
     """What ``alliance walk --robot K1`` prints."""
-    from alliance.cli.gaits import way_in_words
-
     values = " ".join(f"{n}={v:g}" for n, v in zip(PARAMETER_NAMES, params))
     print(f"gait ({source}): {values}")
     print(
@@ -174,8 +171,3 @@ def replay_lines(robot: str, task: LeagueTask, path: str, energy_limit: float | 
         f"replay them:   alliance walk --params-file {quoted}{league}",
         f"validate them: alliance validate --params-file {quoted}{league}{limit}",
     ]
-
-
-def say(line: str) -> None:
-    """A line on standard error (the commands' first line)."""
-    print(line, file=sys.stderr)

@@ -65,8 +65,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         nargs=2,
         type=float,
         metavar=("X", "Y"),
-        default=(-9.0, -6.0),
-        help="start position, m (default: A = -9 -6)",
+        default=None,
+        help="start position, m (default: A = -9 -6; a league robot: -27 -6, docs/league.md)",
     )
     scenario.add_argument(
         "--heading",
@@ -80,8 +80,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         nargs=2,
         type=float,
         metavar=("X", "Y"),
-        default=(9.0, 6.0),
-        help="target position, m (default: B = 9 6)",
+        default=None,
+        help="target position, m (default: B = 9 6; a league robot: -9 6)",
     )
     add_duration_argument(scenario, 20.0, "default: 20")
     scenario.add_argument(
@@ -116,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
         return run_league(args, robot)
     if args.timestep is None:
         args.timestep = DEFAULT_TIMESTEP
+    args.start = (-9.0, -6.0) if args.start is None else args.start
+    args.target = (9.0, 6.0) if args.target is None else args.target
     gait = chosen_gait(args)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)
@@ -209,9 +211,12 @@ def run_league(args: argparse.Namespace, robot: str) -> int:
         params, source = gait.params, gait.source
     else:
         params, source = reference_of(robot), f"preset reference of {robot}"
-    task = league_task(
-        args, robot, start=tuple(args.start), heading=args.heading, target=tuple(args.target), duration=args.duration
-    )
+    scenario = {"heading": args.heading, "duration": args.duration}
+    if args.start is not None:
+        scenario["start"] = tuple(args.start)
+    if args.target is not None:
+        scenario["target"] = tuple(args.target)
+    task = league_task(args, robot, **scenario)
     step = None if args.timestep is None or args.timestep == 0.005 else args.timestep
     episode = task.episode(params, step=step)
     outcome = episode.outcome

@@ -6,7 +6,8 @@ executable is found, first match wins:
 
 1. the path given (``--league-bin``);
 2. the environment variable :data:`ENV_BIN` (``ALLIANCE_LEAGUE_BIN``);
-3. ``.league/bin/rcssservermj`` under the current folder (where the README's line puts it);
+3. ``.league/bin/rcssservermj`` under the current folder (where the README's line puts it), or beside this
+   environment (``.venv/../.league``, the README's layout, wherever the command runs);
 4. ``rcssservermj`` on the ``PATH``.
 
 The server's Python is the interpreter its script names on its first line; asked once per executable, it says
@@ -31,6 +32,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,13 +80,15 @@ def find_executable(given: str | os.PathLike[str] | None = None) -> Path:
         if not path.is_file():
             raise LeagueError(f"{ENV_BIN}={named} does not exist: install the server with {INSTALL_LINE!r}")
         return path.resolve()
-    if _LOCAL_BIN.is_file():
-        return _LOCAL_BIN.resolve()
+    for candidate in (_LOCAL_BIN, Path(sys.prefix).parent / _LOCAL_BIN):
+        if candidate.is_file():
+            return candidate.resolve()
     found = shutil.which("rcssservermj")
     if found:
         return Path(found).resolve()
     raise LeagueError(
-        f"no league server found (not given, no {ENV_BIN}, no {_LOCAL_BIN}, none on the PATH): install it with "
+        f"no league server found (not given, no {ENV_BIN}, no {_LOCAL_BIN} here or beside {sys.prefix}, none on "
+        f"the PATH): install it with "
         f"{INSTALL_LINE!r}, or name it with --league-bin"
     )
 

@@ -10,7 +10,8 @@ A robot is a description (``alliance/walk/data/robots/<name>.json``), read into 
   positive roll moves it to the left, a negative hip yaw turns the foot outwards);
 - ``nominal_deg``: the standing pose of the legs in the generator's convention (the hip pitch, knee and ankle pitch
   of both legs; the rest 0), and ``hold_deg``: the angle every other joint is held at (0 unless named);
-- ``gains``: the PD gains (kp in N·m/rad, kd in N·m·s/rad) of the leg joints and of the others: each control step
+- ``gains``: the PD gains (kp in N·m/rad, kd in N·m·s/rad) of the leg joints, of the others, and of any joint named
+  in ``joints`` (kept where the 5 ms step is stable: kd·h/I < 2 for the joint's inertia I): each control step
   the agent sends every joint ``(q*, 0, kp, kd, 0)``, which the server's position and velocity actuators turn into
   τ = clip(kp·(q* − q) − kd·ω, ±τ_max), τ_max the joint's ``actuatorfrcrange`` in the model file;
 - ``fall``: the robot has fallen when its torso is below ``height`` (m) or tilted more than ``tilt_deg``;
@@ -41,6 +42,7 @@ import types
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -70,6 +72,7 @@ class RobotSpec:
         hold_deg: Joint name -> degrees every other joint is held at (0 when not named).
         leg_gains: (kp, kd) of the leg joints.
         other_gains: (kp, kd) of every other joint.
+        joint_gains: Joint name -> (kp, kd), over the two above.
         fall_height: Torso height below which it has fallen, m.
         fall_tilt: Torso tilt beyond which it has fallen, rad.
         settle: Seconds it stands after being placed, before the episode starts.
@@ -86,6 +89,7 @@ class RobotSpec:
     hold_deg: Mapping[str, float]
     leg_gains: tuple[float, float]
     other_gains: tuple[float, float]
+    joint_gains: Mapping[str, tuple[float, float]]
     fall_height: float
     fall_tilt: float
     settle: float
@@ -106,6 +110,7 @@ class RobotSpec:
             hold = {str(k): float(v) for k, v in data.get("hold_deg", {}).items()}
             kp, kd = (float(v) for v in data["gains"]["legs"])
             okp, okd = (float(v) for v in data["gains"]["others"])
+            per_joint = {str(j): (float(g[0]), float(g[1])) for j, g in data["gains"].get("joints", {}).items()}
             spec = cls(
                 name=str(data["name"]),
                 model=str(data["model"]),
@@ -116,6 +121,7 @@ class RobotSpec:
                 hold_deg=types.MappingProxyType(hold),
                 leg_gains=(kp, kd),
                 other_gains=(okp, okd),
+                joint_gains=types.MappingProxyType(per_joint),
                 fall_height=float(data["fall"]["height"]),
                 fall_tilt=math.radians(float(data["fall"]["tilt_deg"])),
                 settle=float(data["settle"]),
@@ -126,7 +132,13 @@ class RobotSpec:
             raise ConfigError(f"robot {name}: malformed description ({type(exc).__name__}: {exc})") from None
         if len(spec.legs) != 12 or any(s not in (-1, 1) for _, s in spec.legs):
             raise ConfigError(f"robot {name}: legs must name 6 joints per leg, each with a sign of 1 or -1")
-        values = (*spec.leg_gains, *spec.other_gains, spec.fall_height, spec.settle)
+        values = (
+            *spec.leg_gains,
+            *spec.other_gains,
+            *(v for g in per_joint.values() for v in g),
+            spec.fall_height,
+            spec.settle,
+        )
         if not all(math.isfinite(v) and v >= 0 for v in values):
             raise ConfigError(f"robot {name}: gains, fall height and settle time must be finite and >= 0")
         if spec.reference_gait and len(spec.reference_gait) != 9:
@@ -207,7 +219,7 @@ class Robot:
     leg_nominal: tuple[float, ...]
 
     @property
-    def folder(self):
+    def folder(self) -> Path:
         """The robot's folder in the installation."""
         return self.install.robot_folder(self.spec.model)
 
@@ -239,7 +251,8 @@ def _resolve(spec: RobotSpec, install: LeagueInstall) -> Robot:
         if actuator.name.endswith("_pos"):
             effector_of[actuator.target] = actuator.name[: -len("_pos")]
     missing = [j for j in joints if j not in effector_of]
-    unknown = [j for j, _ in spec.legs if j not in joints] + [j for j in spec.hold_deg if j not in joints]
+    named = [j for j, _ in spec.legs] + list(spec.hold_deg) + list(spec.joint_gains)
+    unknown = [j for j in named if j not in joints]
     if missing or unknown:
         raise LeagueError(
             f"robot {spec.name}: the model {folder / 'robot.xml'} has no effector for {missing} and no joint "
@@ -254,6 +267,8 @@ def _resolve(spec: RobotSpec, install: LeagueInstall) -> Robot:
     is_leg[leg_index] = True
     kp = np.where(is_leg, spec.leg_gains[0], spec.other_gains[0])
     kd = np.where(is_leg, spec.leg_gains[1], spec.other_gains[1])
+    for joint, (jkp, jkd) in spec.joint_gains.items():
+        kp[joints.index(joint)], kd[joints.index(joint)] = jkp, jkd
     nominal_leg = [0.0] * 12
     for side in (0, 6):
         for key in _NOMINAL_KEYS:

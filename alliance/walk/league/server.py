@@ -1,23 +1,23 @@
 """League servers: started and owned by the project (``--league auto``), or the user's (``--league HOST:PORT,...``).
 
-**Owned servers.** Each process that runs episodes (the driver, a pool worker, a Dask worker) starts its own
-``rcssservermj`` the first time it needs one, on free loopback ports, in a scratch folder of its own (the server
-writes ``console.log`` into its working folder), with::
+**Owned servers.** Each process that runs episodes (the driver, a pool worker; each thread of a Dask worker)
+starts its own ``rcssservermj`` the first time it needs one, on free loopback ports, in a scratch folder of its own
+(the server writes ``console.log`` into its working folder), with::
 
     rcssservermj --host 127.0.0.1 --aport A --mport M --no-realtime --sync --no-render
 
 (sync: each cycle the server waits for the agent's answer before it steps; it sends a cycle's perception before it
 steps with the answer to the previous one, so an answer takes effect one cycle after the perception it answers,
-which the in-process path copies; 20-25% faster here than ``--sequential``, which has no such delay). It is
-ready once its log (``console.log``) says its update loop runs, and a tenth of a second more: the 0.2.1 server
-crashes if an agent joins before its first step (and its monitor port is no way to ask: the server's simulation
-thread dies when a monitor that connected goes away at the wrong moment). A server that dies is started again (:func:`local_server`). None outlives its process: it is stopped at
-exit, and on Linux the kernel kills it when the process that started it dies, even of SIGKILL
-(``PR_SET_PDEATHSIG``).
+which the in-process path copies; 20-25% faster here than ``--sequential``, which has no such delay). It is ready
+once its log (``console.log``) says its update loop runs, and a tenth of a second more: the 0.2.1 server crashes if
+an agent joins before its first step (and its monitor port is no way to ask: the server's simulation thread dies
+when a monitor that connected goes away at the wrong moment). A server that dies is started again
+(:func:`local_server`). None outlives its process: it is stopped at exit, and on Linux the kernel kills it when the
+thread that started it ends, its process killed by SIGKILL included (``PR_SET_PDEATHSIG``); it runs in a process
+group of its own, so that a Ctrl-C at the terminal is its owner's to handle.
 
-**The user's servers.** ``HOST:PORT`` names an agent port; the server must run with ``--sync`` and
-``--no-realtime``, and its monitor port one above (the server's default layout); only one episode uses
-a server at a time: a process takes a lock file per address (:func:`claimed`).
+**The user's servers.** ``HOST:PORT`` names an agent port of a server started with ``--sync`` and
+``--no-realtime``; one episode at a time uses it: a process takes a lock file per address (:func:`claimed`).
 
 Wire format (both directions): each message is its length as 4 bytes, big-endian, then an S-expression.
 """
@@ -65,11 +65,10 @@ _FIRST_STEP = 0.1
 
 @dataclass(frozen=True)
 class Address:
-    """A server's agent port (its monitor port is ``port + 1`` unless given)."""
+    """A server's agent port."""
 
     host: str
     port: int
-    monitor: int
 
     def __str__(self) -> str:
         return f"{self.host}:{self.port}"
@@ -96,7 +95,7 @@ def parse_addresses(text: str) -> tuple[Address, ...]:
             raise ConfigError(f"--league: expected 'auto' or HOST:PORT[,HOST:PORT...], got {part!r} (no port)")
         if not port.isdigit() or not 0 < int(port) < 65535:
             raise ConfigError(f"--league: the port of {part!r} must be a whole number in [1, 65534]")
-        found.append(Address(host, int(port), int(port) + 1))
+        found.append(Address(host, int(port)))
     return tuple(found)
 
 
@@ -187,7 +186,7 @@ class LeagueServer:
         self.install = install
         self._folder = Path(tempfile.mkdtemp(prefix="alliance-league-"))
         aport, mport = _free_ports(2)
-        self.address = Address("127.0.0.1", aport, mport)
+        self.address = Address("127.0.0.1", aport)
         command = [
             str(install.executable),
             "--host",
@@ -257,17 +256,21 @@ class LeagueServer:
             except subprocess.TimeoutExpired:
                 process.kill()
                 process.wait()
-        self._log.close() if hasattr(self, "_log") else None
+        if hasattr(self, "_log"):
+            self._log.close()
         shutil.rmtree(self._folder, ignore_errors=True)
 
 
 _LOCK = threading.Lock()
-_SERVERS: dict[tuple[int, Path], LeagueServer] = {}
+_SERVERS: dict[tuple[int, int, Path], LeagueServer] = {}
 
 
 def local_server(install: LeagueInstall, *, fresh: bool = False) -> LeagueServer:
-    """This process's own server for ``install``, started on first use and again if it died (or ``fresh``)."""
-    key = (os.getpid(), install.executable)
+    """This thread's own server for ``install``, started on first use and again if it died (or ``fresh``).
+
+    One per thread: a Dask worker runs episodes on several threads at once, and a server hosts one episode at a time.
+    """
+    key = (os.getpid(), threading.get_ident(), install.executable)
     with _LOCK:
         server = _SERVERS.get(key)
         if server is not None and (fresh or not server.alive):

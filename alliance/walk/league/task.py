@@ -19,7 +19,10 @@ spot, which the paper's own diagonal, (−9, −6) to (9, 6), crosses half-way (
 0.2.1 server's simulation thread dies when a robot touches it. Moved, the robot never comes within 9 m of it.
 
 The problem is the paper's: minimize the final distance to the target, optionally under a limit on the episode's
-energy (J). Its version names the robot's model, the task, the gait generator and the path; its engine names the
+energy (J). In-process it is deterministic. Through the server it is not quite: the same gait gave the same outcome
+on one server after other episodes in 31 of 31 gaits measured, and on a fresh server in 30 of 31 (docs/league.md), so
+the problem says it is not deterministic: each outcome is recorded as measured, a point the optimizer asks again is
+run again rather than copied, and a resumed run is served the outcomes its records hold. Its version names the robot's model, the task, the gait generator and the path; its engine names the
 simulator's version and the digest of the model files, so a run recorded on other files or another server is
 refused on resume.
 """
@@ -205,6 +208,8 @@ class LeagueTask:
             names=PARAMETER_NAMES,
             name="walk",
             version=self.version,
+            # the server repeats an episode nearly always, not always (docs/research/league.md): its outcomes are
+            # recorded as measured, a point asked again runs again, and a resumed run is served its records
             deterministic=self.league == "inprocess",
             engine=self.engine,
         )

@@ -11,6 +11,10 @@ from alliance.walk.league import LeagueTask, robot_spec
 from alliance.walk.league.server import LeagueServer, local_server
 
 SHORT = 3.0  # s: enough for the reference gait to be walking (the settle second comes first)
+#: A gait that walks 2.5 m and is sensitive to its start: on the paper's own diagonal, (-9, -6) to (9, 6), its
+#: outcome depended on the state of the ball on the centre spot (docs/research/league.md); on the league scenario
+#: it does not.
+SENSITIVE = (0.5662, 21.879, 5.9009, 0.0184, 4.5957, 0.1100, 1.2751, 16.8867, 0.0089)
 #: A gait that falls at once on K1: long fast steps, no lean.
 FALLS = (0.2, 40.0, 70.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 
@@ -32,16 +36,20 @@ def test_an_episode_through_the_server_is_the_in_process_one(league, k1):
     assert server.server_time[1] - server.server_time[0] >= SHORT + k1.settle
 
 
-def test_the_same_gait_gives_the_same_outcome_on_one_server_and_on_a_fresh_one(league, k1):
-    task = LeagueTask("K1", duration=SHORT)
-    first = task.episode(k1.reference_gait).outcome
-    again = task.episode(k1.reference_gait).outcome  # the same server, a later clock
+@pytest.mark.parametrize("gait", ["reference", "sensitive"])
+def test_the_same_gait_gives_the_same_outcome_on_one_server_and_on_a_fresh_one(league, k1, gait):
+    params = k1.reference_gait if gait == "reference" else SENSITIVE
+    task = LeagueTask("K1", duration=SHORT if gait == "reference" else 8.0)
+    first = task.episode(params).outcome
+    task.run(FALLS)  # another gait in between
+    again = task.episode(params).outcome  # the same server, a later clock
     fresh = LeagueServer(league)
     try:
-        on_fresh = dataclasses.replace(task, league=str(fresh.address)).episode(k1.reference_gait).outcome
+        on_fresh = dataclasses.replace(task, league=str(fresh.address)).episode(params).outcome
     finally:
         fresh.stop()
-    for other in (again, on_fresh):
+    # on a fresh server 30 of 31 gaits measured repeat (docs/research/league.md): the reference gait does
+    for other in (again, on_fresh) if gait == "reference" else (again,):
         assert other.distance == first.distance
         assert other.energy == first.energy
         assert (other.trajectory == first.trajectory).all()

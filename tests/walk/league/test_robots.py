@@ -91,3 +91,29 @@ def test_a_description_that_does_not_fit_the_model_is_refused_naming_the_joint(l
 def test_an_unknown_robot_is_refused_with_the_known_ones():
     with pytest.raises(ConfigError, match="expected one of K1, T1"):
         robot_spec("nao2")
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_every_joints_damping_is_stable_at_the_servers_step(league, name):
+    # kd·h/I < 2 or the explicit 5 ms step makes the joint chatter and spend phantom energy: T1's ankles at kd = 8
+    # (kd·h/I up to 3.7) doubled its walking energy; K1's arms at kd = 0.5 spent 19 kJ standing for 20 s
+    robot = robot_spec(name).resolve(league)
+    model = mujoco.MjSpec.from_file(str(robot.folder / "robot.xml")).compile()
+    data = mujoco.MjData(model)
+    for joint, angle in zip(robot.joints, robot.hold):
+        data.qpos[model.jnt_qposadr[model.joint(joint).id]] = angle
+    mujoco.mj_forward(model, data)
+    inertia = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, inertia)
+    dofs = [model.jnt_dofadr[model.joint(j).id] for j in robot.joints]
+    ratio = robot.kd * 0.005 / inertia[dofs, dofs]
+    assert ratio.max() < 1.5, dict(zip(robot.joints, ratio.round(2)))
+
+
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_a_robot_standing_still_spends_next_to_no_energy(league, name):
+    from alliance.walk.league import LeagueTask
+
+    episode = LeagueTask(name, duration=5.0, league="inprocess").episode([0.5] + [0.0] * 8)
+    assert not episode.outcome.fell
+    assert sum(episode.exact_energy) < 20.0  # 4 W: the arms rest against the body (K1: 9 J)
