@@ -255,18 +255,20 @@ class ChosenGait:
     physics: str = "default"
 
 
-def chosen_gait(args: argparse.Namespace) -> ChosenGait:
-    """The gait of the options of :func:`add_gait_arguments` and the reflex options, the file read once.
+def chosen_gait(args: argparse.Namespace, content: Any = None) -> ChosenGait:
+    """The gait of the options of :func:`add_gait_arguments` and the reflex options, the file read once
+    (``content``: the parameters file's, when the caller has read it already with :func:`read_gait_file`).
 
     Raises:
         ConfigError: On a file that cannot be read or has another shape, or bad ``--params``.
         ProblemError: On a parameter out of its range.
     """
-    content = None
     if args.params is not None:
         params, source = parse_params(args.params), "--params"
     elif args.params_file:
-        (params, content), source = read_gait_file(args.params_file), args.params_file
+        if content is None:
+            content = read_gait_file(args.params_file)[1]
+        params, source = _params_of(content, args.params_file), args.params_file
     else:
         name = args.preset or "reference"
         params, source = list(named_gait(name).params), f"preset {name}"

@@ -146,8 +146,8 @@ def run(args: argparse.Namespace) -> int:
     content = read_gait_file(args.params_file)[1] if args.params_file else None
     robot = robot_of(args, content, args.params_file or "")
     if is_league(robot):
-        return run_league(args, robot)
-    gait = chosen_gait(args)
+        return run_league(args, robot, content)
+    gait = chosen_gait(args, content)
     if not 1 <= args.held_out <= MAX_HELD_OUT:
         raise ConfigError(
             f"{option_name(args, 'held_out', '--held-out')} must be a whole number in [1, {MAX_HELD_OUT:,}], "
@@ -305,7 +305,7 @@ def _print_report(report: ValidationReport, source: str, description: str) -> No
         print(f"{label:<{label_width}}  " + "  ".join(f"{col[i]:<{w}}" for col, w in zip(columns, widths)).rstrip())
 
 
-def run_league(args: argparse.Namespace, robot: str) -> int:
+def run_league(args: argparse.Namespace, robot: str, content: Any = None) -> int:
     """``alliance validate --robot K1``: held-out starts on the league's server, and at finer steps in-process
     (:mod:`alliance.walk.league.validate`)."""
     from alliance.walk.league.validate import FINER_TIMESTEPS, league_validate
@@ -324,7 +324,7 @@ def run_league(args: argparse.Namespace, robot: str) -> int:
         raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
     energy_limit = check_energy_limit(args.energy_limit)
     if args.params is not None or args.params_file:
-        gait = chosen_gait(args)
+        gait = chosen_gait(args, content)
         params, source = gait.params, gait.source
     else:
         params, source = reference_of(robot), f"preset reference of {robot}"

@@ -113,12 +113,12 @@ def run(args: argparse.Namespace) -> int:
     content = read_gait_file(args.params_file)[1] if args.params_file else None
     robot = robot_of(args, content, args.params_file or "")
     if is_league(robot):
-        return run_league(args, robot)
+        return run_league(args, robot, content)
     if args.timestep is None:
         args.timestep = DEFAULT_TIMESTEP
     args.start = (-9.0, -6.0) if args.start is None else args.start
     args.target = (9.0, 6.0) if args.target is None else args.target
-    gait = chosen_gait(args)
+    gait = chosen_gait(args, content)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)
     if args.video:
@@ -195,7 +195,7 @@ def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: Wa
         print(f"walk angle:         {outcome.walk_angle:.1f}° from where it faced (per second, over {path:.1f} m)")
 
 
-def run_league(args: argparse.Namespace, robot: str) -> int:
+def run_league(args: argparse.Namespace, robot: str, content: Any = None) -> int:
     """``alliance walk --robot K1``: one episode of a league robot (:mod:`alliance.cli.league`)."""
     from alliance.walk.task import REFLEX_GAINS as GAINS
 
@@ -207,7 +207,7 @@ def run_league(args: argparse.Namespace, robot: str) -> int:
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)
     if args.params is not None or args.params_file:
-        gait = chosen_gait(args)
+        gait = chosen_gait(args, content)
         params, source = gait.params, gait.source
     else:
         params, source = reference_of(robot), f"preset reference of {robot}"

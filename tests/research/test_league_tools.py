@@ -30,7 +30,9 @@ def test_the_reference_search_writes_both_stages(tmp_path, league, capsys):
     out = tmp_path / "reference.json"
     league_reference.main(["K1", "--budgets", "2", "2", "--workers", "1", "--write", str(out)])
     stages = json.loads(out.read_text())["K1"]
-    assert stages["stage1"]["budget"] == 2 and stages["stage2"]["starts"] == [list(s) for s in league_reference.TRAINING]
+    assert stages["stage1"]["budget"] == 2 and stages["stage2"]["starts"] == [
+        list(s) for s in league_reference.TRAINING
+    ]
     assert set(stages["stage2"]["params"]) == set(stages["stage1"]["params"])
     assert len(capsys.readouterr().out.splitlines()) == 2
 

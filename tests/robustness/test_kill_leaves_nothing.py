@@ -66,15 +66,27 @@ executor = make_executor(workers=2)
 problem = LeagueTask("K1", duration=120.0).problem()  # two long episodes: each worker starts its own server
 running = [executor.submit(problem.function, [0.5] + [0.0] * 8) for _ in range(2)]
 
-def servers():
-    found = []
+def servers():  # this driver's own: the rcssservermj processes among its descendants
+    parents = {}
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
-                if b"rcssservermj" in (entry / "cmdline").read_bytes():
-                    found.append(int(entry.name))
+                parents[int(entry.name)] = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
             except OSError:
                 pass
+    mine, todo = set(), [os.getpid()]
+    while todo:
+        pid = todo.pop()
+        for child in [c for c, p in parents.items() if p == pid]:
+            mine.add(child)
+            todo.append(child)
+    found = []
+    for pid in mine:
+        try:
+            if b"rcssservermj" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                found.append(pid)
+        except OSError:
+            pass
     return found
 
 deadline = time.monotonic() + 60
