@@ -27,12 +27,17 @@ from alliance.walk.league import ENV_BIN, INSTALL_LINE, ROBOTS, LeagueTask, robo
 from alliance.walk.league.task import DEFAULT_TIMEOUT
 
 __all__ = [
+    "LEAGUE_PAPER_SEARCH",
     "LEAGUE_SEARCH",
     "NAO",
     "add_robot_arguments",
     "is_league",
     "league_task",
+    "league_words",
+    "print_league_outcome",
+    "reference_of",
     "refuse_nao_settings",
+    "replay_lines",
     "robot_of",
 ]
 
@@ -162,7 +167,7 @@ def print_league_outcome(outcome: Any, task: LeagueTask, params: list[float], so
         print(f"walked:             {way:+.0f}° to its heading ({way_in_words(way)})")
 
 
-def replay_lines(robot: str, task: LeagueTask, path: str, energy_limit: float | None) -> list[str]:
+def replay_lines(task: LeagueTask, path: str, energy_limit: float | None) -> list[str]:
     """How to replay and validate a league run's best gait."""
     league = "" if task.league == "auto" else f" --league {shlex.quote(task.league)}"
     quoted = shlex.quote(path)

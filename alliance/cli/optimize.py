@@ -826,6 +826,8 @@ def build_league_optimize(args: argparse.Namespace, robot: str) -> tuple[Optimiz
         path = "inprocess" if task.league == "inprocess" else "server"
         words = [robot, path] + ([] if args.problem == "default" else [args.problem])
         default_start = search["start_from"] if args.method == search["method"] else None
+        if start == NONE and default_start:
+            start_word = "none"  # the search's own start turned off: a run of its own
         extra = {} if start_word in ("", default_start) else {"from": start_word}
         name = "-".join(
             [*words, default_name(args.method, args.budget, args.seed, args.energy_limit, {**extra, **given_options})]
@@ -884,7 +886,7 @@ def run_league_optimize(args: argparse.Namespace, robot: str) -> int:
     )
     print("parameters: " + ", ".join(f"{k}={v:.4g}" for k, v in record["params"].items()))
     print(f"wrote the best parameters to {run.output}")
-    for line in replay_lines(robot, task, str(run.output), args.energy_limit):
+    for line in replay_lines(task, str(run.output), args.energy_limit):
         print(line)
     return 0
 
