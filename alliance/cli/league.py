@@ -20,11 +20,13 @@ import math
 import shlex
 from typing import Any
 
-from alliance.cli.gaits import way_in_words
+from alliance.cli.gaits import chosen_gait, way_in_words
+from alliance.cli.reflexes import reflex_flag
 from alliance.errors import ConfigError
 from alliance.walk.gait import PARAMETER_NAMES, check_params
 from alliance.walk.league import ENV_BIN, INSTALL_LINE, ROBOTS, LeagueTask, robot_spec
 from alliance.walk.league.task import DEFAULT_TIMEOUT
+from alliance.walk.reflexes import REGISTRY as REFLEXES
 
 __all__ = [
     "LEAGUE_PAPER_SEARCH",
@@ -32,10 +34,12 @@ __all__ = [
     "NAO",
     "add_robot_arguments",
     "is_league",
+    "league_gait",
     "league_task",
     "league_words",
     "print_league_outcome",
     "reference_of",
+    "reflexes_given",
     "refuse_nao_settings",
     "replay_lines",
     "robot_of",
@@ -119,6 +123,27 @@ def refuse_nao_settings(robot: str, given: dict[str, Any]) -> None:
                 f"{flag} is an option of this project's nao_v1 task; the league's {robot} runs the paper's problem "
                 "(one unperturbed episode, optionally --energy-limit): leave it out, or use --robot nao"
             )
+
+
+def reflexes_given(args: argparse.Namespace) -> dict[str, bool]:
+    """Each reflex option's flag (``--balance``, ...) and whether the command line gave it, for
+    :func:`refuse_nao_settings`."""
+    return {reflex_flag(key): getattr(args, key, None) is not None for key in REFLEXES}
+
+
+def league_gait(args: argparse.Namespace, robot: str, content: Any = None) -> tuple[list[float], str]:
+    """The gait a ``walk`` or ``validate`` command line names for a league robot, and where it came from:
+    ``--params`` or ``--params-file`` (``content``: the file's, already read), else the robot's reference gait.
+
+    Raises:
+        ConfigError: On a nao_v1 preset other than ``reference``, or a bad ``--params`` or file.
+    """
+    if args.preset not in (None, "reference"):
+        raise ConfigError(f"--preset {args.preset} is a nao_v1 gait; on {robot}: reference, --params or --params-file")
+    if args.params is not None or args.params_file:
+        gait = chosen_gait(args, content)
+        return gait.params, gait.source
+    return reference_of(robot), f"preset reference of {robot}"
 
 
 def league_task(args: argparse.Namespace, robot: str, **scenario: Any) -> LeagueTask:

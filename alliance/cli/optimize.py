@@ -609,6 +609,21 @@ class OptimizeRun:
     output: Path
 
 
+def check_warm_start(method: str, options: dict[str, Any]) -> None:
+    """Refuse ``--start-from`` for a method that takes no starting point, or beside ``--option x0=...``.
+
+    Raises:
+        ConfigError: Saying which.
+    """
+    if method not in WARM_START_METHODS:
+        raise ConfigError(
+            f"--start-from needs a method that takes a starting point "
+            f"({', '.join(WARM_START_METHODS)}); got --method {method}"
+        )
+    if "x0" in options:
+        raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
+
+
 def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     """Check the command line and build the run, before any file is written or any worker started.
 
@@ -634,13 +649,7 @@ def build_optimize(args: argparse.Namespace) -> OptimizeRun:
     options = {**args.preset_options, **given_options}
     start_word = ""
     if args.start_from is not None:
-        if args.method not in WARM_START_METHODS:
-            raise ConfigError(
-                f"--start-from needs a method that takes a starting point "
-                f"({', '.join(WARM_START_METHODS)}); got --method {args.method}"
-            )
-        if "x0" in options:
-            raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
+        check_warm_start(args.method, options)
         options["x0"], start_word = gait_from(args.start_from)
     gains = {key: float(gain or 0.0) for key, gain in given_gains(args).items()}
     problem = WalkTask(reflexes=gains, physics=args.physics).problem(
@@ -805,13 +814,7 @@ def build_league_optimize(args: argparse.Namespace, robot: str) -> tuple[Optimiz
         start = search["start_from"]
     start_word = ""
     if start is not None and start != NONE:
-        if args.method not in WARM_START_METHODS:
-            raise ConfigError(
-                f"--start-from needs a method that takes a starting point ({', '.join(WARM_START_METHODS)}); "
-                f"got --method {args.method}"
-            )
-        if "x0" in options:
-            raise ConfigError("give the starting point once: --start-from or --option x0=[...], not both")
+        check_warm_start(args.method, options)
         if start == "reference":
             options["x0"], start_word = reference_of(robot), "reference"
         elif start in GAITS:

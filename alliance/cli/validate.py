@@ -14,9 +14,10 @@ from alliance.cli.gaits import add_gait_arguments, chosen_gait, read_gait_file, 
 from alliance.cli.league import (
     add_robot_arguments,
     is_league,
+    league_gait,
     league_task,
     league_words,
-    reference_of,
+    reflexes_given,
     refuse_nao_settings,
     robot_of,
 )
@@ -316,18 +317,11 @@ def run_league(args: argparse.Namespace, robot: str, content: Any = None) -> int
         "--max-walk-angle": args.max_walk_angle is not None,
         "--plot": bool(args.plot),
     }
-    given.update({f"--{key.replace('_', '-')}": getattr(args, key, None) is not None for key in REFLEX_GAINS})
-    refuse_nao_settings(robot, given)
-    if args.preset not in (None, "reference"):
-        raise ConfigError(f"--preset {args.preset} is a nao_v1 gait; on {robot}: reference, --params or --params-file")
+    refuse_nao_settings(robot, {**given, **reflexes_given(args)})
+    params, source = league_gait(args, robot, content)
     if args.seed < 0:
         raise ConfigError(f"--seed must be an integer >= 0, got {args.seed}")
     energy_limit = check_energy_limit(args.energy_limit)
-    if args.params is not None or args.params_file:
-        gait = chosen_gait(args, content)
-        params, source = gait.params, gait.source
-    else:
-        params, source = reference_of(robot), f"preset reference of {robot}"
     task = league_task(args, robot, duration=args.duration)
     steps = FINER_TIMESTEPS if list(args.timesteps) == list(DEFAULT_TIMESTEPS) else tuple(args.timesteps)
     finer = min(20, args.held_out)

@@ -12,9 +12,10 @@ from alliance.cli.gaits import add_gait_arguments, chosen_gait, read_gait_file, 
 from alliance.cli.league import (
     add_robot_arguments,
     is_league,
+    league_gait,
     league_task,
     print_league_outcome,
-    reference_of,
+    reflexes_given,
     refuse_nao_settings,
     robot_of,
 )
@@ -27,7 +28,6 @@ from alliance.cli.options import (
 from alliance.cli.outputs import PLOT_TYPES, VIDEO_TYPES, add_force_argument, check_output_file, written
 from alliance.cli.parsing import add_command
 from alliance.cli.reflexes import add_reflex_arguments, reflex_words
-from alliance.errors import ConfigError
 from alliance.walk.gait import GAIT_PARAMETERS, PARAMETER_NAMES
 from alliance.walk.outcome import NOT_WALKED
 from alliance.walk.robot import DEFAULT_TIMESTEP
@@ -197,20 +197,11 @@ def _print_outcome(task: WalkTask, params: list[float], source: str, outcome: Wa
 
 def run_league(args: argparse.Namespace, robot: str, content: Any = None) -> int:
     """``alliance walk --robot K1``: one episode of a league robot (:mod:`alliance.cli.league`)."""
-    from alliance.walk.task import REFLEX_GAINS as GAINS
-
     given = {"--physics": getattr(args, "physics", None) is not None, "--video": bool(args.video), "--view": args.view}
-    given.update({f"--{key.replace('_', '-')}": getattr(args, key, None) is not None for key in GAINS})
-    refuse_nao_settings(robot, given)
-    if args.preset not in (None, "reference"):
-        raise ConfigError(f"--preset {args.preset} is a nao_v1 gait; on {robot}: reference, --params or --params-file")
+    refuse_nao_settings(robot, {**given, **reflexes_given(args)})
+    params, source = league_gait(args, robot, content)
     if args.plot:
         check_output_file(args.plot, "--plot", PLOT_TYPES, force=args.force)
-    if args.params is not None or args.params_file:
-        gait = chosen_gait(args, content)
-        params, source = gait.params, gait.source
-    else:
-        params, source = reference_of(robot), f"preset reference of {robot}"
     scenario = {"heading": args.heading, "duration": args.duration}
     if args.start is not None:
         scenario["start"] = tuple(args.start)

@@ -5,28 +5,13 @@ import json
 import sys
 from pathlib import Path
 
-import pytest
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "research"))
 
 import league_measure
 import league_reference
 
-from alliance.errors import LeagueError
-from alliance.walk.league import ENV_BIN, league_install
 
-
-@pytest.fixture
-def league(monkeypatch):
-    try:
-        install = league_install()
-    except LeagueError as exc:
-        pytest.skip(f"no league server: {exc}")
-    monkeypatch.setenv(ENV_BIN, str(install.executable))
-    return install
-
-
-def test_the_reference_search_writes_both_stages(tmp_path, league, capsys):
+def test_the_reference_search_writes_both_stages(tmp_path, league_on_path, capsys):
     out = tmp_path / "reference.json"
     league_reference.main(["K1", "--budgets", "2", "2", "--workers", "1", "--write", str(out)])
     stages = json.loads(out.read_text())["K1"]
@@ -37,7 +22,7 @@ def test_the_reference_search_writes_both_stages(tmp_path, league, capsys):
     assert len(capsys.readouterr().out.splitlines()) == 2
 
 
-def test_the_measurements_cover_every_gait(tmp_path, league, capsys):
+def test_the_measurements_cover_every_gait(tmp_path, league_on_path, capsys):
     out = tmp_path / "measure.json"
     league_measure.main(["K1", "--gaits", "1", "--out", str(out)])
     data = json.loads(out.read_text())["K1"]

@@ -170,20 +170,6 @@ def test_a_killed_driver_leaves_no_dask_worker():
     _assert_all_gone(DASK_DRIVER, 1, "the Dask cluster's processes")
 
 
-def test_a_killed_driver_leaves_no_league_server(league_bin):
+def test_a_killed_driver_leaves_no_league_server(league_on_path):
     # the workers end themselves (the watchdog), and the kernel ends each one's server with it (PR_SET_PDEATHSIG)
     _assert_all_gone(LEAGUE_DRIVER, 5, "the pool's processes and their league servers")  # 2 workers, tracker, 2 servers
-
-
-@pytest.fixture
-def league_bin(monkeypatch):
-    """The league's server (the README's install line puts it in .league/); skipped without one."""
-    from alliance.errors import LeagueError
-    from alliance.walk.league import ENV_BIN, league_install
-
-    try:
-        install = league_install()
-    except LeagueError as exc:
-        pytest.skip(f"no league server: {exc}")
-    monkeypatch.setenv(ENV_BIN, str(install.executable))
-    return install.executable

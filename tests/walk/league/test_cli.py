@@ -179,10 +179,9 @@ def test_sigterm_or_ctrl_c_leaves_no_league_server(tmp_path, league_env, signum)
     assert proc.returncode in (130, 143, -signum), proc.stderr.read()
 
 
-def test_a_run_recorded_on_other_model_files_is_refused_on_resume(tmp_path, capsys, monkeypatch, league_env):
-    from alliance.walk.league import ENV_BIN, robots, task
+def test_a_run_recorded_on_other_model_files_is_refused_on_resume(tmp_path, capsys, monkeypatch, league_on_path):
+    from alliance.walk.league import robots, task
 
-    monkeypatch.setenv(ENV_BIN, league_env[ENV_BIN])
     monkeypatch.chdir(tmp_path)
     argv = ["optimize", "--robot", "K1", "--league", "inprocess", "--budget", "2", "--workers", "0", "--quiet"]
     assert main(argv) == 0
