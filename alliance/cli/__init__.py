@@ -20,7 +20,7 @@ import argparse
 import sys
 
 from alliance.cli import experiment, optimize, report, runs, trace, validate, walk
-from alliance.cli.interrupts import TerminateAsInterrupt
+from alliance.cli.interrupts import TerminateAsInterrupt, stop_said
 from alliance.cli.parsing import one_line_errors, plain
 from alliance.cli.streams import one_line, prepare_streams, silence_stdout
 from alliance.errors import AllianceError
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     parser = build_parser()
     args = parser.parse_args(argv)
-    with TerminateAsInterrupt() as signals:
+    with TerminateAsInterrupt(f"alliance {args.command}") as signals:
         try:
             status = int(args.handler(args) or 0)
             sys.stdout.flush()  # a full disk under stdout fails here rather than at exit
@@ -84,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
             _say(f"alliance {args.command}: error: {exc}")
             return 2
         except KeyboardInterrupt:
+            stop_said()
             _say(f"alliance {args.command}: {'terminated' if signals.terminated else 'interrupted'}")
             return 143 if signals.terminated else 130
         except BrokenPipeError:  # the reader went away (`alliance runs | head`): nothing left to say

@@ -14,12 +14,19 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__all__ = ["AdaptiveAllianceAlgorithm", "AllianceAlgorithm", "AllianceSampler", "ParametrizedAlliance"]
+__all__ = [
+    "AdaptiveAllianceAlgorithm",
+    "AllianceAlgorithm",
+    "AllianceSampler",
+    "CMAAllianceAlgorithm",
+    "ParametrizedAlliance",
+]
 
 _LAZY = {
     "AllianceSampler": "alliance.integrations.optuna",
     "AllianceAlgorithm": "alliance.integrations.nevergrad",
     "AdaptiveAllianceAlgorithm": "alliance.integrations.nevergrad",
+    "CMAAllianceAlgorithm": "alliance.integrations.nevergrad",
     "ParametrizedAlliance": "alliance.integrations.nevergrad",
 }
 

@@ -1,7 +1,8 @@
 """The Alliance Algorithm as a Nevergrad optimizer, registered in ``ng.optimizers.registry``.
 
 Importing this module registers ``"AllianceAlgorithm"`` (the paper's AA, method ``"alliance"``) and, where
-this checkout has it, ``"AdaptiveAllianceAlgorithm"`` (method ``"alliance-adaptive"``); other settings come
+this checkout has them, ``"AdaptiveAllianceAlgorithm"`` (method ``"alliance-adaptive"``) and
+``"CMAAllianceAlgorithm"`` (method ``"alliance-cma"``, the covariance-adapted AA); other settings come
 from :class:`ParametrizedAlliance`, Nevergrad's way of configuring a family of optimizers.
 
 **Parametrization.** Every leaf must be a float ``ng.p.Array`` or ``ng.p.Scalar`` with finite lower and
@@ -58,7 +59,14 @@ from alliance.optim.base import Optimizer as AAOptimizer
 from alliance.optim.minimize import METHODS, make_optimizer
 from alliance.optim.problem import Evaluation, Problem
 
-__all__ = ["AdaptiveAllianceAlgorithm", "AllianceAlgorithm", "ParametrizedAlliance", "aa_seed", "box_of"]
+__all__ = [
+    "AdaptiveAllianceAlgorithm",
+    "AllianceAlgorithm",
+    "CMAAllianceAlgorithm",
+    "ParametrizedAlliance",
+    "aa_seed",
+    "box_of",
+]
 
 UNBOUNDED = 2**62  # the AA's budget when Nevergrad's is None
 
@@ -301,7 +309,7 @@ class ParametrizedAlliance(base.ConfiguredOptimizer):
     """The Alliance Algorithm for Nevergrad, configured.
 
     Args:
-        method: The package's AA method: ``"alliance"`` (the paper's) or ``"alliance-adaptive"``.
+        method: The package's AA method: ``"alliance"`` (the paper's), ``"alliance-adaptive"`` or ``"alliance-cma"``.
         **options: Options of the AA (``n_tribes``, ``shrink``, ``replace``, ...); ``batch`` defaults to the
             optimizer's ``num_workers`` and ``schedule`` to ``"pipeline"``.
 
@@ -339,4 +347,8 @@ AdaptiveAllianceAlgorithm = (
     _register("AdaptiveAllianceAlgorithm", ParametrizedAlliance("alliance-adaptive"))
     if "alliance-adaptive" in METHODS
     else None
+)
+#: The covariance-adapted AA (``None`` in a checkout whose :func:`alliance.minimize` has no ``"alliance-cma"``).
+CMAAllianceAlgorithm = (
+    _register("CMAAllianceAlgorithm", ParametrizedAlliance("alliance-cma")) if "alliance-cma" in METHODS else None
 )

@@ -102,7 +102,8 @@ class AllianceSampler(BaseSampler):
     Args:
         seed: Seed of the AA run (and of the default independent sampler); ``None`` draws one. Resuming a
             study replays its run only with the same seed.
-        method: The package's AA method, ``"alliance"`` (the paper's) or ``"alliance-adaptive"``.
+        method: The package's AA method, ``"alliance"`` (the paper's), ``"alliance-adaptive"`` or
+            ``"alliance-cma"`` (the covariance-adapted AA).
         search_space: Optional ``{name: FloatDistribution}`` of the parameters the AA searches, in order;
             without it, the intersection search space of the first complete trial is used.
         constraints_func: Optional ``trial -> sequence of floats``, feasible when every value is ``<= 0``

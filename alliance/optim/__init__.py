@@ -6,6 +6,7 @@ Every optimizer follows the protocol of :mod:`alliance.optim.base` (``ask``/``te
 
 from alliance.optim.adaptive import AdaptiveAllianceAlgorithm, AdaptiveConfig
 from alliance.optim.alliance import AllianceAlgorithm, AllianceConfig, AllianceState
+from alliance.optim.alliance_cma import CMAAllianceAlgorithm, CMAAllianceConfig
 from alliance.optim.base import Optimizer, drive, executor_evaluator, serial_evaluator
 from alliance.optim.minimize import METHODS, make_optimizer, minimize, optimizer_class
 from alliance.optim.problem import Evaluation, Problem, rank_key
@@ -21,6 +22,8 @@ __all__ = [
     "AllianceAlgorithm",
     "AllianceConfig",
     "AllianceState",
+    "CMAAllianceAlgorithm",
+    "CMAAllianceConfig",
     "Evaluation",
     "GAConfig",
     "GeneticAlgorithm",

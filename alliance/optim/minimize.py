@@ -20,6 +20,7 @@ __all__ = ["METHODS", "make_optimizer", "minimize", "optimizer_class"]
 METHODS: dict[str, str] = {
     "alliance": "alliance.optim.alliance:AllianceAlgorithm",
     "alliance-adaptive": "alliance.optim.adaptive:AdaptiveAllianceAlgorithm",
+    "alliance-cma": "alliance.optim.alliance_cma:CMAAllianceAlgorithm",
     "ga": "alliance.optim.ga:GeneticAlgorithm",
     "cma": "alliance.optim.cmaes:CMAES",
     "optuna": "alliance.optim.tpe:OptunaTPE",
@@ -89,7 +90,7 @@ def minimize(
 
     Args:
         problem: The problem.
-        method: ``"alliance"`` (the paper's AA), ``"alliance-adaptive"``, ``"ga"``, ``"cma"``, ``"optuna"``,
+        method: ``"alliance"`` (the paper's AA), ``"alliance-adaptive"``, ``"alliance-cma"``, ``"ga"``, ``"cma"``, ``"optuna"``,
             ``"random"`` or ``"nevergrad:<Name>"``.
         budget: Number of evaluations; never exceeded.
         seed: Seed; the same seed gives the same result.

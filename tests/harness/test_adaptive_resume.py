@@ -1,4 +1,5 @@
-"""The adaptive Alliance Algorithm through the recorded runner: an interrupted run resumes exactly."""
+"""The adaptive and covariance-adapted Alliance Algorithms through the recorded runner: an interrupted run resumes
+exactly."""
 
 import pytest
 
@@ -12,10 +13,19 @@ class Stop(Exception):
     pass
 
 
-@pytest.mark.parametrize("options", [{}, {"batch": 3, "schedule": "pipeline"}, {"x0": [0.2, -0.3, 0.1], "side0": 0.3}])
-def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(options):
+@pytest.mark.parametrize(
+    "method,options",
+    [
+        ("alliance-adaptive", {}),
+        ("alliance-adaptive", {"batch": 3, "schedule": "pipeline"}),
+        ("alliance-adaptive", {"x0": [0.2, -0.3, 0.1], "side0": 0.3}),
+        ("alliance-cma", {}),
+        ("alliance-cma", {"batch": 3, "schedule": "pipeline", "x0": [0.2, -0.3, 0.1], "sigma0": 0.2}),
+    ],
+)
+def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(method, options):
     problem = Problem([(-1.0, 1.0)] * 3, shifted_sphere, (2.0,), name="sphere", version="1")
-    whole = run_recorded(problem, "alliance-adaptive", 120, 3, options, InMemoryStorage(), "r")
+    whole = run_recorded(problem, method, 120, 3, options, InMemoryStorage(), "r")
     storage, seen = InMemoryStorage(), []
 
     def stop_after_47(index, point, evaluation):
@@ -24,7 +34,7 @@ def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(options
             raise Stop
 
     with pytest.raises(Stop):
-        run_recorded(problem, "alliance-adaptive", 120, 3, options, storage, "r", on_result=stop_after_47)
-    resumed = run_recorded(problem, "alliance-adaptive", 120, 3, options, storage, "r")
+        run_recorded(problem, method, 120, 3, options, storage, "r", on_result=stop_after_47)
+    resumed = run_recorded(problem, method, 120, 3, options, storage, "r")
     assert resumed.result == whole.result
     assert (resumed.simulated, resumed.replayed) == (120 - 47, 47)

@@ -12,7 +12,10 @@ from integration_problem import BOUNDS, DIM, LIMIT, evaluate, objective, recorde
 from alliance.integrations import nevergrad as ang  # noqa: E402
 from alliance.optim.minimize import METHODS  # noqa: E402
 
-NAMES = ["AllianceAlgorithm"] + (["AdaptiveAllianceAlgorithm"] if "alliance-adaptive" in METHODS else [])
+#: Nevergrad's name of each AA method this checkout has.
+NAMED = {"AllianceAlgorithm": "alliance", "AdaptiveAllianceAlgorithm": "alliance-adaptive"}
+NAMED.update({"CMAAllianceAlgorithm": "alliance-cma"} if "alliance-cma" in METHODS else {})
+NAMES = [name for name, method in NAMED.items() if method in METHODS]
 
 
 def array(seed: int) -> "ng.p.Array":
@@ -48,7 +51,7 @@ def test_registered_budget_respected_recommendation_in_bounds(name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_candidates_are_the_points_minimize_evaluates(name):
-    method = "alliance" if name == "AllianceAlgorithm" else "alliance-adaptive"
+    method = NAMED[name]
     points, result = recorded_minimize(budget=150, seed=ang.aa_seed(np.random.RandomState(11)), method=method)
     opt = ng.optimizers.registry[name](array(11), budget=150)
     calls = Calls()

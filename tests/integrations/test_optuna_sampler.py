@@ -188,7 +188,7 @@ def test_n_jobs_resume_replays_out_of_order_results(tmp_path):
     np.testing.assert_array_equal(aa_points(resumed), aa_points(whole))
 
 
-AA_METHODS = ["alliance"] + (["alliance-adaptive"] if "alliance-adaptive" in METHODS else [])
+AA_METHODS = [m for m in ("alliance", "alliance-adaptive", "alliance-cma") if m in METHODS]
 
 
 @pytest.mark.parametrize("method", AA_METHODS)

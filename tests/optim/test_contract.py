@@ -14,6 +14,8 @@ METHODS = [
     ("alliance", {"batch": 4, "schedule": "pipeline"}),
     ("alliance-adaptive", {}),
     ("alliance-adaptive", {"batch": 4, "schedule": "pipeline"}),
+    ("alliance-cma", {}),
+    ("alliance-cma", {"batch": 4, "schedule": "pipeline"}),
     ("ga", {}),
     ("cma", {}),
     ("optuna", {}),

@@ -1,13 +1,13 @@
-"""Warm starts (``x0``): CMA-ES and the adaptive AA begin at a given point, and refuse a bad one."""
+"""Warm starts (``x0``): CMA-ES and the adaptive and covariance-adapted AAs begin at a given point, and refuse a bad one."""
 
 import numpy as np
 import pytest
 
 from alliance import ConfigError, Problem, make_optimizer, minimize
 
-WARM = ["cma", "alliance-adaptive"]
+WARM = ["cma", "alliance-adaptive", "alliance-cma"]
 #: The first search scale of each warm method's options.
-SCALE = {"cma": "sigma0", "alliance-adaptive": "side0"}
+SCALE = {"cma": "sigma0", "alliance-adaptive": "side0", "alliance-cma": "sigma0"}
 SPHERE = Problem([(-5, 5)] * 9, lambda x: float(((x - 3.7) ** 2).sum()))
 NEAR = [3.6] * 9  # 0.3 from the optimum; the box's centre is 11 away
 
@@ -20,7 +20,7 @@ def _first_ask(method, **options):
 def test_a_warm_start_searches_near_its_point(method):
     points = _first_ask(method, x0=NEAR, **{SCALE[method]: 0.03})  # 0.3 of the range of 10
     # CMA-ES samples a normal law of s.d. 0.3 around x0; the AA's box has half-side 0.15
-    reach = 5 * 0.3 if method == "cma" else 0.15 + 1e-12
+    reach = 5 * 0.3 if method in ("cma", "alliance-cma") else 0.15 + 1e-12
     assert np.abs(points - 3.6).max() <= reach, "every first point within the scale of x0"
     assert np.abs(points.mean(axis=0) - 3.6).max() < 0.25
     cold = _first_ask(method)

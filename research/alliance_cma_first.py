@@ -1,0 +1,74 @@
+"""A first look at the covariance-adapted AA (``alliance-cma``): its variants beside CMA-ES and the adaptive AA.
+
+Four classic test functions in 5-D on [-5, 5]^5, budget 1,000·d, seeds 0–4: the median best objective of each
+method and variant, and its evaluations per iteration. A first look, not a comparison with a significance test
+(that is benchmarks/optimizers.py's and benchmarks/coco.py's, over 10 seeds); it chose the defaults.
+
+    python research/alliance_cma_first.py > docs/research/data/alliance-cma-first.md
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from alliance import Problem, minimize
+
+
+def sphere(x: np.ndarray) -> float:
+    return float(((x - 1.2) ** 2).sum())
+
+
+def ellipsoid(x: np.ndarray) -> float:
+    return float(sum(10 ** (6 * i / (len(x) - 1)) * v * v for i, v in enumerate(x)))
+
+
+def rosenbrock(x: np.ndarray) -> float:
+    return float((100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2).sum())
+
+
+def rastrigin(x: np.ndarray) -> float:
+    return float(10 * len(x) + (x * x - 10 * np.cos(2 * np.pi * x)).sum())
+
+
+ARMS = [
+    ("CMA-ES (pycma)", "cma", {}),
+    ("adaptive AA", "alliance-adaptive", {}),
+    ("alliance-cma (defaults: N steps)", "alliance-cma", {}),
+    ("alliance-cma, the paper's 50 N² steps", "alliance-cma", {"step_cap": 10**6}),
+    ("alliance-cma, 2 N steps", "alliance-cma", {"step_cap": -2}),
+    ("alliance-cma, alliance phase off (an ES)", "alliance-cma", {"step_cap": 0, "learn": "tribes", "elitist": False}),
+    ("alliance-cma, mean = the winner", "alliance-cma", {"mean": "winner"}),
+    ("alliance-cma, learnt from tribes only", "alliance-cma", {"learn": "tribes"}),
+]
+
+
+def main(dim: int = 5, seeds: int = 5) -> None:
+    functions = [sphere, ellipsoid, rosenbrock, rastrigin]
+    print(f"| method | {' | '.join(f.__name__ for f in functions)} |")
+    print("|---|" + "---:|" * len(functions))
+    for label, method, options in ARMS:
+        cells = []
+        for function in functions:
+            problem = Problem([(-5, 5)] * dim, function, name=function.__name__)
+            values, per_iteration = [], []
+            for seed in range(seeds):
+                opts = dict(options)
+                if method == "alliance-cma" and opts.get("step_cap") == 10**6:
+                    opts["step_cap"] = 50 * (4 + int(3 * np.log(dim))) ** 2
+                if opts.get("step_cap") == -2:
+                    opts["step_cap"] = 2 * (4 + int(3 * np.log(dim)))
+                result = minimize(problem, method, 1000 * dim, seed, **opts)
+                values.append(result.objective)
+                if result.evaluations_per_iteration:
+                    per_iteration.append(float(np.mean(result.evaluations_per_iteration)))
+            cell = f"{np.median(values):.1e}"
+            if per_iteration:
+                cell += f" ({np.mean(per_iteration):.0f}/it)"
+            cells.append(cell)
+        print(f"| {label} | {' | '.join(cells)} |", flush=True)
+
+
+if __name__ == "__main__":
+    main(*(int(a) for a in sys.argv[1:]))
