@@ -143,7 +143,7 @@ MAIN_ARGUMENTS = (
     "validate",
 )
 #: Methods that take a starting point (the option ``x0``), for ``--start-from``.
-WARM_START_METHODS = ("cma", "alliance-adaptive")
+WARM_START_METHODS = ("cma", "alliance-adaptive", "alliance-cma")
 
 DESCRIPTION = (
     "Optimize the gait of the walking task with any method of alliance.minimize, evaluating on a process pool "
