@@ -9,7 +9,7 @@ method and variant, and its evaluations per iteration. A first look, not a compa
 
 from __future__ import annotations
 
-import sys
+import argparse
 
 import numpy as np
 
@@ -44,7 +44,7 @@ ARMS = [
 ]
 
 
-def main(dim: int = 5, seeds: int = 5) -> None:
+def table(dim: int = 5, seeds: int = 5) -> None:
     functions = [sphere, ellipsoid, rosenbrock, rastrigin]
     print(f"| method | {' | '.join(f.__name__ for f in functions)} |")
     print("|---|" + "---:|" * len(functions))
@@ -70,5 +70,18 @@ def main(dim: int = 5, seeds: int = 5) -> None:
         print(f"| {label} | {' | '.join(cells)} |", flush=True)
 
 
+def main(argv: list[str] | None = None) -> None:
+    """The command line: ``--dim`` and ``--seeds``."""
+    parser = argparse.ArgumentParser(
+        description="alliance-cma and its variants beside CMA-ES and the adaptive AA on four test functions.",
+        epilog="Output: a markdown table on stdout, kept in docs/research/data/alliance-cma-first.md and "
+        "docs/research/alliance-algorithm.md.",
+    )
+    parser.add_argument("--dim", type=int, default=5, help="dimension (default 5)")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 (default 5)")
+    args = parser.parse_args(argv)
+    table(args.dim, args.seeds)
+
+
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:]))
+    main()
