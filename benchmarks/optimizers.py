@@ -65,6 +65,7 @@ METHODS: dict[str, tuple[str, dict[str, Any]]] = {
     "alliance(batch=4)": ("alliance", {"batch": 4}),
     "alliance-adaptive": ("alliance-adaptive", {}),
     "alliance-adaptive(batch=4)": ("alliance-adaptive", {"batch": 4}),
+    "alliance-cma": ("alliance-cma", {}),
     "ga": ("ga", {}),
     "cma": ("cma", {}),
     "optuna": ("optuna", {}),
