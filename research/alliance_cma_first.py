@@ -14,6 +14,7 @@ import argparse
 import numpy as np
 
 from alliance import Problem, minimize
+from alliance.optim.alliance_cma import default_tribes
 
 
 def sphere(x: np.ndarray) -> float:
@@ -32,13 +33,15 @@ def rastrigin(x: np.ndarray) -> float:
     return float(10 * len(x) + (x * x - 10 * np.cos(2 * np.pi * x)).sum())
 
 
+#: (label, method, options); ``steps`` is the cap on token passes per iteration as a multiple of the tribes, N.
 ARMS = [
     ("CMA-ES (pycma)", "cma", {}),
     ("adaptive AA", "alliance-adaptive", {}),
-    ("alliance-cma (defaults: N steps)", "alliance-cma", {}),
-    ("alliance-cma, the paper's 50 N² steps", "alliance-cma", {"step_cap": 10**6}),
-    ("alliance-cma, 2 N steps", "alliance-cma", {"step_cap": -2}),
+    ("alliance-cma (defaults: active, N steps)", "alliance-cma", {}),
+    ("alliance-cma, N/2 steps", "alliance-cma", {"steps": 0.5}),
+    ("alliance-cma, the paper's 50 N² steps", "alliance-cma", {"steps": "paper"}),
     ("alliance-cma, alliance phase off (an ES)", "alliance-cma", {"step_cap": 0, "learn": "tribes", "elitist": False}),
+    ("alliance-cma, active update off", "alliance-cma", {"active": False}),
     ("alliance-cma, mean = the winner", "alliance-cma", {"mean": "winner"}),
     ("alliance-cma, learnt from tribes only", "alliance-cma", {"learn": "tribes"}),
 ]
@@ -55,10 +58,10 @@ def table(dim: int = 5, seeds: int = 5) -> None:
             values, per_iteration = [], []
             for seed in range(seeds):
                 opts = dict(options)
-                if method == "alliance-cma" and opts.get("step_cap") == 10**6:
-                    opts["step_cap"] = 50 * (4 + int(3 * np.log(dim))) ** 2
-                if opts.get("step_cap") == -2:
-                    opts["step_cap"] = 2 * (4 + int(3 * np.log(dim)))
+                if "steps" in opts:
+                    tribes = default_tribes(dim)
+                    steps = opts.pop("steps")
+                    opts["step_cap"] = 50 * tribes**2 if steps == "paper" else max(1, int(steps * tribes))
                 result = minimize(problem, method, 1000 * dim, seed, **opts)
                 values.append(result.objective)
                 if result.evaluations_per_iteration:

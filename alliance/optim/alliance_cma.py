@@ -11,9 +11,9 @@ mean of its tribes) and replaces only how an iteration's tribes are generated, t
 where :math:`C_k = B_k D_k^2 B_k^\top` is the learnt covariance, :math:`\sigma_k` the step size and :math:`\Pi`
 the clip onto :math:`[0, 1]^d`; with ``elitist`` the best point since the last restart is tribe 0. The update after
 each iteration is CMA-ES's (N. Hansen, *The CMA Evolution Strategy: A Tutorial*, arXiv:1604.00772, eqs. 39–47,
-with the tutorial's default constants; the same equations as pycma's ``CMAEvolutionStrategy.tell`` without its
-active update, which :mod:`tests.optim.test_alliance_cma` checks number for number), applied to what the
-iteration evaluated. Every evaluated member set, tribe or alliance, is ranked by
+with the tutorial's default constants; the same equations as pycma's ``CMAEvolutionStrategy.tell``, which
+:mod:`tests.optim.test_alliance_cma` checks number for number, with and without its active update), applied to
+what the iteration evaluated. Every evaluated member set, tribe or alliance, is ranked by
 :func:`~alliance.optim.problem.rank_key` (within every limit first, by objective; then by total relative excess)
 and the :math:`\mu = \lfloor N/2 \rfloor` best, :math:`\xi_{1:\mu}`, with weights
 :math:`w_i \propto \ln\frac{N+1}{2} - \ln i` and :math:`\mu_\text{eff} = 1/\sum w_i^2`, give the steps
@@ -43,6 +43,13 @@ with :math:`c_\sigma = \frac{\mu_\text{eff} + 2}{d + \mu_\text{eff} + 5}`, :math
 2\mu_\text{eff}/d}`, :math:`c_1 = \frac{2}{(d + 1.3)^2 + \mu_\text{eff}}` and :math:`c_\mu = \min\bigl(1 - c_1,
 \frac{2 (\mu_\text{eff} - 2 + 1/\mu_\text{eff})}{(d + 2)^2 + \mu_\text{eff}}\bigr)`, where :math:`g` counts the
 updates since the restart and :math:`\mu_\text{eff}` is the selection's (the tutorial's constants depend on it).
+With ``active=True`` (the default, as in pycma) the update is active CMA-ES's (tutorial eqs. 46–47 and 53): the
+worst :math:`N - \lfloor N/2 \rfloor` points ranked (failed evaluations left out), :math:`\xi_{j}`, also enter
+the rank-:math:`\mu` term, with negative weights :math:`w_j \propto \ln\frac{N+1}{2} - \ln j` scaled to the sum
+:math:`-\min(1 + c_1/c_\mu, 1 + 2\mu^-_\text{eff}/(\mu_\text{eff} + 2), (1 - c_1 - c_\mu)/(d c_\mu))` and
+steps rescaled to the Mahalanobis length :math:`\sqrt d`, :math:`y_j \sqrt d / \lVert C_k^{-1/2} y_j \rVert`;
+the decay of :math:`C_k` is then :math:`1 - c_1 - c_\mu \sum_{\text{all}} w`. It shrinks :math:`C` along the
+directions that failed, which on ill-conditioned problems learns the shape several times sooner.
 With ``learn="tribes"`` only the tribes are ranked and learnt from (the alliances still compete for the best
 point); with the alliance phase off (``step_cap=0``: no token is ever passed, as in the ablation) and ``learn=
 "tribes"``, ``mean="recombination"``, ``elitist=False``, an iteration is one generation of CMA-ES.
@@ -107,6 +114,8 @@ class CMAAllianceConfig(AllianceConfig):
         mean: ``"recombination"``: the new mean is the weighted mean of the best points (CMA-ES's);
             ``"winner"``: it is the best point since the restart, the winning alliance.
         learn: ``"all"``: tribes and alliances are ranked and learnt from; ``"tribes"``: the tribes only.
+        active: Active CMA: the worst :math:`N - \\lfloor N/2 \\rfloor` points of an iteration get negative
+            weights in the covariance update, which then shrinks along the directions that failed.
         infeasible: ``"violation"``: while no feasible point is known, joins compare total excess over the
             limits; ``"hard"``: the paper's rule throughout.
         tolx: A search restarts when its step size times the largest standard deviation, in normalized units,
@@ -124,6 +133,7 @@ class CMAAllianceConfig(AllianceConfig):
     sigma0: float = 0.3
     mean: str = "recombination"
     learn: str = "all"
+    active: bool = True
     infeasible: str = "violation"
     tolx: float = 1e-11
     tolfun: float = 1e-12
@@ -145,6 +155,8 @@ class CMAAllianceConfig(AllianceConfig):
         _number("sigma0", self.sigma0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
         if self.mean not in MEAN_MODES:
             raise ConfigError(f"mean must be one of {MEAN_MODES}, got {self.mean!r}")
+        if not isinstance(self.active, bool):
+            raise ConfigError(f"active must be True or False, got {self.active!r}")
         if self.learn not in LEARN_MODES:
             raise ConfigError(f"learn must be one of {LEARN_MODES}, got {self.learn!r}")
         if self.infeasible not in INFEASIBLE_MODES:
@@ -206,6 +218,23 @@ class CovarianceModel:
         raw = np.array([math.log((n + 1) / 2.0) - math.log(i) for i in range(1, mu + 1)])
         return raw / raw.sum()
 
+    def active_weights(self, n: int, mu: int, c1: float, cmu: float) -> np.ndarray:
+        """The negative weights of ranks ``mu + 1 .. n`` of active CMA-ES (tutorial, eq. 53), worst last.
+
+        Raw weights :math:`\\ln\\frac{n+1}{2} - \\ln i` for :math:`i > \\mu`, scaled to the sum
+        :math:`-\\min(1 + c_1/c_\\mu,\\; 1 + 2\\mu^-_\\text{eff}/(\\mu_\\text{eff} + 2),\\;
+        (1 - c_1 - c_\\mu)/(d\\, c_\\mu))`: no decay of :math:`C`, a learning rate within the selection's, and
+        :math:`C` positive definite.
+        """
+        raw = np.array([math.log((n + 1) / 2.0) - math.log(i) for i in range(1, n + 1)])
+        positive, negative = raw[:mu], raw[mu:]
+        if not len(negative) or negative.sum() >= 0.0:
+            return np.zeros(len(negative))
+        mueff = float(positive.sum() ** 2 / (positive**2).sum())
+        mueff_minus = float(negative.sum() ** 2 / (negative**2).sum())
+        limit = min(1.0 + c1 / cmu, 1.0 + 2.0 * mueff_minus / (mueff + 2.0), (1.0 - c1 - cmu) / (self.dim * cmu))
+        return negative * (limit / float(-negative.sum()))
+
     def constants(self, mueff: float) -> dict[str, float]:
         """The tutorial's default learning rates and damping for a selection of weight ``mueff``."""
         d = self.dim
@@ -241,6 +270,8 @@ class CovarianceModel:
         weights: np.ndarray,
         new_mean: np.ndarray | None = None,
         constants: dict[str, float] | None = None,
+        worst: np.ndarray | None = None,
+        negative_weights: np.ndarray | None = None,
     ) -> None:
         """One update from the selected points (rows, best first) with their ``weights``.
 
@@ -250,6 +281,8 @@ class CovarianceModel:
             new_mean: The new mean, when it is not the weighted mean (``mean="winner"``); the paths then count
                 the shift as one selected step (:math:`\\mu_\\text{eff} = 1`).
             constants: Learning rates as :meth:`constants` gives them; by default the tutorial's.
+            worst: With active CMA, the worst points (rows, in rank order), whose steps make :math:`C` smaller.
+            negative_weights: Their weights (negative), as :meth:`active_weights` gives them.
         """
         y = np.array([self.repaired(row) for row in (selected - self.mean) / self.sigma])
         mueff = 1.0 / float((weights**2).sum())
@@ -267,7 +300,14 @@ class CovarianceModel:
         hsig = norm_ps / math.sqrt(1.0 - (1.0 - cs) ** (2 * self.updates)) < (1.4 + 2.0 / (self.dim + 1)) * self.chi
         self.pc = (1.0 - cc) * self.pc + (math.sqrt(cc * (2.0 - cc) * path_mueff) * shift if hsig else 0.0)
         rank_mu = (weights[:, None, None] * (y[:, :, None] * y[:, None, :])).sum(axis=0)
-        decay = 1.0 - c1 - cmu + (0.0 if hsig else c1 * cc * (2.0 - cc))
+        total = float(weights.sum())
+        if worst is not None and len(worst):  # active CMA: the worst steps, scaled to length sqrt(d), pushed away
+            negative = np.asarray(negative_weights, dtype=float)
+            z = (np.asarray(worst, dtype=float) - self.mean) / self.sigma  # mean, sigma, B, D: still the old ones
+            scale = np.array([self.dim / max(_norm(self.inverse_sqrt(row)) ** 2, 1e-300) for row in z])
+            rank_mu = rank_mu + ((negative * scale)[:, None, None] * (z[:, :, None] * z[:, None, :])).sum(axis=0)
+            total += float(negative.sum())
+        decay = 1.0 - c1 - cmu * total + (0.0 if hsig else c1 * cc * (2.0 - cc))
         self.C = decay * self.C + c1 * np.outer(self.pc, self.pc) + cmu * rank_mu
         self.C = (self.C + self.C.T) / 2.0
         self.mean = self.mean + self.sigma * shift
@@ -454,7 +494,16 @@ class CMAAllianceAlgorithm(AllianceAlgorithm):
             winner = None
             if cfg.mean == "winner" and self._search_x is not None:
                 winner = (self._search_x - self.problem.lower) / self._span
-            model.update(selected, weights, new_mean=winner)
+            worst, negative = None, None
+            if cfg.active:
+                full = max(1, self._n // 2)
+                c = model.constants(1.0 / float((weights**2).sum()))
+                negative = model.active_weights(self._n, full, c["c1"], c["cmu"])
+                ranked = [s for s in scored[mu:] if s[0][0] != 2]  # a failed evaluation says nothing of its point
+                k = min(len(negative), len(ranked))
+                worst = np.array([s[1] for s in ranked[len(ranked) - k :]]).reshape(k, -1)
+                negative = negative[len(negative) - k :]
+            model.update(selected, weights, new_mean=winner, worst=worst, negative_weights=negative)
             model.mean = np.clip(model.mean, 0.0, 1.0)
         self._best_trail.append(self._search_key[1] if self._search_key[0] == 0 else math.inf)
         if self._search_ended():

@@ -47,6 +47,38 @@ def test_the_update_is_pycmas_number_for_number():
     assert model.sigma < 0.1, "the search contracted: the comparison covered more than the first steps"
 
 
+def test_the_active_update_is_pycmas_to_its_own_rounding():
+    """pycma's default, active CMA-ES: the same negative weights, and after 30 updates the same state to 1e-8
+    (pycma adds 1e-9 to each Mahalanobis length it divides by)."""
+    cma = pytest.importorskip("cma")
+    d, lam, mu = 6, 10, 5
+    es = cma.CMAEvolutionStrategy(np.full(d, 0.5), 0.3, {"popsize": lam, "seed": 3, "verbose": -9})
+    model = CovarianceModel(np.full(d, 0.5), 0.3)
+    model.C = es.sm.C.copy()
+    model.decompose()
+    model.chi = cma.utilities.math.Mh.chiN(d)
+    weights, negative = model.weights(lam, mu), model.active_weights(lam, mu, es.sp.c1, es.sp.cmu)
+    np.testing.assert_allclose(negative, np.asarray(es.sp.weights[mu:]), rtol=1e-12)
+    for _ in range(30):
+        population = np.array(es.ask())
+        values = [float(sum(10 ** (3 * i / (d - 1)) * (v - 0.2) ** 2 for i, v in enumerate(x))) for x in population]
+        es.tell(list(population), values)
+        constants = {"cs": es.adapt_sigma.cs, "damps": es.adapt_sigma.damps}
+        constants.update(cc=es.sp.cc, c1=es.sp.c1, cmu=es.sp.cmu)
+        order = np.argsort(values)
+        model.update(
+            population[order[:mu]],
+            weights,
+            constants=constants,
+            worst=population[order[mu:]],
+            negative_weights=negative,
+        )
+    np.testing.assert_allclose(model.mean, es.mean, rtol=0, atol=1e-8)
+    assert model.sigma == pytest.approx(es.sigma, rel=1e-8)
+    np.testing.assert_allclose(model.C, es.sm.C, rtol=0, atol=1e-8 * np.abs(es.sm.C).max())
+    np.testing.assert_allclose(model.ps, es.adapt_sigma.ps, rtol=0, atol=1e-8)
+
+
 def test_the_default_learning_rates_are_the_tutorials_and_pycmas_where_they_agree():
     cma = pytest.importorskip("cma")
     es = cma.CMAEvolutionStrategy(np.full(9, 0.5), 0.3, {"CMA_active": False, "popsize": 10, "verbose": -9})
@@ -135,6 +167,7 @@ def test_a_search_that_stalls_restarts_with_more_tribes():
     [
         ({"sigma0": 0.0}, "sigma0 must be a fraction of the range in (0, 1], got 0.0"),
         ({"mean": "best"}, "mean must be one of ('recombination', 'winner'), got 'best'"),
+        ({"active": "yes"}, "active must be True or False, got 'yes'"),
         ({"learn": "alliances"}, "learn must be one of ('all', 'tribes'), got 'alliances'"),
         ({"tribe_growth": 0.5}, "tribe_growth must be a number >= 1, got 0.5"),
         ({"step_cap": -1}, "step_cap must be a positive integer or None, got -1"),
