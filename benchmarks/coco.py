@@ -55,7 +55,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUT = ROOT / "out" / "coco"
 SUITE = "bbob-constrained"
-BASE_METHODS = ("alliance", "alliance-adaptive", "cma", "ga", "random")
+BASE_METHODS = ("alliance", "alliance-adaptive", "alliance-cma", "cma", "ga", "random")
 #: bbob-constrained's functions 6(k-1)+1 .. 6k share the k-th objective (with 1, 3, 9, 9+3d/4, 9+3d/2, 9+9d/2
 #: constraints); the groups of the table below.
 GROUPS = {
@@ -237,16 +237,17 @@ def mixed_configurations(args: argparse.Namespace, instances: dict[int, list[int
 
     A run recorded before configurations were kept cannot be checked; their number is printed. A setting
     added to a method later (:attr:`~alliance.optim.base.Optimizer.added_settings`) that a run's configuration
-    lacks is read as the value that reproduces the method as it was before.
+    lacks is read as the value that reproduces the method as it was before. Runs are compared within each
+    dimension: a default may depend on it (``alliance-cma``'s number of tribes, CMA-ES's population).
     """
     from alliance.optim.minimize import optimizer_class
 
     problems: list[str] = []
     for m in args.methods:
         added = dict(getattr(optimizer_class(m), "added_settings", {}))
-        seen: dict[str, list[str]] = {}
         unknown = 0
         for d, insts in instances.items():
+            seen: dict[str, list[str]] = {}
             for i in insts:
                 for f in args.functions:
                     pid = problem_id(f, i, d)
@@ -256,19 +257,19 @@ def mixed_configurations(args: argparse.Namespace, instances: dict[int, list[int
                     else:
                         configuration = {**added, **configuration}
                         seen.setdefault(json.dumps(configuration, sort_keys=True), []).append(pid)
+            if len(seen) > 1:
+                variants = [json.loads(k) for k in seen]
+                keys = sorted({k for v in variants for k in v if len({json.dumps(w.get(k)) for w in variants}) > 1})
+                counts = ", ".join(f"{len(p)} runs (e.g. {p[0]})" for p in seen.values())
+                problems.append(
+                    f"{m}: its runs in {d}-D were made with {len(seen)} configurations ({counts}), differing in "
+                    f"{', '.join(keys)}: its defaults changed between runs; remove the runs of the old "
+                    f"configuration from {args.out / 'done' / m} and {args.out / 'exdata' / m} and run again"
+                )
         if unknown:
             print(
                 f"{m}: {unknown} runs were recorded before their configuration was kept; they are not checked",
                 file=sys.stderr,
-            )
-        if len(seen) > 1:
-            variants = [json.loads(k) for k in seen]
-            keys = sorted({k for v in variants for k in v if len({json.dumps(w.get(k)) for w in variants}) > 1})
-            counts = ", ".join(f"{len(p)} runs (e.g. {p[0]})" for p in seen.values())
-            problems.append(
-                f"{m}: its runs were made with {len(seen)} configurations ({counts}), differing in "
-                f"{', '.join(keys)}: its defaults changed between runs; remove the runs of the old "
-                f"configuration from {args.out / 'done' / m} and {args.out / 'exdata' / m} and run again"
             )
     return "; ".join(problems)
 

@@ -283,23 +283,32 @@ def overhead_check(runs: list[Run], problem_names: list[str]) -> tuple[bool, lis
     return ok, lines
 
 
-def adaptive_check(runs: list[Run], problem_names: list[str]) -> list[str]:
-    """The adaptive AA against the paper's AA, the paper's GA and CMA-ES, problem by problem (issue 9's targets).
+#: The AAs beyond the paper, each compared with the methods before it (issue 9's and issue 33's targets):
+#: label -> (its short name in the table, the labels it is compared with).
+COMPARED = {
+    "alliance-adaptive": ("adaptive", ("alliance", "ga")),
+    "alliance-cma": ("alliance-cma", ("alliance", "alliance-adaptive", "ga")),
+}
+
+
+def aa_check(runs: list[Run], problem_names: list[str], label: str = "alliance-adaptive") -> list[str]:
+    """An AA of :data:`COMPARED` against the paper's AA, the paper's GA (and the AAs before it) and CMA-ES,
+    problem by problem.
 
     Each comparison is a two-sided Mann–Whitney U test of the final best feasible objectives (a run without a
     feasible point counts as +inf, the worst), with the Vargha–Delaney A (the probability that a run of the
-    adaptive AA ends below one of the other method).
+    AA ends below one of the other method).
     """
     from scipy.stats import mannwhitneyu
 
-    label = "alliance-adaptive"
-    others = [m for m in ("alliance", "ga") if any(r.method == m for r in runs)]
+    short, compared_with = COMPARED[label]
+    others = [m for m in compared_with if any(r.method == m for r in runs)]
     if not any(r.method == label for r in runs) or not others:
         return []
     lines = [
-        "| problem | adaptive median gap | "
+        f"| problem | {short} median gap | "
         + " | ".join(f"{m}: median gap, A, p" for m in others)
-        + " | cma median gap | within 10× of cma | adaptive feasible |",
+        + f" | cma median gap | within 10× of cma | {short} feasible |",
         "|---|---:|" + "---:|" * len(others) + "---:|:---:|---:|",
     ]
     beats = {m: 0 for m in others}
@@ -335,7 +344,7 @@ def adaptive_check(runs: list[Run], problem_names: list[str]) -> list[str]:
     total = len([n for n in problem_names if any(r.method == label and r.problem == n for r in runs)])
     lines += [
         "",
-        "A ✓ marks a problem where the adaptive AA is better with p < 0.05 (two-sided Mann–Whitney U) and A > 0.5.",
+        f"A ✓ marks a problem where `{label}` is better with p < 0.05 (two-sided Mann–Whitney U) and A > 0.5.",
         "",
         *(f"- Better than `{m}` on {beats[m]} of {total} problems." for m in others),
         f"- Within 10× of CMA-ES's median gap, or better, on {within} of {compared} problems.",
@@ -429,9 +438,13 @@ def report(runs: list[Run], meta: dict[str, Any]) -> tuple[str, bool]:
         lines += [*table(runs, name, methods), ""]
     passed, check = overhead_check(runs, problem_names)
     lines += ["## The Alliance Algorithm's overhead", "", *check, ""]
-    comparison = adaptive_check(runs, problem_names)
-    if comparison:
-        lines += ["## The adaptive Alliance Algorithm against the paper's AA, the GA and CMA-ES", "", *comparison, ""]
+    for label, title in (
+        ("alliance-adaptive", "The adaptive Alliance Algorithm against the paper's AA, the GA and CMA-ES"),
+        ("alliance-cma", "The covariance-adapted Alliance Algorithm against the other AAs, the GA and CMA-ES"),
+    ):
+        comparison = aa_check(runs, problem_names, label)
+        if comparison:
+            lines += [f"## {title}", "", *comparison, ""]
     crashes = [r for r in runs if r.error]
     if crashes:
         lines += ["## Crashed runs", ""]

@@ -10,6 +10,8 @@ method and variant, and its evaluations per iteration. A first look, not a compa
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -73,17 +75,40 @@ def table(dim: int = 5, seeds: int = 5) -> None:
         print(f"| {label} | {' | '.join(cells)} |", flush=True)
 
 
+def caps(seeds: int = 6) -> None:
+    """The cap on token passes at the project's budget: 2,000 evaluations on problems of benchmarks/problems.py."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import problems as bench_problems  # benchmarks/ is not a package
+
+    settings = [("N (default)", {}), ("5", {"step_cap": 5}), ("2", {"step_cap": 2}), ("0 (an ES)", {"step_cap": 0})]
+    print("| problem | " + " | ".join(f"step_cap {label}" for label, _ in settings) + " |")
+    print("|---|" + "---:|" * len(settings))
+    for name in ("ellipsoid9", "rastrigin9", "g01", "g07", "sphere9_tight"):
+        problem = bench_problems.get(name).problem()
+        cells = []
+        for _, options in settings:
+            values = [minimize(problem, "alliance-cma", 2000, seed, **options).objective for seed in range(seeds)]
+            cells.append(f"{np.median(values):.3g}")
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     """The command line: ``--dim`` and ``--seeds``."""
     parser = argparse.ArgumentParser(
         description="alliance-cma and its variants beside CMA-ES and the adaptive AA on four test functions.",
         epilog="Output: a markdown table on stdout, kept in docs/research/data/alliance-cma-first.md and "
-        "docs/research/alliance-algorithm.md.",
+        "docs/research/alliance-algorithm.md (--caps: in docs/research/alliance-algorithm.md).",
     )
     parser.add_argument("--dim", type=int, default=5, help="dimension (default 5)")
-    parser.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 (default 5)")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 (default 5; 6 with --caps)")
+    parser.add_argument(
+        "--caps", action="store_true", help="the step cap at 2,000 evaluations on 5 of the benchmark's problems"
+    )
     args = parser.parse_args(argv)
-    table(args.dim, args.seeds)
+    if args.caps:
+        caps(args.seeds if args.seeds != 5 else 6)
+    else:
+        table(args.dim, args.seeds)
 
 
 if __name__ == "__main__":

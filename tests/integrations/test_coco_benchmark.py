@@ -80,7 +80,7 @@ def test_postprocess_refuses_a_method_whose_runs_have_different_configurations(t
     capsys.readouterr()
     assert coco.main([*argv, "--postprocess", "--table-only"]) == 2
     err = capsys.readouterr().err
-    assert "alliance-adaptive: its runs were made with 2 configurations" in err
+    assert "alliance-adaptive: its runs in 2-D were made with 2 configurations" in err
     assert "differing in restart_below, shape" in err and "ppinput" not in err
     record["configuration"] = {k: v for k, v in original.items() if k not in ("restart", "boundary")}
     path.write_text(json.dumps(record))  # recorded before these two settings existed: the same method
@@ -90,3 +90,19 @@ def test_postprocess_refuses_a_method_whose_runs_have_different_configurations(t
     path.write_text(json.dumps(record))
     assert coco.main([*argv, "--postprocess", "--table-only"]) == 0
     assert "1 runs were recorded before their configuration was kept" in capsys.readouterr().err
+
+
+def test_postprocess_compares_configurations_within_a_dimension(tmp_path, capsys):
+    """alliance-cma's number of tribes is 4 + 3 ln d: runs in 2-D and 3-D differ in it and are still one method."""
+    argv = ["--out", str(tmp_path), "--methods", "alliance-cma", "--dimensions", "2,3", "--functions", "1"]
+    argv += ["--instances", "1", "--budget-multiplier", "5", "--workers", "1"]
+    assert coco.main(argv) == 0
+    tribes = {
+        d: json.loads((tmp_path / "done" / "alliance-cma" / f"bbob-constrained_f001_i01_d0{d}.json").read_text())[
+            "configuration"
+        ]["n_tribes"]
+        for d in (2, 3)
+    }
+    assert tribes == {2: 6, 3: 7}
+    capsys.readouterr()
+    assert coco.main([*argv, "--postprocess", "--table-only"]) == 0, capsys.readouterr().err
