@@ -11,6 +11,11 @@ effect of switching the component off: the Vargha–Delaney A of the defaults ag
 probability that a run with the defaults ends lower; above 0.5 the component helps) with the two-sided
 Mann–Whitney U p-value.
 
+``--method alliance-cma`` runs the ablation of the covariance-adapted AA instead: its defaults, then one
+component at a time off (the alliance phase, the active update, learning from the alliances, elitism, the
+violation rule, more tribes at each restart, the weighted mean), with Holm's correction over every comparison
+of the table (issue 33, item 3).
+
 ``--tried`` runs instead what was tried and left off: rank weights, sooner restarts, ``memory="keep"``, other
 success thresholds and factors, a faster shape, each switched on in turn on top of the defaults.
 
@@ -55,6 +60,17 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "restarts: none": {"restart_below": None},
     "paper's AA (all off)": dict(PAPER),
 }
+#: Label -> options of "alliance-cma": its defaults, then one component off at a time (``--method alliance-cma``).
+CMA_VARIANTS: dict[str, dict[str, Any]] = {
+    "defaults": {},
+    "alliance phase off (an ES)": {"step_cap": 0},
+    "active update off": {"active": False},
+    "learn from tribes only": {"learn": "tribes"},
+    "elitism off": {"elitist": False},
+    "infeasible: hard rule": {"infeasible": "hard"},
+    "restarts: as many tribes": {"tribe_growth": 1.0},
+    "mean: the winner": {"mean": "winner"},
+}
 #: What was tried and left off (``--tried``): each switched on in turn, on top of the defaults.
 TRIED: dict[str, dict[str, Any]] = {
     "defaults": {},
@@ -73,8 +89,14 @@ TRIED: dict[str, dict[str, Any]] = {
 }
 
 
-def defaults_text() -> str:
-    """The adaptive AA's defaults that differ from the paper's AA, as ``key=value`` text."""
+def defaults_text(method: str = "alliance-adaptive") -> str:
+    """The method's defaults that differ from the paper's AA, as ``key=value`` text."""
+    if method == "alliance-cma":
+        from alliance.optim.alliance_cma import CMAAllianceConfig
+
+        cma = CMAAllianceConfig()
+        keys = ("replace", "step_cap", "sigma0", "mean", "learn", "active", "infeasible", "tribe_growth")
+        return "n_tribes=4 + 3 ln d, step_cap=N, " + ", ".join(f"{k}={getattr(cma, k)!r}" for k in keys[2:])
     base = AdaptiveConfig()
     keys = (
         "n_tribes",
@@ -97,7 +119,7 @@ def run(args: argparse.Namespace) -> list[optimizers.Run]:
     start = time.perf_counter()
     with concurrent.futures.ProcessPoolExecutor(args.workers, initializer=optimizers._warm_up) as pool:
         futures = [
-            pool.submit(optimizers.run_one, label, name, seed, args.budget, ("alliance-adaptive", args.variants[label]))
+            pool.submit(optimizers.run_one, label, name, seed, args.budget, (args.method, args.variants[label]))
             for label, name, seed in tasks
         ]
         for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
@@ -107,7 +129,24 @@ def run(args: argparse.Namespace) -> list[optimizers.Run]:
     return runs
 
 
-def table(runs: list[optimizers.Run], problem_names: list[str], variants: dict[str, dict[str, Any]]) -> list[str]:
+def holm(pvalues: list[float]) -> list[float]:
+    """Holm's step-down adjustment of ``pvalues`` (each compared with alpha as they are): the i-th smallest of m
+    is multiplied by m - i, kept monotone and at most 1."""
+    order = sorted(range(len(pvalues)), key=lambda k: pvalues[k])
+    adjusted, running = [1.0] * len(pvalues), 0.0
+    for rank, k in enumerate(order):
+        running = max(running, min(1.0, (len(pvalues) - rank) * pvalues[k]))
+        adjusted[k] = running
+    return adjusted
+
+
+def table(
+    runs: list[optimizers.Run],
+    problem_names: list[str],
+    variants: dict[str, dict[str, Any]],
+    corrected: bool = False,
+) -> list[str]:
+    """The ablation's table; with ``corrected``, the marks use Holm's adjustment over every comparison in it."""
     from scipy.stats import mannwhitneyu
 
     def finals(label: str, name: str) -> list[float]:
@@ -118,6 +157,13 @@ def table(runs: list[optimizers.Run], problem_names: list[str], variants: dict[s
         "| problem | " + " | ".join(labels) + " |",
         "|---|" + "---:|" * len(labels),
     ]
+    tests: dict[tuple[str, str], float] = {}
+    for name in problem_names:
+        base = finals("defaults", name)
+        for label in labels:
+            if base and label != "defaults":
+                tests[name, label] = float(mannwhitneyu(base, finals(label, name), alternative="two-sided")[1])
+    adjusted = dict(zip(tests, holm(list(tests.values())))) if corrected else tests
     for name in problem_names:
         spec = bench_problems.get(name)
         base = finals("defaults", name)
@@ -130,20 +176,21 @@ def table(runs: list[optimizers.Run], problem_names: list[str], variants: dict[s
             feasible = sum(r.feasible for r in runs if r.method == label and r.problem == name and not r.error)
             cell = optimizers._gap(gap) + (f" ({feasible}/{len(mine)})" if spec.n_constraints else "")
             if label != "defaults":
-                _, p = mannwhitneyu(base, mine, alternative="two-sided")
+                p, q = tests[name, label], adjusted[name, label]
                 a = optimizers._vargha_delaney(base, mine)
-                cell += f"<br>A={a:.2f}, p={p:.2g}" + (
-                    " **↑**" if p < 0.05 and a > 0.5 else " **↓**" if p < 0.05 else ""
-                )
+                cell += f"<br>A={a:.2f}, p={p:.2g}" + (f", Holm {q:.2g}" if corrected else "")
+                cell += " **↑**" if q < 0.05 and a > 0.5 else " **↓**" if q < 0.05 else ""
             cells.append(cell)
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    what = "switching that component off" if variants is VARIANTS else "switching that option on"
+    what = "switching that option on" if variants is TRIED else "switching that component off"
+    which = f"Holm's adjustment of p over the table's {len(tests)} comparisons" if corrected else "p"
     lines += [
         "",
         "Each cell: the median final gap f − f* over the seeds (feasible runs in brackets); below it, the effect "
         f"of {what}: A is the probability that a run with the defaults ends lower than a run of the variant "
-        "(Vargha–Delaney), p the two-sided Mann–Whitney U p-value; **↑**: the defaults are better there "
-        "(p < 0.05), **↓**: the variant is better there (p < 0.05).",
+        "(Vargha–Delaney), p the two-sided Mann–Whitney U p-value"
+        + (", Holm its adjustment" if corrected else "")
+        + f"; **↑**: the defaults are better there ({which} < 0.05), **↓**: the variant is better there.",
     ]
     return lines
 
@@ -167,8 +214,19 @@ def main(argv: list[str] | None = None) -> int:
         metavar="NAME",
         help="run only this variant (its name as in the table's header); repeatable",
     )
+    parser.add_argument(
+        "--method",
+        choices=("alliance-adaptive", "alliance-cma"),
+        default="alliance-adaptive",
+        help="the AA whose components are switched off (default alliance-adaptive)",
+    )
     args = parser.parse_args(argv)
-    args.variants = TRIED if args.tried else VARIANTS
+    if args.tried and args.method != "alliance-adaptive":
+        parser.error("--tried is the adaptive AA's list; leave --method at alliance-adaptive")
+    saved = json.loads(args.render.read_text()) if args.render else None
+    if saved is not None:  # the runs say which AA they ablate
+        args.method = saved["meta"].get("method", "alliance-adaptive")
+    args.variants = TRIED if args.tried else CMA_VARIANTS if args.method == "alliance-cma" else VARIANTS
     if args.only:
         wanted = [name.strip() for name in args.only]
         unknown = [name for name in wanted if name not in args.variants]
@@ -176,22 +234,28 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"unknown variant(s) {unknown}; expected some of {list(args.variants)}")
         args.variants = {name: args.variants[name] for name in args.variants if name in wanted}
     args.problems = args.problems.split(",") if args.problems else list(bench_problems.PROBLEMS)
-    if args.render:
-        saved = json.loads(args.render.read_text())
+    if saved is not None:
         runs = [optimizers.Run(**r) for r in saved["runs"]]
         meta = saved["meta"]
     else:
         start = time.perf_counter()
         runs = run(args)
-        meta = {"budget": args.budget, "seeds": args.seeds, "elapsed_s": time.perf_counter() - start}
+        meta = {
+            "budget": args.budget,
+            "seeds": args.seeds,
+            "elapsed_s": time.perf_counter() - start,
+            "method": args.method,
+        }
         if args.raw:
             args.raw.write_text(json.dumps({"meta": meta, "runs": [asdict(r) for r in runs]}, indent=1))
     names = [n for n in bench_problems.PROBLEMS if any(r.problem == n for r in runs)]
+    method = args.method
+    who = "Covariance-adapted AA" if method == "alliance-cma" else "Adaptive AA"
     print(
-        f"Adaptive AA defaults: {defaults_text()}. Budget {meta['budget']}, seeds 0..{meta['seeds'] - 1}; "
+        f"{who} defaults: {defaults_text(method)}. Budget {meta['budget']}, seeds 0..{meta['seeds'] - 1}; "
         f"{meta['elapsed_s'] / 60:.1f} min.\n"
     )
-    print("\n".join(table(runs, names, args.variants)))
+    print("\n".join(table(runs, names, args.variants, corrected=method == "alliance-cma")))
     crashed = [r for r in runs if r.error]
     for r in crashed:
         print(f"crashed: {r.method} {r.problem} seed {r.seed}: {r.error.strip().splitlines()[-1]}", file=sys.stderr)

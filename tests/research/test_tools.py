@@ -74,6 +74,24 @@ def test_the_ablation_s_table_is_its_runs_and_renders_again_from_them(tmp_path, 
     assert capsys.readouterr().out.split("\n\n", 1)[1] == table
 
 
+def test_the_covariance_adapted_ablation_marks_by_holms_adjustment(tmp_path, capsys):
+    aa_ablation = importlib.import_module("aa_ablation")
+    assert aa_ablation.holm([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    raw = tmp_path / "runs.json"
+    chosen = ["--method", "alliance-cma", "--problems", "sphere9,g06", "--budget", "150", "--seeds", "3"]
+    chosen += ["--workers", "1", "--only", "defaults", "--only", "alliance phase off (an ES)"]
+    assert aa_ablation.main([*chosen, "--raw", str(raw)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("Covariance-adapted AA defaults: n_tribes=4 + 3 ln d, step_cap=N, ")
+    table = out.split("\n\n", 1)[1]
+    assert table.splitlines()[0] == "| problem | defaults | alliance phase off (an ES) |"
+    rows = [line for line in table.splitlines() if line.startswith(("| sphere9 ", "| g06 "))]
+    assert len(rows) == 2 and all(row.count(", Holm ") == 1 for row in rows)
+    assert "Holm's adjustment of p over the table's 2 comparisons" in table
+    assert aa_ablation.main(["--render", str(raw)]) == 0, "the saved runs say which AA they ablate"
+    assert capsys.readouterr().out.split("\n\n", 1)[1] == table
+
+
 def _search(tmp_path: Path) -> Path:
     out = tmp_path / "walk_search.json"
     importlib.import_module("walk_search").main(
