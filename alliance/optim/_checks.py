@@ -36,6 +36,12 @@ def check_number(value: Any, name: str, what: str = "a number") -> float:
     return float(value)
 
 
+def check_setting(name: str, value: Any, ok: Any, expected: str) -> None:
+    """A configuration's number: finite, not a bool, and ``ok(value)``; else a ConfigError naming ``expected``."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or not ok(value):
+        raise ConfigError(f"{name} must be {expected}, got {value!r}")
+
+
 def check_start(
     x0: Any, lower: np.ndarray | None = None, upper: np.ndarray | None = None, name: str = "x0"
 ) -> np.ndarray:

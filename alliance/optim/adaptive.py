@@ -96,7 +96,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from alliance.errors import ConfigError
-from alliance.optim._checks import check_integer, check_start
+from alliance.optim._checks import check_integer, check_setting, check_start
 from alliance.optim._rng import Seed
 from alliance.optim.alliance import (
     MAX_TRIBES,
@@ -105,6 +105,7 @@ from alliance.optim.alliance import (
     Iteration,
     Members,
     Value,
+    excess_value,
     restart_box,
 )
 from alliance.optim.problem import Evaluation, Problem, rank_key
@@ -185,9 +186,9 @@ class AdaptiveConfig(AllianceConfig):
         super().__post_init__()
         if self.box not in BOX_MODES:
             raise ConfigError(f"box must be one of {BOX_MODES}, got {self.box!r}")
-        _number("grow", self.grow, lambda v: v > 1.0, "a number > 1")
-        _number("contract", self.contract, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
-        _number("success", self.success, lambda v: 0.0 < v <= 1.0, "a share in (0, 1]")
+        check_setting("grow", self.grow, lambda v: v > 1.0, "a number > 1")
+        check_setting("contract", self.contract, lambda v: 0.0 < v < 1.0, "a number in (0, 1)")
+        check_setting("success", self.success, lambda v: 0.0 < v <= 1.0, "a share in (0, 1]")
         if self.success_base not in SUCCESS_BASES:
             raise ConfigError(f"success_base must be one of {SUCCESS_BASES}, got {self.success_base!r}")
         if not isinstance(self.carry, bool):
@@ -196,11 +197,11 @@ class AdaptiveConfig(AllianceConfig):
             raise ConfigError(f"weights must be one of {WEIGHT_MODES}, got {self.weights!r}")
         if self.shape not in SHAPE_MODES:
             raise ConfigError(f"shape must be one of {SHAPE_MODES}, got {self.shape!r}")
-        _number("shape_rate", self.shape_rate, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]")
+        check_setting("shape_rate", self.shape_rate, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]")
         if self.restart_below is not None:
-            _number("restart_below", self.restart_below, lambda v: 0.0 < v < 1.0, "a fraction in (0, 1) or None")
+            check_setting("restart_below", self.restart_below, lambda v: 0.0 < v < 1.0, "a fraction in (0, 1) or None")
         check_integer(self.patience, "patience", 1)
-        _number("tribe_growth", self.tribe_growth, lambda v: v >= 1.0, "a number >= 1")
+        check_setting("tribe_growth", self.tribe_growth, lambda v: v >= 1.0, "a number >= 1")
         if self.restart not in RESTART_MODES:
             raise ConfigError(f"restart must be one of {RESTART_MODES}, got {self.restart!r}")
         if self.max_tribes is not None and (
@@ -213,7 +214,7 @@ class AdaptiveConfig(AllianceConfig):
             raise ConfigError(f"boundary must be one of {BOUNDARY_MODES}, got {self.boundary!r}")
         if self.x0 is not None:  # the numbers now; their count and bounds when the problem is known
             object.__setattr__(self, "x0", tuple(check_start(self.x0).tolist()))
-        _number("side0", self.side0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
+        check_setting("side0", self.side0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
         if self.restart_below is not None and self.side0 <= self.restart_below:
             raise ConfigError(
                 f"side0 ({self.side0!r}) must exceed restart_below ({self.restart_below!r}): a box that "
@@ -249,11 +250,6 @@ def _exp(v: np.ndarray) -> np.ndarray:
 def _log(v: np.ndarray) -> np.ndarray:
     """``log`` of each element through the C library (see :func:`_exp`)."""
     return np.array([math.log(t) for t in v.tolist()])
-
-
-def _number(name: str, value: Any, ok: Any, expected: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or not ok(value):
-        raise ConfigError(f"{name} must be {expected}, got {value!r}")
 
 
 class _RankIteration(Iteration):
@@ -333,8 +329,7 @@ class AdaptiveAllianceAlgorithm(AllianceAlgorithm):
     def _value_of(self, evaluation: Evaluation) -> Value:
         if not self._phase_one or evaluation.failed:
             return super()._value_of(evaluation)
-        key = rank_key(evaluation, self.problem.resource_limits)
-        return Value(-key[1] if key[0] == 1 else 0.0, evaluation.resources, True)
+        return excess_value(evaluation, self.problem.resource_limits)
 
     def _stored(self, members: Members, point: np.ndarray, evaluation: Evaluation) -> None:
         key = rank_key(evaluation, self.problem.resource_limits)

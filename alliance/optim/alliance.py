@@ -83,7 +83,7 @@ from alliance.errors import ConfigError
 from alliance.optim._checks import check_batch, check_integer
 from alliance.optim._rng import Seed
 from alliance.optim.base import Optimizer
-from alliance.optim.problem import Evaluation, Problem
+from alliance.optim.problem import Evaluation, Problem, rank_key
 
 __all__ = [
     "AllianceAlgorithm",
@@ -93,6 +93,7 @@ __all__ = [
     "Decision",
     "Iteration",
     "PipelineSchedule",
+    "excess_value",
     "mean_combination",
     "restart_box",
     "uniform_token",
@@ -200,6 +201,14 @@ class Value:
     strength: float
     demand: tuple[float, ...]
     feasible: bool
+
+
+def excess_value(evaluation: Evaluation, limits: Sequence[float]) -> Value:
+    """The value of an evaluation while no feasible point is known (the variants' ``infeasible="violation"``):
+    strength is minus its total relative excess over the limits (0 within them), and every join is allowed by
+    the limits, so that alliances form towards the feasible region."""
+    key = rank_key(evaluation, limits)
+    return Value(-key[1] if key[0] == 1 else 0.0, evaluation.resources, True)
 
 
 @dataclass(frozen=True)

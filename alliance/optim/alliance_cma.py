@@ -80,9 +80,17 @@ from typing import Any
 import numpy as np
 
 from alliance.errors import ConfigError
-from alliance.optim._checks import check_start
+from alliance.optim._checks import check_setting, check_start
 from alliance.optim._rng import Seed
-from alliance.optim.alliance import MAX_TRIBES, AllianceAlgorithm, AllianceConfig, Iteration, Members, Value
+from alliance.optim.alliance import (
+    MAX_TRIBES,
+    AllianceAlgorithm,
+    AllianceConfig,
+    Iteration,
+    Members,
+    Value,
+    excess_value,
+)
 from alliance.optim.problem import Evaluation, Problem, rank_key
 
 __all__ = ["CMAAllianceAlgorithm", "CMAAllianceConfig", "CovarianceModel", "default_tribes", "jacobi_eigh"]
@@ -152,7 +160,7 @@ class CMAAllianceConfig(AllianceConfig):
         finally:
             object.__setattr__(self, "n_tribes", tribes)
             object.__setattr__(self, "step_cap", cap)
-        _number("sigma0", self.sigma0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
+        check_setting("sigma0", self.sigma0, lambda v: 0.0 < v <= 1.0, "a fraction of the range in (0, 1]")
         if self.mean not in MEAN_MODES:
             raise ConfigError(f"mean must be one of {MEAN_MODES}, got {self.mean!r}")
         if not isinstance(self.active, bool):
@@ -161,9 +169,9 @@ class CMAAllianceConfig(AllianceConfig):
             raise ConfigError(f"learn must be one of {LEARN_MODES}, got {self.learn!r}")
         if self.infeasible not in INFEASIBLE_MODES:
             raise ConfigError(f"infeasible must be one of {INFEASIBLE_MODES}, got {self.infeasible!r}")
-        _number("tolx", self.tolx, lambda v: v >= 0.0, "a number >= 0")
-        _number("tolfun", self.tolfun, lambda v: v >= 0.0, "a number >= 0")
-        _number("tribe_growth", self.tribe_growth, lambda v: v >= 1.0, "a number >= 1")
+        check_setting("tolx", self.tolx, lambda v: v >= 0.0, "a number >= 0")
+        check_setting("tolfun", self.tolfun, lambda v: v >= 0.0, "a number >= 0")
+        check_setting("tribe_growth", self.tribe_growth, lambda v: v >= 1.0, "a number >= 1")
         first = self.n_tribes if self.n_tribes is not None else 2
         if self.max_tribes is not None and (
             isinstance(self.max_tribes, bool) or not isinstance(self.max_tribes, int) or self.max_tribes < first
@@ -179,11 +187,6 @@ class CMAAllianceConfig(AllianceConfig):
         if self.step_cap is not None:
             return self.step_cap
         return self.n_tribes or 2
-
-
-def _number(name: str, value: Any, ok: Any, expected: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or not ok(value):
-        raise ConfigError(f"{name} must be {expected}, got {value!r}")
 
 
 class CovarianceModel:
@@ -445,8 +448,7 @@ class CMAAllianceAlgorithm(AllianceAlgorithm):
     def _value_of(self, evaluation: Evaluation) -> Value:
         if not self._phase_one or evaluation.failed:
             return super()._value_of(evaluation)
-        key = rank_key(evaluation, self.problem.resource_limits)
-        return Value(-key[1] if key[0] == 1 else 0.0, evaluation.resources, True)
+        return excess_value(evaluation, self.problem.resource_limits)
 
     def _stored(self, members: Members, point: np.ndarray, evaluation: Evaluation) -> None:
         key = rank_key(evaluation, self.problem.resource_limits)

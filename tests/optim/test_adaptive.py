@@ -225,6 +225,8 @@ problem = Problem([(-5, 5)] * 9, lambda x: float(((x - 1.3) ** 2).sum() + 0.1 * 
 runs = [minimize(problem, method, 600, seed=3, **options) for method, options in
         [("alliance-adaptive", {}), ("alliance-adaptive", {"weights": "rank"}), ("alliance", {}), ("ga", {}),
          ("random", {})]]
+ellipsoid = Problem([(-5, 5)] * 6, lambda x: float(sum(10 ** (i / 2) * v * v for i, v in enumerate(x))))
+runs += [minimize(ellipsoid, "alliance-cma", 1500, seed=seed) for seed in (0, 1)]
 print(json.dumps([[r.x.tolist(), r.objective] for r in runs]))
 """
 
@@ -233,7 +235,8 @@ print(json.dumps([[r.x.tolist(), r.objective] for r in runs]))
 def test_a_run_does_not_depend_on_the_blas_kernel_the_cpu_picks():
     """The same seed gives the same run whichever kernels OpenBLAS picked for the CPU (here its SSE3 one, which
     every x86-64 CPU runs, against the one it picked), for the AAs, the GA and random search: the adaptive
-    AA's rank weights once went through ``@``, and differed."""
+    AA's rank weights once went through ``@``, and differed; the covariance-adapted AA's decomposition of C
+    through LAPACK did too."""
 
     def run(**env):
         return subprocess.run(

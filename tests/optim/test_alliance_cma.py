@@ -1,10 +1,5 @@
 """The covariance-adapted Alliance Algorithm: CMA-ES's update number for number, the paper's rule for joins."""
 
-import os
-import platform
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -19,6 +14,24 @@ def _ellipsoid(x):
 ELLIPSOID5 = Problem([(-5, 5)] * 5, _ellipsoid)
 
 
+def _model_as_pycmas(es, cma):
+    """A model starting where pycma's ``es`` does, with its E|N(0, I)| (pycma perturbs its first C slightly)."""
+    model = CovarianceModel(np.asarray(es.mean, dtype=float), es.sigma)
+    model.C = es.sm.C.copy()
+    model.decompose()
+    model.chi = cma.utilities.math.Mh.chiN(len(es.mean))
+    return model
+
+
+def _generation(es, d):
+    """One generation of pycma on a shifted ellipsoid: its population, and the order of their values."""
+    population = np.array(es.ask())
+    values = [float(sum(10 ** (3 * i / (d - 1)) * (v - 0.2) ** 2 for i, v in enumerate(x))) for x in population]
+    es.tell(list(population), values)
+    constants = {"cs": es.adapt_sigma.cs, "damps": es.adapt_sigma.damps, "cc": es.sp.cc, "c1": es.sp.c1}
+    return population, np.argsort(values), {**constants, "cmu": es.sp.cmu}
+
+
 def test_the_update_is_pycmas_number_for_number():
     """Given the same population, ranking and constants, 30 updates give pycma's mean, step size, covariance
     and paths to the last digits (pycma starts from a C perturbed in the 5th digit and approximates E|N(0, I)|
@@ -26,19 +39,12 @@ def test_the_update_is_pycmas_number_for_number():
     cma = pytest.importorskip("cma")
     d, lam, mu = 6, 10, 5
     es = cma.CMAEvolutionStrategy(np.full(d, 0.5), 0.3, {"CMA_active": False, "popsize": lam, "seed": 3, "verbose": -9})
-    model = CovarianceModel(np.full(d, 0.5), 0.3)
-    model.C = es.sm.C.copy()
-    model.decompose()
-    model.chi = cma.utilities.math.Mh.chiN(d)
+    model = _model_as_pycmas(es, cma)
     weights = model.weights(lam, mu)
     np.testing.assert_allclose(weights, np.asarray(es.sp.weights[:mu]), rtol=1e-14)
     for _ in range(30):
-        population = np.array(es.ask())
-        values = [float(sum(10 ** (3 * i / (d - 1)) * (v - 0.2) ** 2 for i, v in enumerate(x))) for x in population]
-        es.tell(list(population), values)
-        constants = {"cs": es.adapt_sigma.cs, "damps": es.adapt_sigma.damps}
-        constants.update(cc=es.sp.cc, c1=es.sp.c1, cmu=es.sp.cmu)
-        model.update(population[np.argsort(values)[:mu]], weights, constants=constants)
+        population, order, constants = _generation(es, d)
+        model.update(population[order[:mu]], weights, constants=constants)
     np.testing.assert_allclose(model.mean, es.mean, rtol=0, atol=1e-12)
     assert model.sigma == pytest.approx(es.sigma, rel=1e-12)
     np.testing.assert_allclose(model.C, es.sm.C, rtol=0, atol=1e-12)
@@ -53,19 +59,11 @@ def test_the_active_update_is_pycmas_to_its_own_rounding():
     cma = pytest.importorskip("cma")
     d, lam, mu = 6, 10, 5
     es = cma.CMAEvolutionStrategy(np.full(d, 0.5), 0.3, {"popsize": lam, "seed": 3, "verbose": -9})
-    model = CovarianceModel(np.full(d, 0.5), 0.3)
-    model.C = es.sm.C.copy()
-    model.decompose()
-    model.chi = cma.utilities.math.Mh.chiN(d)
+    model = _model_as_pycmas(es, cma)
     weights, negative = model.weights(lam, mu), model.active_weights(lam, mu, es.sp.c1, es.sp.cmu)
     np.testing.assert_allclose(negative, np.asarray(es.sp.weights[mu:]), rtol=1e-12)
     for _ in range(30):
-        population = np.array(es.ask())
-        values = [float(sum(10 ** (3 * i / (d - 1)) * (v - 0.2) ** 2 for i, v in enumerate(x))) for x in population]
-        es.tell(list(population), values)
-        constants = {"cs": es.adapt_sigma.cs, "damps": es.adapt_sigma.damps}
-        constants.update(cc=es.sp.cc, c1=es.sp.c1, cmu=es.sp.cmu)
-        order = np.argsort(values)
+        population, order, constants = _generation(es, d)
         model.update(
             population[order[:mu]],
             weights,
@@ -181,31 +179,3 @@ def test_bad_options_are_refused_by_name(options, message):
     with pytest.raises(ConfigError, match=None) as error:
         make_optimizer(ELLIPSOID5, "alliance-cma", 100, 0, **options)
     assert message in str(error.value)
-
-
-_KERNEL_RUN = """
-import json
-import numpy as np
-from alliance import Problem, minimize
-problem = Problem([(-5, 5)] * 6, lambda x: float(sum(10 ** (i / 2) * v * v for i, v in enumerate(x))))
-runs = [minimize(problem, "alliance-cma", 1500, seed=seed) for seed in (0, 1)]
-print(json.dumps([[r.x.tolist(), r.objective] for r in runs]))
-"""
-
-
-@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="OpenBLAS's x86-64 kernels")
-def test_a_run_does_not_depend_on_the_blas_kernel_the_cpu_picks():
-    """The same seed gives the same run with OpenBLAS's SSE3 kernels, which every x86-64 CPU runs, and with
-    those it picked for this CPU: sampling and C^(-1/2) are elementwise sums, not ``@``."""
-
-    def run(**env):
-        return subprocess.run(
-            [sys.executable, "-c", _KERNEL_RUN],
-            env={**os.environ, **env},
-            capture_output=True,
-            text=True,
-            timeout=120,
-            check=True,
-        ).stdout
-
-    assert run(OPENBLAS_CORETYPE="Prescott") == run()
